@@ -1,0 +1,3 @@
+from hamcheck.cli.main import main
+
+main()

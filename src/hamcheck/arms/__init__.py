@@ -1,0 +1,156 @@
+"""Arms: the shipped MJCF models and loading of user MJCF files of hinge/slide chains.
+
+>>> arm = load("2dof")          # or load("path/to/my_arm.xml")
+>>> arm.dof, arm.xml_path
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from hamcheck.errors import InputError
+
+MODELS_DIR = Path(__file__).parent / "models"
+BUILTIN = ("2dof", "3dof", "2dof-vertical")
+
+
+class NonConservativeArmWarning(UserWarning):
+    """The arm has damping, friction, springs, limits or contacts: H is not its whole story."""
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """A rigid arm: a compiled MuJoCo model of a chain of hinge/slide joints.
+
+    ``tau`` everywhere in hamcheck is the generalized joint force (one entry per joint,
+    ``dof`` of them), applied through ``qfrc_applied``; with the shipped gear-1 motors this
+    is bit-identical to driving ``ctrl``.
+    """
+
+    name: str
+    xml_path: Path | None
+    xml: str = field(repr=False)
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.xml.encode()).hexdigest()
+
+    @cached_property
+    def model(self) -> Any:
+        """The compiled ``mujoco.MjModel`` (shared: copy before changing options)."""
+        return _compile(self.xml, self.xml_path)
+
+    @property
+    def dof(self) -> int:
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> list[str]:
+        import mujoco
+
+        m = self.model
+        return [
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt)
+        ]
+
+    def __repr__(self) -> str:
+        return f"Arm({self.name!r}, dof={self.dof})"
+
+
+def available() -> tuple[str, ...]:
+    """Names of the shipped arms."""
+    return BUILTIN
+
+
+def load(name_or_path: str | Path) -> Arm:
+    """Load a shipped arm by name (``2dof``, ``3dof``, ``2dof-vertical``) or a user MJCF file.
+
+    Raises :class:`InputError` (one clear line) for a missing file, a file that is not MJCF,
+    or a model whose joints are not all hinges or slides.
+    """
+    if isinstance(name_or_path, Arm):
+        return name_or_path
+    key = str(name_or_path)
+    if key in BUILTIN:
+        path = MODELS_DIR / f"{key}.xml"
+        name = key
+    else:
+        path = Path(key)
+        if not path.exists():
+            raise InputError(
+                f"arm {key!r} is neither a shipped arm ({', '.join(BUILTIN)}) nor an existing file"
+            )
+        if path.is_dir():
+            raise InputError(f"arm path {key!r} is a directory, not an MJCF file")
+        name = path.stem
+    xml = path.read_text(encoding="utf-8", errors="replace")
+    return from_xml(xml, name=name, path=path.resolve())
+
+
+def from_xml(xml: str, name: str = "custom", path: Path | None = None) -> Arm:
+    """Build an :class:`Arm` from MJCF text (validated and compiled at once)."""
+    where = str(path) if path else name
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise InputError(f"{where} is not MJCF: XML parse error ({exc})") from None
+    if root.tag != "mujoco":
+        raise InputError(f"{where} is not MJCF: root element is <{root.tag}>, expected <mujoco>")
+    arm = Arm(name=name, xml_path=path, xml=xml)
+    _validate(arm.model, where)
+    return arm
+
+
+def _compile(xml: str, path: Path | None) -> Any:
+    import mujoco
+
+    try:
+        if path is not None:  # from the file, so relative includes and meshes resolve
+            return mujoco.MjModel.from_xml_path(str(path))
+        return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:
+        msg = " ".join(str(exc).split())
+        raise InputError(f"MuJoCo cannot compile {path or 'the MJCF'}: {msg}") from None
+
+
+def _validate(m: Any, where: str) -> None:
+    import mujoco
+
+    jt = mujoco.mjtJoint
+    allowed = {int(jt.mjJNT_HINGE), int(jt.mjJNT_SLIDE)}
+    if m.njnt == 0:
+        raise InputError(f"{where} has no joints: hamcheck needs a chain of hinge/slide joints")
+    bad = [
+        (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}", jt(int(m.jnt_type[j])).name)
+        for j in range(m.njnt)
+        if int(m.jnt_type[j]) not in allowed
+    ]
+    if bad:
+        listed = ", ".join(f"{n} ({t.removeprefix('mjJNT_').lower()})" for n, t in bad)
+        raise InputError(f"{where} has joints other than hinges/slides: {listed}")
+    issues = []
+    if (m.dof_damping != 0).any():
+        issues.append("joint damping")
+    if (m.dof_frictionloss != 0).any():
+        issues.append("friction loss")
+    if (m.jnt_stiffness != 0).any():
+        issues.append("joint springs")
+    if m.jnt_limited.any():
+        issues.append("joint limits")
+    if m.ngeom and ((m.geom_contype != 0) | (m.geom_conaffinity != 0)).any():
+        issues.append("contacts")
+    if m.nu and (m.actuator_biastype != 0).any():
+        issues.append("actuators with bias forces (position/velocity servos)")
+    if issues:
+        warnings.warn(
+            f"{where} is not dissipation-free ({', '.join(issues)}): Hamilton's equations with "
+            "H = T + V will not describe it exactly",
+            NonConservativeArmWarning,
+            stacklevel=3,
+        )

@@ -1,0 +1,70 @@
+"""The click group. Sub-commands live in their own modules and are imported only when run,
+so ``hamcheck --help`` stays fast and never imports torch, mujoco or pinocchio."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from hamcheck.errors import InputError
+
+# name -> "module:attribute"; each module imports its heavy dependencies inside the command.
+COMMANDS = {
+    "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
+    "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
+    "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        target, _ = COMMANDS[name]
+        module, attr = target.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        # Short help from the table above, so listing commands imports none of them.
+        rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="Show full tracebacks for errors.")
+@click.version_option(package_name="hamcheck", prog_name="hamcheck")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """hamcheck: generate rigid-arm trajectories and measure their physical consistency."""
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: bad input becomes one line on stderr and exit code 2."""
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args
+    try:
+        cli.main(args=args, prog_name="hamcheck", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("hamcheck: interrupted", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except (InputError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        if debug:
+            raise
+        click.echo(f"hamcheck: error: {exc}", err=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        click.echo("hamcheck: interrupted", err=True)
+        sys.exit(130)

@@ -1,0 +1,38 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+def run_hamcheck(*args: str, env: dict | None = None, cwd: str | Path | None = None, timeout=600):
+    """Run ``python -m hamcheck ARGS`` from this checkout's sources; returns CompletedProcess."""
+    full_env = {**os.environ, "PYTHONPATH": str(SRC), **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "hamcheck", *args],
+        capture_output=True,
+        text=True,
+        env=full_env,
+        cwd=cwd,
+        timeout=timeout,
+    )
+
+
+def run_python(code: str, env: dict | None = None, timeout=300):
+    """Run a Python snippet in a fresh interpreter with this checkout's sources on the path."""
+    full_env = {**os.environ, "PYTHONPATH": str(SRC), **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=full_env, timeout=timeout
+    )
+
+
+@pytest.fixture
+def cli():
+    return run_hamcheck

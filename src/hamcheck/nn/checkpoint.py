@@ -1,0 +1,148 @@
+"""The one checkpoint format of every hamcheck model: named tensors plus a JSON config.
+
+On disk it is a ``torch.save`` file of plain containers only::
+
+    {"format": "hamcheck-checkpoint", "version": 1,
+     "config": "<JSON text>",                 # kind, arm, preset, architecture, ... (str)
+     "tensors": {name: Tensor},                # the model's state_dict (buffers included)
+     "optimizer": {...} | {}}                  # optimizer state_dict, for resuming
+
+and is read back with ``torch.load(weights_only=True)``, which refuses anything but tensors and
+primitive containers: loading a checkpoint never executes code from the file. The config is
+JSON text rather than a nested dict so it can be read, diffed and hashed on its own.
+
+Every config carries at least ``kind`` (e.g. "hnn", "dpf") and ``arm`` ({"name", "sha256"});
+:func:`load_checkpoint` checks both when the caller says what it expects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from hamcheck.errors import InputError
+
+FORMAT = "hamcheck-checkpoint"
+VERSION = 1
+
+
+@dataclass
+class Checkpoint:
+    kind: str
+    config: dict[str, Any]
+    tensors: dict[str, torch.Tensor]
+    optimizer: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def arm(self) -> dict[str, Any]:
+        return self.config.get("arm", {})
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save_checkpoint(
+    path: str | Path,
+    kind: str,
+    config: dict[str, Any],
+    tensors: dict[str, torch.Tensor],
+    optimizer: dict[str, Any] | None = None,
+) -> Path:
+    """Write atomically (temporary file + rename): an interrupt never leaves half a file."""
+    path = Path(path)
+    config = {**config, "kind": kind}
+    if "arm" not in config:
+        raise ValueError("a checkpoint config needs 'arm': {'name', 'sha256'}")
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": json.dumps(config, sort_keys=True),
+        "tensors": {k: v.detach().cpu().clone() for k, v in tensors.items()},
+        "optimizer": optimizer or {},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(
+    path: str | Path, kind: str | None = None, arm: Any | None = None
+) -> Checkpoint:
+    """Read a checkpoint without executing code; check its ``kind`` and ``arm`` if given.
+
+    ``arm`` is an :class:`hamcheck.arms.Arm` (compared by name and MJCF sha256) or a name.
+    Every problem is an :class:`InputError` naming the file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"checkpoint {path} does not exist")
+    if path.is_dir():
+        raise InputError(f"checkpoint {path} is a directory, not a file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # pickle, zip and EOF errors all mean "not a readable file"
+        reason = " ".join(str(exc).split())[:200]
+        raise InputError(
+            f"{path} is not a readable hamcheck checkpoint (corrupted or truncated?): {reason}"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise InputError(f"{path} is not a hamcheck checkpoint (no '{FORMAT}' header)")
+    if payload.get("version") != VERSION:
+        raise InputError(
+            f"{path} has checkpoint format version {payload.get('version')}; "
+            f"this hamcheck reads version {VERSION}"
+        )
+    try:
+        config = json.loads(payload["config"])
+        tensors = dict(payload["tensors"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path} has a malformed checkpoint config: {exc}") from None
+    if not all(isinstance(v, torch.Tensor) for v in tensors.values()):
+        raise InputError(f"{path} has non-tensor entries among its tensors")
+    ckpt = Checkpoint(
+        kind=str(config.get("kind")),
+        config=config,
+        tensors=tensors,
+        optimizer=payload.get("optimizer") or {},
+        path=path,
+    )
+    if kind is not None and ckpt.kind != kind:
+        raise InputError(f"{path} is a {ckpt.kind!r} checkpoint, expected a {kind!r} checkpoint")
+    if arm is not None:
+        check_arm(ckpt, arm)
+    return ckpt
+
+
+def check_arm(ckpt: Checkpoint, arm: Any) -> None:
+    """Refuse a checkpoint trained on another arm (another name or another MJCF)."""
+    saved = ckpt.arm
+    name = arm if isinstance(arm, str) else getattr(arm, "name", None)
+    sha = None if isinstance(arm, str) else getattr(arm, "sha256", None)
+    where = ckpt.path or "checkpoint"
+    if name is not None and saved.get("name") != name:
+        raise InputError(f"{where} was trained on arm {saved.get('name')!r}, not {name!r}")
+    if sha is not None and saved.get("sha256") not in (None, sha):
+        raise InputError(
+            f"{where} was trained on a different {name!r} model (MJCF sha256 "
+            f"{str(saved.get('sha256'))[:12]}..., this arm {sha[:12]}...)"
+        )

@@ -1,0 +1,92 @@
+"""The one-step Hamiltonian prediction energy of eq. 11-12."""
+
+import numpy as np
+import pytest
+import torch
+
+from hamcheck.guidance.energy import hamiltonian_prediction_energy
+from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, hamiltonian_grad
+from hnn_systems import Oscillator, TwoLinkArm, sinusoidal_torques
+
+
+def _explicit_euler(energy, q0, p0, tau, dt):
+    """The trajectory eq. 12 predicts exactly: explicit Euler with the same H and torques."""
+    qs, ps = [q0], [p0]
+    for i in range(tau.shape[1] - 1):
+        dq, dp = hamiltonian_grad(energy, qs[-1], ps[-1])
+        qs.append(qs[-1] + dt * dp)
+        ps.append(ps[-1] + dt * (tau[:, i] - dq))
+    return torch.stack(qs, 1).detach(), torch.stack(ps, 1).detach()
+
+
+def _batch(system, n=3, length=40, dt=1e-2, seed=0):
+    rng = np.random.default_rng(seed)
+    d = system.dof
+    q0 = torch.from_numpy(rng.uniform(-1, 1, size=(n, d)))
+    p0 = torch.from_numpy(rng.uniform(-1, 1, size=(n, d)))
+    tau = torch.from_numpy(sinusoidal_torques(rng, n, length, d, dt))
+    q, p = _explicit_euler(system.torch_energy, q0, p0, tau, dt)
+    return q, p, tau, dt
+
+
+def _hnn():
+    torch.manual_seed(0)
+    m = SeparableHNN(HNNArchitecture(dof=2, width=16, depth=2)).double()
+    return m.eval()
+
+
+@pytest.mark.parametrize("system", [Oscillator(dof=2), TwoLinkArm(), _hnn()])
+def test_zero_on_exact_discrete_trajectory_positive_when_perturbed(system):
+    energy = system if isinstance(system, SeparableHNN) else system.torch_energy
+    q, p, tau, dt = _batch(TwoLinkArm() if isinstance(system, SeparableHNN) else system)
+    if isinstance(system, SeparableHNN):
+        q, p = _explicit_euler(system, q[:, 0], p[:, 0], tau, dt)
+    e = hamiltonian_prediction_energy(q, p, tau, dt, energy)
+    assert e.shape == (3,)
+    assert float(e.abs().max()) < 1e-20
+    q_bad = q.clone()
+    q_bad[1, 17, 0] += 1e-3
+    e_bad = hamiltonian_prediction_energy(q_bad, p, tau, dt, energy)
+    assert float(e_bad[1]) > 1e-7  # only trajectory 1 was perturbed
+    assert float(e_bad[0]) < 1e-20 and float(e_bad[2]) < 1e-20
+    p_bad = p.clone()
+    p_bad[2, 5, 1] -= 1e-3
+    assert float(hamiltonian_prediction_energy(q, p_bad, tau, dt, energy)[2]) > 1e-7
+
+
+def test_matches_a_loop_over_steps_and_reductions():
+    arm = TwoLinkArm()
+    q, p, tau, dt = _batch(arm, length=12)
+    g = torch.Generator().manual_seed(1)
+    q = q + 1e-2 * torch.randn(q.shape, generator=g, dtype=q.dtype)
+    p = p + 1e-2 * torch.randn(p.shape, generator=g, dtype=p.dtype)
+    e = hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy)
+    by_hand = torch.zeros(3, dtype=torch.float64)
+    ham = arm
+    for i in range(q.shape[1] - 1):
+        dq, dp = ham.grad(q[:, i].numpy(), p[:, i].numpy())
+        q_pred = q[:, i] + dt * torch.from_numpy(dp)
+        p_pred = p[:, i] + dt * (tau[:, i] - torch.from_numpy(dq))
+        by_hand += ((q[:, i + 1] - q_pred) ** 2).sum(-1) + ((p[:, i + 1] - p_pred) ** 2).sum(-1)
+    torch.testing.assert_close(e, by_hand, rtol=1e-10, atol=1e-14)
+    s = hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy, reduction="sum")
+    torch.testing.assert_close(s, e.sum())
+    with pytest.raises(ValueError, match="reduction"):
+        hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy, reduction="max")
+    with pytest.raises(ValueError, match="tau must be"):
+        hamiltonian_prediction_energy(q, p, tau[..., :1], dt, arm.torch_energy)
+
+
+@pytest.mark.parametrize("which", ["arm", "hnn"])
+def test_gradient_wrt_states_matches_finite_differences(which):
+    arm = TwoLinkArm()
+    q, p, tau, dt = _batch(arm, n=2, length=6)
+    g = torch.Generator().manual_seed(2)
+    q = (q + 0.05 * torch.randn(q.shape, generator=g, dtype=q.dtype)).requires_grad_(True)
+    p = (p + 0.05 * torch.randn(p.shape, generator=g, dtype=p.dtype)).requires_grad_(True)
+    energy = arm.torch_energy if which == "arm" else _hnn()
+
+    def f(q, p):
+        return hamiltonian_prediction_energy(q, p, tau, dt, energy)
+
+    assert torch.autograd.gradcheck(f, (q, p), eps=1e-6, atol=1e-7, rtol=1e-5)

@@ -1,0 +1,366 @@
+"""HNN training (paper eq. 10, Appendix A): fit ∂H/∂p to q̇ and ∂H/∂q to τ − ṗ.
+
+Targets come from 3-point central differences along each trajectory (interior steps only).
+AdamW with a per-step cosine schedule down to ``min_lr``, gradient-norm clipping, a held-out
+split by *trajectory* (neighbouring states of one trajectory are near-duplicates, so a split
+by state would leak), a tqdm bar on stderr, and checkpoints written atomically every
+``checkpoint_every`` epochs that resume bit-identically: the shuffling order of epoch e is a
+function of (seed, e) and the learning rate a function of the step, so nothing but the
+weights, the optimizer state and the step counter needs saving.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from hamcheck.errors import InputError
+from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, hamiltonian_grad
+from hamcheck.train.presets import HNNPreset
+
+KIND = "hnn"
+SIGMA_DEFINITION = (
+    "per-dimension std over the training states of the central-difference targets, "
+    "floored at preset.scale_floor x the largest dimension's: sigma_q of q̇ (scale of the "
+    "q-equation residual dH/dp - q̇), sigma_p of τ - ṗ (scale of the p-equation residual "
+    "dH/dq - (τ - ṗ)); residuals divided by them are relative errors"
+)
+
+
+@dataclass
+class StateTargets:
+    """Training pairs: states (q, p) [n, d], targets q̇ and F = τ − ṗ [n, d], and τ [n, d]."""
+
+    q: np.ndarray
+    p: np.ndarray
+    qdot: np.ndarray
+    force: np.ndarray
+    tau: np.ndarray
+
+    def __len__(self) -> int:
+        return self.q.shape[0]
+
+    def tensors(self, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+        return tuple(torch.from_numpy(x).to(dtype) for x in (self.q, self.p, self.qdot, self.force))
+
+
+def central_difference_targets(traj: Any, stride: int = 1) -> StateTargets:
+    """3-point central differences at interior steps 1..T-2, every ``stride``-th one."""
+    if traj.length < 3:
+        raise InputError(f"HNN training needs trajectories of at least 3 steps, got {traj.length}")
+    if traj.tau.shape[2] != traj.dof:
+        raise InputError(
+            f"tau has {traj.tau.shape[2]} components but q has {traj.dof}: the HNN needs "
+            "generalized joint forces, one per coordinate"
+        )
+    q, p, tau, dt = traj.q, traj.p, traj.tau, traj.dt
+    qdot = (q[:, 2:] - q[:, :-2]) / (2 * dt)
+    pdot = (p[:, 2:] - p[:, :-2]) / (2 * dt)
+    idx = slice(None, None, max(1, int(stride)))
+    d = traj.dof
+
+    def flat(x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x[:, idx].reshape(-1, d))
+
+    return StateTargets(
+        q=flat(q[:, 1:-1]),
+        p=flat(p[:, 1:-1]),
+        qdot=flat(qdot),
+        force=flat(tau[:, 1:-1] - pdot),
+        tau=flat(tau[:, 1:-1]),
+    )
+
+
+def split_trajectories(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train, validation) trajectory indices; at least one of each."""
+    if n < 2:
+        raise InputError(f"HNN training needs at least 2 trajectories (train + held out), got {n}")
+    n_val = min(n - 1, max(1, round(n * val_fraction)))
+    order = np.random.default_rng(seed).permutation(n)
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def data_sha256(traj: Any) -> str:
+    """Hash of the arrays a model is trained on (independent of the file format)."""
+    h = hashlib.sha256()
+    for x in (traj.q, traj.p, traj.tau):
+        h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    h.update(repr(float(traj.dt)).encode())
+    return h.hexdigest()
+
+
+def hnn_loss(
+    model: SeparableHNN,
+    q: torch.Tensor,
+    p: torch.Tensor,
+    qdot: torch.Tensor,
+    force: torch.Tensor,
+    scale_q: torch.Tensor,
+    scale_p: torch.Tensor,
+    create_graph: bool = True,
+) -> torch.Tensor:
+    """Eq. 10 averaged over states: |∂H/∂p − q̇|² + |∂H/∂q − (τ − ṗ)|², each dim / scale²."""
+    dh_dq, dh_dp = hamiltonian_grad(model, q, p, create_graph=create_graph)
+    res_q = (dh_dp - qdot) / scale_q
+    res_p = (dh_dq - force) / scale_p
+    return (res_q.square().sum(-1) + res_p.square().sum(-1)).mean()
+
+
+def target_scales(target: torch.Tensor, rel_floor: float) -> torch.Tensor:
+    """Per-dimension std of a target, floored at ``rel_floor`` x its largest dimension's.
+
+    The floor matters: on the planar arm ∂H/∂q1 ≡ 0, so std(τ1 − ṗ1) is pure
+    finite-difference noise, and dividing by it would make the loss fit that noise.
+    """
+    std = target.std(0)
+    floor = (rel_floor * std.max()).clamp_min(torch.finfo(target.dtype).tiny ** 0.5)
+    return std.clamp_min(floor)
+
+
+def cosine_lr(step: int, total: int, lr: float, min_lr: float) -> float:
+    frac = min(step, total) / max(total, 1)
+    return min_lr + 0.5 * (lr - min_lr) * (1.0 + math.cos(math.pi * frac))
+
+
+@dataclass
+class TrainResult:
+    model: SeparableHNN
+    config: dict[str, Any]
+    val_targets: StateTargets
+    val_indices: np.ndarray
+
+
+def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
+    if arm is None:
+        return {"name": None, "sha256": None, "dof": dof}
+    if isinstance(arm, str):
+        return {"name": arm, "sha256": None, "dof": dof}
+    return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
+
+
+def _seeded_model(arch: HNNArchitecture, seed: int, dtype: torch.dtype) -> SeparableHNN:
+    with torch.random.fork_rng(devices=[]):  # do not disturb the caller's global RNG
+        torch.manual_seed(seed)
+        return SeparableHNN(arch).to(dtype)
+
+
+def _evaluate(model, tensors, scale_q, scale_p, chunk: int = 16384) -> float:
+    q, p, qdot, force = tensors
+    total = 0.0
+    for s in range(0, q.shape[0], chunk):
+        sl = slice(s, s + chunk)
+        loss = hnn_loss(model, q[sl], p[sl], qdot[sl], force[sl], scale_q, scale_p, False)
+        total += loss.item() * q[sl].shape[0]
+    return total / max(q.shape[0], 1)
+
+
+def residual_std(model: SeparableHNN, targets: StateTargets) -> dict[str, list[float]]:
+    """Per-dim std of the learned residuals on some states (reported, not used as σ)."""
+    q, p, qdot, force = targets.tensors(model.dtype)
+    res_q, res_p = [], []
+    for s in range(0, q.shape[0], 65536):
+        dh_dq, dh_dp = hamiltonian_grad(model, q[s : s + 65536], p[s : s + 65536])
+        res_q.append(dh_dp - qdot[s : s + 65536])
+        res_p.append(dh_dq - force[s : s + 65536])
+    return {"q": torch.cat(res_q).std(0).tolist(), "p": torch.cat(res_p).std(0).tolist()}
+
+
+def train_hnn(
+    traj: Any,
+    preset: HNNPreset,
+    seed: int = 0,
+    arm: Any = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    epochs: int | None = None,
+    progress: bool = False,
+    checkpoint_every: int = 1,
+    command: str | None = None,
+    data_info: dict[str, Any] | None = None,
+    stop_after: int | None = None,
+) -> TrainResult:
+    """Train (or, with ``resume``, continue training) an HNN on ``traj``.
+
+    ``epochs`` overrides the preset's total; on resume it may extend a finished run (the
+    cosine schedule is then laid over the new total). With ``out`` the checkpoint is written
+    every ``checkpoint_every`` epochs and at the end. ``stop_after`` ends this call after
+    that many epochs (the schedule still spans the full total), for time-boxed jobs that
+    ``resume`` later; it gives the same result as an uninterrupted run.
+    """
+    dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
+    dof = traj.dof
+    train_idx, val_idx = split_trajectories(traj.n, preset.val_fraction, seed)
+    train_t = central_difference_targets(traj.select(train_idx), preset.time_stride)
+    val_t = central_difference_targets(traj.select(val_idx), preset.time_stride)
+    q, p, qdot, force = train_t.tensors(dtype)
+    val_tensors = val_t.tensors(dtype)
+
+    arch = HNNArchitecture(dof=dof, width=preset.width, depth=preset.depth)
+    model = _seeded_model(arch, seed, dtype)
+    model.set_normalisation(q, p, qdot, force)
+    sigma_q = target_scales(qdot, preset.scale_floor)
+    sigma_p = target_scales(force, preset.scale_floor)
+    if preset.normalize_targets:
+        scale_q, scale_p = sigma_q, sigma_p
+    else:
+        scale_q = scale_p = torch.ones(dof, dtype=dtype)
+
+    optimizer = torch.optim.AdamW(
+        model.parameters(), lr=preset.lr, weight_decay=preset.weight_decay
+    )
+    steps_per_epoch = math.ceil(len(train_t) / preset.batch_size)
+    total_epochs = int(epochs if epochs is not None else preset.epochs)
+    data_hash = data_sha256(traj)
+    start_epoch, step, history, seconds = 0, 0, [], 0.0
+
+    if resume:
+        if out is None or not Path(out).exists():
+            raise InputError(f"--resume needs an existing checkpoint at {out}")
+        ckpt = load_checkpoint(out, kind=KIND, arm=arm)
+        _check_resumable(ckpt, preset, data_hash, seed)
+        _load_state(model, ckpt)
+        optimizer.load_state_dict(ckpt.optimizer)
+        tr = ckpt.config["training"]
+        start_epoch, step, history = tr["epochs_done"], tr["step"], tr["history"]
+        seconds = tr["seconds"]
+        if epochs is None:
+            total_epochs = tr["epochs_total"]
+
+    def config() -> dict[str, Any]:
+        return {
+            "kind": KIND,
+            "arm": _arm_info(arm, dof),
+            "preset": preset.to_dict(),
+            "architecture": arch.to_dict(),
+            "normalisation": model.normalisation(),
+            "residual_scales": {
+                "sigma_q": sigma_q.tolist(),
+                "sigma_p": sigma_p.tolist(),
+                "definition": SIGMA_DEFINITION,
+            },
+            "data": {
+                "sha256": data_hash,
+                "n_trajectories": traj.n,
+                "length": traj.length,
+                "dt": traj.dt,
+                "n_train_states": len(train_t),
+                "n_val_states": len(val_t),
+                "val_indices": val_idx.tolist(),
+                **(data_info or {}),
+            },
+            "training": {
+                "seed": seed,
+                "epochs_done": epoch_done,
+                "epochs_total": total_epochs,
+                "step": step,
+                "steps_per_epoch": steps_per_epoch,
+                "seconds": round(seconds, 3),
+                "command": command,
+                "history": history,
+            },
+            "versions": {"hamcheck": _hamcheck_version(), "torch": torch.__version__},
+        }
+
+    total_steps = total_epochs * steps_per_epoch
+    epoch_done = start_epoch
+    end_epoch = total_epochs if stop_after is None else min(total_epochs, start_epoch + stop_after)
+    bar = tqdm(
+        range(start_epoch, end_epoch),
+        desc=f"train hnn ({preset.name})",
+        file=sys.stderr,
+        disable=not progress,
+        initial=start_epoch,
+        total=total_epochs,
+    )
+    for epoch in bar:
+        t0 = time.perf_counter()
+        model.train()
+        order = torch.randperm(len(train_t), generator=_epoch_generator(seed, epoch))
+        running = 0.0
+        for b in range(steps_per_epoch):
+            idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
+            lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            loss = hnn_loss(model, q[idx], p[idx], qdot[idx], force[idx], scale_q, scale_p)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), preset.grad_clip)
+            optimizer.step()
+            running += loss.item() * idx.numel()
+            step += 1
+        model.eval()
+        val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
+        seconds += time.perf_counter() - t0
+        epoch_done = epoch + 1
+        history.append(
+            {"epoch": epoch_done, "train_loss": running / len(train_t), "val_loss": val_loss}
+        )
+        bar.set_postfix(train=f"{running / len(train_t):.3g}", val=f"{val_loss:.3g}")
+        periodic = epoch_done % max(1, checkpoint_every) == 0 and epoch_done < end_epoch
+        if out is not None and periodic:  # the final one is written below
+            _save(out, model, optimizer, config())
+    bar.close()
+    model.eval()
+    cfg = config()
+    cfg["residual_std_val"] = residual_std(model, val_t)
+    if out is not None:
+        _save(out, model, optimizer, cfg)
+    return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx)
+
+
+def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
+    return torch.Generator().manual_seed(seed * 1_000_003 + epoch)
+
+
+def _save(out, model, optimizer, cfg) -> None:
+    save_checkpoint(out, KIND, cfg, model.state_dict(), optimizer.state_dict())
+
+
+def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: int) -> None:
+    cfg = ckpt.config
+    if cfg["data"]["sha256"] != data_hash:
+        raise InputError(f"{ckpt.path} was trained on other data (data hash differs): no resume")
+    if cfg["preset"] != preset.to_dict():
+        raise InputError(
+            f"{ckpt.path} was trained with preset {cfg['preset']['name']!r} and other settings"
+        )
+    if cfg["training"]["seed"] != seed:
+        raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
+
+
+def _load_state(model: SeparableHNN, ckpt: Checkpoint) -> None:
+    try:
+        model.load_state_dict(ckpt.tensors, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"{ckpt.path} does not match its own architecture: {first}") from None
+
+
+def _hamcheck_version() -> str:
+    import hamcheck
+
+    return hamcheck.__version__
+
+
+def load_hnn(path: str | Path, arm: Any = None) -> tuple[SeparableHNN, Checkpoint]:
+    """A trained HNN (eval mode, the saved dtype) and its checkpoint; checks kind and arm."""
+    ckpt = load_checkpoint(path, kind=KIND, arm=arm)
+    try:
+        arch = HNNArchitecture(**ckpt.config["architecture"])
+        dtype = ckpt.tensors["q_mean"].dtype
+    except (KeyError, TypeError) as exc:
+        raise InputError(f"{path} has an incomplete hnn config: {exc}") from None
+    model = SeparableHNN(arch).to(dtype)
+    _load_state(model, ckpt)
+    return model.eval(), ckpt

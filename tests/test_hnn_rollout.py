@@ -1,0 +1,169 @@
+"""hnn-rollout: shapes, exact first state, determinism, energy behaviour per integrator."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from hamcheck.errors import InputError
+from hamcheck.generators.base import Generator, check_sample
+from hamcheck.generators.hnn_rollout import HNNRollout, rollout
+from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
+from hamcheck.train.hnn import train_hnn
+from hamcheck.train.presets import get_preset
+from hamcheck.types import SampleRequest
+from hnn_systems import Oscillator, TwoLinkArm, simulate
+
+ARM2 = SimpleNamespace(name="synthetic-2link", sha256="1" * 64, dof=2)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    # Tiny models on a shared 2-core machine: one thread avoids oversubscription stalls.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _random_hnn(seed=0):
+    torch.manual_seed(seed)
+    return SeparableHNN(HNNArchitecture(dof=2, width=16, depth=2)).double().eval()
+
+
+def _request(n=4, length=30, dt=1e-2, seed=0, p_scale=0.5):
+    rng = np.random.default_rng(seed)
+    return SampleRequest(
+        ARM2,
+        q0=rng.uniform(-1, 1, (n, 2)),
+        p0=p_scale * rng.uniform(-1, 1, (n, 2)),
+        tau=0.3 * rng.normal(size=(n, length, 2)),
+        dt=dt,
+        seed=seed,
+    )
+
+
+@pytest.mark.parametrize("integrator", ["symplectic-euler", "leapfrog", "rk4"])
+def test_shapes_first_state_and_determinism(integrator):
+    gen = HNNRollout.load(ARM2, hamiltonian=_random_hnn(), integrator=integrator)
+    assert isinstance(gen, Generator)
+    req = _request()
+    a = gen.sample(req, None)
+    assert (a.n, a.length, a.dof) == (4, 30, 2)
+    assert np.array_equal(a.q[:, 0], req.q0) and np.array_equal(a.p[:, 0], req.p0)
+    assert np.array_equal(a.tau, req.tau) and a.dt == req.dt
+    b = gen.sample(req, "none")
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.p, b.p)
+    assert a.meta["integrator"] == integrator
+    # batched = one at a time (no cross-talk between trajectories)
+    one = gen.sample(SampleRequest(ARM2, req.q0[2:3], req.p0[2:3], req.tau[2:3], req.dt), None)
+    np.testing.assert_allclose(one.q[0], a.q[2], rtol=1e-12, atol=1e-14)
+
+
+def test_symplectic_euler_is_the_documented_update():
+    osc = Oscillator(dof=2)
+    req = _request(length=3)
+    q, p = rollout(
+        osc, torch.from_numpy(req.q0), torch.from_numpy(req.p0), torch.from_numpy(req.tau), req.dt
+    )
+    q0, p0, dt = req.q0, req.p0, req.dt
+    p1 = p0 + dt * (req.tau[:, 0] - osc.k * q0)
+    q1 = q0 + dt * p1 / osc.m
+    np.testing.assert_allclose(p[:, 1].numpy(), p1, rtol=1e-14)
+    np.testing.assert_allclose(q[:, 1].numpy(), q1, rtol=1e-14)
+
+
+def _energy_errors(system, integrator, dts, p_scale, horizon=2.0):
+    energy = system if isinstance(system, SeparableHNN) else system.torch_energy
+    req = _request(n=3, length=2, p_scale=p_scale)
+    out = []
+    for dt in dts:
+        length = round(horizon / dt) + 1
+        zero = torch.zeros(3, length, 2, dtype=torch.float64)
+        q, p = rollout(
+            energy, torch.from_numpy(req.q0), torch.from_numpy(req.p0), zero, dt, integrator
+        )
+        with torch.no_grad():
+            h = energy(q, p)
+        out.append(float((h - h[:, :1]).abs().mean()))
+    return np.array(out)
+
+
+def _orders(errs):
+    return np.log2(errs[:-1] / errs[1:])
+
+
+# Measured orders of the mean |H(t) - H(0)| over 2 s at dt, dt/2, dt/4 (zero torque):
+#   oscillator (separable): symplectic Euler 1.0, leapfrog 2.0, RK4 5.0 (energy superconverges)
+#   two-link arm (non-separable, analytic): symplectic Euler 0.98, leapfrog 0.99, RK4 4.0
+@pytest.mark.parametrize(
+    "system,integrator,order,p_scale",
+    [
+        (Oscillator(dof=2), "symplectic-euler", 1, 0.5),
+        (Oscillator(dof=2), "leapfrog", 2, 0.5),
+        (Oscillator(dof=2), "rk4", 4, 0.5),
+        (TwoLinkArm(), "symplectic-euler", 1, 0.05),
+        (TwoLinkArm(), "leapfrog", 1, 0.05),
+        (TwoLinkArm(), "rk4", 4, 0.05),
+    ],
+)
+def test_energy_conserved_to_the_integrators_order_analytic(system, integrator, order, p_scale):
+    errs = _energy_errors(system, integrator, [0.02, 0.01, 0.005], p_scale)
+    assert (_orders(errs) > order - 0.2).all(), errs
+    assert np.isfinite(errs).all() and (errs > 0).all()
+
+
+def test_learned_energy_conserved_to_the_integrators_order():
+    # A (random, float64) HNN is non-separable: the explicit symplectic Euler and leapfrog are
+    # first order on it. CELU's second derivative jumps at 0, so the HNN's vector field is only
+    # Lipschitz and RK4 loses its fourth order; it is still far more accurate.
+    hnn = _random_hnn(1)
+    dts = [0.2, 0.1, 0.05]
+    se = _energy_errors(hnn, "symplectic-euler", dts, 1.0)
+    lf = _energy_errors(hnn, "leapfrog", dts, 1.0)
+    rk = _energy_errors(hnn, "rk4", dts, 1.0)
+    assert (np.abs(_orders(se) - 1) < 0.1).all() and (np.abs(_orders(lf) - 1) < 0.1).all()
+    assert (rk < 1e-2 * se).all() and rk[-1] < rk[0]
+
+
+def test_rk4_rollout_matches_an_independent_simulation():
+    arm = TwoLinkArm()
+    ref = simulate(arm, n=3, length=60, dt=2e-3, seed=4, substeps=8)
+    gen = HNNRollout.load(ARM2, hamiltonian=arm.torch_energy, integrator="rk4")
+    req = SampleRequest(ARM2, ref.q[:, 0], ref.p[:, 0], ref.tau, ref.dt)
+    out = gen.sample(req, None)
+    np.testing.assert_allclose(out.q, ref.q, atol=1e-9)
+    np.testing.assert_allclose(out.p, ref.p, atol=1e-9)
+
+
+def test_errors_and_loading_from_a_checkpoint(tmp_path):
+    with pytest.raises(InputError, match="needs a checkpoint"):
+        HNNRollout.load(ARM2)
+    with pytest.raises(InputError, match="unknown integrator"):
+        HNNRollout.load(ARM2, hamiltonian=_random_hnn(), integrator="euler")
+    with pytest.raises(InputError, match="no option"):
+        HNNRollout.load(ARM2, hamiltonian=_random_hnn(), steps=3)
+    gen = HNNRollout.load(ARM2, hamiltonian=_random_hnn())
+    with pytest.raises(InputError, match="takes no guidance"):
+        gen.sample(_request(), SimpleNamespace(name="snis"))
+
+    traj = simulate(TwoLinkArm(), n=8, length=40, dt=1e-3, seed=0)
+    out = tmp_path / "hnn.pt"
+    res = train_hnn(traj, get_preset("hnn", "tiny", epochs=1), seed=0, arm=ARM2, out=out)
+    gen = HNNRollout.load(ARM2, checkpoint=out)
+    assert gen.checkpoint["sha256"] and gen.checkpoint["path"] == str(out)
+    req = _request(length=10)
+    direct = HNNRollout.load(ARM2, hamiltonian=res.model).sample(req, None)
+    assert np.array_equal(gen.sample(req, None).q, direct.q)
+    other = SimpleNamespace(name="3dof", sha256="2" * 64, dof=3)
+    with pytest.raises(InputError, match="trained on arm"):
+        HNNRollout.load(other, checkpoint=out)
+
+
+def test_check_sample_catches_a_wrong_first_state():
+    req = _request(length=5)
+    out = HNNRollout.load(ARM2, hamiltonian=_random_hnn()).sample(req, None)
+    bad = type(out)(q=out.q + 1e-12, p=out.p, tau=out.tau, dt=out.dt)
+    with pytest.raises(AssertionError, match="start exactly"):
+        check_sample(req, bad)

@@ -15,6 +15,7 @@ COMMANDS = {
     "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
     "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
     "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
+    "train": ("hamcheck.cli.train:train", "Train a model (hnn) on a simulated dataset."),
 }
 
 

@@ -1,0 +1,59 @@
+"""``hamcheck train hnn``: lazy imports, errors as one line, and (once hamcheck.data exists)
+an end-to-end run that writes the checkpoint, the accuracy report, and resumes."""
+
+import json
+
+import pytest
+
+from conftest import run_hamcheck, run_python
+
+
+def test_help_does_not_import_torch():
+    code = (
+        "import sys\n"
+        "from hamcheck.cli.main import main\n"
+        "for args in (['--help'], ['train', '--help'], ['train', 'hnn', '--help']):\n"
+        "    try:\n"
+        "        main(args)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print('TORCH' if 'torch' in sys.modules else 'NO-TORCH')\n"
+    )
+    r = run_python(code)
+    assert r.returncode == 0, r.stderr
+    assert "--preset [cpu|paper|tiny]" in r.stdout
+    assert r.stdout.strip().endswith("NO-TORCH")
+
+
+def test_missing_data_is_one_line_exit_2(tmp_path):
+    r = run_hamcheck("train", "hnn", "--data", str(tmp_path / "no.h5"), "--out", "x.pt")
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "does not exist" in r.stderr
+
+
+def test_bad_preset_is_a_usage_error(tmp_path):
+    r = run_hamcheck("train", "hnn", "--data", "d.h5", "--out", "x.pt", "--preset", "huge")
+    assert r.returncode == 2 and "huge" in r.stderr
+
+
+@pytest.mark.slow
+def test_train_hnn_end_to_end_and_resume(tmp_path):
+    data_mod = pytest.importorskip("hamcheck.data", reason="hamcheck.data not merged yet")
+    from hamcheck.arms import load
+
+    arm = load("2dof")
+    traj = data_mod.simulate(arm, "sinusoidal", n=6, length=60, seed=0)
+    data = tmp_path / "train.h5"
+    data_mod.save(traj, data)
+    out = tmp_path / "hnn.pt"
+    args = ["train", "hnn", "--data", str(data), "--out", str(out), "--preset", "tiny"]
+    r = run_hamcheck(*args, "--epochs", "2", "--no-progress", "--arm", "2dof")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "hnn.accuracy.json").read_text())
+    assert report["arm"]["name"] == "2dof" and report["arm"]["sha256"] == arm.sha256
+    assert report["epochs"] == 2 and "vector_field_r2" in report
+    r = run_hamcheck(*args, "--epochs", "3", "--resume", "--no-progress", "--arm", "2dof")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "hnn.accuracy.json").read_text())["epochs"] == 3
+    r = run_hamcheck(*args, "--resume", "--seed", "4", "--arm", "2dof")
+    assert r.returncode == 2 and "seed" in r.stderr

@@ -28,7 +28,7 @@ def test_rejects_bad_shapes_and_nans():
     with pytest.raises(InputError, match=r"q has non-finite values in trajectories \[1\]"):
         _traj(q=q)
     with pytest.raises(InputError, match="dt must be"):
-        Trajectories(q=q[:, :, :0], p=q[:, :, :0], tau=q, dt=-1)
+        Trajectories(q=np.zeros((1, 2, 2)), p=np.zeros((1, 2, 2)), tau=np.zeros((1, 2, 2)), dt=-1)
     with pytest.raises(InputError, match="window length"):
         _traj().window(6)
 

@@ -1,0 +1,68 @@
+"""``hamcheck simulate``: write a dataset of filtered MuJoCo trajectories."""
+
+from __future__ import annotations
+
+import time
+
+import click
+
+
+@click.command()
+@click.option("--arm", default="2dof", show_default=True, help="Shipped arm name or MJCF path.")
+@click.option(
+    "--policy",
+    default="sinusoidal",
+    show_default=True,
+    help="Torque policy: sinusoidal, gp, spline or zero.",
+)
+@click.option("--n", "n", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=2e-4, show_default=True)
+@click.option(
+    "--integrator",
+    type=click.Choice(["rk4", "euler", "implicit", "implicitfast"], case_sensitive=False),
+    default="rk4",
+    show_default=True,
+    help="MuJoCo integrator (the paper used implicit with --substeps 2).",
+)
+@click.option("--substeps", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option(
+    "--hold",
+    type=click.Choice(["linear", "zoh"]),
+    default="linear",
+    show_default=True,
+    help="Torque between recorded rows: linear interpolation or zero-order hold.",
+)
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="Rollout threads.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, writable=True),
+    default=None,
+    help="Output HDF5 file [default: ARM-POLICY-nN-TLENGTH-sSEED.h5].",
+)
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def simulate(arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, quiet):
+    """Simulate an arm under a torque policy and write an HDF5 dataset."""
+    from hamcheck.arms import load as load_arm
+    from hamcheck.data import save
+    from hamcheck.data import simulate as run_simulation
+    from hamcheck.data.torques import check_policy
+
+    arm_obj = load_arm(arm)
+    check_policy(policy)
+    out = out or f"{arm_obj.name}-{policy}-n{n}-T{length}-s{seed}.h5"
+    start = time.perf_counter()
+    traj = run_simulation(
+        arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,
+        hold=hold, nthread=threads, progress=not quiet,
+    )  # fmt: skip
+    elapsed = time.perf_counter() - start
+    save(traj, out)
+    rejected = {k: v for k, v in traj.meta["rejected"].items() if v}
+    reasons = ", ".join(f"{k}: {v}" for k, v in rejected.items()) or "none"
+    click.echo(
+        f"wrote {out}: {traj.n} trajectories x {traj.length} steps of {arm_obj.name} "
+        f"({policy}, {integrator}, dt={dt:g} s) in {elapsed:.1f} s; "
+        f"drawn {traj.meta['drawn']}, rejected {traj.meta['n_rejected']} ({reasons})"
+    )

@@ -1,0 +1,176 @@
+"""``hamcheck.data.simulate``: datasets of filtered MuJoCo trajectories under a torque policy."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hamcheck.arms import Arm, load, mechanics
+from hamcheck.data.filters import REASONS, Filters, default_filters, rejections
+from hamcheck.data.rollout import rollout
+from hamcheck.data.torques import sample_policy
+from hamcheck.errors import InputError
+from hamcheck.types import Trajectories
+
+DEFAULT_DT = 2e-4  # s between recorded rows (the paper's Δt)
+INIT_RANGE = math.pi / 3  # q and q̇ each ~ U(−π/3, π/3) per joint
+ROUND_SIZE = 512  # trajectories simulated per round: bounds memory, keeps the bar moving
+
+
+def _take(params: dict, index: np.ndarray, batch: int) -> dict:
+    """Select kept trajectories from per-trajectory parameter arrays (leading axis = batch)."""
+    out = {}
+    for key, value in params.items():
+        if isinstance(value, dict):
+            out[key] = _take(value, index, batch)
+        elif isinstance(value, np.ndarray) and value.ndim and value.shape[0] == batch:
+            out[key] = value[index]
+        else:
+            out[key] = value
+    return out
+
+
+def _concat(parts: list[dict]) -> dict:
+    out = {}
+    for key, first in parts[0].items():
+        if isinstance(first, dict):
+            out[key] = _concat([p[key] for p in parts])
+        elif isinstance(first, np.ndarray) and first.ndim:
+            out[key] = _pad_concat([p[key] for p in parts])
+        else:
+            out[key] = first
+    return out
+
+
+def _pad_concat(arrays: list[np.ndarray]) -> np.ndarray:
+    """Concatenate along axis 0, NaN-padding ragged trailing axes (spline waypoints)."""
+    shape = np.max([a.shape for a in arrays], axis=0)
+    if all(a.shape[1:] == tuple(shape[1:]) for a in arrays):
+        return np.concatenate(arrays)
+    padded = []
+    for a in arrays:
+        full = np.full((a.shape[0], *shape[1:]), np.nan)
+        full[tuple(slice(0, s) for s in a.shape)] = a
+        padded.append(full)
+    return np.concatenate(padded)
+
+
+def simulate(
+    arm: Arm | str,
+    policy: str,
+    n: int,
+    length: int = 1000,
+    seed: int = 0,
+    *,
+    dt: float = DEFAULT_DT,
+    integrator: str = "rk4",
+    substeps: int = 1,
+    hold: str = "linear",
+    filters: Filters | None = None,
+    max_draws: int | None = None,
+    nthread: int | None = None,
+    progress: bool = False,
+) -> Trajectories:
+    """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
+
+    Initial q and q̇ are uniform in (−π/3, π/3) per joint; torques come from
+    :func:`hamcheck.data.torques.sample_policy`; trajectories failing the Appendix B filters
+    are redrawn until ``n`` are kept, at most ``max_draws`` in all (default 10·n + 1000).
+    Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``.
+    """
+    arm = load(arm)
+    if n < 1 or length < 2:
+        raise InputError(f"need n >= 1 and length >= 2, got n={n}, length={length}")
+    filters = filters or default_filters(arm.name)
+    max_draws = max_draws or 10 * n + 1000
+    seeds = np.random.SeedSequence(seed)
+    dof = arm.dof
+
+    kept_q, kept_v, kept_p, kept_tau, kept_params = [], [], [], [], []
+    rejected = dict.fromkeys(REASONS, 0)
+    n_kept = drawn = n_rejected = 0
+    bar = _bar(progress, n, f"simulate {arm.name}/{policy}")
+    try:
+        while n_kept < n:
+            if drawn >= max_draws:
+                raise InputError(
+                    f"kept only {n_kept} of {n} trajectories after {drawn} draws "
+                    f"(rejected: {_fmt(rejected)}); relax the filters or raise max_draws"
+                )
+            rate = n_kept / drawn if drawn else 1.0
+            want = math.ceil((n - n_kept) / max(rate, 0.05) * 1.1)
+            batch = int(min(ROUND_SIZE, max_draws - drawn, max(want, 1)))
+            rng = np.random.default_rng(seeds.spawn(1)[0])
+            q0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))
+            qdot0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))
+            tau, params = sample_policy(policy, dof, batch, length, dt, rng, arm_name=arm.name)
+            qpos, qvel = rollout(
+                arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
+                nthread=nthread,
+            )  # fmt: skip
+            p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel)
+            energy = 0.5 * np.einsum("ntd,ntd->nt", qvel, p) + potential
+            fails = rejections(qpos, qvel, energy, dt, filters)
+            bad = np.zeros(batch, dtype=bool)
+            for reason, mask in fails.items():
+                rejected[reason] += int(mask.sum())
+                bad |= mask
+            good = np.flatnonzero(~bad)[: n - n_kept]
+            drawn += batch
+            n_rejected += int(bad.sum())
+            kept_q.append(qpos[good])
+            kept_v.append(qvel[good])
+            kept_p.append(p[good])
+            kept_tau.append(tau[good])
+            kept_params.append(_take(params, good, batch))
+            n_kept += good.size
+            if bar is not None:
+                bar.update(good.size)
+                bar.set_postfix(drawn=drawn, rejected=n_rejected)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    from hamcheck import __version__
+
+    meta = {
+        "arm": arm.name,
+        "arm_xml": arm.xml,
+        "arm_sha256": arm.sha256,
+        "policy": policy,
+        "params": _concat(kept_params),
+        "seed": int(seed),
+        "integrator": integrator.lower(),
+        "substeps": int(substeps),
+        "torque_hold": hold,
+        "init_range": INIT_RANGE,
+        "filters": {
+            k: (list(v) if isinstance(v, tuple) else v) for k, v in filters.as_dict().items()
+        },
+        "drawn": int(drawn),
+        "rejected": rejected,
+        "n_rejected": int(n_rejected),
+        "hamcheck_version": __version__,
+    }
+    return Trajectories(
+        q=np.concatenate(kept_q),
+        p=np.concatenate(kept_p),
+        tau=np.concatenate(kept_tau),
+        dt=dt,
+        qdot=np.concatenate(kept_v),
+        meta=meta,
+    )
+
+
+def _fmt(rejected: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in rejected.items() if v) or "none"
+
+
+def _bar(enabled: bool, total: int, desc: str) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="traj", dynamic_ncols=True)

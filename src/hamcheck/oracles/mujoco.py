@@ -1,0 +1,85 @@
+"""The simulator as an oracle: MuJoCo's rollout from a trajectory's initial state and torques."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from hamcheck.arms import Arm, load, mechanics
+from hamcheck.data.rollout import rollout
+from hamcheck.types import Trajectories
+
+
+class MujocoOracle:
+    """Reference trajectories by MuJoCo, with the same integrator settings as the dataset.
+
+    ``integrator``, ``substeps`` and ``hold`` follow :mod:`hamcheck.data.rollout`; build one
+    that matches a dataset with :meth:`for_dataset`.
+    """
+
+    def __init__(
+        self,
+        arm: Arm | str,
+        *,
+        integrator: str = "rk4",
+        substeps: int = 1,
+        hold: str = "linear",
+        nthread: int | None = None,
+    ):
+        self.arm = load(arm)
+        self.integrator = integrator
+        self.substeps = int(substeps)
+        self.hold = hold
+        self.nthread = nthread
+
+    @classmethod
+    def for_dataset(cls, arm: Arm | str, meta: Mapping[str, Any], **overrides: Any) -> MujocoOracle:
+        """An oracle with the simulation settings recorded in a dataset's ``meta``."""
+        settings = {
+            "integrator": meta.get("integrator", "rk4"),
+            "substeps": meta.get("substeps", 1),
+            "hold": meta.get("torque_hold", "linear"),
+        }
+        return cls(arm, **{**settings, **overrides})
+
+    def __repr__(self) -> str:
+        return (
+            f"MujocoOracle({self.arm.name!r}, integrator={self.integrator!r}, "
+            f"substeps={self.substeps}, hold={self.hold!r})"
+        )
+
+    def rollout(self, q0: Any, p0: Any, tau: Any, dt: float, progress: Any = None) -> Trajectories:
+        """Roll out from (q0, p0) [N, d] under tau [N, T, d]; p0 becomes q̇0 through M(q0)."""
+        q0 = np.asarray(q0, dtype=np.float64)
+        p0 = np.asarray(p0, dtype=np.float64)
+        model = self.arm.model
+        qdot0 = mechanics.velocity(model, q0, p0)
+        qpos, qvel = rollout(
+            self.arm,
+            q0,
+            qdot0,
+            tau,
+            dt,
+            integrator=self.integrator,
+            substeps=self.substeps,
+            hold=self.hold,
+            nthread=self.nthread,
+            progress=progress,
+        )
+        p = mechanics.momentum(model, qpos, qvel)
+        p[:, 0] = p0  # exactly the given state, not its round trip through M⁻¹ and M
+        meta = {
+            "arm": self.arm.name,
+            "arm_sha256": self.arm.sha256,
+            "integrator": self.integrator,
+            "substeps": self.substeps,
+            "torque_hold": self.hold,
+            "source": "mujoco-oracle",
+        }
+        return Trajectories(q=qpos, p=p, tau=tau, dt=dt, qdot=qvel, meta=meta)
+
+    def reference(self, traj: Trajectories, progress: Any = None) -> Trajectories:
+        """The MuJoCo reference for each trajectory: its first state and its torques."""
+        return self.rollout(traj.q[:, 0], traj.p[:, 0], traj.tau, traj.dt, progress=progress)

@@ -92,14 +92,15 @@ def plugin_env(*roots, disabled=""):
 def in_process_plugins(monkeypatch):
     """Make fake distributions visible to this process; forget their modules afterwards."""
     monkeypatch.delenv("HAMCHECK_DISABLE_PLUGINS", raising=False)
-    before = set(sys.modules)
+    roots = []
 
     def add(root):
+        roots.append(str(root))
         monkeypatch.syspath_prepend(str(root))
 
     yield add
-    for name in set(sys.modules) - before:
-        if not name.startswith("hamcheck"):
+    for name, module in list(sys.modules.items()):
+        if str(getattr(module, "__file__", None) or "").startswith(tuple(roots)):
             del sys.modules[name]
 
 

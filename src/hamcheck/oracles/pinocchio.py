@@ -72,7 +72,9 @@ class PinocchioHamiltonian:
     def _check_conditioning(self, mass: np.ndarray) -> None:
         if mass.shape[0] == 0:
             return
-        cond = np.linalg.cond(mass)
+        eig = np.linalg.eigvalsh(mass)  # M is symmetric: cheaper than an SVD
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.abs(eig[:, -1]) / np.abs(eig[:, 0])
         bad = ~(cond < self.cond_limit)
         if bad.any():
             warnings.warn(

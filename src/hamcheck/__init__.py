@@ -20,7 +20,7 @@ _LAZY = {
     "SampleRequest": "hamcheck.types",
     "InputError": "hamcheck.errors",
 }
-_SUBMODULES = {"arms", "data", "oracles", "metrics", "registry", "types", "errors", "testing"}
+_SUBMODULES = {"arms", "data", "oracles", "metrics", "registry", "types", "errors"}
 
 __all__ = ["SampleRequest", "Trajectories", "__version__", *sorted(_SUBMODULES)]
 

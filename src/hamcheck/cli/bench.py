@@ -1,0 +1,67 @@
+"""``hamcheck bench``: speed figures as ratios against a baseline measured in the same run."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+def _emit(results: dict, as_json: bool, rows: list[tuple[str, str]]) -> None:
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        click.echo(f"{key:<{width}}  {value}")
+
+
+@click.group()
+def bench() -> None:
+    """Speed benchmarks against baselines in the same run."""
+
+
+@bench.command("simulate")
+@click.option("--n", type=click.IntRange(min=1), default=128, show_default=True)
+@click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
+@click.option("--pipeline-n", type=click.IntRange(min=1), default=512, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_simulate(n, length, pipeline_n, as_json):
+    """Batched native rollout vs a Python mj_step loop; cost of the paper's training set."""
+    from hamcheck.bench.simulate import run
+
+    res = run(n=n, length=length, pipeline_n=pipeline_n)
+    rows = []
+    for arm, r in res["arms"].items():
+        rows.append(
+            (
+                f"{arm} rollout",
+                f"{r['batched_rollout_steps_per_s']:,.0f} steps/s batched vs "
+                f"{r['python_loop_steps_per_s']:,.0f} loop = {r['speedup']:.2f}x",
+            )
+        )
+        rows.append((f"{arm} dataset pipeline", f"{r['pipeline_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory"))
+    rows.append(
+        ("40,000 x 1000 2dof set", f"{res['paper_training_set_2dof_projected_minutes']:.1f} min (projected)")
+    )
+    _emit(res, as_json, rows)
+
+
+@bench.command("oracle")
+@click.option("--n", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option("--length", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_oracle(n, length, as_json):
+    """Analytic Pinocchio ∂H on N x LENGTH states vs a naive per-state loop."""
+    from hamcheck.bench.oracle import run
+
+    res = run(n=n, length=length)
+    rows = [
+        (
+            f"{arm} grad",
+            f"{r['batched_us_per_state']:.2f} µs/state vs naive {r['naive_us_per_state']:.2f} "
+            f"= {r['speedup']:.2f}x",
+        )
+        for arm, r in res["arms"].items()
+    ]
+    _emit(res, as_json, rows)

@@ -1,0 +1,252 @@
+"""HDF5 dataset files: :func:`save` and :func:`load` of :class:`~hamcheck.Trajectories`.
+
+The schema is documented in ``docs/data-format.md``. In short: root attributes ``format``,
+``format_version``, ``hamcheck_version``, ``dt`` and ``meta_json``; float64 datasets ``q``,
+``p``, ``tau`` (and optional ``qdot``) shaped [N, T, d]; numpy arrays from ``meta`` under the
+group ``meta/`` (nested dicts as sub-groups), everything else of ``meta`` in ``meta_json``.
+
+Writing is atomic (temporary file + ``os.replace``); every problem found while reading is an
+:class:`~hamcheck.errors.InputError` of one line that names the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.types import Trajectories
+
+FORMAT = "hamcheck-trajectories"
+FORMAT_VERSION = 1
+STATE_ARRAYS = ("q", "p", "tau")
+OPTIONAL_ARRAYS = ("qdot",)
+META_GROUP = "meta"
+META_JSON_ATTR = "meta_json"
+
+# gzip 4 + shuffle: 0.75x the raw size of simulated float64 data at ~35 MB/s written (see
+# docs/data-format.md for the measurement); gzip is in every HDF5 build, so any reader works.
+_COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+_MAX_CHUNK_BYTES = 1 << 20
+_ARRAY_KINDS = "biufc"  # bool, ints, floats, complex: what HDF5 stores exactly
+
+
+def save(traj: Trajectories, path: str | os.PathLike, *, compress: bool = True) -> Path:
+    """Write ``traj`` to the HDF5 file ``path`` atomically; returns the path.
+
+    Parent directories are created. The file appears complete or not at all: it is written to
+    a temporary file beside the target, flushed and fsynced, then renamed over it; on any
+    exception (KeyboardInterrupt included) the temporary file is removed and an existing
+    target is left untouched. ``compress=False`` skips gzip (larger files, faster writes).
+    """
+    import h5py
+
+    if not isinstance(traj, Trajectories):
+        raise InputError(f"save() needs a Trajectories, got {type(traj).__name__}")
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a directory; give a file name such as {path / 'data.h5'}")
+    meta_json, meta_arrays = encode_meta(traj.meta)  # bad meta fails before any file exists
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+    try:
+        with h5py.File(tmp, "w-") as f:
+            _write(f, traj, meta_json, meta_arrays, compress)
+            f.flush()
+        _fsync(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load(path: str | os.PathLike, *, length: int | None = None) -> Trajectories:
+    """Read a file written by :func:`save`; ``length`` reads only the first steps.
+
+    Raises :class:`InputError` naming the file for: a missing file, a file that is not
+    (or no longer, e.g. truncated) readable HDF5, a file of another format or a newer
+    ``format_version``, missing datasets, wrong shapes and non-finite values.
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory, not an HDF5 file")
+    if not h5py.is_hdf5(path):
+        raise InputError(f"{path}: not an HDF5 file")
+    try:
+        with h5py.File(path, "r") as f:
+            return _read(f, path, length)
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(
+            f"{path}: unreadable HDF5 data, the file may be truncated or corrupt ({reason})"
+        ) from None
+
+
+# --- writing --------------------------------------------------------------------------------
+
+
+def _write(f, traj, meta_json, meta_arrays, compress):
+    from hamcheck import __version__
+
+    f.attrs["format"] = FORMAT
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["hamcheck_version"] = __version__
+    f.attrs["dt"] = float(traj.dt)
+    f.attrs[META_JSON_ATTR] = meta_json
+    for name in STATE_ARRAYS + OPTIONAL_ARRAYS:
+        data = getattr(traj, name)
+        if data is None:
+            continue
+        options = {}
+        if data.size:  # HDF5 cannot chunk (nor so compress) an empty dataset
+            options = {"chunks": _chunks(data.shape), **(_COMPRESSION if compress else {})}
+        f.create_dataset(name, data=data, dtype=np.float64, **options)
+    group = f.create_group(META_GROUP)
+    for key_path, array in meta_arrays.items():
+        group.create_dataset(key_path, data=array)  # intermediate groups are created
+
+
+def _chunks(shape):
+    # one trajectory per chunk: reading or windowing one trajectory touches one chunk
+    _, t, d = shape
+    return (1, max(1, min(t, _MAX_CHUNK_BYTES // (8 * d))), d)
+
+
+def _fsync(path):
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def encode_meta(meta: Mapping[str, Any]) -> tuple[str, dict[str, np.ndarray]]:
+    """Split ``meta`` into a JSON string and ``{"a/b/c": array}`` for the ``meta/`` group.
+
+    Dicts nest (keys must be non-empty strings without "/"); numpy arrays of bool, int, float
+    or complex dtype go to datasets; JSON values (str, int, float, bool, None, lists) go to the
+    JSON string, tuples as lists and numpy scalars as Python scalars. Anything else is an
+    :class:`InputError` naming the key.
+    """
+    arrays: dict[str, np.ndarray] = {}
+    tree = _encode_dict(meta, "", arrays)
+    return json.dumps(tree, ensure_ascii=False, allow_nan=True), arrays
+
+
+def _encode_dict(d, prefix, arrays):
+    out = {}
+    for key, value in d.items():
+        where = f"meta[{prefix + str(key)!r}]"
+        if not isinstance(key, str) or not key or "/" in key or key == ".":
+            raise InputError(f"{where}: keys must be non-empty strings without '/'")
+        if isinstance(value, np.ndarray):
+            if value.dtype.kind not in _ARRAY_KINDS:
+                raise InputError(f"{where}: cannot store arrays of dtype {value.dtype}")
+            arrays[prefix + key] = value
+        elif isinstance(value, Mapping):
+            out[key] = _encode_dict(value, f"{prefix}{key}/", arrays)
+        else:
+            out[key] = _plain(value, where)
+    return out
+
+
+def _plain(value, where):
+    if value is None or isinstance(value, str | bool | int | float):
+        return value
+    if isinstance(value, np.generic) and value.dtype.kind in "biuf":
+        return value.item()
+    if isinstance(value, list | tuple):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    what = "a numpy array inside a list (use a dict)" if isinstance(value, np.ndarray) else None
+    raise InputError(f"{where}: cannot store {what or type(value).__name__} in a dataset file")
+
+
+# --- reading --------------------------------------------------------------------------------
+
+
+def _read(f, path, length):
+    fmt = f.attrs.get("format")
+    if fmt != FORMAT:
+        found = "no format attribute" if fmt is None else f"format attribute {fmt!r}"
+        raise InputError(f"{path}: not a hamcheck trajectories file ({found})")
+    version = f.attrs.get("format_version")
+    if not isinstance(version, int | np.integer) or version < 1:
+        raise InputError(f"{path}: invalid format_version {version!r}")
+    if version > FORMAT_VERSION:
+        raise InputError(
+            f"{path}: written in format_version {int(version)} by a newer hamcheck; this "
+            f"version reads up to {FORMAT_VERSION}: upgrade hamcheck"
+        )
+    if "dt" not in f.attrs:
+        raise InputError(f"{path}: missing the dt attribute")
+    rows = slice(None) if length is None else slice(0, _check_length(length, path))
+    arrays = {}
+    for name in STATE_ARRAYS + OPTIONAL_ARRAYS:
+        if name not in f:
+            if name in OPTIONAL_ARRAYS:
+                continue
+            raise InputError(f"{path}: missing dataset {name!r}")
+        arrays[name] = _read_state(f[name], name, path, rows)
+    meta = _decode_meta(f, path)
+    try:
+        return Trajectories(dt=f.attrs["dt"], meta=meta, **arrays)
+    except InputError as exc:  # wrong shapes, NaNs, bad dt: say which file
+        raise InputError(f"{path}: {exc}") from None
+
+
+def _check_length(length, path):
+    if not isinstance(length, int | np.integer) or length < 1:
+        raise InputError(f"{path}: length must be a positive integer, got {length!r}")
+    return int(length)
+
+
+def _read_state(ds, name, path, rows):
+    import h5py
+
+    if not isinstance(ds, h5py.Dataset):
+        raise InputError(f"{path}: {name!r} is a group, expected a dataset")
+    if ds.dtype.kind not in "iuf":
+        raise InputError(f"{path}: dataset {name!r} has non-numeric dtype {ds.dtype}")
+    if ds.ndim != 3:
+        raise InputError(f"{path}: dataset {name!r} has shape {ds.shape}, expected [N, T, d]")
+    if rows.stop is not None and rows.stop > ds.shape[1]:
+        raise InputError(f"{path}: asked for {rows.stop} steps but {name!r} has {ds.shape[1]}")
+    return np.asarray(ds[:, rows], dtype=np.float64)
+
+
+def _decode_meta(f, path):
+    import h5py
+
+    try:
+        meta = json.loads(f.attrs.get(META_JSON_ATTR, "{}"))
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: the {META_JSON_ATTR} attribute is not valid JSON") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: the {META_JSON_ATTR} attribute is not a JSON object")
+    group = f.get(META_GROUP)
+    if isinstance(group, h5py.Group):
+        _merge_arrays(group, meta)
+    return meta
+
+
+def _merge_arrays(group, into):
+    import h5py
+
+    for key, item in group.items():
+        if isinstance(item, h5py.Group):
+            _merge_arrays(item, into.setdefault(key, {}))
+        else:
+            into[key] = np.asarray(item[()])  # [()] gives a numpy scalar for 0-d: keep arrays

@@ -21,7 +21,7 @@ def simulate(n: int, length: int, dt: float = 2e-4):
     import mujoco
 
     from hamcheck import Trajectories, arms
-    from hamcheck.data.torques import sample_policy
+    from hamcheck.data.policies import sample_policy
 
     model = arms.load("2dof").model
     data = mujoco.MjData(model)

@@ -11,7 +11,7 @@ import hamcheck
 import hamcheck.data
 from hamcheck import Trajectories, arms
 from hamcheck.data import io
-from hamcheck.data.torques import sample_policy
+from hamcheck.data.policies import sample_policy
 from hamcheck.errors import InputError
 
 

@@ -13,7 +13,7 @@ DT = 2e-4
 
 
 def sinusoidal(n, length, dof, seed=0):
-    """Appendix B sinusoids, written out independently of hamcheck.data.torques."""
+    """Appendix B sinusoids, written out independently of hamcheck.data.policies."""
     rng = np.random.default_rng(seed)
     t = np.arange(length) * DT
     a = rng.uniform(0, 0.5, (n, 1, dof, 5))

@@ -7,7 +7,7 @@ import pytest
 
 import hamcheck.data
 from conftest import run_python
-from hamcheck.data.torques import (
+from hamcheck.data.policies import (
     POLICIES,
     REFERENCE_COUNT,
     REFERENCE_SEED,
@@ -222,8 +222,9 @@ def test_import_is_cheap_and_names_resolve_in_any_order():
         "import sys, hamcheck.data as d\n"
         "heavy = {'mujoco', 'scipy', 'h5py'} & {m.split('.')[0] for m in sys.modules}\n"
         "assert not heavy, heavy\n"
-        "from hamcheck.data.torques import sample_policy\n"  # submodule imported first
+        "from hamcheck.data.policies import sample_policy\n"
         "assert callable(d.torques) and d.torques.__name__ == 'torques', d.torques\n"
+        "assert callable(d.simulate) and d.simulate.__name__ == 'simulate', d.simulate\n"
         "print('ok')\n"
     )
     result = run_python(code)

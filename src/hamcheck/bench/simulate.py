@@ -31,37 +31,42 @@ def python_loop(arm: Any, q0: np.ndarray, qdot0: np.ndarray, tau: np.ndarray) ->
     return out
 
 
-def run(n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 3) -> dict:
-    """Steps/s of both rollouts on the same work per arm, and the dataset pipeline's cost."""
+def _one_arm(name: str, n: int, length: int, pipeline_n: int, repeat: int) -> dict:
     from hamcheck.arms import load
     from hamcheck.data import simulate
+    from hamcheck.data.policies import torques
     from hamcheck.data.rollout import rollout
-    from hamcheck.data.torques import torques
 
+    arm = load(name)
+    rng = np.random.default_rng(0)
+    q0 = rng.uniform(-1, 1, (n, arm.dof))
+    qdot0 = rng.uniform(-1, 1, (n, arm.dof))
+    tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
+    steps = n * (length - 1)
+    # zero-order hold in both: the loop sets ctrl once per step, exactly the same work
+    loop_s = best_of(lambda: python_loop(arm, q0, qdot0, tau), repeat=1)
+    batched_s = best_of(lambda: rollout(arm, q0, qdot0, tau, 2e-4, hold="zoh"), repeat)
+    pipe_s = best_of(lambda: simulate(arm, "sinusoidal", pipeline_n, length, seed=1), 1)
+    return {
+        "python_loop_steps_per_s": steps / loop_s,
+        "batched_rollout_steps_per_s": steps / batched_s,
+        "speedup": loop_s / batched_s,
+        "pipeline_seconds_per_trajectory": pipe_s / pipeline_n,
+    }
+
+
+def run(n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 3) -> dict:
+    """Steps/s of both rollouts on the same work per arm, and the dataset pipeline's cost."""
     results: dict[str, Any] = {"machine": machine(), "n": n, "length": length, "arms": {}}
     for name in ("2dof", "3dof"):
-        arm = load(name)
-        rng = np.random.default_rng(0)
-        q0 = rng.uniform(-1, 1, (n, arm.dof))
-        qdot0 = rng.uniform(-1, 1, (n, arm.dof))
-        tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
-        steps = n * (length - 1)
-        loop_s = best_of(lambda: python_loop(arm, q0, qdot0, tau), repeat=1)
-        batched_s = best_of(lambda: rollout(arm, q0, qdot0, tau, 2e-4, hold="zoh"), repeat)
-        pipe_s = best_of(lambda: simulate(arm, "sinusoidal", pipeline_n, length, seed=1), 1)
-        results["arms"][name] = {
-            "python_loop_steps_per_s": steps / loop_s,
-            "batched_rollout_steps_per_s": steps / batched_s,
-            "speedup": loop_s / batched_s,
-            "pipeline_seconds_per_trajectory": pipe_s / pipeline_n,
-        }
+        results["arms"][name] = _one_arm(name, n, length, pipeline_n, repeat)
     per_traj = results["arms"]["2dof"]["pipeline_seconds_per_trajectory"]
     scale = PAPER_TRAINING_SET[1] / length
     results["paper_training_set_2dof_projected_minutes"] = (
         per_traj * scale * PAPER_TRAINING_SET[0] / 60
     )
     results["note"] = (
-        "integrator RK4, dt 2e-4 s; pipeline = rollout + momenta p = M(q)q̇ + filters, "
-        f"timed on {pipeline_n} trajectories and projected to 40,000 x 1000"
+        "integrator RK4, dt 2e-4 s; pipeline = torques + rollout + momenta p = M(q)q̇ + "
+        f"filters, timed on {pipeline_n} trajectories and projected to 40,000 x 1000"
     )
     return results

@@ -40,9 +40,17 @@ def bench_simulate(n, length, pipeline_n, as_json):
                 f"{r['python_loop_steps_per_s']:,.0f} loop = {r['speedup']:.2f}x",
             )
         )
-        rows.append((f"{arm} dataset pipeline", f"{r['pipeline_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory"))
+        rows.append(
+            (
+                f"{arm} dataset pipeline",
+                f"{r['pipeline_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory",
+            )
+        )
     rows.append(
-        ("40,000 x 1000 2dof set", f"{res['paper_training_set_2dof_projected_minutes']:.1f} min (projected)")
+        (
+            "40,000 x 1000 2dof set",
+            f"{res['paper_training_set_2dof_projected_minutes']:.1f} min (projected)",
+        )
     )
     _emit(res, as_json, rows)
 

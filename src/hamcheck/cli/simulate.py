@@ -47,7 +47,7 @@ def simulate(arm, policy, n, length, seed, dt, integrator, substeps, hold, threa
     from hamcheck.arms import load as load_arm
     from hamcheck.data import save
     from hamcheck.data import simulate as run_simulation
-    from hamcheck.data.torques import check_policy
+    from hamcheck.data.policies import check_policy
 
     arm_obj = load_arm(arm)
     check_policy(policy)

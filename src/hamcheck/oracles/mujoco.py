@@ -50,12 +50,19 @@ class MujocoOracle:
             f"substeps={self.substeps}, hold={self.hold!r})"
         )
 
-    def rollout(self, q0: Any, p0: Any, tau: Any, dt: float, progress: Any = None) -> Trajectories:
-        """Roll out from (q0, p0) [N, d] under tau [N, T, d]; p0 becomes q̇0 through M(q0)."""
+    def rollout(
+        self, q0: Any, p0: Any, tau: Any, dt: float, *, qdot0: Any = None, progress: Any = None
+    ) -> Trajectories:
+        """Roll out from (q0, p0) [N, d] under tau [N, T, d]; p0 becomes q̇0 through M(q0).
+
+        ``qdot0``: the initial velocities when they are known (a dataset records them), which
+        skips the round trip through M⁻¹ and makes the rollout bit-identical to the data's.
+        """
         q0 = np.asarray(q0, dtype=np.float64)
         p0 = np.asarray(p0, dtype=np.float64)
         model = self.arm.model
-        qdot0 = mechanics.velocity(model, q0, p0)
+        if qdot0 is None:
+            qdot0 = mechanics.velocity(model, q0, p0)
         qpos, qvel = rollout(
             self.arm,
             q0,
@@ -82,4 +89,7 @@ class MujocoOracle:
 
     def reference(self, traj: Trajectories, progress: Any = None) -> Trajectories:
         """The MuJoCo reference for each trajectory: its first state and its torques."""
-        return self.rollout(traj.q[:, 0], traj.p[:, 0], traj.tau, traj.dt, progress=progress)
+        qdot0 = None if traj.qdot is None else traj.qdot[:, 0]
+        return self.rollout(
+            traj.q[:, 0], traj.p[:, 0], traj.tau, traj.dt, qdot0=qdot0, progress=progress
+        )

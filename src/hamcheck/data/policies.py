@@ -122,7 +122,7 @@ def sample_policy(
       before clipping, tau is the natural spline through ``(times, values * scale)``;
     - zero: nothing.
     """
-    policy = _check_policy(policy)
+    policy = check_policy(policy)
     dof, n, length, dt = _check_sizes(dof, n, length, dt)
     settings = settings_for(arm_name)
     sigma = settings.gp_sigma if gp_sigma is None else gp_sigma
@@ -172,6 +172,11 @@ def _reference(dof: int, length: int, dt: float) -> tuple[float, ...]:
 def match_amplitude(raw: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Scale each sequence's actuator column of ``raw`` [n, T, d] to std ``reference`` [d].
 
+    Per sequence, not pooled over the batch: Appendix B clips the matched 2dof splines to
+    ±1.5, which only ever bites when a nearly flat sequence is stretched to the reference
+    std on its own (a pooled factor keeps every spline under ~0.9). Over the 0.2 s horizon a
+    sinusoid is mostly an offset, so matched gp/spline torques vary about twice as much
+    within a sequence as sinusoidal ones do: a real difference of the test policies.
     Returns ``(scaled, scale [n, d])``. A constant column (std 0) cannot be matched and is
     left as it is (scale 1).
     """
@@ -242,7 +247,8 @@ def _spline(rng, n, length, dt, dof, counts_range):
     return raw, {"counts": counts, "values": values, "times": times}
 
 
-def _check_policy(policy: Any) -> str:
+def check_policy(policy: Any) -> str:
+    """The policy name if it is known; else an InputError with a did-you-mean."""
     if policy in POLICIES:
         return policy
     close = difflib.get_close_matches(str(policy).lower(), POLICIES, n=1, cutoff=0.5)

@@ -9,14 +9,15 @@ import numpy as np
 
 from hamcheck.arms import Arm, load, mechanics
 from hamcheck.data.filters import REASONS, Filters, default_filters, rejections
+from hamcheck.data.policies import sample_policy
 from hamcheck.data.rollout import rollout
-from hamcheck.data.torques import sample_policy
 from hamcheck.errors import InputError
 from hamcheck.types import Trajectories
 
 DEFAULT_DT = 2e-4  # s between recorded rows (the paper's Δt)
 INIT_RANGE = math.pi / 3  # q and q̇ each ~ U(−π/3, π/3) per joint
 ROUND_SIZE = 512  # trajectories simulated per round: bounds memory, keeps the bar moving
+MIN_ROUND = 16  # redraw in batches of at least this many (a round has fixed overheads)
 
 
 def _take(params: dict, index: np.ndarray, batch: int) -> dict:
@@ -76,7 +77,7 @@ def simulate(
     """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
 
     Initial q and q̇ are uniform in (−π/3, π/3) per joint; torques come from
-    :func:`hamcheck.data.torques.sample_policy`; trajectories failing the Appendix B filters
+    :func:`hamcheck.data.policies.sample_policy`; trajectories failing the Appendix B filters
     are redrawn until ``n`` are kept, at most ``max_draws`` in all (default 10·n + 1000).
     Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``.
     """
@@ -99,9 +100,10 @@ def simulate(
                     f"kept only {n_kept} of {n} trajectories after {drawn} draws "
                     f"(rejected: {_fmt(rejected)}); relax the filters or raise max_draws"
                 )
-            rate = n_kept / drawn if drawn else 1.0
-            want = math.ceil((n - n_kept) / max(rate, 0.05) * 1.1)
-            batch = int(min(ROUND_SIZE, max_draws - drawn, max(want, 1)))
+            # First round: exactly n. Later rounds: what the observed keep rate needs, +10%.
+            rate, margin = (n_kept / drawn, 1.1) if drawn else (1.0, 1.0)
+            want = math.ceil((n - n_kept) / max(rate, 0.05) * margin)
+            batch = int(min(ROUND_SIZE, max_draws - drawn, max(want, MIN_ROUND)))
             rng = np.random.default_rng(seeds.spawn(1)[0])
             q0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))
             qdot0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))

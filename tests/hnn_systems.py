@@ -85,8 +85,9 @@ def sinusoidal_torques(rng, n, length, dof, dt, amp=0.5):
     return (a * np.sin(w * t[None, :, None, None] + ph)).sum(-1)
 
 
-def simulate(system, n=16, length=200, dt=1e-3, seed=0, torque=True, substeps=4):
-    """RK4 with ``substeps`` sub-steps per recorded step; torques held over each step."""
+def simulate(system, n=16, length=200, dt=1e-3, seed=0, torque=True, substeps=4, hold="zoh"):
+    """RK4 with ``substeps`` sub-steps per recorded step. Torques: ``hold="zoh"`` holds τ_i
+    over step i -> i+1; ``"linear"`` interpolates linearly between the samples."""
     rng = np.random.default_rng(seed)
     d = system.dof
     q = rng.uniform(-np.pi / 3, np.pi / 3, size=(n, d))
@@ -104,12 +105,17 @@ def simulate(system, n=16, length=200, dt=1e-3, seed=0, torque=True, substeps=4)
 
     h = dt / substeps
     for i in range(length - 1):
-        u = tau[:, i]
-        for _ in range(substeps):
-            k1 = f(q, p, u)
-            k2 = f(q + h / 2 * k1[0], p + h / 2 * k1[1], u)
-            k3 = f(q + h / 2 * k2[0], p + h / 2 * k2[1], u)
-            k4 = f(q + h * k3[0], p + h * k3[1], u)
+        ua, ub = tau[:, i], tau[:, i + 1] if hold == "linear" else tau[:, i]
+        for k in range(substeps):
+
+            def u(frac, k=k, ua=ua, ub=ub):  # torque at (k + frac) * h into the step
+                s = (k + frac) / substeps
+                return (1 - s) * ua + s * ub
+
+            k1 = f(q, p, u(0.0))
+            k2 = f(q + h / 2 * k1[0], p + h / 2 * k1[1], u(0.5))
+            k3 = f(q + h / 2 * k2[0], p + h / 2 * k2[1], u(0.5))
+            k4 = f(q + h * k3[0], p + h * k3[1], u(1.0))
             q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             p = p + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         qs.append(q)

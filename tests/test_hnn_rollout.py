@@ -127,14 +127,38 @@ def test_learned_energy_conserved_to_the_integrators_order():
     assert (rk < 1e-2 * se).all() and rk[-1] < rk[0]
 
 
-def test_rk4_rollout_matches_an_independent_simulation():
+@pytest.mark.parametrize("hold", ["zoh", "linear"])
+def test_rk4_rollout_matches_an_independent_simulation(hold):
     arm = TwoLinkArm()
-    ref = simulate(arm, n=3, length=60, dt=2e-3, seed=4, substeps=8)
-    gen = HNNRollout.load(ARM2, hamiltonian=arm.torch_energy, integrator="rk4")
+    ref = simulate(arm, n=3, length=60, dt=2e-3, seed=4, substeps=8, hold=hold)
+    gen = HNNRollout.load(ARM2, hamiltonian=arm.torch_energy, integrator="rk4", hold=hold)
     req = SampleRequest(ARM2, ref.q[:, 0], ref.p[:, 0], ref.tau, ref.dt)
     out = gen.sample(req, None)
+    assert out.meta["torque_hold"] == hold
     np.testing.assert_allclose(out.q, ref.q, atol=1e-9)
     np.testing.assert_allclose(out.p, ref.p, atol=1e-9)
+
+
+def test_linear_hold_keeps_leapfrog_second_order_under_torque():
+    # With τ(t) the linear interpolant, kicks at τ_i and τ_{i+1} keep Strang splitting second
+    # order; holding τ_i over the step (zoh) against the same reference is only first order.
+    osc = Oscillator(dof=2)
+    errs = {"linear": [], "zoh": []}
+    for factor in (1, 2, 4):
+        ref = simulate(osc, n=3, length=20 * factor + 1, dt=0.02 / factor, seed=5, hold="linear")
+        for hold in errs:
+            q, _ = rollout(
+                osc,
+                torch.from_numpy(ref.q[:, 0]),
+                torch.from_numpy(ref.p[:, 0]),
+                torch.from_numpy(ref.tau),
+                ref.dt,
+                "leapfrog",
+                hold,
+            )
+            errs[hold].append(np.abs(q[:, -1].numpy() - ref.q[:, -1]).max())
+    assert (_orders(np.array(errs["linear"])) > 1.8).all(), errs
+    assert errs["zoh"][-1] > 10 * errs["linear"][-1]
 
 
 def test_errors_and_loading_from_a_checkpoint(tmp_path):
@@ -142,6 +166,8 @@ def test_errors_and_loading_from_a_checkpoint(tmp_path):
         HNNRollout.load(ARM2)
     with pytest.raises(InputError, match="unknown integrator"):
         HNNRollout.load(ARM2, hamiltonian=_random_hnn(), integrator="euler")
+    with pytest.raises(InputError, match="unknown torque hold"):
+        HNNRollout.load(ARM2, hamiltonian=_random_hnn(), hold="cubic")
     with pytest.raises(InputError, match="no option"):
         HNNRollout.load(ARM2, hamiltonian=_random_hnn(), steps=3)
     gen = HNNRollout.load(ARM2, hamiltonian=_random_hnn())

@@ -193,3 +193,9 @@ def test_check_sample_catches_a_wrong_first_state():
     bad = type(out)(q=out.q + 1e-12, p=out.p, tau=out.tau, dt=out.dt)
     with pytest.raises(AssertionError, match="start exactly"):
         check_sample(req, bad)
+
+
+def test_registered_as_a_builtin_generator():
+    from hamcheck import registry
+
+    assert registry.get("generators", "hnn-rollout") is HNNRollout

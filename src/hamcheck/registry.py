@@ -22,7 +22,9 @@ from typing import Any
 from hamcheck.errors import RegistryError
 
 # Built-in names per kind. Adding a built-in is one line here; nothing is imported until used.
-BUILTIN_GENERATORS: dict[str, str] = {}
+BUILTIN_GENERATORS: dict[str, str] = {
+    "hnn-rollout": "hamcheck.generators.hnn_rollout:HNNRollout",
+}
 BUILTIN_GUIDANCE: dict[str, str] = {}
 BUILTIN_ORACLES: dict[str, str] = {
     "mujoco": "hamcheck.oracles.mujoco:MujocoOracle",

@@ -188,8 +188,12 @@ def test_plugins_json_and_filters(fakeplug):
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["plugins_disabled"] is False
-    assert sorted(e["name"] for e in data["entries"]) == ["broken", "fakegen"]
-    assert {e["origin"] for e in data["entries"]} == {"fakeplug==1.2"}
+    third_party = [e for e in data["entries"] if e["origin"] != "builtin"]
+    assert sorted(e["name"] for e in third_party) == ["broken", "fakegen"]
+    assert {e["origin"] for e in third_party} == {"fakeplug==1.2"}
+    assert {e["name"] for e in data["entries"]} - {"broken", "fakegen"} <= set(
+        registry.BUILTIN_GENERATORS
+    )
 
     proc = run_hamcheck("plugins", "--json", "fakegen", "rmse", env=plugin_env(fakeplug))
     assert [e["name"] for e in json.loads(proc.stdout)["entries"]] == ["fakegen", "rmse"]

@@ -150,6 +150,18 @@ def test_accuracy_of_the_exact_hamiltonian_is_perfect():
     acc = gradient_accuracy(arm, t.q, t.p, t.qdot, t.force, t.tau, reference=arm)
     assert acc["vs_reference"]["rel_err_dH_dq"] == 0.0
     assert acc["vector_field_r2"]["qdot"][0] > 0.999999
+    # ∂H/∂q1 ≡ 0 on the planar arm: no R² for that dimension (None, not -1e16) ...
+    assert acc["vector_field_r2"]["dH_dq_vs_tau_minus_pdot"][0] is None
+    assert acc["vs_reference"]["vector_field_r2_vs_reference"] == pytest.approx(1.0)
+
+    class Biased:  # ... and the per-dim error shares stay finite when it is wrong there
+        def grad(self, q, p):
+            dq, dp = arm.grad(q, p)
+            return dq + np.array([0.01, 0.0]), dp
+
+    off = gradient_accuracy(Biased(), t.q, t.p, t.qdot, t.force, t.tau, reference=arm)
+    share = off["vs_reference"]["error_share_dH_dq_per_dim"]
+    assert share[1] == 0.0 and 0 < share[0] == pytest.approx(off["vs_reference"]["rel_err_dH_dq"])
 
 
 @pytest.mark.slow

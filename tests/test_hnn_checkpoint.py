@@ -81,3 +81,11 @@ def test_loading_never_executes_code(tmp_path):
     with pytest.raises(InputError, match="not a readable hamcheck checkpoint"):
         load_checkpoint(path)
     assert not marker.exists()
+
+
+def test_written_with_ordinary_permissions(tmp_path):
+    path = tmp_path / "m.pt"
+    _save_hnn(path)
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask

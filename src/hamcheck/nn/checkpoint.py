@@ -54,6 +54,18 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def replace_atomically(tmp: str | Path, path: Path) -> None:
+    """Give the temporary file ordinary permissions (mkstemp makes it 0600), then rename."""
+    os.chmod(tmp, _umask_mode())
+    os.replace(tmp, path)
+
+
 def save_checkpoint(
     path: str | Path,
     kind: str,
@@ -78,7 +90,7 @@ def save_checkpoint(
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(payload, f)
-        os.replace(tmp, path)
+        replace_atomically(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

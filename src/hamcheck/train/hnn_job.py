@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.nn.checkpoint import file_sha256
+from hamcheck.nn.checkpoint import file_sha256, replace_atomically
 from hamcheck.nn.hnn import HNNHamiltonian
 from hamcheck.train.hnn import StateTargets, train_hnn
 from hamcheck.train.hnn_accuracy import gradient_accuracy
@@ -44,7 +44,7 @@ def _write_json(path: Path, obj: Any) -> None:
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, indent=2)
             f.write("\n")
-        os.replace(tmp, path)
+        replace_atomically(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

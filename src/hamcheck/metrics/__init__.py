@@ -1,0 +1,34 @@
+"""Physical-consistency and accuracy metrics for batches of trajectories (numpy reference).
+
+Every metric is per trajectory and returns arrays of shape [N]. This package imports only
+numpy (scipy on first use of smoothing): no torch, jax, mujoco or pinocchio. The tensor
+backends live in :mod:`hamcheck.metrics.torch` and :mod:`hamcheck.metrics.jax`, which must be
+imported explicitly; streaming summaries are in :mod:`hamcheck.metrics.aggregate`.
+See docs/metrics.md for the definitions.
+"""
+
+from hamcheck.metrics.accuracy import DegenerateReferenceWarning, nmse, rmse
+from hamcheck.metrics.energy import (
+    UndefinedNormalisationWarning,
+    energy_drift,
+    power_residual,
+    unforced_mask,
+)
+from hamcheck.metrics.hamiltonians import Hamiltonian, QuadraticHamiltonian
+from hamcheck.metrics.residuals import hamres, hamres_robust, pseudo_huber, residuals
+
+__all__ = [
+    "DegenerateReferenceWarning",
+    "Hamiltonian",
+    "QuadraticHamiltonian",
+    "UndefinedNormalisationWarning",
+    "energy_drift",
+    "hamres",
+    "hamres_robust",
+    "nmse",
+    "power_residual",
+    "pseudo_huber",
+    "residuals",
+    "rmse",
+    "unforced_mask",
+]

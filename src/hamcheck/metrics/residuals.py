@@ -1,0 +1,99 @@
+"""Hamiltonian residuals: raw HamRes (paper eq. 18) and robust HamRes (Appendix C).
+
+With the forced Hamilton equations q̇ = ∂H/∂p and ṗ = -∂H/∂q + τ, the residuals are
+    r_q = ∂H/∂p - q̇,        r_p = ∂H/∂q - (τ - ṗ),
+where q̇ and ṗ are finite differences of the stored q and p (never a stored qdot): a generated
+trajectory is judged by its states alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.metrics._inputs import (
+    as_trajectories,
+    check_grad_output,
+    per_dim_scale,
+    require_derivable,
+)
+
+#: scipy's default Gaussian truncation: the kernel radius is int(4·sigma + 0.5) steps.
+GAUSSIAN_TRUNCATE = 4.0
+
+
+def time_derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """d/dt along axis 1 with numpy.gradient semantics (central inside, one-sided at the ends)."""
+    return np.gradient(x, dt, axis=1)
+
+
+def smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing along axis 1, sigma in steps, mode "nearest"; sigma 0 is the identity."""
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise InputError(f"smooth_sigma must be a finite number >= 0, got {sigma}")
+    if sigma == 0:
+        return x
+    from scipy.ndimage import gaussian_filter1d  # deferred: keeps `import hamcheck.metrics` cheap
+
+    return gaussian_filter1d(x, sigma, axis=1, mode="nearest", truncate=GAUSSIAN_TRUNCATE)
+
+
+def pseudo_huber(x: np.ndarray, delta: float) -> np.ndarray:
+    """φ_δ(x) = δ²(√(1+(x/δ)²) - 1), computed as x² / (√(1+(x/δ)²) + 1).
+
+    The two are equal algebraically; the second does not cancel to 0 for |x| << δ, which
+    matters because ground-truth residuals are tiny.
+    """
+    return x * x / (np.sqrt(1.0 + (x / delta) ** 2) + 1.0)
+
+
+def residuals(q, p, tau, dt, hamiltonian) -> tuple[np.ndarray, np.ndarray]:
+    """(r_q, r_p), each [N, T, d], of states q, p [N, T, d] under forces tau."""
+    dh_dq, dh_dp = check_grad_output(hamiltonian.grad(q, p), q.shape)
+    r_q = dh_dp - time_derivative(q, dt)
+    r_p = dh_dq - (tau - time_derivative(p, dt))
+    return r_q, r_p
+
+
+def hamres(traj: Any, hamiltonian: Any) -> np.ndarray:
+    """HamRes = mean_t (‖r_q(t)‖² + ‖r_p(t)‖²), eq. 18; shape [N]. Needs T >= 2."""
+    traj = as_trajectories(traj)
+    require_derivable(traj)
+    r_q, r_p = residuals(traj.q, traj.p, traj.tau, traj.dt, hamiltonian)
+    return np.mean(np.sum(r_q**2, axis=2) + np.sum(r_p**2, axis=2), axis=1)
+
+
+def hamres_robust(
+    traj: Any,
+    hamiltonian: Any,
+    *,
+    scale_q: Any = None,
+    scale_p: Any = None,
+    smooth_sigma: float = 1.0,
+    delta: float = 1.0,
+    floor: float = 1e-3,
+) -> np.ndarray:
+    """Robust HamRes (Appendix C, eqs. 21-25); shape [N]. Needs T >= 2.
+
+    1. q and p are Gaussian-smoothed along time (sigma ``smooth_sigma`` steps, mode "nearest",
+       truncate 4; 0 = none); τ is not smoothed.
+    2. r_q, r_p as in :func:`hamres`, with ∂H evaluated at the smoothed states and the time
+       derivatives taken of the smoothed states.
+    3. r̃_q = r_q / max(scale_q, floor) and r̃_p = r_p / max(scale_p, floor) per dimension;
+       scales are scalars or [d] vectors and default to 1.
+    4. e_t = mean_j φ_δ(r̃_q,j) + mean_j φ_δ(r̃_p,j) with the pseudo-Huber φ_δ.
+    5. HamRes = median_t e_t (numpy's median: the mean of the two middle values for even T).
+    """
+    traj = as_trajectories(traj)
+    require_derivable(traj)
+    if not (np.isfinite(delta) and delta > 0):
+        raise InputError(f"delta must be a positive finite number, got {delta}")
+    sq = per_dim_scale(scale_q, floor, traj.dof, "scale_q")
+    sp = per_dim_scale(scale_p, floor, traj.dof, "scale_p")
+    q = smooth(traj.q, smooth_sigma)
+    p = smooth(traj.p, smooth_sigma)
+    r_q, r_p = residuals(q, p, traj.tau, traj.dt, hamiltonian)
+    e = pseudo_huber(r_q / sq, delta).mean(axis=2) + pseudo_huber(r_p / sp, delta).mean(axis=2)
+    return np.median(e, axis=1)

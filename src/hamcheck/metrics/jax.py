@@ -55,6 +55,7 @@ __all__ = [
     "median",
     "nmse",
     "power_residual",
+    "pseudo_huber",
     "rmse",
 ]
 

@@ -57,6 +57,7 @@ __all__ = [
     "median",
     "nmse",
     "power_residual",
+    "pseudo_huber",
     "rmse",
 ]
 

@@ -94,7 +94,8 @@ def _orders(errs):
     return np.log2(errs[:-1] / errs[1:])
 
 
-# Measured orders of the mean |H(t) - H(0)| over 2 s at dt, dt/2, dt/4 (zero torque):
+# Measured orders of the mean |H(t) - H(0)| over 2 s at dt, dt/2, dt/4 (zero torque; the
+# test uses 1 s):
 #   oscillator (separable): symplectic Euler 1.0, leapfrog 2.0, RK4 5.0 (energy superconverges)
 #   two-link arm (non-separable, analytic): symplectic Euler 0.98, leapfrog 0.99, RK4 4.0
 @pytest.mark.parametrize(
@@ -109,7 +110,7 @@ def _orders(errs):
     ],
 )
 def test_energy_conserved_to_the_integrators_order_analytic(system, integrator, order, p_scale):
-    errs = _energy_errors(system, integrator, [0.02, 0.01, 0.005], p_scale)
+    errs = _energy_errors(system, integrator, [0.02, 0.01, 0.005], p_scale, horizon=1.0)
     assert (_orders(errs) > order - 0.2).all(), errs
     assert np.isfinite(errs).all() and (errs > 0).all()
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import shlex
 import sys
+from pathlib import Path
 
 import click
 
+from hamcheck.errors import InputError
 from hamcheck.train.presets import HNN_PRESETS
 
 
@@ -30,6 +32,8 @@ def train() -> None:
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 def hnn(data, out, preset, seed, epochs, resume, arm, oracle, progress) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report."""
+    if not Path(data).exists():  # before importing torch: a typo should fail fast
+        raise InputError(f"data file {data} does not exist")
     from hamcheck.train.hnn_job import report_path, train_from_file
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])

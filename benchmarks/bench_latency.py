@@ -23,8 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from hamcheck.generators.hnn_rollout import rollout
-from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
-from hamcheck.train.hnn import load_hnn
+from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, load_hnn
 from hamcheck.train.presets import get_preset
 
 

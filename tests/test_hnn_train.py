@@ -126,6 +126,26 @@ def test_checkpoint_from_training_round_trips_and_carries_config(osc_data, tmp_p
     assert len(cfg["residual_scales"]["sigma_q"]) == 2 and len(cfg["data"]["sha256"]) == 64
     assert cfg["normalisation"]["q_std"] == model.q_std.tolist()
     assert ckpt.optimizer["state"]  # AdamW moments, for resuming
+    ham = HNNHamiltonian.from_checkpoint(out, arm=ARM)
+    assert ham.scale_q == cfg["residual_scales"]["sigma_q"] and len(ham.scale_p) == 2
+    np.testing.assert_array_equal(ham.grad(traj.q[:2], traj.p[:2])[0], a[0])
+
+
+def test_hnn_plugs_into_robust_hamres(osc_data):
+    from hamcheck import metrics
+
+    _, traj = osc_data
+    res = train_hnn(traj, get_preset("hnn", "tiny"), seed=0, arm=ARM)
+    scales = res.config["residual_scales"]
+    ham = HNNHamiltonian(res.model, residual_scales=scales)
+    truth = traj.select(res.val_indices)
+    kw = dict(scale_q=ham.scale_q, scale_p=ham.scale_p)
+    good = metrics.hamres_robust(truth, ham, **kw)
+    noise = np.random.default_rng(0).normal(size=truth.q.shape)
+    bad = metrics.hamres_robust(
+        type(truth)(truth.q + 0.05 * noise, truth.p, truth.tau, truth.dt), ham, **kw
+    )
+    assert good.shape == (truth.n,) and np.median(bad) > 10 * np.median(good)
 
 
 def test_accuracy_report_against_an_analytic_reference(osc_data, tmp_path):

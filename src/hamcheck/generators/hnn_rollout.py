@@ -169,7 +169,7 @@ class HNNRollout:
                 "hnn-rollout needs a checkpoint of a trained HNN (from `hamcheck train hnn`)"
             )
         from hamcheck.nn.checkpoint import file_sha256
-        from hamcheck.train.hnn import load_hnn
+        from hamcheck.nn.hnn import load_hnn
 
         model, _ = load_hnn(checkpoint, arm=arm)
         info = {"path": str(checkpoint), "sha256": file_sha256(checkpoint)}

@@ -24,7 +24,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from hamcheck.errors import InputError
+from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint
+
 TorchEnergy = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+KIND = "hnn"  # the checkpoint kind
 
 
 @dataclass(frozen=True)
@@ -179,10 +183,25 @@ class HNNHamiltonian:
     flattened and evaluated in chunks of ``chunk`` states, one vectorised call per chunk.
     """
 
-    def __init__(self, model: SeparableHNN, chunk: int = 65536) -> None:
+    def __init__(
+        self,
+        model: SeparableHNN,
+        chunk: int = 65536,
+        residual_scales: dict[str, Any] | None = None,
+    ) -> None:
         self.model = model.eval()
         self.dof = model.arch.dof
         self.chunk = int(chunk)
+        scales = residual_scales or {}
+        # σ_q, σ_p for robust HamRes (hamres_robust(..., scale_q=h.scale_q, scale_p=h.scale_p))
+        self.scale_q = scales.get("sigma_q")
+        self.scale_p = scales.get("sigma_p")
+
+    @classmethod
+    def from_checkpoint(cls, path: Any, arm: Any = None, chunk: int = 65536) -> HNNHamiltonian:
+        """The numpy-protocol HNN of an ``hnn`` checkpoint, with its σ_q, σ_p attached."""
+        model, ckpt = load_hnn(path, arm=arm)
+        return cls(model, chunk=chunk, residual_scales=ckpt.config.get("residual_scales"))
 
     def torch_energy(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         return self.model(q, p)
@@ -219,3 +238,24 @@ class HNNHamiltonian:
             dq[sl] = gq.double().numpy()
             dp[sl] = gp.double().numpy()
         return dq.reshape(*lead, self.dof), dp.reshape(*lead, self.dof)
+
+
+def load_state_checked(model: SeparableHNN, ckpt: Checkpoint) -> None:
+    try:
+        model.load_state_dict(ckpt.tensors, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"{ckpt.path} does not match its own architecture: {first}") from None
+
+
+def load_hnn(path: Any, arm: Any = None) -> tuple[SeparableHNN, Checkpoint]:
+    """A trained HNN (eval mode, the saved dtype) and its checkpoint; checks kind and arm."""
+    ckpt = load_checkpoint(path, kind=KIND, arm=arm)
+    try:
+        arch = HNNArchitecture(**ckpt.config["architecture"])
+        dtype = ckpt.tensors["q_mean"].dtype
+    except (KeyError, TypeError) as exc:
+        raise InputError(f"{path} has an incomplete hnn config: {exc}") from None
+    model = SeparableHNN(arch).to(dtype)
+    load_state_checked(model, ckpt)
+    return model.eval(), ckpt

@@ -25,10 +25,18 @@ from tqdm import tqdm
 
 from hamcheck.errors import InputError
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
-from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, hamiltonian_grad
+from hamcheck.nn.hnn import (
+    KIND,
+    HNNArchitecture,
+    SeparableHNN,
+    hamiltonian_grad,
+    load_hnn,
+    load_state_checked,
+)
 from hamcheck.train.presets import HNNPreset
 
-KIND = "hnn"
+__all__ = ["load_hnn", "train_hnn"]  # load_hnn lives in hamcheck.nn.hnn (re-exported)
+
 SIGMA_DEFINITION = (
     "per-dimension std over the training states of the central-difference targets, "
     "floored at preset.scale_floor x the largest dimension's: sigma_q of q̇ (scale of the "
@@ -228,7 +236,7 @@ def train_hnn(
             raise InputError(f"--resume needs an existing checkpoint at {out}")
         ckpt = load_checkpoint(out, kind=KIND, arm=arm)
         _check_resumable(ckpt, preset, data_hash, seed)
-        _load_state(model, ckpt)
+        load_state_checked(model, ckpt)
         optimizer.load_state_dict(ckpt.optimizer)
         tr = ckpt.config["training"]
         start_epoch, step, history = tr["epochs_done"], tr["step"], tr["history"]
@@ -339,28 +347,7 @@ def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: 
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
 
 
-def _load_state(model: SeparableHNN, ckpt: Checkpoint) -> None:
-    try:
-        model.load_state_dict(ckpt.tensors, strict=True)
-    except RuntimeError as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise InputError(f"{ckpt.path} does not match its own architecture: {first}") from None
-
-
 def _hamcheck_version() -> str:
     import hamcheck
 
     return hamcheck.__version__
-
-
-def load_hnn(path: str | Path, arm: Any = None) -> tuple[SeparableHNN, Checkpoint]:
-    """A trained HNN (eval mode, the saved dtype) and its checkpoint; checks kind and arm."""
-    ckpt = load_checkpoint(path, kind=KIND, arm=arm)
-    try:
-        arch = HNNArchitecture(**ckpt.config["architecture"])
-        dtype = ckpt.tensors["q_mean"].dtype
-    except (KeyError, TypeError) as exc:
-        raise InputError(f"{path} has an incomplete hnn config: {exc}") from None
-    model = SeparableHNN(arch).to(dtype)
-    _load_state(model, ckpt)
-    return model.eval(), ckpt

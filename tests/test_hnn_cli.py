@@ -1,5 +1,5 @@
-"""``hamcheck train hnn``: lazy imports, errors as one line, and (once hamcheck.data exists)
-an end-to-end run that writes the checkpoint, the accuracy report, and resumes."""
+"""``hamcheck train hnn``: lazy imports, errors as one line, and an end-to-end run on
+simulated 2dof data that writes the checkpoint and the accuracy report, then resumes."""
 
 import json
 
@@ -38,7 +38,7 @@ def test_bad_preset_is_a_usage_error(tmp_path):
 
 @pytest.mark.slow
 def test_train_hnn_end_to_end_and_resume(tmp_path):
-    data_mod = pytest.importorskip("hamcheck.data", reason="hamcheck.data not merged yet")
+    import hamcheck.data as data_mod
     from hamcheck.arms import load
 
     arm = load("2dof")
@@ -52,6 +52,8 @@ def test_train_hnn_end_to_end_and_resume(tmp_path):
     report = json.loads((tmp_path / "hnn.accuracy.json").read_text())
     assert report["arm"]["name"] == "2dof" and report["arm"]["sha256"] == arm.sha256
     assert report["epochs"] == 2 and "vector_field_r2" in report
+    assert report["reference"] == "PinocchioHamiltonian"
+    assert report["vs_reference"]["rel_err_dH_dq"] > 0
     r = run_hamcheck(*args, "--epochs", "3", "--resume", "--no-progress", "--arm", "2dof")
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "hnn.accuracy.json").read_text())["epochs"] == 3

@@ -13,6 +13,10 @@ from hamcheck.errors import InputError
 # name -> "module:attribute"; each module imports its heavy dependencies inside the command.
 COMMANDS = {
     "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
+    "score": (
+        "hamcheck.cli.score:score",
+        "Score trajectories: accuracy vs MuJoCo, Hamiltonian residuals.",
+    ),
     "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
     "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
 }

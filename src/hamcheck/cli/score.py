@@ -1,0 +1,133 @@
+"""``hamcheck score``: score trajectories someone else generated (logic in hamcheck.scoring)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import click
+
+INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
+
+
+def _fmt(x: float) -> str:
+    return "nan" if not math.isfinite(x) else f"{x:.3e}"
+
+
+def _table(result) -> list[str]:
+    s = result.settings
+    ref = s["reference"]
+    if ref["source"] == "mujoco-rollout":
+        against = (
+            f"MuJoCo rollout ({ref['integrator']}, {ref['substeps']} substep(s), "
+            f"{ref['hold']} hold)"
+        )
+    else:
+        against = ref["source"]
+    lines = [
+        f"{s['n']} trajectories x {s['length']} steps of {s['arm']} (dt={s['dt']:g} s) "
+        f"vs {against}; H = {s['hamiltonian']}",
+        f"{'metric':<15} {'n':>6} {'nan':>5} {'median':>10} {'p25':>10} {'p75':>10} {'mean':>10}",
+    ]
+    for metric, r in result.summary().items():
+        lines.append(
+            f"{metric:<15} {r['n']:>6} {r['n_nan']:>5} {_fmt(r['median']):>10} "
+            f"{_fmt(r['p25']):>10} {_fmt(r['p75']):>10} {_fmt(r['mean']):>10}"
+        )
+    return lines
+
+
+@click.command()
+@click.argument("traj", metavar="TRAJ")
+@click.option("--arm", default=None, help="Arm of the trajectories: shipped name or MJCF path.")
+@click.option(
+    "--reference",
+    default=None,
+    help="Reference trajectories (.h5/.npz, same N, T, torques) [default: MuJoCo rollout].",
+)
+@click.option(
+    "--hamiltonian",
+    default="pinocchio",
+    show_default=True,
+    help="H of hamres/hamres_robust: 'pinocchio' or an HNN checkpoint (.pt).",
+)
+@click.option(
+    "--integrator",
+    type=click.Choice(INTEGRATORS),
+    default=None,
+    help="Rollout integrator [default: the dataset's, else rk4].",
+)
+@click.option(
+    "--substeps",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Rollout physics steps per row [default: the dataset's, else 1].",
+)
+@click.option(
+    "--hold",
+    type=click.Choice(["linear", "zoh"]),
+    default=None,
+    help="Rollout torque hold [default: the dataset's, else linear].",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@click.option(
+    "--out",
+    default=None,
+    help="Write one CSV row per trajectory here (atomically).",
+)
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def score(traj, arm, reference, hamiltonian, integrator, substeps, hold, as_json, out, quiet):
+    """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
+
+    Reports rmse/nmse against the reference, hamres and hamres_robust under the chosen
+    Hamiltonian, hamres_oracle (robust HamRes under the Pinocchio oracle), power_residual and
+    energy_drift, per trajectory (--out) and summarised (stdout).
+    """
+    from hamcheck.errors import InputError
+
+    if arm is None:
+        raise InputError("--arm is required: 2dof, 3dof, 2dof-vertical or an MJCF path")
+    if reference is not None and (integrator or substeps or hold):
+        raise InputError(
+            "--integrator/--substeps/--hold configure the MuJoCo rollout and have no effect "
+            "with --reference"
+        )
+    if out is not None:
+        from pathlib import Path
+
+        target = Path(out)
+        if target.is_dir():
+            raise InputError(f"--out {out} is a directory; give a file name such as metrics.csv")
+        if not target.parent.exists():
+            raise InputError(f"--out {out}: directory {target.parent} does not exist")
+
+    import warnings
+
+    from hamcheck.scoring import score_files
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = score_files(
+            traj,
+            arm,
+            reference=reference,
+            hamiltonian=hamiltonian,
+            integrator=integrator,
+            substeps=substeps,
+            hold=hold,
+            progress=not quiet,
+        )
+    for w in caught:  # loading-time warnings (e.g. a non-conservative user arm): one line each
+        click.echo(f"hamcheck: warning: {w.category.__name__}: {w.message}", err=True)
+    if out is not None:
+        result.write_csv(out)
+        result.settings["out"] = out
+    if as_json:
+        click.echo(json.dumps(result.to_json(), indent=2))
+    else:
+        for line in _table(result):
+            click.echo(line)
+        for note in result.notes:
+            click.echo(f"note: {note}")
+        if out is not None:
+            click.echo(f"wrote {out}")

@@ -1,0 +1,533 @@
+"""Score trajectories someone else generated: accuracy against MuJoCo, physical consistency.
+
+A layer above :mod:`hamcheck.metrics` and :mod:`hamcheck.oracles` (the eval pipeline and
+``hamcheck score`` both call it)::
+
+    from hamcheck.scoring import read_trajectories, score
+
+    traj = read_trajectories("generated.npz", arm="2dof")  # .h5 (our schema) or .npz
+    result = score(traj, "2dof")                            # MuJoCo reference rolled out here
+    result.values["hamres_oracle"]                          # [N]
+    result.summary()                                        # {metric: {median, p25, ...}}
+    result.write_csv("metrics.csv")                         # atomic
+
+Per trajectory (see docs/scoring.md): ``rmse_q, rmse_p, nmse_q, nmse_p`` against the
+reference; ``hamres, hamres_robust`` under the chosen Hamiltonian; ``hamres_oracle`` (robust
+HamRes under the Pinocchio oracle, whatever the chosen Hamiltonian); ``power_residual`` and
+``energy_drift`` under the Pinocchio oracle (``energy_drift`` is NaN for forced trajectories).
+Every problem with the input is an :class:`~hamcheck.errors.InputError` of one line.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import uuid
+import warnings
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
+
+#: Per-trajectory metrics, in report order.
+METRICS = (
+    "rmse_q",
+    "rmse_p",
+    "nmse_q",
+    "nmse_p",
+    "hamres",
+    "hamres_robust",
+    "hamres_oracle",
+    "power_residual",
+    "energy_drift",
+)
+#: MuJoCo rollout settings when neither the caller nor the dataset's meta gives them.
+DEFAULT_ROLLOUT = {"integrator": "rk4", "substeps": 1, "hold": "linear"}
+INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
+HOLDS = ("linear", "zoh")
+#: Robust HamRes settings of the paper's evaluation (Appendix C).
+ROBUST = {"smooth_sigma": 1.0, "delta": 1.0, "floor": 1e-3}
+#: Trajectories scored at a time: bounds the memory of the intermediate arrays.
+BATCH_SIZE = 1024
+#: Relative tolerance on the reference's torques and dt agreeing with the trajectories'.
+REFERENCE_RTOL = 1e-6
+
+
+# --- reading --------------------------------------------------------------------------------
+
+
+def _indices(mask: np.ndarray) -> str:
+    rows = np.flatnonzero(mask)
+    return ", ".join(map(str, rows[:10])) + (" ..." if rows.size > 10 else "")
+
+
+def read_trajectories(path: str | os.PathLike, arm: Any) -> Trajectories:
+    """Read trajectories from an HDF5 dataset (our schema) or an ``.npz`` archive.
+
+    The format is told by content, not by suffix. An ``.npz`` holds ``q`` [N, T, d], ``tau``
+    [N, T, d], ``dt`` (a scalar, seconds) and ``p`` [N, T, d] or, instead, ``qdot``, which is
+    converted to p = M(q) q̇ with the Pinocchio oracle of ``arm`` (the one the trajectories
+    belong to; their dof is checked against it first). Errors name the file.
+    """
+    import h5py
+
+    from hamcheck.arms import load as load_arm
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory, not a trajectory file")
+    arm = load_arm(arm)
+    if h5py.is_hdf5(path):
+        from hamcheck.data import load
+
+        traj = load(path)
+    elif zipfile.is_zipfile(path):
+        traj = _read_npz(path, arm)
+    else:
+        raise InputError(f"{path}: neither an HDF5 dataset nor an .npz archive")
+    check_arm(traj, arm, str(path))
+    return traj
+
+
+def _read_npz(path: Path, arm: Any) -> Trajectories:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{path}: not a readable .npz archive ({reason})") from None
+    missing = [k for k in ("q", "tau", "dt") if k not in arrays]
+    if "p" not in arrays and "qdot" not in arrays:
+        missing.append("p (or qdot)")
+    if missing:
+        found = ", ".join(sorted(arrays)) or "nothing"
+        raise InputError(f"{path}: missing {', '.join(missing)} (found {found})")
+    try:
+        dt_arr = np.asarray(arrays["dt"])
+        if dt_arr.size != 1:
+            raise InputError(f"dt must be a scalar, got shape {dt_arr.shape}")
+        dt = _check_dt(dt_arr.reshape(()).item())
+        q = _as_float_array("q", arrays["q"], 3)
+        tau = _as_float_array("tau", arrays["tau"], 3)
+        _check_finite("q", q)
+        if q.shape[2] != arm.dof:
+            raise InputError(
+                f"trajectories have {q.shape[2]} dof but arm {arm.name!r} has {arm.dof}"
+            )
+        qdot = None
+        if "qdot" in arrays:
+            qdot = _as_float_array("qdot", arrays["qdot"], 3)
+            if qdot.shape != q.shape:
+                raise InputError(f"qdot has shape {qdot.shape} but q has shape {q.shape}")
+            _check_finite("qdot", qdot)
+        if "p" in arrays:
+            p = arrays["p"]
+        else:
+            from hamcheck.oracles import PinocchioHamiltonian
+
+            p = PinocchioHamiltonian(arm).momentum(q, qdot)
+        return Trajectories(q=q, p=p, tau=tau, dt=dt, qdot=qdot, meta={"source": str(path)})
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
+def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None:
+    """The trajectories must belong to ``arm``: dof, torque count, and the meta's arm if any."""
+    if traj.dof != arm.dof:
+        raise InputError(
+            f"{where}: trajectories have {traj.dof} dof but arm {arm.name!r} has {arm.dof}"
+        )
+    if traj.tau.shape[2] != arm.dof:
+        raise InputError(
+            f"{where}: tau has {traj.tau.shape[2]} components per step; arm {arm.name!r} "
+            f"needs one generalised force per joint ({arm.dof})"
+        )
+    if traj.length < 2:
+        raise InputError(f"{where}: trajectories need at least 2 steps to be scored")
+    meta_arm = traj.meta.get("arm")
+    if isinstance(meta_arm, str) and meta_arm != arm.name:
+        raise InputError(f"{where}: the file says arm {meta_arm!r}, but --arm is {arm.name!r}")
+    sha = traj.meta.get("arm_sha256")
+    if isinstance(sha, str) and sha != arm.sha256:
+        raise InputError(
+            f"{where}: simulated with a different {arm.name!r} model (MJCF sha256 {sha[:12]}..., "
+            f"this arm {arm.sha256[:12]}...)"
+        )
+
+
+def check_reference(traj: Trajectories, ref: Trajectories, where: str = "reference") -> None:
+    """A reference must pair with the trajectories: same N, T, d, dt and torques."""
+    if ref.q.shape != traj.q.shape:
+        (n, t, d), (rn, rt, rd) = traj.q.shape, ref.q.shape
+        raise InputError(
+            f"{where}: has N={rn}, T={rt}, d={rd} but the trajectories have N={n}, T={t}, d={d}"
+        )
+    if not math.isclose(ref.dt, traj.dt, rel_tol=REFERENCE_RTOL):
+        raise InputError(f"{where}: dt is {ref.dt:g} s but the trajectories' is {traj.dt:g} s")
+    if ref.tau.shape != traj.tau.shape:
+        raise InputError(f"{where}: tau has shape {ref.tau.shape}, trajectories {traj.tau.shape}")
+    scale = max(float(np.abs(traj.tau).max(initial=0.0)), 1.0)
+    diff = np.abs(ref.tau - traj.tau).max(axis=(1, 2))
+    bad = diff > REFERENCE_RTOL * scale
+    if bad.any():
+        raise InputError(
+            f"{where}: torques differ from the trajectories' in trajectories [{_indices(bad)}] "
+            f"(max |Δτ| {diff.max():.3g}); a reference must be driven by the same torques"
+        )
+
+
+# --- Hamiltonians ---------------------------------------------------------------------------
+
+
+@dataclass
+class HamiltonianChoice:
+    """The Hamiltonian of ``hamres``/``hamres_robust`` and the residual scales it comes with."""
+
+    name: str  # "pinocchio", a checkpoint path, or a class name for an object given
+    hamiltonian: Any
+    scale_q: Any = None
+    scale_p: Any = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def resolve_hamiltonian(spec: Any, arm: Any) -> HamiltonianChoice:
+    """``"pinocchio"``, a path to an HNN checkpoint, or an object with ``energy``/``grad``."""
+    if not isinstance(spec, str | os.PathLike):
+        if not (callable(getattr(spec, "grad", None)) and callable(getattr(spec, "energy", None))):
+            raise InputError(
+                f"a Hamiltonian needs energy(q, p) and grad(q, p); got {type(spec).__name__}"
+            )
+        return HamiltonianChoice(type(spec).__name__, spec)
+    if str(spec) == "pinocchio":
+        from hamcheck.oracles import PinocchioHamiltonian
+
+        return HamiltonianChoice("pinocchio", PinocchioHamiltonian(arm))
+    path = Path(spec)
+    if not path.exists():
+        raise InputError(f"--hamiltonian {spec}: neither 'pinocchio' nor an existing checkpoint")
+    if path.is_dir():
+        raise InputError(f"--hamiltonian {spec}: is a directory, not a checkpoint file")
+    return load_hnn_hamiltonian(path, arm)
+
+
+def _hnn_loader() -> tuple[Any, Any]:
+    """(load_hnn(path, arm) -> (model, checkpoint), HNNHamiltonian): the hnn module's hook.
+
+    The HNN lives in :mod:`hamcheck.nn.hnn` (torch); its checkpoint loader is looked up there
+    first, then in :mod:`hamcheck.train.hnn`. Raises ImportError when either is missing.
+    """
+    import importlib
+
+    hnn = importlib.import_module("hamcheck.nn.hnn")
+    adapter = hnn.HNNHamiltonian
+    loader = getattr(hnn, "load_hnn", None)
+    if loader is None:
+        loader = importlib.import_module("hamcheck.train.hnn").load_hnn
+    return loader, adapter
+
+
+def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice:
+    """The numpy-protocol Hamiltonian of an HNN checkpoint and its residual scales."""
+    try:
+        loader, adapter = _hnn_loader()
+    except (ImportError, AttributeError) as exc:
+        raise InputError(
+            f"HNN checkpoints need the hnn module (hamcheck.nn.hnn with its checkpoint loader "
+            f"and torch), which this installation lacks ({exc}); score with --hamiltonian "
+            f"pinocchio instead"
+        ) from None
+    model, checkpoint = loader(path, arm=arm)
+    scale_q, scale_p = checkpoint_residual_scales(checkpoint, arm.dof)
+    info = {"checkpoint": str(path), "scales_from_checkpoint": scale_q is not None}
+    return HamiltonianChoice(str(path), adapter(model), scale_q, scale_p, info)
+
+
+def checkpoint_residual_scales(checkpoint: Any, dof: int) -> tuple[Any, Any]:
+    """(scale_q, scale_p) for robust HamRes from an HNN checkpoint, or (None, None) (= 1).
+
+    TO BE AGREED with the hnn branch; this reads what it writes today:
+    ``config["residual_scales"]["sigma_q"]`` and ``["sigma_p"]``, per-dimension lists of the
+    training targets' std (q̇ for the q-equation, τ − ṗ for the p-equation). The paper's
+    Appendix C divides the residuals by exactly such training statistics ("with minimum
+    floors": the metric's ``floor`` applies on top).
+    """
+    config = getattr(checkpoint, "config", None) or {}
+    scales = config.get("residual_scales") if isinstance(config, Mapping) else None
+    if not isinstance(scales, Mapping) or "sigma_q" not in scales or "sigma_p" not in scales:
+        return None, None
+    out = []
+    for key in ("sigma_q", "sigma_p"):
+        s = np.asarray(scales[key], dtype=np.float64)
+        if s.shape not in ((), (dof,)) or not np.all(np.isfinite(s)) or np.any(s < 0):
+            where = getattr(checkpoint, "path", None) or "checkpoint"
+            raise InputError(f"{where}: residual_scales.{key} {s.tolist()} is not {dof} scales")
+        out.append(s)
+    return out[0], out[1]
+
+
+# --- scoring --------------------------------------------------------------------------------
+
+
+def rollout_settings(
+    meta: Mapping[str, Any] | None = None,
+    integrator: str | None = None,
+    substeps: int | None = None,
+    hold: str | None = None,
+) -> dict[str, Any]:
+    """MuJoCo settings: the caller's, else the dataset meta's, else rk4 / 1 / linear."""
+    meta = meta or {}
+    settings = {
+        "integrator": integrator or meta.get("integrator") or DEFAULT_ROLLOUT["integrator"],
+        "substeps": int(substeps or meta.get("substeps") or DEFAULT_ROLLOUT["substeps"]),
+        "hold": hold or meta.get("torque_hold") or DEFAULT_ROLLOUT["hold"],
+    }
+    if settings["integrator"] not in INTEGRATORS:
+        raise InputError(f"unknown integrator {settings['integrator']!r}: one of {INTEGRATORS}")
+    if settings["hold"] not in HOLDS:
+        raise InputError(f"unknown torque hold {settings['hold']!r}: one of {HOLDS}")
+    if settings["substeps"] < 1:
+        raise InputError(f"substeps must be >= 1, got {settings['substeps']}")
+    return settings
+
+
+@dataclass
+class ScoreResult:
+    """Per-trajectory values (``values[metric]``: [N]), the settings used, and notes."""
+
+    values: dict[str, np.ndarray]
+    settings: dict[str, Any]
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return int(next(iter(self.values.values())).size)
+
+    def summary(self) -> dict[str, dict[str, Any]]:
+        """Per metric: n (finite values), n_nan, median, p25, p75, mean, p99, median CI."""
+        from hamcheck.metrics.aggregate import GroupedSummary
+
+        agg = GroupedSummary(seed=0)
+        agg.add("all", self.values)
+        keep = ("n", "n_nan", "median", "p25", "p75", "mean", "p99")
+        out = {}
+        for row in agg.summary():
+            stats = {k: row[k] for k in keep}
+            stats["median_ci95"] = [row["median_ci_low"], row["median_ci_high"]]
+            out[row["metric"]] = stats
+        return out
+
+    def rows(self) -> list[dict[str, Any]]:
+        arm, length = self.settings["arm"], self.settings["length"]
+        return [
+            {"sample": i, "arm": arm, "length": length}
+            | {m: float(self.values[m][i]) for m in METRICS}
+            for i in range(self.n)
+        ]
+
+    def csv_text(self) -> str:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=["sample", "arm", "length", *METRICS])
+        writer.writeheader()
+        for row in self.rows():
+            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+        return buf.getvalue()
+
+    def write_csv(self, path: str | os.PathLike) -> Path:
+        """One row per trajectory, written atomically (temporary file + rename)."""
+        return atomic_write_text(path, self.csv_text())
+
+    def to_json(self) -> dict[str, Any]:
+        """Settings, summary and notes; NaN and infinities become null (strict JSON)."""
+        return _json_safe(
+            {"settings": self.settings, "summary": self.summary(), "notes": self.notes}
+        )
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a directory; give a file name such as {path / 'x.csv'}")
+    if not path.parent.exists():
+        raise InputError(f"{path}: directory {path.parent} does not exist")
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def score(
+    traj: Trajectories,
+    arm: Any,
+    *,
+    reference: Trajectories | None = None,
+    hamiltonian: Any = "pinocchio",
+    scale_q: Any = None,
+    scale_p: Any = None,
+    integrator: str | None = None,
+    substeps: int | None = None,
+    hold: str | None = None,
+    batch_size: int = BATCH_SIZE,
+    progress: bool = False,
+) -> ScoreResult:
+    """Score ``traj`` (of ``arm``) against ``reference`` or a MuJoCo rollout from its start.
+
+    ``hamiltonian``: ``"pinocchio"``, an HNN checkpoint path or an object with
+    ``energy``/``grad`` (numpy protocol). ``scale_q``/``scale_p`` override the residual scales
+    (default: the checkpoint's, else 1); they apply to ``hamres_robust`` and ``hamres_oracle``
+    alike, so the two are comparable. Without ``reference`` the MuJoCo rollout uses
+    ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else rk4/1/linear.
+    """
+    from hamcheck.arms import load as load_arm
+    from hamcheck.metrics import (
+        energy_drift,
+        hamres,
+        hamres_robust,
+        nmse,
+        power_residual,
+        rmse,
+        unforced_mask,
+    )
+    from hamcheck.metrics.accuracy import DegenerateReferenceWarning
+    from hamcheck.metrics.energy import UndefinedNormalisationWarning
+    from hamcheck.oracles import MujocoOracle, PinocchioHamiltonian
+
+    arm = load_arm(arm)
+    if not isinstance(traj, Trajectories):
+        raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
+    check_arm(traj, arm)
+    choice = resolve_hamiltonian(hamiltonian, arm)
+    if scale_q is not None:
+        choice.scale_q = scale_q
+    if scale_p is not None:
+        choice.scale_p = scale_p
+    oracle_h = PinocchioHamiltonian(arm)
+    same_h = choice.name == "pinocchio"
+    settings: dict[str, Any] = {
+        "arm": arm.name,
+        "arm_sha256": arm.sha256,
+        "n": traj.n,
+        "length": traj.length,
+        "dof": traj.dof,
+        "dt": traj.dt,
+        "hamiltonian": choice.name,
+        **choice.info,
+        "scale_q": None if choice.scale_q is None else np.asarray(choice.scale_q).tolist(),
+        "scale_p": None if choice.scale_p is None else np.asarray(choice.scale_p).tolist(),
+        "robust": dict(ROBUST),
+        "energy_checks_hamiltonian": "pinocchio",
+    }
+    oracle = None
+    if reference is None:
+        rs = rollout_settings(traj.meta, integrator, substeps, hold)
+        oracle = MujocoOracle(
+            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
+        )
+        settings["reference"] = {"source": "mujoco-rollout", **rs}
+    else:
+        check_arm(reference, arm, "reference")
+        check_reference(traj, reference)
+        settings["reference"] = {"source": str(reference.meta.get("source", "given"))}
+
+    robust = {"scale_q": choice.scale_q, "scale_p": choice.scale_p, **ROBUST}
+    parts: dict[str, list[np.ndarray]] = {m: [] for m in METRICS}
+    notes: list[str] = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=traj.n, desc="score", unit="traj", dynamic_ncols=True)
+    try:
+        for lo in range(0, traj.n, max(1, int(batch_size))):
+            idx = np.arange(lo, min(traj.n, lo + batch_size))
+            part = traj.select(idx)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                ref = oracle.reference(part) if oracle is not None else reference.select(idx)
+                errors = rmse(part, ref)
+                normalised = nmse(part, ref)
+                oracle_robust = hamres_robust(part, oracle_h, **robust)
+                values = {
+                    "rmse_q": errors["q"],
+                    "rmse_p": errors["p"],
+                    "nmse_q": normalised["q"],
+                    "nmse_p": normalised["p"],
+                    "hamres": hamres(part, choice.hamiltonian),
+                    "hamres_robust": oracle_robust
+                    if same_h
+                    else hamres_robust(part, choice.hamiltonian, **robust),
+                    "hamres_oracle": oracle_robust,
+                    "power_residual": power_residual(part, oracle_h),
+                    "energy_drift": energy_drift(part, oracle_h),
+                }
+            expected = (DegenerateReferenceWarning, UndefinedNormalisationWarning)
+            for w in caught:  # NaN flags are re-derived below with global indices
+                if not issubclass(w.category, expected):
+                    where = f"trajectories {idx[0]}..{idx[-1]}"
+                    notes.append(f"{where}: {w.category.__name__}: {w.message}")
+            for m in METRICS:
+                parts[m].append(np.asarray(values[m], dtype=np.float64))
+            if bar is not None:
+                bar.update(idx.size)
+    finally:
+        if bar is not None:
+            bar.close()
+    out = {m: np.concatenate(parts[m]) for m in METRICS}
+    forced = ~unforced_mask(traj)
+    if forced.any():
+        notes.append(f"energy_drift is NaN for the {int(forced.sum())} forced trajectories")
+    for m in METRICS:
+        bad = ~np.isfinite(out[m]) & ~(forced if m == "energy_drift" else False)
+        if bad.any():
+            notes.append(f"{m} is NaN for trajectories [{_indices(bad)}]")
+    return ScoreResult(out, settings, list(dict.fromkeys(notes)))
+
+
+def score_files(
+    path: str | os.PathLike,
+    arm: Any,
+    *,
+    reference: str | os.PathLike | None = None,
+    **options: Any,
+) -> ScoreResult:
+    """:func:`score` on files: trajectories (and a reference) read by :func:`read_trajectories`."""
+    from hamcheck.arms import load as load_arm
+
+    arm = load_arm(arm)
+    traj = read_trajectories(path, arm)
+    ref = None
+    if reference is not None:
+        ref = read_trajectories(reference, arm)
+        ref.meta["source"] = str(reference)
+        check_reference(traj, ref, str(reference))
+    result = score(traj, arm, reference=ref, **options)
+    result.settings["input"] = str(path)
+    return result

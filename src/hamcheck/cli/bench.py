@@ -73,3 +73,44 @@ def bench_oracle(n, length, as_json):
         for arm, r in res["arms"].items()
     ]
     _emit(res, as_json, rows)
+
+
+@bench.command("metrics")
+@click.option("--n", type=click.IntRange(min=1), default=1000, show_default=True)
+@click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
+@click.option("--arm", default="3dof", show_default=True)
+@click.option("--repeat", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option(
+    "--per-state",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Trajectories the slow per-state loop is timed on.",
+)
+@click.option("--width", type=click.IntRange(min=1), default=64, show_default=True)
+@click.option("--depth", type=click.IntRange(min=1), default=2, show_default=True)
+@click.option("--dtype", type=click.Choice(["float32", "float64"]), default="float32")
+@click.option("--skip-torch", is_flag=True, help="Only the Pinocchio oracle.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, as_json):
+    """Robust HamRes on N x LENGTH states: vectorised vs per-trajectory and per-state loops."""
+    from hamcheck.bench.metrics import run
+
+    backends = ("pinocchio",) if skip_torch else ("pinocchio", "torch_mlp")
+    res = run(
+        n=n, length=length, arm=arm, repeat=repeat, per_state=per_state, width=width,
+        depth=depth, dtype=dtype, backends=backends,
+    )  # fmt: skip
+    rows = []
+    for name in backends:
+        r = res[name]
+        rows.append(
+            (
+                f"{name} hamres_robust",
+                f"{r['vectorised_traj_per_s']:,.0f} traj/s vectorised; "
+                f"{r['speedup_vs_per_trajectory_loop']:.1f}x per-trajectory loop, "
+                f"{r['speedup_vs_per_state_loop']:.1f}x per-state loop "
+                f"(on {r['per_state_loop_trajectories']} traj)",
+            )
+        )
+    _emit(res, as_json, rows)

@@ -227,9 +227,9 @@ def _bad_inputs(d, gt):
     )
     cases["no arm"] = ([gt_h5], "--arm is required")
     (d / "hnn.pt").write_bytes(b"not loadable here")
-    cases["hnn module absent"] = (
+    cases["corrupted hnn checkpoint"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", str(d / "hnn.pt")],
-        "HNN checkpoints need the hnn module",
+        "is not a readable hamcheck checkpoint",
     )
     cases["unknown hamiltonian"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", "nonsense"],

@@ -113,9 +113,12 @@ def load_checkpoint(
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle, zip and EOF errors all mean "not a readable file"
-        reason = " ".join(str(exc).split())[:200]
+        # torch's own text suggests weights_only=False, the one thing not to do with a file
+        # of unknown origin: name the error class only.
         raise InputError(
-            f"{path} is not a readable hamcheck checkpoint (corrupted or truncated?): {reason}"
+            f"{path} is not a readable hamcheck checkpoint: corrupted, truncated, or holding "
+            f"objects other than tensors and plain containers ({type(exc).__name__}; "
+            "nothing in it was executed)"
         ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise InputError(f"{path} is not a hamcheck checkpoint (no '{FORMAT}' header)")

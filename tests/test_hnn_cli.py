@@ -59,3 +59,9 @@ def test_train_hnn_end_to_end_and_resume(tmp_path):
     assert json.loads((tmp_path / "hnn.accuracy.json").read_text())["epochs"] == 3
     r = run_hamcheck(*args, "--resume", "--seed", "4", "--arm", "2dof")
     assert r.returncode == 2 and "seed" in r.stderr
+    # the checkpoint serves `hamcheck score` as its Hamiltonian, σ_q, σ_p included
+    r = run_hamcheck(
+        "score", str(data), "--arm", "2dof", "--hamiltonian", str(out), "--json", "--quiet"
+    )
+    assert r.returncode == 0, r.stderr
+    assert str(out) in r.stdout and "hamres_robust" in r.stdout

@@ -22,8 +22,15 @@ from typing import Any
 from hamcheck.errors import RegistryError
 
 # Built-in names per kind. Adding a built-in is one line here; nothing is imported until used.
-BUILTIN_GENERATORS: dict[str, str] = {}
-BUILTIN_GUIDANCE: dict[str, str] = {}
+BUILTIN_GENERATORS: dict[str, str] = {
+    "dpf": "hamcheck.generators.dpf:DPF",
+    "transformer": "hamcheck.generators.transformer:TransformerDiffusion",
+}
+BUILTIN_GUIDANCE: dict[str, str] = {
+    "none": "hamcheck.guidance.none:NoGuidance",
+    "gradient": "hamcheck.guidance.gradient:GradientGuidance",
+    "snis": "hamcheck.guidance.snis:SNISGuidance",
+}
 BUILTIN_ORACLES: dict[str, str] = {
     "mujoco": "hamcheck.oracles.mujoco:MujocoOracle",
     "pinocchio": "hamcheck.oracles.pinocchio:PinocchioHamiltonian",

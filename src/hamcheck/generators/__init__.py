@@ -1,0 +1,1 @@
+"""Trajectory generators: the protocol in ``base`` and the built-in implementations."""

@@ -1,0 +1,214 @@
+"""The DDIM sampling loop (Song et al., 2020), apart from the network and the guidance.
+
+The three pieces meet through two small interfaces (diffusers' model / scheduler / guider):
+
+- a ``denoise(x, k, step) -> ε̂`` callable that the generator builds around its network (it
+  knows the torques, time positions and context subsets; ``x`` may hold r·B rows, r copies of
+  each trajectory, for SNIS candidates);
+- a guidance object with ``step(step: DDIMStep, sampler: DDIMSampler) -> StepResult``
+  (:mod:`hamcheck.guidance`); :class:`hamcheck.guidance.none.NoGuidance` is the plain update.
+
+Latents are normalised states [B, N, S]. Observed pairs (the initial state, an optional
+prefix) are imposed on every latent at its noise level and on every clean estimate, and set
+exactly on the result, so each sample starts at (q0, p0) to the last bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from hamcheck.nn.diffusion import CosineSchedule
+
+Denoise = Callable[[torch.Tensor, int, int], torch.Tensor]
+
+
+def ddim_timesteps(diffusion_steps: int, steps: int) -> list[int]:
+    """``steps`` diffusion indices from K-1 down to 0, evenly spaced (rounded), K-1 included."""
+    if not 1 <= steps <= diffusion_steps:
+        raise ValueError(f"DDIM steps must be in 1..{diffusion_steps}, got {steps}")
+    if steps == 1:
+        return [diffusion_steps - 1]
+    grid = np.round(np.linspace(0, diffusion_steps - 1, steps)).astype(int)
+    return [int(k) for k in np.unique(grid)[::-1]]
+
+
+def ddim_sigma(eta: float, ab: float, ab_prev: float) -> float:
+    """DDIM's σ_k = η √((1-ᾱ_prev)/(1-ᾱ_k)) √(1 - ᾱ_k/ᾱ_prev); η = 1 is the DDPM posterior."""
+    if eta == 0.0:
+        return 0.0
+    return float(eta * np.sqrt((1 - ab_prev) / (1 - ab)) * np.sqrt(1 - ab / ab_prev))
+
+
+@dataclass
+class Observed:
+    """Known pairs: query positions ``index`` [n_obs] with normalised clean states ``values``
+    [B, n_obs, S]; ``noise`` [B, n_obs, S] is the fixed ε that brings them to any level k."""
+
+    index: torch.Tensor
+    values: torch.Tensor
+    noise: torch.Tensor
+
+    def impose(self, x: torch.Tensor, ab: float) -> torch.Tensor:
+        """x [r·B, N, S] with the observed rows at noise level ᾱ = ``ab`` (1 = clean)."""
+        reps = x.shape[0] // self.values.shape[0]
+        values = self.values.repeat_interleave(reps, 0) if reps > 1 else self.values
+        noise = self.noise.repeat_interleave(reps, 0) if reps > 1 else self.noise
+        x = x.clone()
+        x[:, self.index] = (ab**0.5) * values + ((1 - ab) ** 0.5) * noise
+        return x
+
+
+@dataclass
+class DDIMStep:
+    """What guidance sees at one step: latent x at level k, ε̂ and the clean estimate x0."""
+
+    index: int  # position in the grid, 0 = noisiest
+    count: int  # number of steps in the grid
+    k: int
+    k_prev: int  # -1 for the last step (to the clean sample)
+    ab: float
+    ab_prev: float
+    sigma: float  # the sampler's σ_k for its η
+    x: torch.Tensor
+    eps: torch.Tensor
+    x0: torch.Tensor
+
+    @property
+    def is_last(self) -> bool:
+        return self.k_prev < 0
+
+
+@dataclass
+class StepResult:
+    """The next latent, and optionally ε̂ of that latent at k_prev (SNIS computed it already
+    for the chosen candidate; the sampler then skips the denoiser call of the next step)."""
+
+    x_prev: torch.Tensor
+    eps_prev: torch.Tensor | None = None
+
+
+class DDIMSampler:
+    """Configurable DDIM: ``steps`` (default 20) with K-1 in the grid, η, clean-estimate clip.
+
+    ``clip`` (normalised units) bounds the clean estimate, after which ε̂ is recomputed from
+    it so that the update stays a DDIM step (as diffusers does); None disables it. Near
+    k = K-1 the cosine schedule has √ᾱ ~ 1e-4, so the unclipped estimate is ε̂ error x 1e4.
+    """
+
+    def __init__(
+        self,
+        schedule: CosineSchedule,
+        steps: int = 20,
+        eta: float = 0.0,
+        clip: float | None = 5.0,
+    ) -> None:
+        if eta < 0:
+            raise ValueError(f"DDIM eta must be >= 0, got {eta}")
+        if clip is not None and clip <= 0:
+            raise ValueError(f"clip must be positive or None, got {clip}")
+        self.schedule = schedule
+        self.steps = int(steps)
+        self.eta = float(eta)
+        self.clip = clip
+        self.timesteps = ddim_timesteps(schedule.steps, self.steps)
+        # Set for the duration of one ``sample`` call, for guidance to use.
+        self.observed: Observed | None = None
+        self.noise_generator: torch.Generator | None = None
+        self.select_generator: torch.Generator | None = None
+        self.denoise: Denoise | None = None
+        self.problem: Any = None
+
+    def settings(self) -> dict[str, Any]:
+        return {"steps": self.steps, "eta": self.eta, "clip": self.clip}
+
+    def ab(self, k: int) -> float:
+        return float(self.schedule.ab(k))
+
+    # -- the pieces of one step, used by the loop and by guidance -------------------------
+
+    def clean(
+        self, x: torch.Tensor, eps: torch.Tensor, k: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(x0, ε̂) from x at level k: eq. 13, clipped, observed pairs set clean."""
+        ab = self.ab(k)
+        x0 = (x - (1 - ab) ** 0.5 * eps) / ab**0.5
+        changed = False
+        if self.clip is not None:
+            x0 = x0.clamp(-self.clip, self.clip)
+            changed = True
+        if self.observed is not None:
+            x0 = self.observed.impose(x0, 1.0)
+            changed = True
+        if changed:  # keep (x, x0, ε̂) consistent: ε̂ = the noise that maps x0 to x
+            eps = (x - ab**0.5 * x0) / (1 - ab) ** 0.5
+        return x0, eps
+
+    def update(
+        self,
+        x0: torch.Tensor,
+        eps: torch.Tensor,
+        ab_prev: float,
+        sigma: float,
+        noise: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """x_prev = √ᾱ_prev x0 + √(1-ᾱ_prev-σ²) ε̂ + σ z (eq. 15; η = 0 drops the σ terms)."""
+        coef = max(1 - ab_prev - sigma**2, 0.0) ** 0.5
+        x_prev = ab_prev**0.5 * x0 + coef * eps
+        if sigma > 0:
+            x_prev = x_prev + sigma * noise
+        if self.observed is not None:
+            x_prev = self.observed.impose(x_prev, ab_prev)
+        return x_prev
+
+    def draw_noise(self, shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
+        return torch.randn(shape, generator=self.noise_generator, dtype=like.dtype).to(like.device)
+
+    # -- the loop --------------------------------------------------------------------------
+
+    def sample(
+        self,
+        denoise: Denoise,
+        x_init: torch.Tensor,
+        guidance: Any,
+        noise_generator: torch.Generator,
+        observed: Observed | None = None,
+        problem: Any = None,
+        select_generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Run the grid from x_init ~ N(0, I) [B, N, S]; returns the clean sample [B, N, S].
+
+        ``noise_generator`` draws DDIM noise (and SNIS candidates), ``select_generator`` the
+        SNIS choices, so guidance that draws nothing leaves the noise stream untouched.
+        ``problem`` (a :class:`hamcheck.guidance.base.GuidanceProblem`) is for guidance.
+        """
+        self.observed, self.noise_generator, self.denoise = observed, noise_generator, denoise
+        self.problem, self.select_generator = problem, select_generator
+        try:
+            x = x_init
+            k0 = self.timesteps[0]
+            if observed is not None:
+                x = observed.impose(x, self.ab(k0))
+            cached: torch.Tensor | None = None
+            for i, k in enumerate(self.timesteps):
+                k_prev = self.timesteps[i + 1] if i + 1 < len(self.timesteps) else -1
+                ab, ab_prev = self.ab(k), self.ab(k_prev)
+                eps = cached if cached is not None else denoise(x, k, i)
+                x0, eps = self.clean(x, eps, k)
+                step = DDIMStep(
+                    i, len(self.timesteps), k, k_prev, ab, ab_prev,
+                    ddim_sigma(self.eta, ab, ab_prev) if k_prev >= 0 else 0.0,
+                    x, eps, x0,
+                )  # fmt: skip
+                result = guidance.step(step, self)
+                x, cached = result.x_prev, result.eps_prev
+            if observed is not None:
+                x = observed.impose(x, 1.0)
+            return x
+        finally:
+            self.observed = self.noise_generator = self.denoise = None
+            self.problem = self.select_generator = None

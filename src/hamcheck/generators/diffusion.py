@@ -1,0 +1,191 @@
+"""What the two diffusion generators (``dpf``, ``transformer``) share: loading a checkpoint,
+turning a :class:`SampleRequest` into a DDIM run, and back into :class:`Trajectories`.
+
+Randomness is a function of ``request.seed`` only: one torch generator for the initial noise
+and the DDIM / SNIS candidate noise, one for the DPF context subsets, one for SNIS choices.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hamcheck.errors import InputError
+from hamcheck.generators.base import check_sample
+from hamcheck.generators.ddim import DDIMSampler, Observed
+from hamcheck.guidance.base import GuidanceProblem
+from hamcheck.nn.diffusion_model import DiffusionModel
+from hamcheck.types import SampleRequest, Trajectories
+
+SAMPLER_OPTIONS = {"steps", "eta", "clip"}
+
+
+def resolve_guidance(guidance: Any) -> Any:
+    """None / a registered name / a strategy object -> a strategy object."""
+    if guidance is None:
+        from hamcheck.guidance.none import NoGuidance
+
+        return NoGuidance()
+    if isinstance(guidance, str):
+        from hamcheck import registry
+
+        return registry.get("guidance", guidance)()
+    if not callable(getattr(guidance, "step", None)):
+        raise InputError(f"{type(guidance).__name__} is not a guidance strategy (no step())")
+    return guidance
+
+
+def load_diffusion_checkpoint(
+    path: str | Path, kind: str, arm: Any, weights: str = "ema"
+) -> tuple[DiffusionModel, Any]:
+    """(model in eval mode, checkpoint); ``weights`` = "ema" (default) or "raw"."""
+    from hamcheck.nn.checkpoint import load_checkpoint
+
+    ckpt = load_checkpoint(path, kind=kind, arm=arm)
+    if weights not in ("ema", "raw"):
+        raise InputError(f"weights must be 'ema' or 'raw', got {weights!r}")
+    try:
+        model = DiffusionModel.from_config(ckpt.config["model"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path} has an incomplete {kind} config: {exc}") from None
+    prefix = "ema." if weights == "ema" else "model."
+    state = {k[len(prefix) :]: v for k, v in ckpt.tensors.items() if k.startswith(prefix)}
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"{path} does not match its own architecture: {first}") from None
+    return model.eval(), ckpt
+
+
+class DiffusionGenerator:
+    """Shared sampling; subclasses say how the network sees a request (``_layout``/``_context``)."""
+
+    name = "diffusion"
+    kind = "diffusion"
+    extra_options: frozenset[str] = frozenset()
+
+    def __init__(
+        self,
+        model: DiffusionModel,
+        arm: Any = None,
+        steps: int = 20,
+        eta: float = 0.0,
+        clip: float | None = 5.0,
+        device: str = "cpu",
+        checkpoint: Any = None,
+    ) -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.arm = arm
+        self.sampler = DDIMSampler(self.model.schedule, steps=steps, eta=eta, clip=clip)
+        self.checkpoint = checkpoint
+
+    @classmethod
+    def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> DiffusionGenerator:
+        if checkpoint is None:
+            raise InputError(
+                f"generator {cls.name!r} needs a checkpoint (hamcheck train {cls.kind})"
+            )
+        unknown = set(options) - SAMPLER_OPTIONS - cls.extra_options - {"device", "weights"}
+        if unknown:
+            known = ", ".join(sorted(SAMPLER_OPTIONS | cls.extra_options | {"device", "weights"}))
+            raise InputError(
+                f"unknown {cls.name} options: {', '.join(sorted(unknown))} (known: {known})"
+            )
+        if isinstance(arm, str):
+            from hamcheck.arms import load as load_arm
+
+            arm = load_arm(arm)
+        weights = options.pop("weights", "ema")
+        model, ckpt = load_diffusion_checkpoint(checkpoint, cls.kind, arm, weights)
+        return cls(model, arm=arm, checkpoint=ckpt, **options)
+
+    # -- hooks for subclasses ------------------------------------------------------------
+
+    def _length(self, request_length: int) -> int:
+        """Rows the network generates for a request of ``request_length`` rows."""
+        return request_length
+
+    def _context(self, n: int, length: int, gen: torch.Generator) -> list[torch.Tensor] | None:
+        """Per DDIM step, context query indices [B, Nc] (None: the network takes none)."""
+        return None
+
+    # -- sampling --------------------------------------------------------------------------
+
+    def _check(self, request: SampleRequest) -> None:
+        dof = self.model.dof
+        if request.q0.shape[1] != dof:
+            raise InputError(
+                f"{self.name} model is for {dof} dof, the request has {request.q0.shape[1]}"
+            )
+        if request.tau.shape[2] != self.model.arch.tau_dim:
+            raise InputError(
+                f"{self.name} model takes {self.model.arch.tau_dim} torques, "
+                f"the request has {request.tau.shape[2]}"
+            )
+
+    def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:
+        self._check(request)
+        strategy = resolve_guidance(guidance)
+        model, dev = self.model, self.device
+        b, t = request.n, request.length
+        n = self._length(t)
+        dtype = next(model.parameters()).dtype
+        tau_phys = torch.as_tensor(request.tau, dtype=dtype, device=dev)
+        if n > t:  # fixed-length network: hold the last torque over the rows to be trimmed
+            tau_phys = torch.cat([tau_phys, tau_phys[:, -1:].expand(-1, n - t, -1)], dim=1)
+        tau_n = model.torques.normalise(tau_phys)
+        pos = model.positions(n, request.dt, dev).expand(b, -1)
+        s0 = torch.as_tensor(np.concatenate([request.q0, request.p0], -1), dtype=dtype, device=dev)
+
+        seed = request.seed
+        noise_gen = torch.Generator().manual_seed(seed)
+        context_gen = torch.Generator().manual_seed(seed + 1_000_003)
+        select_gen = torch.Generator().manual_seed(seed + 2_000_006)
+        x_init = torch.randn((b, n, model.arch.state_dim), generator=noise_gen).to(dev, dtype)
+        observed = Observed(
+            index=torch.zeros(1, dtype=torch.long, device=dev),
+            values=model.states.normalise(s0).unsqueeze(1),
+            noise=torch.randn((b, 1, model.arch.state_dim), generator=noise_gen).to(dev, dtype),
+        )
+        contexts = self._context(b, n, context_gen)
+
+        def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
+            reps = x.shape[0] // b
+            rep = (lambda a: a.repeat_interleave(reps, 0)) if reps > 1 else (lambda a: a)
+            kk = torch.full((x.shape[0],), k, dtype=torch.long, device=dev)
+            context = None
+            if contexts is not None:
+                idx = rep(contexts[step]).to(dev)
+                ctx_states = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
+                context = (ctx_states, torch.gather(rep(pos), 1, idx))
+            with torch.no_grad():
+                return model(x, kk, rep(pos), rep(tau_n), context)
+
+        problem = GuidanceProblem(
+            unnormalise=model.states.unnormalise,
+            tau=tau_phys,
+            rows=t,  # the energy judges the requested rows only, not a fixed-length trim
+            dt=request.dt,
+            dof=model.dof,
+            arm=self.arm if self.arm is not None else request.arm,
+        )
+        x = self.sampler.sample(
+            denoise, x_init, strategy, noise_gen, observed, problem, select_generator=select_gen
+        )
+        states = model.states.unnormalise(x[:, :t]).double().cpu().numpy()
+        d = model.dof
+        q, p = states[..., :d].copy(), states[..., d:].copy()
+        q[:, 0], p[:, 0] = request.q0, request.p0  # exact, not a float32 round trip
+        meta = {
+            "generator": self.name,
+            "guidance": getattr(strategy, "name", type(strategy).__name__),
+            "seed": seed,
+            "sampler": self.sampler.settings(),
+        }
+        traj = Trajectories(q=q, p=p, tau=np.asarray(request.tau), dt=request.dt, meta=meta)
+        return check_sample(request, traj)

@@ -1,0 +1,1 @@
+"""Guidance strategies and the one-step Hamiltonian prediction energy of eq. 11-12."""

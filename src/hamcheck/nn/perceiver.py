@@ -1,0 +1,120 @@
+"""The DPF denoiser: Perceiver IO with AdaLN causal conditioning (paper §3.1, Table 1).
+
+Tokens (context and query alike) are noisy normalised state ⊕ Fourier encoding of the
+diffusion step ⊕ sinusoidal encoding of the absolute time position. The encoder reads the
+context tokens into a learned latent array (1 cross-attention + self-attention blocks); the
+decoder lets the query tokens read the latents (1 cross-attention) and then attend to each
+other (``decoder_self_blocks``; 0 makes the cost linear in the number of queries). Torques
+enter only through the causal conditioning of eq. 5: h_{t_i} fuses embeddings of τ_{t_{i-1}}
+and the noisy s_{t_{i-1}} (h_1 learned) and modulates every decoder block (adaLN-Zero).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+from hamcheck.nn.blocks import AdaLNBlock, Block, mlp
+from hamcheck.nn.diffusion import DEFAULT_STEPS, fourier_step_encoding, sinusoidal_time_encoding
+
+
+@dataclass(frozen=True)
+class PerceiverConfig:
+    """Architecture of the DPF network; the defaults are Table 1 (the ``paper`` preset)."""
+
+    state_dim: int
+    tau_dim: int
+    latents: int = 256
+    dim: int = 256
+    encoder_self_blocks: int = 8
+    decoder_self_blocks: int = 4
+    heads: int = 8
+    head_dim: int = 32
+    ff_mult: int = 4
+    step_bands: int = 64
+    time_bands: int = 32
+    adaln_dim: int = 256
+    diffusion_steps: int = DEFAULT_STEPS
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class CausalConditioning(nn.Module):
+    """h_{t_i} = fuse(MLP_τ(τ_{t_{i-1}}), MLP_s(s_{t_{i-1}})) for i >= 2; h_{t_1} learned."""
+
+    def __init__(self, state_dim: int, tau_dim: int, dim: int) -> None:
+        super().__init__()
+        self.embed_tau = mlp(tau_dim, dim)
+        self.embed_state = mlp(state_dim, dim)
+        self.fuse = mlp(2 * dim, dim)
+        self.first = nn.Parameter(torch.zeros(dim))
+        nn.init.normal_(self.first, std=0.02)
+
+    def forward(self, states: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        """states [B, N, S] (noisy, in query order), tau [B, N, dτ] -> h [B, N, dim]."""
+        prev = self.fuse(
+            torch.cat([self.embed_tau(tau[:, :-1]), self.embed_state(states[:, :-1])], dim=-1)
+        )
+        first = self.first.expand(states.shape[0], 1, -1).to(prev.dtype)
+        return torch.cat([first, prev], dim=1)
+
+
+class PerceiverDenoiser(nn.Module):
+    """ε_θ(k, C_k, Q_k, τ_q): predicts the noise of the query states."""
+
+    def __init__(self, config: PerceiverConfig) -> None:
+        super().__init__()
+        self.config = c = config
+        token_dim = c.state_dim + 2 * c.step_bands + 2 * c.time_bands
+        self.embed_context = nn.Linear(token_dim, c.dim)
+        self.embed_query = nn.Linear(token_dim, c.dim)
+        self.latents = nn.Parameter(torch.randn(c.latents, c.dim) * 0.02)
+        self.encoder_cross = Block(c.dim, c.heads, c.head_dim, c.ff_mult, source_dim=c.dim)
+        self.encoder_self = nn.ModuleList(
+            Block(c.dim, c.heads, c.head_dim, c.ff_mult) for _ in range(c.encoder_self_blocks)
+        )
+        self.causal = CausalConditioning(c.state_dim, c.tau_dim, c.adaln_dim)
+        self.decoder_cross = AdaLNBlock(
+            c.dim, c.heads, c.head_dim, c.ff_mult, c.adaln_dim, source_dim=c.dim
+        )
+        self.decoder_self = nn.ModuleList(
+            AdaLNBlock(c.dim, c.heads, c.head_dim, c.ff_mult, c.adaln_dim)
+            for _ in range(c.decoder_self_blocks)
+        )
+        self.out = nn.Sequential(nn.LayerNorm(c.dim), nn.Linear(c.dim, c.state_dim))
+
+    def tokens(self, states: torch.Tensor, k: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        c = self.config
+        step = fourier_step_encoding(k, c.step_bands, c.diffusion_steps)  # [B, 2·bands]
+        step = step.unsqueeze(1).expand(-1, states.shape[1], -1).to(states.dtype)
+        time = sinusoidal_time_encoding(pos, c.time_bands).to(states.dtype)
+        return torch.cat([states, step, time], dim=-1)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        k: torch.Tensor,
+        pos: torch.Tensor,
+        tau: torch.Tensor,
+        context: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """x [B, N, S] noisy queries, k [B] steps, pos [B, N] time positions, tau [B, N, dτ];
+        context = (states [B, Nc, S], pos [B, Nc]) noised at the same k -> ε̂ [B, N, S]."""
+        if context is None:
+            raise ValueError("the DPF denoiser needs a context set (at least one pair)")
+        ctx_states, ctx_pos = context
+        ctx = self.embed_context(self.tokens(ctx_states, k, ctx_pos))
+        latents = self.latents.expand(x.shape[0], -1, -1).to(x.dtype)
+        latents = self.encoder_cross(latents, ctx)
+        for block in self.encoder_self:
+            latents = block(latents)
+        h = self.causal(x, tau)
+        z = self.embed_query(self.tokens(x, k, pos))
+        z = self.decoder_cross(z, h, latents)
+        for block in self.decoder_self:
+            z = block(z, h)
+        return self.out(z)

@@ -1,0 +1,67 @@
+"""The Transformer diffusion baseline (paper Appendix A, Table 3).
+
+Each token is noisy normalised state ⊕ torque ⊕ Fourier diffusion step ⊕ sinusoidal time;
+Linear + LayerNorm to ``dim``, ``layers`` pre-LN encoder blocks, LayerNorm + Linear back to
+the state dimension. No latent bottleneck, no context/query split, no AdaLN: it sees the
+whole fixed-length trajectory at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+from hamcheck.nn.blocks import Block
+from hamcheck.nn.diffusion import DEFAULT_STEPS, fourier_step_encoding, sinusoidal_time_encoding
+
+
+@dataclass(frozen=True)
+class TransformerConfig:
+    """Defaults are Table 3 (the ``paper`` preset); ``length`` is the fixed trajectory length."""
+
+    state_dim: int
+    tau_dim: int
+    length: int = 1000
+    dim: int = 256
+    layers: int = 4
+    heads: int = 8
+    head_dim: int = 32
+    ff_mult: int = 4
+    step_bands: int = 64
+    time_bands: int = 32
+    diffusion_steps: int = DEFAULT_STEPS
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class TransformerDenoiser(nn.Module):
+    def __init__(self, config: TransformerConfig) -> None:
+        super().__init__()
+        self.config = c = config
+        token_dim = c.state_dim + c.tau_dim + 2 * c.step_bands + 2 * c.time_bands
+        self.embed = nn.Sequential(nn.Linear(token_dim, c.dim), nn.LayerNorm(c.dim))
+        self.blocks = nn.ModuleList(
+            Block(c.dim, c.heads, c.head_dim, c.ff_mult) for _ in range(c.layers)
+        )
+        self.out = nn.Sequential(nn.LayerNorm(c.dim), nn.Linear(c.dim, c.state_dim))
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        k: torch.Tensor,
+        pos: torch.Tensor,
+        tau: torch.Tensor,
+        context: Any = None,  # unused: the baseline has no context set
+    ) -> torch.Tensor:
+        c = self.config
+        step = fourier_step_encoding(k, c.step_bands, c.diffusion_steps)
+        step = step.unsqueeze(1).expand(-1, x.shape[1], -1).to(x.dtype)
+        time = sinusoidal_time_encoding(pos, c.time_bands).to(x.dtype)
+        z = self.embed(torch.cat([x, tau.to(x.dtype), step, time], dim=-1))
+        for block in self.blocks:
+            z = block(z)
+        return self.out(z)

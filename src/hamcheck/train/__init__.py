@@ -1,0 +1,1 @@
+"""Training loops and presets (tiny / cpu / paper). Modules import torch themselves."""

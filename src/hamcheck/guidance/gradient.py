@@ -1,0 +1,110 @@
+"""``gradient``: a step on the clean estimate along -∇E (eq. 14-15, Steered Diffusion).
+
+    x̃0 = x̂0 - η √(1-ᾱ_k) ∇_{x̂0} E(x̂0; τ),   x_{k-1} = √ᾱ_{k-1} x̃0 + √(1-ᾱ_{k-1}) ε̂
+
+E is physical (eq. 11-12 with the request's Δt); its gradient is taken with respect to the
+*normalised* clean estimate the sampler works on (autograd through the un-normalisation).
+Defaults are the paper's one-step rule (η = 0.01, one step, every DDIM step); the options
+give the paper authors' practical variant: ``normalize`` the gradient (unit L2 norm per
+trajectory), repeat it ``inner_steps`` times, and only on a ``window`` of the DDIM steps.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from hamcheck.errors import InputError
+from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult
+from hamcheck.guidance.base import EnergyGuidance
+
+NORMALIZE = ("none", "l2")
+
+
+def parse_window(window: Any) -> slice | None:
+    """None (every step), a (start, stop) pair or a "start:stop" string over grid indices
+    (0 = the noisiest step; Python slice rules, so "-5:" is the last five steps)."""
+    if window is None or window == "":
+        return None
+    if isinstance(window, slice):
+        return window
+    if isinstance(window, str):
+        parts = window.split(":")
+        if len(parts) != 2:
+            raise InputError(f"window must look like 'start:stop', got {window!r}")
+        try:
+            bounds = [int(p) if p.strip() else None for p in parts]
+        except ValueError:
+            raise InputError(f"window must look like 'start:stop', got {window!r}") from None
+        return slice(*bounds)
+    try:
+        start, stop = window
+    except (TypeError, ValueError):
+        raise InputError(f"window must be (start, stop) or 'start:stop', got {window!r}") from None
+    return slice(start, stop)
+
+
+class GradientGuidance(EnergyGuidance):
+    name = "gradient"
+
+    def __init__(
+        self,
+        energy: Any = None,
+        eta: float = 0.01,
+        normalize: bool | str = False,
+        inner_steps: int = 1,
+        window: Any = None,
+    ) -> None:
+        super().__init__(energy)
+        if eta < 0:
+            raise InputError(f"gradient guidance eta must be >= 0, got {eta}")
+        if inner_steps < 1:
+            raise InputError(f"inner_steps must be >= 1, got {inner_steps}")
+        normalize = {True: "l2", False: "none"}.get(normalize, normalize)
+        if normalize not in NORMALIZE:
+            raise InputError(f"normalize must be one of {NORMALIZE}, got {normalize!r}")
+        self.eta = float(eta)
+        self.normalize = normalize
+        self.inner_steps = int(inner_steps)
+        self.window = parse_window(window)
+
+    def settings(self) -> dict[str, Any]:
+        w = self.window
+        return {
+            "name": self.name,
+            "eta": self.eta,
+            "normalize": self.normalize,
+            "inner_steps": self.inner_steps,
+            "window": None if w is None else f"{w.start or ''}:{w.stop or ''}",
+        }
+
+    def active(self, step: DDIMStep) -> bool:
+        return self.window is None or step.index in range(step.count)[self.window]
+
+    def guide(self, x0: torch.Tensor, step: DDIMStep, sampler: DDIMSampler) -> torch.Tensor:
+        """x̃0 after ``inner_steps`` steps of size η√(1-ᾱ_k) along -∇E (or its unit direction)."""
+        problem = sampler.problem
+        source = self.source(problem)
+        if not source.differentiable:
+            raise InputError(
+                f"gradient guidance needs a differentiable energy; {source.label} is not "
+                "(use snis, or an HNN / torch Hamiltonian)"
+            )
+        size = self.eta * (1 - step.ab) ** 0.5
+        for _ in range(self.inner_steps):
+            with torch.enable_grad():
+                leaf = x0.detach().requires_grad_(True)
+                (grad,) = torch.autograd.grad(problem.energy(source, leaf).sum(), leaf)
+            if self.normalize == "l2":
+                norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
+                grad = grad / norm.reshape(-1, 1, 1)
+            x0 = x0.detach() - size * grad
+            if sampler.observed is not None:  # the known pairs are not the energy's to move
+                x0 = sampler.observed.impose(x0, 1.0)
+        return x0
+
+    def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
+        x0 = self.guide(step.x0, step, sampler) if self.active(step) else step.x0
+        noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
+        return StepResult(sampler.update(x0, step.eps, step.ab_prev, step.sigma, noise))

@@ -1,0 +1,83 @@
+"""``snis``: self-normalised importance sampling over M candidate latents (eq. 16-17).
+
+At each DDIM step (but the last), M candidates of the next latent are drawn with DDIM noise
+σ_k, their clean estimates come from one batched denoiser pass over all B·M candidates, and
+one candidate per trajectory is kept by a categorical draw with weights ∝ exp(-λ E) (computed
+as a softmax, i.e. with log-sum-exp). The chosen candidate's ε̂ is handed back to the
+sampler, so the next step does not evaluate the network again for it.
+
+σ_k: the paper uses "the DDIM noise σ_k" and is silent on η; with the usual η = 0 σ_k is 0
+and all M candidates coincide, so SNIS would do nothing. Here the candidates use their own
+``eta`` (default 1.0: DDPM's posterior σ_k), independent of the sampler's η; ``eta=None``
+uses the sampler's σ_k (paper-literal; a no-op at η = 0). The last step (to the clean sample)
+has σ = 0 and no candidates. SNIS needs no gradients: any energy source works, the
+Pinocchio oracle included.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from hamcheck.errors import InputError
+from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult, ddim_sigma
+from hamcheck.guidance.base import EnergyGuidance
+
+
+class SNISGuidance(EnergyGuidance):
+    name = "snis"
+
+    def __init__(
+        self, energy: Any = None, m: int = 4, lam: float = 1.0, eta: float | None = 1.0
+    ) -> None:
+        super().__init__(energy)
+        if int(m) < 1:
+            raise InputError(f"SNIS needs at least one candidate, got m={m}")
+        if lam < 0:
+            raise InputError(f"SNIS lambda must be >= 0, got {lam}")
+        if eta is not None and eta < 0:
+            raise InputError(f"SNIS eta must be >= 0 or None, got {eta}")
+        self.m = int(m)
+        self.lam = float(lam)
+        self.eta = None if eta is None else float(eta)
+        self.last_weights: torch.Tensor | None = None  # [B, M] of the latest step, for study
+
+    def settings(self) -> dict[str, Any]:
+        return {"name": self.name, "m": self.m, "lam": self.lam, "eta": self.eta}
+
+    def sigma(self, step: DDIMStep) -> float:
+        if self.eta is None:
+            return step.sigma
+        return ddim_sigma(self.eta, step.ab, step.ab_prev)
+
+    def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
+        if step.is_last:
+            return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, 0.0, None))
+        b, m = step.x.shape[0], self.m
+        sigma = self.sigma(step)
+        # Eq. 16, all B·M candidates at once (row b·M + j is candidate j of trajectory b).
+        noise = (
+            sampler.draw_noise((b, m, *step.x.shape[1:]), step.x).flatten(0, 1)
+            if sigma > 0
+            else None
+        )
+        x0 = step.x0.repeat_interleave(m, 0)
+        eps = step.eps.repeat_interleave(m, 0)
+        candidates = sampler.update(x0, eps, step.ab_prev, sigma, noise)
+        if m == 1:  # nothing to choose: exactly the unguided step with the same noise
+            return StepResult(candidates)
+        with torch.no_grad():
+            eps_next = sampler.denoise(candidates, step.k_prev, step.index + 1)
+            x0_next, _ = sampler.clean(candidates, eps_next, step.k_prev)
+            energy = sampler.problem.energy(self.source(sampler.problem), x0_next)
+        log_w = -self.lam * energy.reshape(b, m).double()
+        log_w = torch.nan_to_num(log_w, nan=-torch.inf)
+        # A trajectory whose every candidate is non-finite falls back to uniform weights.
+        log_w = torch.where(torch.isinf(log_w).all(1, keepdim=True), torch.zeros_like(log_w), log_w)
+        weights = torch.softmax(log_w, dim=1)  # eq. 17, normalised via log-sum-exp
+        self.last_weights = weights
+        pick = torch.multinomial(weights.cpu(), 1, generator=sampler.select_generator).squeeze(1)
+        rows = torch.arange(b) * m + pick
+        rows = rows.to(candidates.device)
+        return StepResult(candidates[rows], eps_next[rows])

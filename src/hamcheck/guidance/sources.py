@@ -1,0 +1,90 @@
+"""Where a guidance energy comes from: an HNN, any torch Hamiltonian, or a numpy oracle.
+
+Every source answers ``energy(q, p, tau, dt) -> E [B]`` (eq. 11-12, physical units) on torch
+tensors [B, T, d]. :class:`TorchEnergy` is differentiable (gradient guidance, SNIS);
+:class:`NumpyEnergy` wraps an object with numpy ``energy/grad`` (the Pinocchio oracle) and is
+not, which SNIS does not need. :func:`resolve_energy` turns a user's spec into a source.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hamcheck.errors import InputError
+
+
+class TorchEnergy:
+    """E from a differentiable torch Hamiltonian (SeparableHNN or H(q, p) callable)."""
+
+    differentiable = True
+
+    def __init__(self, hamiltonian: Any, label: str = "torch") -> None:
+        self.hamiltonian = hamiltonian
+        self.label = label
+
+    def energy(
+        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float
+    ) -> torch.Tensor:
+        from hamcheck.guidance.energy import hamiltonian_prediction_energy
+
+        return hamiltonian_prediction_energy(q, p, tau, dt, self.hamiltonian)
+
+
+class NumpyEnergy:
+    """E of eq. 11-12 from a numpy Hamiltonian's ``grad(q, p) -> (∂H/∂q, ∂H/∂p)``, float64.
+
+    Not differentiable: its result is detached (gradient guidance refuses such a source).
+    """
+
+    differentiable = False
+
+    def __init__(self, hamiltonian: Any, label: str = "numpy") -> None:
+        if not callable(getattr(hamiltonian, "grad", None)):
+            raise InputError(f"{type(hamiltonian).__name__} has no grad(q, p): not a Hamiltonian")
+        self.hamiltonian = hamiltonian
+        self.label = label
+
+    def energy(
+        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float
+    ) -> torch.Tensor:
+        qn, pn, taun = (x.detach().cpu().double().numpy() for x in (q, p, tau))
+        dh_dq, dh_dp = self.hamiltonian.grad(qn[:, :-1], pn[:, :-1])
+        q_pred = qn[:, :-1] + dt * np.asarray(dh_dp)
+        p_pred = pn[:, :-1] + dt * (taun[:, :-1] - np.asarray(dh_dq))
+        e = ((qn[:, 1:] - q_pred) ** 2).sum((1, 2)) + ((pn[:, 1:] - p_pred) ** 2).sum((1, 2))
+        return torch.from_numpy(e).to(device=q.device, dtype=q.dtype)
+
+
+def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
+    """A source from ``spec``: an existing source, ``"pinocchio"`` (needs ``arm``), a path to
+    an HNN checkpoint, a torch module / callable H(q, p), or a numpy Hamiltonian object."""
+    if isinstance(spec, TorchEnergy | NumpyEnergy):
+        return spec
+    if spec is None:
+        raise InputError(
+            "this guidance needs an energy: pass energy='pinocchio', an HNN checkpoint path, "
+            "or a Hamiltonian object"
+        )
+    if isinstance(spec, str | Path):
+        text = str(spec)
+        if text == "pinocchio":
+            if arm is None:
+                raise InputError("energy='pinocchio' needs the arm (it comes with the request)")
+            from hamcheck.oracles.pinocchio import PinocchioHamiltonian
+
+            return NumpyEnergy(PinocchioHamiltonian(arm), label="pinocchio")
+        from hamcheck.train.hnn import load_hnn
+
+        model, _ = load_hnn(text, arm=arm)
+        return TorchEnergy(model, label=f"hnn:{Path(text).name}")
+    if isinstance(spec, torch.nn.Module) or callable(getattr(spec, "torch_energy", None)):
+        return TorchEnergy(spec)
+    if callable(getattr(spec, "grad", None)) and callable(getattr(spec, "energy", None)):
+        return NumpyEnergy(spec)
+    if callable(spec):
+        return TorchEnergy(spec)
+    raise InputError(f"cannot use {type(spec).__name__} as a guidance energy")

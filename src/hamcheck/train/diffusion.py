@@ -1,0 +1,285 @@
+"""Training of the diffusion generators (Algorithm 1), shared by ``dpf`` and ``transformer``.
+
+Per step: a batch of trajectories, one diffusion step k per trajectory, ε-prediction loss on
+the query states. DPF: N_q ~ U(query_fractions · T) first rows as queries, N_c ~ U{1..N_q-1}
+first pairs as context, both noised at the same k. Transformer: the first L rows, whole.
+AdamW, linear warmup then cosine decay, gradient clipping, EMA weights (what sampling uses),
+a tqdm bar on stderr, and atomic checkpoints every ``checkpoint_every`` steps (and on
+Ctrl-C) that resume exactly: the batch of step i is a function of (seed, i, rank) only.
+
+Under ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel (gloo on
+CPU, nccl on CUDA); each rank draws its own share of the global batch and rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from hamcheck.errors import InputError
+from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
+from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
+from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
+
+
+@dataclass
+class TrainResult:
+    model: DiffusionModel  # EMA weights, eval mode
+    config: dict[str, Any]
+    losses: list[float]
+
+
+def lr_at(step: int, total: int, lr: float, warmup: int, min_lr: float) -> float:
+    """Linear warmup to ``lr`` over ``warmup`` steps, then cosine decay to ``min_lr``."""
+    if warmup > 0 and step < warmup:
+        return lr * (step + 1) / warmup
+    frac = (step - warmup) / max(total - warmup, 1)
+    return min_lr + 0.5 * (lr - min_lr) * (1 + math.cos(math.pi * min(frac, 1.0)))
+
+
+def query_counts(fractions: tuple[float, ...], length: int) -> list[int]:
+    """The N_q choices for data of ``length`` rows (at least 2: one context, one more)."""
+    return sorted({min(length, max(2, round(f * length))) for f in fractions})
+
+
+def _step_generator(seed: int, step: int, rank: int) -> torch.Generator:
+    return torch.Generator().manual_seed((seed * 1_000_003 + step) * 101 + rank)
+
+
+def diffusion_loss(
+    model: Any,
+    core: DiffusionModel,
+    states: torch.Tensor,
+    tau: torch.Tensor,
+    preset: DPFPreset | TransformerPreset,
+    gen: torch.Generator,
+) -> torch.Tensor:
+    """ε-prediction loss of one batch of normalised states [B, T, S] and torques [B, T, dτ]."""
+    b, length, s_dim = states.shape
+    dev = states.device
+    if isinstance(preset, DPFPreset):
+        choices = query_counts(preset.query_fractions, length)
+        n_q = choices[int(torch.randint(len(choices), (1,), generator=gen))]
+        n_c = int(torch.randint(1, n_q, (1,), generator=gen))
+    else:
+        n_q, n_c = core.arch.length, 0
+    s0, tau_q = states[:, :n_q], tau[:, :n_q]
+    k = torch.randint(core.schedule.steps, (b,), generator=gen).to(dev)
+    eps = torch.randn((b, n_q, s_dim), generator=gen).to(dev, s0.dtype)
+    x = core.schedule.add_noise(s0, eps, k).to(s0.dtype)
+    pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
+    context = None
+    if n_c:
+        if preset.context_noise == "shared":
+            ctx = x[:, :n_c]
+        else:  # eq. 6: the context gets its own noise draw at the same k
+            eps_c = torch.randn((b, n_c, s_dim), generator=gen).to(dev, s0.dtype)
+            ctx = core.schedule.add_noise(s0[:, :n_c], eps_c, k).to(s0.dtype)
+        context = (ctx, pos[:, :n_c])
+    pred = model(x, k, pos, tau_q, context)
+    return torch.nn.functional.mse_loss(pred, eps)
+
+
+def _distributed(device: str) -> tuple[int, int]:
+    """(rank, world size), initialising the process group under torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if device.startswith("cuda") else "gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
+    if arm is None or isinstance(arm, str):
+        return {"name": arm, "sha256": None, "dof": dof}
+    return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
+
+
+def _version() -> str:
+    import hamcheck
+
+    return hamcheck.__version__
+
+
+def _comparable(preset_dict: dict[str, Any]) -> dict[str, Any]:
+    """A preset without the knobs a resumed run may change (its length, checkpointing)."""
+    out = json.loads(json.dumps(preset_dict))  # tuples -> lists, as read back from a file
+    out["training"].pop("steps", None)
+    out["training"].pop("checkpoint_every", None)
+    return out
+
+
+def train_diffusion(
+    traj: Any,
+    preset: DPFPreset | TransformerPreset,
+    out: str | Path | None = None,
+    *,
+    seed: int = 0,
+    steps: int | None = None,
+    batch_size: int | None = None,
+    device: str = "cpu",
+    resume: bool = False,
+    arm: Any = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given."""
+    from hamcheck.train.hnn import data_sha256
+
+    changes = {k: v for k, v in {"steps": steps, "batch_size": batch_size}.items() if v}
+    if changes:
+        preset = replace(preset, training=replace(preset.training, **changes))
+    cfg_t = preset.training
+    rank, world = _distributed(device)
+    if cfg_t.batch_size % world:
+        raise InputError(f"batch size {cfg_t.batch_size} does not split over {world} processes")
+    if traj.tau.shape[2] < 1 or traj.length < 2:
+        raise InputError("diffusion training needs trajectories of at least 2 rows with torques")
+    if isinstance(preset, TransformerPreset) and traj.length < preset.length:
+        raise InputError(
+            f"the {preset.name} transformer trains on {preset.length} rows; the data has "
+            f"only {traj.length} (simulate longer trajectories or pick another preset)"
+        )
+    dof, tau_dim = traj.dof, traj.tau.shape[2]
+    dev = torch.device(device)
+    data_hash = data_sha256(traj)
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)  # same initial weights on every rank
+        core = DiffusionModel(preset.kind, preset.architecture(dof, tau_dim), dof, traj.dt)
+    q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
+    core.fit_normalisation(q, p, tau)
+    core = core.to(dev)
+    ema = copy.deepcopy(core).requires_grad_(False)
+    optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
+    start, losses = 0, []
+
+    def config(step: int) -> dict[str, Any]:
+        return {
+            "arm": _arm_info(arm, dof),
+            "model": core.config(),
+            "preset": preset.to_dict(),
+            "parameters": parameter_count(core.net),
+            "normalisation": {
+                "state_mean": core.states.mean.tolist(),
+                "state_std": core.states.std.tolist(),
+                "tau_mean": core.torques.mean.tolist(),
+                "tau_std": core.torques.std.tolist(),
+            },
+            "data": {"sha256": data_hash, "n": traj.n, "length": traj.length, "dt": traj.dt},
+            "training": {"seed": seed, "step": step, "world_size": world, "losses": losses[-100:]},
+            "hamcheck_version": _version(),
+        }
+
+    def save(step: int) -> None:
+        if out is None or rank != 0:
+            return
+        tensors = {f"model.{k}": v for k, v in core.state_dict().items()}
+        tensors.update({f"ema.{k}": v for k, v in ema.state_dict().items()})
+        save_checkpoint(out, preset.kind, config(step), tensors, optimizer.state_dict())
+
+    if resume:
+        if out is None or not Path(out).exists():
+            raise InputError(f"--resume: there is no checkpoint at {out} to continue")
+        ckpt = load_checkpoint(out, kind=preset.kind, arm=arm)
+        if ckpt.config.get("data", {}).get("sha256") != data_hash:
+            raise InputError(f"{out} was trained on other data (data hash differs): no resume")
+        if _comparable(ckpt.config.get("preset", {})) != _comparable(preset.to_dict()):
+            raise InputError(f"{out} was trained with other preset settings: no resume")
+        if ckpt.config["training"]["seed"] != seed:
+            raise InputError(f"{out} was trained with seed {ckpt.config['training']['seed']}")
+        core.load_state_dict({k[6:]: v for k, v in ckpt.tensors.items() if k.startswith("model.")})
+        ema.load_state_dict({k[4:]: v for k, v in ckpt.tensors.items() if k.startswith("ema.")})
+        optimizer.load_state_dict(ckpt.optimizer)
+        start = int(ckpt.config["training"]["step"])
+        losses = list(ckpt.config["training"].get("losses", []))
+
+    model: Any = core
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        model = DistributedDataParallel(
+            core, device_ids=[dev.index] if dev.type == "cuda" else None
+        )
+
+    states = core.states.normalise(torch.cat([q, p], -1)).to(dev)
+    tau_n = core.torques.normalise(tau).to(dev)
+    local_batch = cfg_t.batch_size // world
+    bar = tqdm(
+        total=cfg_t.steps, initial=start, desc=f"train {preset.kind}", unit="step",
+        disable=not progress or rank != 0, file=sys.stderr,
+    )  # fmt: skip
+    step = start
+    try:
+        core.train()
+        for step in range(start, cfg_t.steps):
+            gen = _step_generator(seed, step, rank)
+            idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
+            lr = lr_at(step, cfg_t.steps, cfg_t.lr, cfg_t.warmup, cfg_t.min_lr)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            loss = diffusion_loss(model, core, states[idx], tau_n[idx], preset, gen)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)
+            optimizer.step()
+            _ema_update(ema, core, cfg_t.ema_decay, step)
+            losses.append(float(loss.detach()))
+            bar.update(1)
+            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{lr:.1e}")
+            if (step + 1) % cfg_t.checkpoint_every == 0 and step + 1 < cfg_t.steps:
+                save(step + 1)
+        step = cfg_t.steps
+    except KeyboardInterrupt:
+        save(step)  # resumable from the last completed step
+        raise
+    finally:
+        bar.close()
+    save(step)
+    return TrainResult(model=ema.eval(), config=config(step), losses=losses)
+
+
+@torch.no_grad()
+def _ema_update(ema: DiffusionModel, model: DiffusionModel, decay: float, step: int) -> None:
+    # Warm-up of the decay (1+n)/(10+n): early averages do not remember the random init.
+    d = min(decay, (1 + step) / (10 + step))
+    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
+        e.lerp_(p, 1 - d)
+    for e, b in zip(ema.buffers(), model.buffers(), strict=True):
+        e.copy_(b)
+
+
+def train_from_file(
+    data: str | Path, out: str | Path, kind: str, preset_name: str, **kwargs: Any
+) -> TrainResult:
+    """``hamcheck train dpf|transformer``: load the HDF5 dataset, train, write ``out``."""
+    from hamcheck.data import load
+    from hamcheck.train.diffusion_presets import diffusion_preset
+
+    traj = load(data)
+    arm = kwargs.pop("arm", None) or traj.meta.get("arm")
+    if isinstance(arm, str):
+        from hamcheck.arms import load as load_arm
+
+        arm = load_arm(arm)
+    return train_diffusion(traj, diffusion_preset(kind, preset_name), out, arm=arm, **kwargs)
+
+
+def summary(result: TrainResult) -> str:
+    losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
+    return (
+        f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "
+        f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}"
+    )

@@ -1,0 +1,163 @@
+"""Presets of the diffusion generators: ``tiny`` (tests, seconds), ``cpu`` (a 2-core machine,
+under an hour) and ``paper`` (Tables 1-3 exactly, for a GPU). No torch import here.
+
+Training length is in optimiser steps (``steps``), not epochs: the paper's 3000 epochs over
+40k trajectories at batch 128 are ~940k steps. ``query_fractions`` scales the paper's
+N_q ∈ {100, ..., 1000} to a dataset of any length T (N_q = round(f·T)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+PAPER_QUERY_FRACTIONS = tuple(j / 10 for j in range(1, 11))  # N_q = 100..1000 of T = 1000
+
+
+@dataclass(frozen=True)
+class DiffusionTraining:
+    """Optimisation settings shared by the DPF and the Transformer."""
+
+    batch_size: int
+    steps: int
+    lr: float
+    warmup: int
+    min_lr: float = 1e-6
+    weight_decay: float = 0.01
+    grad_clip: float = 1.0
+    ema_decay: float = 0.999
+    checkpoint_every: int = 1000
+    diffusion_steps: int = 1000
+
+
+@dataclass(frozen=True)
+class DPFPreset:
+    name: str
+    training: DiffusionTraining
+    latents: int
+    dim: int
+    encoder_self_blocks: int
+    decoder_self_blocks: int
+    heads: int
+    head_dim: int
+    ff_mult: int
+    adaln_dim: int
+    step_bands: int = 64
+    time_bands: int = 32
+    query_fractions: tuple[float, ...] = PAPER_QUERY_FRACTIONS
+    # "independent": context noised with its own ε_c (eq. 6-7 as written); "shared": the
+    # context pairs are the noisy queries themselves, as they are at sampling time.
+    context_noise: str = "independent"
+
+    kind = "dpf"
+
+    def architecture(self, dof: int, tau_dim: int) -> dict[str, Any]:
+        return {
+            "state_dim": 2 * dof,
+            "tau_dim": tau_dim,
+            "latents": self.latents,
+            "dim": self.dim,
+            "encoder_self_blocks": self.encoder_self_blocks,
+            "decoder_self_blocks": self.decoder_self_blocks,
+            "heads": self.heads,
+            "head_dim": self.head_dim,
+            "ff_mult": self.ff_mult,
+            "step_bands": self.step_bands,
+            "time_bands": self.time_bands,
+            "adaln_dim": self.adaln_dim,
+            "diffusion_steps": self.training.diffusion_steps,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TransformerPreset:
+    name: str
+    training: DiffusionTraining
+    length: int
+    dim: int
+    layers: int
+    heads: int
+    head_dim: int
+    ff_mult: int
+    step_bands: int = 64
+    time_bands: int = 32
+
+    kind = "transformer"
+
+    def architecture(self, dof: int, tau_dim: int) -> dict[str, Any]:
+        return {
+            "state_dim": 2 * dof,
+            "tau_dim": tau_dim,
+            "length": self.length,
+            "dim": self.dim,
+            "layers": self.layers,
+            "heads": self.heads,
+            "head_dim": self.head_dim,
+            "ff_mult": self.ff_mult,
+            "step_bands": self.step_bands,
+            "time_bands": self.time_bands,
+            "diffusion_steps": self.training.diffusion_steps,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+_TINY_TRAINING = DiffusionTraining(
+    batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10
+)
+_CPU_TRAINING = DiffusionTraining(
+    batch_size=32, steps=4000, lr=3e-4, warmup=200, ema_decay=0.999, checkpoint_every=500
+)
+_PAPER_TRAINING = DiffusionTraining(  # Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0
+    batch_size=128, steps=940_000, lr=1e-4, warmup=1000, ema_decay=0.9999, checkpoint_every=5000
+)
+
+DPF_PRESETS: dict[str, DPFPreset] = {
+    "tiny": DPFPreset(
+        name="tiny", training=_TINY_TRAINING, latents=8, dim=32, encoder_self_blocks=1,
+        decoder_self_blocks=1, heads=2, head_dim=16, ff_mult=2, adaln_dim=32,
+        step_bands=8, time_bands=8,
+    ),
+    "cpu": DPFPreset(
+        name="cpu", training=_CPU_TRAINING, latents=64, dim=128, encoder_self_blocks=4,
+        decoder_self_blocks=2, heads=4, head_dim=32, ff_mult=4, adaln_dim=128,
+    ),
+    "paper": DPFPreset(  # Table 1
+        name="paper", training=_PAPER_TRAINING, latents=256, dim=256, encoder_self_blocks=8,
+        decoder_self_blocks=4, heads=8, head_dim=32, ff_mult=4, adaln_dim=256,
+    ),
+}  # fmt: skip
+
+TRANSFORMER_PRESETS: dict[str, TransformerPreset] = {
+    "tiny": TransformerPreset(
+        name="tiny", training=_TINY_TRAINING, length=32, dim=32, layers=1, heads=2,
+        head_dim=16, ff_mult=2, step_bands=8, time_bands=8,
+    ),
+    "cpu": TransformerPreset(
+        name="cpu", training=_CPU_TRAINING, length=1000, dim=128, layers=4, heads=4,
+        head_dim=32, ff_mult=4,
+    ),
+    "paper": TransformerPreset(  # Table 3
+        name="paper", training=_PAPER_TRAINING, length=1000, dim=256, layers=4, heads=8,
+        head_dim=32, ff_mult=4,
+    ),
+}  # fmt: skip
+
+DIFFUSION_PRESETS = {"dpf": DPF_PRESETS, "transformer": TRANSFORMER_PRESETS}
+
+
+def diffusion_preset(kind: str, name: str) -> DPFPreset | TransformerPreset:
+    from hamcheck.errors import InputError
+
+    table = DIFFUSION_PRESETS.get(kind)
+    if table is None:
+        raise InputError(
+            f"no diffusion presets for {kind!r}; known: {', '.join(DIFFUSION_PRESETS)}"
+        )
+    if name not in table:
+        raise InputError(f"unknown {kind} preset {name!r}; choose one of {', '.join(table)}")
+    return table[name]

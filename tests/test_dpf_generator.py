@@ -1,0 +1,122 @@
+"""The ``dpf`` and ``transformer`` generators: protocol, determinism, lengths, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from diffusion_helpers import oscillator_data, request_from
+from hamcheck.errors import InputError
+from hamcheck.generators.base import check_sample
+from hamcheck.generators.dpf import DPF
+from hamcheck.generators.transformer import TransformerDiffusion
+from hamcheck.nn.checkpoint import load_checkpoint
+from hamcheck.train.diffusion import train_diffusion
+from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return oscillator_data()
+
+
+@pytest.fixture(scope="module")
+def dpf_path(tmp_path_factory, data):
+    out = tmp_path_factory.mktemp("dpf") / "dpf.pt"
+    train_diffusion(data, DPF_PRESETS["tiny"], out, arm="2dof", progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def transformer_path(tmp_path_factory, data):
+    out = tmp_path_factory.mktemp("tr") / "transformer.pt"
+    train_diffusion(data, TRANSFORMER_PRESETS["tiny"], out, arm="2dof", progress=False)
+    return out
+
+
+@pytest.mark.parametrize("length", [40, 25, 7, 2, 90])  # seen, unseen, longer than training
+def test_dpf_any_length_starts_at_the_given_state(dpf_path, data, length):
+    gen = DPF.load("2dof", dpf_path)
+    request = request_from(data, n=3, length=length, seed=5)
+    traj = gen.sample(request, None)
+    check_sample(request, traj)
+    assert traj.q.shape == (3, length, 2) and traj.tau.shape == (3, length, 2)
+    assert np.array_equal(traj.q[:, 0], request.q0) and np.array_equal(traj.p[:, 0], request.p0)
+    assert np.isfinite(traj.q).all() and traj.dt == request.dt
+
+
+def test_dpf_deterministic_per_seed(dpf_path, data):
+    gen = DPF.load("2dof", dpf_path)
+    a = gen.sample(request_from(data, seed=3), "none")
+    b = DPF.load("2dof", dpf_path).sample(request_from(data, seed=3), "none")
+    c = gen.sample(request_from(data, seed=4), "none")
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.p, b.p)
+    assert not np.allclose(a.q[:, 1:], c.q[:, 1:])
+
+
+def test_dpf_sampler_options(dpf_path, data):
+    gen = DPF.load("2dof", dpf_path, steps=5, eta=0.5, clip=None, context_ratio=0.25)
+    assert len(gen.sampler.timesteps) == 5 and gen.sampler.timesteps[0] == 999
+    traj = gen.sample(request_from(data, n=2, length=11), None)
+    assert traj.length == 11
+    with pytest.raises(InputError, match="unknown dpf options"):
+        DPF.load("2dof", dpf_path, m=4)
+
+
+def test_transformer_generates_whole_and_trims(transformer_path, data):
+    gen = TransformerDiffusion.load("2dof", transformer_path)
+    for length in (32, 10):
+        request = request_from(data, n=2, length=length, seed=1)
+        traj = check_sample(request, gen.sample(request, None))
+        assert traj.length == length
+    again = gen.sample(request_from(data, n=2, length=10, seed=1), None)
+    assert np.array_equal(again.q, traj.q)
+    with pytest.raises(InputError, match="cannot answer a request of 33"):
+        gen.sample(request_from(data, n=2, length=33), None)
+
+
+def test_checkpoint_carries_config_stats_hash_version(dpf_path):
+    ckpt = load_checkpoint(dpf_path, kind="dpf")
+    cfg = ckpt.config
+    assert cfg["arm"]["name"] == "2dof" and cfg["model"]["network"] == "dpf"
+    assert len(cfg["normalisation"]["state_mean"]) == 4 and len(cfg["data"]["sha256"]) == 64
+    assert cfg["hamcheck_version"] and cfg["training"]["step"] == DPF_PRESETS["tiny"].training.steps
+    assert any(k.startswith("ema.") for k in ckpt.tensors)
+
+
+def test_wrong_arm_wrong_kind_and_corrupted_files_are_input_errors(dpf_path, tmp_path):
+    with pytest.raises(InputError, match="trained on arm '2dof'"):
+        DPF.load("3dof", dpf_path)
+    with pytest.raises(InputError, match="expected a 'transformer'"):
+        TransformerDiffusion.load("2dof", dpf_path)
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(dpf_path.read_bytes()[:300])
+    with pytest.raises(InputError, match="corrupted"):
+        DPF.load("2dof", broken)
+    with pytest.raises(InputError, match="needs a checkpoint"):
+        DPF.load("2dof", None)
+
+
+def test_resume_continues_exactly(tmp_path, data):
+    preset = DPF_PRESETS["tiny"]
+    straight = train_diffusion(data, preset, tmp_path / "a.pt", steps=8, progress=False)
+    train_diffusion(data, preset, tmp_path / "b.pt", steps=4, progress=False)
+    resumed = train_diffusion(data, preset, tmp_path / "b.pt", steps=8, resume=True, progress=False)
+    assert resumed.losses == straight.losses
+    for (name, a), b in zip(
+        straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True
+    ):
+        assert torch.equal(a, b), name
+    with pytest.raises(InputError, match="other data"):
+        train_diffusion(
+            oscillator_data(seed=9), preset, tmp_path / "b.pt", resume=True, progress=False
+        )
+
+
+def test_training_lowers_the_loss(data):
+    result = train_diffusion(data, DPF_PRESETS["tiny"], steps=60, progress=False)
+    first, last = np.mean(result.losses[:10]), np.mean(result.losses[-10:])
+    assert last < first

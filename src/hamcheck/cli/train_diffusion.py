@@ -1,0 +1,86 @@
+"""``hamcheck train dpf`` and ``hamcheck train transformer`` (added to the ``train`` group).
+
+torch is imported inside the commands only. Under ``torchrun --nproc_per_node N -m hamcheck
+train dpf ...`` the run is data-parallel (DDP); rank 0 writes the checkpoint.
+"""
+
+from __future__ import annotations
+
+import click
+
+from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+
+
+def _options(presets: dict) -> list:
+    return [
+        click.option(
+            "--data", required=True, type=click.Path(dir_okay=False), help="Training HDF5."
+        ),
+        click.option("--out", required=True, type=click.Path(dir_okay=False), help="Checkpoint."),
+        click.option(
+            "--preset", type=click.Choice(sorted(presets)), default="cpu", show_default=True
+        ),
+        click.option(
+            "--steps", type=click.IntRange(min=1), default=None, help="Override the preset."
+        ),
+        click.option(
+            "--batch-size", type=click.IntRange(min=1), default=None, help="Global batch."
+        ),
+        click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
+        click.option("--seed", type=int, default=0, show_default=True),
+        click.option("--resume", is_flag=True, help="Continue the run saved in --out."),
+        click.option("--arm", default=None, help="Arm of the data (default: from the data file)."),
+        click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads."),
+        click.option("--progress/--no-progress", default=True, help="Progress bar on stderr."),
+    ]
+
+
+def _with_options(presets: dict):
+    def wrap(fn):
+        for option in reversed(_options(presets)):
+            fn = option(fn)
+        return fn
+
+    return wrap
+
+
+def _run(
+    kind: str, data, out, preset, steps, batch_size, device, seed, resume, arm, threads, progress
+):
+    import torch
+
+    from hamcheck.train.diffusion import summary, train_from_file
+
+    if threads:
+        torch.set_num_threads(threads)
+    result = train_from_file(
+        data, out, kind, preset, steps=steps, batch_size=batch_size, device=device, seed=seed,
+        resume=resume, arm=arm, progress=progress,
+    )  # fmt: skip
+    if result.config["training"]["world_size"] == 1 or _rank() == 0:
+        click.echo(f"wrote {out}: {summary(result)}")
+
+
+def _rank() -> int:
+    import os
+
+    return int(os.environ.get("RANK", "0"))
+
+
+@click.command("dpf")
+@_with_options(DPF_PRESETS)
+def dpf(**kwargs) -> None:
+    """Train the DPF (Perceiver IO + AdaLN causal conditioning; Algorithm 1)."""
+    _run("dpf", **kwargs)
+
+
+@click.command("transformer")
+@_with_options(TRANSFORMER_PRESETS)
+def transformer(**kwargs) -> None:
+    """Train the fixed-length Transformer diffusion baseline (Table 3)."""
+    _run("transformer", **kwargs)
+
+
+def register(group: click.Group) -> None:
+    group.add_command(dpf)
+    group.add_command(transformer)

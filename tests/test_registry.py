@@ -188,8 +188,9 @@ def test_plugins_json_and_filters(fakeplug):
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["plugins_disabled"] is False
-    assert sorted(e["name"] for e in data["entries"]) == ["broken", "fakegen"]
-    assert {e["origin"] for e in data["entries"]} == {"fakeplug==1.2"}
+    plugins = [e for e in data["entries"] if e["origin"] != "builtin"]  # built-in generators too
+    assert sorted(e["name"] for e in plugins) == ["broken", "fakegen"]
+    assert {e["origin"] for e in plugins} == {"fakeplug==1.2"}
 
     proc = run_hamcheck("plugins", "--json", "fakegen", "rmse", env=plugin_env(fakeplug))
     assert [e["name"] for e in json.loads(proc.stdout)["entries"]] == ["fakegen", "rmse"]

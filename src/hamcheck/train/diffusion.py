@@ -274,6 +274,11 @@ def train_from_file(
         from hamcheck.arms import load as load_arm
 
         arm = load_arm(arm)
+    dof = getattr(arm, "dof", None)
+    if dof is not None and dof != traj.dof:
+        raise InputError(
+            f"{data} holds {traj.dof}-dof trajectories; arm {arm.name!r} has {dof} dof"
+        )
     return train_diffusion(traj, diffusion_preset(kind, preset_name), out, arm=arm, **kwargs)
 
 

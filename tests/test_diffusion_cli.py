@@ -1,0 +1,58 @@
+"""``train dpf`` / ``train transformer`` commands on a small simulated 2dof dataset."""
+
+from __future__ import annotations
+
+import click
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+import hamcheck.data
+from hamcheck.cli.train_diffusion import register
+from hamcheck.generators.dpf import DPF
+from hamcheck.generators.transformer import TransformerDiffusion
+from hamcheck.types import SampleRequest
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    traj = hamcheck.data.simulate("2dof", "sinusoidal", n=6, length=40, seed=0)
+    path = tmp_path_factory.mktemp("cli") / "train.h5"
+    hamcheck.data.save(traj, path)
+    return path, traj
+
+
+def _group() -> click.Group:
+    group = click.Group("train")
+    register(group)
+    return group
+
+
+@pytest.mark.parametrize("kind, cls", [("dpf", DPF), ("transformer", TransformerDiffusion)])
+def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, cls):
+    path, traj = data_file
+    out = tmp_path / f"{kind}.pt"
+    args = [kind, "--data", str(path), "--out", str(out), "--preset", "tiny", "--batch-size", "4",
+            "--no-progress", "--threads", "1"]  # fmt: skip
+    result = CliRunner().invoke(_group(), [*args, "--steps", "6"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    assert f"wrote {out}" in result.output and "6 steps" in result.output
+    gen = cls.load("2dof", out)  # the arm came from the data file
+    request = SampleRequest(
+        arm=None, q0=traj.q[:2, 0], p0=traj.p[:2, 0], tau=traj.tau[:2, :20], dt=traj.dt, seed=0
+    )
+    sample = gen.sample(request, None)
+    assert np.array_equal(sample.q[:, 0], traj.q[:2, 0])
+    resumed = CliRunner().invoke(_group(), [*args, "--steps", "8", "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert "8 steps" in resumed.output
+
+
+def test_train_command_refuses_an_arm_of_another_dof(data_file, tmp_path):
+    path, _ = data_file
+    args = ["dpf", "--data", str(path), "--out", str(tmp_path / "x.pt"), "--arm", "3dof"]
+    result = CliRunner().invoke(_group(), args)
+    assert "3dof" in str(result.exception) and not (tmp_path / "x.pt").exists()

@@ -1,6 +1,6 @@
 """Analytic ∂H (Pinocchio) on 100 x 1000 states: batched vs a naive per-state loop.
 
-    python benchmarks/bench_oracle.py              # same as: hamcheck bench oracle --json
+python benchmarks/bench_oracle.py              # same as: hamcheck bench oracle --json
 """
 
 import json

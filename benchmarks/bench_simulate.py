@@ -1,6 +1,6 @@
 """Simulation throughput: batched native rollout vs a Python mj_step loop (same run).
 
-    python benchmarks/bench_simulate.py            # same as: hamcheck bench simulate --json
+python benchmarks/bench_simulate.py            # same as: hamcheck bench simulate --json
 """
 
 import json

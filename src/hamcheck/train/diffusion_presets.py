@@ -8,7 +8,7 @@ N_q ∈ {100, ..., 1000} to a dataset of any length T (N_q = round(f·T)).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 PAPER_QUERY_FRACTIONS = tuple(j / 10 for j in range(1, 11))  # N_q = 100..1000 of T = 1000
@@ -109,8 +109,10 @@ class TransformerPreset:
 _TINY_TRAINING = DiffusionTraining(
     batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10
 )
+# cpu: ~0.37 s (DPF, batch 16) / ~0.41 s (Transformer, batch 8) per step on 1 thread of the
+# shared 2-core machine, so 6000 steps are ~40 min. Table-1 sizes take ~4 s per step there.
 _CPU_TRAINING = DiffusionTraining(
-    batch_size=32, steps=4000, lr=3e-4, warmup=200, ema_decay=0.999, checkpoint_every=500
+    batch_size=16, steps=6000, lr=5e-4, warmup=300, ema_decay=0.999, checkpoint_every=500
 )
 _PAPER_TRAINING = DiffusionTraining(  # Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0
     batch_size=128, steps=940_000, lr=1e-4, warmup=1000, ema_decay=0.9999, checkpoint_every=5000
@@ -123,8 +125,8 @@ DPF_PRESETS: dict[str, DPFPreset] = {
         step_bands=8, time_bands=8,
     ),
     "cpu": DPFPreset(
-        name="cpu", training=_CPU_TRAINING, latents=64, dim=128, encoder_self_blocks=4,
-        decoder_self_blocks=2, heads=4, head_dim=32, ff_mult=4, adaln_dim=128,
+        name="cpu", training=_CPU_TRAINING, latents=32, dim=64, encoder_self_blocks=2,
+        decoder_self_blocks=1, heads=4, head_dim=16, ff_mult=2, adaln_dim=64,
     ),
     "paper": DPFPreset(  # Table 1
         name="paper", training=_PAPER_TRAINING, latents=256, dim=256, encoder_self_blocks=8,
@@ -138,8 +140,8 @@ TRANSFORMER_PRESETS: dict[str, TransformerPreset] = {
         head_dim=16, ff_mult=2, step_bands=8, time_bands=8,
     ),
     "cpu": TransformerPreset(
-        name="cpu", training=_CPU_TRAINING, length=1000, dim=128, layers=4, heads=4,
-        head_dim=32, ff_mult=4,
+        name="cpu", training=replace(_CPU_TRAINING, batch_size=8), length=1000, dim=64,
+        layers=2, heads=4, head_dim=16, ff_mult=2,
     ),
     "paper": TransformerPreset(  # Table 3
         name="paper", training=_PAPER_TRAINING, length=1000, dim=256, layers=4, heads=8,

@@ -25,6 +25,7 @@ from hamcheck.errors import RegistryError
 BUILTIN_GENERATORS: dict[str, str] = {
     "dpf": "hamcheck.generators.dpf:DPF",
     "transformer": "hamcheck.generators.transformer:TransformerDiffusion",
+    "hnn-rollout": "hamcheck.generators.hnn_rollout:HNNRollout",
 }
 BUILTIN_GUIDANCE: dict[str, str] = {
     "none": "hamcheck.guidance.none:NoGuidance",

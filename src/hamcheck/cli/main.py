@@ -15,7 +15,10 @@ COMMANDS = {
     "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
     "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
     "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
-    "train": ("hamcheck.cli.train:train", "Train a model (hnn) on a simulated dataset."),
+    "train": (
+        "hamcheck.cli.train:train",
+        "Train a model (hnn, dpf, transformer) on a simulated dataset.",
+    ),
 }
 
 

@@ -43,3 +43,9 @@ def hnn(data, out, preset, seed, epochs, resume, arm, oracle, progress) -> None:
     else:
         line += f" ({report['reference_note']})"
     click.echo(line)
+
+
+# ``train dpf`` and ``train transformer`` (their options in their own module).
+from hamcheck.cli.train_diffusion import register as _register_diffusion  # noqa: E402
+
+_register_diffusion(train)

@@ -80,3 +80,9 @@ def get_preset(kind: str, name: str, **overrides: Any) -> Any:
         raise InputError(f"unknown {kind} preset {name!r}; choose one of {', '.join(table)}")
     changes = {k: v for k, v in overrides.items() if v is not None}
     return replace(table[name], **changes) if changes else table[name]
+
+
+# The diffusion generators' tables live in their own module (no torch there either).
+from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS  # noqa: E402
+
+PRESETS.update({"dpf": DPF_PRESETS, "transformer": TRANSFORMER_PRESETS})

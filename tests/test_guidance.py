@@ -152,3 +152,21 @@ def test_snis_with_the_pinocchio_oracle_runs(generators, data):
     request = request_from(data, n=2, length=8)
     traj = gen.sample(request, SNISGuidance("pinocchio", m=2))
     assert traj.length == 8 and np.array_equal(traj.q[:, 0], request.q0)
+
+
+def test_gradient_guidance_with_an_hnn_energy(generators, data):
+    from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
+
+    torch.manual_seed(0)
+    hnn = SeparableHNN(HNNArchitecture(dof=2, width=16, depth=1)).eval()
+    gen = generators["dpf"]()
+    request = request_from(data, n=4, length=15, seed=4)
+    source = TorchEnergy(hnn)
+
+    def hnn_energy(traj):
+        as_t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+        return source.energy(as_t(traj.q), as_t(traj.p), as_t(traj.tau), traj.dt).numpy()
+
+    plain = hnn_energy(gen.sample(request, None))
+    guided = hnn_energy(gen.sample(request, GradientGuidance(hnn, eta=0.05, inner_steps=5)))
+    assert guided.mean() < 0.5 * plain.mean()

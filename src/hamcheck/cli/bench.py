@@ -73,3 +73,44 @@ def bench_oracle(n, length, as_json):
         for arm, r in res["arms"].items()
     ]
     _emit(res, as_json, rows)
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated integers, got {text!r}") from None
+
+
+@bench.command("latency")
+@click.option("--batches", default="1,4,16,64,256", show_default=True)
+@click.option("--lengths", default="100,1000", show_default=True)
+@click.option("--methods", default=",".join(
+    ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")), show_default=True)  # fmt: skip
+@click.option("--preset", default="cpu", show_default=True, help="DPF/Transformer architecture.")
+@click.option("--hnn-preset", default="cpu", show_default=True, help="HNN (energy, rollout).")
+@click.option("--dof", type=click.IntRange(min=1), default=2, show_default=True)
+@click.option("--m", type=click.IntRange(min=1), default=4, show_default=True, help="SNIS M.")
+@click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--device", default="cpu", show_default=True)
+@click.option("--threads", type=click.IntRange(min=1), default=None)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_latency(
+    batches, lengths, methods, preset, hnn_preset, dof, m, repeat, device, threads, as_json
+):
+    """Latency per trajectory vs batch: DPF none/gradient/SNIS, Transformer, HNN rollout."""
+    from hamcheck.bench.latency import run
+
+    res = run(
+        _ints(batches), _ints(lengths), tuple(x for x in methods.split(",") if x), preset,
+        hnn_preset, dof, m, repeat, device, threads, progress=not as_json,
+    )  # fmt: skip
+    rows = [
+        (f"{r['method']} T={r['length']} B={r['batch']}", f"{r['ms_per_trajectory']:.2f} ms/traj")
+        for r in res["rows"]
+    ]
+    rows += [
+        (f"snis/rollout T={c['length']} B={c['batch']}", f"{c['ratio']:.2f}x")
+        for c in res["snis_vs_rollout"]
+    ]
+    _emit(res, as_json, rows)

@@ -1,0 +1,145 @@
+"""``hamcheck bench latency``: per-trajectory latency vs batch size (the paper's Figure 4).
+
+DPF with none / gradient / SNIS guidance, the Transformer baseline and HNN rollout, timed in
+one run on one machine. Networks are freshly initialised at a preset's architecture: latency
+depends on the architecture, not on the weights. The guidance energy is an HNN of the
+``hnn_preset`` architecture, as in the paper. Each cell gets one untimed warm-up call ("only
+start to record ... when running is stable") and the best of ``repeat`` timed calls.
+"""
+
+from __future__ import annotations
+
+import resource
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from hamcheck.bench.timing import machine
+
+METHODS = ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")
+
+
+def _peak_rss_gib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+
+
+def _build(preset: str, hnn_preset: str, dof: int, m: int, device: str) -> dict[str, Any]:
+    import torch
+
+    from hamcheck.generators.dpf import DPF
+    from hamcheck.generators.hnn_rollout import rollout
+    from hamcheck.generators.transformer import TransformerDiffusion
+    from hamcheck.guidance.gradient import GradientGuidance
+    from hamcheck.guidance.snis import SNISGuidance
+    from hamcheck.nn.diffusion_model import DiffusionModel
+    from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
+    from hamcheck.train.presets import get_preset
+    from hamcheck.types import SampleRequest
+
+    torch.manual_seed(0)
+    hp = get_preset("hnn", hnn_preset)
+    hnn = SeparableHNN(HNNArchitecture(dof=dof, width=hp.width, depth=hp.depth)).eval().to(device)
+    nets = {
+        kind: DiffusionModel(kind, get_preset(kind, preset).architecture(dof, dof), dof, 2e-4)
+        for kind in ("dpf", "transformer")
+    }
+    dpf = DPF(nets["dpf"], device=device)
+    transformer = TransformerDiffusion(nets["transformer"], device=device)
+    guidance = {
+        "dpf-none": None,
+        "dpf-gradient": GradientGuidance(hnn),
+        "dpf-snis": SNISGuidance(hnn, m=m),
+    }
+
+    def request(batch: int, length: int) -> SampleRequest:
+        rng = np.random.default_rng(batch)
+        q0 = rng.uniform(-1, 1, (batch, dof))
+        return SampleRequest(None, q0, 0 * q0, np.zeros((batch, length, dof)), 2e-4, seed=0)
+
+    def call(method: str, batch: int, length: int) -> None:
+        if method == "hnn-rollout":
+            q0 = torch.zeros(batch, dof, dtype=torch.float64, device=device)
+            tau = torch.zeros(batch, length, dof, dtype=torch.float64, device=device)
+            rollout(hnn, q0, q0.clone(), tau, 2e-4)
+        elif method == "transformer":
+            transformer.sample(request(batch, length), None)
+        else:
+            dpf.sample(request(batch, length), guidance[method])
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+
+    return {"call": call, "transformer_length": nets["transformer"].arch.length}
+
+
+def run(
+    batches: tuple[int, ...] = (1, 4, 16, 64, 256),
+    lengths: tuple[int, ...] = (100, 1000),
+    methods: tuple[str, ...] = METHODS,
+    preset: str = "cpu",
+    hnn_preset: str = "cpu",
+    dof: int = 2,
+    m: int = 4,
+    repeat: int = 1,
+    device: str = "cpu",
+    threads: int | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    import torch
+
+    if threads:
+        torch.set_num_threads(threads)
+    unknown = set(methods) - set(METHODS)
+    if unknown:
+        from hamcheck.errors import InputError
+
+        raise InputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
+    built = _build(preset, hnn_preset, dof, m, device)
+    rows = []
+    for length in lengths:
+        for method in methods:
+            if method == "transformer" and length > built["transformer_length"]:
+                continue
+            built["call"](method, 1, length)  # warm-up
+            for batch in batches:
+                best = float("inf")
+                for _ in range(repeat):
+                    start = time.perf_counter()
+                    built["call"](method, batch, length)
+                    best = min(best, time.perf_counter() - start)
+                row = {
+                    "method": method, "length": length, "batch": batch, "seconds": best,
+                    "ms_per_trajectory": 1e3 * best / batch, "peak_rss_gib": _peak_rss_gib(),
+                }  # fmt: skip
+                rows.append(row)
+                if progress:
+                    print(
+                        f"{method:>13} T={length:<5} B={batch:<4} "
+                        f"{row['ms_per_trajectory']:9.2f} ms/traj",
+                        file=sys.stderr,
+                    )
+    return {
+        "benchmark": "latency per trajectory vs batch size",
+        "preset": preset,
+        "hnn_preset": hnn_preset,
+        "dof": dof,
+        "snis_m": m,
+        "ddim_steps": 20,
+        "device": device,
+        "torch_threads": torch.get_num_threads(),
+        "machine": machine(),
+        "rows": rows,
+        "snis_vs_rollout": compare(rows, "dpf-snis", "hnn-rollout"),
+    }
+
+
+def compare(rows: list[dict], method: str, baseline: str) -> list[dict[str, Any]]:
+    """Per (length, batch): ``method``'s latency over ``baseline``'s (< 1: method is faster)."""
+    index = {(r["method"], r["length"], r["batch"]): r["ms_per_trajectory"] for r in rows}
+    out = []
+    for (name, length, batch), ms in index.items():
+        base = index.get((baseline, length, batch))
+        if name == method and base:
+            out.append({"length": length, "batch": batch, "ratio": ms / base, "faster": ms < base})
+    return out

@@ -120,3 +120,20 @@ def test_training_lowers_the_loss(data):
     result = train_diffusion(data, DPF_PRESETS["tiny"], steps=60, progress=False)
     first, last = np.mean(result.losses[:10]), np.mean(result.losses[-10:])
     assert last < first
+
+
+@pytest.mark.parametrize("use_transformer", [False, True])
+def test_observed_prefix_is_kept_exactly(dpf_path, transformer_path, data, use_transformer):
+    gen = (
+        TransformerDiffusion.load("2dof", transformer_path)
+        if use_transformer
+        else DPF.load("2dof", dpf_path)
+    )
+    request = request_from(data, n=3, length=20, seed=2)
+    prefix = (data.q[:3, :6], data.p[:3, :6])
+    traj = gen.sample(request, None, prefix=prefix)
+    assert np.array_equal(traj.q[:, :6], prefix[0]) and np.array_equal(traj.p[:, :6], prefix[1])
+    plain = gen.sample(request, None)
+    assert not np.allclose(traj.q[:, 6:], plain.q[:, 6:])  # the prefix conditions the rest
+    with pytest.raises(InputError, match="row 0"):
+        gen.sample(request, None, prefix=(data.q[:3, 1:7], data.p[:3, 1:7]))

@@ -62,7 +62,8 @@ def load_diffusion_checkpoint(
 
 
 class DiffusionGenerator:
-    """Shared sampling; subclasses say how the network sees a request (``_layout``/``_context``)."""
+    """Shared sampling; subclasses say how long the network's output is (``_length``) and
+    which context pairs it reads at each step (``_context``)."""
 
     name = "diffusion"
     kind = "diffusion"
@@ -110,11 +111,33 @@ class DiffusionGenerator:
         """Rows the network generates for a request of ``request_length`` rows."""
         return request_length
 
-    def _context(self, n: int, length: int, gen: torch.Generator) -> list[torch.Tensor] | None:
-        """Per DDIM step, context query indices [B, Nc] (None: the network takes none)."""
+    def _context(
+        self, n: int, length: int, observed: int, gen: torch.Generator
+    ) -> list[torch.Tensor] | None:
+        """Per DDIM step, context query indices [B, Nc] (None: the network takes none);
+        rows 0..observed-1 are the known pairs."""
         return None
 
     # -- sampling --------------------------------------------------------------------------
+
+    def _known_rows(self, request: SampleRequest, prefix: Any) -> np.ndarray:
+        """[B, P, 2d] float64 physical states of the known rows (P = 1: the initial state)."""
+        first = np.concatenate([request.q0, request.p0], -1)[:, None]
+        if prefix is None:
+            return first
+        q, p = (np.asarray(a, dtype=np.float64) for a in prefix)
+        want = (request.n, q.shape[1] if q.ndim == 3 else -1, request.q0.shape[1])
+        if q.ndim != 3 or q.shape != want or p.shape != q.shape:
+            raise InputError(
+                f"prefix q, p must both be [N, P, d] = {want}, got {q.shape}, {p.shape}"
+            )
+        if not 1 <= q.shape[1] <= request.length:
+            raise InputError(f"prefix length must be in 1..{request.length}, got {q.shape[1]}")
+        if not (np.isfinite(q).all() and np.isfinite(p).all()):
+            raise InputError("prefix has non-finite values")
+        if not (np.array_equal(q[:, 0], request.q0) and np.array_equal(p[:, 0], request.p0)):
+            raise InputError("prefix row 0 must be the request's (q0, p0)")
+        return np.concatenate([q, p], -1)
 
     def _check(self, request: SampleRequest) -> None:
         dof = self.model.dof
@@ -128,8 +151,17 @@ class DiffusionGenerator:
                 f"the request has {request.tau.shape[2]}"
             )
 
-    def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:
+    def sample(
+        self, request: SampleRequest, guidance: Any = None, prefix: Any = None
+    ) -> Trajectories:
+        """``request.n`` trajectories of ``request.length`` rows starting at (q0, p0).
+
+        ``prefix`` = (q, p) arrays [N, P, d] optionally fixes the first P rows (an observed
+        prefix; its row 0 must be (q0, p0)): imposed like the initial state, and in the
+        DPF's context set at every step.
+        """
         self._check(request)
+        known = self._known_rows(request, prefix)
         strategy = resolve_guidance(guidance)
         model, dev = self.model, self.device
         b, t = request.n, request.length
@@ -140,7 +172,8 @@ class DiffusionGenerator:
             tau_phys = torch.cat([tau_phys, tau_phys[:, -1:].expand(-1, n - t, -1)], dim=1)
         tau_n = model.torques.normalise(tau_phys)
         pos = model.positions(n, request.dt, dev).expand(b, -1)
-        s0 = torch.as_tensor(np.concatenate([request.q0, request.p0], -1), dtype=dtype, device=dev)
+        s_known = torch.as_tensor(known, dtype=dtype, device=dev)  # [B, P, S] physical
+        n_known = s_known.shape[1]
 
         seed = request.seed
         noise_gen = torch.Generator().manual_seed(seed)
@@ -148,11 +181,13 @@ class DiffusionGenerator:
         select_gen = torch.Generator().manual_seed(seed + 2_000_006)
         x_init = torch.randn((b, n, model.arch.state_dim), generator=noise_gen).to(dev, dtype)
         observed = Observed(
-            index=torch.zeros(1, dtype=torch.long, device=dev),
-            values=model.states.normalise(s0).unsqueeze(1),
-            noise=torch.randn((b, 1, model.arch.state_dim), generator=noise_gen).to(dev, dtype),
+            index=torch.arange(n_known, device=dev),
+            values=model.states.normalise(s_known),
+            noise=torch.randn((b, n_known, model.arch.state_dim), generator=noise_gen).to(
+                dev, dtype
+            ),
         )
-        contexts = self._context(b, n, context_gen)
+        contexts = self._context(b, n, n_known, context_gen)
 
         def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
             reps = x.shape[0] // b
@@ -180,7 +215,8 @@ class DiffusionGenerator:
         states = model.states.unnormalise(x[:, :t]).double().cpu().numpy()
         d = model.dof
         q, p = states[..., :d].copy(), states[..., d:].copy()
-        q[:, 0], p[:, 0] = request.q0, request.p0  # exact, not a float32 round trip
+        # The known rows exactly, not through a float32 round trip.
+        q[:, :n_known], p[:, :n_known] = known[..., :d], known[..., d:]
         meta = {
             "generator": self.name,
             "guidance": getattr(strategy, "name", type(strategy).__name__),

@@ -3,7 +3,7 @@
 Queries are the request's rows t_i = i·Δt (any length: the network sees absolute time
 positions, not a fixed grid). At each DDIM step the context set is a fresh random subset of
 N_c = max(1, ⌊r_c·N_q⌋) current noisy queries (r_c = ``context_ratio``, default 0.5) plus the
-observed initial state, which the sampler keeps imposed.
+observed pairs (the initial state, and an optional prefix), which the sampler keeps imposed.
 """
 
 from __future__ import annotations
@@ -27,11 +27,13 @@ class DPF(DiffusionGenerator):
         super().__init__(model, *args, **kwargs)
         self.context_ratio = float(context_ratio)
 
-    def _context(self, n: int, length: int, gen: torch.Generator) -> list[torch.Tensor]:
+    def _context(
+        self, n: int, length: int, observed: int, gen: torch.Generator
+    ) -> list[torch.Tensor]:
         count = max(1, int(self.context_ratio * length))
+        known = torch.arange(observed).expand(n, -1)  # the observed pairs, always
         contexts = []
         for _ in self.sampler.timesteps:
             subset = torch.rand((n, length), generator=gen).argsort(dim=1)[:, :count]
-            observed = torch.zeros((n, 1), dtype=torch.long)  # the initial state, always
-            contexts.append(torch.cat([observed, subset], dim=1))
+            contexts.append(torch.cat([known, subset], dim=1))
         return contexts

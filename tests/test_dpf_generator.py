@@ -137,3 +137,30 @@ def test_observed_prefix_is_kept_exactly(dpf_path, transformer_path, data, use_t
     assert not np.allclose(traj.q[:, 6:], plain.q[:, 6:])  # the prefix conditions the rest
     with pytest.raises(InputError, match="row 0"):
         gen.sample(request, None, prefix=(data.q[:3, 1:7], data.p[:3, 1:7]))
+
+
+def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, data):
+    gen = DPF.load("2dof", dpf_path)
+    seen = []
+    hook = gen.model.net.register_forward_pre_hook(lambda mod, args: seen.append(args))
+    try:
+        request = request_from(data, n=2, length=9)
+        gen.sample(request, None)
+    finally:
+        hook.remove()
+    s0 = torch.as_tensor(np.concatenate([request.q0, request.p0], -1), dtype=torch.float32)
+    x, steps, _, _, context = seen[0]
+    assert len(seen) == 20 and steps[:, 1:].eq(999).all() and steps[:, 0].eq(0).all()
+    assert torch.allclose(x[:, 0], gen.model.states.normalise(s0))
+    ctx_states, _, ctx_steps = context
+    assert torch.equal(ctx_states[:, 0], x[:, 0]) and ctx_steps[:, 0].eq(0).all()
+
+
+def test_default_clip_keeps_samples_in_the_training_range(dpf_path, data):
+    gen = DPF.load("2dof", dpf_path)
+    traj = gen.sample(request_from(data, n=4, length=30, seed=8), None)
+    states = np.concatenate([traj.q, traj.p], -1)[:, 1:]
+    train = np.concatenate([data.q, data.p], -1).reshape(-1, 4)
+    assert (states >= train.min(0) - 1e-4).all() and (states <= train.max(0) + 1e-4).all()
+    unclipped = DPF.load("2dof", dpf_path, clip=None).sample(request_from(data, n=4, seed=8), None)
+    assert np.abs(unclipped.q).max() > np.abs(train).max()  # what the clip is there for

@@ -95,9 +95,12 @@ class StepResult:
 class DDIMSampler:
     """Configurable DDIM: ``steps`` (default 20) with K-1 in the grid, η, clean-estimate clip.
 
-    ``clip`` (normalised units) bounds the clean estimate, after which ε̂ is recomputed from
-    it so that the update stays a DDIM step (as diffusers does); None disables it. Near
-    k = K-1 the cosine schedule has √ᾱ ~ 1e-4, so the unclipped estimate is ε̂ error x 1e4.
+    ``clip`` bounds the clean estimate (normalised units): a number c for [-c, c], or a pair
+    of per-dimension (low, high) tensors (the generators pass the training data's range);
+    ε̂ is then recomputed from the clipped estimate so the update stays a DDIM step (as
+    diffusers does); None disables it. At k = K-1 the cosine schedule has √ᾱ ≈ 5e-5, so
+    the unclipped estimate is ε̂'s error x 2·10⁴, and the clip decides what the first step
+    puts into the latent (√ᾱ_prev x̂0 ≈ 0.08 x̂0): a tight clip matters.
     """
 
     def __init__(
@@ -105,11 +108,11 @@ class DDIMSampler:
         schedule: CosineSchedule,
         steps: int = 20,
         eta: float = 0.0,
-        clip: float | None = 5.0,
+        clip: float | tuple[torch.Tensor, torch.Tensor] | None = 5.0,
     ) -> None:
         if eta < 0:
             raise ValueError(f"DDIM eta must be >= 0, got {eta}")
-        if clip is not None and clip <= 0:
+        if isinstance(clip, int | float) and clip <= 0:
             raise ValueError(f"clip must be positive or None, got {clip}")
         self.schedule = schedule
         self.steps = int(steps)
@@ -124,7 +127,8 @@ class DDIMSampler:
         self.problem: Any = None
 
     def settings(self) -> dict[str, Any]:
-        return {"steps": self.steps, "eta": self.eta, "clip": self.clip}
+        clip = self.clip if self.clip is None or isinstance(self.clip, float | int) else "data"
+        return {"steps": self.steps, "eta": self.eta, "clip": clip}
 
     def ab(self, k: int) -> float:
         return float(self.schedule.ab(k))
@@ -139,7 +143,11 @@ class DDIMSampler:
         x0 = (x - (1 - ab) ** 0.5 * eps) / ab**0.5
         changed = False
         if self.clip is not None:
-            x0 = x0.clamp(-self.clip, self.clip)
+            if isinstance(self.clip, tuple):
+                low, high = (b.to(x0.dtype) for b in self.clip)
+                x0 = torch.maximum(torch.minimum(x0, high), low)
+            else:
+                x0 = x0.clamp(-self.clip, self.clip)
             changed = True
         if self.observed is not None:
             x0 = self.observed.impose(x0, 1.0)

@@ -75,13 +75,17 @@ class DiffusionGenerator:
         arm: Any = None,
         steps: int = 20,
         eta: float = 0.0,
-        clip: float | None = 5.0,
+        clip: float | str | None = "data",
         device: str = "cpu",
         checkpoint: Any = None,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.arm = arm
+        if clip == "data":  # the per-dimension range of the normalised training states
+            clip = (self.model.states.low.clone(), self.model.states.high.clone())
+        elif isinstance(clip, str):
+            raise InputError(f"clip must be a number, 'data' or None, got {clip!r}")
         self.sampler = DDIMSampler(self.model.schedule, steps=steps, eta=eta, clip=clip)
         self.checkpoint = checkpoint
 
@@ -189,17 +193,24 @@ class DiffusionGenerator:
         )
         contexts = self._context(b, n, n_known, context_gen)
 
+        clean_values = observed.values
+        clean = model.clean_observed
+
         def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
             reps = x.shape[0] // b
             rep = (lambda a: a.repeat_interleave(reps, 0)) if reps > 1 else (lambda a: a)
-            kk = torch.full((x.shape[0],), k, dtype=torch.long, device=dev)
+            steps = torch.full(x.shape[:2], k, dtype=torch.long, device=dev)
+            if clean:  # the network reads the observed rows clean, as step-0 tokens
+                x = x.clone()
+                x[:, :n_known] = rep(clean_values)
+                steps[:, :n_known] = 0
             context = None
             if contexts is not None:
                 idx = rep(contexts[step]).to(dev)
                 ctx_states = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
-                context = (ctx_states, torch.gather(rep(pos), 1, idx))
+                context = (ctx_states, torch.gather(rep(pos), 1, idx), torch.gather(steps, 1, idx))
             with torch.no_grad():
-                return model(x, kk, rep(pos), rep(tau_n), context)
+                return model(x, steps, rep(pos), rep(tau_n), context)
 
         problem = GuidanceProblem(
             unnormalise=model.states.unnormalise,

@@ -83,6 +83,9 @@ class StateNormaliser(nn.Module):
         super().__init__()
         self.register_buffer("mean", torch.zeros(state_dim))
         self.register_buffer("std", torch.ones(state_dim))
+        # Range of the normalised training states: the sampler's default clip bounds.
+        self.register_buffer("low", torch.full((state_dim,), -5.0))
+        self.register_buffer("high", torch.full((state_dim,), 5.0))
 
     @torch.no_grad()
     def fit(self, states: torch.Tensor) -> None:
@@ -90,12 +93,23 @@ class StateNormaliser(nn.Module):
         self.mean.copy_(flat.mean(0))
         std = flat.std(0)
         self.std.copy_(torch.where(std > 1e-12, std, torch.ones_like(std)))
+        z = (flat - self.mean) / self.std
+        self.low.copy_(z.min(0).values)
+        self.high.copy_(z.max(0).values)
 
     def normalise(self, s: torch.Tensor) -> torch.Tensor:
         return (s - self.mean.to(s.dtype)) / self.std.to(s.dtype)
 
     def unnormalise(self, z: torch.Tensor) -> torch.Tensor:
         return z * self.std.to(z.dtype) + self.mean.to(z.dtype)
+
+
+def per_token_steps(k: torch.Tensor, tokens: int) -> torch.Tensor:
+    """Diffusion steps [B] (one per trajectory) or [B, N] (one per token) -> [B, N].
+
+    Per-token steps let clean observed pairs (step 0) sit beside noisy ones (step k).
+    """
+    return k.unsqueeze(1).expand(-1, tokens) if k.ndim == 1 else k
 
 
 def fourier_step_encoding(

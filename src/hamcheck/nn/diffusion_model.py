@@ -25,8 +25,18 @@ NETWORKS = {
 class DiffusionModel(nn.Module):
     """ε_θ over normalised states s = [q, p]; time positions are t / Δt_train."""
 
-    def __init__(self, kind: str, architecture: dict[str, Any], dof: int, dt_train: float) -> None:
+    def __init__(
+        self,
+        kind: str,
+        architecture: dict[str, Any],
+        dof: int,
+        dt_train: float,
+        clean_observed: bool = True,
+    ) -> None:
+        """``clean_observed``: the network was trained to read the observed rows (the
+        initial state) clean, as tokens of diffusion step 0; sampling then feeds them so."""
         super().__init__()
+        self.clean_observed = bool(clean_observed)
         if kind not in NETWORKS:
             raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
         config_cls, net_cls = NETWORKS[kind]
@@ -47,11 +57,18 @@ class DiffusionModel(nn.Module):
             "architecture": self.arch.to_dict(),
             "dof": self.dof,
             "dt_train": self.dt_train,
+            "clean_observed": self.clean_observed,
         }
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> DiffusionModel:
-        return cls(config["network"], config["architecture"], config["dof"], config["dt_train"])
+        return cls(
+            config["network"],
+            config["architecture"],
+            config["dof"],
+            config["dt_train"],
+            config.get("clean_observed", False),
+        )
 
     def fit_normalisation(self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor) -> None:
         self.states.fit(torch.cat([q, p], dim=-1))

@@ -18,7 +18,12 @@ import torch
 from torch import nn
 
 from hamcheck.nn.blocks import AdaLNBlock, Block, mlp
-from hamcheck.nn.diffusion import DEFAULT_STEPS, fourier_step_encoding, sinusoidal_time_encoding
+from hamcheck.nn.diffusion import (
+    DEFAULT_STEPS,
+    fourier_step_encoding,
+    per_token_steps,
+    sinusoidal_time_encoding,
+)
 
 
 @dataclass(frozen=True)
@@ -89,8 +94,8 @@ class PerceiverDenoiser(nn.Module):
 
     def tokens(self, states: torch.Tensor, k: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
         c = self.config
-        step = fourier_step_encoding(k, c.step_bands, c.diffusion_steps)  # [B, 2·bands]
-        step = step.unsqueeze(1).expand(-1, states.shape[1], -1).to(states.dtype)
+        steps = per_token_steps(k, states.shape[1])
+        step = fourier_step_encoding(steps, c.step_bands, c.diffusion_steps).to(states.dtype)
         time = sinusoidal_time_encoding(pos, c.time_bands).to(states.dtype)
         return torch.cat([states, step, time], dim=-1)
 
@@ -100,14 +105,16 @@ class PerceiverDenoiser(nn.Module):
         k: torch.Tensor,
         pos: torch.Tensor,
         tau: torch.Tensor,
-        context: tuple[torch.Tensor, torch.Tensor] | None = None,
+        context: tuple[torch.Tensor, ...] | None = None,
     ) -> torch.Tensor:
-        """x [B, N, S] noisy queries, k [B] steps, pos [B, N] time positions, tau [B, N, dτ];
-        context = (states [B, Nc, S], pos [B, Nc]) noised at the same k -> ε̂ [B, N, S]."""
+        """x [B, N, S] noisy queries, k [B] or per token [B, N], pos [B, N] time positions,
+        tau [B, N, dτ]; context = (states [B, Nc, S], pos [B, Nc][, steps [B, Nc]]), noised at
+        the queries' k unless per-token steps are given -> ε̂ [B, N, S]."""
         if context is None:
             raise ValueError("the DPF denoiser needs a context set (at least one pair)")
-        ctx_states, ctx_pos = context
-        ctx = self.embed_context(self.tokens(ctx_states, k, ctx_pos))
+        ctx_states, ctx_pos = context[0], context[1]
+        ctx_k = context[2] if len(context) > 2 else k  # per-token steps: clean observed pairs
+        ctx = self.embed_context(self.tokens(ctx_states, ctx_k, ctx_pos))
         latents = self.latents.expand(x.shape[0], -1, -1).to(x.dtype)
         latents = self.encoder_cross(latents, ctx)
         for block in self.encoder_self:

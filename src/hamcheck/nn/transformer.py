@@ -15,7 +15,12 @@ import torch
 from torch import nn
 
 from hamcheck.nn.blocks import Block
-from hamcheck.nn.diffusion import DEFAULT_STEPS, fourier_step_encoding, sinusoidal_time_encoding
+from hamcheck.nn.diffusion import (
+    DEFAULT_STEPS,
+    fourier_step_encoding,
+    per_token_steps,
+    sinusoidal_time_encoding,
+)
 
 
 @dataclass(frozen=True)
@@ -58,8 +63,8 @@ class TransformerDenoiser(nn.Module):
         context: Any = None,  # unused: the baseline has no context set
     ) -> torch.Tensor:
         c = self.config
-        step = fourier_step_encoding(k, c.step_bands, c.diffusion_steps)
-        step = step.unsqueeze(1).expand(-1, x.shape[1], -1).to(x.dtype)
+        steps = per_token_steps(k, x.shape[1])  # observed rows are clean tokens (step 0)
+        step = fourier_step_encoding(steps, c.step_bands, c.diffusion_steps).to(x.dtype)
         time = sinusoidal_time_encoding(pos, c.time_bands).to(x.dtype)
         z = self.embed(torch.cat([x, tau.to(x.dtype), step, time], dim=-1))
         for block in self.blocks:

@@ -77,6 +77,10 @@ def diffusion_loss(
     k = torch.randint(core.schedule.steps, (b,), generator=gen).to(dev)
     eps = torch.randn((b, n_q, s_dim), generator=gen).to(dev, s0.dtype)
     x = core.schedule.add_noise(s0, eps, k).to(s0.dtype)
+    steps = k.unsqueeze(1).expand(-1, n_q).clone()  # per-token diffusion steps
+    clean = core.clean_observed
+    if clean:  # the initial state is observed: a clean token of step 0
+        x[:, 0], steps[:, 0] = s0[:, 0], 0
     pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
     context = None
     if n_c:
@@ -85,9 +89,12 @@ def diffusion_loss(
         else:  # eq. 6: the context gets its own noise draw at the same k
             eps_c = torch.randn((b, n_c, s_dim), generator=gen).to(dev, s0.dtype)
             ctx = core.schedule.add_noise(s0[:, :n_c], eps_c, k).to(s0.dtype)
-        context = (ctx, pos[:, :n_c])
-    pred = model(x, k, pos, tau_q, context)
-    return torch.nn.functional.mse_loss(pred, eps)
+            if clean:
+                ctx[:, 0] = s0[:, 0]
+        context = (ctx, pos[:, :n_c], steps[:, :n_c])
+    pred = model(x, steps, pos, tau_q, context)
+    rows = slice(1, None) if clean and n_q > 1 else slice(None)
+    return torch.nn.functional.mse_loss(pred[:, rows], eps[:, rows])
 
 
 def _distributed(device: str) -> tuple[int, int]:
@@ -158,7 +165,13 @@ def train_diffusion(
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)  # same initial weights on every rank
-        core = DiffusionModel(preset.kind, preset.architecture(dof, tau_dim), dof, traj.dt)
+        core = DiffusionModel(
+            preset.kind,
+            preset.architecture(dof, tau_dim),
+            dof,
+            traj.dt,
+            clean_observed=preset.training.clean_observed,
+        )
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
     core.fit_normalisation(q, p, tau)
     core = core.to(dev)

@@ -28,6 +28,10 @@ class DiffusionTraining:
     ema_decay: float = 0.999
     checkpoint_every: int = 1000
     diffusion_steps: int = 1000
+    # Row 0 (the initial state, always known when sampling) enters clean, as a token of
+    # diffusion step 0, in the queries and (DPF) the context, and is left out of the loss.
+    # False = Algorithm 1 verbatim (row 0 noised like the rest).
+    clean_observed: bool = True
 
 
 @dataclass(frozen=True)

@@ -114,7 +114,8 @@ _TINY_TRAINING = DiffusionTraining(
     batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10
 )
 # cpu: ~0.37 s (DPF, batch 16) / ~0.41 s (Transformer, batch 8) per step on 1 thread of the
-# shared 2-core machine, so 6000 steps are ~40 min. Table-1 sizes take ~4 s per step there.
+# shared 2-core machine (load ~3), so 6000 steps are ~40 min; twice the width and depth at
+# batch 32 took 3.8-7 s per step there. Under heavier load a step can take several times longer.
 _CPU_TRAINING = DiffusionTraining(
     batch_size=16, steps=6000, lr=5e-4, warmup=300, ema_decay=0.999, checkpoint_every=500
 )

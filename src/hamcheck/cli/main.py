@@ -13,6 +13,8 @@ from hamcheck.errors import InputError
 # name -> "module:attribute"; each module imports its heavy dependencies inside the command.
 COMMANDS = {
     "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
+    "eval": ("hamcheck.cli.eval:eval_command", "Score a generator against the MuJoCo oracle."),
+    "report": ("hamcheck.cli.report:report", "Rebuild the table and figures of an eval run."),
     "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
     "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
     "train": ("hamcheck.cli.train:train", "Train a model (hnn) on a simulated dataset."),

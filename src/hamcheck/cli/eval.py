@@ -1,0 +1,152 @@
+"""``hamcheck eval``: score a generator (built-in or plugin) against the MuJoCo oracle."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import click
+
+
+def _options(pairs: tuple[str, ...]) -> dict:
+    from hamcheck.errors import InputError
+
+    out = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        if not eq or not key.strip():
+            raise InputError(f"--option must look like KEY=VALUE, got {pair!r}")
+        try:
+            out[key.strip().replace("-", "_")] = json.loads(value)
+        except ValueError:
+            out[key.strip().replace("-", "_")] = value
+    return out
+
+
+@click.command(name="eval")
+@click.option("--generator", required=True, help="Generator name (built-in or plugin).")
+@click.option(
+    "--guidance",
+    default="none",
+    show_default=True,
+    help="Guidance: none, gradient, snis, or a plugin.",
+)
+@click.option("--arm", default="2dof", show_default=True, help="Shipped arm name or MJCF path.")
+@click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Generator checkpoint [default: the shipped one for the arm, if any].",
+)
+@click.option(
+    "--hnn",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline.",
+)
+@click.option("--policies", default="sinusoidal,gp,spline,zero", show_default=True)
+@click.option(
+    "--lengths",
+    default=None,
+    help="Comma list or start:stop:step [default: 50,100,250,500,750,1000, seen and unseen].",
+)
+@click.option(
+    "--seen-lengths", default=None, help="Lengths seen in training [default: multiples of 100]."
+)
+@click.option(
+    "--n", "n", type=int, default=16, show_default=True, help="Test trajectories per policy."
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Base seed; policy i's test set uses seed + 1000*(i+1).",
+)
+@click.option(
+    "--out",
+    default="results",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Output directory (metrics.csv, results.json, *.png).",
+)
+@click.option("--device", default=None, help="Generator device (e.g. cpu, cuda).")
+@click.option("--steps", type=click.IntRange(min=1), default=None, help="DDIM steps.")
+@click.option("--eta", type=float, default=None, help="Gradient guidance step size [0.01].")
+@click.option(
+    "--candidates", default=None, help="SNIS candidates M [4]; a list (1,2,4,8,16) runs a sweep."
+)
+@click.option("--lam", type=float, default=None, help="SNIS lambda [1.0].")
+@click.option(
+    "--energy",
+    type=click.Choice(["hnn", "pinocchio"]),
+    default="hnn",
+    show_default=True,
+    help="Guidance energy: the HNN (--hnn) or the Pinocchio oracle.",
+)
+@click.option(
+    "--compare/--no-compare",
+    default=True,
+    show_default=True,
+    help="Also run the unguided generator with the same noise, side by side.",
+)
+@click.option(
+    "--hnn-rollout/--no-hnn-rollout",
+    "hnn_rollout",
+    default=None,
+    help="Add the hnn-rollout baseline [default: when an HNN checkpoint is known].",
+)
+@click.option(
+    "--option",
+    "options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Extra generator option for load() (repeatable; VALUE parsed as JSON if it can).",
+)
+@click.option(
+    "--latency",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="A latency JSON (bench latency) to plot as latency.png.",
+)
+@click.option("--figures/--no-figures", default=True, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
+                 out, device, steps, eta, candidates, lam, energy, compare, hnn_rollout, options,
+                 latency, figures, as_json, quiet):  # fmt: skip
+    """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
+    from hamcheck import evaluate
+    from hamcheck.report.table import format_table
+
+    config = evaluate.EvalConfig(
+        generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
+        policies=tuple(p.strip() for p in policies.split(",") if p.strip()),
+        lengths=evaluate.parse_int_list(lengths, "--lengths") or evaluate.DEFAULT_LENGTHS,
+        seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
+        n=n, seed=seed, device=device, steps=steps, eta=eta,
+        candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, energy=energy,
+        compare=compare, hnn_rollout=hnn_rollout, figures=figures, progress=not quiet,
+        generator_options=_options(options),
+    )  # fmt: skip
+    plan = evaluate.Plan(config)  # every input is checked here, before anything is written
+    out_dir = evaluate.prepare_out(out)
+    if latency:
+        shutil.copyfile(latency, out_dir / "latency.json")
+    try:
+        results = evaluate.run(config, out_dir, plan=plan)
+    except KeyboardInterrupt:
+        click.echo(
+            f"hamcheck: interrupted; {out_dir / 'metrics.csv'} keeps every finished group "
+            f"(`hamcheck report {out_dir}` summarises them)",
+            err=True,
+        )
+        raise
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    click.echo(format_table(results))
+    figs = ", ".join(results.get("figures", [])) or "none"
+    click.echo(f"\nwrote {Path(out_dir) / 'metrics.csv'} ({results['n_rows']} rows), "
+               f"results.json, figures: {figs} in {results['wall_seconds']:.1f} s")  # fmt: skip

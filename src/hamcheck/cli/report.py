@@ -1,0 +1,29 @@
+"""``hamcheck report DIR``: the table and figures of a run, from its files alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.command()
+@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.option("--figures/--no-figures", default=True, show_default=True)
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print the rebuilt results instead of the table."
+)
+def report(run_dir, figures, as_json):
+    """Rebuild the table, results.json summary and figures of a (finished or interrupted) run."""
+    from hamcheck import evaluate
+    from hamcheck.report.table import format_table
+
+    results = evaluate.rebuild(run_dir, figures=figures)
+    evaluate.write_json(Path(run_dir) / "results.json", results)
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    click.echo(format_table(results))
+    figs = ", ".join(results.get("figures", [])) or "none"
+    click.echo(f"\n{results['n_rows']} rows from {Path(run_dir) / 'metrics.csv'}; figures: {figs}")

@@ -1,0 +1,905 @@
+"""The evaluation pipeline behind ``hamcheck eval``: test set -> references -> generator ->
+metrics -> ``metrics.csv`` / ``results.json`` -> figures.
+
+Stages, for each torque policy:
+
+1. **Test set.** ``hamcheck.data.simulate(arm, policy, n, max(lengths), seed=test_seed(...))``.
+   The test seed is ``seed + 1000 * (1 + index of the policy in POLICIES)`` (sinusoidal 1000,
+   gp 2000, spline 3000, zero 4000 for ``--seed 0``): never the seed itself, so the default
+   ``--seed 0`` never draws the training set of ``hamcheck simulate --seed 0``, and a policy's
+   test set does not depend on which other policies are evaluated. A checkpoint whose config
+   records its training data seed is refused if that seed equals a test seed.
+2. **References** (the oracle is MuJoCo, ``reference="mujoco"``): the MuJoCo rollout from each
+   test trajectory's initial state under its torques. The simulated test set *is* that rollout
+   (``MujocoOracle.for_dataset(arm, test.meta).reference(test)`` reproduces it bit for bit;
+   tests/test_evaluate.py checks this), so it is reused rather than simulated twice. The
+   reference for length L is the first L rows.
+3. **Generation.** For every method (the requested generator + guidance, the unguided run of
+   the same generator for ``compare``, an SNIS sweep over M, an HNN-rollout baseline) and every
+   length: one ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories.
+   A *causal* generator (``generator.causal is True``: its first L rows do not depend on the
+   torques after L, e.g. ``hnn-rollout``) is called once at the longest length and windowed,
+   so all lengths come from one batched call. The request seed depends on (seed, policy,
+   length) only, so guided and unguided runs draw the same noise.
+4. **Metrics** per trajectory (see ``METRIC_COLUMNS``), with the wall time of the call, are
+   appended to ``metrics.csv`` and flushed after every (method, policy, length) group: an
+   interrupted run keeps every finished group.
+5. **Results.** ``results.json`` (resolved config, versions, seeds, checkpoint hashes, summary
+   rows and paired guided/unguided ratios) and the figures (``hamcheck.report``).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import inspect
+import json
+import math
+import os
+import platform
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+
+POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
+SEED_STRIDE = 1000
+#: A mix of lengths seen in training (multiples of 100, as in the paper) and unseen ones.
+DEFAULT_LENGTHS = (50, 100, 250, 500, 750, 1000)
+DEFAULT_N = 16
+DEFAULT_CANDIDATES = 4  # SNIS M (paper §4.2)
+DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
+DEFAULT_LAM = 1.0  # SNIS lambda (paper eq. 17)
+CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in generators
+
+ID_COLUMNS = (
+    "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "sample",
+)  # fmt: skip
+METRIC_COLUMNS = (
+    "rmse_q", "rmse_p", "nmse_q", "nmse_p",
+    "hamres", "hamres_robust",  # under the HNN (NaN without one)
+    "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
+    "power_residual_oracle", "energy_drift_oracle",  # energy checks under Pinocchio
+)  # fmt: skip
+TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
+COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
+#: Columns of the stdout table (label, metric).
+TABLE_METRICS = (
+    ("RMSE_q", "rmse_q"),
+    ("RMSE_p", "rmse_p"),
+    ("HamRes(HNN)", "hamres_robust"),
+    ("HamRes(oracle)", "hamres_oracle"),
+)
+SCALE_REFERENCE_SEED = 20240517  # oracle residual scales: a property of the arm, not of a run
+SCALE_REFERENCE_N = 32
+SCALE_REFERENCE_LENGTH = 1000
+
+
+# ---------------------------------------------------------------------------- seeds
+
+
+def test_seed(seed: int, policy: str) -> int:
+    """Seed of ``policy``'s test set: ``seed + 1000 * (1 + POLICY_ORDER.index(policy))``."""
+    try:
+        index = POLICY_ORDER.index(policy)
+    except ValueError:
+        index = len(POLICY_ORDER) + int.from_bytes(hashlib.sha256(policy.encode()).digest()[:2])
+    return int(seed) + SEED_STRIDE * (1 + index)
+
+
+test_seed.__test__ = False  # not a pytest test
+
+
+def request_seed(seed: int, policy: str, length: int) -> int:
+    """Generator noise seed of one (policy, length) group; the same for every method."""
+    state = np.random.SeedSequence([int(seed), test_seed(seed, policy), int(length)])
+    return int(state.generate_state(1, np.uint32)[0])
+
+
+# ---------------------------------------------------------------------------- config
+
+
+@dataclass
+class EvalConfig:
+    """Everything ``hamcheck eval`` was asked to do (CLI options map one to one)."""
+
+    generator: str
+    guidance: str = "none"
+    arm: str = "2dof"
+    checkpoint: str | None = None
+    hnn: str | None = None
+    policies: tuple[str, ...] = POLICY_ORDER
+    lengths: tuple[int, ...] = DEFAULT_LENGTHS
+    n: int = DEFAULT_N
+    seed: int = 0
+    device: str | None = None
+    steps: int | None = None
+    eta: float | None = None
+    candidates: tuple[int, ...] | None = None
+    lam: float | None = None
+    energy: str = "hnn"
+    compare: bool = True
+    hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
+    seen_lengths: tuple[int, ...] | None = None  # None: multiples of 100 (the paper's rule)
+    qualitative: int = 3  # trajectories per (method, policy) kept for the qualitative figures
+    figures: bool = True
+    progress: bool = True
+    generator_options: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return _jsonable(asdict(self))
+
+
+def is_seen(length: int, seen: Sequence[int] | None) -> bool:
+    return length in seen if seen is not None else length % 100 == 0
+
+
+# ---------------------------------------------------------------------------- methods
+
+
+@dataclass
+class Method:
+    """One (generator, guidance) combination scored on every policy and length."""
+
+    label: str
+    generator: str
+    guidance: str
+    role: str  # "guided", "unguided", "baseline" or "sweep"
+    candidates: int | None = None
+    guidance_options: dict[str, Any] = field(default_factory=dict)
+
+
+def _plugin_origin(kind: str, name: str) -> str | None:
+    from hamcheck import registry
+
+    for entry in registry.registry_for(kind).entries():
+        if entry.name == name:
+            return entry.origin
+    return None
+
+
+def shipped_checkpoint(kind: str, arm_name: str) -> Path | None:
+    """A checkpoint shipped in ``hamcheck/assets`` for (kind, arm), if there is one.
+
+    Looked up as ``assets/<arm>/<kind>.pt`` or ``assets/<kind>-<arm>.pt``.
+    """
+    assets = Path(__file__).parent / "assets"
+    for path in (assets / arm_name / f"{kind}.pt", assets / f"{kind}-{arm_name}.pt"):
+        if path.is_file():
+            return path
+    return None
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _accepts(fn: Callable, name: str) -> bool:
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return True
+    return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+class NoGuidanceFallback:
+    """Stands in for guidance ``none`` while no ``none`` is registered: generators must treat
+    ``None`` and an object named ``none`` alike (see generators.base.guidance_name)."""
+
+    name = "none"
+
+    def settings(self) -> dict[str, Any]:
+        return {"name": "none"}
+
+
+class Plan:
+    """A validated run: arm, methods, loaded generators and Hamiltonians. Building it checks
+    every input (names, checkpoints, lengths) before anything is written."""
+
+    def __init__(self, config: EvalConfig):
+        from hamcheck import registry
+        from hamcheck.arms import load as load_arm
+        from hamcheck.data.policies import check_policy
+
+        self.config = c = config
+        if c.n < 1:
+            raise InputError(f"--n must be a positive number of trajectories, got {c.n}")
+        if not c.lengths:
+            raise InputError("--lengths is empty")
+        bad = [length for length in c.lengths if length < 2]
+        if bad:
+            raise InputError(f"every length must be >= 2 (HamRes needs two rows), got {bad}")
+        if not c.policies:
+            raise InputError("--policies is empty")
+        for policy in c.policies:
+            check_policy(policy)
+        if c.energy not in ("hnn", "pinocchio"):
+            raise InputError(f"--energy must be 'hnn' or 'pinocchio', got {c.energy!r}")
+        self.lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))
+        self.arm = load_arm(c.arm)
+        self.generator_cls = registry.get("generators", c.generator)
+        if c.guidance != "none" or "none" in registry.guidance:
+            registry.get("guidance", c.guidance)  # did-you-mean for an unknown name
+        # Checkpoints: explicit, else shipped; the HNN doubles as energy and HamRes judge.
+        self.checkpoint = (
+            c.checkpoint
+            or (c.hnn if c.generator == "hnn-rollout" else None)
+            or shipped_checkpoint(c.generator, self.arm.name)
+        )
+        self.hnn_path = c.hnn or shipped_checkpoint("hnn", self.arm.name)
+        for what, path in (("--checkpoint", self.checkpoint), ("--hnn", self.hnn_path)):
+            if path is not None and not Path(path).is_file():
+                raise InputError(f"{what} {path}: no such file")
+        self.methods = self._methods()
+        self.generators: dict[str, Any] = {}
+        self.hnn = self._load_hnn()
+        for method in self.methods:
+            self._check_length(method.generator, self._generator(method.generator))
+        self.guidance_objects = {m.label: self._guidance(m) for m in self.methods}
+        self._check_training_seeds()
+        self.oracle_scales: dict[str, list[float]] | None = None
+
+    # -- methods ------------------------------------------------------------------------
+
+    def _methods(self) -> list[Method]:
+        c = self.config
+        gen, guide = c.generator, c.guidance
+        sweep = tuple(c.candidates) if c.candidates and len(c.candidates) > 1 else None
+        if sweep and guide != "snis":
+            raise InputError(f"a sweep over --candidates needs --guidance snis, not {guide!r}")
+        if c.candidates and any(m < 1 for m in c.candidates):
+            raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
+        methods: list[Method] = []
+        if c.compare and guide != "none":
+            methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
+        if sweep:
+            for m in sweep:
+                methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", "sweep", m))
+        else:
+            m = (
+                (c.candidates[0] if c.candidates else DEFAULT_CANDIDATES)
+                if guide == "snis"
+                else None
+            )
+            methods.append(Method(f"{gen}+{guide}", gen, guide, "guided", m))
+        want_rollout = c.hnn_rollout
+        if want_rollout is None:
+            want_rollout = self.hnn_path is not None and gen != "hnn-rollout"
+        if want_rollout and gen != "hnn-rollout":
+            if self.hnn_path is None:
+                raise InputError("the hnn-rollout baseline needs --hnn CHECKPOINT")
+            methods.append(Method("hnn-rollout", "hnn-rollout", "none", "baseline"))
+        return methods
+
+    def _generator(self, name: str) -> Any:
+        from hamcheck import registry
+
+        if name in self.generators:
+            return self.generators[name]
+        c = self.config
+        cls = registry.get("generators", name)
+        options = dict(c.generator_options) if name == c.generator else {}
+        if name == c.generator:
+            if c.steps is not None:
+                options["steps"] = c.steps
+            if c.device is not None:
+                options["device"] = c.device
+            checkpoint = self.checkpoint
+        else:  # the hnn-rollout baseline
+            checkpoint = self.hnn_path
+        load = getattr(cls, "load", None)
+        if not callable(load):
+            raise InputError(f"generator {name!r} has no load(arm, checkpoint=None, **options)")
+        try:
+            gen = load(
+                self.arm, checkpoint=None if checkpoint is None else str(checkpoint), **options
+            )
+        except TypeError as exc:
+            raise InputError(
+                f"generator {name!r} cannot be loaded with {sorted(options)}: {exc}"
+            ) from None
+        if not callable(getattr(gen, "sample", None)):
+            raise InputError(
+                f"generator {name!r}: load() returned {type(gen).__name__} without sample()"
+            )
+        self.generators[name] = gen
+        return gen
+
+    def _check_length(self, name: str, gen: Any) -> None:
+        """Refuse lengths a fixed-length generator cannot answer, before any work."""
+        longest = self.lengths[-1]
+        limit = getattr(gen, "max_length", None)
+        if limit is not None and longest > int(limit):
+            raise InputError(
+                f"generator {name!r} generates at most {int(limit)} rows; --lengths asks {longest}"
+            )
+        hook = getattr(gen, "_length", None)  # the built-in diffusion generators' own check
+        if limit is None and callable(hook):
+            hook(longest)
+
+    def _load_hnn(self) -> Any:
+        if self.hnn_path is None:
+            return None
+        from hamcheck.nn.hnn import HNNHamiltonian
+        from hamcheck.train.hnn import load_hnn
+
+        model, ckpt = load_hnn(self.hnn_path, arm=self.arm)
+        scales = ckpt.config.get("residual_scales", {})
+        self.hnn_scales = {"q": scales.get("sigma_q"), "p": scales.get("sigma_p")}
+        self.hnn_model = model
+        return HNNHamiltonian(model)
+
+    def _guidance(self, method: Method) -> Any:
+        """The guidance object of ``method``: the registry's class built with the options the
+        user gave that it accepts; an option it does not accept is an error."""
+        from hamcheck import registry
+
+        c = self.config
+        if method.guidance == "none" and "none" not in registry.guidance:
+            return NoGuidanceFallback()
+        cls = registry.get("guidance", method.guidance)
+        if method.guidance == "none":
+            return cls()
+        wanted: dict[str, Any] = {}
+        if method.guidance == "snis" or method.candidates is not None:
+            wanted["m"] = method.candidates or DEFAULT_CANDIDATES
+            wanted["lam"] = DEFAULT_LAM if c.lam is None else c.lam
+        elif c.lam is not None:
+            wanted["lam"] = c.lam
+        if method.guidance == "gradient":
+            wanted["eta"] = DEFAULT_ETA if c.eta is None else c.eta
+        elif c.eta is not None:
+            wanted["eta"] = c.eta
+        wanted["energy"] = self._energy_spec(method.guidance)
+        options = {}
+        for key, value in wanted.items():
+            if _accepts(cls, key):
+                options[key] = value
+            elif key != "energy" and _given(c, key):
+                flag = {"m": "--candidates", "lam": "--lam", "eta": "--eta"}[key]
+                raise InputError(f"guidance {method.guidance!r} takes no {flag}")
+        method.guidance_options = {k: (str(v) if k == "energy" else v) for k, v in options.items()}
+        return cls(**options)
+
+    def _energy_spec(self, guidance: str) -> Any:
+        if self.config.energy == "pinocchio":
+            return "pinocchio"
+        if self.hnn_path is None:
+            raise InputError(
+                f"guidance {guidance!r} with --energy hnn needs --hnn CHECKPOINT "
+                "(or use --energy pinocchio)"
+            )
+        return str(self.hnn_path)
+
+    def _check_training_seeds(self) -> None:
+        seeds = {test_seed(self.config.seed, p): p for p in self.config.policies}
+        for path in {self.checkpoint, self.hnn_path} - {None}:
+            trained = _training_data_seed(path)
+            if trained is not None and trained in seeds:
+                raise InputError(
+                    f"the {seeds[trained]} test seed {trained} is the seed of {path}'s training "
+                    "data; pick another --seed"
+                )
+
+    # -- running ------------------------------------------------------------------------
+
+    def causal(self, name: str) -> bool:
+        gen = self.generators[name]
+        return bool(getattr(gen, "causal", name in CAUSAL_BUILTINS))
+
+    def resolved(self) -> dict[str, Any]:
+        """The config as run, with versions, seeds and checkpoint hashes."""
+        c = self.config
+        plugins = {}
+        for kind, name in {("generators", m.generator) for m in self.methods} | {
+            ("guidance", m.guidance) for m in self.methods
+        }:
+            plugins[f"{kind}:{name}"] = _plugin_origin(kind, name) or "fallback"
+        checkpoints = {}
+        for role, path in (("generator", self.checkpoint), ("hnn", self.hnn_path)):
+            if path is not None:
+                checkpoints[role] = {"path": str(path), "sha256": file_sha256(path)}
+        return {
+            "config": c.as_dict(),
+            "lengths": list(self.lengths),
+            "seen_lengths": [x for x in self.lengths if is_seen(x, c.seen_lengths)],
+            "methods": [_jsonable(asdict(m)) for m in self.methods],
+            "causal": {m.generator: self.causal(m.generator) for m in self.methods},
+            "seeds": {
+                "rule": "test seed = seed + 1000 * (1 + index in POLICY_ORDER); request seed = "
+                "SeedSequence([seed, test seed, length])",
+                "policy_order": list(POLICY_ORDER),
+                "test": {p: test_seed(c.seed, p) for p in c.policies},
+                "request": {
+                    p: {str(x): request_seed(c.seed, p, x) for x in self.lengths}
+                    for p in c.policies
+                },
+            },
+            "reference": {
+                "oracle": "mujoco",
+                "how": "the simulated test set is the MuJoCo rollout from each initial state "
+                "under the same torques (hamcheck.data.simulate); length L uses its first L rows",
+            },
+            "hamiltonians": {
+                "hamres": "hnn" if self.hnn is not None else None,
+                "hamres_oracle": "pinocchio",
+                "hnn_scales": getattr(self, "hnn_scales", None),
+                "oracle_scales": self.oracle_scales,
+            },
+            "checkpoints": checkpoints,
+            "plugins": plugins,
+            "versions": _versions(),
+            "machine": {"platform": platform.platform(), "processor": platform.processor() or
+                        platform.machine(), "cpus": os.cpu_count()},
+        }  # fmt: skip
+
+
+def _given(config: EvalConfig, key: str) -> bool:
+    return {"m": config.candidates, "lam": config.lam, "eta": config.eta}[key] is not None
+
+
+def _training_data_seed(path: Any) -> int | None:
+    """The training data seed a checkpoint's config records (``data.seed``), if any."""
+    try:
+        from hamcheck.nn.checkpoint import load_checkpoint
+
+        cfg = load_checkpoint(path).config
+    except Exception:  # a plugin's own format: nothing to check
+        return None
+    seed = cfg.get("data", {}).get("seed")
+    return int(seed) if isinstance(seed, int | float) else None
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    import hamcheck
+
+    out = {"hamcheck": hamcheck.__version__, "python": platform.python_version()}
+    for dist in ("numpy", "scipy", "mujoco", "pin", "torch"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+# ---------------------------------------------------------------------------- metrics
+
+
+def residual_scales(traj: Any, floor_fraction: float = 1e-3) -> dict[str, list[float]]:
+    """Per-dimension std of q̇ and τ − ṗ (finite differences, numpy.gradient) over all rows:
+    the scales of the q- and p-equation residuals, floored at ``floor_fraction`` x the largest."""
+    qdot = np.gradient(traj.q, traj.dt, axis=1)
+    force = traj.tau[..., : traj.dof] - np.gradient(traj.p, traj.dt, axis=1)
+    out = {}
+    for key, x in (("q", qdot), ("p", force)):
+        s = x.reshape(-1, traj.dof).std(axis=0)
+        out[key] = np.maximum(s, floor_fraction * s.max()).tolist()
+    return out
+
+
+def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
+    """Residual scales of the arm: 32 sinusoidal MuJoCo trajectories of 1000 rows, fixed seed."""
+    from hamcheck.data import simulate
+
+    ref = simulate(
+        arm, "sinusoidal", SCALE_REFERENCE_N, SCALE_REFERENCE_LENGTH, SCALE_REFERENCE_SEED
+    )
+    return residual_scales(ref)
+
+
+def score(
+    pred: Any,
+    ref: Any,
+    *,
+    oracle: Any,
+    oracle_scales: dict[str, Any],
+    hnn: Any = None,
+    hnn_scales: dict[str, Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """Every column of ``METRIC_COLUMNS`` for a batch: {name: [N]}."""
+    import warnings
+
+    from hamcheck import metrics
+
+    n = pred.n
+    nan = np.full(n, np.nan)
+    out: dict[str, np.ndarray] = {}
+    r = metrics.rmse(pred, ref)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", metrics.DegenerateReferenceWarning)
+        warnings.simplefilter("ignore", metrics.UndefinedNormalisationWarning)
+        e = metrics.nmse(pred, ref)
+        out.update(rmse_q=r["q"], rmse_p=r["p"], nmse_q=e["q"], nmse_p=e["p"])
+        if hnn is not None:
+            hs = hnn_scales or {}
+            out["hamres"] = metrics.hamres(pred, hnn)
+            out["hamres_robust"] = metrics.hamres_robust(
+                pred, hnn, scale_q=hs.get("q"), scale_p=hs.get("p")
+            )
+        else:
+            out["hamres"] = out["hamres_robust"] = nan
+        out["hamres_oracle"] = metrics.hamres_robust(
+            pred, oracle, scale_q=oracle_scales["q"], scale_p=oracle_scales["p"]
+        )
+        out["hamres_oracle_raw"] = metrics.hamres(pred, oracle)
+        out["power_residual_oracle"] = metrics.power_residual(pred, oracle)
+        out["energy_drift_oracle"] = metrics.energy_drift(pred, oracle)
+    return {k: np.asarray(out[k], dtype=np.float64) for k in METRIC_COLUMNS}
+
+
+# ---------------------------------------------------------------------------- CSV
+
+
+class MetricsWriter:
+    """``metrics.csv``, appended group by group and flushed (and fsynced) after each."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
+        self._writer.writeheader()
+        self._file.flush()
+        self.rows = 0
+
+    def write_group(self, rows: list[dict[str, Any]]) -> None:
+        for row in rows:
+            self._writer.writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self.rows += len(rows)
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _csv_value(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return "nan" if not np.isfinite(value) else repr(float(value))
+    return value
+
+
+def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
+    ints = {"length", "sample", "call_n", "call_id", "candidates", "seen"}
+    floats = set(METRIC_COLUMNS) | {"seconds", "call_seconds"}
+    rows = []
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = set(ID_COLUMNS + METRIC_COLUMNS) - set(reader.fieldnames or ())
+        if missing:
+            raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
+        for line, raw in enumerate(reader, start=2):
+            row: dict[str, Any] = {}
+            try:
+                for key, value in raw.items():
+                    if key is None:
+                        raise ValueError("too many fields")
+                    if value is None:
+                        raise ValueError("too few fields")
+                    if value == "":
+                        row[key] = None
+                    elif key in ints:
+                        row[key] = int(value)
+                    elif key in floats:
+                        row[key] = float(value)
+                    else:
+                        row[key] = value
+            except ValueError as exc:
+                raise InputError(f"{path}:{line}: malformed row ({exc})") from None
+            rows.append(row)
+    return rows
+
+
+# ---------------------------------------------------------------------------- summary
+
+
+def summarize(
+    rows: list[dict[str, Any]], methods: list[dict[str, Any]], n_boot: int = 2000
+) -> dict:
+    """Summary rows per (method, policy, length) and per (method, policy, length group), and
+    paired ratios of each compared method to its unguided counterpart."""
+    from hamcheck.metrics.aggregate import GroupedSummary
+
+    by_length = GroupedSummary(n_boot=n_boot, seed=0)
+    by_group = GroupedSummary(n_boot=n_boot, seed=0)
+    for row in rows:
+        values = {m: np.nan if row.get(m) is None else row[m] for m in METRIC_COLUMNS}
+        values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
+        key = row["method"], row["policy"]
+        by_length.add((*key, row["length"]), values, keys=[row["sample"]])
+        group = "seen" if row["seen"] else "unseen"
+        by_group.add((*key, group), values, keys=[row["length"] * 1_000_003 + row["sample"]])
+        by_group.add((*key, "all"), values, keys=[row["length"] * 1_000_003 + row["sample"]])
+
+    def rows_of(summary: GroupedSummary, level: str) -> list[dict]:
+        out = []
+        for s in summary.summary():
+            method, policy, where = s.pop("group")
+            out.append({"method": method, "policy": policy, level: where, **_jsonable(s)})
+        return out
+
+    pairs = _pairs(methods)
+    ratios = []
+    for summary, level in ((by_length, "length"), (by_group, "length_group")):
+        groups = set(summary.groups())
+        for num, den in pairs:
+            for g in summary.groups():
+                if g[0] != num or (den, *g[1:]) not in groups:
+                    continue
+                for metric in METRIC_COLUMNS:
+                    try:
+                        r = summary.paired_ratio(g, (den, *g[1:]), metric)
+                    except InputError:
+                        continue
+                    r.pop("numerator"), r.pop("denominator")
+                    ratios.append({"method": num, "baseline": den, "policy": g[1],
+                                   level: g[2], **_jsonable(r)})  # fmt: skip
+    return {
+        "by_length": rows_of(by_length, "length"),
+        "by_length_group": rows_of(by_group, "length_group"),
+        "ratios": ratios,
+    }
+
+
+def _pairs(methods: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    unguided = [m["label"] for m in methods if m["role"] == "unguided"]
+    if not unguided:
+        return []
+    return [(m["label"], unguided[0]) for m in methods if m["role"] in ("guided", "sweep")]
+
+
+# ---------------------------------------------------------------------------- pipeline
+
+
+def _bar(enabled: bool, total: int, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="call", disable=not enabled, dynamic_ncols=True,
+                leave=False)  # fmt: skip
+
+
+def prepare_out(out: str | os.PathLike) -> Path:
+    """Create ``out`` (a directory) and check it is writable; one clear error otherwise."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".hamcheck-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out} is not writable: {exc.strerror or exc}") from None
+    return out
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Atomic JSON write (temporary file + rename): never a half-written file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def run(
+    config: EvalConfig,
+    out: str | os.PathLike,
+    *,
+    on_group: Callable[[int], None] | None = None,
+    plan: Plan | None = None,
+) -> dict[str, Any]:
+    """Run the pipeline into directory ``out``; returns the results dict (also results.json).
+
+    ``on_group(k)`` is called after the k-th (method, policy, length) group has been written
+    to metrics.csv (tests use it to interrupt a run).
+    """
+    from hamcheck.data import simulate
+    from hamcheck.oracles import PinocchioHamiltonian
+    from hamcheck.types import SampleRequest
+
+    plan = plan or Plan(config)  # validates everything before any file is written
+    out = prepare_out(out)
+    c = plan.config
+    oracle = PinocchioHamiltonian(plan.arm)
+    plan.oracle_scales = arm_oracle_scales(plan.arm)
+    resolved = plan.resolved()
+    write_json(out / "config.json", resolved)
+    for stale in ("results.json", "samples.npz"):
+        (out / stale).unlink(missing_ok=True)
+    writer = MetricsWriter(out / "metrics.csv")
+    samples: dict[str, np.ndarray] = {}
+    groups_done = 0
+    call_id = 0
+    max_len = plan.lengths[-1]
+    started = time.perf_counter()
+    try:
+        for policy in c.policies:
+            seed = test_seed(c.seed, policy)
+            test = simulate(plan.arm, policy, c.n, max(max_len, 2), seed, progress=c.progress)
+            calls = sum(1 if plan.causal(m.generator) else len(plan.lengths) for m in plan.methods)
+            bar = _bar(c.progress, calls, f"generate+score {policy}")
+            try:
+                for method in plan.methods:
+                    gen = plan.generators[method.generator]
+                    guidance = plan.guidance_objects[method.label]
+                    pending = (
+                        [(max_len, plan.lengths)]
+                        if plan.causal(method.generator)
+                        else [(length, (length,)) for length in plan.lengths]
+                    )
+                    for call_length, windows in pending:
+                        ref_full = test.window(call_length)
+                        request = SampleRequest(
+                            arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
+                            dt=test.dt, seed=request_seed(c.seed, policy, call_length),
+                        )  # fmt: skip
+                        t0 = time.perf_counter()
+                        generated = gen.sample(request, guidance)
+                        call_seconds = time.perf_counter() - t0
+                        generated = _check_output(method, request, generated)
+                        call_id += 1
+                        bar.update(1)
+                        for length in windows:
+                            pred = generated.window(length)
+                            ref = ref_full.window(length)
+                            values = score(pred, ref, oracle=oracle, oracle_scales=plan.oracle_scales,
+                                           hnn=plan.hnn, hnn_scales=getattr(plan, "hnn_scales", None))  # fmt: skip
+                            rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
+                                         values, call_seconds, c.n, call_id)  # fmt: skip
+                            writer.write_group(rows)
+                            groups_done += 1
+                            if length == max_len:
+                                _keep_samples(
+                                    samples, method.label, policy, pred, ref, c.qualitative
+                                )
+                            if on_group is not None:
+                                on_group(groups_done)
+            finally:
+                bar.close()
+    finally:
+        writer.close()
+    if samples:
+        tmp = out / ".samples.tmp.npz"
+        np.savez_compressed(tmp, **samples)
+        os.replace(tmp, out / "samples.npz")
+    rows = read_metrics(out / "metrics.csv")
+    results = {
+        **resolved,
+        "wall_seconds": round(time.perf_counter() - started, 3),
+        "n_rows": len(rows),
+        "summary": summarize(rows, resolved["methods"]),
+    }
+    write_json(out / "results.json", results)
+    if c.figures:
+        from hamcheck.report import figures
+
+        results["figures"] = figures.write_all(out, rows, results)
+        write_json(out / "results.json", results)
+    return results
+
+
+def _check_output(method: Method, request: Any, traj: Any) -> Any:
+    from hamcheck.types import Trajectories
+
+    if not isinstance(traj, Trajectories):
+        traj = Trajectories(q=traj.q, p=traj.p, tau=traj.tau, dt=traj.dt)
+    want = (request.n, request.length, request.q0.shape[1])
+    if (traj.n, traj.length, traj.dof) != want:
+        raise InputError(
+            f"generator {method.generator!r} returned [N, T, d] = "
+            f"{(traj.n, traj.length, traj.dof)} for a request of {want}"
+        )
+    return traj
+
+
+def _rows(method, arm, policy, length, seen, values, call_seconds, n, call_id) -> list[dict]:
+    rows = []
+    for i in range(n):
+        row = {
+            "method": method.label, "generator": method.generator, "guidance": method.guidance,
+            "candidates": method.candidates, "arm": arm, "policy": policy, "length": length,
+            "seen": seen, "sample": i,
+        }  # fmt: skip
+        row.update({k: float(values[k][i]) for k in METRIC_COLUMNS})
+        row.update(seconds=call_seconds / n, call_seconds=call_seconds, call_n=n, call_id=call_id)
+        rows.append(row)
+    return rows
+
+
+def _keep_samples(store: dict, label: str, policy: str, pred: Any, ref: Any, k: int) -> None:
+    if k <= 0:
+        return
+    k = min(k, pred.n)
+    store[f"{label}|{policy}|q"] = pred.q[:k]
+    store[f"{label}|{policy}|p"] = pred.p[:k]
+    if f"reference|{policy}|q" not in store:
+        store[f"reference|{policy}|q"] = ref.q[:k]
+        store[f"reference|{policy}|p"] = ref.p[:k]
+        store[f"reference|{policy}|tau"] = ref.tau[:k]
+        store[f"reference|{policy}|dt"] = np.array(ref.dt)
+
+
+def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """(rows of metrics.csv, results or config JSON) of a run directory."""
+    out = Path(out)
+    if not out.is_dir():
+        raise InputError(f"{out}: no such run directory")
+    meta_path = out / "results.json"
+    if not meta_path.is_file():
+        meta_path = out / "config.json"
+    if not meta_path.is_file():
+        raise InputError(f"{out} has neither results.json nor config.json: not a hamcheck eval run")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{meta_path} is not valid JSON: {exc}") from None
+    return read_metrics(out / "metrics.csv"), meta
+
+
+def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
+    """Summary (and figures) of a run directory from its files, without recomputing anything."""
+    out = Path(out)
+    rows, meta = load_run(out)
+    results = {k: v for k, v in meta.items() if k not in ("summary", "figures")}
+    results["n_rows"] = len(rows)
+    results["summary"] = summarize(rows, meta.get("methods", []))
+    if figures:
+        from hamcheck.report import figures as fig
+
+        results["figures"] = fig.write_all(out, rows, results)
+    return results
+
+
+def parse_int_list(text: str | Iterable[int] | None, what: str) -> tuple[int, ...] | None:
+    """ "50,100,150" or "50:1000:50" (start:stop:step, stop included) -> (50, 100, ...)."""
+    if text is None or (isinstance(text, str) and not text.strip()):
+        return None
+    if not isinstance(text, str):
+        return tuple(int(x) for x in text)
+    values: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if ":" in part:
+                bits = [int(b) for b in part.split(":")]
+                if len(bits) != 3 or bits[2] <= 0:
+                    raise ValueError
+                values.extend(range(bits[0], bits[1] + 1, bits[2]))
+            else:
+                values.append(int(part))
+        except ValueError:
+            raise InputError(
+                f"{what} must be integers separated by commas (or start:stop:step), got {text!r}"
+            ) from None
+    return tuple(values)

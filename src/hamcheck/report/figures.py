@@ -1,0 +1,273 @@
+"""Figures of an evaluation run (matplotlib, Agg backend, PNG), the paper's figure kinds:
+
+- ``boxplots-<policy>.png``: RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle) over lengths, one
+  box per method and length (Figures 2, 5-7); unseen lengths are marked with ``*`` and a grey
+  background.
+- ``snis-sweep.png``: median (and IQR) of each metric against the SNIS candidate number M, one
+  line per policy, the unguided median dashed (Figure 3); only for a ``--candidates`` sweep.
+- ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
+  directory (the output of ``hamcheck bench latency --json`` / benchmarks/bench_latency.py)
+  (Figure 4).
+- ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
+  the MuJoCo reference (Figures 8-15), from ``samples.npz``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PANELS = (
+    ("rmse_q", "RMSE$_q$ (rad)", False),
+    ("rmse_p", "RMSE$_p$ (kg m$^2$/s)", False),
+    ("hamres_robust", "HamRes (HNN, robust)", True),
+    ("hamres_oracle", "HamRes (Pinocchio oracle, robust)", True),
+)
+COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8,
+                         "figure.dpi": 110, "savefig.dpi": 110})  # fmt: skip
+    return plt
+
+
+def _finite(values: list[Any]) -> np.ndarray:
+    a = np.asarray([np.nan if v is None else v for v in values], dtype=float)
+    return a[np.isfinite(a)]
+
+
+def _method_labels(results: dict[str, Any], rows: list[dict[str, Any]]) -> list[str]:
+    labels = [m["label"] for m in results.get("methods", [])]
+    present = list(dict.fromkeys(r["method"] for r in rows))
+    return [m for m in labels if m in present] + [m for m in present if m not in labels]
+
+
+def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, Any]) -> list[str]:
+    """Every figure the run has data for; returns the file names written."""
+    out = Path(out)
+    written: list[str] = []
+    if not rows:
+        return written
+    plt = _plt()
+    try:
+        methods = _method_labels(results, rows)
+        box_methods = [m for m in methods if not _is_sweep(m, results)] or methods
+        for policy in dict.fromkeys(r["policy"] for r in rows):
+            name = f"boxplots-{policy}.png"
+            boxplots(plt, rows, policy, box_methods, results, out / name)
+            written.append(name)
+        if any(_is_sweep(m, results) for m in methods):
+            snis_sweep(plt, rows, results, out / "snis-sweep.png")
+            written.append("snis-sweep.png")
+        latency_file = out / "latency.json"
+        if latency_file.is_file():
+            latency(plt, json.loads(latency_file.read_text()), out / "latency.png")
+            written.append("latency.png")
+        samples_file = out / "samples.npz"
+        if samples_file.is_file():
+            with np.load(samples_file) as data:
+                samples = {k: data[k] for k in data.files}
+            for policy in dict.fromkeys(
+                k.split("|")[1] for k in samples if k.startswith("reference|")
+            ):
+                name = f"trajectories-{policy}.png"
+                trajectories(plt, samples, policy, methods, results, out / name)
+                written.append(name)
+    finally:
+        plt.close("all")
+    return written
+
+
+def _is_sweep(label: str, results: dict[str, Any]) -> bool:
+    return any(m["label"] == label and m["role"] == "sweep" for m in results.get("methods", []))
+
+
+def _title(results: dict[str, Any], what: str) -> str:
+    cfg = results.get("config", {})
+    return f"{what} — {cfg.get('arm', '?')}, n={cfg.get('n', '?')} per length"
+
+
+def boxplots(plt, rows, policy, methods, results, path) -> None:
+    """Figures 2, 5-7: a box per (method, length) for each metric panel."""
+    rows = [r for r in rows if r["policy"] == policy]
+    lengths = sorted({r["length"] for r in rows})
+    seen = {r["length"]: bool(r["seen"]) for r in rows}
+    panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(panels)), squeeze=False)  # fmt: skip
+    width = 0.8 / max(1, len(methods))
+    for ax, (metric, label, log) in zip(axes[:, 0], panels, strict=True):
+        for j, x in enumerate(lengths):
+            if not seen[x]:
+                ax.axvspan(j - 0.5, j + 0.5, color="0.93", zorder=0)
+        for i, method in enumerate(methods):
+            data, pos = [], []
+            for j, x in enumerate(lengths):
+                v = _finite(
+                    [r.get(metric) for r in rows if r["method"] == method and r["length"] == x]
+                )
+                if log:
+                    v = v[v > 0]
+                if v.size:
+                    data.append(v)
+                    pos.append(j - 0.4 + width * (i + 0.5))
+            if not data:
+                continue
+            color = COLORS[i % len(COLORS)]
+            ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
+                       showfliers=True, flierprops={"markersize": 2, "markeredgecolor": color},
+                       boxprops={"facecolor": color, "alpha": 0.75, "edgecolor": color},
+                       medianprops={"color": "black"}, whiskerprops={"color": color},
+                       capprops={"color": color})  # fmt: skip
+            ax.plot([], [], color=color, lw=6, alpha=0.75, label=method)
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.set_xticks(range(len(lengths)))
+        ax.set_xticklabels([f"{x}" if seen[x] else f"{x}*" for x in lengths])
+        ax.set_xlim(-0.5, len(lengths) - 0.5)
+        ax.grid(axis="y", alpha=0.3)
+    axes[-1, 0].set_xlabel("trajectory length (rows; * = unseen in training, grey)")
+    axes[0, 0].legend(loc="upper left", ncol=min(4, len(methods)), frameon=False)
+    fig.suptitle(_title(results, f"{policy} torques"))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _sweep_m(label: str, results: dict[str, Any]) -> int | None:
+    for m in results.get("methods", []):
+        if m["label"] == label:
+            return m.get("candidates")
+    return None
+
+
+def snis_sweep(plt, rows, results, path) -> None:
+    """Figure 3: metric medians (IQR band) against the number of SNIS candidates M."""
+    sweep = [m for m in results.get("methods", []) if m["role"] == "sweep"]
+    unguided = [m["label"] for m in results.get("methods", []) if m["role"] == "unguided"]
+    ms = sorted(m["candidates"] for m in sweep)
+    label_of = {m["candidates"]: m["label"] for m in sweep}
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
+    for ax, (metric, label, log) in zip(axes[0], panels, strict=True):
+        for i, policy in enumerate(policies):
+            color = COLORS[i % len(COLORS)]
+            med, lo, hi, xs = [], [], [], []
+            for m in ms:
+                v = _finite(
+                    [
+                        r.get(metric)
+                        for r in rows
+                        if r["method"] == label_of[m] and r["policy"] == policy
+                    ]
+                )
+                if v.size:
+                    xs.append(m)
+                    q25, q50, q75 = np.quantile(v, [0.25, 0.5, 0.75])
+                    med.append(q50), lo.append(q25), hi.append(q75)
+            if xs:
+                ax.plot(xs, med, "o-", color=color, label=policy)
+                ax.fill_between(xs, lo, hi, color=color, alpha=0.15)
+            if unguided:
+                v = _finite(
+                    [
+                        r.get(metric)
+                        for r in rows
+                        if r["method"] == unguided[0] and r["policy"] == policy
+                    ]
+                )
+                if v.size:
+                    ax.axhline(np.median(v), color=color, ls="--", lw=1)
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(ms)
+        ax.set_xticklabels([str(m) for m in ms])
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("SNIS candidates M")
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(frameon=False, title="policy (dashed: unguided)")
+    fig.suptitle(_title(results, "SNIS sensitivity to M (median, IQR band, all lengths)"))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:
+    """Series (label, batch sizes, ms per trajectory) from a latency JSON: one benchmark dict
+    with ``rows``, a list of them, or ``{"series": [...]}``."""
+    if isinstance(data, dict) and "series" in data:
+        data = data["series"]
+    if isinstance(data, dict):
+        data = [data]
+    out = []
+    for i, s in enumerate(data or []):
+        rows = s.get("rows", [])
+        xs = [float(r["batch"]) for r in rows if "batch" in r]
+        ys = [float(r.get("ms_per_trajectory", math.nan)) for r in rows if "batch" in r]
+        label = s.get("label") or s.get("benchmark") or f"series {i + 1}"
+        if xs:
+            out.append((str(label), xs, ys))
+    return out
+
+
+def latency(plt, data, path) -> None:
+    """Figure 4: per-trajectory latency against batch size (log-log)."""
+    series = _latency_series(data)
+    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    for i, (label, xs, ys) in enumerate(series):
+        ax.plot(xs, ys, "o-", color=COLORS[i % len(COLORS)], label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("batch size (trajectories per call)")
+    ax.set_ylabel("latency per trajectory (ms)")
+    ax.grid(alpha=0.3, which="both")
+    if series:
+        ax.legend(frameon=False)
+    first = data[0] if isinstance(data, list) and data else data
+    device = first.get("device_name") or first.get("device") if isinstance(first, dict) else None
+    ax.set_title(f"Latency per trajectory vs batch size{f' ({device})' if device else ''}")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def trajectories(plt, samples, policy, methods, results, path, index: int = 0) -> None:
+    """Figures 8-15: one test trajectory's q and p per joint, methods against MuJoCo."""
+    ref_q = samples[f"reference|{policy}|q"][index]
+    ref_p = samples[f"reference|{policy}|p"][index]
+    dt = float(samples[f"reference|{policy}|dt"])
+    t = np.arange(ref_q.shape[0]) * dt * 1e3
+    dof = ref_q.shape[1]
+    fig, axes = plt.subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
+    shown = [m for m in methods if f"{m}|{policy}|q" in samples and not _is_sweep(m, results)]
+    for j in range(dof):
+        for col, (ref, key, sym) in enumerate(((ref_q, "q", "q"), (ref_p, "p", "p"))):
+            ax = axes[j, col]
+            ax.plot(t, ref[:, j], color="black", lw=2.2, label="MuJoCo reference")
+            for i, m in enumerate(shown):
+                ax.plot(t, samples[f"{m}|{policy}|{key}"][index][:, j], color=COLORS[i % len(COLORS)],
+                        lw=1.3, ls=("--", "-", ":", "-.")[i % 4], label=m)  # fmt: skip
+            ax.set_ylabel(f"${sym}_{j + 1}$")
+            ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time (ms)")
+    axes[-1, 1].set_xlabel("time (ms)")
+    axes[0, 0].set_title("position q (rad)")
+    axes[0, 1].set_title("momentum p (kg m²/s)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False)
+    fig.suptitle(_title(results, f"{policy} torques, test trajectory {index}"))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,83 @@
+"""The compact stdout table of ``hamcheck eval`` / ``hamcheck report``.
+
+Per policy and length group (seen / unseen lengths): one line per method with the median and
+interquartile range [p25, p75] of RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle), then one
+line per guided method with the paired guided/unguided ratio of medians and its bootstrap 95%
+CI (below 1: guidance lowered the metric).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hamcheck.evaluate import TABLE_METRICS
+
+
+def _num(x: Any) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.3g}"
+
+
+def _cell(row: dict[str, Any] | None) -> str:
+    if row is None or row.get("median") is None:
+        return "-"
+    return f"{_num(row['median'])} [{_num(row.get('p25'))}, {_num(row.get('p75'))}]"
+
+
+def _ratio_cell(row: dict[str, Any] | None) -> str:
+    if row is None or row.get("ratio") is None:
+        return "-"
+    return f"{_num(row['ratio'])} [{_num(row.get('ci_low'))}, {_num(row.get('ci_high'))}]"
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The table as text (no trailing newline)."""
+    summary = results.get("summary", {})
+    methods = [m["label"] for m in results.get("methods", [])]
+    cfg = results.get("config", {})
+    stats = {(r["method"], r["policy"], r["length_group"], r["metric"]): r
+             for r in summary.get("by_length_group", [])}  # fmt: skip
+    ratios = {(r["method"], r["policy"], r["length_group"], r["metric"]): r
+              for r in summary.get("ratios", []) if "length_group" in r}  # fmt: skip
+    ratio_methods = list(
+        dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))
+    )
+    seen = set(results.get("seen_lengths", []))
+    lengths = results.get("lengths", [])
+    policies = list(dict.fromkeys(k[1] for k in stats))
+    head = (
+        f"hamcheck eval: {cfg.get('generator')} + {cfg.get('guidance')} on {cfg.get('arm')}, "
+        f"n={cfg.get('n')} per length; median [p25, p75]; ratio = guided/unguided median "
+        f"[95% bootstrap CI]"
+    )
+    lines = [head]
+    header = ["method", *(label for label, _ in TABLE_METRICS)]
+    for policy in policies:
+        for group in ("seen", "unseen"):
+            group_lengths = [x for x in lengths if (x in seen) == (group == "seen")]
+            if not any((m, policy, group, "rmse_q") in stats for m in methods):
+                continue
+            body = []
+            for m in methods:
+                if (m, policy, group, "rmse_q") not in stats:
+                    continue
+                body.append(
+                    [m, *(_cell(stats.get((m, policy, group, k))) for _, k in TABLE_METRICS)]
+                )
+            for num, den in ratio_methods:
+                if (num, policy, group, "rmse_q") not in ratios:
+                    continue
+                body.append([f"ratio {num} / {den}",
+                             *(_ratio_cell(ratios.get((num, policy, group, k))) for _, k in TABLE_METRICS)])  # fmt: skip
+            widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+            lines.append("")
+            lines.append(f"{policy}, {group} lengths {', '.join(map(str, group_lengths))}")
+            for r in [header, *body]:
+                lines.append(
+                    "  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+                )
+    if len(lines) == 1:
+        lines.append("(no finished groups)")
+    return "\n".join(lines)

@@ -89,10 +89,12 @@ def check_generator(
     lengths: Sequence[int] = DEFAULT_LENGTHS,
     n: int = 3,
     seed: int = 0,
+    causal: bool | None = None,
 ) -> dict[str, Any]:
     """Run every check; raise :class:`ConformanceError` on the first failure.
 
-    ``guidance``: what ``sample`` gets (default None: no guidance). Returns a small report:
+    ``guidance``: what ``sample`` gets (default None: no guidance). ``causal``: check prefix
+    consistency (default: the generator's own ``causal`` attribute). Returns a small report:
     ``{"generator": name, "lengths": [...], "causal": bool}``.
     """
     from hamcheck.arms import load
@@ -103,7 +105,7 @@ def check_generator(
     gen = cls.load(arm, checkpoint=checkpoint, **(options or {}))
     if not callable(getattr(gen, "sample", None)):
         raise _fail(f"{cls.__name__}.load() returned {type(gen).__name__}, which has no sample()")
-    causal = bool(getattr(gen, "causal", False))
+    causal = bool(getattr(gen, "causal", False)) if causal is None else bool(causal)
     answers: dict[int, Trajectories] = {}
     lengths = sorted(set(int(x) for x in lengths))
     longest = make_request(arm, n=n, length=lengths[-1], seed=seed)

@@ -1,0 +1,62 @@
+"""Tiny generators and a guidance for the evaluation pipeline's tests (no checkpoints)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.types import SampleRequest, Trajectories
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "hamcheck-plugin-example"
+
+
+def example_generator() -> Any:
+    """The example plugin's LinearExtrapolation, imported from the source tree."""
+    src = str(EXAMPLE / "src")
+    if src not in sys.path:
+        sys.path.insert(0, src)
+    from hamcheck_plugin_example.linear import LinearExtrapolation
+
+    return LinearExtrapolation
+
+
+class Halve:
+    """A 'guidance' that halves NoisyOracle's noise: the guided/unguided ratio is exactly 1/2."""
+
+    name = "halve"
+
+    def __init__(self, energy: Any = None) -> None:
+        self.energy = energy
+
+
+class NoisyOracle:
+    """The MuJoCo rollout plus seeded noise of size ``scale`` (halved under ``Halve``).
+
+    Not causal: called once per length. ``fail_after``: raise on that call (interruption).
+    """
+
+    name = "noisy-oracle"
+
+    def __init__(self, arm: Any, scale: float = 1e-3) -> None:
+        from hamcheck.oracles import MujocoOracle
+
+        self.oracle = MujocoOracle(arm)
+        self.scale = scale
+        self.calls = 0
+
+    @classmethod
+    def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> NoisyOracle:
+        return cls(arm, **options)
+
+    def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:
+        self.calls += 1
+        ref = self.oracle.rollout(request.q0, request.p0, request.tau, request.dt)
+        factor = 0.5 if getattr(guidance, "name", None) == "halve" else 1.0
+        rng = np.random.default_rng(request.seed)
+        noise_q = rng.standard_normal(ref.q.shape) * self.scale * factor
+        noise_p = rng.standard_normal(ref.p.shape) * self.scale * factor
+        noise_q[:, 0] = noise_p[:, 0] = 0.0
+        return Trajectories(q=ref.q + noise_q, p=ref.p + noise_p, tau=request.tau, dt=request.dt)

@@ -1,0 +1,122 @@
+"""``hamcheck eval`` / ``hamcheck report`` end to end in subprocesses, with the example plugin
+pip-installed (offline, no build isolation) into a temporary target on PYTHONPATH."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from conftest import SRC, run_hamcheck
+from eval_helpers import EXAMPLE
+
+PLUGIN = "linear-extrapolation"
+
+
+@pytest.fixture(scope="module")
+def plugin_env(tmp_path_factory):
+    """PYTHONPATH with the example plugin installed by pip into a temporary target."""
+    root = tmp_path_factory.mktemp("plugin")
+    source = root / "src"
+    shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info"))
+    target = root / "target"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
+         "--no-index", "--disable-pip-version-check", "--quiet", "--target", str(target),
+         str(source)],  # fmt: skip
+        capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PIP_NO_INPUT": "1"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return {"PYTHONPATH": os.pathsep.join([str(SRC), str(target)])}
+
+
+@pytest.fixture(scope="module")
+def plugin_run(plugin_env, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "results"
+    proc = run_hamcheck("eval", "--generator", PLUGIN, "--guidance", "none", "--n", "4",
+                        "--lengths", "100", "--out", str(out), env=plugin_env)  # fmt: skip
+    return proc, out
+
+
+def test_plugin_eval_end_to_end(plugin_run):
+    proc, out = plugin_run
+    assert proc.returncode == 0, proc.stderr
+    assert "linear-extrapolation+none" in proc.stdout
+    for policy in ("sinusoidal", "gp", "spline", "zero"):
+        assert f"{policy}, seen lengths 100" in proc.stdout
+        assert (out / f"boxplots-{policy}.png").stat().st_size > 10_000
+        assert (out / f"trajectories-{policy}.png").is_file()
+    results = json.loads((out / "results.json").read_text())
+    assert results["n_rows"] == 4 * 4
+    assert results["plugins"][f"generators:{PLUGIN}"] == "hamcheck-plugin-example==0.1.0"
+    assert "generate+score" in proc.stderr  # progress bars go to stderr
+
+
+def test_plugins_lists_the_example_origin(plugin_env):
+    proc = run_hamcheck("plugins", "--json", env=plugin_env)
+    assert proc.returncode == 0, proc.stderr
+    entries = {e["name"]: e for e in json.loads(proc.stdout)["entries"]}
+    assert entries[PLUGIN]["origin"] == "hamcheck-plugin-example==0.1.0"
+    table = run_hamcheck("plugins", env=plugin_env).stdout
+    assert "hamcheck-plugin-example==0.1.0" in table
+
+
+def test_report_rebuilds_the_table(plugin_run, plugin_env):
+    proc, out = plugin_run
+    before = json.loads((out / "results.json").read_text())
+    (out / "boxplots-zero.png").unlink()
+    rep = run_hamcheck("report", str(out), env=plugin_env)
+    assert rep.returncode == 0, rep.stderr
+    table = proc.stdout.rsplit("\n\nwrote ", 1)[0]
+    assert rep.stdout.rsplit("\n\n", 1)[0] == table
+    assert (out / "boxplots-zero.png").is_file()
+    after = json.loads((out / "results.json").read_text())
+    assert after["summary"] == before["summary"] and after["wall_seconds"] == before["wall_seconds"]
+
+
+def test_json_output(plugin_env, tmp_path):
+    proc = run_hamcheck("eval", "--generator", PLUGIN, "--n", "2", "--lengths", "30",
+                        "--policies", "zero", "--out", str(tmp_path / "o"), "--no-figures",
+                        "--quiet", "--json", env=plugin_env)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["n_rows"] == 2 and data["summary"]["by_length"]
+    assert proc.stderr == ""
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--generator", "linear-extrapolaton"], "did you mean 'linear-extrapolation'?"),
+        (["--generator", PLUGIN, "--guidance", "snsi"], "unknown guidance 'snsi'"),
+        (["--generator", PLUGIN, "--policies", "sinusoidl"], "did you mean 'sinusoidal'?"),
+        (["--generator", PLUGIN, "--n", "0"], "--n must be a positive"),
+        (["--generator", PLUGIN, "--lengths", "10,x"], "--lengths must be integers"),
+        (["--generator", PLUGIN, "--checkpoint", "missing.pt"], "no such file"),
+        (["--generator", PLUGIN, "--option", "colour=red"], "no option(s) colour"),
+    ],
+)
+def test_bad_input_one_line_exit_2(plugin_env, tmp_path, args, message):
+    out = tmp_path / "out"
+    proc = run_hamcheck("eval", *args, "--out", str(out), env=plugin_env)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hamcheck: error: "), proc.stderr
+    assert message in lines[0]
+    assert not out.exists()  # nothing half-written
+
+
+def test_unwritable_out_and_bad_report_dir(plugin_env, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = run_hamcheck(
+        "eval", "--generator", PLUGIN, "--out", str(blocker / "sub"), env=plugin_env
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "not writable" in proc.stderr
+    proc = run_hamcheck("report", str(tmp_path / "nothing"))
+    assert proc.returncode == 2 and "no such run directory" in proc.stderr

@@ -1,0 +1,190 @@
+"""The evaluation pipeline in-process: streaming CSV, results.json, interruption, rebuild."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from eval_helpers import Halve, NoisyOracle, example_generator
+
+from hamcheck import evaluate, registry
+from hamcheck.errors import InputError
+from hamcheck.report.table import format_table
+
+N = 3
+LENGTHS = (20, 50)
+POLICIES = ("sinusoidal", "zero")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _registered():
+    registry.register("generators", "linear-extrapolation", example_generator(), origin="tests")
+    registry.register("generators", "noisy-oracle", NoisyOracle, origin="tests")
+    registry.register("guidance", "halve", Halve, origin="tests")
+
+
+def _config(**kw):
+    base = dict(generator="linear-extrapolation", n=N, lengths=LENGTHS, policies=POLICIES,
+                figures=False, progress=False)  # fmt: skip
+    return evaluate.EvalConfig(**{**base, **kw})
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """A guided ('halve') vs unguided run of NoisyOracle."""
+    out = tmp_path_factory.mktemp("compared")
+    cfg = _config(generator="noisy-oracle", guidance="halve", energy="pinocchio")
+    return out, evaluate.run(cfg, out)
+
+
+def test_seeds_rule():
+    assert [evaluate.test_seed(0, p) for p in evaluate.POLICY_ORDER] == [1000, 2000, 3000, 4000]
+    assert evaluate.test_seed(7, "gp") == 2007
+    assert all(evaluate.test_seed(s, p) != s for s in (0, 5, 1000) for p in evaluate.POLICY_ORDER)
+    a = evaluate.request_seed(0, "gp", 100)
+    assert a == evaluate.request_seed(0, "gp", 100) != evaluate.request_seed(0, "gp", 150)
+
+
+def test_reference_is_the_mujoco_oracle_rollout():
+    """The simulated test set is the oracle's reference: reusing it is not a shortcut."""
+    from hamcheck.data import simulate
+    from hamcheck.oracles import MujocoOracle
+
+    test = simulate("2dof", "gp", 2, 40, evaluate.test_seed(0, "gp"))
+    ref = MujocoOracle.for_dataset("2dof", test.meta).reference(test)
+    np.testing.assert_array_equal(ref.q, test.q)
+    np.testing.assert_array_equal(ref.p, test.p)
+
+
+def test_metrics_csv_streamed_and_complete(compared):
+    out, results = compared
+    with open(out / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    header = rows[0].keys()
+    for col in ("generator", "guidance", "arm", "policy", "length", "sample", "rmse_q", "rmse_p",
+                "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle", "seconds"):  # fmt: skip
+        assert col in header
+    # two methods (guided + unguided) x policies x lengths x n
+    assert len(rows) == 2 * len(POLICIES) * len(LENGTHS) * N == results["n_rows"]
+    keys = {(r["method"], r["policy"], r["length"], r["sample"]) for r in rows}
+    assert len(keys) == len(rows)
+    assert {r["method"] for r in rows} == {"noisy-oracle+none", "noisy-oracle+halve"}
+    for r in rows:
+        assert float(r["rmse_q"]) > 0 and np.isfinite(float(r["hamres_oracle"]))
+        assert r["hamres"] == "nan"  # no HNN given
+        assert float(r["seconds"]) > 0 and int(r["call_n"]) == N
+        assert r["arm"] == "2dof" and r["seen"] == "0"  # 20 and 50 are unseen lengths
+
+
+def test_results_json_schema(compared):
+    out, results = compared
+    data = json.loads((out / "results.json").read_text())
+    assert data["config"]["generator"] == "noisy-oracle"
+    assert data["seeds"]["test"] == {"sinusoidal": 1000, "zero": 4000}
+    assert data["reference"]["oracle"] == "mujoco"
+    assert data["plugins"]["generators:noisy-oracle"] == "tests"
+    assert data["versions"]["hamcheck"]
+    assert len(data["hamiltonians"]["oracle_scales"]["q"]) == 2
+    rows = data["summary"]["by_length"]
+    metrics = {r["metric"] for r in rows}
+    assert set(evaluate.METRIC_COLUMNS) <= metrics
+    for r in rows:
+        assert {"method", "policy", "length", "median", "p25", "p75", "mean", "n"} <= r.keys()
+    one = next(r for r in rows if r["metric"] == "rmse_q" and r["length"] == 50)
+    assert one["n"] == N and one["p25"] <= one["median"] <= one["p75"]
+    groups = {r["length_group"] for r in data["summary"]["by_length_group"]}
+    assert groups == {"unseen", "all"}
+
+
+def test_same_noise_and_paired_ratio(compared):
+    """Guided and unguided runs see the same noise: the paired ratio is exactly 1/2."""
+    _, results = compared
+    ratios = [r for r in results["summary"]["ratios"] if r["metric"] in ("rmse_q", "rmse_p")]
+    assert ratios
+    for r in ratios:
+        assert r["method"] == "noisy-oracle+halve" and r["baseline"] == "noisy-oracle+none"
+        assert r["ratio"] == pytest.approx(0.5, rel=1e-6)
+        assert r["ci_low"] == pytest.approx(0.5, rel=1e-6)
+
+
+def test_report_rebuilds_the_same_table(compared):
+    out, results = compared
+    rebuilt = evaluate.rebuild(out, figures=False)
+    assert format_table(rebuilt) == format_table(results)
+    assert rebuilt["summary"] == json.loads(json.dumps(results["summary"]))
+    table = format_table(results)
+    assert "ratio noisy-oracle+halve / noisy-oracle+none" in table
+    assert "0.5 [0.5, 0.5]" in table
+
+
+def test_interrupted_run_keeps_finished_groups(tmp_path):
+    def stop(k):
+        if k == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        evaluate.run(_config(), tmp_path, on_group=stop)
+    rows = evaluate.read_metrics(tmp_path / "metrics.csv")
+    assert len(rows) == 3 * N  # three whole groups, no partial one
+    assert not (tmp_path / "results.json").exists()
+    rebuilt = evaluate.rebuild(tmp_path, figures=False)  # from config.json + the finished rows
+    assert rebuilt["n_rows"] == 3 * N
+    assert "sinusoidal" in format_table(rebuilt)
+
+
+def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
+    plan = evaluate.Plan(_config(policies=("zero",)))
+    assert plan.causal("linear-extrapolation")
+    calls = []
+    gen = plan.generators["linear-extrapolation"]
+    original = gen.sample
+    gen.sample = lambda req, g: calls.append(req.length) or original(req, g)
+    evaluate.run(plan.config, tmp_path, plan=plan)
+    assert calls == [max(LENGTHS)]
+    rows = evaluate.read_metrics(tmp_path / "metrics.csv")
+    assert sorted({r["length"] for r in rows}) == list(LENGTHS)
+    assert len({r["call_id"] for r in rows}) == 1
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        (dict(generator="linear-extrapolaton"), "did you mean 'linear-extrapolation'"),
+        (dict(guidance="halv"), "did you mean 'halve'"),
+        (dict(policies=("sinus",)), "unknown torque policy"),
+        (dict(n=0), "--n must be a positive"),
+        (dict(lengths=(1, 50)), "every length must be >= 2"),
+        (dict(guidance="none", candidates=(1, 2)), "needs --guidance snis"),
+        (dict(guidance="halve"), "--energy hnn needs --hnn"),
+        (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
+    ],
+)
+def test_bad_input_is_one_error_before_any_file(tmp_path, kw, message):
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match=message.replace("(", r"\(")):
+        evaluate.run(_config(**kw), out)
+    assert not out.exists()
+
+
+def test_unwritable_out(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(InputError, match="not a directory"):
+        evaluate.prepare_out(blocker)
+    with pytest.raises(InputError, match="not writable"):
+        evaluate.prepare_out(blocker / "sub")
+
+
+def test_parse_int_list():
+    assert evaluate.parse_int_list("50,100", "--lengths") == (50, 100)
+    assert evaluate.parse_int_list("50:200:50", "--lengths") == (50, 100, 150, 200)
+    with pytest.raises(InputError, match="--lengths must be integers"):
+        evaluate.parse_int_list("a,b", "--lengths")
+
+
+def test_malformed_csv_is_input_error(tmp_path):
+    (tmp_path / "metrics.csv").write_text("method,generator\nx,y\n")
+    with pytest.raises(InputError, match="not a hamcheck metrics.csv"):
+        evaluate.read_metrics(tmp_path / "metrics.csv")

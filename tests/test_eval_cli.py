@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import pytest
+
 from conftest import SRC, run_hamcheck
 from eval_helpers import EXAMPLE
 
@@ -24,12 +25,25 @@ def plugin_env(tmp_path_factory):
     shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info"))
     target = root / "target"
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
-         "--no-index", "--disable-pip-version-check", "--quiet", "--target", str(target),
-         str(source)],  # fmt: skip
-        capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--disable-pip-version-check",
+            "--quiet",
+            "--target",
+            str(target),
+            str(source),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
         env={**os.environ, "PIP_NO_INPUT": "1"},
-    )  # fmt: skip
+    )
     assert proc.returncode == 0, proc.stderr
     return {"PYTHONPATH": os.pathsep.join([str(SRC), str(target)])}
 

@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 import pytest
-from eval_helpers import Halve, NoisyOracle, example_generator
 
+from eval_helpers import Halve, NoisyOracle, example_generator
 from hamcheck import evaluate, registry
 from hamcheck.errors import InputError
 from hamcheck.report.table import format_table
@@ -79,7 +79,7 @@ def test_metrics_csv_streamed_and_complete(compared):
 
 
 def test_results_json_schema(compared):
-    out, results = compared
+    out, _ = compared
     data = json.loads((out / "results.json").read_text())
     assert data["config"]["generator"] == "noisy-oracle"
     assert data["seeds"]["test"] == {"sinusoidal": 1000, "zero": 4000}
@@ -186,5 +186,5 @@ def test_parse_int_list():
 
 def test_malformed_csv_is_input_error(tmp_path):
     (tmp_path / "metrics.csv").write_text("method,generator\nx,y\n")
-    with pytest.raises(InputError, match="not a hamcheck metrics.csv"):
+    with pytest.raises(InputError, match=r"not a hamcheck metrics\.csv"):
         evaluate.read_metrics(tmp_path / "metrics.csv")

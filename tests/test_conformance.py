@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from eval_helpers import NoisyOracle, example_generator
 
+from eval_helpers import NoisyOracle, example_generator
 from hamcheck.testing import ConformanceError, check_generator, make_request
 from hamcheck.types import Trajectories
 
@@ -53,7 +53,7 @@ class _Broken:
 
     def sample(self, request, guidance=None):
         self.calls += 1
-        n, t = request.n, request.length
+        t = request.length
         d = request.q0.shape[1]
         q = np.repeat(request.q0[:, None], t, 1)
         p = np.repeat(request.p0[:, None], t, 1)

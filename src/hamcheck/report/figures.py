@@ -58,7 +58,14 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
     written: list[str] = []
     if not rows:
         return written
-    plt = _plt()
+    try:
+        plt = _plt()
+    except ImportError:
+        import sys
+
+        print("hamcheck: matplotlib is not installed: no figures (pip install matplotlib)",
+              file=sys.stderr)  # fmt: skip
+        return written
     try:
         methods = _method_labels(results, rows)
         box_methods = [m for m in methods if not _is_sweep(m, results)] or methods
@@ -106,6 +113,7 @@ def boxplots(plt, rows, policy, methods, results, path) -> None:
     fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(panels)), squeeze=False)  # fmt: skip
     width = 0.8 / max(1, len(methods))
     for ax, (metric, label, log) in zip(axes[:, 0], panels, strict=True):
+        log = log or _wide(rows, metric)
         for j, x in enumerate(lengths):
             if not seen[x]:
                 ax.axvspan(j - 0.5, j + 0.5, color="0.93", zorder=0)
@@ -142,6 +150,13 @@ def boxplots(plt, rows, policy, methods, results, path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool:
+    """True when the positive values span more than ``decades`` decades: use a log axis."""
+    v = _finite([r.get(metric) for r in rows])
+    v = v[v > 0]
+    return v.size > 1 and np.log10(v.max() / v.min()) > decades
 
 
 def _sweep_m(label: str, results: dict[str, Any]) -> int | None:

@@ -1,0 +1,73 @@
+"""Figures and imports of the report layer."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import run_python
+from eval_helpers import Halve, NoisyOracle
+from hamcheck import evaluate, registry
+
+
+def test_help_imports_nothing_heavy():
+    code = (
+        "import sys\n"
+        "from hamcheck.cli.main import main\n"
+        "for args in (['eval', '--help'], ['report', '--help']):\n"
+        "    try:\n"
+        "        main(args)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = [m for m in ('torch', 'mujoco', 'pinocchio', 'matplotlib', 'jax') if m in sys.modules]\n"
+        "print('HEAVY', heavy)\n"
+    )
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    assert "--candidates" in proc.stdout and "RUN_DIR" in proc.stdout
+    assert "HEAVY []" in proc.stdout
+
+
+@pytest.fixture(scope="module")
+def sweep_run(tmp_path_factory):
+    """A tiny run with figures: guided + unguided NoisyOracle, and a fake latency file."""
+    for kind, name, obj in (
+        ("generators", "noisy-oracle", NoisyOracle),
+        ("guidance", "halve", Halve),
+    ):
+        registry.register(kind, name, obj, origin="tests")
+    out = tmp_path_factory.mktemp("figs")
+    (out / "latency.json").write_text(json.dumps({
+        "benchmark": "fake", "device_name": "test",
+        "rows": [{"batch": b, "ms_per_trajectory": 10 / b} for b in (1, 4, 16)]}))  # fmt: skip
+    cfg = evaluate.EvalConfig(generator="noisy-oracle", guidance="halve", energy="pinocchio",
+                              n=3, lengths=(20, 100), policies=("gp",), progress=False)  # fmt: skip
+    return out, evaluate.run(cfg, out)
+
+
+def test_figures_written_and_rebuilt(sweep_run):
+    out, results = sweep_run
+    assert results["figures"] == ["boxplots-gp.png", "latency.png", "trajectories-gp.png"]
+    for name in results["figures"]:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        (out / name).unlink()
+    rebuilt = evaluate.rebuild(out)
+    assert rebuilt["figures"] == results["figures"]
+    assert all((out / name).is_file() for name in results["figures"])
+
+
+def test_snis_sweep_figure(tmp_path):
+    from hamcheck.report import figures
+
+    rows, methods = [], [{"label": "g+none", "role": "unguided", "candidates": None}]
+    for m in (1, 2, 4):
+        methods.append({"label": f"g+snis(M={m})", "role": "sweep", "candidates": m})
+    for label, scale in [("g+none", 1.0)] + [(f"g+snis(M={m})", 1 / m) for m in (1, 2, 4)]:
+        for i in range(4):
+            rows.append({"method": label, "policy": "gp", "length": 50, "seen": 0, "sample": i,
+                         "rmse_q": scale * (i + 1), "rmse_p": scale, "hamres_robust": None,
+                         "hamres_oracle": scale * 10})  # fmt: skip
+    written = figures.write_all(tmp_path, rows, {"methods": methods, "config": {"arm": "2dof"}})
+    assert "snis-sweep.png" in written and "boxplots-gp.png" in written
+    assert (tmp_path / "snis-sweep.png").stat().st_size > 5000

@@ -145,9 +145,12 @@ def boxplots(plt, rows, policy, methods, results, path) -> None:
         ax.set_xlim(-0.5, len(lengths) - 0.5)
         ax.grid(axis="y", alpha=0.3)
     axes[-1, 0].set_xlabel("trajectory length (rows; * = unseen in training, grey)")
-    axes[0, 0].legend(loc="upper left", ncol=min(4, len(methods)), frameon=False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    top = 1 - 0.55 / fig.get_figheight()
+    fig.legend(handles, labels, loc="upper center", ncol=min(5, len(labels)), frameon=False,
+               bbox_to_anchor=(0.5, top))  # fmt: skip
     fig.suptitle(_title(results, f"{policy} torques"))
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, top - 0.08 / fig.get_figheight()))
     fig.savefig(path)
     plt.close(fig)
 
@@ -245,6 +248,11 @@ def latency(plt, data, path) -> None:
         ax.plot(xs, ys, "o-", color=COLORS[i % len(COLORS)], label=label)
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
+    batches = sorted({x for _, xs, _ in series for x in xs})
+    if batches:
+        ax.set_xticks(batches)
+        ax.set_xticklabels([f"{x:g}" for x in batches])
+        ax.xaxis.set_minor_locator(plt.NullLocator())
     ax.set_xlabel("batch size (trajectories per call)")
     ax.set_ylabel("latency per trajectory (ms)")
     ax.grid(alpha=0.3, which="both")

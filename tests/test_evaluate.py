@@ -159,6 +159,12 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(guidance="none", candidates=(1, 2)), "needs --guidance snis"),
         (dict(guidance="halve"), "--energy hnn needs --hnn"),
         (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
+        (dict(candidates=(4,)), "guidance 'none' takes no --candidates"),
+        (dict(guidance="halve", energy="pinocchio", eta=0.1), "guidance 'halve' takes no --eta"),
+        (
+            dict(guidance="halve", energy="pinocchio", guidance_options={"colour": 1}),
+            "guidance 'halve' has no option 'colour'",
+        ),
     ],
 )
 def test_bad_input_is_one_error_before_any_file(tmp_path, kw, message):

@@ -56,6 +56,8 @@ DEFAULT_CANDIDATES = 4  # SNIS M (paper §4.2)
 DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
 DEFAULT_LAM = 1.0  # SNIS lambda (paper eq. 17)
 CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in generators
+#: The CLI's guidance flags each built-in guidance takes (a plugin: what its __init__ takes).
+BUILTIN_GUIDANCE_FLAGS = {"none": (), "gradient": ("--eta",), "snis": ("--candidates", "--lam")}
 
 ID_COLUMNS = (
     "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "sample",
@@ -130,6 +132,7 @@ class EvalConfig:
     figures: bool = True
     progress: bool = True
     generator_options: dict[str, Any] = field(default_factory=dict)
+    guidance_options: dict[str, Any] = field(default_factory=dict)  # extra guidance kwargs
 
     def as_dict(self) -> dict[str, Any]:
         return _jsonable(asdict(self))
@@ -258,6 +261,16 @@ class Plan:
             raise InputError(f"a sweep over --candidates needs --guidance snis, not {guide!r}")
         if c.candidates and any(m < 1 for m in c.candidates):
             raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
+        if guide in BUILTIN_GUIDANCE_FLAGS:
+            given = {"--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta}
+            extra = [
+                f
+                for f, v in given.items()
+                if v is not None and f not in BUILTIN_GUIDANCE_FLAGS[guide]
+            ]
+            if extra:
+                hint = " (--eta is gradient guidance's step size)" if "--eta" in extra else ""
+                raise InputError(f"guidance {guide!r} takes no {', '.join(extra)}{hint}")
         methods: list[Method] = []
         if c.compare and guide != "none":
             methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
@@ -367,8 +380,15 @@ class Plan:
             elif key != "energy" and _given(c, key):
                 flag = {"m": "--candidates", "lam": "--lam", "eta": "--eta"}[key]
                 raise InputError(f"guidance {method.guidance!r} takes no {flag}")
+        for key, value in c.guidance_options.items():
+            if not _accepts(cls, key):
+                raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
+            options[key] = value
         method.guidance_options = {k: (str(v) if k == "energy" else v) for k, v in options.items()}
-        return cls(**options)
+        try:
+            return cls(**options)
+        except TypeError as exc:
+            raise InputError(f"guidance {method.guidance!r}: {exc}") from None
 
     def _energy_spec(self, guidance: str) -> Any:
         if self.config.energy == "pinocchio":

@@ -16,7 +16,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
     for pair in pairs:
         key, eq, value = pair.partition("=")
         if not eq or not key.strip():
-            raise InputError(f"--option must look like KEY=VALUE, got {pair!r}")
+            raise InputError(f"options must look like KEY=VALUE, got {pair!r}")
         try:
             out[key.strip().replace("-", "_")] = json.loads(value)
         except ValueError:
@@ -105,6 +105,13 @@ def _options(pairs: tuple[str, ...]) -> dict:
     help="Extra generator option for load() (repeatable; VALUE parsed as JSON if it can).",
 )
 @click.option(
+    "--guidance-option",
+    "guidance_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Extra guidance constructor option (repeatable), e.g. eta=null for SNIS's candidate noise.",
+)
+@click.option(
     "--latency",
     type=click.Path(exists=True, dir_okay=False),
     default=None,
@@ -115,7 +122,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
                  out, device, steps, eta, candidates, lam, energy, compare, hnn_rollout, options,
-                 latency, figures, as_json, quiet):  # fmt: skip
+                 guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     from hamcheck import evaluate
     from hamcheck.report.table import format_table
@@ -128,7 +135,7 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         n=n, seed=seed, device=device, steps=steps, eta=eta,
         candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, figures=figures, progress=not quiet,
-        generator_options=_options(options),
+        generator_options=_options(options), guidance_options=_options(guidance_options),
     )  # fmt: skip
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     out_dir = evaluate.prepare_out(out)

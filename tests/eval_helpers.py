@@ -60,3 +60,11 @@ class NoisyOracle:
         noise_p = rng.standard_normal(ref.p.shape) * self.scale * factor
         noise_q[:, 0] = noise_p[:, 0] = 0.0
         return Trajectories(q=ref.q + noise_q, p=ref.p + noise_p, tau=request.tau, dt=request.dt)
+
+
+def ensure_registered(kind: str, name: str, obj: Any) -> None:
+    """Register ``obj`` at runtime unless ``name`` exists (e.g. the example plugin installed)."""
+    from hamcheck import registry
+
+    if name not in registry.registry_for(kind):
+        registry.register(kind, name, obj, origin="tests")

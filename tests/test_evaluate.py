@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from eval_helpers import Halve, NoisyOracle, example_generator
-from hamcheck import evaluate, registry
+from eval_helpers import Halve, NoisyOracle, ensure_registered, example_generator
+from hamcheck import evaluate
 from hamcheck.errors import InputError
 from hamcheck.report.table import format_table
 
@@ -20,9 +20,9 @@ POLICIES = ("sinusoidal", "zero")
 
 @pytest.fixture(scope="module", autouse=True)
 def _registered():
-    registry.register("generators", "linear-extrapolation", example_generator(), origin="tests")
-    registry.register("generators", "noisy-oracle", NoisyOracle, origin="tests")
-    registry.register("guidance", "halve", Halve, origin="tests")
+    ensure_registered("generators", "linear-extrapolation", example_generator())
+    ensure_registered("generators", "noisy-oracle", NoisyOracle)
+    ensure_registered("guidance", "halve", Halve)
 
 
 def _config(**kw):

@@ -7,8 +7,8 @@ import json
 import pytest
 
 from conftest import run_python
-from eval_helpers import Halve, NoisyOracle
-from hamcheck import evaluate, registry
+from eval_helpers import Halve, NoisyOracle, ensure_registered
+from hamcheck import evaluate
 
 
 def test_help_imports_nothing_heavy():
@@ -32,11 +32,8 @@ def test_help_imports_nothing_heavy():
 @pytest.fixture(scope="module")
 def sweep_run(tmp_path_factory):
     """A tiny run with figures: guided + unguided NoisyOracle, and a fake latency file."""
-    for kind, name, obj in (
-        ("generators", "noisy-oracle", NoisyOracle),
-        ("guidance", "halve", Halve),
-    ):
-        registry.register(kind, name, obj, origin="tests")
+    ensure_registered("generators", "noisy-oracle", NoisyOracle)
+    ensure_registered("guidance", "halve", Halve)
     out = tmp_path_factory.mktemp("figs")
     (out / "latency.json").write_text(json.dumps({
         "benchmark": "fake", "device_name": "test",

@@ -15,7 +15,7 @@ from hamcheck.train.hnn import (
     split_trajectories,
     train_hnn,
 )
-from hamcheck.train.hnn_accuracy import gradient_accuracy
+from hamcheck.train.hnn_accuracy import gradient_accuracy, r2_per_dim
 from hamcheck.train.hnn_job import report_path, train_and_report
 from hamcheck.train.presets import get_preset
 from hamcheck.types import Trajectories
@@ -126,6 +126,26 @@ def test_checkpoint_from_training_round_trips_and_carries_config(osc_data, tmp_p
     assert len(cfg["residual_scales"]["sigma_q"]) == 2 and len(cfg["data"]["sha256"]) == 64
     assert cfg["normalisation"]["q_std"] == model.q_std.tolist()
     assert ckpt.optimizer["state"]  # AdamW moments, for resuming
+    ham = HNNHamiltonian.from_checkpoint(out, arm=ARM)
+    assert ham.scale_q == cfg["residual_scales"]["sigma_q"] and len(ham.scale_p) == 2
+    np.testing.assert_array_equal(ham.grad(traj.q[:2], traj.p[:2])[0], a[0])
+
+
+def test_hnn_plugs_into_robust_hamres(osc_data):
+    from hamcheck import metrics
+
+    _, traj = osc_data
+    res = train_hnn(traj, get_preset("hnn", "tiny"), seed=0, arm=ARM)
+    scales = res.config["residual_scales"]
+    ham = HNNHamiltonian(res.model, residual_scales=scales)
+    truth = traj.select(res.val_indices)
+    kw = dict(scale_q=ham.scale_q, scale_p=ham.scale_p)
+    good = metrics.hamres_robust(truth, ham, **kw)
+    noise = np.random.default_rng(0).normal(size=truth.q.shape)
+    bad = metrics.hamres_robust(
+        type(truth)(truth.q + 0.05 * noise, truth.p, truth.tau, truth.dt), ham, **kw
+    )
+    assert good.shape == (truth.n,) and np.median(bad) > 10 * np.median(good)
 
 
 def test_accuracy_report_against_an_analytic_reference(osc_data, tmp_path):
@@ -150,6 +170,18 @@ def test_accuracy_of_the_exact_hamiltonian_is_perfect():
     acc = gradient_accuracy(arm, t.q, t.p, t.qdot, t.force, t.tau, reference=arm)
     assert acc["vs_reference"]["rel_err_dH_dq"] == 0.0
     assert acc["vector_field_r2"]["qdot"][0] > 0.999999
+    # ∂H/∂q1 ≡ 0 on the planar arm: no R² for that dimension (None, not -1e16) ...
+    assert r2_per_dim(arm.grad(t.q, t.p)[0] + 1e-3, arm.grad(t.q, t.p)[0])[0] is None
+    assert acc["vs_reference"]["vector_field_r2_vs_reference"] == pytest.approx(1.0)
+
+    class Biased:  # ... and the per-dim error shares stay finite when it is wrong there
+        def grad(self, q, p):
+            dq, dp = arm.grad(q, p)
+            return dq + np.array([0.01, 0.0]), dp
+
+    off = gradient_accuracy(Biased(), t.q, t.p, t.qdot, t.force, t.tau, reference=arm)
+    share = off["vs_reference"]["error_share_dH_dq_per_dim"]
+    assert share[1] == 0.0 and 0 < share[0] == pytest.approx(off["vs_reference"]["rel_err_dH_dq"])
 
 
 @pytest.mark.slow

@@ -86,7 +86,8 @@ def test_results_json_schema(compared):
     assert data["reference"]["oracle"] == "mujoco"
     assert data["plugins"]["generators:noisy-oracle"] == "tests"
     assert data["versions"]["hamcheck"]
-    assert len(data["hamiltonians"]["oracle_scales"]["q"]) == 2
+    assert len(data["hamiltonians"]["robust_scales"]["q"]) == 2
+    assert data["hamiltonians"]["robust_scales_from"].startswith("arm reference")
     rows = data["summary"]["by_length"]
     metrics = {r["metric"] for r in rows}
     assert set(evaluate.METRIC_COLUMNS) <= metrics
@@ -194,3 +195,45 @@ def test_malformed_csv_is_input_error(tmp_path):
     (tmp_path / "metrics.csv").write_text("method,generator\nx,y\n")
     with pytest.raises(InputError, match=r"not a hamcheck metrics\.csv"):
         evaluate.read_metrics(tmp_path / "metrics.csv")
+
+
+def _hnn_checkpoint(path, arm_name="2dof", data_seed=None):
+    torch = pytest.importorskip("torch")
+    from hamcheck.arms import load
+    from hamcheck.nn.checkpoint import save_checkpoint
+    from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
+
+    arm = load(arm_name)
+    torch.manual_seed(0)
+    arch = HNNArchitecture(dof=arm.dof, width=8, depth=2)
+    model = SeparableHNN(arch).double()
+    cfg = {"arm": {"name": arm.name, "sha256": arm.sha256}, "architecture": arch.to_dict(),
+           "residual_scales": {"sigma_q": [1.0] * arm.dof, "sigma_p": [0.1] * arm.dof}}  # fmt: skip
+    if data_seed is not None:
+        cfg["data"] = {"seed": data_seed}
+    save_checkpoint(path, "hnn", cfg, model.state_dict())
+    return path
+
+
+def test_with_an_hnn(tmp_path):
+    """HamRes (HNN) filled, the hnn-rollout baseline added, the HNN's scales used for both."""
+    hnn = _hnn_checkpoint(tmp_path / "hnn.pt")
+    results = evaluate.run(_config(hnn=str(hnn), policies=("zero",)), tmp_path / "out")
+    rows = evaluate.read_metrics(tmp_path / "out" / "metrics.csv")
+    assert {r["method"] for r in rows} == {"linear-extrapolation+none", "hnn-rollout"}
+    assert all(np.isfinite(r["hamres"]) and np.isfinite(r["hamres_robust"]) for r in rows)
+    h = results["hamiltonians"]
+    assert h["robust_scales"] == {"q": [1.0, 1.0], "p": [0.1, 0.1]}
+    assert h["robust_scales_from"] == "hnn checkpoint residual_scales"
+    assert results["checkpoints"]["hnn"]["sha256"] == evaluate.file_sha256(hnn)
+    assert results["causal"] == {"linear-extrapolation": True, "hnn-rollout": True}
+
+
+def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
+    other = _hnn_checkpoint(tmp_path / "hnn3.pt", arm_name="3dof")
+    with pytest.raises(InputError, match="trained on arm '3dof', not '2dof'"):
+        evaluate.Plan(_config(hnn=str(other)))
+    clash = _hnn_checkpoint(tmp_path / "clash.pt", data_seed=1000)
+    with pytest.raises(InputError, match="sinusoidal test seed 1000 is the seed of"):
+        evaluate.Plan(_config(hnn=str(clash)))
+    evaluate.Plan(_config(hnn=str(clash), seed=1))  # another base seed: fine

@@ -66,7 +66,7 @@ METRIC_COLUMNS = (
     "rmse_q", "rmse_p", "nmse_q", "nmse_p",
     "hamres", "hamres_robust",  # under the HNN (NaN without one)
     "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
-    "power_residual_oracle", "energy_drift_oracle",  # energy checks under Pinocchio
+    "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
 )  # fmt: skip
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
@@ -244,12 +244,14 @@ class Plan:
                 raise InputError(f"{what} {path}: no such file")
         self.methods = self._methods()
         self.generators: dict[str, Any] = {}
+        self.hnn_scales: dict[str, Any] | None = None
         self.hnn = self._load_hnn()
         for method in self.methods:
             self._check_length(method.generator, self._generator(method.generator))
         self.guidance_objects = {m.label: self._guidance(m) for m in self.methods}
         self._check_training_seeds()
-        self.oracle_scales: dict[str, list[float]] | None = None
+        self.scales: dict[str, Any] | None = None  # robust HamRes scales, set by run()
+        self.scales_from: str | None = None
 
     # -- methods ------------------------------------------------------------------------
 
@@ -342,13 +344,13 @@ class Plan:
     def _load_hnn(self) -> Any:
         if self.hnn_path is None:
             return None
-        from hamcheck.nn.hnn import HNNHamiltonian
-        from hamcheck.train.hnn import load_hnn
+        from hamcheck.nn.hnn import HNNHamiltonian, load_hnn
+        from hamcheck.scoring import checkpoint_residual_scales
 
         model, ckpt = load_hnn(self.hnn_path, arm=self.arm)
-        scales = ckpt.config.get("residual_scales", {})
-        self.hnn_scales = {"q": scales.get("sigma_q"), "p": scales.get("sigma_p")}
-        self.hnn_model = model
+        sq, sp = checkpoint_residual_scales(ckpt, self.arm.dof)
+        if sq is not None:
+            self.hnn_scales = {"q": np.asarray(sq).tolist(), "p": np.asarray(sp).tolist()}
         return HNNHamiltonian(model)
 
     def _guidance(self, method: Method) -> Any:
@@ -452,8 +454,9 @@ class Plan:
             "hamiltonians": {
                 "hamres": "hnn" if self.hnn is not None else None,
                 "hamres_oracle": "pinocchio",
-                "hnn_scales": getattr(self, "hnn_scales", None),
-                "oracle_scales": self.oracle_scales,
+                "energy_checks": "pinocchio",
+                "robust_scales": self.scales,
+                "robust_scales_from": self.scales_from,
             },
             "checkpoints": checkpoints,
             "plugins": plugins,
@@ -536,39 +539,34 @@ def score(
     pred: Any,
     ref: Any,
     *,
+    arm: Any,
     oracle: Any,
-    oracle_scales: dict[str, Any],
+    scales: dict[str, Any],
     hnn: Any = None,
-    hnn_scales: dict[str, Any] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Every column of ``METRIC_COLUMNS`` for a batch: {name: [N]}."""
-    import warnings
+    """Every column of ``METRIC_COLUMNS`` for a batch: {name: [N]}.
 
+    The per-trajectory metrics are :func:`hamcheck.scoring.score`'s (the same numbers as
+    ``hamcheck score --reference``), with the MuJoCo reference ``ref`` and ``scales`` for both
+    robust HamRes columns. ``hamres``/``hamres_robust`` are NaN without an HNN;
+    ``hamres_oracle_raw`` is eq. 18 under the Pinocchio oracle ``oracle``.
+    """
     from hamcheck import metrics
+    from hamcheck.scoring import score as score_trajectories
 
-    n = pred.n
-    nan = np.full(n, np.nan)
-    out: dict[str, np.ndarray] = {}
-    r = metrics.rmse(pred, ref)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", metrics.DegenerateReferenceWarning)
-        warnings.simplefilter("ignore", metrics.UndefinedNormalisationWarning)
-        e = metrics.nmse(pred, ref)
-        out.update(rmse_q=r["q"], rmse_p=r["p"], nmse_q=e["q"], nmse_p=e["p"])
-        if hnn is not None:
-            hs = hnn_scales or {}
-            out["hamres"] = metrics.hamres(pred, hnn)
-            out["hamres_robust"] = metrics.hamres_robust(
-                pred, hnn, scale_q=hs.get("q"), scale_p=hs.get("p")
-            )
-        else:
-            out["hamres"] = out["hamres_robust"] = nan
-        out["hamres_oracle"] = metrics.hamres_robust(
-            pred, oracle, scale_q=oracle_scales["q"], scale_p=oracle_scales["p"]
-        )
+    result = score_trajectories(
+        pred, arm, reference=ref, hamiltonian=hnn if hnn is not None else "pinocchio",
+        scale_q=scales["q"], scale_p=scales["p"],
+    )  # fmt: skip
+    v = result.values
+    out = {k: v[k] for k in ("rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres_oracle",
+                             "power_residual", "energy_drift")}  # fmt: skip
+    if hnn is not None:
+        out["hamres"], out["hamres_robust"] = v["hamres"], v["hamres_robust"]
         out["hamres_oracle_raw"] = metrics.hamres(pred, oracle)
-        out["power_residual_oracle"] = metrics.power_residual(pred, oracle)
-        out["energy_drift_oracle"] = metrics.energy_drift(pred, oracle)
+    else:
+        out["hamres"] = out["hamres_robust"] = np.full(pred.n, np.nan)
+        out["hamres_oracle_raw"] = v["hamres"]  # scored under Pinocchio
     return {k: np.asarray(out[k], dtype=np.float64) for k in METRIC_COLUMNS}
 
 
@@ -752,7 +750,11 @@ def run(
     out = prepare_out(out)
     c = plan.config
     oracle = PinocchioHamiltonian(plan.arm)
-    plan.oracle_scales = arm_oracle_scales(plan.arm)
+    if plan.hnn_scales is not None:  # as hamcheck score does: the HNN's scales for both
+        plan.scales, plan.scales_from = plan.hnn_scales, "hnn checkpoint residual_scales"
+    else:
+        plan.scales = arm_oracle_scales(plan.arm)
+        plan.scales_from = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
     resolved = plan.resolved()
     write_json(out / "config.json", resolved)
     for stale in ("results.json", "samples.npz"):
@@ -793,8 +795,8 @@ def run(
                         for length in windows:
                             pred = generated.window(length)
                             ref = ref_full.window(length)
-                            values = score(pred, ref, oracle=oracle, oracle_scales=plan.oracle_scales,
-                                           hnn=plan.hnn, hnn_scales=getattr(plan, "hnn_scales", None))  # fmt: skip
+                            values = score(pred, ref, arm=plan.arm, oracle=oracle,
+                                           scales=plan.scales, hnn=plan.hnn)  # fmt: skip
                             rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
                                          values, call_seconds, c.n, call_id)  # fmt: skip
                             writer.write_group(rows)

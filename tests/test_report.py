@@ -68,3 +68,16 @@ def test_snis_sweep_figure(tmp_path):
     written = figures.write_all(tmp_path, rows, {"methods": methods, "config": {"arm": "2dof"}})
     assert "snis-sweep.png" in written and "boxplots-gp.png" in written
     assert (tmp_path / "snis-sweep.png").stat().st_size > 5000
+
+
+def test_latency_series_formats():
+    from hamcheck.report.figures import _latency_series
+
+    bench = {"rows": [{"method": m, "length": t, "batch": b, "ms_per_trajectory": 1.0 * b}
+                      for m in ("dpf-snis", "hnn-rollout") for t in (100, 1000) for b in (4, 1)]}  # fmt: skip
+    series = _latency_series(bench)
+    assert [s[0] for s in series] == ["dpf-snis (T=100)", "dpf-snis (T=1000)",
+                                      "hnn-rollout (T=100)", "hnn-rollout (T=1000)"]  # fmt: skip
+    assert series[0][1] == [1.0, 4.0]
+    script = {"benchmark": "hnn-rollout latency", "rows": [{"batch": 1, "ms_per_trajectory": 2}]}
+    assert _latency_series([script]) == [("hnn-rollout latency", [1.0], [2.0])]

@@ -223,29 +223,46 @@ def snis_sweep(plt, rows, results, path) -> None:
 
 
 def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:
-    """Series (label, batch sizes, ms per trajectory) from a latency JSON: one benchmark dict
-    with ``rows``, a list of them, or ``{"series": [...]}``."""
+    """Series (label, batch sizes, ms per trajectory) from a latency JSON.
+
+    Accepted: ``hamcheck bench latency --json`` (rows with ``method``, ``length``, ``batch``,
+    ``ms_per_trajectory``: one series per method and length), benchmarks/bench_latency.py's
+    output (rows with ``batch``; the series is named by ``label`` or ``benchmark``), a list of
+    such dicts, or ``{"series": [...]}``.
+    """
     if isinstance(data, dict) and "series" in data:
         data = data["series"]
     if isinstance(data, dict):
         data = [data]
-    out = []
+    out: list[tuple[str, list[float], list[float]]] = []
     for i, s in enumerate(data or []):
-        rows = s.get("rows", [])
-        xs = [float(r["batch"]) for r in rows if "batch" in r]
-        ys = [float(r.get("ms_per_trajectory", math.nan)) for r in rows if "batch" in r]
-        label = s.get("label") or s.get("benchmark") or f"series {i + 1}"
-        if xs:
-            out.append((str(label), xs, ys))
+        if not isinstance(s, dict):
+            continue
+        name = s.get("label") or s.get("benchmark") or f"series {i + 1}"
+        groups: dict[str, list[tuple[float, float]]] = {}
+        lengths = {r.get("length") for r in s.get("rows", []) if isinstance(r, dict)}
+        for r in s.get("rows", []):
+            if not isinstance(r, dict) or "batch" not in r:
+                continue
+            label = str(r.get("method") or name)
+            if len(lengths) > 1 and r.get("length") is not None:
+                label += f" (T={r['length']})"
+            groups.setdefault(label, []).append(
+                (float(r["batch"]), float(r.get("ms_per_trajectory", math.nan)))
+            )
+        for label, points in groups.items():
+            points.sort()
+            out.append((label, [x for x, _ in points], [y for _, y in points]))
     return out
 
 
 def latency(plt, data, path) -> None:
     """Figure 4: per-trajectory latency against batch size (log-log)."""
     series = _latency_series(data)
-    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
     for i, (label, xs, ys) in enumerate(series):
-        ax.plot(xs, ys, "o-", color=COLORS[i % len(COLORS)], label=label)
+        ax.plot(xs, ys, "o-", color=COLORS[i % len(COLORS)], label=label,
+                ls=("-", "--", ":", "-.")[(i // len(COLORS)) % 4])  # fmt: skip
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     batches = sorted({x for _, xs, _ in series for x in xs})
@@ -257,7 +274,7 @@ def latency(plt, data, path) -> None:
     ax.set_ylabel("latency per trajectory (ms)")
     ax.grid(alpha=0.3, which="both")
     if series:
-        ax.legend(frameon=False)
+        ax.legend(frameon=False, fontsize=7, ncol=1 + len(series) // 7)
     first = data[0] if isinstance(data, list) and data else data
     device = first.get("device_name") or first.get("device") if isinstance(first, dict) else None
     ax.set_title(f"Latency per trajectory vs batch size{f' ({device})' if device else ''}")

@@ -261,7 +261,7 @@ def latency(plt, data, path) -> None:
     series = _latency_series(data)
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     for i, (label, xs, ys) in enumerate(series):
-        ax.plot(xs, ys, "o-", color=COLORS[i % len(COLORS)], label=label,
+        ax.plot(xs, ys, marker="o", color=COLORS[i % len(COLORS)], label=label,
                 ls=("-", "--", ":", "-.")[(i // len(COLORS)) % 4])  # fmt: skip
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")

@@ -6,8 +6,7 @@
 - ``snis-sweep.png``: median (and IQR) of each metric against the SNIS candidate number M, one
   line per policy, the unguided median dashed (Figure 3); only for a ``--candidates`` sweep.
 - ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
-  directory (the output of ``hamcheck bench latency --json`` / benchmarks/bench_latency.py)
-  (Figure 4).
+  directory (``hamcheck bench latency --json`` or benchmarks/bench_latency.py) (Figure 4).
 - ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
   the MuJoCo reference (Figures 8-15), from ``samples.npz``.
 """

@@ -757,8 +757,11 @@ def run(
         plan.scales_from = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
     resolved = plan.resolved()
     write_json(out / "config.json", resolved)
-    for stale in ("results.json", "samples.npz"):
-        (out / stale).unlink(missing_ok=True)
+    for stale in ("results.json", "samples.npz", "snis-sweep.png", "latency.png"):
+        (out / stale).unlink(missing_ok=True)  # a previous run's outputs must not linger
+    for pattern in ("boxplots-*.png", "trajectories-*.png"):
+        for path in out.glob(pattern):
+            path.unlink()
     writer = MetricsWriter(out / "metrics.csv")
     samples: dict[str, np.ndarray] = {}
     groups_done = 0

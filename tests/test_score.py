@@ -227,9 +227,12 @@ def _bad_inputs(d, gt):
     )
     cases["no arm"] = ([gt_h5], "--arm is required")
     (d / "hnn.pt").write_bytes(b"not loadable here")
-    cases["hnn module absent"] = (
+    import importlib.util
+
+    has_hnn = importlib.util.find_spec("hamcheck.nn.hnn") is not None
+    cases["hnn module absent" if not has_hnn else "unreadable hnn checkpoint"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", str(d / "hnn.pt")],
-        "HNN checkpoints need the hnn module",
+        "not a readable hamcheck checkpoint" if has_hnn else "HNN checkpoints need the hnn module",
     )
     cases["unknown hamiltonian"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", "nonsense"],

@@ -227,12 +227,9 @@ def _bad_inputs(d, gt):
     )
     cases["no arm"] = ([gt_h5], "--arm is required")
     (d / "hnn.pt").write_bytes(b"not loadable here")
-    import importlib.util
-
-    has_hnn = importlib.util.find_spec("hamcheck.nn.hnn") is not None
-    cases["hnn module absent" if not has_hnn else "unreadable hnn checkpoint"] = (
+    cases["corrupted hnn checkpoint"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", str(d / "hnn.pt")],
-        "not a readable hamcheck checkpoint" if has_hnn else "HNN checkpoints need the hnn module",
+        "is not a readable hamcheck checkpoint",
     )
     cases["unknown hamiltonian"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", "nonsense"],

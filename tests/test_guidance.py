@@ -95,7 +95,7 @@ def test_snis_lowers_energy_with_a_numpy_oracle(generators, data, kind):
 def test_snis_with_one_candidate_is_unguided_ddim_with_the_same_noise(generators, data, kind):
     request = request_from(data, n=3, length=15, seed=11)
     plain = generators[kind](eta=1.0).sample(request, NoGuidance())
-    snis = generators[kind](eta=0.0).sample(request, SNISGuidance(quadratic_h, m=1, eta=1.0))
+    snis = generators[kind](eta=0.0).sample(request, SNISGuidance(quadratic_h, m=1, noise_eta=1.0))
     np.testing.assert_allclose(snis.q, plain.q, rtol=0, atol=1e-6)
     np.testing.assert_allclose(snis.p, plain.p, rtol=0, atol=1e-6)
 

@@ -8,7 +8,8 @@ sampler, so the next step does not evaluate the network again for it.
 
 σ_k: the paper uses "the DDIM noise σ_k" and is silent on η; with the usual η = 0 σ_k is 0
 and all M candidates coincide, so SNIS would do nothing. Here the candidates use their own
-``eta`` (default 1.0: DDPM's posterior σ_k), independent of the sampler's η; ``eta=None``
+``noise_eta`` (default 1.0: DDPM's posterior σ_k), independent of the sampler's η;
+``noise_eta=None``
 uses the sampler's σ_k (paper-literal; a no-op at η = 0). The last step (to the clean sample)
 has σ = 0 and no candidates. SNIS needs no gradients: any energy source works, the
 Pinocchio oracle included.
@@ -29,27 +30,32 @@ class SNISGuidance(EnergyGuidance):
     name = "snis"
 
     def __init__(
-        self, energy: Any = None, m: int = 4, lam: float = 1.0, eta: float | None = 1.0
+        self,
+        energy: Any = None,
+        m: int = 4,
+        lam: float = 1.0,
+        noise_eta: float | None = 1.0,
     ) -> None:
         super().__init__(energy)
         if int(m) < 1:
             raise InputError(f"SNIS needs at least one candidate, got m={m}")
         if lam < 0:
             raise InputError(f"SNIS lambda must be >= 0, got {lam}")
-        if eta is not None and eta < 0:
-            raise InputError(f"SNIS eta must be >= 0 or None, got {eta}")
+        # Not called ``eta``: that is gradient guidance's step size (``--eta`` in hamcheck eval).
+        if noise_eta is not None and noise_eta < 0:
+            raise InputError(f"SNIS noise_eta must be >= 0 or None, got {noise_eta}")
         self.m = int(m)
         self.lam = float(lam)
-        self.eta = None if eta is None else float(eta)
+        self.noise_eta = None if noise_eta is None else float(noise_eta)
         self.last_weights: torch.Tensor | None = None  # [B, M] of the latest step, for study
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "m": self.m, "lam": self.lam, "eta": self.eta}
+        return {"name": self.name, "m": self.m, "lam": self.lam, "noise_eta": self.noise_eta}
 
     def sigma(self, step: DDIMStep) -> float:
-        if self.eta is None:
+        if self.noise_eta is None:
             return step.sigma
-        return ddim_sigma(self.eta, step.ab, step.ab_prev)
+        return ddim_sigma(self.noise_eta, step.ab, step.ab_prev)
 
     def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
         if step.is_last:

@@ -20,7 +20,10 @@ _LAZY = {
     "SampleRequest": "hamcheck.types",
     "InputError": "hamcheck.errors",
 }
-_SUBMODULES = {"arms", "data", "oracles", "metrics", "registry", "types", "errors"}
+_SUBMODULES = {
+    "arms", "data", "oracles", "metrics", "registry", "types", "errors", "scoring", "evaluate",
+    "report", "testing", "nn", "train", "generators", "guidance",
+}  # fmt: skip
 
 __all__ = ["SampleRequest", "Trajectories", "__version__", *sorted(_SUBMODULES)]
 

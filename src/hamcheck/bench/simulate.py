@@ -43,19 +43,25 @@ def _one_arm(name: str, n: int, length: int, pipeline_n: int, repeat: int) -> di
     qdot0 = rng.uniform(-1, 1, (n, arm.dof))
     tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
     steps = n * (length - 1)
-    # zero-order hold in both: the loop sets ctrl once per step, exactly the same work
-    loop_s = best_of(lambda: python_loop(arm, q0, qdot0, tau), repeat=1)
-    batched_s = best_of(lambda: rollout(arm, q0, qdot0, tau, 2e-4, hold="zoh"), repeat)
+    # Zero-order hold in both: the loop sets ctrl once per step, exactly the same work.
+    # Trials alternate between the two so both see the same machine; a shared (virtual)
+    # machine's speed drifts, so the median of the per-trial ratios is the figure to trust.
+    loop_times, batched_times = [], []
+    for _ in range(repeat):
+        loop_times.append(best_of(lambda: python_loop(arm, q0, qdot0, tau), 1))
+        batched_times.append(best_of(lambda: rollout(arm, q0, qdot0, tau, 2e-4, hold="zoh"), 1))
+    ratios = np.array(loop_times) / np.array(batched_times)
     pipe_s = best_of(lambda: simulate(arm, "sinusoidal", pipeline_n, length, seed=1), 1)
     return {
-        "python_loop_steps_per_s": steps / loop_s,
-        "batched_rollout_steps_per_s": steps / batched_s,
-        "speedup": loop_s / batched_s,
+        "python_loop_steps_per_s": steps / float(np.median(loop_times)),
+        "batched_rollout_steps_per_s": steps / float(np.median(batched_times)),
+        "speedup": float(np.median(ratios)),
+        "speedup_per_trial": ratios.round(3).tolist(),
         "pipeline_seconds_per_trajectory": pipe_s / pipeline_n,
     }
 
 
-def run(n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 3) -> dict:
+def run(n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 5) -> dict:
     """Steps/s of both rollouts on the same work per arm, and the dataset pipeline's cost."""
     results: dict[str, Any] = {"machine": machine(), "n": n, "length": length, "arms": {}}
     for name in ("2dof", "3dof"):

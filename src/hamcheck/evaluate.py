@@ -233,12 +233,13 @@ class Plan:
         if c.guidance != "none" or "none" in registry.guidance:
             registry.get("guidance", c.guidance)  # did-you-mean for an unknown name
         # Checkpoints: explicit, else shipped; the HNN doubles as energy and HamRes judge.
-        self.checkpoint = (
-            c.checkpoint
-            or (c.hnn if c.generator == "hnn-rollout" else None)
-            or shipped_checkpoint(c.generator, self.arm.name)
-        )
         self.hnn_path = c.hnn or shipped_checkpoint("hnn", self.arm.name)
+        if c.checkpoint:
+            self.checkpoint = c.checkpoint
+        elif c.generator == "hnn-rollout":  # the rollout integrates the HNN itself
+            self.checkpoint = self.hnn_path
+        else:
+            self.checkpoint = shipped_checkpoint(c.generator, self.arm.name)
         for what, path in (("--checkpoint", self.checkpoint), ("--hnn", self.hnn_path)):
             if path is not None and not Path(path).is_file():
                 raise InputError(f"{what} {path}: no such file")

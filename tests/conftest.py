@@ -36,3 +36,16 @@ def run_python(code: str, env: dict | None = None, timeout=300):
 @pytest.fixture
 def cli():
     return run_hamcheck
+
+
+@pytest.fixture(scope="module")
+def no_shipped_checkpoints(tmp_path_factory):
+    """Point the shipped-checkpoint lookup at an empty folder (in-process and subprocesses), so
+    pipeline tests do not change with what src/hamcheck/assets holds."""
+    old = os.environ.get("HAMCHECK_ASSETS")
+    os.environ["HAMCHECK_ASSETS"] = str(tmp_path_factory.mktemp("no-assets"))
+    yield
+    if old is None:
+        os.environ.pop("HAMCHECK_ASSETS", None)
+    else:
+        os.environ["HAMCHECK_ASSETS"] = old

@@ -134,3 +134,8 @@ def test_unwritable_out_and_bad_report_dir(plugin_env, tmp_path):
     assert "not writable" in proc.stderr
     proc = run_hamcheck("report", str(tmp_path / "nothing"))
     assert proc.returncode == 2 and "no such run directory" in proc.stderr
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _without_shipped_checkpoints(no_shipped_checkpoints):
+    """These tests pin down the pipeline itself, whatever checkpoints ship."""

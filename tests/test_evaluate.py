@@ -246,3 +246,8 @@ def test_a_rerun_leaves_no_stale_outputs(tmp_path):
     assert not (tmp_path / "boxplots-old.png").exists()
     assert not (tmp_path / "snis-sweep.png").exists()
     assert json.loads((tmp_path / "results.json").read_text())["n_rows"] == 2
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _without_shipped_checkpoints(no_shipped_checkpoints):
+    """These tests pin down the pipeline itself, whatever checkpoints ship."""

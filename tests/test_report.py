@@ -81,3 +81,8 @@ def test_latency_series_formats():
     assert series[0][1] == [1.0, 4.0]
     script = {"benchmark": "hnn-rollout latency", "rows": [{"batch": 1, "ms_per_trajectory": 2}]}
     assert _latency_series([script]) == [("hnn-rollout latency", [1.0], [2.0])]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _without_shipped_checkpoints(no_shipped_checkpoints):
+    """These tests pin down the pipeline itself, whatever checkpoints ship."""

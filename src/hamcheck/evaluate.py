@@ -169,9 +169,11 @@ def _plugin_origin(kind: str, name: str) -> str | None:
 def shipped_checkpoint(kind: str, arm_name: str) -> Path | None:
     """A checkpoint shipped in ``hamcheck/assets`` for (kind, arm), if there is one.
 
-    Looked up as ``assets/<arm>/<kind>.pt`` or ``assets/<kind>-<arm>.pt``.
+    Looked up as ``assets/<arm>/<kind>.pt`` or ``assets/<kind>-<arm>.pt``; the environment
+    variable ``HAMCHECK_ASSETS`` names another folder to look in instead (an empty one turns
+    the shipped checkpoints off, as the pipeline's own tests do).
     """
-    assets = Path(__file__).parent / "assets"
+    assets = Path(os.environ.get("HAMCHECK_ASSETS") or Path(__file__).parent / "assets")
     for path in (assets / arm_name / f"{kind}.pt", assets / f"{kind}-{arm_name}.pt"):
         if path.is_file():
             return path

@@ -196,16 +196,6 @@ def _accepts(fn: Callable, name: str) -> bool:
     return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 
-class NoGuidanceFallback:
-    """Stands in for guidance ``none`` while no ``none`` is registered: generators must treat
-    ``None`` and an object named ``none`` alike (see generators.base.guidance_name)."""
-
-    name = "none"
-
-    def settings(self) -> dict[str, Any]:
-        return {"name": "none"}
-
-
 class Plan:
     """A validated run: arm, methods, loaded generators and Hamiltonians. Building it checks
     every input (names, checkpoints, lengths) before anything is written."""
@@ -232,8 +222,7 @@ class Plan:
         self.lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))
         self.arm = load_arm(c.arm)
         self.generator_cls = registry.get("generators", c.generator)
-        if c.guidance != "none" or "none" in registry.guidance:
-            registry.get("guidance", c.guidance)  # did-you-mean for an unknown name
+        registry.get("guidance", c.guidance)  # did-you-mean for an unknown name
         # Checkpoints: explicit, else shipped; the HNN doubles as energy and HamRes judge.
         self.hnn_path = c.hnn or shipped_checkpoint("hnn", self.arm.name)
         if c.checkpoint:
@@ -362,8 +351,6 @@ class Plan:
         from hamcheck import registry
 
         c = self.config
-        if method.guidance == "none" and "none" not in registry.guidance:
-            return NoGuidanceFallback()
         cls = registry.get("guidance", method.guidance)
         if method.guidance == "none":
             return cls()

@@ -251,3 +251,30 @@ def test_a_rerun_leaves_no_stale_outputs(tmp_path):
 @pytest.fixture(scope="module", autouse=True)
 def _without_shipped_checkpoints(no_shipped_checkpoints):
     """These tests pin down the pipeline itself, whatever checkpoints ship."""
+
+
+@pytest.mark.parametrize(
+    ("kw", "expected"),
+    [
+        # SNIS's candidates carry their own noise: the same-noise unguided run is M=1.
+        (dict(guidance="snis"), [("unguided", "snis", 1), ("guided", "snis", 4)]),
+        (
+            dict(guidance="snis", candidates=(1, 2, 4)),
+            [("unguided", "snis", 1), ("sweep", "snis", 2), ("sweep", "snis", 4)],
+        ),
+        (
+            dict(guidance="snis", candidates=(2, 4)),
+            [("unguided", "snis", 1), ("sweep", "snis", 2), ("sweep", "snis", 4)],
+        ),
+        # Paper-literal SNIS (the sampler's σ, 0 at η=0): M=1 is plain DDIM, i.e. 'none'.
+        (
+            dict(guidance="snis", guidance_options={"noise_eta": None}),
+            [("unguided", "none", None), ("guided", "snis", 4)],
+        ),
+        (dict(guidance="gradient"), [("unguided", "none", None), ("guided", "gradient", None)]),
+        (dict(guidance="snis", compare=False), [("guided", "snis", 4)]),
+    ],
+)
+def test_unguided_comparison_uses_the_same_noise(kw, expected):
+    run = evaluate.Plan(_config(energy="pinocchio", **kw))
+    assert [(m.role, m.guidance, m.candidates) for m in run.methods] == expected

@@ -266,11 +266,20 @@ class Plan:
                 hint = " (--eta is gradient guidance's step size)" if "--eta" in extra else ""
                 raise InputError(f"guidance {guide!r} takes no {', '.join(extra)}{hint}")
         methods: list[Method] = []
-        if c.compare and guide != "none":
-            methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
+        # SNIS draws its candidates with its own noise (noise_eta, default 1), so the unguided
+        # run "with the same noise" is SNIS with one candidate: that DDIM sampler at the same
+        # noise level, with nothing to choose. Plain ``none`` (η = 0) would mix the effect of
+        # sampling noise with the effect of guidance.
+        same_noise_m1 = guide == "snis" and c.guidance_options.get("noise_eta", 1.0) is not None
+        if c.compare and guide != "none" and not (same_noise_m1 and sweep and 1 in sweep):
+            if same_noise_m1:
+                methods.append(Method(f"{gen}+snis(M=1)", gen, "snis", "unguided", 1))
+            else:
+                methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
         if sweep:
             for m in sweep:
-                methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", "sweep", m))
+                role = "unguided" if (c.compare and same_noise_m1 and m == 1) else "sweep"
+                methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", role, m))
         else:
             m = (
                 (c.candidates[0] if c.candidates else DEFAULT_CANDIDATES)

@@ -170,7 +170,12 @@ def _sweep_m(label: str, results: dict[str, Any]) -> int | None:
 
 def snis_sweep(plt, rows, results, path) -> None:
     """Figure 3: metric medians (IQR band) against the number of SNIS candidates M."""
-    sweep = [m for m in results.get("methods", []) if m["role"] == "sweep"]
+    # SNIS with M=1 is the sweep's first point even when it is the unguided comparison.
+    sweep = [
+        m
+        for m in results.get("methods", [])
+        if m["role"] == "sweep" or (m["role"] == "unguided" and m.get("candidates"))
+    ]
     unguided = [m["label"] for m in results.get("methods", []) if m["role"] == "unguided"]
     ms = sorted(m["candidates"] for m in sweep)
     label_of = {m["candidates"]: m["label"] for m in sweep}

@@ -103,9 +103,17 @@ def test_wrong_arm_wrong_kind_and_corrupted_files_are_input_errors(dpf_path, tmp
 def test_resume_continues_exactly(tmp_path, data):
     preset = DPF_PRESETS["tiny"]
     straight = train_diffusion(data, preset, tmp_path / "a.pt", steps=8, progress=False)
-    train_diffusion(data, preset, tmp_path / "b.pt", steps=4, progress=False)
-    resumed = train_diffusion(data, preset, tmp_path / "b.pt", steps=8, resume=True, progress=False)
+    first = train_diffusion(
+        data, preset, tmp_path / "b.pt", steps=4, progress=False, command="hamcheck train dpf A"
+    )
+    resumed = train_diffusion(
+        data, preset, tmp_path / "b.pt", steps=8, resume=True, progress=False, command="B"
+    )
     assert resumed.losses == straight.losses
+    # The checkpoint keeps every command that trained it and the summed training time.
+    training = resumed.config["training"]
+    assert training["commands"] == ["hamcheck train dpf A", "B"]
+    assert training["seconds"] >= first.config["training"]["seconds"] > 0
     for (name, a), b in zip(
         straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True
     ):

@@ -50,7 +50,7 @@ from hamcheck.errors import InputError
 POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
 SEED_STRIDE = 1000
 #: A mix of lengths seen in training (multiples of 100, as in the paper) and unseen ones.
-DEFAULT_LENGTHS = (50, 100, 250, 500, 750, 1000)
+DEFAULT_LENGTHS = (50, 100, 250, 500)  # sized for the 10-minute CPU default run
 DEFAULT_N = 16
 DEFAULT_CANDIDATES = 4  # SNIS M (paper §4.2)
 DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)

@@ -49,7 +49,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option(
     "--lengths",
     default=None,
-    help="Comma list or start:stop:step [default: 50,100,250,500,750,1000, seen and unseen].",
+    help="Comma list or start:stop:step [default: 50,100,250,500, seen and unseen].",
 )
 @click.option(
     "--seen-lengths", default=None, help="Lengths seen in training [default: multiples of 100]."

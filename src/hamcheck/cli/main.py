@@ -25,6 +25,10 @@ COMMANDS = {
         "hamcheck.cli.train:train",
         "Train a model (hnn, dpf, transformer) on a simulated dataset.",
     ),
+    "reproduce": (
+        "hamcheck.cli.reproduce:reproduce",
+        "Run the whole study from nothing (simulate, train, evaluate), resumably.",
+    ),
 }
 
 

@@ -6,6 +6,9 @@ train dpf ...`` the run is data-parallel (DDP); rank 0 writes the checkpoint.
 
 from __future__ import annotations
 
+import shlex
+import sys
+
 import click
 
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
@@ -53,9 +56,10 @@ def _run(
 
     if threads:
         torch.set_num_threads(threads)
+    command = shlex.join(["hamcheck", *sys.argv[1:]])
     result = train_from_file(
         data, out, kind, preset, steps=steps, batch_size=batch_size, device=device, seed=seed,
-        resume=resume, arm=arm, progress=progress,
+        resume=resume, arm=arm, progress=progress, command=command,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
         click.echo(f"wrote {out}: {summary(result)}")

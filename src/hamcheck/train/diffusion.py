@@ -18,6 +18,7 @@ import json
 import math
 import os
 import sys
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -141,8 +142,12 @@ def train_diffusion(
     resume: bool = False,
     arm: Any = None,
     progress: bool = True,
+    command: str | None = None,
 ) -> TrainResult:
-    """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given."""
+    """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
+
+    The checkpoint records the data hash, every command that trained it (the first one and
+    each ``--resume``) and the accumulated training wall time."""
     from hamcheck.train.hnn import data_sha256
 
     changes = {k: v for k, v in {"steps": steps, "batch_size": batch_size}.items() if v}
@@ -178,8 +183,10 @@ def train_diffusion(
     ema = copy.deepcopy(core).requires_grad_(False)
     optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
     start, losses = 0, []
+    commands, seconds, clock = ([command] if command else []), 0.0, time.perf_counter()
 
     def config(step: int) -> dict[str, Any]:
+        elapsed = seconds + time.perf_counter() - clock
         return {
             "arm": _arm_info(arm, dof),
             "model": core.config(),
@@ -192,7 +199,16 @@ def train_diffusion(
                 "tau_std": core.torques.std.tolist(),
             },
             "data": {"sha256": data_hash, "n": traj.n, "length": traj.length, "dt": traj.dt},
-            "training": {"seed": seed, "step": step, "world_size": world, "losses": losses[-100:]},
+            "training": {
+                "seed": seed,
+                "step": step,
+                "world_size": world,
+                "losses": losses[-100:],
+                "commands": commands,
+                "seconds": round(elapsed, 3),
+                "torch_threads": torch.get_num_threads(),
+                "device": str(dev),
+            },
             "hamcheck_version": _version(),
         }
 
@@ -218,6 +234,8 @@ def train_diffusion(
         optimizer.load_state_dict(ckpt.optimizer)
         start = int(ckpt.config["training"]["step"])
         losses = list(ckpt.config["training"].get("losses", []))
+        commands = list(ckpt.config["training"].get("commands", [])) + commands
+        seconds = float(ckpt.config["training"].get("seconds", 0.0))
 
     model: Any = core
     if world > 1:

@@ -1,0 +1,417 @@
+"""``hamcheck reproduce``: the whole study from nothing, stage by stage.
+
+Every stage is one ordinary ``hamcheck`` command (simulate, train, bench, eval), run in a
+subprocess so that what the study did is exactly what a user can type. A stage that finished
+leaves a marker (``OUT/.done/ARM-STAGE.json``: its command, exit code and wall time); rerunning
+the same ``hamcheck reproduce`` skips finished stages and resumes an interrupted training run
+from its last checkpoint (``--resume``). The last stage writes ``results.md``
+(:mod:`hamcheck.report.study`).
+
+The recipes (how much data, how long to train, what to evaluate) are the table ``RECIPES``;
+``docs/results.md`` records the machine and the time each stage took.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from hamcheck.errors import InputError
+
+ARMS = ("2dof", "3dof")
+#: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
+GUIDED = ("gradient", "snis")
+SWEEP = (1, 2, 4, 8, 16)  # SNIS candidates M (paper Figure 3)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """What one arm's study simulates, trains and evaluates at one preset."""
+
+    preset: str
+    train_n: int  # sinusoidal training trajectories for the diffusion models (seed 0)
+    train_length: int
+    hnn_n: int  # sinusoidal training trajectories for the HNN (seed 0, its own file)
+    hnn_epochs: int | None  # None: the preset's
+    dpf_steps: int | None
+    transformer_steps: int | None
+    eval_n: int  # test trajectories per policy
+    eval_lengths: tuple[int, ...]
+    seen_lengths: tuple[int, ...] | None  # None: multiples of 100 (the paper's rule)
+    sweep_policies: tuple[str, ...]  # the SNIS M sweep is costly: fewer policies
+    latency_batches: tuple[int, ...]
+    latency_lengths: tuple[int, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+#: Seen 100, 200, 300, 500, 1000; unseen 50, 150, 250, each between seen neighbours. The
+#: paper's 50, 100, ..., 1000 at N = 100 (the ``paper`` recipe) costs ~25x more: hours of SNIS
+#: on 2 cores.
+_CPU_LENGTHS = (50, 100, 150, 200, 250, 300, 500, 1000)
+_PAPER_LENGTHS = tuple(range(50, 1001, 50))
+_CPU = Recipe(
+    preset="cpu",
+    train_n=2000,
+    train_length=1000,
+    hnn_n=400,
+    hnn_epochs=100,
+    dpf_steps=None,
+    transformer_steps=None,
+    eval_n=8,
+    eval_lengths=_CPU_LENGTHS,
+    seen_lengths=None,
+    sweep_policies=("sinusoidal",),
+    latency_batches=(1, 4, 16, 64),
+    latency_lengths=(100, 1000),
+)
+RECIPES: dict[str, dict[str, Recipe]] = {
+    # Seconds: a smoke test of every stage (tests/test_reproduce.py).
+    "tiny": {
+        arm: Recipe(
+            preset="tiny",
+            train_n=8,
+            train_length=40,
+            hnn_n=8,
+            hnn_epochs=2,
+            dpf_steps=4,
+            transformer_steps=4,
+            eval_n=2,
+            eval_lengths=(10, 20, 30),
+            seen_lengths=(20, 30),
+            sweep_policies=("sinusoidal",),
+            latency_batches=(1, 2),
+            latency_lengths=(20,),
+        )
+        for arm in ARMS
+    },
+    # A 2-core CPU: each model under an hour. The 3dof HNN needs more data than the 2dof one.
+    "cpu": {"2dof": _CPU, "3dof": replace(_CPU, hnn_n=2000, hnn_epochs=60)},
+    # The paper's setting (Tables 1-3, 40k trajectories, N=100 per policy): for a GPU.
+    "paper": {
+        arm: replace(
+            _CPU,
+            preset="paper",
+            train_n=40_000,
+            hnn_n=40_000,
+            hnn_epochs=None,
+            eval_n=100,
+            eval_lengths=_PAPER_LENGTHS,
+            sweep_policies=("sinusoidal", "gp", "spline", "zero"),
+            latency_batches=(1, 4, 16, 64, 256),
+        )
+        for arm in ARMS
+    },
+}
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One command of the study. ``output`` exists once it has run; ``resumable`` stages
+    (training) continue a partial ``output`` with ``--resume``."""
+
+    arm: str
+    name: str
+    args: tuple[str, ...]  # after "hamcheck"
+    output: Path
+    resumable: bool = False
+    stdout_to: Path | None = None  # stages whose result is what they print (bench --json)
+
+    @property
+    def key(self) -> str:
+        return f"{self.arm}-{self.name}"
+
+    def command(self, resume: bool = False) -> list[str]:
+        return ["hamcheck", *self.args, *(["--resume"] if resume else [])]
+
+
+def recipe(preset: str, arm: str) -> Recipe:
+    if preset not in RECIPES:
+        raise InputError(f"unknown preset {preset!r}; choose one of {', '.join(RECIPES)}")
+    if arm not in RECIPES[preset]:
+        raise InputError(f"no {preset} recipe for arm {arm!r}; known: {', '.join(ARMS)}")
+    return RECIPES[preset][arm]
+
+
+def _csv(values: tuple[Any, ...]) -> str:
+    return ",".join(str(v) for v in values)
+
+
+def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[Stage]:
+    """The study of one arm, in order: data, training, latency, evaluations."""
+    r = recipe(preset, arm)
+    d = out / arm
+    train, hnn_data = d / "train.h5", d / f"train-hnn{r.hnn_n}.h5"
+    hnn, dpf, transformer = d / "hnn.pt", d / "dpf.pt", d / "transformer.pt"
+    sim = (
+        "simulate",
+        "--arm",
+        arm,
+        "--policy",
+        "sinusoidal",
+        "--length",
+        str(r.train_length),
+        "--seed",
+        "0",
+    )
+    out_stages = [Stage(arm, "simulate", (*sim, "--n", str(r.train_n), "--out", str(train)), train)]
+    if r.hnn_n != r.train_n:
+        out_stages.append(
+            Stage(
+                arm, "simulate-hnn", (*sim, "--n", str(r.hnn_n), "--out", str(hnn_data)), hnn_data
+            )
+        )
+    else:
+        hnn_data = train
+    epochs = () if r.hnn_epochs is None else ("--epochs", str(r.hnn_epochs))
+    out_stages.append(
+        Stage(
+            arm,
+            "train-hnn",
+            (
+                "train",
+                "hnn",
+                "--data",
+                str(hnn_data),
+                "--out",
+                str(hnn),
+                "--preset",
+                preset,
+                "--seed",
+                "0",
+                *epochs,
+            ),
+            hnn,
+            resumable=True,
+        )
+    )
+    for kind, path, steps in (
+        ("dpf", dpf, r.dpf_steps),
+        ("transformer", transformer, r.transformer_steps),
+    ):
+        extra = () if steps is None else ("--steps", str(steps))
+        out_stages.append(
+            Stage(
+                arm,
+                f"train-{kind}",
+                (
+                    "train",
+                    kind,
+                    "--data",
+                    str(train),
+                    "--out",
+                    str(path),
+                    "--preset",
+                    preset,
+                    "--seed",
+                    "0",
+                    *extra,
+                ),
+                path,
+                resumable=True,
+            )
+        )
+    if only_train:
+        return out_stages
+    dof = {"2dof": "2", "3dof": "3"}[arm]
+    latency = d / "latency.json"
+    out_stages.append(
+        Stage(
+            arm,
+            "latency",
+            (
+                "bench",
+                "latency",
+                "--preset",
+                preset,
+                "--hnn-preset",
+                preset,
+                "--dof",
+                dof,
+                "--batches",
+                _csv(r.latency_batches),
+                "--lengths",
+                _csv(r.latency_lengths),
+                "--json",
+            ),
+            latency,
+            stdout_to=latency,
+        )
+    )
+    common = (
+        "eval",
+        "--arm",
+        arm,
+        "--hnn",
+        str(hnn),
+        "--n",
+        str(r.eval_n),
+        "--lengths",
+        _csv(r.eval_lengths),
+        "--quiet",
+    )
+    if r.seen_lengths is not None:
+        common += ("--seen-lengths", _csv(r.seen_lengths))
+    for kind, ckpt in (("dpf", dpf), ("transformer", transformer)):
+        for guidance in GUIDED:
+            name = f"{kind}-{guidance}"
+            extra: tuple[str, ...] = ()
+            if kind == "dpf" and guidance == "snis":
+                extra = ("--latency", str(latency))  # the HNN-rollout baseline lives here
+            else:
+                extra = ("--no-hnn-rollout",)
+            out_stages.append(
+                _eval(
+                    arm,
+                    d,
+                    name,
+                    (
+                        *common,
+                        "--generator",
+                        kind,
+                        "--guidance",
+                        guidance,
+                        "--checkpoint",
+                        str(ckpt),
+                        *extra,
+                    ),
+                )
+            )
+    out_stages.append(
+        _eval(
+            arm,
+            d,
+            "dpf-snis-pinocchio",
+            (
+                *common,
+                "--generator",
+                "dpf",
+                "--guidance",
+                "snis",
+                "--energy",
+                "pinocchio",
+                "--checkpoint",
+                str(dpf),
+                "--no-hnn-rollout",
+            ),
+        )
+    )
+    out_stages.append(
+        _eval(
+            arm,
+            d,
+            "dpf-snis-sweep",
+            (
+                *common,
+                "--generator",
+                "dpf",
+                "--guidance",
+                "snis",
+                "--candidates",
+                _csv(SWEEP),
+                "--policies",
+                _csv(r.sweep_policies),
+                "--checkpoint",
+                str(dpf),
+                "--no-hnn-rollout",
+            ),
+        )
+    )
+    return out_stages
+
+
+def _eval(arm: str, d: Path, name: str, args: tuple[str, ...]) -> Stage:
+    where = d / "eval" / name
+    return Stage(arm, f"eval-{name}", (*args, "--out", str(where)), where / "results.json")
+
+
+# ---------------------------------------------------------------------------- running
+
+
+def marker(out: Path, stage: Stage) -> Path:
+    return out / ".done" / f"{stage.key}.json"
+
+
+def done(out: Path, stage: Stage) -> bool:
+    return marker(out, stage).is_file() and stage.output.exists()
+
+
+def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[str, Any]:
+    """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
+    resume = stage.resumable and stage.output.exists()
+    command = stage.command(resume)
+    echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
+    env = dict(os.environ)
+    if threads is not None:
+        env["OMP_NUM_THREADS"] = str(threads)
+        env["MKL_NUM_THREADS"] = str(threads)
+    stage.output.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    argv = [sys.executable, "-m", "hamcheck", *command[1:]]
+    if stage.stdout_to is not None:
+        proc = subprocess.run(argv, env=env, stdout=subprocess.PIPE, text=True)
+        if proc.returncode == 0:
+            tmp = stage.stdout_to.with_suffix(".tmp")
+            tmp.write_text(proc.stdout)
+            tmp.replace(stage.stdout_to)
+    else:
+        proc = subprocess.run(argv, env=env)
+    seconds = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise StageFailed(stage, proc.returncode)
+    record = {
+        "stage": stage.key,
+        "command": shlex.join(command),
+        "seconds": round(seconds, 1),
+        "threads": threads,
+        "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+    }
+    path = marker(out, stage)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return record
+
+
+class StageFailed(Exception):
+    def __init__(self, stage: Stage, code: int):
+        super().__init__(
+            f"stage {stage.key} failed (exit {code}); rerun the same command to resume"
+        )
+        self.stage, self.code = stage, code
+
+
+def records(out: Path) -> dict[str, dict[str, Any]]:
+    """Every finished stage's marker, by key."""
+    folder = out / ".done"
+    if not folder.is_dir():
+        return {}
+    return {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))}
+
+
+def check_out(out: Path, preset: str) -> None:
+    """One output folder holds one preset: mixing would resume the wrong checkpoints."""
+    manifest = out / "reproduce.json"
+    if manifest.is_file():
+        recorded = json.loads(manifest.read_text()).get("preset")
+        if recorded != preset:
+            raise InputError(
+                f"{out} holds a {recorded!r} study; use another --out for preset {preset!r}"
+            )
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out} cannot be created: {exc.strerror}") from None
+    if not os.access(out, os.W_OK):
+        raise InputError(f"--out {out} is not writable")
+    recipes = {arm: r.to_dict() for arm, r in RECIPES[preset].items()}
+    manifest.write_text(json.dumps({"preset": preset, "recipes": recipes}, indent=2) + "\n")

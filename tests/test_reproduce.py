@@ -1,0 +1,145 @@
+"""``hamcheck reproduce``: the plan is made of valid hamcheck commands, the tiny study runs end
+to end and resumes, and bad input is one line with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import shlex
+
+import click
+import pytest
+
+from hamcheck import reproduce as rp
+from hamcheck.cli.main import cli as root
+from hamcheck.errors import InputError
+
+
+def _parse(command: list[str]) -> None:
+    """Let the real CLI parse a stage's command (options, choices, types) without running it."""
+    args = command[1:]
+    ctx = root.make_context("hamcheck", [], resilient_parsing=True)
+    group = ctx.command
+    while args:
+        sub = group.get_command(ctx, args[0])
+        assert sub is not None, f"no command {args[0]!r} in {shlex.join(command)}"
+        args = args[1:]
+        if isinstance(sub, click.Group):
+            group = sub
+            continue
+        sub.make_context(sub.name, list(args), parent=ctx)  # raises on a bad option
+        return
+
+
+@pytest.mark.parametrize("preset", sorted(rp.RECIPES))
+@pytest.mark.parametrize("arm", rp.ARMS)
+def test_every_stage_is_a_valid_hamcheck_command(tmp_path, preset, arm):
+    stages = rp.stages(preset, arm, tmp_path)
+    names = [s.name for s in stages]
+    assert names[0] == "simulate" and names[-1] == "eval-dpf-snis-sweep"
+    assert {"train-hnn", "train-dpf", "train-transformer", "latency"} <= set(names)
+    assert len({s.key for s in stages}) == len(stages)
+    for stage in stages:  # options that name an existing file find the earlier stages' outputs
+        stage.output.parent.mkdir(parents=True, exist_ok=True)
+        stage.output.touch()
+    for stage in stages:
+        _parse(stage.command())
+        if stage.resumable:
+            _parse(stage.command(resume=True))
+    # Only the training stages are asked for with --only-train.
+    assert [s.name for s in rp.stages(preset, arm, tmp_path, only_train=True)] == [
+        n for n in names if n.startswith(("simulate", "train"))
+    ]
+
+
+def test_test_sets_never_reuse_the_training_seed(tmp_path):
+    for stage in rp.stages("cpu", "2dof", tmp_path):
+        args = list(stage.args)
+        if args[0] == "simulate":
+            assert args[args.index("--seed") + 1] == "0"
+        if args[0] == "eval":  # eval's test sets are seed + 1000·(i+1) of --seed 0
+            assert "--seed" not in args
+
+
+def test_an_out_folder_holds_one_preset(tmp_path):
+    rp.check_out(tmp_path, "tiny")
+    with pytest.raises(InputError, match="holds a 'tiny' study"):
+        rp.check_out(tmp_path, "cpu")
+
+
+def test_bad_input_is_one_line(cli, tmp_path):
+    proc = cli("reproduce", "--preset", "huge", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2 and "huge" in proc.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = cli("reproduce", "--preset", "tiny", "--out", str(blocker))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
+
+
+def test_a_failing_stage_stops_the_study_with_its_exit_code(cli, tmp_path):
+    out = tmp_path / "study"
+    (out / "2dof").mkdir(parents=True)
+    (out / "2dof" / "train.h5").write_text("not an HDF5 file")
+    stage = rp.stages("tiny", "2dof", out)[0]
+    rp.marker(out, stage).parent.mkdir(parents=True)
+    rp.marker(out, stage).write_text(json.dumps({"stage": stage.key}))
+    proc = cli("reproduce", "--preset", "tiny", "--arm", "2dof", "--out", str(out))
+    assert proc.returncode == 2
+    assert "stage 2dof-train-hnn failed (exit 2); rerun the same command to resume" in proc.stderr
+    assert not (out / "results.md").exists()
+
+
+@pytest.mark.slow
+def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
+    out, results = tmp_path / "study", tmp_path / "docs" / "results.md"
+    args = (
+        "reproduce",
+        "--preset",
+        "tiny",
+        "--arm",
+        "2dof",
+        "--out",
+        str(out),
+        "--results",
+        str(results),
+        "--threads",
+        "1",
+    )
+    proc = cli(*args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    plan = rp.stages("tiny", "2dof", out)
+    assert all(rp.done(out, s) for s in plan)
+    text = results.read_text()
+    for heading in (
+        "### 1. Guidance",
+        "### 2. DPF at lengths",
+        "### 3. Unseen torque",
+        "### 4. SNIS against",
+        "### 5. Latency",
+        "### 6. HNN rollout",
+        "Energy drift under zero torque",
+        "analytic (Pinocchio) energy",
+        "published runs",
+        "## Stages, commands and times",
+    ):
+        assert heading in text, heading
+    for stage in plan:  # every command is written down with its time
+        assert stage.command()[1] in text
+    figures = list((results.parent / "figures").glob("2dof-*.png"))
+    assert figures and all(f"figures/{f.name}" in text for f in figures)
+    # The numbers are the runs' own: the guided/unguided RMSE_q ratio of dpf + gradient.
+    run = json.loads((out / "2dof/eval/dpf-gradient/results.json").read_text())
+    r = next(
+        x
+        for x in run["summary"]["ratios"]
+        if x.get("length_group") == "all"
+        and x["policy"] == "sinusoidal"
+        and x["metric"] == "rmse_q"
+    )
+    assert f"{r['ratio']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]" in text
+    # Rerun: every stage is skipped, nothing is retrained.
+    before = (out / "2dof" / "dpf.pt").stat().st_mtime_ns
+    again = cli(*args)
+    assert again.returncode == 0
+    assert again.stderr.count("done, skipped") == len(plan)
+    assert (out / "2dof" / "dpf.pt").stat().st_mtime_ns == before

@@ -62,9 +62,17 @@ def test_ground_truth_scores_near_zero(truth, arm):
     # (T=200, N=6, seed 0): max 2.5e-6 (2dof), 4.3e-6 (3dof). Bound with >20x margin.
     assert np.all(v["hamres"] < 1e-4)
     # Robust: smoothed, pseudo-Huber ≈ r²/2, median over time (the end rows drop out).
-    # Measured max 1.9e-8 (2dof), 2.9e-8 (3dof); the paper quotes ~3e-4 for its ground
-    # truth (implicit integrator, training-statistic scales). Bound with >30x margin.
-    assert np.all(v["hamres_robust"] < 1e-6)
+    # With unit scales: measured max 1.9e-8 (2dof), 2.9e-8 (3dof). Bound with >30x margin.
+    ones = np.ones(gt.dof)
+    unit = score(gt, arm, scale_q=ones, scale_p=ones)
+    assert unit.settings["scales_from"] == "given"
+    assert np.all(unit.values["hamres_robust"] < 1e-6)
+    # Default scales: the arm's reference residual scales (as hamcheck eval uses), floored at
+    # 1e-3 of the largest. The planar 2dof's cyclic q1 (∂H/∂q1 = 0) sits at that floor and
+    # magnifies its stencil error. Measured max 9.3e-3 (2dof); the paper quotes ~3e-4 for its
+    # ground truth with training-statistic scales.
+    assert res.settings["scales_from"].startswith("arm reference")
+    assert np.all(v["hamres_robust"] < 5e-2)
     assert np.array_equal(v["hamres_oracle"], v["hamres_robust"])  # H is the oracle here
     assert np.all(v["power_residual"] < 1e-2)  # measured ≤ 3.5e-4
     assert np.all(np.isnan(v["energy_drift"]))  # forced: NaN by design
@@ -187,7 +195,8 @@ def test_cli_table_json_and_csv(cli, files, tmp_path):
     assert doc["settings"]["reference"]["source"] == "mujoco-rollout"
     assert doc["summary"]["rmse_q"]["median"] == 0 and doc["summary"]["rmse_q"]["n"] == N
     assert doc["summary"]["energy_drift"]["n_nan"] == N  # forced: NaN, null in the JSON
-    assert doc["summary"]["hamres_oracle"]["median"] < 1e-6
+    assert doc["summary"]["hamres_oracle"]["median"] < 5e-2  # arm-reference scales
+    assert doc["settings"]["scales_from"].startswith("arm reference")
     lines = out.read_text().splitlines()
     assert lines[0].split(",") == ["sample", "arm", "length", *METRICS] and len(lines) == N + 1
     table = cli("score", str(files / "gt.h5"), "--arm", "2dof", "--reference", str(files / "gt.h5"))

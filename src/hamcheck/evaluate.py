@@ -77,9 +77,6 @@ TABLE_METRICS = (
     ("HamRes(HNN)", "hamres_robust"),
     ("HamRes(oracle)", "hamres_oracle"),
 )
-SCALE_REFERENCE_SEED = 20240517  # oracle residual scales: a property of the arm, not of a run
-SCALE_REFERENCE_N = 32
-SCALE_REFERENCE_LENGTH = 1000
 
 
 # ---------------------------------------------------------------------------- seeds
@@ -512,28 +509,6 @@ def _jsonable(obj: Any) -> Any:
 # ---------------------------------------------------------------------------- metrics
 
 
-def residual_scales(traj: Any, floor_fraction: float = 1e-3) -> dict[str, list[float]]:
-    """Per-dimension std of q̇ and τ − ṗ (finite differences, numpy.gradient) over all rows:
-    the scales of the q- and p-equation residuals, floored at ``floor_fraction`` x the largest."""
-    qdot = np.gradient(traj.q, traj.dt, axis=1)
-    force = traj.tau[..., : traj.dof] - np.gradient(traj.p, traj.dt, axis=1)
-    out = {}
-    for key, x in (("q", qdot), ("p", force)):
-        s = x.reshape(-1, traj.dof).std(axis=0)
-        out[key] = np.maximum(s, floor_fraction * s.max()).tolist()
-    return out
-
-
-def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
-    """Residual scales of the arm: 32 sinusoidal MuJoCo trajectories of 1000 rows, fixed seed."""
-    from hamcheck.data import simulate
-
-    ref = simulate(
-        arm, "sinusoidal", SCALE_REFERENCE_N, SCALE_REFERENCE_LENGTH, SCALE_REFERENCE_SEED
-    )
-    return residual_scales(ref)
-
-
 def score(
     pred: Any,
     ref: Any,
@@ -752,8 +727,10 @@ def run(
     if plan.hnn_scales is not None:  # as hamcheck score does: the HNN's scales for both
         plan.scales, plan.scales_from = plan.hnn_scales, "hnn checkpoint residual_scales"
     else:
+        from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales
+
         plan.scales = arm_oracle_scales(plan.arm)
-        plan.scales_from = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
+        plan.scales_from = ARM_SCALES_FROM
     resolved = plan.resolved()
     write_json(out / "config.json", resolved)
     for stale in ("results.json", "samples.npz", "snis-sweep.png", "latency.png"):

@@ -59,6 +59,12 @@ ROBUST = {"smooth_sigma": 1.0, "delta": 1.0, "floor": 1e-3}
 BATCH_SIZE = 1024
 #: Relative tolerance on the reference's torques and dt agreeing with the trajectories'.
 REFERENCE_RTOL = 1e-6
+# Robust-HamRes scales when the Hamiltonian brings none: a property of the arm, not of a run.
+SCALE_REFERENCE_SEED = 20240517
+SCALE_REFERENCE_N = 32
+SCALE_REFERENCE_LENGTH = 1000
+ARM_SCALES_FROM = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
+_ARM_SCALES: dict[Any, dict[str, list[float]]] = {}
 
 
 # --- reading --------------------------------------------------------------------------------
@@ -384,6 +390,32 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return path
 
 
+def residual_scales(traj: Any, floor_fraction: float = 1e-3) -> dict[str, list[float]]:
+    """Per-dimension std of q̇ and τ − ṗ (finite differences, numpy.gradient) over all rows:
+    the scales of the q- and p-equation residuals, floored at ``floor_fraction`` x the largest."""
+    qdot = np.gradient(traj.q, traj.dt, axis=1)
+    force = traj.tau[..., : traj.dof] - np.gradient(traj.p, traj.dt, axis=1)
+    out = {}
+    for key, x in (("q", qdot), ("p", force)):
+        s = x.reshape(-1, traj.dof).std(axis=0)
+        out[key] = np.maximum(s, floor_fraction * s.max()).tolist()
+    return out
+
+
+def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
+    """Residual scales of the arm: 32 sinusoidal MuJoCo trajectories of 1000 rows, fixed seed
+    (computed once per arm model and process)."""
+    from hamcheck.data import simulate
+
+    key = getattr(arm, "sha256", None) or id(arm)
+    if key not in _ARM_SCALES:
+        ref = simulate(
+            arm, "sinusoidal", SCALE_REFERENCE_N, SCALE_REFERENCE_LENGTH, SCALE_REFERENCE_SEED
+        )
+        _ARM_SCALES[key] = residual_scales(ref)
+    return _ARM_SCALES[key]
+
+
 def score(
     traj: Trajectories,
     arm: Any,
@@ -425,10 +457,18 @@ def score(
         raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
     check_arm(traj, arm)
     choice = resolve_hamiltonian(hamiltonian, arm)
+    scales_from = "checkpoint" if choice.scale_q is not None else None
+    if scale_q is not None or scale_p is not None:
+        scales_from = "given"
     if scale_q is not None:
         choice.scale_q = scale_q
     if scale_p is not None:
         choice.scale_p = scale_p
+    if choice.scale_q is None and choice.scale_p is None:
+        # The same scales hamcheck eval uses without an HNN, so the two tools agree.
+        arm_scales = arm_oracle_scales(arm)
+        choice.scale_q, choice.scale_p = np.asarray(arm_scales["q"]), np.asarray(arm_scales["p"])
+        scales_from = ARM_SCALES_FROM
     oracle_h = PinocchioHamiltonian(arm)
     same_h = choice.name == "pinocchio"
     settings: dict[str, Any] = {
@@ -442,6 +482,7 @@ def score(
         **choice.info,
         "scale_q": None if choice.scale_q is None else np.asarray(choice.scale_q).tolist(),
         "scale_p": None if choice.scale_p is None else np.asarray(choice.scale_p).tolist(),
+        "scales_from": scales_from,
         "robust": dict(ROBUST),
         "energy_checks_hamiltonian": "pinocchio",
     }

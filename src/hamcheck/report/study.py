@@ -473,6 +473,9 @@ def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None
         "does not hold at this scale is reported as not holding.",
         "",
     ]
+    notes = out / "NOTES.md"  # what the person running the study wants on record, verbatim
+    if notes.is_file():
+        lines += ["## Notes on this run", "", notes.read_text().strip(), ""]
     for arm in arms:
         lines += [f"## {arm}", ""]
         for section in (

@@ -1,15 +1,21 @@
 """The shipped checkpoints: present, small, documented, and accurate against the oracle."""
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import hamcheck.data
 from hamcheck.evaluate import shipped_checkpoint
+from hamcheck.nn.checkpoint import load_checkpoint
 from hamcheck.oracles import PinocchioHamiltonian
 from hamcheck.train.hnn_accuracy import relative_error
 
 ASSETS = Path(__file__).resolve().parents[1] / "src" / "hamcheck" / "assets"
+
+
+DIFFUSION = ("dpf", "transformer")
 
 
 def test_assets_are_small_and_documented():
@@ -20,7 +26,48 @@ def test_assets_are_small_and_documented():
     for path in files:
         rel = path.relative_to(ASSETS).as_posix()
         assert rel in readme, f"{rel} has no reproduction command in assets/README.md"
-        assert path.with_suffix(".accuracy.json").is_file()
+        if path.stem == "hnn":
+            assert path.with_suffix(".accuracy.json").is_file()
+        else:  # diffusion models: how they were trained, and how they score in the default eval
+            record = json.loads(path.with_suffix(".train.json").read_text())
+            assert record["train_command"].startswith(f"hamcheck train {path.stem}")
+            assert record["data_sha256"] == load_checkpoint(path).config["data"]["sha256"]
+            assert record["data"]["policy"] == "sinusoidal" and record["data"]["seed"] == 0
+
+
+@pytest.mark.parametrize("kind", DIFFUSION)
+def test_shipped_2dof_diffusion_models_sample_from_the_given_state(kind):
+    """Right shapes, the exact first state, finite, deterministic, and better than holding the
+    first state still: a model that learned nothing would not beat that."""
+    from hamcheck import registry
+    from hamcheck.metrics import rmse
+    from hamcheck.types import SampleRequest, Trajectories
+
+    path = shipped_checkpoint(kind, "2dof")
+    assert path is not None
+    gen = registry.get("generators", kind).load("2dof", path)
+    fresh = hamcheck.data.simulate("2dof", "sinusoidal", n=8, length=200, seed=4242)
+    request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=3)
+    a, b = gen.sample(request), gen.sample(request)
+    assert a.q.shape == fresh.q.shape and a.p.shape == fresh.p.shape
+    assert np.array_equal(a.q[:, 0], fresh.q[:, 0]) and np.array_equal(a.p[:, 0], fresh.p[:, 0])
+    assert np.isfinite(a.q).all() and np.isfinite(a.p).all()
+    assert np.array_equal(a.q, b.q)
+    hold = [np.repeat(x[:, :1], fresh.length, axis=1) for x in (fresh.q, fresh.p)]
+    still = Trajectories(*hold, fresh.tau, fresh.dt)
+    assert np.median(rmse(a, fresh)["q"]) < np.median(rmse(still, fresh)["q"])
+
+
+@pytest.mark.slow
+def test_shipped_checkpoints_were_trained_on_the_documented_data():
+    """Re-simulate each documented training set: its hash is the one the checkpoint records."""
+    from hamcheck.train.hnn import data_sha256
+
+    big = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=2000, length=1000, seed=0))
+    for kind in DIFFUSION:
+        assert load_checkpoint(ASSETS / "2dof" / f"{kind}.pt").config["data"]["sha256"] == big
+    small = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=400, length=1000, seed=0))
+    assert load_checkpoint(ASSETS / "2dof" / "hnn.pt").config["data"]["sha256"] == small
 
 
 def test_shipped_2dof_hnn_matches_the_oracle_on_fresh_trajectories():

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import sys
+
 import click
 import numpy as np
 import pytest
@@ -32,11 +35,13 @@ def _group() -> click.Group:
 
 
 @pytest.mark.parametrize("kind, cls", [("dpf", DPF), ("transformer", TransformerDiffusion)])
-def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, cls):
+def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, cls, monkeypatch):
     path, traj = data_file
     out = tmp_path / f"{kind}.pt"
     args = [kind, "--data", str(path), "--out", str(out), "--preset", "tiny", "--batch-size", "4",
             "--no-progress", "--threads", "1"]  # fmt: skip
+    # The command line a checkpoint records is sys.argv (CliRunner does not set it).
+    monkeypatch.setattr(sys, "argv", ["hamcheck", "train", *args, "--steps", "6"])
     result = CliRunner().invoke(_group(), [*args, "--steps", "6"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert f"wrote {out}" in result.output and "6 steps" in result.output
@@ -46,9 +51,17 @@ def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, c
     )
     sample = gen.sample(request, None)
     assert np.array_equal(sample.q[:, 0], traj.q[:2, 0])
+    monkeypatch.setattr(sys, "argv", ["hamcheck", "train", *args, "--steps", "8", "--resume"])
     resumed = CliRunner().invoke(_group(), [*args, "--steps", "8", "--resume"])
     assert resumed.exit_code == 0, resumed.output
     assert "8 steps" in resumed.output
+    # The training record beside it: both commands, the data's identity, the time.
+    record = json.loads(out.with_name(f"{kind}.train.json").read_text())
+    assert record["steps"] == 8 and len(record["commands"]) == 2
+    assert record["train_command"].startswith(f"hamcheck train {kind} --data")
+    assert "--resume" in record["commands"][1] and record["train_seconds"] > 0
+    assert record["data"] == {"arm": "2dof", "policy": "sinusoidal", "seed": 0,
+                              "integrator": "rk4", "n": 6, "length": 40}  # fmt: skip
 
 
 def test_train_command_refuses_an_arm_of_another_dof(data_file, tmp_path):

@@ -52,7 +52,7 @@ def _run(
 ):
     import torch
 
-    from hamcheck.train.diffusion import summary, train_from_file
+    from hamcheck.train.diffusion import record_path, summary, train_from_file
 
     if threads:
         torch.set_num_threads(threads)
@@ -62,7 +62,7 @@ def _run(
         resume=resume, arm=arm, progress=progress, command=command,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
-        click.echo(f"wrote {out}: {summary(result)}")
+        click.echo(f"wrote {out} and {record_path(out).name}: {summary(result)}")
 
 
 def _rank() -> int:

@@ -310,7 +310,45 @@ def train_from_file(
         raise InputError(
             f"{data} holds {traj.dof}-dof trajectories; arm {arm.name!r} has {dof} dof"
         )
-    return train_diffusion(traj, diffusion_preset(kind, preset_name), out, arm=arm, **kwargs)
+    result = train_diffusion(traj, diffusion_preset(kind, preset_name), out, arm=arm, **kwargs)
+    if int(os.environ.get("RANK", "0")) == 0:
+        write_record(result, out, traj.meta)
+    return result
+
+
+def record_path(checkpoint: str | Path) -> Path:
+    """``<checkpoint stem>.train.json``: how a diffusion checkpoint was trained."""
+    checkpoint = Path(checkpoint)
+    return checkpoint.with_name(f"{checkpoint.stem}.train.json")
+
+
+def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[str, Any]) -> Path:
+    """The training record beside the checkpoint: commands, wall time, data identity, losses.
+    The checkpoint holds the same facts; this file is for people and for the assets test."""
+    from hamcheck.bench.timing import machine
+
+    cfg, training = result.config, result.config["training"]
+    losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
+    record = {
+        "kind": cfg["model"]["network"],
+        "train_command": (training["commands"] or [None])[0],
+        "commands": training["commands"],
+        "train_seconds": training["seconds"],
+        "steps": training["step"],
+        "final_loss_mean50": float(losses.mean()),
+        "parameters": cfg["parameters"],
+        "preset": cfg["preset"]["name"],
+        "data_sha256": cfg["data"]["sha256"],
+        "data": {k: data_meta.get(k) for k in ("arm", "policy", "seed", "integrator")}
+        | {"n": cfg["data"]["n"], "length": cfg["data"]["length"]},
+        "torch_threads": training["torch_threads"],
+        "machine": machine(),
+    }
+    path = record_path(checkpoint)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    tmp.replace(path)
+    return path
 
 
 def summary(result: TrainResult) -> str:

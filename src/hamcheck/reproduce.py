@@ -145,192 +145,73 @@ def _csv(values: tuple[Any, ...]) -> str:
     return ",".join(str(v) for v in values)
 
 
+def _args(text: str, **paths: Path) -> tuple[str, ...]:
+    """A command line after ``hamcheck``, with ``{name}`` placeholders filled by quoted paths."""
+    return tuple(shlex.split(text.format(**{k: shlex.quote(str(v)) for k, v in paths.items()})))
+
+
 def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[Stage]:
     """The study of one arm, in order: data, training, latency, evaluations."""
     r = recipe(preset, arm)
     d = out / arm
     train, hnn_data = d / "train.h5", d / f"train-hnn{r.hnn_n}.h5"
     hnn, dpf, transformer = d / "hnn.pt", d / "dpf.pt", d / "transformer.pt"
-    sim = (
-        "simulate",
-        "--arm",
-        arm,
-        "--policy",
-        "sinusoidal",
-        "--length",
-        str(r.train_length),
-        "--seed",
-        "0",
-    )
-    out_stages = [Stage(arm, "simulate", (*sim, "--n", str(r.train_n), "--out", str(train)), train)]
+    sim = f"simulate --arm {arm} --policy sinusoidal --length {r.train_length} --seed 0"
+    plan = [Stage(arm, "simulate", _args(f"{sim} --n {r.train_n} --out {{o}}", o=train), train)]
     if r.hnn_n != r.train_n:
-        out_stages.append(
-            Stage(
-                arm, "simulate-hnn", (*sim, "--n", str(r.hnn_n), "--out", str(hnn_data)), hnn_data
-            )
-        )
+        plan.append(
+            Stage(arm, "simulate-hnn", _args(f"{sim} --n {r.hnn_n} --out {{o}}", o=hnn_data),
+                  hnn_data)
+        )  # fmt: skip
     else:
         hnn_data = train
-    epochs = () if r.hnn_epochs is None else ("--epochs", str(r.hnn_epochs))
-    out_stages.append(
-        Stage(
-            arm,
-            "train-hnn",
-            (
-                "train",
-                "hnn",
-                "--data",
-                str(hnn_data),
-                "--out",
-                str(hnn),
-                "--preset",
-                preset,
-                "--seed",
-                "0",
-                *epochs,
-            ),
-            hnn,
-            resumable=True,
-        )
-    )
-    for kind, path, steps in (
-        ("dpf", dpf, r.dpf_steps),
-        ("transformer", transformer, r.transformer_steps),
-    ):
-        extra = () if steps is None else ("--steps", str(steps))
-        out_stages.append(
-            Stage(
-                arm,
-                f"train-{kind}",
-                (
-                    "train",
-                    kind,
-                    "--data",
-                    str(train),
-                    "--out",
-                    str(path),
-                    "--preset",
-                    preset,
-                    "--seed",
-                    "0",
-                    *extra,
-                ),
-                path,
-                resumable=True,
-            )
-        )
+    epochs = "" if r.hnn_epochs is None else f" --epochs {r.hnn_epochs}"
+    plan.append(
+        Stage(arm, "train-hnn", _args(f"train hnn --data {{i}} --out {{o}} --preset {preset} "
+              f"--seed 0{epochs}", i=hnn_data, o=hnn), hnn, resumable=True)
+    )  # fmt: skip
+    for kind, path, steps in (("dpf", dpf, r.dpf_steps),
+                              ("transformer", transformer, r.transformer_steps)):  # fmt: skip
+        extra = "" if steps is None else f" --steps {steps}"
+        plan.append(
+            Stage(arm, f"train-{kind}", _args(f"train {kind} --data {{i}} --out {{o}} --preset "
+                  f"{preset} --seed 0{extra}", i=train, o=path), path, resumable=True)
+        )  # fmt: skip
     if only_train:
-        return out_stages
-    dof = {"2dof": "2", "3dof": "3"}[arm]
+        return plan
     latency = d / "latency.json"
-    out_stages.append(
-        Stage(
-            arm,
-            "latency",
-            (
-                "bench",
-                "latency",
-                "--preset",
-                preset,
-                "--hnn-preset",
-                preset,
-                "--dof",
-                dof,
-                "--batches",
-                _csv(r.latency_batches),
-                "--lengths",
-                _csv(r.latency_lengths),
-                "--json",
-            ),
-            latency,
-            stdout_to=latency,
-        )
-    )
+    plan.append(
+        Stage(arm, "latency", _args(f"bench latency --preset {preset} --hnn-preset {preset} "
+              f"--dof {arm[0]} --batches {_csv(r.latency_batches)} --lengths "
+              f"{_csv(r.latency_lengths)} --json"), latency, stdout_to=latency)
+    )  # fmt: skip
     common = (
-        "eval",
-        "--arm",
-        arm,
-        "--hnn",
-        str(hnn),
-        "--n",
-        str(r.eval_n),
-        "--lengths",
-        _csv(r.eval_lengths),
-        "--quiet",
+        f"eval --arm {arm} --hnn {{hnn}} --n {r.eval_n} --lengths {_csv(r.eval_lengths)} --quiet"
     )
     if r.seen_lengths is not None:
-        common += ("--seen-lengths", _csv(r.seen_lengths))
-    for kind, ckpt in (("dpf", dpf), ("transformer", transformer)):
-        for guidance in GUIDED:
-            name = f"{kind}-{guidance}"
-            extra: tuple[str, ...] = ()
-            if kind == "dpf" and guidance == "snis":
-                extra = ("--latency", str(latency))  # the HNN-rollout baseline lives here
-            else:
-                extra = ("--no-hnn-rollout",)
-            out_stages.append(
-                _eval(
-                    arm,
-                    d,
-                    name,
-                    (
-                        *common,
-                        "--generator",
-                        kind,
-                        "--guidance",
-                        guidance,
-                        "--checkpoint",
-                        str(ckpt),
-                        *extra,
-                    ),
-                )
-            )
-    out_stages.append(
-        _eval(
-            arm,
-            d,
-            "dpf-snis-pinocchio",
-            (
-                *common,
-                "--generator",
-                "dpf",
-                "--guidance",
-                "snis",
-                "--energy",
-                "pinocchio",
-                "--checkpoint",
-                str(dpf),
-                "--no-hnn-rollout",
-            ),
-        )
-    )
-    out_stages.append(
-        _eval(
-            arm,
-            d,
-            "dpf-snis-sweep",
-            (
-                *common,
-                "--generator",
-                "dpf",
-                "--guidance",
-                "snis",
-                "--candidates",
-                _csv(SWEEP),
-                "--policies",
-                _csv(r.sweep_policies),
-                "--checkpoint",
-                str(dpf),
-                "--no-hnn-rollout",
-            ),
-        )
-    )
-    return out_stages
-
-
-def _eval(arm: str, d: Path, name: str, args: tuple[str, ...]) -> Stage:
-    where = d / "eval" / name
-    return Stage(arm, f"eval-{name}", (*args, "--out", str(where)), where / "results.json")
+        common += f" --seen-lengths {_csv(r.seen_lengths)}"
+    # Figures only where results.md shows them (``hamcheck report DIR`` draws the others).
+    # The HNN-rollout baseline and the latency figure live in dpf-snis.
+    evals = [
+        ("dpf-gradient", "--generator dpf --guidance gradient --checkpoint {dpf} "
+                         "--no-hnn-rollout --no-figures"),
+        ("dpf-snis", "--generator dpf --guidance snis --checkpoint {dpf} --latency {lat}"),
+        ("transformer-gradient", "--generator transformer --guidance gradient --checkpoint "
+                                 "{tr} --no-hnn-rollout --no-figures"),
+        ("transformer-snis", "--generator transformer --guidance snis --checkpoint {tr} "
+                             "--no-hnn-rollout --no-figures"),
+        ("dpf-snis-pinocchio", "--generator dpf --guidance snis --energy pinocchio "
+                               "--checkpoint {dpf} --no-hnn-rollout --no-figures"),
+        ("dpf-snis-sweep", f"--generator dpf --guidance snis --candidates {_csv(SWEEP)} "
+                           f"--policies {_csv(r.sweep_policies)} --checkpoint {{dpf}} "
+                           "--no-hnn-rollout"),
+    ]  # fmt: skip
+    for name, options in evals:
+        where = d / "eval" / name
+        args = _args(f"{common} {options} --out {{o}}", hnn=hnn, dpf=dpf, tr=transformer,
+                     lat=latency, o=where)  # fmt: skip
+        plan.append(Stage(arm, f"eval-{name}", args, where / "results.json"))
+    return plan
 
 
 # ---------------------------------------------------------------------------- running

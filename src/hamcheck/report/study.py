@@ -27,13 +27,11 @@ METRICS = (
     ("HamRes (HNN)", "hamres_robust"),
     ("HamRes (oracle)", "hamres_oracle"),
 )
-FIGURES = (
-    "boxplots-sinusoidal.png",
-    "boxplots-gp.png",
-    "snis-sweep.png",
-    "latency.png",
-    "trajectories-sinusoidal.png",
-)
+FIGURES = {  # eval run -> the figures results.md shows from it
+    "dpf-snis": ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
+                 "trajectories-sinusoidal.png"),
+    "dpf-snis-sweep": ("snis-sweep.png",),
+}  # fmt: skip
 
 
 class Run:
@@ -427,9 +425,9 @@ def published_section(out: Path, arm: str) -> list[str]:
 def _figures(out: Path, arm: str, target: Path) -> list[str]:
     folder = target.parent / "figures"
     lines = []
-    for name in ("dpf-snis", "dpf-snis-sweep"):
+    for name, figures in FIGURES.items():
         src_dir = out / arm / "eval" / name
-        for fig in FIGURES:
+        for fig in figures:
             src = src_dir / fig
             if not src.is_file():
                 continue

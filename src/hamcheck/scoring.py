@@ -434,7 +434,7 @@ def score(
 
     ``hamiltonian``: ``"pinocchio"``, an HNN checkpoint path or an object with
     ``energy``/``grad`` (numpy protocol). ``scale_q``/``scale_p`` override the residual scales
-    (default: the checkpoint's, else 1); they apply to ``hamres_robust`` and ``hamres_oracle``
+    (default: the checkpoint's, else the arm's reference scales, as in ``hamcheck eval``); they apply to ``hamres_robust`` and ``hamres_oracle``
     alike, so the two are comparable. Without ``reference`` the MuJoCo rollout uses
     ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else rk4/1/linear.
     """

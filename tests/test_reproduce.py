@@ -143,3 +143,14 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
     assert again.returncode == 0
     assert again.stderr.count("done, skipped") == len(plan)
     assert (out / "2dof" / "dpf.pt").stat().st_mtime_ns == before
+
+
+def test_verdicts_follow_the_stated_rule():
+    from hamcheck.report.study import _holds, _verdict
+
+    below, across = {"ratio": 0.5, "ci_low": 0.4, "ci_high": 0.9}, {"ratio": 0.9, "ci_high": 1.2}
+    assert _holds(below) is True and _holds(across) is False and _holds(None) is None
+    assert _verdict([True, True], "x").startswith("**Holds**: x in 2 of 2")
+    assert _verdict([True, False, None], "x").startswith("**Holds partly**: x in 1 of 2")
+    assert _verdict([False], "x").startswith("**Does not hold**")
+    assert _verdict([None], "x").startswith("**No data**")

@@ -195,6 +195,10 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     evals = [
         ("dpf-gradient", "--generator dpf --guidance gradient --checkpoint {dpf} "
                          "--no-hnn-rollout --no-figures"),
+        # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times.
+        ("dpf-gradient-practical", "--generator dpf --guidance gradient --guidance-option "
+                                   "normalize=l2 --guidance-option inner_steps=50 --checkpoint "
+                                   "{dpf} --no-hnn-rollout --no-figures"),
         ("dpf-snis", "--generator dpf --guidance snis --checkpoint {dpf} --latency {lat}"),
         ("transformer-gradient", "--generator transformer --guidance gradient --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),

@@ -120,32 +120,35 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         "",
     ]
     rows, flags_rmse, flags_hr = [], [], []
-    for kind in ("dpf", "transformer"):
-        for guidance in ("gradient", "snis"):
-            run = _load(out, arm, f"{kind}-{guidance}")
-            if run is None:
+    runs = [("dpf", "gradient", "dpf-gradient"),
+            ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical"),
+            ("dpf", "snis", "dpf-snis"), ("transformer", "gradient", "transformer-gradient"),
+            ("transformer", "snis", "transformer-snis")]  # fmt: skip
+    for kind, guidance, name in runs:
+        run = _load(out, arm, name)
+        if run is None:
+            continue
+        g, u = run.label("guided"), run.label("unguided")
+        for policy in POLICIES:
+            r_q = run.ratio(g, u, policy, "all", "rmse_q")
+            r_h = run.ratio(g, u, policy, "all", "hamres_robust")
+            r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
+            if r_q is None:
                 continue
-            g, u = run.label("guided"), run.label("unguided")
-            for policy in POLICIES:
-                r_q = run.ratio(g, u, policy, "all", "rmse_q")
-                r_h = run.ratio(g, u, policy, "all", "hamres_robust")
-                r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
-                if r_q is None:
-                    continue
-                flags_rmse.append(_holds(r_q))
-                flags_hr.append(_holds(r_o))
-                rows.append(
-                    [
-                        kind,
-                        guidance,
-                        policy,
-                        f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
-                        f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
-                        _ratio(r_q),
-                        _ratio(r_h),
-                        _ratio(r_o),
-                    ]
-                )
+            flags_rmse.append(_holds(r_q))
+            flags_hr.append(_holds(r_o))
+            rows.append(
+                [
+                    kind,
+                    guidance,
+                    policy,
+                    f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
+                    f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
+                    _ratio(r_q),
+                    _ratio(r_h),
+                    _ratio(r_o),
+                ]
+            )
     if not rows:
         return [*lines, "No guided runs finished.", ""]
     lines += _table(
@@ -173,8 +176,10 @@ def seen_guided_check(out: Path, arm: str) -> list[str]:
     """Issue 6's acceptance check: sinusoidal torques, seen lengths, DPF."""
     lines = ["#### Sinusoidal torques at seen lengths (the shipped-checkpoint check)", ""]
     rows = []
-    for guidance in ("gradient", "snis"):
-        run = _load(out, arm, f"dpf-{guidance}")
+    for guidance, name in (("gradient", "dpf-gradient"),
+                           ("gradient (unit step x 50)", "dpf-gradient-practical"),
+                           ("snis", "dpf-snis")):  # fmt: skip
+        run = _load(out, arm, name)
         if run is None:
             continue
         g, u = run.label("guided"), run.label("unguided")

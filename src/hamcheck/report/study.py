@@ -443,10 +443,10 @@ def _figures(out: Path, arm: str, target: Path) -> list[str]:
     return [*lines, ""] if lines else []
 
 
-def stage_times(out: Path) -> list[str]:
+def stage_times(out: Path, arms: list[str]) -> list[str]:
     from hamcheck.reproduce import records
 
-    recs = records(out)
+    recs = {k: v for k, v in records(out).items() if k.split("-", 1)[0] in arms}
     if not recs:
         return []
     ordered = sorted(recs.values(), key=lambda v: v["finished"])  # the order they ran in
@@ -494,7 +494,7 @@ def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None
         ):
             lines += section(out, arm)
         lines += _figures(out, arm, target)
-    lines += stage_times(out)
+    lines += stage_times(out, arms)
     tmp = target.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(target)

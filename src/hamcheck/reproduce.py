@@ -185,9 +185,7 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
               f"--dof {arm[0]} --batches {_csv(r.latency_batches)} --lengths "
               f"{_csv(r.latency_lengths)} --json"), latency, stdout_to=latency)
     )  # fmt: skip
-    common = (
-        f"eval --arm {arm} --hnn {{hnn}} --n {r.eval_n} --lengths {_csv(r.eval_lengths)} --quiet"
-    )
+    common = f"eval --arm {arm} --hnn {{hnn}} --n {r.eval_n} --quiet"
     if r.seen_lengths is not None:
         common += f" --seen-lengths {_csv(r.seen_lengths)}"
     # Figures only where results.md shows them (``hamcheck report DIR`` draws the others).
@@ -195,10 +193,13 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     evals = [
         ("dpf-gradient", "--generator dpf --guidance gradient --checkpoint {dpf} "
                          "--no-hnn-rollout --no-figures"),
-        # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times.
+        # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times;
+        # 50x the energy gradients, so on the sinusoidal policy and the shorter lengths only.
         ("dpf-gradient-practical", "--generator dpf --guidance gradient --guidance-option "
                                    "normalize=l2 --guidance-option inner_steps=50 --checkpoint "
-                                   "{dpf} --no-hnn-rollout --no-figures"),
+                                   f"{{dpf}} --no-hnn-rollout --no-figures --policies "
+                                   f"{r.sweep_policies[0]} --lengths "
+                                   f"{_csv(r.eval_lengths[: len(r.eval_lengths) // 2])}"),
         ("dpf-snis", "--generator dpf --guidance snis --checkpoint {dpf} --latency {lat}"),
         ("transformer-gradient", "--generator transformer --guidance gradient --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),
@@ -212,6 +213,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     ]  # fmt: skip
     for name, options in evals:
         where = d / "eval" / name
+        if "--lengths" not in options:
+            options += f" --lengths {_csv(r.eval_lengths)}"
         args = _args(f"{common} {options} --out {{o}}", hnn=hnn, dpf=dpf, tr=transformer,
                      lat=latency, o=where)  # fmt: skip
         plan.append(Stage(arm, f"eval-{name}", args, where / "results.json"))

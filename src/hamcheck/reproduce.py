@@ -234,6 +234,8 @@ def done(out: Path, stage: Stage) -> bool:
 
 def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[str, Any]:
     """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
+    from hamcheck.scoring import atomic_write_text  # numpy: not at CLI start-up
+
     resume = stage.resumable and stage.output.exists()
     command = stage.command(resume)
     echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
@@ -247,9 +249,7 @@ def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[
     if stage.stdout_to is not None:
         proc = subprocess.run(argv, env=env, stdout=subprocess.PIPE, text=True)
         if proc.returncode == 0:
-            tmp = stage.stdout_to.with_suffix(".tmp")
-            tmp.write_text(proc.stdout)
-            tmp.replace(stage.stdout_to)
+            atomic_write_text(stage.stdout_to, proc.stdout)
     else:
         proc = subprocess.run(argv, env=env)
     seconds = time.perf_counter() - start
@@ -262,9 +262,8 @@ def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[
         "threads": threads,
         "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
-    path = marker(out, stage)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(record, indent=2) + "\n")
+    marker(out, stage).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(marker(out, stage), json.dumps(record, indent=2) + "\n")
     return record
 
 

@@ -495,6 +495,6 @@ def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None
             lines += section(out, arm)
         lines += _figures(out, arm, target)
     lines += stage_times(out, arms)
-    tmp = target.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(target)
+    from hamcheck.scoring import atomic_write_text
+
+    atomic_write_text(target, "\n".join(lines) + "\n")

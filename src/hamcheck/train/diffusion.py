@@ -344,11 +344,9 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
         "torch_threads": training["torch_threads"],
         "machine": machine(),
     }
-    path = record_path(checkpoint)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record, indent=2) + "\n")
-    tmp.replace(path)
-    return path
+    from hamcheck.scoring import atomic_write_text
+
+    return atomic_write_text(record_path(checkpoint), json.dumps(record, indent=2) + "\n")
 
 
 def summary(result: TrainResult) -> str:

@@ -267,15 +267,18 @@ class Plan:
         # run "with the same noise" is SNIS with one candidate: that DDIM sampler at the same
         # noise level, with nothing to choose. Plain ``none`` (η = 0) would mix the effect of
         # sampling noise with the effect of guidance.
-        same_noise_m1 = guide == "snis" and c.guidance_options.get("noise_eta", 1.0) is not None
-        if c.compare and guide != "none" and not (same_noise_m1 and sweep and 1 in sweep):
-            if same_noise_m1:
-                methods.append(Method(f"{gen}+snis(M=1)", gen, "snis", "unguided", 1))
-            else:
-                methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
+        same_noise = (
+            c.compare and guide == "snis" and c.guidance_options.get("noise_eta", 1.0) is not None
+        )
+        if same_noise and sweep:  # M=1 is then both a sweep point and the comparison
+            sweep = sweep if 1 in sweep else (1, *sweep)
+        elif same_noise:
+            methods.append(Method(f"{gen}+snis(M=1)", gen, "snis", "unguided", 1))
+        elif c.compare and guide != "none":
+            methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
         if sweep:
             for m in sweep:
-                role = "unguided" if (c.compare and same_noise_m1 and m == 1) else "sweep"
+                role = "unguided" if same_noise and m == 1 else "sweep"
                 methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", role, m))
         else:
             m = (

@@ -3,10 +3,13 @@
 Samples 64 fresh 2dof test trajectories (sinusoidal torques, test seed 1000) of 100 rows from
 the shipped checkpoints and regresses row 50 on row 0 per coordinate. Over 10 ms the true
 dynamics barely move, so MuJoCo's slope is 1.0: a slope well below 1 means the model pulls
-its samples towards typical states instead of continuing from the given one.
+its samples towards typical states instead of continuing from the given one. It also prints
+the median RMSE_q over the 100 rows against MuJoCo, beside holding the first state still.
 
-    python scripts/conditioning_check.py
+    python scripts/conditioning_check.py [--dpf CKPT] [--transformer CKPT]
 """
+
+import argparse
 
 import numpy as np
 import torch
@@ -21,18 +24,30 @@ def slopes(x0: np.ndarray, x: np.ndarray) -> list[float]:
     return [float(np.polyfit(x0[:, j], x[:, j], 1)[0]) for j in range(x0.shape[1])]
 
 
+def rmse_q(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.median(np.sqrt(((a - b) ** 2).mean((1, 2)))))
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for kind in ("dpf", "transformer"):
+        parser.add_argument(f"--{kind}", help=f"{kind} checkpoint (default: the shipped one)")
+    args = parser.parse_args()
     torch.manual_seed(0)
     test = hamcheck.data.simulate("2dof", "sinusoidal", n=64, length=100, seed=1000)
     print("row-50-on-row-0 slopes per coordinate (1.0 = follows the initial state)")
     print(f"  mujoco       q {np.round(slopes(test.q[:, 0], test.q[:, 50]), 2)}"
           f"  p {np.round(slopes(test.p[:, 0], test.p[:, 50]), 2)}")  # fmt: skip
+    held = np.repeat(test.q[:, :1], test.length, axis=1)
+    print(f"  hold-still   median RMSE_q {rmse_q(held, test.q):.4f}")
     for kind in ("dpf", "transformer"):
-        gen = registry.get("generators", kind).load("2dof", shipped_checkpoint(kind, "2dof"))
+        checkpoint = getattr(args, kind) or shipped_checkpoint(kind, "2dof")
+        gen = registry.get("generators", kind).load("2dof", checkpoint)
         request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=7)
         out = gen.sample(request)
         print(f"  {kind:<12} q {np.round(slopes(test.q[:, 0], out.q[:, 50]), 2)}"
-              f"  p {np.round(slopes(test.p[:, 0], out.p[:, 50]), 2)}")  # fmt: skip
+              f"  p {np.round(slopes(test.p[:, 0], out.p[:, 50]), 2)}"
+              f"  median RMSE_q {rmse_q(out.q, test.q):.4f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -166,9 +166,12 @@ def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, da
 
 def test_default_clip_keeps_samples_in_the_training_range(dpf_path, data):
     gen = DPF.load("2dof", dpf_path)
+    assert gen.model.representation == "offset"  # the clip bounds deviations from row 0
     traj = gen.sample(request_from(data, n=4, length=30, seed=8), None)
-    states = np.concatenate([traj.q, traj.p], -1)[:, 1:]
-    train = np.concatenate([data.q, data.p], -1).reshape(-1, 4)
-    assert (states >= train.min(0) - 1e-4).all() and (states <= train.max(0) + 1e-4).all()
+    states = np.concatenate([traj.q, traj.p], -1)
+    moves = (states - states[:, :1]).reshape(-1, 4)
+    s_train = np.concatenate([data.q, data.p], -1)
+    train = (s_train - s_train[:, :1]).reshape(-1, 4)
+    assert (moves >= train.min(0) - 1e-4).all() and (moves <= train.max(0) + 1e-4).all()
     unclipped = DPF.load("2dof", dpf_path, clip=None).sample(request_from(data, n=4, seed=8), None)
     assert np.abs(unclipped.q).max() > np.abs(train).max()  # what the clip is there for

@@ -82,8 +82,8 @@ class DiffusionGenerator:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.arm = arm
-        if clip == "data":  # the per-dimension range of the normalised training states
-            clip = (self.model.states.low.clone(), self.model.states.high.clone())
+        if clip == "data":  # the per-dimension range of the training latents
+            clip = (self.model.latent.low.clone(), self.model.latent.high.clone())
         elif isinstance(clip, str):
             raise InputError(f"clip must be a number, 'data' or None, got {clip!r}")
         self.sampler = DDIMSampler(self.model.schedule, steps=steps, eta=eta, clip=clip)
@@ -177,7 +177,7 @@ class DiffusionGenerator:
         tau_n = model.torques.normalise(tau_phys)
         pos = model.positions(n, request.dt, dev).expand(b, -1)
         s_known = torch.as_tensor(known, dtype=dtype, device=dev)  # [B, P, S] physical
-        n_known = s_known.shape[1]
+        n_known, s_first = s_known.shape[1], s_known[:, 0]
 
         seed = request.seed
         noise_gen = torch.Generator().manual_seed(seed)
@@ -186,14 +186,16 @@ class DiffusionGenerator:
         x_init = torch.randn((b, n, model.arch.state_dim), generator=noise_gen).to(dev, dtype)
         observed = Observed(
             index=torch.arange(n_known, device=dev),
-            values=model.states.normalise(s_known),
+            values=model.encode(s_known, s_first),
             noise=torch.randn((b, n_known, model.arch.state_dim), generator=noise_gen).to(
                 dev, dtype
             ),
         )
         contexts = self._context(b, n, n_known, context_gen)
 
-        clean_values = observed.values
+        # What the network reads on the observed rows: row 0 as the condition token.
+        clean_values = observed.values.clone()
+        clean_values[:, 0] = model.condition(s_first)
         clean = model.clean_observed
 
         def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
@@ -213,17 +215,18 @@ class DiffusionGenerator:
                 return model(x, steps, rep(pos), rep(tau_n), context)
 
         problem = GuidanceProblem(
-            unnormalise=model.states.unnormalise,
+            unnormalise=lambda z: model.decode(z, s_first),
             tau=tau_phys,
             rows=t,  # the energy judges the requested rows only, not a fixed-length trim
             dt=request.dt,
             dof=model.dof,
             arm=self.arm if self.arm is not None else request.arm,
+            step_scale=model.step_scale(),
         )
         x = self.sampler.sample(
             denoise, x_init, strategy, noise_gen, observed, problem, select_generator=select_gen
         )
-        states = model.states.unnormalise(x[:, :t]).double().cpu().numpy()
+        states = model.decode(x[:, :t], s_first).double().cpu().numpy()
         d = model.dof
         q, p = states[..., :d].copy(), states[..., d:].copy()
         # The known rows exactly, not through a float32 round trip.

@@ -27,6 +27,9 @@ class GuidanceProblem:
     dof: int
     arm: Any = None
     rows: int | None = None  # only the first ``rows`` rows count (a fixed-length net's trim)
+    # Per state dimension, ∂(latent)/∂(absolutely normalised state); None = 1. Gradient
+    # guidance uses it so that its η means the same step for every latent representation.
+    step_scale: torch.Tensor | None = None
 
     def energy(self, source: TorchEnergy | NumpyEnergy, x0: torch.Tensor) -> torch.Tensor:
         """E [r·B] of normalised clean estimates x0 [r·B, N, S] (r copies per trajectory)."""

@@ -4,6 +4,10 @@
 
 E is physical (eq. 11-12 with the request's Δt); its gradient is taken with respect to the
 *normalised* clean estimate the sampler works on (autograd through the un-normalisation).
+η is measured in the units of the absolutely normalised state (the paper's "normalized
+state"), whatever the model's latent: for an offset-latent model (hamcheck.nn.
+diffusion_model) the step is mapped through ``GuidanceProblem.step_scale``, so η = 0.01
+moves a state by the same physical amount under both representations.
 Defaults are the paper's one-step rule (η = 0.01, one step, every DDIM step); the options
 give the paper authors' practical variant: ``normalize`` the gradient (unit L2 norm per
 trajectory), repeat it ``inner_steps`` times, and only on a ``window`` of the DDIM steps.
@@ -92,14 +96,19 @@ class GradientGuidance(EnergyGuidance):
                 "(use snis, or an HNN / torch Hamiltonian)"
             )
         size = self.eta * (1 - step.ab) ** 0.5
+        # c = ∂z/∂a per dimension (latent z, absolutely normalised state a): ∇_a E = c ∇_z E,
+        # and a step Δa is Δz = c Δa in the latent. c = 1 for an absolute-latent model.
+        c = problem.step_scale
         for _ in range(self.inner_steps):
             with torch.enable_grad():
                 leaf = x0.detach().requires_grad_(True)
                 (grad,) = torch.autograd.grad(problem.energy(source, leaf).sum(), leaf)
+            if c is not None:
+                grad = grad * c.to(grad)
             if self.normalize == "l2":
                 norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
                 grad = grad / norm.reshape(-1, 1, 1)
-            x0 = x0.detach() - size * grad
+            x0 = x0.detach() - size * (grad if c is None else c.to(grad) * grad)
             if sampler.observed is not None:  # the known pairs are not the energy's to move
                 x0 = sampler.observed.impose(x0, 1.0)
         return x0

@@ -88,10 +88,11 @@ class StateNormaliser(nn.Module):
         self.register_buffer("high", torch.full((state_dim,), 5.0))
 
     @torch.no_grad()
-    def fit(self, states: torch.Tensor) -> None:
+    def fit(self, states: torch.Tensor, centred: bool = True) -> None:
+        """``centred=False`` keeps the mean at 0 and scales by the RMS (zero stays zero)."""
         flat = states.reshape(-1, states.shape[-1]).to(self.mean.dtype)
-        self.mean.copy_(flat.mean(0))
-        std = flat.std(0)
+        self.mean.copy_(flat.mean(0) if centred else torch.zeros_like(self.mean))
+        std = flat.std(0) if centred else flat.pow(2).mean(0).sqrt()
         self.std.copy_(torch.where(std > 1e-12, std, torch.ones_like(std)))
         z = (flat - self.mean) / self.std
         self.low.copy_(z.min(0).values)

@@ -3,6 +3,16 @@
 Everything a checkpoint must carry to sample lives here as parameters or buffers (state and
 torque statistics) or in :meth:`DiffusionModel.config` (kind, architecture, Δt of the
 training data), so ``DiffusionModel.from_config(config)`` + ``load_state_dict`` rebuilds it.
+
+Two representations of a trajectory in the diffusion latent (``representation``):
+
+- ``"absolute"``: each row's state normalised by the training states' mean and std.
+- ``"offset"``: each row's deviation s_t - s_0 from the initial state, scaled per dimension
+  by the deviations' RMS (zero mean, so row 0 is exactly 0). The network still reads the
+  absolute initial state: the clean row-0 token carries s_0 normalised as in "absolute".
+  Within a trajectory the arm moves little compared with the spread of initial states, so
+  in "absolute" the dynamics are a small signal on a large offset that the network must
+  copy exactly; in "offset" holding still is the zero latent and the scale is the motion's.
 """
 
 from __future__ import annotations
@@ -15,6 +25,8 @@ from torch import nn
 from hamcheck.nn.diffusion import CosineSchedule, StateNormaliser
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
+
+REPRESENTATIONS = ("absolute", "offset")
 
 NETWORKS = {
     "dpf": (PerceiverConfig, PerceiverDenoiser),
@@ -32,11 +44,20 @@ class DiffusionModel(nn.Module):
         dof: int,
         dt_train: float,
         clean_observed: bool = True,
+        representation: str = "absolute",
     ) -> None:
         """``clean_observed``: the network was trained to read the observed rows (the
-        initial state) clean, as tokens of diffusion step 0; sampling then feeds them so."""
+        initial state) clean, as tokens of diffusion step 0; sampling then feeds them so.
+        ``representation``: "absolute" or "offset" (see the module docstring)."""
         super().__init__()
         self.clean_observed = bool(clean_observed)
+        if representation not in REPRESENTATIONS:
+            raise ValueError(
+                f"unknown representation {representation!r}; known: {', '.join(REPRESENTATIONS)}"
+            )
+        if representation == "offset" and not self.clean_observed:
+            raise ValueError("the offset representation needs clean_observed (row 0 is s_0)")
+        self.representation = representation
         if kind not in NETWORKS:
             raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
         config_cls, net_cls = NETWORKS[kind]
@@ -49,6 +70,8 @@ class DiffusionModel(nn.Module):
         self.net = net_cls(self.arch)
         self.states = StateNormaliser(self.arch.state_dim)
         self.torques = StateNormaliser(self.arch.tau_dim)
+        if representation == "offset":  # only then: old checkpoints load strictly
+            self.offsets = StateNormaliser(self.arch.state_dim)
         self.schedule = CosineSchedule(self.arch.diffusion_steps)
 
     def config(self) -> dict[str, Any]:
@@ -58,6 +81,7 @@ class DiffusionModel(nn.Module):
             "dof": self.dof,
             "dt_train": self.dt_train,
             "clean_observed": self.clean_observed,
+            "representation": self.representation,
         }
 
     @classmethod
@@ -68,11 +92,47 @@ class DiffusionModel(nn.Module):
             config["dof"],
             config["dt_train"],
             config.get("clean_observed", False),
+            config.get("representation", "absolute"),
         )
 
     def fit_normalisation(self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor) -> None:
-        self.states.fit(torch.cat([q, p], dim=-1))
+        """Statistics of training trajectories q, p [B, T, d] and tau [B, T, dτ]."""
+        s = torch.cat([q, p], dim=-1)
+        self.states.fit(s)
         self.torques.fit(tau)
+        if self.representation == "offset":
+            self.offsets.fit(s - s[:, :1], centred=False)
+
+    @property
+    def latent(self) -> StateNormaliser:
+        """The normaliser of the diffusion latent (its low/high are the sampler's clip)."""
+        return self.offsets if self.representation == "offset" else self.states
+
+    def encode(self, s: torch.Tensor, s0: torch.Tensor) -> torch.Tensor:
+        """Physical states s [B, N, S] of trajectories starting at s0 [B, S] -> latent."""
+        if self.representation == "offset":
+            return self.offsets.normalise(s - s0.unsqueeze(1).to(s.dtype))
+        return self.states.normalise(s)
+
+    def decode(self, z: torch.Tensor, s0: torch.Tensor) -> torch.Tensor:
+        """Latent z [r·B, N, S] (r copies of each of the B trajectories) -> physical states."""
+        if self.representation == "offset":
+            reps = z.shape[0] // s0.shape[0]
+            s0 = s0.repeat_interleave(reps, 0) if reps > 1 else s0
+            return self.offsets.unnormalise(z) + s0.unsqueeze(1).to(z.dtype)
+        return self.states.unnormalise(z)
+
+    def step_scale(self) -> torch.Tensor | None:
+        """∂z/∂a per dimension: latent z against the absolutely normalised state a (None
+        when they are the same)."""
+        if self.representation == "offset":
+            return self.states.std / self.offsets.std
+        return None
+
+    def condition(self, s0: torch.Tensor) -> torch.Tensor:
+        """The clean row-0 token [B, S] the network reads: the normalised absolute s0, in
+        both representations (in "absolute" it equals the latent row 0)."""
+        return self.states.normalise(s0)
 
     def positions(self, length: int, dt: float, device: Any = None) -> torch.Tensor:
         """Time positions of rows 0..length-1 at spacing ``dt``, in training steps."""

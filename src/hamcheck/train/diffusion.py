@@ -64,8 +64,12 @@ def diffusion_loss(
     tau: torch.Tensor,
     preset: DPFPreset | TransformerPreset,
     gen: torch.Generator,
+    first: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """ε-prediction loss of one batch of normalised states [B, T, S] and torques [B, T, dτ]."""
+    """ε-prediction loss of one batch of latent states [B, T, S] and torques [B, T, dτ].
+
+    ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``); None
+    means the latent row 0 itself, which is the same thing in the absolute representation."""
     b, length, s_dim = states.shape
     dev = states.device
     if isinstance(preset, DPFPreset):
@@ -80,8 +84,9 @@ def diffusion_loss(
     x = core.schedule.add_noise(s0, eps, k).to(s0.dtype)
     steps = k.unsqueeze(1).expand(-1, n_q).clone()  # per-token diffusion steps
     clean = core.clean_observed
+    first = s0[:, 0] if first is None else first.to(s0.dtype)
     if clean:  # the initial state is observed: a clean token of step 0
-        x[:, 0], steps[:, 0] = s0[:, 0], 0
+        x[:, 0], steps[:, 0] = first, 0
     pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
     context = None
     if n_c:
@@ -91,7 +96,7 @@ def diffusion_loss(
             eps_c = torch.randn((b, n_c, s_dim), generator=gen).to(dev, s0.dtype)
             ctx = core.schedule.add_noise(s0[:, :n_c], eps_c, k).to(s0.dtype)
             if clean:
-                ctx[:, 0] = s0[:, 0]
+                ctx[:, 0] = first
         context = (ctx, pos[:, :n_c], steps[:, :n_c])
     pred = model(x, steps, pos, tau_q, context)
     rows = slice(1, None) if clean and n_q > 1 else slice(None)
@@ -176,6 +181,7 @@ def train_diffusion(
             dof,
             traj.dt,
             clean_observed=preset.training.clean_observed,
+            representation=preset.training.representation,
         )
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
     core.fit_normalisation(q, p, tau)
@@ -197,7 +203,12 @@ def train_diffusion(
                 "state_std": core.states.std.tolist(),
                 "tau_mean": core.torques.mean.tolist(),
                 "tau_std": core.torques.std.tolist(),
-            },
+            }
+            | (
+                {"offset_scale": core.offsets.std.tolist()}
+                if core.representation == "offset"
+                else {}
+            ),
             "data": {"sha256": data_hash, "n": traj.n, "length": traj.length, "dt": traj.dt},
             "training": {
                 "seed": seed,
@@ -245,7 +256,9 @@ def train_diffusion(
             core, device_ids=[dev.index] if dev.type == "cuda" else None
         )
 
-    states = core.states.normalise(torch.cat([q, p], -1)).to(dev)
+    physical = torch.cat([q, p], -1)
+    states = core.encode(physical, physical[:, 0]).to(dev)
+    firsts = core.condition(physical[:, 0]).to(dev)
     tau_n = core.torques.normalise(tau).to(dev)
     local_batch = cfg_t.batch_size // world
     bar = tqdm(
@@ -261,7 +274,7 @@ def train_diffusion(
             lr = lr_at(step, cfg_t.steps, cfg_t.lr, cfg_t.warmup, cfg_t.min_lr)
             for group in optimizer.param_groups:
                 group["lr"] = lr
-            loss = diffusion_loss(model, core, states[idx], tau_n[idx], preset, gen)
+            loss = diffusion_loss(model, core, states[idx], tau_n[idx], preset, gen, firsts[idx])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)

@@ -32,6 +32,11 @@ class DiffusionTraining:
     # diffusion step 0, in the queries and (DPF) the context, and is left out of the loss.
     # False = Algorithm 1 verbatim (row 0 noised like the rest).
     clean_observed: bool = True
+    # How a trajectory sits in the latent (hamcheck.nn.diffusion_model): "offset" = the
+    # deviation from the initial state, "absolute" = the normalised state itself (the
+    # first shipped checkpoints; it follows (q0, p0) poorly at the cpu scale, see
+    # docs/results.md). The paper says only "normalized state".
+    representation: str = "offset"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,148 @@
+"""The diffusion latent's two representations (absolute / offset from the initial state)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from hamcheck.guidance.base import GuidanceProblem
+from hamcheck.guidance.gradient import GradientGuidance
+from hamcheck.guidance.sources import TorchEnergy
+from hamcheck.nn.diffusion_model import DiffusionModel
+from hamcheck.train.diffusion_presets import DPF_PRESETS
+
+DOF = 2
+
+
+def model(representation: str) -> DiffusionModel:
+    arch = DPF_PRESETS["tiny"].architecture(DOF, DOF)
+    m = DiffusionModel("dpf", arch, DOF, 0.01, clean_observed=True, representation=representation)
+    with torch.no_grad():  # known statistics, as if fitted
+        m.states.mean.copy_(torch.tensor([0.3, -0.2, 1.0, 0.5]))
+        m.states.std.copy_(torch.tensor([0.8, 0.6, 2.0, 1.5]))
+        if representation == "offset":
+            m.offsets.std.copy_(torch.tensor([0.05, 0.02, 0.4, 0.3]))
+    return m
+
+
+def trajectories(b: int = 3, n: int = 7) -> torch.Tensor:
+    return torch.randn(b, n, 2 * DOF, generator=torch.Generator().manual_seed(0))
+
+
+def test_fit_offsets_is_the_rms_of_the_deviation_from_row_0():
+    m = DiffusionModel("dpf", DPF_PRESETS["tiny"].architecture(DOF, DOF), DOF, 0.01,
+                       representation="offset")  # fmt: skip
+    s = trajectories(4, 9) + 3.0
+    m.fit_normalisation(s[..., :DOF], s[..., DOF:], s[..., :DOF])
+    d = (s - s[:, :1]).reshape(-1, 2 * DOF)
+    assert torch.equal(m.offsets.mean, torch.zeros(2 * DOF))
+    assert torch.allclose(m.offsets.std, (d**2).mean(0).sqrt())
+    assert torch.allclose(m.states.mean, s.reshape(-1, 2 * DOF).mean(0))
+
+
+@pytest.mark.parametrize("representation", ["absolute", "offset"])
+def test_encode_decode_round_trip(representation):
+    m, s = model(representation), trajectories()
+    z = m.encode(s, s[:, 0])
+    assert torch.allclose(m.decode(z, s[:, 0]), s, atol=1e-5)
+    if representation == "offset":
+        assert torch.equal(z[:, 0], torch.zeros_like(z[:, 0]))  # holding still is z = 0
+        assert torch.allclose(z[:, 3], (s[:, 3] - s[:, 0]) / m.offsets.std)
+    assert torch.allclose(m.condition(s[:, 0]), (s[:, 0] - m.states.mean) / m.states.std)
+
+
+def test_decode_repeats_the_initial_state_for_candidate_copies():
+    m, s = model("offset"), trajectories()
+    z = m.encode(s, s[:, 0]).repeat_interleave(4, 0)  # 4 SNIS candidates per trajectory
+    out = m.decode(z, s[:, 0])
+    assert torch.allclose(out, s.repeat_interleave(4, 0), atol=1e-5)
+
+
+def test_old_configs_load_as_absolute():
+    config = model("absolute").config()
+    del config["representation"]
+    assert DiffusionModel.from_config(config).representation == "absolute"
+    assert not hasattr(DiffusionModel.from_config(config), "offsets")
+
+
+def test_offset_needs_a_clean_initial_state_and_a_known_name():
+    arch = DPF_PRESETS["tiny"].architecture(DOF, DOF)
+    with pytest.raises(ValueError, match="clean_observed"):
+        DiffusionModel("dpf", arch, DOF, 0.01, clean_observed=False, representation="offset")
+    with pytest.raises(ValueError, match="unknown representation"):
+        DiffusionModel("dpf", arch, DOF, 0.01, representation="relative")
+
+
+class SquareEnergy(TorchEnergy):
+    """E = Σ s², so ∇_s E = 2 s: the guided step has a closed form."""
+
+    def __init__(self) -> None:
+        super().__init__(None, label="square")
+
+    def energy(self, q, p, tau, dt):
+        return (q**2).sum((1, 2)) + (p**2).sum((1, 2))
+
+
+def guided_physical(representation: str, s: torch.Tensor, normalize: str) -> torch.Tensor:
+    m = model(representation)
+    problem = GuidanceProblem(
+        unnormalise=lambda z: m.decode(z, s[:, 0]),
+        tau=torch.zeros(s.shape[0], s.shape[1], DOF),
+        dt=0.01,
+        dof=DOF,
+        step_scale=m.step_scale(),
+    )
+    sampler = SimpleNamespace(problem=problem, observed=None)
+    step = SimpleNamespace(ab=0.75)  # size = η √(1 - ᾱ) = η / 2
+    guidance = GradientGuidance(SquareEnergy(), eta=0.1, normalize=normalize)
+    z = guidance.guide(m.encode(s, s[:, 0]), step, sampler)
+    return m.decode(z, s[:, 0])
+
+
+@pytest.mark.parametrize("normalize", ["none", "l2"])
+def test_gradient_step_is_the_same_physical_step_in_both_representations(normalize):
+    s = trajectories()
+    sigma = model("absolute").states.std
+    grad_a = sigma * 2 * s  # ∇ of E with respect to the absolutely normalised state
+    if normalize == "l2":
+        grad_a = grad_a / grad_a.flatten(1).norm(dim=1).reshape(-1, 1, 1)
+    expected = s - 0.05 * sigma * grad_a  # Δs = σ Δa, Δa = -size · grad_a
+    for representation in ("absolute", "offset"):
+        out = guided_physical(representation, s, normalize)
+        # Nothing is imposed here, so row 0 moves like every other row.
+        assert torch.allclose(out, expected, atol=1e-5), representation
+
+
+class CleanIsZero(torch.nn.Module):
+    """A stand-in network whose ε̂ implies the clean estimate x̂0 = 0 at every token."""
+
+    def __init__(self, schedule) -> None:
+        super().__init__()
+        self.schedule = schedule
+        self.unused = torch.nn.Parameter(torch.zeros(1))  # the generator reads its dtype
+
+    def forward(self, x, k, pos, tau, context=None):
+        return x / (1 - self.schedule.ab(k, like=x)).sqrt().unsqueeze(-1)
+
+
+@pytest.mark.parametrize("guidance", [None, "snis"])
+@pytest.mark.parametrize("representation", ["absolute", "offset"])
+def test_the_zero_latent_decodes_through_the_generator(representation, guidance):
+    """x̂0 = 0 is "hold the initial state" in the offset latent, "the mean state" in the
+    absolute one, for plain sampling and for SNIS's candidate copies alike."""
+    from diffusion_helpers import oscillator_data, quadratic_h, request_from
+    from hamcheck.generators.dpf import DPF
+    from hamcheck.guidance.snis import SNISGuidance
+
+    m = model(representation)
+    m.net = CleanIsZero(m.schedule)
+    strategy = SNISGuidance(quadratic_h, m=3) if guidance else None
+    request = request_from(oscillator_data(), n=3, length=12)
+    out = DPF(m, arm=None).sample(request, strategy)
+    s = torch.as_tensor(np.concatenate([out.q, out.p], -1), dtype=torch.float32)
+    s0 = s[:, :1].expand_as(s)
+    expected = s0 if representation == "offset" else m.states.mean.expand_as(s)
+    assert torch.allclose(s[:, 1:], expected[:, 1:], atol=1e-5)

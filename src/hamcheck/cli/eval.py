@@ -73,7 +73,12 @@ def _options(pairs: tuple[str, ...]) -> dict:
 )
 @click.option("--device", default=None, help="Generator device (e.g. cpu, cuda).")
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="DDIM steps.")
-@click.option("--eta", type=float, default=None, help="Gradient guidance step size [0.01].")
+@click.option(
+    "--eta",
+    type=float,
+    default=None,
+    help="Gradient guidance step size, in normalised-state units [0.01].",
+)
 @click.option(
     "--candidates", default=None, help="SNIS candidates M [4]; a list (1,2,4,8,16) runs a sweep."
 )

@@ -1,4 +1,5 @@
-"""The diffusion latent's two representations (absolute / offset from the initial state)."""
+"""The diffusion latent's two representations (absolute / offset from the initial state) and
+the network's two targets (ε / v)."""
 
 from __future__ import annotations
 
@@ -17,9 +18,10 @@ from hamcheck.train.diffusion_presets import DPF_PRESETS
 DOF = 2
 
 
-def model(representation: str) -> DiffusionModel:
+def model(representation: str, prediction: str = "epsilon") -> DiffusionModel:
     arch = DPF_PRESETS["tiny"].architecture(DOF, DOF)
-    m = DiffusionModel("dpf", arch, DOF, 0.01, clean_observed=True, representation=representation)
+    m = DiffusionModel("dpf", arch, DOF, 0.01, clean_observed=True,
+                       representation=representation, prediction=prediction)  # fmt: skip
     with torch.no_grad():  # known statistics, as if fitted
         m.states.mean.copy_(torch.tensor([0.3, -0.2, 1.0, 0.5]))
         m.states.std.copy_(torch.tensor([0.8, 0.6, 2.0, 1.5]))
@@ -146,3 +148,31 @@ def test_the_zero_latent_decodes_through_the_generator(representation, guidance)
     s0 = s[:, :1].expand_as(s)
     expected = s0 if representation == "offset" else m.states.mean.expand_as(s)
     assert torch.allclose(s[:, 1:], expected[:, 1:], atol=1e-5)
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "v"])
+def test_the_exact_target_gives_back_the_noise_and_the_clean_latent(prediction):
+    m = model("offset", prediction)
+    gen = torch.Generator().manual_seed(1)
+    s0 = torch.randn(4, 6, 2 * DOF, generator=gen)
+    eps = torch.randn(4, 6, 2 * DOF, generator=gen)
+    k = torch.tensor([0, 10, 500, 999])
+    x = m.schedule.add_noise(s0, eps, k)
+    target = m.target(s0, eps, k)
+    if prediction == "v":  # Salimans & Ho: v = √ᾱ ε - √(1-ᾱ) s0
+        ab = m.schedule.ab(k).float().reshape(-1, 1, 1)
+        assert torch.allclose(target, ab.sqrt() * eps - (1 - ab).sqrt() * s0, atol=1e-6)
+    else:
+        assert torch.equal(target, eps)
+    eps_hat = m.eps(x, target, k.unsqueeze(1).expand(-1, 6))
+    assert torch.allclose(eps_hat, eps, atol=1e-4)
+    clean = m.schedule.clean_estimate(x[:3], eps_hat[:3], k[:3])  # k = 999: ill-conditioned
+    assert torch.allclose(clean, s0[:3], atol=1e-3)
+
+
+def test_old_configs_predict_the_noise():
+    config = model("absolute").config()
+    del config["prediction"]
+    assert DiffusionModel.from_config(config).prediction == "epsilon"
+    with pytest.raises(ValueError, match="unknown prediction"):
+        model("absolute", "x0")

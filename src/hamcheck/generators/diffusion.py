@@ -212,7 +212,7 @@ class DiffusionGenerator:
                 ctx_states = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
                 context = (ctx_states, torch.gather(rep(pos), 1, idx), torch.gather(steps, 1, idx))
             with torch.no_grad():
-                return model(x, steps, rep(pos), rep(tau_n), context)
+                return model.eps(x, model(x, steps, rep(pos), rep(tau_n), context), steps)
 
         problem = GuidanceProblem(
             unnormalise=lambda z: model.decode(z, s_first),

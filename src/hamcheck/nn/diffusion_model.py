@@ -13,6 +13,12 @@ Two representations of a trajectory in the diffusion latent (``representation``)
   Within a trajectory the arm moves little compared with the spread of initial states, so
   in "absolute" the dynamics are a small signal on a large offset that the network must
   copy exactly; in "offset" holding still is the zero latent and the scale is the motion's.
+
+Two targets of the network (``prediction``): ``"epsilon"`` (the paper: the noise) and
+``"v"`` (Salimans & Ho's v = √ᾱ ε - √(1-ᾱ) s_0). The sampler always receives ε̂
+(:meth:`DiffusionModel.eps`). With ε-prediction the clean estimate at the first DDIM step
+(√ᾱ ≈ 5e-5) is ε̂'s error x 2·10⁴, i.e. whatever the clip allows; v-prediction gives the
+clean estimate directly there (x̂0 ≈ -v̂), with no amplification.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 
 REPRESENTATIONS = ("absolute", "offset")
+PREDICTIONS = ("epsilon", "v")
 
 NETWORKS = {
     "dpf": (PerceiverConfig, PerceiverDenoiser),
@@ -45,10 +52,12 @@ class DiffusionModel(nn.Module):
         dt_train: float,
         clean_observed: bool = True,
         representation: str = "absolute",
+        prediction: str = "epsilon",
     ) -> None:
         """``clean_observed``: the network was trained to read the observed rows (the
         initial state) clean, as tokens of diffusion step 0; sampling then feeds them so.
-        ``representation``: "absolute" or "offset" (see the module docstring)."""
+        ``representation``: "absolute" or "offset"; ``prediction``: "epsilon" or "v" (see
+        the module docstring)."""
         super().__init__()
         self.clean_observed = bool(clean_observed)
         if representation not in REPRESENTATIONS:
@@ -58,6 +67,9 @@ class DiffusionModel(nn.Module):
         if representation == "offset" and not self.clean_observed:
             raise ValueError("the offset representation needs clean_observed (row 0 is s_0)")
         self.representation = representation
+        if prediction not in PREDICTIONS:
+            raise ValueError(f"unknown prediction {prediction!r}; known: {', '.join(PREDICTIONS)}")
+        self.prediction = prediction
         if kind not in NETWORKS:
             raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
         config_cls, net_cls = NETWORKS[kind]
@@ -82,6 +94,7 @@ class DiffusionModel(nn.Module):
             "dt_train": self.dt_train,
             "clean_observed": self.clean_observed,
             "representation": self.representation,
+            "prediction": self.prediction,
         }
 
     @classmethod
@@ -93,6 +106,7 @@ class DiffusionModel(nn.Module):
             config["dt_train"],
             config.get("clean_observed", False),
             config.get("representation", "absolute"),
+            config.get("prediction", "epsilon"),
         )
 
     def fit_normalisation(self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor) -> None:
@@ -139,7 +153,24 @@ class DiffusionModel(nn.Module):
         return torch.arange(length, device=device, dtype=torch.float32) * (dt / self.dt_train)
 
     def forward(self, x, k, pos, tau_normalised, context=None) -> torch.Tensor:
+        """The network's raw output (ε̂ or v̂, per ``prediction``) for tokens x at steps k."""
         return self.net(x, k, pos, tau_normalised, context)
+
+    def target(self, s0: torch.Tensor, eps: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """What the network is trained to output for clean latents s0 [B, N, S] noised with
+        eps at steps k [B]."""
+        if self.prediction == "epsilon":
+            return eps
+        ab = self.schedule.ab(k, like=s0).reshape(-1, *([1] * (s0.ndim - 1)))
+        return ab.sqrt() * eps - (1 - ab).sqrt() * s0
+
+    def eps(self, x: torch.Tensor, out: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """ε̂ from the network's output ``out`` on tokens x [B, N, S] at per-token steps
+        k [B, N] (ε = √ᾱ v + √(1-ᾱ) x for v-prediction)."""
+        if self.prediction == "epsilon":
+            return out
+        ab = self.schedule.ab(k, like=x).unsqueeze(-1)
+        return ab.sqrt() * out + (1 - ab).sqrt() * x
 
 
 def parameter_count(module: nn.Module) -> int:

@@ -1,7 +1,7 @@
 """Training of the diffusion generators (Algorithm 1), shared by ``dpf`` and ``transformer``.
 
-Per step: a batch of trajectories, one diffusion step k per trajectory, ε-prediction loss on
-the query states. DPF: N_q ~ U(query_fractions · T) first rows as queries, N_c ~ U{1..N_q-1}
+Per step: a batch of trajectories, one diffusion step k per trajectory, an ε- or
+v-prediction loss on the query states (``DiffusionTraining.prediction``). DPF: N_q ~ U(query_fractions · T) first rows as queries, N_c ~ U{1..N_q-1}
 first pairs as context, both noised at the same k. Transformer: the first L rows, whole.
 AdamW, linear warmup then cosine decay, gradient clipping, EMA weights (what sampling uses),
 a tqdm bar on stderr, and atomic checkpoints every ``checkpoint_every`` steps (and on
@@ -66,7 +66,7 @@ def diffusion_loss(
     gen: torch.Generator,
     first: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """ε-prediction loss of one batch of latent states [B, T, S] and torques [B, T, dτ].
+    """ε- or v-prediction loss of one batch of latent states [B, T, S] and torques [B, T, dτ].
 
     ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``); None
     means the latent row 0 itself, which is the same thing in the absolute representation."""
@@ -99,8 +99,9 @@ def diffusion_loss(
                 ctx[:, 0] = first
         context = (ctx, pos[:, :n_c], steps[:, :n_c])
     pred = model(x, steps, pos, tau_q, context)
+    target = core.target(s0, eps, k)
     rows = slice(1, None) if clean and n_q > 1 else slice(None)
-    return torch.nn.functional.mse_loss(pred[:, rows], eps[:, rows])
+    return torch.nn.functional.mse_loss(pred[:, rows], target[:, rows])
 
 
 def _distributed(device: str) -> tuple[int, int]:
@@ -182,6 +183,7 @@ def train_diffusion(
             traj.dt,
             clean_observed=preset.training.clean_observed,
             representation=preset.training.representation,
+            prediction=preset.training.prediction,
         )
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
     core.fit_normalisation(q, p, tau)

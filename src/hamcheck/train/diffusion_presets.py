@@ -37,6 +37,9 @@ class DiffusionTraining:
     # first shipped checkpoints; it follows (q0, p0) poorly at the cpu scale, see
     # docs/results.md). The paper says only "normalized state".
     representation: str = "offset"
+    # The network's target: "v" (v-prediction) or "epsilon" (the paper's noise prediction,
+    # whose first DDIM clean estimate is only the clip; hamcheck.nn.diffusion_model).
+    prediction: str = "v"
 
 
 @dataclass(frozen=True)
@@ -124,9 +127,12 @@ _TINY_TRAINING = DiffusionTraining(
 _CPU_TRAINING = DiffusionTraining(
     batch_size=16, steps=6000, lr=5e-4, warmup=300, ema_decay=0.999, checkpoint_every=500
 )
-_PAPER_TRAINING = DiffusionTraining(  # Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0
-    batch_size=128, steps=940_000, lr=1e-4, warmup=1000, ema_decay=0.9999, checkpoint_every=5000
-)
+# Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0; the paper's own target and latent
+# (noise prediction of the normalised state), plus the clean row-0 token.
+_PAPER_TRAINING = DiffusionTraining(
+    batch_size=128, steps=940_000, lr=1e-4, warmup=1000, ema_decay=0.9999,
+    checkpoint_every=5000, representation="absolute", prediction="epsilon",
+)  # fmt: skip
 
 DPF_PRESETS: dict[str, DPFPreset] = {
     "tiny": DPFPreset(

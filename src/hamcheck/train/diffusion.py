@@ -1,8 +1,9 @@
 """Training of the diffusion generators (Algorithm 1), shared by ``dpf`` and ``transformer``.
 
 Per step: a batch of trajectories, one diffusion step k per trajectory, an ε- or
-v-prediction loss on the query states (``DiffusionTraining.prediction``). DPF: N_q ~ U(query_fractions · T) first rows as queries, N_c ~ U{1..N_q-1}
-first pairs as context, both noised at the same k. Transformer: the first L rows, whole.
+v-prediction loss on the query states (``DiffusionTraining.prediction``), in the latent of
+``DiffusionTraining.representation``. DPF: N_q ~ U(query_fractions · T) first rows as
+queries, N_c ~ U{1..N_q-1} first pairs as context, both noised at the same k. Transformer: the first L rows, whole.
 AdamW, linear warmup then cosine decay, gradient clipping, EMA weights (what sampling uses),
 a tqdm bar on stderr, and atomic checkpoints every ``checkpoint_every`` steps (and on
 Ctrl-C) that resume exactly: the batch of step i is a function of (seed, i, rank) only.

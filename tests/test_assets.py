@@ -38,8 +38,7 @@ def test_assets_are_small_and_documented():
 @pytest.mark.parametrize("kind", DIFFUSION)
 def test_shipped_2dof_diffusion_models_sample_from_the_given_state(kind):
     """Right shapes, the exact first state, finite, deterministic, and closer to its own
-    reference than to another trajectory's: it uses its initial state and torques. (It does
-    not beat holding the first state still over these 0.04 s: see docs/results.md.)"""
+    reference than to another trajectory's: it uses its initial state and torques."""
     from hamcheck import registry
     from hamcheck.metrics import rmse
     from hamcheck.types import SampleRequest, Trajectories
@@ -57,6 +56,25 @@ def test_shipped_2dof_diffusion_models_sample_from_the_given_state(kind):
     other = np.roll(np.arange(fresh.n), 1)  # each sample scored against another reference
     shuffled = Trajectories(fresh.q[other], fresh.p[other], fresh.tau[other], fresh.dt)
     assert np.median(rmse(a, fresh)["q"]) < np.median(rmse(a, shuffled)["q"])
+
+
+@pytest.mark.parametrize("kind", DIFFUSION)
+def test_shipped_2dof_diffusion_models_follow_their_initial_state(kind):
+    """Row 50 regressed on row 0 over 32 fresh trajectories: over these 10 ms the arm barely
+    moves, so the slope is 1 for MuJoCo. The first shipped (absolute-latent, ε-prediction)
+    models scored 0.64-0.79 (DPF) and 0.06-0.28 (Transformer): they pulled samples towards
+    typical states (scripts/conditioning_check.py, docs/results.md)."""
+    from hamcheck import registry
+    from hamcheck.types import SampleRequest
+
+    gen = registry.get("generators", kind).load("2dof", shipped_checkpoint(kind, "2dof"))
+    fresh = hamcheck.data.simulate("2dof", "sinusoidal", n=32, length=51, seed=4343)
+    request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=5)
+    out = gen.sample(request)
+    first = np.concatenate([fresh.q[:, 0], fresh.p[:, 0]], -1)
+    row50 = np.concatenate([out.q[:, 50], out.p[:, 50]], -1)
+    slopes = [np.polyfit(first[:, j], row50[:, j], 1)[0] for j in range(first.shape[1])]
+    assert np.allclose(slopes, 1.0, atol=0.1), slopes
 
 
 @pytest.mark.slow

@@ -7,11 +7,12 @@ every ``ARM/eval/*/metrics.csv`` and prints a Markdown table over the methods th
 """
 
 import argparse
-import csv
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+from hamcheck.evaluate import read_metrics
 
 COLUMNS = ("rmse_q", "hamres_oracle")
 
@@ -20,10 +21,12 @@ def medians(study: Path, arm: str) -> dict[tuple[str, str], dict[str, float]]:
     """(eval name, method label) -> median of each column over all its rows."""
     values: dict[tuple[str, str], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for path in sorted((study / arm / "eval").glob("*/metrics.csv")):
-        with path.open() as handle:
-            for row in csv.DictReader(handle):
-                for column in COLUMNS:
-                    values[path.parent.name, row["method"]][column].append(float(row[column]))
+        for row in read_metrics(path):
+            for column in COLUMNS:
+                value = row[column]
+                values[path.parent.name, row["method"]][column].append(
+                    np.nan if value is None else value
+                )
     return {
         key: {c: float(np.nanmedian(v)) for c, v in cols.items()} for key, cols in values.items()
     }

@@ -17,15 +17,16 @@ import torch
 import hamcheck.data
 from hamcheck import registry
 from hamcheck.evaluate import shipped_checkpoint
-from hamcheck.types import SampleRequest
+from hamcheck.metrics import rmse
+from hamcheck.types import SampleRequest, Trajectories
 
 
 def slopes(x0: np.ndarray, x: np.ndarray) -> list[float]:
     return [float(np.polyfit(x0[:, j], x[:, j], 1)[0]) for j in range(x0.shape[1])]
 
 
-def rmse_q(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.median(np.sqrt(((a - b) ** 2).mean((1, 2)))))
+def median_rmse_q(pred: Trajectories, ref: Trajectories) -> float:
+    return float(np.median(rmse(pred, ref)["q"]))
 
 
 def main() -> None:
@@ -38,8 +39,9 @@ def main() -> None:
     print("row-50-on-row-0 slopes per coordinate (1.0 = follows the initial state)")
     print(f"  mujoco       q {np.round(slopes(test.q[:, 0], test.q[:, 50]), 2)}"
           f"  p {np.round(slopes(test.p[:, 0], test.p[:, 50]), 2)}")  # fmt: skip
-    held = np.repeat(test.q[:, :1], test.length, axis=1)
-    print(f"  hold-still   median RMSE_q {rmse_q(held, test.q):.4f}")
+    held = Trajectories(*(np.repeat(x[:, :1], test.length, axis=1) for x in (test.q, test.p)),
+                        test.tau, test.dt)  # fmt: skip
+    print(f"  hold-still   median RMSE_q {median_rmse_q(held, test):.4f}")
     for kind in ("dpf", "transformer"):
         checkpoint = getattr(args, kind) or shipped_checkpoint(kind, "2dof")
         gen = registry.get("generators", kind).load("2dof", checkpoint)
@@ -47,7 +49,7 @@ def main() -> None:
         out = gen.sample(request)
         print(f"  {kind:<12} q {np.round(slopes(test.q[:, 0], out.q[:, 50]), 2)}"
               f"  p {np.round(slopes(test.p[:, 0], out.p[:, 50]), 2)}"
-              f"  median RMSE_q {rmse_q(out.q, test.q):.4f}")  # fmt: skip
+              f"  median RMSE_q {median_rmse_q(out, test):.4f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -98,17 +98,16 @@ class GradientGuidance(EnergyGuidance):
         size = self.eta * (1 - step.ab) ** 0.5
         # c = ∂z/∂a per dimension (latent z, absolutely normalised state a): ∇_a E = c ∇_z E,
         # and a step Δa is Δz = c Δa in the latent. c = 1 for an absolute-latent model.
-        c = problem.step_scale
+        c = 1.0 if problem.step_scale is None else problem.step_scale.to(x0)
         for _ in range(self.inner_steps):
             with torch.enable_grad():
                 leaf = x0.detach().requires_grad_(True)
                 (grad,) = torch.autograd.grad(problem.energy(source, leaf).sum(), leaf)
-            if c is not None:
-                grad = grad * c.to(grad)
+            grad = grad * c
             if self.normalize == "l2":
                 norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
                 grad = grad / norm.reshape(-1, 1, 1)
-            x0 = x0.detach() - size * (grad if c is None else c.to(grad) * grad)
+            x0 = x0.detach() - size * c * grad
             if sampler.observed is not None:  # the known pairs are not the energy's to move
                 x0 = sampler.observed.impose(x0, 1.0)
         return x0

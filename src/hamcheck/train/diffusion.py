@@ -65,12 +65,11 @@ def diffusion_loss(
     tau: torch.Tensor,
     preset: DPFPreset | TransformerPreset,
     gen: torch.Generator,
-    first: torch.Tensor | None = None,
+    first: torch.Tensor,
 ) -> torch.Tensor:
     """ε- or v-prediction loss of one batch of latent states [B, T, S] and torques [B, T, dτ].
 
-    ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``); None
-    means the latent row 0 itself, which is the same thing in the absolute representation."""
+    ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``)."""
     b, length, s_dim = states.shape
     dev = states.device
     if isinstance(preset, DPFPreset):
@@ -85,7 +84,7 @@ def diffusion_loss(
     x = core.schedule.add_noise(s0, eps, k).to(s0.dtype)
     steps = k.unsqueeze(1).expand(-1, n_q).clone()  # per-token diffusion steps
     clean = core.clean_observed
-    first = s0[:, 0] if first is None else first.to(s0.dtype)
+    first = first.to(s0.dtype)
     if clean:  # the initial state is observed: a clean token of step 0
         x[:, 0], steps[:, 0] = first, 0
     pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)

@@ -15,6 +15,7 @@ from conftest import SRC, run_hamcheck
 from eval_helpers import EXAMPLE
 
 PLUGIN = "linear-extrapolation"
+LAG_ZERO = ["--energy", "pinocchio", "--guidance-option", "lag=0"]
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +113,9 @@ def test_json_output(plugin_env, tmp_path):
         (["--generator", PLUGIN, "--lengths", "10,x"], "--lengths must be integers"),
         (["--generator", PLUGIN, "--checkpoint", "missing.pt"], "no such file"),
         (["--generator", PLUGIN, "--option", "colour=red"], "no option(s) colour"),
+        (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO], "energy lag must be"),
+        (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO[:2], "--lag", "0"], "energy lag"),
+        (["--generator", PLUGIN, "--guidance", "none", "--lag", "5"], "takes no --lag"),
     ],
 )
 def test_bad_input_one_line_exit_2(plugin_env, tmp_path, args, message):

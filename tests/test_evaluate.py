@@ -162,6 +162,8 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
         (dict(candidates=(4,)), "guidance 'none' takes no --candidates"),
         (dict(guidance="halve", energy="pinocchio", eta=0.1), "guidance 'halve' takes no --eta"),
+        (dict(guidance="halve", energy="pinocchio", lag=3), "guidance 'halve' takes no --lag"),
+        (dict(guidance="none", lag=3), "guidance 'none' takes no --lag"),
         (
             dict(guidance="halve", energy="pinocchio", guidance_options={"colour": 1}),
             "guidance 'halve' has no option 'colour'",
@@ -251,6 +253,15 @@ def test_a_rerun_leaves_no_stale_outputs(tmp_path):
 @pytest.fixture(scope="module", autouse=True)
 def _without_shipped_checkpoints(no_shipped_checkpoints):
     """These tests pin down the pipeline itself, whatever checkpoints ship."""
+
+
+@pytest.mark.parametrize("guidance", ["snis", "gradient"])
+def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
+    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, lag=7))
+    method = plan.methods[-1]
+    assert plan._guidance(method).lag == 7 and method.guidance_options["lag"] == 7
+    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    assert default._guidance(default.methods[-1]).lag == evaluate.DEFAULT_LAG
 
 
 @pytest.mark.parametrize(

@@ -37,12 +37,13 @@ def generators(tmp_path_factory, data):
     }
 
 
-def energy_of(traj) -> np.ndarray:
-    """E of eq. 11-12 under the toy H, evaluated independently of the guidance code."""
-    dt = traj.dt
-    q_pred = traj.q[:, :-1] + dt * traj.p[:, :-1]
-    p_pred = traj.p[:, :-1] + dt * (traj.tau[:, :-1] - traj.q[:, :-1])
-    return ((traj.q[:, 1:] - q_pred) ** 2).sum((1, 2)) + ((traj.p[:, 1:] - p_pred) ** 2).sum((1, 2))
+def energy_of(traj, lag: int = 1) -> np.ndarray:
+    """E of eq. 11-12 under the toy H, evaluated independently of the guidance code
+    (``lag`` k: row i + k against one Euler step of k·Δt from row i)."""
+    k, h = lag, lag * traj.dt
+    q_pred = traj.q[:, :-k] + h * traj.p[:, :-k]
+    p_pred = traj.p[:, :-k] + h * (traj.tau[:, :-k] - traj.q[:, :-k])
+    return ((traj.q[:, k:] - q_pred) ** 2).sum((1, 2)) + ((traj.p[:, k:] - p_pred) ** 2).sum((1, 2))
 
 
 def test_registry_names():
@@ -133,6 +134,36 @@ def test_snis_weights_favour_low_energy(generators, data):
     gen.sample(request_from(data, n=2, length=10), snis)
     w = snis.last_weights
     assert w.shape == (2, 4) and torch.allclose(w.sum(1), torch.ones(2, dtype=w.dtype))
+
+
+@pytest.mark.parametrize("kind", ["dpf", "transformer"])
+def test_gradient_guidance_with_a_lag_lowers_the_lagged_energy(generators, data, kind):
+    gen = generators[kind]()
+    request = request_from(data, n=6, length=20, seed=2)
+    plain = gen.sample(request, NoGuidance())
+    guidance = GradientGuidance(quadratic_h, eta=0.05, inner_steps=5, lag=5)
+    guided = gen.sample(request, guidance)
+    assert guidance.settings()["lag"] == 5
+    assert np.array_equal(guided.q[:, 0], request.q0)
+    assert energy_of(guided, lag=5).mean() < 0.5 * energy_of(plain, lag=5).mean()
+
+
+def test_snis_with_a_lag_lowers_the_lagged_energy(generators, data):
+    gen = generators["dpf"]()
+    request = request_from(data, n=8, length=20, seed=7)
+    plain = gen.sample(request, SNISGuidance(NumpyQuadratic(), m=1, lag=4))
+    guidance = SNISGuidance(NumpyQuadratic(), m=8, lam=50.0, lag=4)
+    guided = gen.sample(request, guidance)
+    assert guidance.settings()["lag"] == 4
+    assert energy_of(guided, lag=4).mean() < energy_of(plain, lag=4).mean()
+
+
+@pytest.mark.parametrize("lag", [0, -3, 1.5, True, "2"])
+def test_a_bad_energy_lag_is_an_input_error(lag):
+    with pytest.raises(InputError, match="lag"):
+        SNISGuidance(quadratic_h, lag=lag)
+    with pytest.raises(InputError, match="lag"):
+        GradientGuidance(quadratic_h, lag=lag)
 
 
 def test_bad_guidance_settings_are_input_errors(generators, data):

@@ -90,3 +90,52 @@ def test_gradient_wrt_states_matches_finite_differences(which):
         return hamiltonian_prediction_energy(q, p, tau, dt, energy)
 
     assert torch.autograd.gradcheck(f, (q, p), eps=1e-6, atol=1e-7, rtol=1e-5)
+
+
+def _unit_circle(length, dt, n=2, phase=0.3):
+    """Exact H = (q² + p²)/2 motion q = cos t, p = −sin t (torque-free), as [n, T, 1]."""
+    steps = torch.arange(length, dtype=torch.float64)
+    t = phase * torch.arange(1, n + 1, dtype=torch.float64)[:, None] + dt * steps
+    q, p = torch.cos(t)[..., None], -torch.sin(t)[..., None]
+    return q, p, torch.zeros_like(q)
+
+
+@pytest.mark.parametrize("lag", [1, 7, 25])
+@pytest.mark.parametrize("source", ["torch", "numpy"])
+def test_lagged_energy_matches_the_closed_form_on_the_exact_oscillator(lag, source):
+    # One Euler step of h = k·Δt from (cos t, −sin t) misses the exact motion by
+    # (a cos t − b sin t, −a sin t − b cos t) with a = cos h − 1, b = sin h − h: its squared
+    # norm is a² + b² whatever t, so E_k = (T − k)·((1 − cos h)² + (h − sin h)²).
+    from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy
+
+    length, dt = 60, 0.01
+    q, p, tau = _unit_circle(length, dt)
+    unit = Oscillator(dof=1, m=1.0, k=1.0)
+    src = TorchEnergy(unit.torch_energy) if source == "torch" else NumpyEnergy(unit)
+    h = lag * dt
+    expected = (length - lag) * ((1 - np.cos(h)) ** 2 + (h - np.sin(h)) ** 2)
+    e = src.energy(q, p, tau, dt, lag=lag)
+    np.testing.assert_allclose(e.numpy(), expected, rtol=1e-9)
+
+
+def test_a_lag_beyond_the_trajectory_is_one_prediction_first_to_last():
+    q, p, tau = _unit_circle(5, 0.1)
+    unit = Oscillator(dof=1, m=1.0, k=1.0)
+    long = hamiltonian_prediction_energy(q, p, tau, 0.1, unit.torch_energy, lag=50)
+    four = hamiltonian_prediction_energy(q, p, tau, 0.1, unit.torch_energy, lag=4)
+    torch.testing.assert_close(long, four)
+    h = 0.4
+    np.testing.assert_allclose(long.numpy(), (1 - np.cos(h)) ** 2 + (h - np.sin(h)) ** 2)
+    with pytest.raises(ValueError, match="lag"):
+        hamiltonian_prediction_energy(q, p, tau, 0.1, unit.torch_energy, lag=0)
+
+
+def test_lagged_energy_moves_every_row():
+    # The windows overlap, so the gradient of E_k reaches rows that are not multiples of k.
+    arm = TwoLinkArm()
+    q, p, tau, dt = _batch(arm, n=1, length=30)
+    g = torch.Generator().manual_seed(3)
+    q = (q + 0.05 * torch.randn(q.shape, generator=g, dtype=q.dtype)).requires_grad_(True)
+    e = hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy, lag=10)
+    (grad,) = torch.autograd.grad(e.sum(), q)
+    assert bool((grad[0].abs().sum(-1) > 0).all())

@@ -54,10 +54,18 @@ DEFAULT_LENGTHS = (50, 100, 250, 500)  # sized for the 10-minute CPU default run
 DEFAULT_N = 16
 DEFAULT_CANDIDATES = 4  # SNIS M (paper §4.2)
 DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
-DEFAULT_LAM = 1.0  # SNIS lambda (paper eq. 17)
+# hamcheck eval's SNIS λ and energy lag are not the paper's (λ = 1, lag 1): with E in physical
+# units at Δt = 0.2 ms those give uniform weights (a random pick). Chosen on one test set and
+# confirmed on another (docs/diffusion.md, "The energy lag"); the classes keep the paper's.
+DEFAULT_LAM = 1e4  # SNIS lambda (eq. 17)
+DEFAULT_LAG = 100  # energy lag in rows, 20 ms at the simulator's Δt
 CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in generators
 #: The CLI's guidance flags each built-in guidance takes (a plugin: what its __init__ takes).
-BUILTIN_GUIDANCE_FLAGS = {"none": (), "gradient": ("--eta",), "snis": ("--candidates", "--lam")}
+BUILTIN_GUIDANCE_FLAGS = {
+    "none": (),
+    "gradient": ("--eta", "--lag"),
+    "snis": ("--candidates", "--lam", "--lag"),
+}
 
 ID_COLUMNS = (
     "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "sample",
@@ -121,6 +129,7 @@ class EvalConfig:
     eta: float | None = None
     candidates: tuple[int, ...] | None = None
     lam: float | None = None
+    lag: int | None = None  # energy lag in rows (hamcheck.guidance.energy)
     energy: str = "hnn"
     compare: bool = True
     hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
@@ -253,7 +262,7 @@ class Plan:
         if c.candidates and any(m < 1 for m in c.candidates):
             raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
         if guide in BUILTIN_GUIDANCE_FLAGS:
-            given = {"--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta}
+            given = {"--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta, "--lag": c.lag}
             extra = [
                 f
                 for f, v in given.items()
@@ -373,13 +382,17 @@ class Plan:
             wanted["eta"] = DEFAULT_ETA if c.eta is None else c.eta
         elif c.eta is not None:
             wanted["eta"] = c.eta
+        if method.guidance in ("gradient", "snis"):
+            wanted["lag"] = DEFAULT_LAG if c.lag is None else c.lag
+        elif c.lag is not None:
+            wanted["lag"] = c.lag
         wanted["energy"] = self._energy_spec(method.guidance)
         options = {}
         for key, value in wanted.items():
             if _accepts(cls, key):
                 options[key] = value
             elif key != "energy" and _given(c, key):
-                flag = {"m": "--candidates", "lam": "--lam", "eta": "--eta"}[key]
+                flag = {"m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag"}[key]
                 raise InputError(f"guidance {method.guidance!r} takes no {flag}")
         for key, value in c.guidance_options.items():
             if not _accepts(cls, key):
@@ -466,7 +479,8 @@ class Plan:
 
 
 def _given(config: EvalConfig, key: str) -> bool:
-    return {"m": config.candidates, "lam": config.lam, "eta": config.eta}[key] is not None
+    given = {"m": config.candidates, "lam": config.lam, "eta": config.eta, "lag": config.lag}
+    return given[key] is not None
 
 
 def _training_data_seed(path: Any) -> int | None:

@@ -82,7 +82,14 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option(
     "--candidates", default=None, help="SNIS candidates M [4]; a list (1,2,4,8,16) runs a sweep."
 )
-@click.option("--lam", type=float, default=None, help="SNIS lambda [1.0].")
+@click.option("--lam", type=float, default=None, help="SNIS lambda [1e4; the paper's is 1].")
+@click.option(
+    "--lag",
+    type=int,
+    default=None,
+    help="Energy lag in rows: each row against one Euler step of lag·Δt (gradient, snis) "
+    "[100; the paper's is 1].",
+)
 @click.option(
     "--energy",
     type=click.Choice(["hnn", "pinocchio"]),
@@ -126,7 +133,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 out, device, steps, eta, candidates, lam, energy, compare, hnn_rollout, options,
+                 out, device, steps, eta, candidates, lam, lag, energy, compare, hnn_rollout, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     from hamcheck import evaluate
@@ -138,7 +145,8 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         lengths=evaluate.parse_int_list(lengths, "--lengths") or evaluate.DEFAULT_LENGTHS,
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=seed, device=device, steps=steps, eta=eta,
-        candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, energy=energy,
+        candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, lag=lag,
+        energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, figures=figures, progress=not quiet,
         generator_options=_options(options), guidance_options=_options(guidance_options),
     )  # fmt: skip

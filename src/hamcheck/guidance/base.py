@@ -14,6 +14,7 @@ from typing import Any
 
 import torch
 
+from hamcheck.errors import InputError
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
 
 
@@ -31,23 +32,35 @@ class GuidanceProblem:
     # guidance uses it so that its η means the same step for every latent representation.
     step_scale: torch.Tensor | None = None
 
-    def energy(self, source: TorchEnergy | NumpyEnergy, x0: torch.Tensor) -> torch.Tensor:
-        """E [r·B] of normalised clean estimates x0 [r·B, N, S] (r copies per trajectory)."""
+    def energy(
+        self, source: TorchEnergy | NumpyEnergy, x0: torch.Tensor, lag: int = 1
+    ) -> torch.Tensor:
+        """E [r·B] of normalised clean estimates x0 [r·B, N, S] (r copies per trajectory);
+        ``lag`` as in :mod:`hamcheck.guidance.energy`."""
         reps = x0.shape[0] // self.tau.shape[0]
         tau = self.tau.repeat_interleave(reps, 0) if reps > 1 else self.tau
         s = self.unnormalise(x0[:, : self.rows] if self.rows is not None else x0)
         tau = tau[:, : s.shape[1]]
         q, p = s[..., : self.dof], s[..., self.dof :]
-        return source.energy(q, p, tau.to(s.dtype), self.dt)
+        if lag == 1:  # a source written before the lag existed still works at the default
+            return source.energy(q, p, tau.to(s.dtype), self.dt)
+        return source.energy(q, p, tau.to(s.dtype), self.dt, lag=lag)
 
 
 class EnergyGuidance:
-    """Base for strategies with an energy: resolves the spec once per arm."""
+    """Base for strategies with an energy: resolves the spec once per arm.
+
+    ``lag`` (default 1, the paper's eq. 11) predicts each row from the row ``lag`` steps
+    earlier with one Euler step of lag·Δt (:mod:`hamcheck.guidance.energy`).
+    """
 
     name = "energy"
 
-    def __init__(self, energy: Any = None) -> None:
+    def __init__(self, energy: Any = None, lag: int = 1) -> None:
+        if isinstance(lag, bool) or not isinstance(lag, int) or lag < 1:
+            raise InputError(f"the energy lag must be an integer >= 1, got {lag!r}")
         self.energy_spec = energy
+        self.lag = lag
         self._source: TorchEnergy | NumpyEnergy | None = None
         self._source_arm: Any = None
 
@@ -56,3 +69,7 @@ class EnergyGuidance:
             self._source = resolve_energy(self.energy_spec, problem.arm)
             self._source_arm = problem.arm
         return self._source
+
+    def energy(self, problem: GuidanceProblem, x0: torch.Tensor) -> torch.Tensor:
+        """E [r·B] of the clean estimates x0 under this strategy's source and lag."""
+        return problem.energy(self.source(problem), x0, lag=self.lag)

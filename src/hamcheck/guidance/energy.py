@@ -9,6 +9,13 @@ learned dynamics from step i-1 under the same torque:
 All T−1 predictions are computed in one batched call (no loop over time), and E is
 differentiable w.r.t. the states: the gradient of H is built with ``create_graph=True``
 whenever the states require grad, so ∇_S E includes the second-derivative terms.
+
+``lag`` = k > 1 (not in the paper) compares every step i + k with one Euler step of size
+k·Δt from step i, under τ_i: E_k = Σ_i ‖s_{i+k} − s̃_{i+k}‖². At the simulator's Δt = 0.2 ms a
+one-step prediction barely moves a state, so for a rough sample E_1 measures its row-to-row
+noise whatever H is (docs/diffusion.md, "The energy lag"); over k·Δt the dynamics' own motion starts to count.
+Every row still enters (the windows overlap), so a gradient on E_k moves all rows.
+A lag longer than the trajectory is shortened to T−1 (one prediction, first to last row).
 """
 
 from __future__ import annotations
@@ -20,17 +27,32 @@ import torch
 from hamcheck.nn.hnn import as_torch_energy, hamiltonian_grad
 
 
+def effective_lag(lag: int, length: int) -> int:
+    """The lag actually used on ``length`` rows: at least 1, at most length − 1."""
+    if int(lag) < 1:
+        raise ValueError(f"lag must be >= 1, got {lag}")
+    return max(1, min(int(lag), length - 1))
+
+
 def one_step_predictions(
-    q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, hamiltonian: Any
+    q: torch.Tensor,
+    p: torch.Tensor,
+    tau: torch.Tensor,
+    dt: float,
+    hamiltonian: Any,
+    lag: int = 1,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(q̃, p̃) [B, T-1, d]: eq. 12's predictions of steps 1..T-1 from steps 0..T-2."""
+    """(q̃, p̃) [B, T-k, d]: eq. 12's predictions of steps k..T-1 from steps 0..T-1-k
+    (k = ``lag``, one Euler step of size k·Δt)."""
     _check_shapes(q, p, tau)
+    k = effective_lag(lag, q.shape[1])
     energy = as_torch_energy(hamiltonian)
-    q0, p0 = q[:, :-1], p[:, :-1]
+    q0, p0 = q[:, :-k], p[:, :-k]
     create_graph = torch.is_grad_enabled() and (q.requires_grad or p.requires_grad)
     dh_dq, dh_dp = hamiltonian_grad(energy, q0, p0, create_graph=create_graph)
-    tau0 = tau[:, :-1].to(dh_dq.dtype)
-    return q0 + dt * dh_dp.to(q0.dtype), p0 + dt * (tau0 - dh_dq).to(p0.dtype)
+    tau0 = tau[:, :-k].to(dh_dq.dtype)
+    h = dt * k
+    return q0 + h * dh_dp.to(q0.dtype), p0 + h * (tau0 - dh_dq).to(p0.dtype)
 
 
 def hamiltonian_prediction_energy(
@@ -40,14 +62,17 @@ def hamiltonian_prediction_energy(
     dt: float,
     hamiltonian: Any,
     reduction: str = "none",
+    lag: int = 1,
 ) -> torch.Tensor:
     """E of eq. 11 per trajectory ([B]; ``reduction="sum"`` or ``"mean"`` for a scalar).
 
     q, p: [B, T, d]; tau: [B, T, d] generalized forces; ``hamiltonian``: a SeparableHNN,
     an object with ``torch_energy``, or any differentiable callable H(q, p) -> [...].
+    ``lag``: predict k rows ahead with one step of k·Δt (module docstring); 1 is eq. 11.
     """
-    q_pred, p_pred = one_step_predictions(q, p, tau, dt, hamiltonian)
-    per_traj = (q[:, 1:] - q_pred).square().sum((-1, -2)) + (p[:, 1:] - p_pred).square().sum(
+    q_pred, p_pred = one_step_predictions(q, p, tau, dt, hamiltonian, lag)
+    k = q.shape[1] - q_pred.shape[1]
+    per_traj = (q[:, k:] - q_pred).square().sum((-1, -2)) + (p[:, k:] - p_pred).square().sum(
         (-1, -2)
     )
     if reduction == "none":

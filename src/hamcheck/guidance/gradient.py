@@ -59,8 +59,9 @@ class GradientGuidance(EnergyGuidance):
         normalize: bool | str = False,
         inner_steps: int = 1,
         window: Any = None,
+        lag: int = 1,
     ) -> None:
-        super().__init__(energy)
+        super().__init__(energy, lag)
         if eta < 0:
             raise InputError(f"gradient guidance eta must be >= 0, got {eta}")
         if inner_steps < 1:
@@ -81,6 +82,7 @@ class GradientGuidance(EnergyGuidance):
             "normalize": self.normalize,
             "inner_steps": self.inner_steps,
             "window": None if w is None else f"{w.start or ''}:{w.stop or ''}",
+            "lag": self.lag,
         }
 
     def active(self, step: DDIMStep) -> bool:
@@ -102,7 +104,7 @@ class GradientGuidance(EnergyGuidance):
         for _ in range(self.inner_steps):
             with torch.enable_grad():
                 leaf = x0.detach().requires_grad_(True)
-                (grad,) = torch.autograd.grad(problem.energy(source, leaf).sum(), leaf)
+                (grad,) = torch.autograd.grad(self.energy(problem, leaf).sum(), leaf)
             grad = grad * c
             if self.normalize == "l2":
                 norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)

@@ -35,8 +35,9 @@ class SNISGuidance(EnergyGuidance):
         m: int = 4,
         lam: float = 1.0,
         noise_eta: float | None = 1.0,
+        lag: int = 1,
     ) -> None:
-        super().__init__(energy)
+        super().__init__(energy, lag)
         if int(m) < 1:
             raise InputError(f"SNIS needs at least one candidate, got m={m}")
         if lam < 0:
@@ -50,7 +51,13 @@ class SNISGuidance(EnergyGuidance):
         self.last_weights: torch.Tensor | None = None  # [B, M] of the latest step, for study
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "m": self.m, "lam": self.lam, "noise_eta": self.noise_eta}
+        return {
+            "name": self.name,
+            "m": self.m,
+            "lam": self.lam,
+            "noise_eta": self.noise_eta,
+            "lag": self.lag,
+        }
 
     def sigma(self, step: DDIMStep) -> float:
         if self.noise_eta is None:
@@ -76,7 +83,7 @@ class SNISGuidance(EnergyGuidance):
         with torch.no_grad():
             eps_next = sampler.denoise(candidates, step.k_prev, step.index + 1)
             x0_next, _ = sampler.clean(candidates, eps_next, step.k_prev)
-            energy = sampler.problem.energy(self.source(sampler.problem), x0_next)
+            energy = self.energy(sampler.problem, x0_next)
         log_w = -self.lam * energy.reshape(b, m).double()
         log_w = torch.nan_to_num(log_w, nan=-torch.inf)
         # A trajectory whose every candidate is non-finite falls back to uniform weights.

@@ -1,7 +1,7 @@
 """Where a guidance energy comes from: an HNN, any torch Hamiltonian, or a numpy oracle.
 
-Every source answers ``energy(q, p, tau, dt) -> E [B]`` (eq. 11-12, physical units) on torch
-tensors [B, T, d]. :class:`TorchEnergy` is differentiable (gradient guidance, SNIS);
+Every source answers ``energy(q, p, tau, dt, lag=1) -> E [B]`` (eq. 11-12, physical units;
+``lag`` as in :mod:`hamcheck.guidance.energy`) on torch tensors [B, T, d]. :class:`TorchEnergy` is differentiable (gradient guidance, SNIS);
 :class:`NumpyEnergy` wraps an object with numpy ``energy/grad`` (the Pinocchio oracle) and is
 not, which SNIS does not need. :func:`resolve_energy` turns a user's spec into a source.
 """
@@ -27,11 +27,11 @@ class TorchEnergy:
         self.label = label
 
     def energy(
-        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float
+        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, lag: int = 1
     ) -> torch.Tensor:
         from hamcheck.guidance.energy import hamiltonian_prediction_energy
 
-        return hamiltonian_prediction_energy(q, p, tau, dt, self.hamiltonian)
+        return hamiltonian_prediction_energy(q, p, tau, dt, self.hamiltonian, lag=lag)
 
 
 class NumpyEnergy:
@@ -49,13 +49,16 @@ class NumpyEnergy:
         self.label = label
 
     def energy(
-        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float
+        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, lag: int = 1
     ) -> torch.Tensor:
+        from hamcheck.guidance.energy import effective_lag
+
+        k = effective_lag(lag, q.shape[1])
         qn, pn, taun = (x.detach().cpu().double().numpy() for x in (q, p, tau))
-        dh_dq, dh_dp = self.hamiltonian.grad(qn[:, :-1], pn[:, :-1])
-        q_pred = qn[:, :-1] + dt * np.asarray(dh_dp)
-        p_pred = pn[:, :-1] + dt * (taun[:, :-1] - np.asarray(dh_dq))
-        e = ((qn[:, 1:] - q_pred) ** 2).sum((1, 2)) + ((pn[:, 1:] - p_pred) ** 2).sum((1, 2))
+        dh_dq, dh_dp = self.hamiltonian.grad(qn[:, :-k], pn[:, :-k])
+        q_pred = qn[:, :-k] + k * dt * np.asarray(dh_dp)
+        p_pred = pn[:, :-k] + k * dt * (taun[:, :-k] - np.asarray(dh_dq))
+        e = ((qn[:, k:] - q_pred) ** 2).sum((1, 2)) + ((pn[:, k:] - p_pred) ** 2).sum((1, 2))
         return torch.from_numpy(e).to(device=q.device, dtype=q.dtype)
 
 

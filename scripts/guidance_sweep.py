@@ -10,6 +10,10 @@ are reused, so an interrupted sweep resumes.
 
     python scripts/guidance_sweep.py [--out runs/guidance-sweep] [--lengths 200,500] [--n 16]
         [--seed 5] [--lags 1,10,50] [--lambdas 1,100,1000,10000] [--no-gradient]
+        [--figure docs/images/guidance-sweep.png]
+
+``--figure`` draws the SNIS RMSE_q ratio against λ, one line per lag, from every finished
+``snis-lag*-lam*`` run under ``--out`` (so a second sweep's points join the first's).
 
 A setting picked from one sweep should be confirmed on another ``--seed`` (a fresh test set)
 before it is reported: the best of many settings on one test set flatters itself.
@@ -44,6 +48,39 @@ def ratio_cell(run: Run, guided: str, unguided: str, policy: str, metric: str) -
     return "n/a" if r is None else f"{r['ratio']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
 
 
+def figure(out: Path, policy: str, path: Path) -> None:
+    """RMSE_q ratio (with its CI) against λ, one line per lag, over every finished SNIS run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    points: dict[int, list[tuple[float, float, float, float]]] = {}
+    for results in out.glob("snis-lag*-lam*/results.json"):
+        lag, lam = results.parent.name.removeprefix("snis-lag").split("-lam")
+        run = Run(results)
+        r = run.ratio(run.label("guided"), run.label("unguided"), policy, "seen", "rmse_q")
+        if r is not None:
+            points.setdefault(int(lag), []).append(
+                (float(lam), r["ratio"], r["ci_low"], r["ci_high"])
+            )
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for lag in sorted(points):
+        lam, ratio, low, high = zip(*sorted(points[lag]), strict=True)
+        yerr = [[r - lo for r, lo in zip(ratio, low, strict=True)],
+                [hi - r for r, hi in zip(ratio, high, strict=True)]]  # fmt: skip
+        ax.errorbar(lam, ratio, yerr=yerr, marker="o", capsize=3, label=f"lag {lag}")
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_xlabel("SNIS λ")
+    ax.set_ylabel("RMSE_q ratio, SNIS (M=4) / M=1")
+    ax.set_title(f"shipped 2dof DPF, {policy}, seen lengths (95 % CI)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/guidance-sweep"))
@@ -55,6 +92,7 @@ def main() -> None:
     parser.add_argument("--lambdas", default="1,100,1000,10000")
     parser.add_argument("--gradient", action=argparse.BooleanOptionalAction, default=True,
                         help="also the one-step and practical gradient runs per lag")  # fmt: skip
+    parser.add_argument("--figure", type=Path, help="write the λ x lag figure here")
     args = parser.parse_args()
     lags = [int(x) for x in args.lags.split(",")]
     rows = []
@@ -78,6 +116,8 @@ def main() -> None:
     print("| setting | guided median RMSE_q | ratio RMSE_q | ratio HamRes (oracle) | wall s |")
     print("|---|---|---|---|---|")
     print("\n".join(rows))
+    if args.figure:
+        figure(args.out, args.policy, args.figure)
 
 
 if __name__ == "__main__":

@@ -29,6 +29,8 @@ ARMS = ("2dof", "3dof")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
 GUIDED = ("gradient", "snis")
 SWEEP = (1, 2, 4, 8, 16)  # SNIS candidates M (paper Figure 3)
+# The *-lag stages: hamcheck eval's defaults, written out so the study does not follow them.
+LAG, LAG_LAMBDA = 100, 1e4
 
 
 @dataclass(frozen=True)
@@ -190,26 +192,37 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
         common += f" --seen-lengths {_csv(r.seen_lengths)}"
     # Figures only where results.md shows them (``hamcheck report DIR`` draws the others).
     # The HNN-rollout baseline and the latency figure live in dpf-snis.
+    # The paper's guidance settings (λ = 1, energy lag 1) are pinned: hamcheck eval's own
+    # defaults differ (docs/diffusion.md, "The energy lag"); those run as the *-lag stages.
+    paper, lag = "--lag 1", f"--lag {LAG} --lam {LAG_LAMBDA:g}"
+    practical = "--guidance-option normalize=l2 --guidance-option inner_steps=50"
+    # The practical variant costs 50x the energy gradients: sinusoidal, shorter lengths only.
+    shorter = r.eval_lengths[: len(r.eval_lengths) // 2]
+    short = f"--policies {r.sweep_policies[0]} --lengths {_csv(shorter)}"
     evals = [
-        ("dpf-gradient", "--generator dpf --guidance gradient --checkpoint {dpf} "
+        ("dpf-gradient", f"--generator dpf --guidance gradient {paper} --checkpoint {{dpf}} "
                          "--no-hnn-rollout --no-figures"),
-        # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times;
-        # 50x the energy gradients, so on the sinusoidal policy and the shorter lengths only.
-        ("dpf-gradient-practical", "--generator dpf --guidance gradient --guidance-option "
-                                   "normalize=l2 --guidance-option inner_steps=50 --checkpoint "
-                                   f"{{dpf}} --no-hnn-rollout --no-figures --policies "
-                                   f"{r.sweep_policies[0]} --lengths "
-                                   f"{_csv(r.eval_lengths[: len(r.eval_lengths) // 2])}"),
-        ("dpf-snis", "--generator dpf --guidance snis --checkpoint {dpf} --latency {lat}"),
-        ("transformer-gradient", "--generator transformer --guidance gradient --checkpoint "
+        # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times.
+        ("dpf-gradient-practical", f"--generator dpf --guidance gradient {practical} {paper} "
+                                   f"--checkpoint {{dpf}} --no-hnn-rollout --no-figures {short}"),
+        ("dpf-snis", f"--generator dpf --guidance snis {paper} --lam 1 --checkpoint {{dpf}} "
+                     "--latency {lat}"),
+        ("transformer-gradient", f"--generator transformer --guidance gradient {paper} "
+                                 "--checkpoint {tr} --no-hnn-rollout --no-figures"),
+        ("transformer-snis", f"--generator transformer --guidance snis {paper} --lam 1 "
+                             "--checkpoint {tr} --no-hnn-rollout --no-figures"),
+        ("dpf-snis-pinocchio", f"--generator dpf --guidance snis {paper} --lam 1 --energy "
+                               "pinocchio --checkpoint {dpf} --no-hnn-rollout --no-figures"),
+        ("dpf-gradient-practical-lag", f"--generator dpf --guidance gradient {practical} "
+                                       f"--lag {LAG} --checkpoint {{dpf}} --no-hnn-rollout "
+                                       f"--no-figures {short}"),
+        ("dpf-snis-lag", f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
+                         "--no-hnn-rollout --no-figures"),
+        ("transformer-snis-lag", f"--generator transformer --guidance snis {lag} --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),
-        ("transformer-snis", "--generator transformer --guidance snis --checkpoint {tr} "
-                             "--no-hnn-rollout --no-figures"),
-        ("dpf-snis-pinocchio", "--generator dpf --guidance snis --energy pinocchio "
-                               "--checkpoint {dpf} --no-hnn-rollout --no-figures"),
-        ("dpf-snis-sweep", f"--generator dpf --guidance snis --candidates {_csv(SWEEP)} "
-                           f"--policies {_csv(r.sweep_policies)} --checkpoint {{dpf}} "
-                           "--no-hnn-rollout"),
+        ("dpf-snis-sweep", f"--generator dpf --guidance snis {paper} --lam 1 --candidates "
+                           f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
+                           "{dpf} --no-hnn-rollout"),
     ]  # fmt: skip
     for name, options in evals:
         where = d / "eval" / name

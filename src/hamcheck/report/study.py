@@ -34,6 +34,20 @@ FIGURES = {  # eval run -> the figures results.md shows from it
 }  # fmt: skip
 
 
+#: (generator, guidance, eval run, energy setting) of the guided runs in claim 1's table.
+PAPER, LAGGED = "paper's (λ = 1, lag 1)", "lagged (λ = 1e4 for SNIS, lag 100)"
+GUIDED_RUNS = (
+    ("dpf", "gradient", "dpf-gradient", PAPER),
+    ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical", PAPER),
+    ("dpf", "snis", "dpf-snis", PAPER),
+    ("transformer", "gradient", "transformer-gradient", PAPER),
+    ("transformer", "snis", "transformer-snis", PAPER),
+    ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical-lag", LAGGED),
+    ("dpf", "snis", "dpf-snis-lag", LAGGED),
+    ("transformer", "snis", "transformer-snis-lag", LAGGED),
+)
+
+
 class Run:
     """One evaluation run's results.json, with lookups by method / policy / length."""
 
@@ -116,19 +130,19 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         "Paired ratio guided / unguided of medians over the same test trajectories and "
         "noise, all lengths, with 95 % bootstrap CIs. The unguided run is the same sampler "
         "with the same noise: DDIM (η = 0) for gradient guidance, SNIS with M = 1 for SNIS "
-        "(docs/evaluation.md).",
+        "(docs/evaluation.md). Two energies: the paper's settings (λ = 1, eq. 11 as written), "
+        "and the lagged energy that hamcheck eval uses by default (each row against one Euler "
+        'step of 100·Δt, λ = 1e4; docs/diffusion.md, "The energy lag").',
         "",
     ]
-    rows, flags_rmse, flags_hr = [], [], []
-    runs = [("dpf", "gradient", "dpf-gradient"),
-            ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical"),
-            ("dpf", "snis", "dpf-snis"), ("transformer", "gradient", "transformer-gradient"),
-            ("transformer", "snis", "transformer-snis")]  # fmt: skip
-    for kind, guidance, name in runs:
+    rows: list[list[str]] = []
+    flags: dict[str, tuple[list[bool | None], list[bool | None]]] = {}
+    for kind, guidance, name, setting in GUIDED_RUNS:
         run = _load(out, arm, name)
         if run is None:
             continue
         g, u = run.label("guided"), run.label("unguided")
+        flags_rmse, flags_hr = flags.setdefault(setting, ([], []))
         for policy in POLICIES:
             r_q = run.ratio(g, u, policy, "all", "rmse_q")
             r_h = run.ratio(g, u, policy, "all", "hamres_robust")
@@ -141,6 +155,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
                 [
                     kind,
                     guidance,
+                    setting,
                     policy,
                     f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
                     f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
@@ -155,6 +170,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         [
             "generator",
             "guidance",
+            "energy",
             "policy",
             "median RMSE_q unguided → guided",
             "RMSE_q ratio",
@@ -163,12 +179,15 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         ],
         rows,
     )
-    lines += [
-        "",
-        _verdict(flags_rmse, "guidance lowers RMSE_q"),
-        _verdict(flags_hr, "guidance lowers HamRes under the analytic oracle"),
-        "",
-    ]
+    lines.append("")
+    for setting, (flags_rmse, flags_hr) in flags.items():
+        lines += [
+            f"With the {setting} energy: "
+            + _verdict(flags_rmse, "guidance lowers RMSE_q")
+            + " "
+            + _verdict(flags_hr, "guidance lowers HamRes under the analytic oracle"),
+            "",
+        ]
     return lines
 
 
@@ -176,14 +195,12 @@ def seen_guided_check(out: Path, arm: str) -> list[str]:
     """Issue 6's acceptance check: sinusoidal torques, seen lengths, DPF."""
     lines = ["#### Sinusoidal torques at seen lengths (the shipped-checkpoint check)", ""]
     rows = []
-    for guidance, name in (("gradient", "dpf-gradient"),
-                           ("gradient (unit step x 50)", "dpf-gradient-practical"),
-                           ("snis", "dpf-snis")):  # fmt: skip
-        run = _load(out, arm, name)
+    for kind, guidance, name, setting in GUIDED_RUNS:
+        run = _load(out, arm, name) if kind == "dpf" else None
         if run is None:
             continue
         g, u = run.label("guided"), run.label("unguided")
-        cells = [f"dpf + {guidance}"]
+        cells = [f"dpf + {guidance}, {setting} energy"]
         for _, metric in METRICS:
             cells.append(_ratio(run.ratio(g, u, "sinusoidal", "seen", metric)))
         rows.append(cells)

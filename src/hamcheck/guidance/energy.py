@@ -13,9 +13,10 @@ whenever the states require grad, so ∇_S E includes the second-derivative term
 ``lag`` = k > 1 (not in the paper) compares every step i + k with one Euler step of size
 k·Δt from step i, under τ_i: E_k = Σ_i ‖s_{i+k} − s̃_{i+k}‖². At the simulator's Δt = 0.2 ms a
 one-step prediction barely moves a state, so for a rough sample E_1 measures its row-to-row
-noise whatever H is (docs/diffusion.md, "The energy lag"); over k·Δt the dynamics' own motion starts to count.
-Every row still enters (the windows overlap), so a gradient on E_k moves all rows.
-A lag longer than the trajectory is shortened to T−1 (one prediction, first to last row).
+noise whatever H is (docs/diffusion.md, "The energy lag"); over k·Δt the dynamics' own
+motion starts to count. Every row still enters (the windows overlap), so a gradient on E_k
+moves all rows. A lag longer than the trajectory is cut to T−1 (one prediction, first row to
+last).
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Where a guidance energy comes from: an HNN, any torch Hamiltonian, or a numpy oracle.
 
 Every source answers ``energy(q, p, tau, dt, lag=1) -> E [B]`` (eq. 11-12, physical units;
-``lag`` as in :mod:`hamcheck.guidance.energy`) on torch tensors [B, T, d]. :class:`TorchEnergy` is differentiable (gradient guidance, SNIS);
-:class:`NumpyEnergy` wraps an object with numpy ``energy/grad`` (the Pinocchio oracle) and is
-not, which SNIS does not need. :func:`resolve_energy` turns a user's spec into a source.
+``lag`` as in :mod:`hamcheck.guidance.energy`) on torch tensors [B, T, d].
+:class:`TorchEnergy` is differentiable (gradient guidance, SNIS); :class:`NumpyEnergy` wraps
+an object with numpy ``energy/grad`` (the Pinocchio oracle) and is not, which SNIS does not
+need. :func:`resolve_energy` turns a user's spec into a source.
 """
 
 from __future__ import annotations

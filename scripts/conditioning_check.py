@@ -1,12 +1,12 @@
 """How strongly does a generator's output follow its initial state?
 
-Samples 64 fresh 2dof test trajectories (sinusoidal torques, test seed 1000) of 100 rows from
-the shipped checkpoints and regresses row 50 on row 0 per coordinate. Over 10 ms the true
+Samples 64 fresh test trajectories of 100 rows (2dof unless ``--arm``; sinusoidal torques, test
+seed 1000) from the shipped checkpoints and regresses row 50 on row 0 per coordinate. Over 10 ms the true
 dynamics barely move, so MuJoCo's slope is 1.0: a slope well below 1 means the model pulls
 its samples towards typical states instead of continuing from the given one. It also prints
 the median RMSE_q over the 100 rows against MuJoCo, beside holding the first state still.
 
-    python scripts/conditioning_check.py [--dpf CKPT] [--transformer CKPT]
+    python scripts/conditioning_check.py [--arm 2dof|3dof] [--dpf CKPT] [--transformer CKPT]
 """
 
 import argparse
@@ -31,11 +31,12 @@ def median_rmse_q(pred: Trajectories, ref: Trajectories) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--arm", default="2dof")
     for kind in ("dpf", "transformer"):
         parser.add_argument(f"--{kind}", help=f"{kind} checkpoint (default: the shipped one)")
     args = parser.parse_args()
     torch.manual_seed(0)
-    test = hamcheck.data.simulate("2dof", "sinusoidal", n=64, length=100, seed=1000)
+    test = hamcheck.data.simulate(args.arm, "sinusoidal", n=64, length=100, seed=1000)
     print("row-50-on-row-0 slopes per coordinate (1.0 = follows the initial state)")
     print(f"  mujoco       q {np.round(slopes(test.q[:, 0], test.q[:, 50]), 2)}"
           f"  p {np.round(slopes(test.p[:, 0], test.p[:, 50]), 2)}")  # fmt: skip
@@ -43,8 +44,8 @@ def main() -> None:
                         test.tau, test.dt)  # fmt: skip
     print(f"  hold-still   median RMSE_q {median_rmse_q(held, test):.4f}")
     for kind in ("dpf", "transformer"):
-        checkpoint = getattr(args, kind) or shipped_checkpoint(kind, "2dof")
-        gen = registry.get("generators", kind).load("2dof", checkpoint)
+        checkpoint = getattr(args, kind) or shipped_checkpoint(kind, args.arm)
+        gen = registry.get("generators", kind).load(args.arm, checkpoint)
         request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=7)
         out = gen.sample(request)
         print(f"  {kind:<12} q {np.round(slopes(test.q[:, 0], out.q[:, 50]), 2)}"

@@ -120,6 +120,23 @@ def test_report_rebuilds_the_same_table(compared):
     assert "0.5 [0.5, 0.5]" in table
 
 
+def test_the_table_names_the_guided_settings():
+    results = {
+        "config": {"generator": "dpf", "guidance": "snis", "arm": "2dof", "n": 4},
+        "methods": [
+            {"label": "dpf+snis(M=1)", "role": "unguided", "guidance_options": {"m": 1}},
+            {
+                "label": "dpf+snis",
+                "role": "guided",
+                "guidance_options": {"m": 4, "lam": 10000.0, "lag": 100, "energy": "hnn.pt"},
+            },
+        ],
+    }
+    lines = format_table(results).splitlines()
+    assert lines[1] == "dpf+snis: m=4, lam=10000, lag=100"  # not the energy's path
+    assert not any(line.startswith("dpf+snis(M=1):") for line in lines)
+
+
 def test_interrupted_run_keeps_finished_groups(tmp_path):
     def stop(k):
         if k == 3:

@@ -53,6 +53,13 @@ def format_table(results: dict[str, Any]) -> str:
         f"[95% bootstrap CI]"
     )
     lines = [head]
+    guided = [m for m in results.get("methods", []) if m.get("role") == "guided"]
+    for m in guided:  # the settings, since hamcheck eval's SNIS defaults are not the paper's
+        options = {k: v for k, v in m.get("guidance_options", {}).items() if k != "energy"}
+        if options:
+            listed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                               for k, v in options.items())  # fmt: skip
+            lines.append(f"{m['label']}: {listed}")
     header = ["method", *(label for label, _ in TABLE_METRICS)]
     for policy in policies:
         for group in ("seen", "unseen"):

@@ -16,6 +16,9 @@ ASSETS = Path(__file__).resolve().parents[1] / "src" / "hamcheck" / "assets"
 
 
 DIFFUSION = ("dpf", "transformer")
+#: Arms whose DPF and Transformer ship (the 3dof HNN does not: assets/README.md).
+DIFFUSION_ARMS = ("2dof", "3dof")
+SHIPPED_DIFFUSION = [(arm, kind) for arm in DIFFUSION_ARMS for kind in DIFFUSION]
 
 
 def test_assets_are_small_and_documented():
@@ -35,18 +38,18 @@ def test_assets_are_small_and_documented():
             assert record["data"]["policy"] == "sinusoidal" and record["data"]["seed"] == 0
 
 
-@pytest.mark.parametrize("kind", DIFFUSION)
-def test_shipped_2dof_diffusion_models_sample_from_the_given_state(kind):
+@pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
+def test_shipped_diffusion_models_sample_from_the_given_state(arm, kind):
     """Right shapes, the exact first state, finite, deterministic, and closer to its own
     reference than to another trajectory's: it uses its initial state and torques."""
     from hamcheck import registry
     from hamcheck.metrics import rmse
     from hamcheck.types import SampleRequest, Trajectories
 
-    path = shipped_checkpoint(kind, "2dof")
+    path = shipped_checkpoint(kind, arm)
     assert path is not None
-    gen = registry.get("generators", kind).load("2dof", path)
-    fresh = hamcheck.data.simulate("2dof", "sinusoidal", n=8, length=200, seed=4242)
+    gen = registry.get("generators", kind).load(arm, path)
+    fresh = hamcheck.data.simulate(arm, "sinusoidal", n=8, length=200, seed=4242)
     request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=3)
     a, b = gen.sample(request), gen.sample(request)
     assert a.q.shape == fresh.q.shape and a.p.shape == fresh.p.shape
@@ -58,23 +61,31 @@ def test_shipped_2dof_diffusion_models_sample_from_the_given_state(kind):
     assert np.median(rmse(a, fresh)["q"]) < np.median(rmse(a, shuffled)["q"])
 
 
-@pytest.mark.parametrize("kind", DIFFUSION)
-def test_shipped_2dof_diffusion_models_follow_their_initial_state(kind):
-    """Row 50 regressed on row 0 over 32 fresh trajectories: over these 10 ms the arm barely
-    moves, so the slope is 1 for MuJoCo. The first shipped (absolute-latent, ε-prediction)
-    models scored 0.64-0.79 (DPF) and 0.06-0.28 (Transformer): they pulled samples towards
-    typical states (scripts/conditioning_check.py, docs/results.md)."""
+@pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
+def test_shipped_diffusion_models_follow_their_initial_state(arm, kind):
+    """Row 50 regressed on row 0 over 32 fresh trajectories, against MuJoCo's own slope on the
+    same trajectories. Over these 10 ms the positions barely move (MuJoCo's q slope is 1.00);
+    the momenta move more on 3dof (its p slopes are 0.91-1.01), hence the wider p tolerance.
+    The first shipped 2dof (absolute-latent, ε-prediction) models scored 0.64-0.79 (DPF) and
+    0.06-0.28 (Transformer): they pulled samples towards typical states
+    (scripts/conditioning_check.py, docs/results.md)."""
     from hamcheck import registry
     from hamcheck.types import SampleRequest
 
-    gen = registry.get("generators", kind).load("2dof", shipped_checkpoint(kind, "2dof"))
-    fresh = hamcheck.data.simulate("2dof", "sinusoidal", n=32, length=51, seed=4343)
+    gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
+    fresh = hamcheck.data.simulate(arm, "sinusoidal", n=32, length=51, seed=4343)
     request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=5)
     out = gen.sample(request)
-    first = np.concatenate([fresh.q[:, 0], fresh.p[:, 0]], -1)
-    row50 = np.concatenate([out.q[:, 50], out.p[:, 50]], -1)
-    slopes = [np.polyfit(first[:, j], row50[:, j], 1)[0] for j in range(first.shape[1])]
-    assert np.allclose(slopes, 1.0, atol=0.1), slopes
+
+    def slopes(q50, p50):
+        first = np.concatenate([fresh.q[:, 0], fresh.p[:, 0]], -1)
+        row50 = np.concatenate([q50, p50], -1)
+        return np.array([np.polyfit(first[:, j], row50[:, j], 1)[0] for j in range(row50.shape[1])])
+
+    model, mujoco = slopes(out.q[:, 50], out.p[:, 50]), slopes(fresh.q[:, 50], fresh.p[:, 50])
+    dof = fresh.q.shape[-1]
+    assert np.allclose(model[:dof], mujoco[:dof], atol=0.1), (model, mujoco)
+    assert np.allclose(model[dof:], mujoco[dof:], atol=0.25), (model, mujoco)
 
 
 @pytest.mark.slow
@@ -82,9 +93,10 @@ def test_shipped_checkpoints_were_trained_on_the_documented_data():
     """Re-simulate each documented training set: its hash is the one the checkpoint records."""
     from hamcheck.train.hnn import data_sha256
 
-    big = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=2000, length=1000, seed=0))
-    for kind in DIFFUSION:
-        assert load_checkpoint(ASSETS / "2dof" / f"{kind}.pt").config["data"]["sha256"] == big
+    for arm in DIFFUSION_ARMS:
+        big = data_sha256(hamcheck.data.simulate(arm, "sinusoidal", n=2000, length=1000, seed=0))
+        for kind in DIFFUSION:
+            assert load_checkpoint(ASSETS / arm / f"{kind}.pt").config["data"]["sha256"] == big
     small = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=400, length=1000, seed=0))
     assert load_checkpoint(ASSETS / "2dof" / "hnn.pt").config["data"]["sha256"] == small
 

@@ -16,7 +16,7 @@ ASSETS = Path(__file__).resolve().parents[1] / "src" / "hamcheck" / "assets"
 
 
 DIFFUSION = ("dpf", "transformer")
-#: Arms whose DPF and Transformer ship (the 3dof HNN does not: assets/README.md).
+#: Arms whose DPF and Transformer ship.
 DIFFUSION_ARMS = ("2dof", "3dof")
 SHIPPED_DIFFUSION = [(arm, kind) for arm in DIFFUSION_ARMS for kind in DIFFUSION]
 
@@ -97,21 +97,29 @@ def test_shipped_checkpoints_were_trained_on_the_documented_data():
         big = data_sha256(hamcheck.data.simulate(arm, "sinusoidal", n=2000, length=1000, seed=0))
         for kind in DIFFUSION:
             assert load_checkpoint(ASSETS / arm / f"{kind}.pt").config["data"]["sha256"] == big
+        if arm == "3dof":  # its HNN was trained on the same set
+            assert load_checkpoint(ASSETS / arm / "hnn.pt").config["data"]["sha256"] == big
     small = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=400, length=1000, seed=0))
     assert load_checkpoint(ASSETS / "2dof" / "hnn.pt").config["data"]["sha256"] == small
 
 
-def test_shipped_2dof_hnn_matches_the_oracle_on_fresh_trajectories():
+#: The shipped HNNs and bounds on their relative gradient errors (∂H/∂q, ∂H/∂p) on fresh
+#: trajectories, above what was measured: 2dof 3.1 % / 3.0 % held out; 3dof 2.4 % / 8.1 % held
+#: out and 1.8 % / 4.8 % on these states. The paper's MLP kinetic energy scores 32 % on 3dof.
+SHIPPED_HNN = [("2dof", 0.08, 0.08), ("3dof", 0.06, 0.15)]
+
+
+@pytest.mark.parametrize(("arm", "max_dq", "max_dp"), SHIPPED_HNN)
+def test_shipped_hnn_matches_the_oracle_on_fresh_trajectories(arm, max_dq, max_dp):
     from hamcheck.nn.hnn import HNNHamiltonian
 
-    path = shipped_checkpoint("hnn", "2dof")
+    path = shipped_checkpoint("hnn", arm)
     assert path is not None
-    learned = HNNHamiltonian.from_checkpoint(path, arm="2dof")
+    learned = HNNHamiltonian.from_checkpoint(path, arm=arm)
     # a seed the checkpoint never saw (it was trained on seed 0)
-    fresh = hamcheck.data.simulate("2dof", "sinusoidal", n=20, length=1000, seed=4242)
+    fresh = hamcheck.data.simulate(arm, "sinusoidal", n=20, length=1000, seed=4242)
     q, p = fresh.q[:, 1:-1:10], fresh.p[:, 1:-1:10]
     dq, dp = learned.grad(q, p)
-    gq, gp = PinocchioHamiltonian("2dof").grad(q, p)
-    # measured 3.1 % / 3.0 % on the held-out split; allow for another draw of states
-    assert relative_error(np.asarray(dq), gq) < 0.08
-    assert relative_error(np.asarray(dp), gp) < 0.08
+    gq, gp = PinocchioHamiltonian(arm).grad(q, p)
+    assert relative_error(np.asarray(dq), gq) < max_dq
+    assert relative_error(np.asarray(dp), gp) < max_dp

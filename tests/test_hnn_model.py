@@ -4,12 +4,15 @@ import numpy as np
 import pytest
 import torch
 
+from hamcheck.errors import InputError
 from hamcheck.nn.hnn import HNNArchitecture, HNNHamiltonian, SeparableHNN, hamiltonian_grad
 
+KINETIC = ("mlp", "quadratic", "mass")
 
-def _model(dof=2, seed=0, dtype=torch.float64):
+
+def _model(dof=2, seed=0, dtype=torch.float64, kinetic="mlp"):
     torch.manual_seed(seed)
-    m = SeparableHNN(HNNArchitecture(dof=dof, width=16, depth=2)).to(dtype)
+    m = SeparableHNN(HNNArchitecture(dof=dof, width=16, depth=2, kinetic=kinetic)).to(dtype)
     g = torch.Generator().manual_seed(seed)
     q = torch.randn(500, dof, generator=g, dtype=dtype) * 0.7 + 0.3
     p = torch.randn(500, dof, generator=g, dtype=dtype) * 3.0 - 1.0
@@ -26,8 +29,9 @@ def test_normalisation_is_stored_as_buffers():
     assert float(m.energy_scale) != 1.0
 
 
-def test_gradient_is_physical_and_matches_finite_differences():
-    m = _model()
+@pytest.mark.parametrize("kinetic", KINETIC)
+def test_gradient_is_physical_and_matches_finite_differences(kinetic):
+    m = _model(kinetic=kinetic)
     q = torch.tensor([[0.4, -0.2]], dtype=torch.float64)
     p = torch.tensor([[1.5, -2.0]], dtype=torch.float64)
     dq, dp = hamiltonian_grad(m, q, p)
@@ -42,8 +46,9 @@ def test_gradient_is_physical_and_matches_finite_differences():
         assert float(dp[0, j]) == pytest.approx(fd_p.item(), rel=1e-6, abs=1e-9)
 
 
-def test_separable_structure_v_depends_on_q_only():
-    m = _model()
+@pytest.mark.parametrize("kinetic", KINETIC)
+def test_separable_structure_v_depends_on_q_only(kinetic):
+    m = _model(kinetic=kinetic)
     g = torch.Generator().manual_seed(3)
     q = torch.randn(4, 2, dtype=torch.float64, generator=g)
     p1 = torch.randn(4, 2, dtype=torch.float64, generator=g)
@@ -78,10 +83,61 @@ def test_numpy_adapter_batched_and_consistent_with_torch():
         ham.grad(q[..., :2], p[..., :2])
 
 
-def test_torch_gradient_keeps_the_graph_for_guidance():
-    m = _model()
+@pytest.mark.parametrize("kinetic", KINETIC)
+def test_torch_gradient_keeps_the_graph_for_guidance(kinetic):
+    m = _model(kinetic=kinetic)
     q = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)
     p = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)
     dq, dp = hamiltonian_grad(m, q, p, create_graph=True)
     (dq.square().sum() + dp.square().sum()).backward()
     assert q.grad is not None and torch.isfinite(q.grad).all() and q.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("kinetic", ["quadratic", "mass"])
+@pytest.mark.parametrize("dof", [1, 2, 3])
+def test_structured_kinetic_energy_is_a_positive_quadratic_form_in_p(dof, kinetic):
+    m = _model(dof=dof, kinetic=kinetic, seed=4)
+    g = torch.Generator().manual_seed(5)
+    q = torch.randn(50, dof, dtype=torch.float64, generator=g)
+    p = 3 * torch.randn(50, dof, dtype=torch.float64, generator=g)
+    with torch.no_grad():
+        v = m(q, torch.zeros_like(p))
+        k1, k2, k_neg = m(q, p) - v, m(q, 2 * p) - v, m(q, -p) - v
+    assert (k1 > 0).all()  # A(q) = L Lᵀ with a positive diagonal: positive definite
+    torch.testing.assert_close(k2, 4 * k1, rtol=1e-10, atol=1e-12)  # degree 2 in p
+    torch.testing.assert_close(k_neg, k1, rtol=1e-10, atol=1e-12)
+    # ∂H/∂p = A(q) p is linear in p: Euler's identity p · ∂H/∂p = 2 K
+    _, dp = hamiltonian_grad(m, q, p)
+    torch.testing.assert_close((p * dp).sum(-1), 2 * k1, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("kinetic", ["quadratic", "mass"])
+def test_structured_kinetic_energy_matches_a_hand_built_cholesky_factor(kinetic):
+    m = _model(dof=2, kinetic=kinetic)
+    eps = m.kinetic.eps
+    zq = torch.zeros(1, 2, dtype=torch.float64)
+    zp = torch.tensor([0.7, -1.3], dtype=torch.float64)
+    with torch.no_grad():
+        a, b, c = m.kinetic.net(zq)[0].tolist()  # diagonal (a, b), then below it (c)
+        got = m.kinetic(zq, zp[None])[0, 0]
+    softplus = torch.nn.functional.softplus
+    d1, d2 = (float(softplus(torch.tensor(x, dtype=torch.float64))) + eps for x in (a, b))
+    lower = torch.tensor([[d1, 0.0], [c, d2]], dtype=torch.float64)
+    a_matrix = lower @ lower.T  # "quadratic": A = L Lᵀ; "mass": M = L Lᵀ, A = M⁻¹
+    if kinetic == "mass":
+        a_matrix = torch.linalg.inv(a_matrix)
+    expected = 0.5 * zp @ a_matrix @ zp
+    torch.testing.assert_close(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_unknown_kinetic_form_is_an_input_error():
+    with pytest.raises(InputError, match="kinetic form 'cubic'"):
+        HNNArchitecture(dof=2, width=8, depth=1, kinetic="cubic")
+
+
+def test_the_cli_offers_every_kinetic_form():
+    from hamcheck.cli.train import hnn
+    from hamcheck.nn.hnn import KINETIC_FORMS
+
+    (option,) = [p for p in hnn.params if p.name == "kinetic"]
+    assert tuple(option.type.choices) == KINETIC_FORMS

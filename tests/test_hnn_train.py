@@ -107,6 +107,25 @@ def test_resume_continues_identically(osc_data, tmp_path):
     other = simulate(Oscillator(dof=2), n=8, length=50, dt=5e-3, seed=9)
     with pytest.raises(InputError, match="other data"):
         train_hnn(other, preset, seed=1, arm=ARM, out=part, resume=True)
+    quadratic = get_preset("hnn", "tiny", epochs=4, kinetic="quadratic")
+    with pytest.raises(InputError, match=r"kinetic 'mlp' \(now 'quadratic'\); no resume"):
+        train_hnn(traj, quadratic, seed=1, arm=ARM, out=part, resume=True)
+
+
+def test_checkpoints_from_before_the_kinetic_option_load_and_resume_as_mlp(osc_data, tmp_path):
+    from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
+
+    _, traj = osc_data
+    preset = get_preset("hnn", "tiny", epochs=3)
+    path = tmp_path / "old.pt"
+    train_hnn(traj, preset, seed=1, arm=ARM, out=path, stop_after=2)
+    ckpt = load_checkpoint(path)
+    for section in ("preset", "architecture"):  # as written before the field existed
+        del ckpt.config[section]["kinetic"]
+    save_checkpoint(path, "hnn", ckpt.config, ckpt.tensors, ckpt.optimizer)
+    assert load_hnn(path)[0].arch.kinetic == "mlp"
+    resumed = train_hnn(traj, preset, seed=1, arm=ARM, out=path, resume=True)
+    assert resumed.config["training"]["epochs_done"] == 3
 
 
 def test_checkpoint_from_training_round_trips_and_carries_config(osc_data, tmp_path):
@@ -184,13 +203,20 @@ def test_accuracy_of_the_exact_hamiltonian_is_perfect():
     assert share[1] == 0.0 and 0 < share[0] == pytest.approx(off["vs_reference"]["rel_err_dH_dq"])
 
 
+# Measured (tiny preset, seed 2), relative error of ∂H/∂q, ∂H/∂p (untrained ~1):
+# mlp 0.12, 0.098; the structured forms (K quadratic in p, like the truth): quadratic 0.023,
+# 0.0058; mass 0.032, 0.0055.
 @pytest.mark.slow
-def test_hnn_learns_the_two_link_arm():
+@pytest.mark.parametrize(
+    ("kinetic", "max_dq", "max_dp"),
+    [("mlp", 0.3, 0.2), ("quadratic", 0.08, 0.03), ("mass", 0.08, 0.03)],
+)
+def test_hnn_learns_the_two_link_arm(kinetic, max_dq, max_dp):
     arm = TwoLinkArm()
     traj = simulate(arm, n=128, length=200, dt=1e-3, seed=0)
-    res = train_hnn(traj, get_preset("hnn", "tiny"), seed=2)
+    res = train_hnn(traj, get_preset("hnn", "tiny", kinetic=kinetic), seed=2)
+    assert res.model.arch.kinetic == kinetic
     v = res.val_targets
     acc = gradient_accuracy(HNNHamiltonian(res.model), v.q, v.p, v.qdot, v.force, v.tau, arm)
-    # Measured (tiny preset, seed 2): 0.13 (∂H/∂q), 0.075 (∂H/∂p); untrained ~1.
-    assert acc["vs_reference"]["rel_err_dH_dq"] < 0.3
-    assert acc["vs_reference"]["rel_err_dH_dp"] < 0.2
+    assert acc["vs_reference"]["rel_err_dH_dq"] < max_dq
+    assert acc["vs_reference"]["rel_err_dH_dp"] < max_dp

@@ -154,3 +154,11 @@ def test_verdicts_follow_the_stated_rule():
     assert _verdict([True, False, None], "x").startswith("**Holds partly**: x in 1 of 2")
     assert _verdict([False], "x").startswith("**Does not hold**")
     assert _verdict([None], "x").startswith("**No data**")
+
+
+def test_the_recipe_can_choose_the_hnn_kinetic_form(tmp_path):
+    by_name = {s.name: s for s in rp.stages("cpu", "3dof", tmp_path, only_train=True)}
+    train = by_name["train-hnn"].args
+    assert train[train.index("--kinetic") + 1] == rp.recipe("cpu", "3dof").hnn_kinetic
+    assert train[train.index("--data") + 1] == str(by_name["simulate"].output)  # hnn_n = train_n
+    assert "--kinetic" not in rp.stages("cpu", "2dof", tmp_path, only_train=True)[2].args

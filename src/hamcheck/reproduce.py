@@ -50,6 +50,7 @@ class Recipe:
     sweep_policies: tuple[str, ...]  # the SNIS M sweep is costly: fewer policies
     latency_batches: tuple[int, ...]
     latency_lengths: tuple[int, ...]
+    hnn_kinetic: str | None = None  # hamcheck train hnn --kinetic (None: the preset's)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -95,8 +96,13 @@ RECIPES: dict[str, dict[str, Recipe]] = {
         )
         for arm in ARMS
     },
-    # A 2-core CPU: each model under an hour. The 3dof HNN needs more data than the 2dof one.
-    "cpu": {"2dof": _CPU, "3dof": replace(_CPU, hnn_n=2000, hnn_epochs=60)},
+    # A 2-core CPU: each model under an hour. The 3dof HNN needs the quadratic kinetic energy
+    # (docs/hnn.md: an MLP of [p, q] stays at ~30 % error on ∂H/∂p) and the diffusion models'
+    # 2000 long trajectories (short ones leave it inaccurate late in a 1000-step test).
+    "cpu": {
+        "2dof": _CPU,
+        "3dof": replace(_CPU, hnn_n=2000, hnn_epochs=100, hnn_kinetic="quadratic"),
+    },
     # The paper's setting (Tables 1-3, 40k trajectories, N=100 per policy): for a GPU.
     "paper": {
         arm: replace(
@@ -167,10 +173,12 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
         )  # fmt: skip
     else:
         hnn_data = train
-    epochs = "" if r.hnn_epochs is None else f" --epochs {r.hnn_epochs}"
+    hnn_options = "" if r.hnn_epochs is None else f" --epochs {r.hnn_epochs}"
+    if r.hnn_kinetic is not None:
+        hnn_options += f" --kinetic {r.hnn_kinetic}"
     plan.append(
         Stage(arm, "train-hnn", _args(f"train hnn --data {{i}} --out {{o}} --preset {preset} "
-              f"--seed 0{epochs}", i=hnn_data, o=hnn), hnn, resumable=True)
+              f"--seed 0{hnn_options}", i=hnn_data, o=hnn), hnn, resumable=True)
     )  # fmt: skip
     for kind, path, steps in (("dpf", dpf, r.dpf_steps),
                               ("transformer", transformer, r.transformer_steps)):  # fmt: skip

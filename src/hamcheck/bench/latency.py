@@ -40,7 +40,11 @@ def _build(preset: str, hnn_preset: str, dof: int, m: int, device: str) -> dict[
 
     torch.manual_seed(0)
     hp = get_preset("hnn", hnn_preset)
-    hnn = SeparableHNN(HNNArchitecture(dof=dof, width=hp.width, depth=hp.depth)).eval().to(device)
+    hnn = (
+        SeparableHNN(HNNArchitecture(dof=dof, width=hp.width, depth=hp.depth, kinetic=hp.kinetic))
+        .eval()
+        .to(device)
+    )
     nets = {
         kind: DiffusionModel(kind, get_preset(kind, preset).architecture(dof, dof), dof, 2e-4)
         for kind in ("dpf", "transformer")

@@ -29,8 +29,16 @@ def train() -> None:
 @click.option(
     "--oracle/--no-oracle", default=True, help="Compare gradients with the Pinocchio oracle."
 )
+@click.option(
+    "--kinetic",
+    type=click.Choice(["mlp", "quadratic", "mass"]),
+    default=None,
+    help="Kinetic energy K: 'mlp', an MLP of [p, q] (the paper's; every preset's default); "
+    "'quadratic', ½ pᵀ L(q) L(q)ᵀ p; 'mass', ½ pᵀ (L(q) L(q)ᵀ)⁻¹ p (docs/hnn.md; the 3dof "
+    "arm needs a quadratic form).",
+)
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
-def hnn(data, out, preset, seed, epochs, resume, arm, oracle, progress) -> None:
+def hnn(data, out, preset, seed, epochs, resume, arm, oracle, kinetic, progress) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
@@ -38,7 +46,7 @@ def hnn(data, out, preset, seed, epochs, resume, arm, oracle, progress) -> None:
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     report = train_from_file(
-        data, out, preset, seed, epochs, resume, arm, oracle, progress, command
+        data, out, preset, seed, epochs, resume, arm, oracle, progress, command, kinetic
     )
     ref = report.get("vs_reference")
     line = f"wrote {out} and {report_path(out)}: vector-field R² {report['vector_field_r2']['mean']:.4f}"

@@ -1,6 +1,12 @@
 """Separable Hamiltonian neural network (paper Appendix A): H(q, p) = K([p, q]) + V(q).
 
-K and V are MLPs of CELU layers ending in a linear map to a scalar. The networks see
+K and V are MLPs of CELU layers ending in a linear map to a scalar (``kinetic="mlp"``, the
+paper's). ``kinetic="quadratic"`` gives K the form of every mechanical kinetic energy instead,
+K = ½ pᵀ A(q) p with A = L Lᵀ positive definite and L an MLP of q (a Cholesky factor): a
+plain MLP of [p, q] learns ½ pᵀ M(q)⁻¹ p poorly when M is badly conditioned and its stiff
+direction turns with q (the 3dof arm's spin about the capsule's axis). ``kinetic="mass"``
+learns M(q) = L Lᵀ instead and solves for M⁻¹ p (docs/hnn.md compares the three). The
+networks see
 normalised inputs (training statistics stored as buffers, so they travel with the weights),
 but :meth:`SeparableHNN.forward` takes and returns *physical* quantities: autograd through the
 normalisation gives the gradient of the physical H w.r.t. physical q and p.
@@ -29,6 +35,7 @@ from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint
 
 TorchEnergy = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 KIND = "hnn"  # the checkpoint kind
+KINETIC_FORMS = ("mlp", "quadratic", "mass")
 
 
 @dataclass(frozen=True)
@@ -39,21 +46,68 @@ class HNNArchitecture:
     width: int
     depth: int
     activation: str = "celu"
+    # "mlp": K([p, q]) (paper); "quadratic": ½ pᵀ L(q) L(q)ᵀ p; "mass": ½ pᵀ (L(q) L(q)ᵀ)⁻¹ p
+    kinetic: str = "mlp"
+
+    def __post_init__(self) -> None:
+        if self.kinetic not in KINETIC_FORMS:
+            raise InputError(
+                f"unknown HNN kinetic form {self.kinetic!r}; choose one of "
+                f"{', '.join(KINETIC_FORMS)}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def _mlp(n_in: int, width: int, depth: int) -> nn.Sequential:
+def _mlp(n_in: int, width: int, depth: int, n_out: int = 1) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i in range(depth):
         layers += [nn.Linear(n_in if i == 0 else width, width), nn.CELU()]
-    layers.append(nn.Linear(width, 1))
+    layers.append(nn.Linear(width, n_out))
     return nn.Sequential(*layers)
 
 
+class CholeskyKinetic(nn.Module):
+    """K = ½ ẑ_pᵀ A ẑ_p from a lower-triangular L(ẑ_q) whose diagonal is softplus(·) + ``eps``.
+
+    ``inverse=False`` ("quadratic"): A = L Lᵀ, so K = ½ |Lᵀ ẑ_p|² (the network learns M⁻¹).
+    ``inverse=True`` ("mass"): L Lᵀ is the mass matrix, K = ½ |L⁻¹ ẑ_p|² by a triangular
+    solve: M(q) stays smooth (trigonometric in q) where M⁻¹ blows up near a singularity.
+    The MLP emits d diagonal entries, then the d(d−1)/2 below the diagonal (row-major).
+    K is exactly quadratic in ẑ_p and zero at p = 0, so ẑ_p here is p / p_std, unshifted.
+    """
+
+    def __init__(self, dof: int, width: int, depth: int, inverse: bool = False) -> None:
+        super().__init__()
+        self.dof, self.inverse = dof, inverse
+        # The floor keeps L invertible; for "mass" it caps the normalised M⁻¹ at 1/eps².
+        self.eps = 1e-4 if inverse else 1e-3
+        self.net = _mlp(dof, width, depth, n_out=dof * (dof + 1) // 2)
+        rows, cols = torch.tril_indices(dof, dof, offset=-1)
+        self.register_buffer("_below", rows * dof + cols, persistent=False)
+
+    def factor(self, zq: torch.Tensor) -> torch.Tensor:
+        """L [..., d, d] at normalised positions ẑ_q [..., d]."""
+        d = self.dof
+        out = self.net(zq)
+        diag = nn.functional.softplus(out[..., :d]) + self.eps
+        flat = torch.zeros(*out.shape[:-1], d * d, dtype=out.dtype, device=out.device)
+        flat = flat.scatter(-1, self._below.expand(*out.shape[:-1], -1), out[..., d:])
+        return flat.reshape(*out.shape[:-1], d, d) + torch.diag_embed(diag)
+
+    def forward(self, zq: torch.Tensor, zp: torch.Tensor) -> torch.Tensor:
+        lower = self.factor(zq)
+        if self.inverse:
+            u = torch.linalg.solve_triangular(lower, zp.unsqueeze(-1), upper=False)[..., 0]
+        else:
+            u = (lower * zp.unsqueeze(-1)).sum(-2)  # Lᵀ ẑ_p
+        return 0.5 * u.square().sum(-1, keepdim=True)
+
+
 class SeparableHNN(nn.Module):
-    """H(q, p) = scale * (K([ẑ_p, ẑ_q]) + V(ẑ_q)) with ẑ = (x - mean) / std.
+    """H(q, p) = scale * (K([ẑ_p, ẑ_q]) + V(ẑ_q)) with ẑ = (x - mean) / std (or, for the
+    "quadratic" and "mass" kinetic forms, K = :class:`CholeskyKinetic` of ẑ_q and p / p_std).
 
     ``energy_scale`` puts the network's O(1) output into physical units (J) so that, at
     initialisation, the physical gradients already have the magnitude of the targets; the
@@ -66,7 +120,10 @@ class SeparableHNN(nn.Module):
             raise ValueError(f"unsupported activation {arch.activation!r} (only 'celu')")
         self.arch = arch
         d = arch.dof
-        self.kinetic = _mlp(2 * d, arch.width, arch.depth)
+        if arch.kinetic in ("quadratic", "mass"):
+            self.kinetic = CholeskyKinetic(d, arch.width, arch.depth, arch.kinetic == "mass")
+        else:
+            self.kinetic = _mlp(2 * d, arch.width, arch.depth)
         self.potential = _mlp(d, arch.width, arch.depth)
         self.register_buffer("q_mean", torch.zeros(d))
         self.register_buffer("q_std", torch.ones(d))
@@ -118,8 +175,11 @@ class SeparableHNN(nn.Module):
     def forward(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         """Physical H for states q, p [..., d] -> [...] (computed in the model's dtype)."""
         zq = (q.to(self.dtype) - self.q_mean) / self.q_std
-        zp = (p.to(self.dtype) - self.p_mean) / self.p_std
-        k = self.kinetic(torch.cat([zp, zq], dim=-1))
+        if self.arch.kinetic != "mlp":
+            k = self.kinetic(zq, p.to(self.dtype) / self.p_std)
+        else:
+            zp = (p.to(self.dtype) - self.p_mean) / self.p_std
+            k = self.kinetic(torch.cat([zp, zq], dim=-1))
         v = self.potential(zq)
         return self.energy_scale * (k + v).squeeze(-1)
 

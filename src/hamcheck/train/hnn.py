@@ -213,7 +213,7 @@ def train_hnn(
     q, p, qdot, force = train_t.tensors(dtype)
     val_tensors = val_t.tensors(dtype)
 
-    arch = HNNArchitecture(dof=dof, width=preset.width, depth=preset.depth)
+    arch = HNNArchitecture(dof=dof, width=preset.width, depth=preset.depth, kinetic=preset.kinetic)
     model = _seeded_model(arch, seed, dtype)
     model.set_normalisation(q, p, qdot, force)
     sigma_q = target_scales(qdot, preset.scale_floor)
@@ -335,13 +335,23 @@ def _save(out, model, optimizer, cfg) -> None:
     save_checkpoint(out, KIND, cfg, model.state_dict(), optimizer.state_dict())
 
 
+REQUIRED_PRESET_FIELDS = ("name", "width", "depth", "batch_size", "epochs", "lr")
+
+
 def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: int) -> None:
     cfg = ckpt.config
     if cfg["data"]["sha256"] != data_hash:
         raise InputError(f"{ckpt.path} was trained on other data (data hash differs): no resume")
-    if cfg["preset"] != preset.to_dict():
+    # A checkpoint written before a preset field existed had that field's default.
+    saved = {**HNNPreset(**{k: cfg["preset"][k] for k in REQUIRED_PRESET_FIELDS}).to_dict(),
+             **cfg["preset"]}  # fmt: skip
+    if saved != preset.to_dict():
+        ours = preset.to_dict()
+        differ = ", ".join(f"{k} {saved.get(k)!r} (now {v!r})" for k, v in ours.items()
+                           if saved.get(k) != v)  # fmt: skip
         raise InputError(
-            f"{ckpt.path} was trained with preset {cfg['preset']['name']!r} and other settings"
+            f"{ckpt.path} was trained with preset {cfg['preset']['name']!r} and other "
+            f"settings: {differ}; no resume"
         )
     if cfg["training"]["seed"] != seed:
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")

@@ -63,12 +63,15 @@ def train_and_report(
     progress: bool = False,
     command: str | None = None,
     data_info: dict[str, Any] | None = None,
+    kinetic: str | None = None,
 ) -> dict[str, Any]:
-    """Train, write the checkpoint ``out`` and its accuracy report; return the report."""
+    """Train, write the checkpoint ``out`` and its accuracy report; return the report.
+
+    ``kinetic`` overrides the preset's kinetic-energy form (None: the preset's)."""
     out = Path(out)
     result = train_hnn(
         traj,
-        get_preset("hnn", preset),
+        get_preset("hnn", preset, kinetic=kinetic),
         seed=seed,
         arm=arm,
         out=out,
@@ -136,6 +139,7 @@ def train_from_file(
     use_oracle: bool,
     progress: bool,
     command: str | None,
+    kinetic: str | None = None,
 ) -> dict[str, Any]:
     """What the CLI runs: read the HDF5 dataset, resolve the arm, train and report."""
     data = Path(data)
@@ -173,4 +177,5 @@ def train_from_file(
         progress=progress,
         command=command,
         data_info={"path": str(data), "file_sha256": file_sha256(data)},
+        kinetic=kinetic,
     )

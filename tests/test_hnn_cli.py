@@ -31,9 +31,12 @@ def test_missing_data_is_one_line_exit_2(tmp_path):
     assert r.stderr.strip().count("\n") == 0 and "does not exist" in r.stderr
 
 
-def test_bad_preset_is_a_usage_error(tmp_path):
-    r = run_hamcheck("train", "hnn", "--data", "d.h5", "--out", "x.pt", "--preset", "huge")
-    assert r.returncode == 2 and "huge" in r.stderr
+@pytest.mark.parametrize(("option", "value"), [("--preset", "huge"), ("--kinetic", "cubic")])
+def test_a_bad_choice_is_one_line_exit_2(tmp_path, option, value):
+    r = run_hamcheck("train", "hnn", "--data", "d.h5", "--out", "x.pt", option, value)
+    assert r.returncode == 2 and f"Invalid value for '{option}': '{value}'" in r.stderr
+    assert r.stderr.strip().count("\n") == 0, r.stderr
+    assert "see 'hamcheck train hnn --help'" in r.stderr
 
 
 @pytest.mark.slow

@@ -149,4 +149,5 @@ def test_cli_simulate_bad_input_is_one_line_and_exit_2(tmp_path, cli, args, mess
     )
     assert res.returncode == 2, res.stderr
     assert message in res.stderr and "Traceback" not in res.stderr
+    assert res.stderr.strip().count("\n") == 0, res.stderr
     assert not out.exists()

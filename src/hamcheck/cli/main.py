@@ -60,6 +60,10 @@ def cli(ctx: click.Context, debug: bool) -> None:
     ctx.obj["debug"] = debug
 
 
+# click >= 8.2 raises this (a UsageError whose message is the help) for a bare group.
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: bad input becomes one line on stderr and exit code 2."""
     args = sys.argv[1:] if argv is None else argv
@@ -69,6 +73,13 @@ def main(argv: list[str] | None = None) -> None:
     except click.exceptions.Abort:
         click.echo("hamcheck: interrupted", err=True)
         sys.exit(130)
+    except click.UsageError as exc:  # a bad option or value: one line too, not click's three
+        if isinstance(exc, _NO_ARGS_IS_HELP):  # bare ``hamcheck``/``hamcheck train``: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        where = f"; see '{exc.ctx.command_path} --help'" if exc.ctx is not None else ""
+        click.echo(f"hamcheck: error: {exc.format_message().rstrip('.')}{where}", err=True)
+        sys.exit(2)
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)

@@ -1,13 +1,14 @@
 """Does the lagged guidance energy rank a generator's samples by their error against MuJoCo?
 
-Draws 3 samples (seeds 0-2) for each of 32 fresh 2dof sinusoidal test trajectories of 300 rows
+Draws 3 samples (seeds 0-2) for each of 32 fresh sinusoidal test trajectories of 300 rows
 from the shipped DPF and Transformer, scores each by its lag-100 energy under the shipped HNN
 and by RMSE_q against MuJoCo, and prints the Spearman correlation of the two (pooled, and
 within each request: is the lower-energy seed the more accurate one?) and how much the
 samples of one request differ (median over requests of std/median RMSE_q). SNIS can only gain
-where the energy ranks candidates well *and* the candidates differ.
+where the energy ranks candidates well *and* the candidates differ. It also prints the share
+of the energy that its position residual makes up, and how well that part alone ranks.
 
-    python scripts/energy_ranking_check.py [--lag 100]
+    python scripts/energy_ranking_check.py [--lag 100] [--arm 3dof]
 """
 
 import argparse
@@ -19,6 +20,7 @@ from scipy.stats import spearmanr
 import hamcheck.data
 from hamcheck import registry
 from hamcheck.evaluate import shipped_checkpoint
+from hamcheck.guidance.energy import one_step_predictions
 from hamcheck.guidance.sources import resolve_energy
 from hamcheck.metrics import rmse
 from hamcheck.types import SampleRequest
@@ -27,28 +29,38 @@ from hamcheck.types import SampleRequest
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lag", type=int, default=100)
+    parser.add_argument("--arm", default="2dof")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    test = hamcheck.data.simulate("2dof", "sinusoidal", n=32, length=300, seed=1234)
-    source = resolve_energy(str(shipped_checkpoint("hnn", "2dof")))
+    arm = args.arm
+    test = hamcheck.data.simulate(arm, "sinusoidal", n=32, length=300, seed=1234)
+    source = resolve_energy(str(shipped_checkpoint("hnn", arm)))
 
     def as_t(a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(a, dtype=torch.float32)
 
     for kind in ("dpf", "transformer"):
-        gen = registry.get("generators", kind).load("2dof", shipped_checkpoint(kind, "2dof"))
-        energies, errors = [], []
+        gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
+        energies, q_parts, errors = [], [], []
         for seed in range(3):
             request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=seed)
             out = gen.sample(request)
-            e = source.energy(as_t(out.q), as_t(out.p), as_t(out.tau), out.dt, lag=args.lag)
+            q, p, tau = as_t(out.q), as_t(out.p), as_t(out.tau)
+            e = source.energy(q, p, tau, out.dt, lag=args.lag)
+            q_pred, _ = one_step_predictions(q, p, tau, out.dt, source.hamiltonian, args.lag)
+            q_part = (q[:, q.shape[1] - q_pred.shape[1] :] - q_pred).square().sum((-1, -2))
             energies.append(e.detach().numpy())
+            q_parts.append(q_part.detach().numpy())
             errors.append(rmse(out, test)["q"])
         e, r = np.stack(energies), np.stack(errors)  # [seeds, requests]
+        eq = np.stack(q_parts)
         within = np.mean([spearmanr(e[:, i], r[:, i])[0] for i in range(e.shape[1])])
         print(f"{kind:<12} median RMSE_q {np.median(r):.4f}  Spearman(E, RMSE_q) pooled "
               f"{spearmanr(e.ravel(), r.ravel())[0]:.2f}, within a request {within:.2f}  "
               f"spread of RMSE_q over seeds {np.median(r.std(0)) / np.median(r):.2f}")  # fmt: skip
+        within_q = np.mean([spearmanr(eq[:, i], r[:, i])[0] for i in range(eq.shape[1])])
+        print(f"{'':<12} position residual: {np.median(eq / e):.1%} of E (median); alone, "
+              f"Spearman with RMSE_q within a request {within_q:.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

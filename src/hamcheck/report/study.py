@@ -24,6 +24,7 @@ PUBLISHED = {
 POLICIES = ("sinusoidal", "gp", "spline", "zero")
 METRICS = (
     ("RMSE_q", "rmse_q"),
+    ("RMSE_p", "rmse_p"),
     ("HamRes (HNN)", "hamres_robust"),
     ("HamRes (oracle)", "hamres_oracle"),
 )
@@ -145,6 +146,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         flags_rmse, flags_hr = flags.setdefault(setting, ([], []))
         for policy in POLICIES:
             r_q = run.ratio(g, u, policy, "all", "rmse_q")
+            r_p = run.ratio(g, u, policy, "all", "rmse_p")
             r_h = run.ratio(g, u, policy, "all", "hamres_robust")
             r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
             if r_q is None:
@@ -160,6 +162,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
                     f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
                     f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
                     _ratio(r_q),
+                    _ratio(r_p),
                     _ratio(r_h),
                     _ratio(r_o),
                 ]
@@ -174,6 +177,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
             "policy",
             "median RMSE_q unguided → guided",
             "RMSE_q ratio",
+            "RMSE_p ratio",
             "HamRes (HNN) ratio",
             "HamRes (oracle) ratio",
         ],

@@ -228,6 +228,9 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
                          "--no-hnn-rollout --no-figures"),
         ("transformer-snis-lag", f"--generator transformer --guidance snis {lag} --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),
+        ("dpf-snis-sweep-lag", f"--generator dpf --guidance snis {lag} --candidates "
+                               f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
+                               "{dpf} --no-hnn-rollout --no-figures"),
         ("dpf-snis-sweep", f"--generator dpf --guidance snis {paper} --lam 1 --candidates "
                            f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
                            "{dpf} --no-hnn-rollout"),

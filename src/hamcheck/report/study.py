@@ -291,18 +291,29 @@ def policies_section(out: Path, arm: str) -> list[str]:
     return lines + _table(["method", "metric", *POLICIES], rows) + [""]
 
 
+#: The M sweeps (claim 4): eval run and energy setting.
+SWEEPS = (("dpf-snis-sweep", PAPER), ("dpf-snis-sweep-lag", LAGGED))
+
+
 def sweep_section(out: Path, arm: str) -> list[str]:
     lines = ["### 4. SNIS against the number of candidates M", ""]
-    run = _load(out, arm, "dpf-snis-sweep")
-    if run is None:
+    finished = [(run, setting) for name, setting in SWEEPS if (run := _load(out, arm, name))]
+    if not finished:
         return [*lines, "No sweep finished.", ""]
-    base = run.label("unguided")
-    policy = run.data["config"]["policies"][0]
+    policy = finished[0][0].data["config"]["policies"][0]
     lines += [
         f"DPF, {policy} torques, all lengths; ratios against M = 1 (the same sampler and "
         "noise with nothing to choose); seconds per trajectory from the timed calls.",
         "",
     ]
+    for run, setting in finished:
+        lines += [f"With the {setting} energy:", "", *_sweep_table(run)]
+    return lines
+
+
+def _sweep_table(run: Run) -> list[str]:
+    base = run.label("unguided")
+    policy = run.data["config"]["policies"][0]
     rows = []
     for m in sorted(x["candidates"] for x in run.data["methods"] if x.get("candidates")):
         label = next(x["label"] for x in run.data["methods"] if x.get("candidates") == m)
@@ -314,7 +325,7 @@ def sweep_section(out: Path, arm: str) -> list[str]:
         cells.append(_g(run.median(label, policy, "all", "seconds")))
         rows.append(cells)
     header = ["M", *(f"{name} (ratio)" for name, _ in METRICS), "s / trajectory"]
-    return lines + _table(header, rows) + [""]
+    return [*_table(header, rows), ""]
 
 
 def latency_section(out: Path, arm: str) -> list[str]:

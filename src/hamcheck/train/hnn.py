@@ -15,7 +15,7 @@ import hashlib
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -335,16 +335,13 @@ def _save(out, model, optimizer, cfg) -> None:
     save_checkpoint(out, KIND, cfg, model.state_dict(), optimizer.state_dict())
 
 
-REQUIRED_PRESET_FIELDS = ("name", "width", "depth", "batch_size", "epochs", "lr")
-
-
 def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: int) -> None:
     cfg = ckpt.config
     if cfg["data"]["sha256"] != data_hash:
         raise InputError(f"{ckpt.path} was trained on other data (data hash differs): no resume")
     # A checkpoint written before a preset field existed had that field's default.
-    saved = {**HNNPreset(**{k: cfg["preset"][k] for k in REQUIRED_PRESET_FIELDS}).to_dict(),
-             **cfg["preset"]}  # fmt: skip
+    defaults = {f.name: f.default for f in fields(HNNPreset) if f.default is not MISSING}
+    saved = {**defaults, **cfg["preset"]}
     if saved != preset.to_dict():
         ours = preset.to_dict()
         differ = ", ".join(f"{k} {saved.get(k)!r} (now {v!r})" for k, v in ours.items()

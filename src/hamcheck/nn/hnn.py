@@ -120,10 +120,10 @@ class SeparableHNN(nn.Module):
             raise ValueError(f"unsupported activation {arch.activation!r} (only 'celu')")
         self.arch = arch
         d = arch.dof
-        if arch.kinetic in ("quadratic", "mass"):
-            self.kinetic = CholeskyKinetic(d, arch.width, arch.depth, arch.kinetic == "mass")
-        else:
+        if arch.kinetic == "mlp":
             self.kinetic = _mlp(2 * d, arch.width, arch.depth)
+        else:  # "quadratic" or "mass"
+            self.kinetic = CholeskyKinetic(d, arch.width, arch.depth, arch.kinetic == "mass")
         self.potential = _mlp(d, arch.width, arch.depth)
         self.register_buffer("q_mean", torch.zeros(d))
         self.register_buffer("q_std", torch.ones(d))
@@ -175,11 +175,11 @@ class SeparableHNN(nn.Module):
     def forward(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         """Physical H for states q, p [..., d] -> [...] (computed in the model's dtype)."""
         zq = (q.to(self.dtype) - self.q_mean) / self.q_std
-        if self.arch.kinetic != "mlp":
-            k = self.kinetic(zq, p.to(self.dtype) / self.p_std)
-        else:
+        if self.arch.kinetic == "mlp":
             zp = (p.to(self.dtype) - self.p_mean) / self.p_std
             k = self.kinetic(torch.cat([zp, zq], dim=-1))
+        else:
+            k = self.kinetic(zq, p.to(self.dtype) / self.p_std)
         v = self.potential(zq)
         return self.energy_scale * (k + v).squeeze(-1)
 

@@ -40,7 +40,7 @@ class HNNPreset:
     normalize_targets: bool = True
     scale_floor: float = 0.1
     dtype: str = "float32"
-    kinetic: str = "mlp"  # HNNArchitecture.kinetic: "mlp" (paper) or "quadratic"
+    kinetic: str = "mlp"  # HNNArchitecture.kinetic: "mlp" (paper), "quadratic" or "mass"
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

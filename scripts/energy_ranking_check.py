@@ -6,7 +6,10 @@ and by RMSE_q against MuJoCo, and prints the Spearman correlation of the two (po
 within each request: is the lower-energy seed the more accurate one?) and how much the
 samples of one request differ (median over requests of std/median RMSE_q). SNIS can only gain
 where the energy ranks candidates well *and* the candidates differ. It also prints the share
-of the energy that its position residual makes up, and how well that part alone ranks.
+of the energy that its position residual makes up, how well that part alone ranks, how well
+the ``momentum`` form of the energy ranks (hamcheck.guidance.energy), and two facts about the
+samples: the cosine between a sample's displacement (row 1 to the last) and MuJoCo's, and
+RMSE_q of holding the first state still.
 
     python scripts/energy_ranking_check.py [--lag 100] [--arm 3dof]
 """
@@ -23,7 +26,7 @@ from hamcheck.evaluate import shipped_checkpoint
 from hamcheck.guidance.energy import one_step_predictions
 from hamcheck.guidance.sources import resolve_energy
 from hamcheck.metrics import rmse
-from hamcheck.types import SampleRequest
+from hamcheck.types import SampleRequest, Trajectories
 
 
 def main() -> None:
@@ -41,7 +44,7 @@ def main() -> None:
 
     for kind in ("dpf", "transformer"):
         gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
-        energies, q_parts, errors = [], [], []
+        energies, q_parts, errors, momentum, cosines = [], [], [], [], []
         for seed in range(3):
             request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=seed)
             out = gen.sample(request)
@@ -50,6 +53,13 @@ def main() -> None:
             q_pred, _ = one_step_predictions(q, p, tau, out.dt, source.hamiltonian, args.lag)
             q_part = (q[:, q.shape[1] - q_pred.shape[1] :] - q_pred).square().sum((-1, -2))
             energies.append(e.detach().numpy())
+            e_m = source.energy(q, p, tau, out.dt, lag=args.lag, form="momentum")
+            momentum.append(e_m.detach().numpy())
+            moved, truth = out.q[:, -1] - out.q[:, 1], test.q[:, -1] - test.q[:, 1]
+            cosines.append(
+                (moved * truth).sum(-1)
+                / (np.linalg.norm(moved, axis=-1) * np.linalg.norm(truth, axis=-1))
+            )
             q_parts.append(q_part.detach().numpy())
             errors.append(rmse(out, test)["q"])
         e, r = np.stack(energies), np.stack(errors)  # [seeds, requests]
@@ -61,6 +71,13 @@ def main() -> None:
         within_q = np.mean([spearmanr(eq[:, i], r[:, i])[0] for i in range(eq.shape[1])])
         print(f"{'':<12} position residual: {np.median(eq / e):.1%} of E (median); alone, "
               f"Spearman with RMSE_q within a request {within_q:.2f}")  # fmt: skip
+        em = np.stack(momentum)
+        within_m = np.mean([spearmanr(em[:, i], r[:, i])[0] for i in range(em.shape[1])])
+        print(f"{'':<12} momentum form: Spearman with RMSE_q within a request {within_m:.2f}; "
+              f"displacement cosine with MuJoCo's (median) {np.median(cosines):.2f}")  # fmt: skip
+    held = Trajectories(*(np.repeat(x[:, :1], test.length, axis=1) for x in (test.q, test.p)),
+                        test.tau, test.dt)  # fmt: skip
+    print(f"holding the first state still: median RMSE_q {np.median(rmse(held, test)['q']):.4f}")
 
 
 if __name__ == "__main__":

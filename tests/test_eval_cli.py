@@ -116,6 +116,14 @@ def test_json_output(plugin_env, tmp_path):
         (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO], "energy lag must be"),
         (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO[:2], "--lag", "0"], "energy lag"),
         (["--generator", PLUGIN, "--guidance", "none", "--lag", "5"], "takes no --lag"),
+        (
+            ["--generator", PLUGIN, "--guidance", "none", "--energy-form", "momentum"],
+            "takes no --energy-form",
+        ),
+        (
+            ["--generator", PLUGIN, "--guidance", "snis", "--energy-form", "speed"],
+            "Invalid value for '--energy-form'",
+        ),
     ],
 )
 def test_bad_input_one_line_exit_2(plugin_env, tmp_path, args, message):

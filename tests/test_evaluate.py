@@ -181,6 +181,11 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(guidance="halve", energy="pinocchio", eta=0.1), "guidance 'halve' takes no --eta"),
         (dict(guidance="halve", energy="pinocchio", lag=3), "guidance 'halve' takes no --lag"),
         (dict(guidance="none", lag=3), "guidance 'none' takes no --lag"),
+        (dict(guidance="none", energy_form="momentum"), "guidance 'none' takes no --energy-form"),
+        (
+            dict(guidance="halve", energy="pinocchio", energy_form="momentum"),
+            "guidance 'halve' takes no --energy-form",
+        ),
         (
             dict(guidance="halve", energy="pinocchio", guidance_options={"colour": 1}),
             "guidance 'halve' has no option 'colour'",
@@ -279,6 +284,16 @@ def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
     assert plan._guidance(method).lag == 7 and method.guidance_options["lag"] == 7
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
     assert default._guidance(default.methods[-1]).lag == evaluate.DEFAULT_LAG
+
+
+@pytest.mark.parametrize("guidance", ["snis", "gradient"])
+def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
+    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, energy_form="momentum"))
+    method = plan.methods[-1]
+    assert plan._guidance(method).form == "momentum"
+    assert method.guidance_options["form"] == "momentum"
+    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    assert default._guidance(default.methods[-1]).form == "state"  # eq. 11 unless asked
 
 
 @pytest.mark.parametrize(

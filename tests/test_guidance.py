@@ -37,13 +37,17 @@ def generators(tmp_path_factory, data):
     }
 
 
-def energy_of(traj, lag: int = 1) -> np.ndarray:
+def energy_of(traj, lag: int = 1, form: str = "state") -> np.ndarray:
     """E of eq. 11-12 under the toy H, evaluated independently of the guidance code
-    (``lag`` k: row i + k against one Euler step of k·Δt from row i)."""
+    (``lag`` k: row i + k against one Euler step of k·Δt from row i; ``form="momentum"``:
+    the position half as (q_{i+k} − q_i)/(k·Δt) against p_i, the toy's M being 1)."""
     k, h = lag, lag * traj.dt
     q_pred = traj.q[:, :-k] + h * traj.p[:, :-k]
     p_pred = traj.p[:, :-k] + h * (traj.tau[:, :-k] - traj.q[:, :-k])
-    return ((traj.q[:, k:] - q_pred) ** 2).sum((1, 2)) + ((traj.p[:, k:] - p_pred) ** 2).sum((1, 2))
+    r_q = traj.q[:, k:] - q_pred
+    if form == "momentum":
+        r_q = r_q / h
+    return (r_q**2).sum((1, 2)) + ((traj.p[:, k:] - p_pred) ** 2).sum((1, 2))
 
 
 def test_registry_names():
@@ -156,6 +160,29 @@ def test_snis_with_a_lag_lowers_the_lagged_energy(generators, data):
     guided = gen.sample(request, guidance)
     assert guidance.settings()["lag"] == 4
     assert energy_of(guided, lag=4).mean() < energy_of(plain, lag=4).mean()
+
+
+@pytest.mark.parametrize("source", ["torch", "numpy"])
+def test_snis_with_the_momentum_form_lowers_that_energy(generators, data, source):
+    # The numpy source needs mass_matrix for this form: the toy's M is the identity.
+    class WithMass(NumpyQuadratic):
+        def mass_matrix(self, q):
+            return np.broadcast_to(np.eye(q.shape[-1]), (*q.shape, q.shape[-1]))
+
+    energy = quadratic_h if source == "torch" else WithMass()
+    gen = generators["dpf"]()
+    request = request_from(data, n=8, length=20, seed=7)
+    plain = gen.sample(request, SNISGuidance(energy, m=1, lag=4, form="momentum"))
+    guidance = SNISGuidance(energy, m=8, lam=5.0, lag=4, form="momentum")
+    guided = gen.sample(request, guidance)
+    assert guidance.settings()["form"] == "momentum"
+    assert energy_of(guided, 4, "momentum").mean() < energy_of(plain, 4, "momentum").mean()
+
+
+def test_a_bad_energy_form_is_an_input_error():
+    for cls in (SNISGuidance, GradientGuidance):
+        with pytest.raises(InputError, match="form"):
+            cls(quadratic_h, form="velocity")
 
 
 @pytest.mark.parametrize("lag", [0, -3, 1.5, True, "2"])

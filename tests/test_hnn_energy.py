@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from hamcheck.guidance.energy import hamiltonian_prediction_energy
+from hamcheck.guidance.energy import hamiltonian_prediction_energy, momentum_hessian
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, hamiltonian_grad
 from hnn_systems import Oscillator, TwoLinkArm, sinusoidal_torques
 
@@ -139,3 +139,85 @@ def test_lagged_energy_moves_every_row():
     e = hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy, lag=10)
     (grad,) = torch.autograd.grad(e.sum(), q)
     assert bool((grad[0].abs().sum(-1) > 0).all())
+
+
+def _rough(system, lag_rows=30, seed=4):
+    """A two-link trajectory with noise on every row (so both halves of E are non-zero)."""
+    q, p, tau, dt = _batch(system, n=3, length=lag_rows)
+    g = torch.Generator().manual_seed(seed)
+    q = q + 1e-2 * torch.randn(q.shape, generator=g, dtype=q.dtype)
+    p = p + 1e-2 * torch.randn(p.shape, generator=g, dtype=p.dtype)
+    return q, p, tau, dt
+
+
+def test_momentum_hessian_is_the_inverse_of_the_hand_derived_mass_matrix():
+    arm = TwoLinkArm()
+    q, p, _, _ = _rough(arm)
+    got = momentum_hessian(arm.torch_energy, q, p)
+    expected = np.linalg.inv(arm.mass_matrix(q.numpy()))
+    np.testing.assert_allclose(got.numpy(), expected, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("lag", [1, 6])
+@pytest.mark.parametrize("source", ["torch", "numpy"])
+def test_momentum_form_matches_a_loop_with_the_hand_mass_matrix(lag, source):
+    # Position half: the momentum the displacement implies, M(q_i)(q_{i+k} − q_i)/(kΔt),
+    # against p_i, which is M(q_i)/(kΔt) times the state form's residual.
+    from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy
+
+    arm = TwoLinkArm()
+    q, p, tau, dt = _rough(arm)
+    src = TorchEnergy(arm.torch_energy) if source == "torch" else NumpyEnergy(arm)
+    e = src.energy(q, p, tau, dt, lag=lag, form="momentum")
+    k, h = lag, lag * dt
+    by_hand = np.zeros(3)
+    qn, pn, taun = q.numpy(), p.numpy(), tau.numpy()
+    for i in range(q.shape[1] - k):
+        mass = arm.mass_matrix(qn[:, i])
+        implied = np.einsum("bij,bj->bi", mass, qn[:, i + k] - qn[:, i]) / h
+        dq, _ = arm.grad(qn[:, i], pn[:, i])
+        p_pred = pn[:, i] + h * (taun[:, i] - dq)
+        by_hand += ((implied - pn[:, i]) ** 2).sum(-1) + ((pn[:, i + k] - p_pred) ** 2).sum(-1)
+    np.testing.assert_allclose(e.numpy(), by_hand, rtol=1e-9)
+    state = src.energy(q, p, tau, dt, lag=lag)
+    assert not np.allclose(state.numpy(), e.numpy())  # the form changes the number
+
+
+def test_momentum_form_is_zero_on_the_exact_discrete_trajectory_and_differentiable():
+    arm = TwoLinkArm()
+    q, p, tau, dt = _batch(arm)
+    e = hamiltonian_prediction_energy(q, p, tau, dt, arm.torch_energy, form="momentum")
+    assert float(e.abs().max()) < 1e-20
+    q, p, tau, dt = _rough(arm, lag_rows=6)
+    q, p = q.requires_grad_(True), p.requires_grad_(True)
+    torch.manual_seed(0)
+    # A kinetic energy quadratic in p, so ∂²H/∂p² is positive definite (an MLP's need not be).
+    hnn = SeparableHNN(HNNArchitecture(dof=2, width=16, depth=2, kinetic="quadratic")).double()
+    for energy in (arm.torch_energy, hnn.eval()):
+
+        def f(q, p, energy=energy):
+            return hamiltonian_prediction_energy(q, p, tau, dt, energy, lag=2, form="momentum")
+
+        # Loose enough for the finite differences' round-off on E ~ 1e2, tight against a
+        # missing second-derivative term (entries 1e-3..1e2).
+        assert torch.autograd.gradcheck(f, (q, p), eps=1e-6, atol=1e-6, rtol=1e-4)
+
+
+def test_a_bad_form_or_a_source_without_a_mass_matrix_is_refused():
+    from hamcheck.errors import InputError
+    from hamcheck.guidance.sources import NumpyEnergy
+
+    q, p, tau = _unit_circle(5, 0.1)
+    unit = Oscillator(dof=1, m=1.0, k=1.0)
+    with pytest.raises(ValueError, match="form"):
+        hamiltonian_prediction_energy(q, p, tau, 0.1, unit.torch_energy, form="velocity")
+    with pytest.raises(InputError, match="mass_matrix"):
+        NumpyEnergy(unit).energy(q, p, tau, 0.1, form="momentum")
+
+
+def test_the_cli_offers_every_energy_form():
+    from hamcheck.cli.eval import eval_command
+    from hamcheck.guidance.energy import RESIDUAL_FORMS
+
+    (option,) = [p for p in eval_command.params if p.name == "energy_form"]
+    assert tuple(option.type.choices) == RESIDUAL_FORMS

@@ -63,8 +63,8 @@ CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in gener
 #: The CLI's guidance flags each built-in guidance takes (a plugin: what its __init__ takes).
 BUILTIN_GUIDANCE_FLAGS = {
     "none": (),
-    "gradient": ("--eta", "--lag"),
-    "snis": ("--candidates", "--lam", "--lag"),
+    "gradient": ("--eta", "--lag", "--energy-form"),
+    "snis": ("--candidates", "--lam", "--lag", "--energy-form"),
 }
 
 ID_COLUMNS = (
@@ -130,6 +130,7 @@ class EvalConfig:
     candidates: tuple[int, ...] | None = None
     lam: float | None = None
     lag: int | None = None  # energy lag in rows (hamcheck.guidance.energy)
+    energy_form: str | None = None  # None: the class's ("state", eq. 11); or "momentum"
     energy: str = "hnn"
     compare: bool = True
     hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
@@ -262,7 +263,10 @@ class Plan:
         if c.candidates and any(m < 1 for m in c.candidates):
             raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
         if guide in BUILTIN_GUIDANCE_FLAGS:
-            given = {"--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta, "--lag": c.lag}
+            given = {
+                "--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta, "--lag": c.lag,
+                "--energy-form": c.energy_form,
+            }  # fmt: skip
             extra = [
                 f
                 for f, v in given.items()
@@ -386,13 +390,18 @@ class Plan:
             wanted["lag"] = DEFAULT_LAG if c.lag is None else c.lag
         elif c.lag is not None:
             wanted["lag"] = c.lag
+        if c.energy_form is not None:
+            wanted["form"] = c.energy_form
         wanted["energy"] = self._energy_spec(method.guidance)
         options = {}
         for key, value in wanted.items():
             if _accepts(cls, key):
                 options[key] = value
             elif key != "energy" and _given(c, key):
-                flag = {"m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag"}[key]
+                flag = {
+                    "m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag",
+                    "form": "--energy-form",
+                }[key]  # fmt: skip
                 raise InputError(f"guidance {method.guidance!r} takes no {flag}")
         for key, value in c.guidance_options.items():
             if not _accepts(cls, key):
@@ -479,7 +488,10 @@ class Plan:
 
 
 def _given(config: EvalConfig, key: str) -> bool:
-    given = {"m": config.candidates, "lam": config.lam, "eta": config.eta, "lag": config.lag}
+    given = {
+        "m": config.candidates, "lam": config.lam, "eta": config.eta, "lag": config.lag,
+        "form": config.energy_form,
+    }  # fmt: skip
     return given[key] is not None
 
 

@@ -91,6 +91,13 @@ def _options(pairs: tuple[str, ...]) -> dict:
     "[100; the paper's is 1].",
 )
 @click.option(
+    "--energy-form",
+    type=click.Choice(["state", "momentum"]),
+    default=None,
+    help="Units of the energy's position half (gradient, snis): 'state' compares radians "
+    "(eq. 11), 'momentum' compares M(q)·Δq/(lag·Δt) with p (docs/diffusion.md) [state].",
+)
+@click.option(
     "--energy",
     type=click.Choice(["hnn", "pinocchio"]),
     default="hnn",
@@ -133,7 +140,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 out, device, steps, eta, candidates, lam, lag, energy, compare, hnn_rollout, options,
+                 out, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     from hamcheck import evaluate
@@ -146,7 +153,7 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=seed, device=device, steps=steps, eta=eta,
         candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, lag=lag,
-        energy=energy,
+        energy_form=energy_form, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, figures=figures, progress=not quiet,
         generator_options=_options(options), guidance_options=_options(guidance_options),
     )  # fmt: skip

@@ -15,6 +15,7 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
+from hamcheck.guidance.energy import RESIDUAL_FORMS
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
 
 
@@ -33,34 +34,47 @@ class GuidanceProblem:
     step_scale: torch.Tensor | None = None
 
     def energy(
-        self, source: TorchEnergy | NumpyEnergy, x0: torch.Tensor, lag: int = 1
+        self,
+        source: TorchEnergy | NumpyEnergy,
+        x0: torch.Tensor,
+        lag: int = 1,
+        form: str = "state",
     ) -> torch.Tensor:
         """E [r·B] of normalised clean estimates x0 [r·B, N, S] (r copies per trajectory);
-        ``lag`` as in :mod:`hamcheck.guidance.energy`."""
+        ``lag`` and ``form`` as in :mod:`hamcheck.guidance.energy`."""
         reps = x0.shape[0] // self.tau.shape[0]
         tau = self.tau.repeat_interleave(reps, 0) if reps > 1 else self.tau
         s = self.unnormalise(x0[:, : self.rows] if self.rows is not None else x0)
         tau = tau[:, : s.shape[1]]
         q, p = s[..., : self.dof], s[..., self.dof :]
-        if lag == 1:  # a source written before the lag existed still works at the default
-            return source.energy(q, p, tau.to(s.dtype), self.dt)
-        return source.energy(q, p, tau.to(s.dtype), self.dt, lag=lag)
+        # A source written before the lag and the form existed still works at their defaults.
+        options = {"lag": lag} if lag != 1 else {}
+        if form != "state":
+            options["form"] = form
+        return source.energy(q, p, tau.to(s.dtype), self.dt, **options)
 
 
 class EnergyGuidance:
     """Base for strategies with an energy: resolves the spec once per arm.
 
     ``lag`` (default 1, the paper's eq. 11) predicts each row from the row ``lag`` steps
-    earlier with one Euler step of lag·Δt (:mod:`hamcheck.guidance.energy`).
+    earlier with one Euler step of lag·Δt; ``form`` (default ``"state"``, eq. 11) or
+    ``"momentum"`` compares the position half in momentum units
+    (:mod:`hamcheck.guidance.energy`).
     """
 
     name = "energy"
 
-    def __init__(self, energy: Any = None, lag: int = 1) -> None:
+    def __init__(self, energy: Any = None, lag: int = 1, form: str = "state") -> None:
         if isinstance(lag, bool) or not isinstance(lag, int) or lag < 1:
             raise InputError(f"the energy lag must be an integer >= 1, got {lag!r}")
+        if form not in RESIDUAL_FORMS:
+            raise InputError(
+                f"the energy form must be one of {', '.join(RESIDUAL_FORMS)}, got {form!r}"
+            )
         self.energy_spec = energy
         self.lag = lag
+        self.form = form
         self._source: TorchEnergy | NumpyEnergy | None = None
         self._source_arm: Any = None
 
@@ -72,4 +86,4 @@ class EnergyGuidance:
 
     def energy(self, problem: GuidanceProblem, x0: torch.Tensor) -> torch.Tensor:
         """E [r·B] of the clean estimates x0 under this strategy's source and lag."""
-        return problem.energy(self.source(problem), x0, lag=self.lag)
+        return problem.energy(self.source(problem), x0, lag=self.lag, form=self.form)

@@ -17,6 +17,16 @@ noise whatever H is (docs/diffusion.md, "The energy lag"); over k·Δt the dynam
 motion starts to count. Every row still enters (the windows overlap), so a gradient on E_k
 moves all rows. A lag longer than the trajectory is cut to T−1 (one prediction, first row to
 last).
+
+``form`` (not in the paper) says in which units the position half is compared:
+
+- ``"state"`` (eq. 11): ‖q_{i+k} − q̃_{i+k}‖², in radians;
+- ``"momentum"``: that residual times M(q_i)/(k·Δt), i.e. the momentum the sample's own
+  displacement implies, M(q_i)(q_{i+k} − q_i)/(k·Δt), against its p_i. Both halves are then
+  momenta. M is (∂²H/∂p²)⁻¹ at (q_i, p_i), exact for H = ½ pᵀM⁻¹p + V. Why: on an arm whose M
+  is ill-conditioned (3dof: a light spin about the link's axis), the state form multiplies
+  the sample's momentum error in the light direction by M⁻¹ and drowns out the displacement
+  error that RMSE_q measures (docs/diffusion.md, "The energy's form").
 """
 
 from __future__ import annotations
@@ -26,6 +36,17 @@ from typing import Any
 import torch
 
 from hamcheck.nn.hnn import as_torch_energy, hamiltonian_grad
+
+#: The units the position half of E is compared in (module docstring).
+RESIDUAL_FORMS = ("state", "momentum")
+
+
+def check_form(form: str) -> str:
+    if form not in RESIDUAL_FORMS:
+        raise ValueError(
+            f"the energy form must be one of {', '.join(RESIDUAL_FORMS)}, got {form!r}"
+        )
+    return form
 
 
 def effective_lag(lag: int, length: int) -> int:
@@ -56,6 +77,29 @@ def one_step_predictions(
     return q0 + h * dh_dp.to(q0.dtype), p0 + h * (tau0 - dh_dq).to(p0.dtype)
 
 
+def momentum_hessian(hamiltonian: Any, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+    """∂²H/∂p² [..., d, d] at states q, p [..., d] (M(q)⁻¹ for H = ½ pᵀM⁻¹p + V).
+
+    Differentiable w.r.t. q and p when they require grad (gradient guidance)."""
+    energy = as_torch_energy(hamiltonian)
+    keep = torch.is_grad_enabled() and (q.requires_grad or p.requires_grad)
+    with torch.enable_grad():
+        p_in = p if p.requires_grad else p.detach().requires_grad_(True)
+        (dh_dp,) = torch.autograd.grad(energy(q, p_in).sum(), p_in, create_graph=True)
+        cols = [
+            torch.autograd.grad(dh_dp[..., j].sum(), p_in, retain_graph=True, create_graph=keep)[0]
+            for j in range(p.shape[-1])
+        ]
+    return torch.stack(cols, -1)
+
+
+def position_residual_as_momentum(
+    r_q: torch.Tensor, inverse_mass: torch.Tensor, h: float
+) -> torch.Tensor:
+    """M r_q / h [..., d] from r_q [..., d] and M⁻¹ [..., d, d] (a solve, not an inverse)."""
+    return torch.linalg.solve(inverse_mass, r_q.unsqueeze(-1)).squeeze(-1) / h
+
+
 def hamiltonian_prediction_energy(
     q: torch.Tensor,
     p: torch.Tensor,
@@ -64,18 +108,23 @@ def hamiltonian_prediction_energy(
     hamiltonian: Any,
     reduction: str = "none",
     lag: int = 1,
+    form: str = "state",
 ) -> torch.Tensor:
     """E of eq. 11 per trajectory ([B]; ``reduction="sum"`` or ``"mean"`` for a scalar).
 
     q, p: [B, T, d]; tau: [B, T, d] generalized forces; ``hamiltonian``: a SeparableHNN,
     an object with ``torch_energy``, or any differentiable callable H(q, p) -> [...].
     ``lag``: predict k rows ahead with one step of k·Δt (module docstring); 1 is eq. 11.
+    ``form``: ``"state"`` (eq. 11) or ``"momentum"`` (module docstring).
     """
+    check_form(form)
     q_pred, p_pred = one_step_predictions(q, p, tau, dt, hamiltonian, lag)
     k = q.shape[1] - q_pred.shape[1]
-    per_traj = (q[:, k:] - q_pred).square().sum((-1, -2)) + (p[:, k:] - p_pred).square().sum(
-        (-1, -2)
-    )
+    r_q = q[:, k:] - q_pred
+    if form == "momentum":
+        inverse_mass = momentum_hessian(hamiltonian, q[:, :-k], p[:, :-k])
+        r_q = position_residual_as_momentum(r_q, inverse_mass.to(r_q.dtype), dt * k)
+    per_traj = r_q.square().sum((-1, -2)) + (p[:, k:] - p_pred).square().sum((-1, -2))
     if reduction == "none":
         return per_traj
     if reduction == "sum":

@@ -60,8 +60,9 @@ class GradientGuidance(EnergyGuidance):
         inner_steps: int = 1,
         window: Any = None,
         lag: int = 1,
+        form: str = "state",
     ) -> None:
-        super().__init__(energy, lag)
+        super().__init__(energy, lag, form)
         if eta < 0:
             raise InputError(f"gradient guidance eta must be >= 0, got {eta}")
         if inner_steps < 1:
@@ -83,6 +84,7 @@ class GradientGuidance(EnergyGuidance):
             "inner_steps": self.inner_steps,
             "window": None if w is None else f"{w.start or ''}:{w.stop or ''}",
             "lag": self.lag,
+            "form": self.form,
         }
 
     def active(self, step: DDIMStep) -> bool:

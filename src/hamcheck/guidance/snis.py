@@ -36,8 +36,9 @@ class SNISGuidance(EnergyGuidance):
         lam: float = 1.0,
         noise_eta: float | None = 1.0,
         lag: int = 1,
+        form: str = "state",
     ) -> None:
-        super().__init__(energy, lag)
+        super().__init__(energy, lag, form)
         if int(m) < 1:
             raise InputError(f"SNIS needs at least one candidate, got m={m}")
         if lam < 0:
@@ -57,6 +58,7 @@ class SNISGuidance(EnergyGuidance):
             "lam": self.lam,
             "noise_eta": self.noise_eta,
             "lag": self.lag,
+            "form": self.form,
         }
 
     def sigma(self, step: DDIMStep) -> float:

@@ -1,7 +1,8 @@
 """Where a guidance energy comes from: an HNN, any torch Hamiltonian, or a numpy oracle.
 
-Every source answers ``energy(q, p, tau, dt, lag=1) -> E [B]`` (eq. 11-12, physical units;
-``lag`` as in :mod:`hamcheck.guidance.energy`) on torch tensors [B, T, d].
+Every source answers ``energy(q, p, tau, dt, lag=1, form="state") -> E [B]`` (eq. 11-12,
+physical units; ``lag`` and ``form`` as in :mod:`hamcheck.guidance.energy`) on torch tensors
+[B, T, d].
 :class:`TorchEnergy` is differentiable (gradient guidance, SNIS); :class:`NumpyEnergy` wraps
 an object with numpy ``energy/grad`` (the Pinocchio oracle) and is not, which SNIS does not
 need. :func:`resolve_energy` turns a user's spec into a source.
@@ -28,17 +29,24 @@ class TorchEnergy:
         self.label = label
 
     def energy(
-        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, lag: int = 1
+        self,
+        q: torch.Tensor,
+        p: torch.Tensor,
+        tau: torch.Tensor,
+        dt: float,
+        lag: int = 1,
+        form: str = "state",
     ) -> torch.Tensor:
         from hamcheck.guidance.energy import hamiltonian_prediction_energy
 
-        return hamiltonian_prediction_energy(q, p, tau, dt, self.hamiltonian, lag=lag)
+        return hamiltonian_prediction_energy(q, p, tau, dt, self.hamiltonian, lag=lag, form=form)
 
 
 class NumpyEnergy:
     """E of eq. 11-12 from a numpy Hamiltonian's ``grad(q, p) -> (∂H/∂q, ∂H/∂p)``, float64.
 
     Not differentiable: its result is detached (gradient guidance refuses such a source).
+    The ``momentum`` form needs the object's ``mass_matrix(q) -> [..., d, d]`` as well.
     """
 
     differentiable = False
@@ -50,16 +58,31 @@ class NumpyEnergy:
         self.label = label
 
     def energy(
-        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, lag: int = 1
+        self,
+        q: torch.Tensor,
+        p: torch.Tensor,
+        tau: torch.Tensor,
+        dt: float,
+        lag: int = 1,
+        form: str = "state",
     ) -> torch.Tensor:
-        from hamcheck.guidance.energy import effective_lag
+        from hamcheck.guidance.energy import check_form, effective_lag
 
+        check_form(form)
+        if form == "momentum" and not callable(getattr(self.hamiltonian, "mass_matrix", None)):
+            raise InputError(
+                f"the momentum energy form needs {self.label}'s mass_matrix(q), which it lacks"
+            )
         k = effective_lag(lag, q.shape[1])
         qn, pn, taun = (x.detach().cpu().double().numpy() for x in (q, p, tau))
         dh_dq, dh_dp = self.hamiltonian.grad(qn[:, :-k], pn[:, :-k])
         q_pred = qn[:, :-k] + k * dt * np.asarray(dh_dp)
         p_pred = pn[:, :-k] + k * dt * (taun[:, :-k] - np.asarray(dh_dq))
-        e = ((qn[:, k:] - q_pred) ** 2).sum((1, 2)) + ((pn[:, k:] - p_pred) ** 2).sum((1, 2))
+        r_q = qn[:, k:] - q_pred
+        if form == "momentum":
+            mass = np.asarray(self.hamiltonian.mass_matrix(qn[:, :-k]))
+            r_q = np.einsum("btij,btj->bti", mass, r_q) / (k * dt)
+        e = (r_q**2).sum((1, 2)) + ((pn[:, k:] - p_pred) ** 2).sum((1, 2))
         return torch.from_numpy(e).to(device=q.device, dtype=q.dtype)
 
 

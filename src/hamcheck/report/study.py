@@ -37,6 +37,7 @@ FIGURES = {  # eval run -> the figures results.md shows from it
 
 #: (generator, guidance, eval run, energy setting) of the guided runs in claim 1's table.
 PAPER, LAGGED = "paper's (λ = 1, lag 1)", "lagged (λ = 1e4 for SNIS, lag 100)"
+MOMENTUM = "lagged, momentum form (λ = 1e4, lag 100, --energy-form momentum)"
 GUIDED_RUNS = (
     ("dpf", "gradient", "dpf-gradient", PAPER),
     ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical", PAPER),
@@ -46,6 +47,7 @@ GUIDED_RUNS = (
     ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical-lag", LAGGED),
     ("dpf", "snis", "dpf-snis-lag", LAGGED),
     ("transformer", "snis", "transformer-snis-lag", LAGGED),
+    ("dpf", "snis", "dpf-snis-lag-momentum", MOMENTUM),
 )
 
 
@@ -131,9 +133,11 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         "Paired ratio guided / unguided of medians over the same test trajectories and "
         "noise, all lengths, with 95 % bootstrap CIs. The unguided run is the same sampler "
         "with the same noise: DDIM (η = 0) for gradient guidance, SNIS with M = 1 for SNIS "
-        "(docs/evaluation.md). Two energies: the paper's settings (λ = 1, eq. 11 as written), "
-        "and the lagged energy that hamcheck eval uses by default (each row against one Euler "
-        'step of 100·Δt, λ = 1e4; docs/diffusion.md, "The energy lag").',
+        "(docs/evaluation.md). Three energies: the paper's settings (λ = 1, eq. 11 as "
+        "written); the lagged energy that hamcheck eval uses by default (each row against one "
+        'Euler step of 100·Δt, λ = 1e4; docs/diffusion.md, "The energy lag"); and the same '
+        "with its position half in momentum units, M(q)·Δq/(100·Δt) against p "
+        '(docs/diffusion.md, "The energy\'s form").',
         "",
     ]
     rows: list[list[str]] = []

@@ -15,7 +15,7 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.guidance.energy import RESIDUAL_FORMS
+from hamcheck.guidance.energy import check_form
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
 
 
@@ -68,10 +68,10 @@ class EnergyGuidance:
     def __init__(self, energy: Any = None, lag: int = 1, form: str = "state") -> None:
         if isinstance(lag, bool) or not isinstance(lag, int) or lag < 1:
             raise InputError(f"the energy lag must be an integer >= 1, got {lag!r}")
-        if form not in RESIDUAL_FORMS:
-            raise InputError(
-                f"the energy form must be one of {', '.join(RESIDUAL_FORMS)}, got {form!r}"
-            )
+        try:
+            check_form(form)
+        except ValueError as err:
+            raise InputError(str(err)) from None
         self.energy_spec = energy
         self.lag = lag
         self.form = form

@@ -42,6 +42,7 @@ RESIDUAL_FORMS = ("state", "momentum")
 
 
 def check_form(form: str) -> str:
+    """``form`` if it is one of RESIDUAL_FORMS, else a ValueError."""
     if form not in RESIDUAL_FORMS:
         raise ValueError(
             f"the energy form must be one of {', '.join(RESIDUAL_FORMS)}, got {form!r}"

@@ -231,6 +231,9 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
         # The position half in momentum units (docs/diffusion.md, "The energy's form").
         ("dpf-snis-lag-momentum", f"--generator dpf --guidance snis {lag} --energy-form "
                                   "momentum --checkpoint {dpf} --no-hnn-rollout --no-figures"),
+        ("transformer-snis-lag-momentum", f"--generator transformer --guidance snis {lag} "
+                                          "--energy-form momentum --checkpoint {tr} "
+                                          "--no-hnn-rollout --no-figures"),
         ("dpf-snis-sweep-lag", f"--generator dpf --guidance snis {lag} --candidates "
                                f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
                                "{dpf} --no-hnn-rollout --no-figures"),

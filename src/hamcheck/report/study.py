@@ -48,6 +48,7 @@ GUIDED_RUNS = (
     ("dpf", "snis", "dpf-snis-lag", LAGGED),
     ("transformer", "snis", "transformer-snis-lag", LAGGED),
     ("dpf", "snis", "dpf-snis-lag-momentum", MOMENTUM),
+    ("transformer", "snis", "transformer-snis-lag-momentum", MOMENTUM),
 )
 
 

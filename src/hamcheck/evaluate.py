@@ -60,6 +60,10 @@ DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
 DEFAULT_LAM = 1e4  # SNIS lambda (eq. 17)
 DEFAULT_LAG = 100  # energy lag in rows, 20 ms at the simulator's Δt
 CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in generators
+#: The CLI flag of each guidance keyword that EvalConfig carries.
+GUIDANCE_FLAGS = {
+    "m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag", "form": "--energy-form",
+}  # fmt: skip
 #: The CLI's guidance flags each built-in guidance takes (a plugin: what its __init__ takes).
 BUILTIN_GUIDANCE_FLAGS = {
     "none": (),
@@ -263,10 +267,7 @@ class Plan:
         if c.candidates and any(m < 1 for m in c.candidates):
             raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
         if guide in BUILTIN_GUIDANCE_FLAGS:
-            given = {
-                "--candidates": c.candidates, "--lam": c.lam, "--eta": c.eta, "--lag": c.lag,
-                "--energy-form": c.energy_form,
-            }  # fmt: skip
+            given = {GUIDANCE_FLAGS[key]: value for key, value in _guidance_values(c).items()}
             extra = [
                 f
                 for f, v in given.items()
@@ -398,11 +399,7 @@ class Plan:
             if _accepts(cls, key):
                 options[key] = value
             elif key != "energy" and _given(c, key):
-                flag = {
-                    "m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag",
-                    "form": "--energy-form",
-                }[key]  # fmt: skip
-                raise InputError(f"guidance {method.guidance!r} takes no {flag}")
+                raise InputError(f"guidance {method.guidance!r} takes no {GUIDANCE_FLAGS[key]}")
         for key, value in c.guidance_options.items():
             if not _accepts(cls, key):
                 raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
@@ -487,12 +484,16 @@ class Plan:
         }  # fmt: skip
 
 
-def _given(config: EvalConfig, key: str) -> bool:
-    given = {
+def _guidance_values(config: EvalConfig) -> dict[str, Any]:
+    """The guidance settings the user gave (None: not given), by guidance keyword."""
+    return {
         "m": config.candidates, "lam": config.lam, "eta": config.eta, "lag": config.lag,
         "form": config.energy_form,
     }  # fmt: skip
-    return given[key] is not None
+
+
+def _given(config: EvalConfig, key: str) -> bool:
+    return _guidance_values(config)[key] is not None
 
 
 def _training_data_seed(path: Any) -> int | None:

@@ -85,5 +85,5 @@ class EnergyGuidance:
         return self._source
 
     def energy(self, problem: GuidanceProblem, x0: torch.Tensor) -> torch.Tensor:
-        """E [r·B] of the clean estimates x0 under this strategy's source and lag."""
+        """E [r·B] of the clean estimates x0 under this strategy's source, lag and form."""
         return problem.energy(self.source(problem), x0, lag=self.lag, form=self.form)

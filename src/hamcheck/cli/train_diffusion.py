@@ -62,7 +62,12 @@ def _run(
         resume=resume, arm=arm, progress=progress, command=command,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
-        click.echo(f"wrote {out} and {record_path(out).name}: {summary(result)}")
+        from hamcheck.report.training_curve import curve_path, draw_diffusion_curve
+        from hamcheck.train.diffusion import loss_path
+
+        png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
+        extra = f", {loss_path(out).name}" + (f", {png.name}" if png else "")
+        click.echo(f"wrote {out}, {record_path(out).name}{extra}: {summary(result)}")
 
 
 def _rank() -> int:

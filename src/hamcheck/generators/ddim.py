@@ -92,8 +92,24 @@ class StepResult:
     eps_prev: torch.Tensor | None = None
 
 
+def gaussian_smooth_rows(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """x [B, N, S] convolved along N with a normalised Gaussian of σ = ``sigma`` rows,
+    edges replicated (a constant trajectory stays constant)."""
+    radius = min(int(np.ceil(3 * sigma)), x.shape[1] - 1)
+    if radius < 1:
+        return x
+    offsets = torch.arange(-radius, radius + 1, dtype=x.dtype, device=x.device)
+    kernel = torch.exp(-0.5 * (offsets / sigma) ** 2)
+    kernel = (kernel / kernel.sum()).expand(x.shape[2], 1, -1)
+    rows = x.transpose(1, 2)  # [B, S, N]
+    padded = torch.nn.functional.pad(rows, (radius, radius), mode="replicate")
+    return torch.nn.functional.conv1d(padded, kernel, groups=x.shape[2]).transpose(1, 2)
+
+
 class DDIMSampler:
-    """Configurable DDIM: ``steps`` (default 20) with K-1 in the grid, η, clean-estimate clip.
+    """Configurable DDIM: ``steps`` (default 20) with K-1 in the grid, η, clean-estimate clip,
+    and an optional Gaussian smoothing of the clean estimate along time (``smooth`` = σ in
+    rows; 0 = off, the paper's sampler).
 
     ``clip`` bounds the clean estimate (normalised units): a number c for [-c, c], or a pair
     of per-dimension (low, high) tensors (the generators pass the training data's range);
@@ -109,9 +125,13 @@ class DDIMSampler:
         steps: int = 20,
         eta: float = 0.0,
         clip: float | tuple[torch.Tensor, torch.Tensor] | None = 5.0,
+        smooth: float = 0.0,
     ) -> None:
         if eta < 0:
             raise ValueError(f"DDIM eta must be >= 0, got {eta}")
+        if smooth < 0:
+            raise ValueError(f"smooth (σ in rows) must be >= 0, got {smooth}")
+        self.smooth = float(smooth)
         if isinstance(clip, int | float) and clip <= 0:
             raise ValueError(f"clip must be positive or None, got {clip}")
         self.schedule = schedule
@@ -128,7 +148,7 @@ class DDIMSampler:
 
     def settings(self) -> dict[str, Any]:
         clip = self.clip if self.clip is None or isinstance(self.clip, float | int) else "data"
-        return {"steps": self.steps, "eta": self.eta, "clip": clip}
+        return {"steps": self.steps, "eta": self.eta, "clip": clip, "smooth": self.smooth}
 
     def ab(self, k: int) -> float:
         return float(self.schedule.ab(k))
@@ -142,6 +162,8 @@ class DDIMSampler:
         ab = self.ab(k)
         x0 = (x - (1 - ab) ** 0.5 * eps) / ab**0.5
         changed = False
+        if self.smooth > 0:
+            x0, changed = gaussian_smooth_rows(x0, self.smooth), True
         if self.clip is not None:
             if isinstance(self.clip, tuple):
                 low, high = (b.to(x0.dtype) for b in self.clip)

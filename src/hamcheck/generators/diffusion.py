@@ -20,7 +20,7 @@ from hamcheck.guidance.base import GuidanceProblem
 from hamcheck.nn.diffusion_model import DiffusionModel
 from hamcheck.types import SampleRequest, Trajectories
 
-SAMPLER_OPTIONS = {"steps", "eta", "clip"}
+SAMPLER_OPTIONS = {"steps", "eta", "clip", "smooth"}
 
 
 def resolve_guidance(guidance: Any) -> Any:
@@ -78,6 +78,7 @@ class DiffusionGenerator:
         clip: float | str | None = "data",
         device: str = "cpu",
         checkpoint: Any = None,
+        smooth: float = 0.0,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -86,7 +87,9 @@ class DiffusionGenerator:
             clip = (self.model.latent.low.clone(), self.model.latent.high.clone())
         elif isinstance(clip, str):
             raise InputError(f"clip must be a number, 'data' or None, got {clip!r}")
-        self.sampler = DDIMSampler(self.model.schedule, steps=steps, eta=eta, clip=clip)
+        self.sampler = DDIMSampler(
+            self.model.schedule, steps=steps, eta=eta, clip=clip, smooth=float(smooth)
+        )
         self.checkpoint = checkpoint
 
     @classmethod
@@ -186,7 +189,7 @@ class DiffusionGenerator:
         x_init = torch.randn((b, n, model.arch.state_dim), generator=noise_gen).to(dev, dtype)
         observed = Observed(
             index=torch.arange(n_known, device=dev),
-            values=model.encode(s_known, s_first),
+            values=model.encode(s_known, s_first, pos[0]),
             noise=torch.randn((b, n_known, model.arch.state_dim), generator=noise_gen).to(
                 dev, dtype
             ),
@@ -215,18 +218,18 @@ class DiffusionGenerator:
                 return model.eps(x, model(x, steps, rep(pos), rep(tau_n), context), steps)
 
         problem = GuidanceProblem(
-            unnormalise=lambda z: model.decode(z, s_first),
+            unnormalise=lambda z: model.decode(z, s_first, pos[0]),
             tau=tau_phys,
             rows=t,  # the energy judges the requested rows only, not a fixed-length trim
             dt=request.dt,
             dof=model.dof,
             arm=self.arm if self.arm is not None else request.arm,
-            step_scale=model.step_scale(),
+            step_scale=model.step_scale(pos[0]),
         )
         x = self.sampler.sample(
             denoise, x_init, strategy, noise_gen, observed, problem, select_generator=select_gen
         )
-        states = model.decode(x[:, :t], s_first).double().cpu().numpy()
+        states = model.decode(x[:, :t], s_first, pos[0]).double().cpu().numpy()
         d = model.dof
         q, p = states[..., :d].copy(), states[..., d:].copy()
         # The known rows exactly, not through a float32 round trip.

@@ -4,7 +4,7 @@ Everything a checkpoint must carry to sample lives here as parameters or buffers
 torque statistics) or in :meth:`DiffusionModel.config` (kind, architecture, Δt of the
 training data), so ``DiffusionModel.from_config(config)`` + ``load_state_dict`` rebuilds it.
 
-Two representations of a trajectory in the diffusion latent (``representation``):
+Three representations of a trajectory in the diffusion latent (``representation``):
 
 - ``"absolute"``: each row's state normalised by the training states' mean and std.
 - ``"offset"``: each row's deviation s_t - s_0 from the initial state, scaled per dimension
@@ -13,6 +13,11 @@ Two representations of a trajectory in the diffusion latent (``representation``)
   Within a trajectory the arm moves little compared with the spread of initial states, so
   in "absolute" the dynamics are a small signal on a large offset that the network must
   copy exactly; in "offset" holding still is the zero latent and the scale is the motion's.
+- ``"velocity"``: each row's average velocity (s_t - s_0) / t since the initial state (t in
+  training steps), normalised by its mean and std. In "offset" the deviation grows with t,
+  so early rows are a ~1 % signal under the same noise as late ones; the average velocity is
+  of one size at every row, and near t = 0 it is the instantaneous rate (M⁻¹p0, τ0 - ∂H/∂q),
+  a function of the initial state the network reads clean. Row 0 decodes to s_0 exactly.
 
 Two targets of the network (``prediction``): ``"epsilon"`` (the paper: the noise) and
 ``"v"`` (Salimans & Ho's v = √ᾱ ε - √(1-ᾱ) s_0). The sampler always receives ε̂
@@ -32,7 +37,7 @@ from hamcheck.nn.diffusion import CosineSchedule, StateNormaliser
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 
-REPRESENTATIONS = ("absolute", "offset")
+REPRESENTATIONS = ("absolute", "offset", "velocity")
 PREDICTIONS = ("epsilon", "v")
 
 NETWORKS = {
@@ -64,8 +69,10 @@ class DiffusionModel(nn.Module):
             raise ValueError(
                 f"unknown representation {representation!r}; known: {', '.join(REPRESENTATIONS)}"
             )
-        if representation == "offset" and not self.clean_observed:
-            raise ValueError("the offset representation needs clean_observed (row 0 is s_0)")
+        if representation != "absolute" and not self.clean_observed:
+            raise ValueError(
+                f"the {representation} representation needs clean_observed (row 0 is s_0)"
+            )
         self.representation = representation
         if prediction not in PREDICTIONS:
             raise ValueError(f"unknown prediction {prediction!r}; known: {', '.join(PREDICTIONS)}")
@@ -84,6 +91,8 @@ class DiffusionModel(nn.Module):
         self.torques = StateNormaliser(self.arch.tau_dim)
         if representation == "offset":  # only then: old checkpoints load strictly
             self.offsets = StateNormaliser(self.arch.state_dim)
+        if representation == "velocity":
+            self.velocities = StateNormaliser(self.arch.state_dim)
         self.schedule = CosineSchedule(self.arch.diffusion_steps)
 
     def config(self) -> dict[str, Any]:
@@ -116,31 +125,63 @@ class DiffusionModel(nn.Module):
         self.torques.fit(tau)
         if self.representation == "offset":
             self.offsets.fit(s - s[:, :1], centred=False)
+        if self.representation == "velocity":
+            t = self._elapsed(None, s)[1:]
+            self.velocities.fit((s[:, 1:] - s[:, :1]) / t.unsqueeze(-1))
 
     @property
     def latent(self) -> StateNormaliser:
         """The normaliser of the diffusion latent (its low/high are the sampler's clip)."""
+        if self.representation == "velocity":
+            return self.velocities
         return self.offsets if self.representation == "offset" else self.states
 
-    def encode(self, s: torch.Tensor, s0: torch.Tensor) -> torch.Tensor:
-        """Physical states s [B, N, S] of trajectories starting at s0 [B, S] -> latent."""
-        if self.representation == "offset":
-            return self.offsets.normalise(s - s0.unsqueeze(1).to(s.dtype))
-        return self.states.normalise(s)
+    @staticmethod
+    def _elapsed(pos: torch.Tensor | None, s: torch.Tensor) -> torch.Tensor:
+        """Time since row 0 in training steps, [N] or [B, N], for rows of s [B, N, S];
+        ``pos`` None means the training spacing (row i at i)."""
+        if pos is None:
+            return torch.arange(s.shape[1], device=s.device, dtype=s.dtype)
+        return pos[..., : s.shape[1]].to(device=s.device, dtype=s.dtype)
 
-    def decode(self, z: torch.Tensor, s0: torch.Tensor) -> torch.Tensor:
+    def encode(
+        self, s: torch.Tensor, s0: torch.Tensor, pos: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Physical states s [B, N, S] of trajectories starting at s0 [B, S] -> latent.
+        ``pos``: the rows' time positions (``positions``); None = the training spacing."""
+        if self.representation == "absolute":
+            return self.states.normalise(s)
+        delta = s - s0.unsqueeze(1).to(s.dtype)
+        if self.representation == "offset":
+            return self.offsets.normalise(delta)
+        t = self._elapsed(pos, s).unsqueeze(-1)
+        return self.velocities.normalise(delta / torch.where(t > 0, t, torch.ones_like(t)))
+
+    def decode(
+        self, z: torch.Tensor, s0: torch.Tensor, pos: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Latent z [r·B, N, S] (r copies of each of the B trajectories) -> physical states."""
+        if self.representation == "absolute":
+            return self.states.unnormalise(z)
+        reps = z.shape[0] // s0.shape[0]
+        s0 = (s0.repeat_interleave(reps, 0) if reps > 1 else s0).unsqueeze(1).to(z.dtype)
         if self.representation == "offset":
-            reps = z.shape[0] // s0.shape[0]
-            s0 = s0.repeat_interleave(reps, 0) if reps > 1 else s0
-            return self.offsets.unnormalise(z) + s0.unsqueeze(1).to(z.dtype)
-        return self.states.unnormalise(z)
+            return self.offsets.unnormalise(z) + s0
+        if pos is not None and pos.ndim == 2 and pos.shape[0] != z.shape[0]:
+            pos = pos.repeat_interleave(z.shape[0] // pos.shape[0], 0)
+        t = self._elapsed(pos, z).unsqueeze(-1)
+        return self.velocities.unnormalise(z) * t + s0
 
-    def step_scale(self) -> torch.Tensor | None:
-        """∂z/∂a per dimension: latent z against the absolutely normalised state a (None
-        when they are the same)."""
+    def step_scale(self, pos: torch.Tensor | None = None) -> torch.Tensor | None:
+        """∂z/∂a: latent z against the absolutely normalised state a, per dimension [S]
+        (per row [N, S] for "velocity", 0 on row 0, at positions ``pos`` [N]); None when
+        they are the same."""
         if self.representation == "offset":
             return self.states.std / self.offsets.std
+        if self.representation == "velocity":
+            t = (pos if pos is not None else torch.arange(1)).to(self.states.std).unsqueeze(-1)
+            ratio = self.states.std / self.velocities.std
+            return torch.where(t > 0, ratio / torch.where(t > 0, t, 1), torch.zeros_like(t))
         return None
 
     def condition(self, s0: torch.Tensor) -> torch.Tensor:

@@ -7,6 +7,11 @@ decoder lets the query tokens read the latents (1 cross-attention) and then atte
 other (``decoder_self_blocks``; 0 makes the cost linear in the number of queries). Torques
 enter only through the causal conditioning of eq. 5: h_{t_i} fuses embeddings of τ_{t_{i-1}}
 and the noisy s_{t_{i-1}} (h_1 learned) and modulates every decoder block (adaLN-Zero).
+
+``initial_conditioning`` (not in the paper) adds an embedding of the clean initial state
+(the row-0 token) and τ_0 to every h_{t_i}, as DiT conditions every token on its class.
+Without it, a query at row t learns s_0 only through the latents' read of the context set,
+and the shipped cpu-scale DPF trained so ignored it (docs/diffusion.md).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ class PerceiverConfig:
     time_bands: int = 32
     adaln_dim: int = 256
     diffusion_steps: int = DEFAULT_STEPS
+    initial_conditioning: bool = False  # the paper: causal conditioning only
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -83,6 +89,7 @@ class PerceiverDenoiser(nn.Module):
             Block(c.dim, c.heads, c.head_dim, c.ff_mult) for _ in range(c.encoder_self_blocks)
         )
         self.causal = CausalConditioning(c.state_dim, c.tau_dim, c.adaln_dim)
+        self.initial = mlp(c.state_dim + c.tau_dim, c.adaln_dim) if c.initial_conditioning else None
         self.decoder_cross = AdaLNBlock(
             c.dim, c.heads, c.head_dim, c.ff_mult, c.adaln_dim, source_dim=c.dim
         )
@@ -120,6 +127,8 @@ class PerceiverDenoiser(nn.Module):
         for block in self.encoder_self:
             latents = block(latents)
         h = self.causal(x, tau)
+        if self.initial is not None:  # row 0 is the clean initial state (clean_observed)
+            h = h + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
         z = self.embed_query(self.tokens(x, k, pos))
         z = self.decoder_cross(z, h, latents)
         for block in self.decoder_self:

@@ -4,6 +4,9 @@ Each token is noisy normalised state ⊕ torque ⊕ Fourier diffusion step ⊕ s
 Linear + LayerNorm to ``dim``, ``layers`` pre-LN encoder blocks, LayerNorm + Linear back to
 the state dimension. No latent bottleneck, no context/query split, no AdaLN: it sees the
 whole fixed-length trajectory at once.
+
+``initial_conditioning`` (not in the paper) adds an embedding of the clean initial state
+(the row-0 token) and τ_0 to every token, so no row has to find row 0 by attention.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from hamcheck.nn.blocks import Block
+from hamcheck.nn.blocks import Block, mlp
 from hamcheck.nn.diffusion import (
     DEFAULT_STEPS,
     fourier_step_encoding,
@@ -38,6 +41,7 @@ class TransformerConfig:
     step_bands: int = 64
     time_bands: int = 32
     diffusion_steps: int = DEFAULT_STEPS
+    initial_conditioning: bool = False  # the paper: none
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -49,6 +53,7 @@ class TransformerDenoiser(nn.Module):
         self.config = c = config
         token_dim = c.state_dim + c.tau_dim + 2 * c.step_bands + 2 * c.time_bands
         self.embed = nn.Sequential(nn.Linear(token_dim, c.dim), nn.LayerNorm(c.dim))
+        self.initial = mlp(c.state_dim + c.tau_dim, c.dim) if c.initial_conditioning else None
         self.blocks = nn.ModuleList(
             Block(c.dim, c.heads, c.head_dim, c.ff_mult) for _ in range(c.layers)
         )
@@ -67,6 +72,8 @@ class TransformerDenoiser(nn.Module):
         step = fourier_step_encoding(steps, c.step_bands, c.diffusion_steps).to(x.dtype)
         time = sinusoidal_time_encoding(pos, c.time_bands).to(x.dtype)
         z = self.embed(torch.cat([x, tau.to(x.dtype), step, time], dim=-1))
+        if self.initial is not None:  # row 0 is the clean initial state (clean_observed)
+            z = z + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
         for block in self.blocks:
             z = block(z)
         return self.out(z)

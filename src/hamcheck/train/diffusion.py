@@ -72,13 +72,24 @@ def diffusion_loss(
     ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``)."""
     b, length, s_dim = states.shape
     dev = states.device
+    rows = None  # the query rows: the first n_q, or (DPF "random") row 0 + a sorted subset
     if isinstance(preset, DPFPreset):
         choices = query_counts(preset.query_fractions, length)
         n_q = choices[int(torch.randint(len(choices), (1,), generator=gen))]
         n_c = int(torch.randint(1, n_q, (1,), generator=gen))
+        if preset.query_rows == "random":
+            later = torch.rand((b, length - 1), generator=gen).argsort(dim=1)[:, : n_q - 1] + 1
+            rows = torch.cat([torch.zeros((b, 1), dtype=torch.long), later.sort(1).values], 1)
+            rows = rows.to(dev)
     else:
         n_q, n_c = core.arch.length, 0
-    s0, tau_q = states[:, :n_q], tau[:, :n_q]
+    if rows is None:
+        s0, tau_q = states[:, :n_q], tau[:, :n_q]
+        pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
+    else:
+        s0 = torch.gather(states, 1, rows.unsqueeze(-1).expand(-1, -1, s_dim))
+        tau_q = torch.gather(tau, 1, rows.unsqueeze(-1).expand(-1, -1, tau.shape[-1]))
+        pos = rows.to(states.dtype)  # training spacing: row i sits at position i
     k = torch.randint(core.schedule.steps, (b,), generator=gen).to(dev)
     eps = torch.randn((b, n_q, s_dim), generator=gen).to(dev, s0.dtype)
     x = core.schedule.add_noise(s0, eps, k).to(s0.dtype)
@@ -87,21 +98,31 @@ def diffusion_loss(
     first = first.to(s0.dtype)
     if clean:  # the initial state is observed: a clean token of step 0
         x[:, 0], steps[:, 0] = first, 0
-    pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
     context = None
     if n_c:
+        # The first n_c queries (Algorithm 1), or for random rows, row 0 and n_c - 1 others
+        # at random, spread over the trajectory as the sampler's random context subsets are.
+        pick = torch.arange(n_c, device=dev).expand(b, -1)
+        if rows is not None:
+            others = torch.rand((b, n_q - 1), generator=gen).argsort(dim=1)[:, : n_c - 1] + 1
+            pick = torch.cat([torch.zeros((b, 1), dtype=torch.long), others], 1).to(dev)
+
+        def gather(a: torch.Tensor) -> torch.Tensor:
+            index = pick if a.ndim == 2 else pick.unsqueeze(-1).expand(-1, -1, a.shape[-1])
+            return torch.gather(a, 1, index)
+
         if preset.context_noise == "shared":
-            ctx = x[:, :n_c]
+            ctx = gather(x)
         else:  # eq. 6: the context gets its own noise draw at the same k
             eps_c = torch.randn((b, n_c, s_dim), generator=gen).to(dev, s0.dtype)
-            ctx = core.schedule.add_noise(s0[:, :n_c], eps_c, k).to(s0.dtype)
+            ctx = core.schedule.add_noise(gather(s0), eps_c, k).to(s0.dtype)
             if clean:
                 ctx[:, 0] = first
-        context = (ctx, pos[:, :n_c], steps[:, :n_c])
+        context = (ctx, gather(pos), gather(steps))
     pred = model(x, steps, pos, tau_q, context)
     target = core.target(s0, eps, k)
-    rows = slice(1, None) if clean and n_q > 1 else slice(None)
-    return torch.nn.functional.mse_loss(pred[:, rows], target[:, rows])
+    scored = slice(1, None) if clean and n_q > 1 else slice(None)
+    return torch.nn.functional.mse_loss(pred[:, scored], target[:, scored])
 
 
 def _distributed(device: str) -> tuple[int, int]:
@@ -149,11 +170,13 @@ def train_diffusion(
     arm: Any = None,
     progress: bool = True,
     command: str | None = None,
+    on_step: Any = None,
 ) -> TrainResult:
     """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
 
     The checkpoint records the data hash, every command that trained it (the first one and
-    each ``--resume``) and the accumulated training wall time."""
+    each ``--resume``) and the accumulated training wall time. ``on_step(step, ema)``, if
+    given, is called after every optimiser step with the EMA model (learning curves)."""
     from hamcheck.train.hnn import data_sha256
 
     changes = {k: v for k, v in {"steps": steps, "batch_size": batch_size}.items() if v}
@@ -190,7 +213,7 @@ def train_diffusion(
     core = core.to(dev)
     ema = copy.deepcopy(core).requires_grad_(False)
     optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
-    start, losses = 0, []
+    start, losses, curve = 0, [], []  # curve: (step, loss, lr) of every step, for the CSV
     commands, seconds, clock = ([command] if command else []), 0.0, time.perf_counter()
 
     def config(step: int) -> dict[str, Any]:
@@ -231,6 +254,7 @@ def train_diffusion(
         tensors = {f"model.{k}": v for k, v in core.state_dict().items()}
         tensors.update({f"ema.{k}": v for k, v in ema.state_dict().items()})
         save_checkpoint(out, preset.kind, config(step), tensors, optimizer.state_dict())
+        write_loss_csv(loss_path(out), curve)
 
     if resume:
         if out is None or not Path(out).exists():
@@ -249,6 +273,7 @@ def train_diffusion(
         losses = list(ckpt.config["training"].get("losses", []))
         commands = list(ckpt.config["training"].get("commands", [])) + commands
         seconds = float(ckpt.config["training"].get("seconds", 0.0))
+        curve = [row for row in read_loss_csv(loss_path(out)) if row[0] <= start]
 
     model: Any = core
     if world > 1:
@@ -282,7 +307,10 @@ def train_diffusion(
             torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)
             optimizer.step()
             _ema_update(ema, core, cfg_t.ema_decay, step)
+            if on_step is not None:
+                on_step(step + 1, ema)
             losses.append(float(loss.detach()))
+            curve.append((step + 1, losses[-1], lr))
             bar.update(1)
             bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{lr:.1e}")
             if (step + 1) % cfg_t.checkpoint_every == 0 and step + 1 < cfg_t.steps:
@@ -329,6 +357,27 @@ def train_from_file(
     if int(os.environ.get("RANK", "0")) == 0:
         write_record(result, out, traj.meta)
     return result
+
+
+def loss_path(checkpoint: str | Path) -> Path:
+    """``<checkpoint stem>.loss.csv``: the training loss of every step (step, loss, lr)."""
+    checkpoint = Path(checkpoint)
+    return checkpoint.with_name(f"{checkpoint.stem}.loss.csv")
+
+
+def write_loss_csv(path: Path, curve: list[tuple[int, float, float]]) -> Path:
+    from hamcheck.scoring import atomic_write_text
+
+    lines = ["step,loss,lr"] + [f"{s},{loss:.6g},{lr:.6g}" for s, loss, lr in curve]
+    return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def read_loss_csv(path: Path) -> list[tuple[int, float, float]]:
+    """The rows of a loss CSV; none if it is missing (a checkpoint from before the CSV)."""
+    if not Path(path).exists():
+        return []
+    rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return [(int(r[0]), float(r[1]), float(r[2])) for r in rows]
 
 
 def record_path(checkpoint: str | Path) -> Path:

@@ -60,6 +60,13 @@ class DPFPreset:
     # "independent": context noised with its own ε_c (eq. 6-7 as written); "shared": the
     # context pairs are the noisy queries themselves, as they are at sampling time.
     context_noise: str = "independent"
+    # Every decoder block's AdaLN also reads the clean initial state and τ_0 (hamcheck.nn
+    # .perceiver); the paper's conditioning is causal only.
+    initial_conditioning: bool = False
+    # Which N_q rows of a trajectory are the queries of a step: "prefix" (the first N_q,
+    # Algorithm 1) or "random" (row 0 and N_q - 1 other rows drawn at random, in order):
+    # a field can be queried anywhere, and short query sets then still cover every time.
+    query_rows: str = "prefix"
 
     kind = "dpf"
 
@@ -78,6 +85,7 @@ class DPFPreset:
             "time_bands": self.time_bands,
             "adaln_dim": self.adaln_dim,
             "diffusion_steps": self.training.diffusion_steps,
+            "initial_conditioning": self.initial_conditioning,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -96,6 +104,7 @@ class TransformerPreset:
     ff_mult: int
     step_bands: int = 64
     time_bands: int = 32
+    initial_conditioning: bool = False  # every token reads the initial state (nn.transformer)
 
     kind = "transformer"
 
@@ -112,6 +121,7 @@ class TransformerPreset:
             "step_bands": self.step_bands,
             "time_bands": self.time_bands,
             "diffusion_steps": self.training.diffusion_steps,
+            "initial_conditioning": self.initial_conditioning,
         }
 
     def to_dict(self) -> dict[str, Any]:

@@ -1,0 +1,133 @@
+"""Does a diffusion recipe learn the motion? Learning curves of recipe variants on held-out data.
+
+Trains each variant of the DPF or Transformer ``cpu`` preset for ``--steps`` steps on a
+training file and, every ``--eval-every`` steps, samples the EMA model unguided (DDIM 20
+steps) on a fresh test set (sinusoidal torques, seed 1000 as ``hamcheck eval`` draws it) and
+prints one CSV row: median NMSE_q and NMSE_p against MuJoCo, the median cosine between the
+sampled and MuJoCo's displacement q_T - q_0, and how much the sample depends on p0: the
+cosine between the displacements sampled from (q0, p0) and from (q0, -p0) with the same noise
+(MuJoCo's own is near -1; 1.00 means p0 is ignored). Holding the first state still is printed
+first as the floor to beat. ``--overfit N`` trains on the first N training trajectories and
+tests on those same N (can the recipe fit at all?).
+
+    python scripts/diffusion_recipe_check.py --data train.h5 --kind dpf \\
+        --variants shipped,velocity,initial,velocity+initial --steps 1500 --eval-every 250
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import sys
+import time
+
+import numpy as np
+import torch
+
+import hamcheck.arms
+import hamcheck.data
+from hamcheck.metrics import nmse
+from hamcheck.train.diffusion import train_diffusion
+from hamcheck.train.diffusion_presets import diffusion_preset
+from hamcheck.types import SampleRequest, Trajectories
+
+# Each variant: (training-settings changes, network-settings changes) on the cpu preset.
+VARIANTS = {
+    "shipped": ({"representation": "offset"}, {"initial_conditioning": False}),
+    "velocity": ({"representation": "velocity"}, {"initial_conditioning": False}),
+    "initial": ({"representation": "offset"}, {"initial_conditioning": True}),
+    "velocity+initial": ({"representation": "velocity"}, {"initial_conditioning": True}),
+}
+
+
+def variant_preset(kind: str, name: str, base: str = "cpu"):
+    spec = name.split("@")  # "velocity+initial@batch=32,steps=..." extra preset fields
+    training, network = VARIANTS[spec[0]]
+    preset = diffusion_preset(kind, base)
+    extra = dict(kv.split("=") for kv in spec[1].split(",")) if len(spec) > 1 else {}
+    for key, value in extra.items():
+        target = preset.training if hasattr(preset.training, key) else preset
+        cast = type(getattr(target, key))
+        value = tuple(float(v) for v in value.split("/")) if cast is tuple else cast(value)
+        if target is preset.training:
+            training = {**training, key: value}
+        else:
+            network = {**network, key: value}
+    training = dataclasses.replace(preset.training, **training)
+    return dataclasses.replace(preset, training=training, **network)
+
+
+def displacement_cosine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    num = (a * b).sum(-1)
+    return num / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-300)
+
+
+def evaluate(kind: str, ema, test: Trajectories, arm) -> dict[str, float]:
+    from hamcheck import registry
+
+    gen_cls = registry.get("generators", kind)
+    gen = gen_cls(copy.deepcopy(ema).eval(), arm=arm)
+    q0, p0 = test.q[:, 0], test.p[:, 0]
+    out = gen.sample(SampleRequest(arm, q0, p0, test.tau, test.dt, seed=7))
+    flipped = gen.sample(SampleRequest(arm, q0, -p0, test.tau, test.dt, seed=7))
+    scores = nmse(out, test)
+    return {
+        "nmse_q": float(np.median(scores["q"])),
+        "nmse_p": float(np.median(scores["p"])),
+        "cos_mujoco": float(np.median(displacement_cosine(out.q[:, -1] - q0, test.q[:, -1] - q0))),
+        "cos_flip_p0": float(
+            np.median(displacement_cosine(out.q[:, -1] - q0, flipped.q[:, -1] - q0))
+        ),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", required=True, help="training HDF5 (hamcheck simulate)")
+    parser.add_argument("--kind", default="dpf", choices=("dpf", "transformer"))
+    parser.add_argument("--variants", default="shipped,velocity,initial,velocity+initial")
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--eval-every", type=int, default=250)
+    parser.add_argument("--n-test", type=int, default=16)
+    parser.add_argument("--length", type=int, default=250, help="test rows")
+    parser.add_argument("--overfit", type=int, default=0, help="train and test on N trajectories")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    data = hamcheck.data.load(args.data)
+    arm = hamcheck.arms.load(data.meta["arm"])
+    if args.overfit:
+        data = data.select(np.arange(args.overfit))
+        test = data.window(args.length)
+    else:
+        test = hamcheck.data.simulate(
+            arm.name, "sinusoidal", n=args.n_test, length=args.length, seed=1000, progress=False
+        )
+    held = Trajectories(
+        *(np.repeat(x[:, :1], test.length, axis=1) for x in (test.q, test.p)), test.tau, test.dt
+    )
+    print("variant,step,seconds,loss,nmse_q,nmse_p,cos_mujoco,cos_flip_p0", flush=True)
+    hold = nmse(held, test)
+    print(f"hold,0,0,,{np.median(hold['q']):.4g},{np.median(hold['p']):.4g},,", flush=True)
+    for name in args.variants.split(","):
+        preset = variant_preset(args.kind, name)
+        clock, losses = time.perf_counter(), []
+
+        def on_step(step: int, ema, name=name, clock=clock, losses=losses) -> None:
+            if step % args.eval_every and step != args.steps:
+                return
+            elapsed = time.perf_counter() - clock
+            r = evaluate(args.kind, ema, test, arm)
+            print(
+                f"{name},{step},{elapsed:.0f},,{r['nmse_q']:.4g},{r['nmse_p']:.4g},"
+                f"{r['cos_mujoco']:.3f},{r['cos_flip_p0']:.3f}",
+                flush=True,
+            )
+
+        train_diffusion(data, preset, None, steps=args.steps, progress=False, on_step=on_step)
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

@@ -12,6 +12,9 @@ tests on those same N (can the recipe fit at all?).
 
     python scripts/diffusion_recipe_check.py --data train.h5 --kind dpf \\
         --variants shipped,velocity,initial,velocity+initial --steps 1500 --eval-every 250
+
+A variant is a name of VARIANTS, optionally with preset fields after "@", separated by ":"
+(a tuple's items by "/"), e.g. ``velocity+initial@query_rows=random:batch_size=48``.
 """
 
 from __future__ import annotations
@@ -42,10 +45,10 @@ VARIANTS = {
 
 
 def variant_preset(kind: str, name: str, base: str = "cpu"):
-    spec = name.split("@")  # "velocity+initial@batch=32,steps=..." extra preset fields
+    spec = name.split("@")  # "velocity+initial@batch_size=48:lr=0.001": extra preset fields
     training, network = VARIANTS[spec[0]]
     preset = diffusion_preset(kind, base)
-    extra = dict(kv.split("=") for kv in spec[1].split(",")) if len(spec) > 1 else {}
+    extra = dict(kv.split("=") for kv in spec[1].split(":")) if len(spec) > 1 else {}
     for key, value in extra.items():
         target = preset.training if hasattr(preset.training, key) else preset
         cast = type(getattr(target, key))

@@ -14,13 +14,13 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "hamcheck-plugin-ex
 
 
 def example_generator() -> Any:
-    """The example plugin's LinearExtrapolation, imported from the source tree."""
+    """The example plugin's QuadraticExtrapolation, imported from the source tree."""
     src = str(EXAMPLE / "src")
     if src not in sys.path:
         sys.path.insert(0, src)
-    from hamcheck_plugin_example.linear import LinearExtrapolation
+    from hamcheck_plugin_example.quadratic import QuadraticExtrapolation
 
-    return LinearExtrapolation
+    return QuadraticExtrapolation
 
 
 class Halve:

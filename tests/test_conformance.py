@@ -16,7 +16,7 @@ LENGTHS = (1, 2, 10, 100)
 
 def test_example_plugin_conforms_up_to_1000_rows():
     report = check_generator(example_generator(), "2dof", lengths=(1, 2, 10, 100, 1000))
-    assert report == {"generator": "linear-extrapolation", "lengths": [1, 2, 10, 100, 1000],
+    assert report == {"generator": "quadratic-extrapolation", "lengths": [1, 2, 10, 100, 1000],
                       "causal": True}  # fmt: skip
 
 

@@ -3,18 +3,20 @@ pip-installed (offline, no build isolation) into a temporary target on PYTHONPAT
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import SRC, run_hamcheck
 from eval_helpers import EXAMPLE
 
-PLUGIN = "linear-extrapolation"
+PLUGIN = "quadratic-extrapolation"
 LAG_ZERO = ["--energy", "pinocchio", "--guidance-option", "lag=0"]
 
 
@@ -60,24 +62,42 @@ def plugin_run(plugin_env, tmp_path_factory):
 def test_plugin_eval_end_to_end(plugin_run):
     proc, out = plugin_run
     assert proc.returncode == 0, proc.stderr
-    assert "linear-extrapolation+none" in proc.stdout
+    assert "quadratic-extrapolation+none" in proc.stdout
     for policy in ("sinusoidal", "gp", "spline", "zero"):
         assert f"{policy}, seen lengths 100" in proc.stdout
         assert (out / f"boxplots-{policy}.png").stat().st_size > 10_000
         assert (out / f"trajectories-{policy}.png").is_file()
     results = json.loads((out / "results.json").read_text())
-    assert results["n_rows"] == 4 * 4
-    assert results["plugins"][f"generators:{PLUGIN}"] == "hamcheck-plugin-example==0.1.0"
+    assert results["n_rows"] == 3 * 4 * 4  # the plugin and the two reference baselines
+    assert results["plugins"][f"generators:{PLUGIN}"] == "hamcheck-plugin-example==0.2.0"
     assert "generate+score" in proc.stderr  # progress bars go to stderr
+
+
+def test_reference_baselines_are_on_by_default(plugin_run):
+    proc, out = plugin_run
+    results = json.loads((out / "results.json").read_text())
+    assert results["config"]["baselines"] == ["hold", "constant-velocity"]
+    roles = {m["label"]: m["role"] for m in results["methods"]}
+    assert roles == {f"{PLUGIN}+none": "guided", "hold": "baseline",
+                     "constant-velocity": "baseline"}  # fmt: skip
+    assert results["causal"] == {PLUGIN: True, "hold": True, "constant-velocity": True}
+    table = proc.stdout.splitlines()
+    for label in ("hold", "constant-velocity"):
+        assert sum(line.split()[:1] == [label] for line in table) == 4  # one row per policy
+    with open(out / "metrics.csv", newline="") as f:
+        methods = [row["method"] for row in csv.DictReader(f)]
+    assert methods.count("hold") == methods.count("constant-velocity") == 4 * 4
+    with np.load(out / "samples.npz") as samples:  # the trajectory figures draw them too
+        assert "hold|zero|q" in samples.files and "constant-velocity|zero|q" in samples.files
 
 
 def test_plugins_lists_the_example_origin(plugin_env):
     proc = run_hamcheck("plugins", "--json", env=plugin_env)
     assert proc.returncode == 0, proc.stderr
     entries = {e["name"]: e for e in json.loads(proc.stdout)["entries"]}
-    assert entries[PLUGIN]["origin"] == "hamcheck-plugin-example==0.1.0"
+    assert entries[PLUGIN]["origin"] == "hamcheck-plugin-example==0.2.0"
     table = run_hamcheck("plugins", env=plugin_env).stdout
-    assert "hamcheck-plugin-example==0.1.0" in table
+    assert "hamcheck-plugin-example==0.2.0" in table
 
 
 def test_report_rebuilds_the_table(plugin_run, plugin_env):
@@ -93,26 +113,32 @@ def test_report_rebuilds_the_table(plugin_run, plugin_env):
     assert after["summary"] == before["summary"] and after["wall_seconds"] == before["wall_seconds"]
 
 
-def test_json_output(plugin_env, tmp_path):
+def test_json_output_and_no_baselines(plugin_env, tmp_path):
     proc = run_hamcheck("eval", "--generator", PLUGIN, "--n", "2", "--lengths", "30",
                         "--policies", "zero", "--out", str(tmp_path / "o"), "--no-figures",
-                        "--quiet", "--json", env=plugin_env)  # fmt: skip
+                        "--quiet", "--json", "--baselines", "none", env=plugin_env)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["n_rows"] == 2 and data["summary"]["by_length"]
+    assert [m["label"] for m in data["methods"]] == [f"{PLUGIN}+none"]
+    assert data["config"]["baselines"] == []
     assert proc.stderr == ""
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--generator", "linear-extrapolaton"], "did you mean 'linear-extrapolation'?"),
+        (["--generator", "quadratic-extrapolaton"], "did you mean 'quadratic-extrapolation'?"),
         (["--generator", PLUGIN, "--guidance", "snsi"], "unknown guidance 'snsi'"),
         (["--generator", PLUGIN, "--policies", "sinusoidl"], "did you mean 'sinusoidal'?"),
         (["--generator", PLUGIN, "--n", "0"], "--n must be a positive"),
         (["--generator", PLUGIN, "--lengths", "10,x"], "--lengths must be integers"),
         (["--generator", PLUGIN, "--checkpoint", "missing.pt"], "no such file"),
         (["--generator", PLUGIN, "--option", "colour=red"], "no option(s) colour"),
+        (
+            ["--generator", PLUGIN, "--baselines", "hold,constant-velocty"],
+            "unknown baseline 'constant-velocty' in --baselines; did you mean 'constant-velocity'?",
+        ),
         (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO], "energy lag must be"),
         (["--generator", PLUGIN, "--guidance", "snis", *LAG_ZERO[:2], "--lag", "0"], "energy lag"),
         (["--generator", PLUGIN, "--guidance", "none", "--lag", "5"], "takes no --lag"),

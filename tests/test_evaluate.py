@@ -20,14 +20,15 @@ POLICIES = ("sinusoidal", "zero")
 
 @pytest.fixture(scope="module", autouse=True)
 def _registered():
-    ensure_registered("generators", "linear-extrapolation", example_generator())
+    ensure_registered("generators", "quadratic-extrapolation", example_generator())
     ensure_registered("generators", "noisy-oracle", NoisyOracle)
     ensure_registered("guidance", "halve", Halve)
 
 
 def _config(**kw):
-    base = dict(generator="linear-extrapolation", n=N, lengths=LENGTHS, policies=POLICIES,
-                figures=False, progress=False)  # fmt: skip
+    # No reference baselines unless a test asks: these tests pin down the pipeline itself.
+    base = dict(generator="quadratic-extrapolation", n=N, lengths=LENGTHS, policies=POLICIES,
+                baselines=(), figures=False, progress=False)  # fmt: skip
     return evaluate.EvalConfig(**{**base, **kw})
 
 
@@ -154,9 +155,9 @@ def test_interrupted_run_keeps_finished_groups(tmp_path):
 
 def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
     plan = evaluate.Plan(_config(policies=("zero",)))
-    assert plan.causal("linear-extrapolation")
+    assert plan.causal("quadratic-extrapolation")
     calls = []
-    gen = plan.generators["linear-extrapolation"]
+    gen = plan.generators["quadratic-extrapolation"]
     original = gen.sample
     gen.sample = lambda req, g: calls.append(req.length) or original(req, g)
     evaluate.run(plan.config, tmp_path, plan=plan)
@@ -169,7 +170,7 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
 @pytest.mark.parametrize(
     ("kw", "message"),
     [
-        (dict(generator="linear-extrapolaton"), "did you mean 'linear-extrapolation'"),
+        (dict(generator="quadratic-extrapolaton"), "did you mean 'quadratic-extrapolation'"),
         (dict(guidance="halv"), "did you mean 'halve'"),
         (dict(policies=("sinus",)), "unknown torque policy"),
         (dict(n=0), "--n must be a positive"),
@@ -232,7 +233,8 @@ def _hnn_checkpoint(path, arm_name="2dof", data_seed=None):
     arch = HNNArchitecture(dof=arm.dof, width=8, depth=2)
     model = SeparableHNN(arch).double()
     cfg = {"arm": {"name": arm.name, "sha256": arm.sha256}, "architecture": arch.to_dict(),
-           "residual_scales": {"sigma_q": [1.0] * arm.dof, "sigma_p": [0.1] * arm.dof}}  # fmt: skip
+           "residual_scales": {"sigma_q": [1.0] * arm.dof, "sigma_p": [0.1] * arm.dof,
+                               "version": 2}}  # fmt: skip
     if data_seed is not None:
         cfg["data"] = {"seed": data_seed}
     save_checkpoint(path, "hnn", cfg, model.state_dict())
@@ -244,13 +246,13 @@ def test_with_an_hnn(tmp_path):
     hnn = _hnn_checkpoint(tmp_path / "hnn.pt")
     results = evaluate.run(_config(hnn=str(hnn), policies=("zero",)), tmp_path / "out")
     rows = evaluate.read_metrics(tmp_path / "out" / "metrics.csv")
-    assert {r["method"] for r in rows} == {"linear-extrapolation+none", "hnn-rollout"}
+    assert {r["method"] for r in rows} == {"quadratic-extrapolation+none", "hnn-rollout"}
     assert all(np.isfinite(r["hamres"]) and np.isfinite(r["hamres_robust"]) for r in rows)
     h = results["hamiltonians"]
     assert h["robust_scales"] == {"q": [1.0, 1.0], "p": [0.1, 0.1]}
     assert h["robust_scales_from"] == "hnn checkpoint residual_scales"
     assert results["checkpoints"]["hnn"]["sha256"] == evaluate.file_sha256(hnn)
-    assert results["causal"] == {"linear-extrapolation": True, "hnn-rollout": True}
+    assert results["causal"] == {"quadratic-extrapolation": True, "hnn-rollout": True}
 
 
 def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
@@ -321,3 +323,48 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
 def test_unguided_comparison_uses_the_same_noise(kw, expected):
     run = evaluate.Plan(_config(energy="pinocchio", **kw))
     assert [(m.role, m.guidance, m.candidates) for m in run.methods] == expected
+
+
+def _labels(plan):
+    return [(m.label, m.role) for m in plan.methods]
+
+
+def test_reference_baselines_follow_the_other_rows(tmp_path):
+    """By default hold and constant-velocity are baseline rows, after hnn-rollout (report.study
+    reads the first baseline row as the HNN rollout)."""
+    default = evaluate.EvalConfig(generator="quadratic-extrapolation")
+    assert default.baselines == evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity")
+    plan = evaluate.Plan(_config(baselines=evaluate.DEFAULT_BASELINES, energy="pinocchio",
+                                 guidance="halve", hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
+    assert _labels(plan) == [
+        ("quadratic-extrapolation+none", "unguided"), ("quadratic-extrapolation+halve", "guided"),
+        ("hnn-rollout", "baseline"), ("hold", "baseline"), ("constant-velocity", "baseline"),
+    ]  # fmt: skip
+    assert plan.resolved()["config"]["baselines"] == ["hold", "constant-velocity"]
+    assert plan.causal("hold") and plan.causal("constant-velocity")
+
+
+def test_a_baseline_as_the_generator_is_not_doubled(tmp_path):
+    plan = evaluate.Plan(_config(generator="hold", baselines="hold,constant-velocity,hold"))
+    assert _labels(plan) == [("hold+none", "guided"), ("constant-velocity", "baseline")]
+    results = evaluate.run(plan.config, tmp_path, plan=plan)
+    assert results["n_rows"] == 2 * len(POLICIES) * len(LENGTHS) * N
+    assert results["config"]["baselines"] == ["hold", "constant-velocity"]
+    table = format_table(results)
+    assert "hold+none" in table and "constant-velocity" in table
+
+
+def test_baseline_names():
+    assert evaluate.check_baselines("none") == evaluate.check_baselines("") == ()
+    assert evaluate.check_baselines(" hold , hold") == ("hold",)
+    assert evaluate.check_baselines(["constant-velocity"]) == ("constant-velocity",)
+    with pytest.raises(InputError, match="unknown baseline 'hodl' in --baselines; did you mean"):
+        evaluate.Plan(_config(baselines=("hodl",)))
+    with pytest.raises(InputError, match="Known: hold, constant-velocity, or 'none'"):
+        evaluate.check_baselines("hold,none")
+
+
+def test_the_cli_default_is_the_pipelines():
+    from hamcheck.cli import eval as cli_eval
+
+    assert cli_eval.DEFAULT_BASELINES == evaluate.DEFAULT_BASELINES

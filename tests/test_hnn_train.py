@@ -143,6 +143,7 @@ def test_checkpoint_from_training_round_trips_and_carries_config(osc_data, tmp_p
     assert cfg["kind"] == "hnn" and cfg["arm"]["name"] == "oscillator"
     assert cfg["preset"]["name"] == "tiny" and cfg["architecture"]["width"] == 32
     assert len(cfg["residual_scales"]["sigma_q"]) == 2 and len(cfg["data"]["sha256"]) == 64
+    assert cfg["residual_scales"]["version"] == 2 and len(cfg["loss_scales"]["p"]) == 2
     assert cfg["normalisation"]["q_std"] == model.q_std.tolist()
     assert ckpt.optimizer["state"]  # AdamW moments, for resuming
     ham = HNNHamiltonian.from_checkpoint(out, arm=ARM)

@@ -67,12 +67,13 @@ def test_ground_truth_scores_near_zero(truth, arm):
     unit = score(gt, arm, scale_q=ones, scale_p=ones)
     assert unit.settings["scales_from"] == "given"
     assert np.all(unit.values["hamres_robust"] < 1e-6)
-    # Default scales: the arm's reference residual scales (as hamcheck eval uses), floored at
-    # 1e-3 of the largest. The planar 2dof's cyclic q1 (∂H/∂q1 = 0) sits at that floor and
-    # magnifies its stencil error. Measured max 9.3e-3 (2dof); the paper quotes ~3e-4 for its
-    # ground truth with training-statistic scales.
+    # Default scales: the arm's reference residual scales (as hamcheck eval uses), std of q̇
+    # and ṗ (the planar 2dof's cyclic q1 has ∂H/∂q1 = 0 but ṗ1 = τ1: no floor). Measured max
+    # 5.2e-8 (2dof), 3.5e-10 (3dof). With the old σ_p = std(τ − ṗ) the 2dof's σ_p1 sat at
+    # its floor and ground truth scored up to 9.3e-3. Bound with ~20x margin.
     assert res.settings["scales_from"].startswith("arm reference")
-    assert np.all(v["hamres_robust"] < 5e-2)
+    assert res.settings["scales_definition"].startswith("sigma_q[j] = std of qdot[j]")
+    assert np.all(v["hamres_robust"] < 1e-6)
     assert np.array_equal(v["hamres_oracle"], v["hamres_robust"])  # H is the oracle here
     assert np.all(v["power_residual"] < 1e-2)  # measured ≤ 3.5e-4
     assert np.all(np.isnan(v["energy_drift"]))  # forced: NaN by design
@@ -162,7 +163,8 @@ def test_hnn_hook_uses_the_loader_and_checkpoint_scales(monkeypatch, tmp_path):
 
     def load_hnn(path, arm=None):
         calls["path"], calls["arm"] = path, arm.name
-        config = {"residual_scales": {"sigma_q": [0.5, 2.0], "sigma_p": [1.0, 3.0]}}
+        scales = {"sigma_q": [0.5, 2.0], "sigma_p": [1.0, 3.0], "version": 2}
+        config = {"residual_scales": scales}
         return object(), types.SimpleNamespace(config=config, path=path)
 
     fake = types.ModuleType("hamcheck.nn.hnn")
@@ -177,7 +179,8 @@ def test_hnn_hook_uses_the_loader_and_checkpoint_scales(monkeypatch, tmp_path):
 
 def test_checkpoint_scales_absent_or_bad():
     assert checkpoint_residual_scales(types.SimpleNamespace(config={}), 2) == (None, None)
-    bad = types.SimpleNamespace(config={"residual_scales": {"sigma_q": [1], "sigma_p": [1]}})
+    bad = {"sigma_q": [1], "sigma_p": [1], "version": 2}
+    bad = types.SimpleNamespace(config={"residual_scales": bad})
     with pytest.raises(InputError, match="not 2 scales"):
         checkpoint_residual_scales(bad, 2)
 

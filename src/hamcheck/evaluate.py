@@ -15,8 +15,9 @@ Stages, for each torque policy:
    tests/test_evaluate.py checks this), so it is reused rather than simulated twice. The
    reference for length L is the first L rows.
 3. **Generation.** For every method (the requested generator + guidance, the unguided run of
-   the same generator for ``compare``, an SNIS sweep over M, an HNN-rollout baseline) and every
-   length: one ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories.
+   the same generator for ``compare``, an SNIS sweep over M, an HNN-rollout baseline, the
+   reference baselines ``hold`` and ``constant-velocity``) and every length: one
+   ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories.
    A *causal* generator (``generator.causal is True``: its first L rows do not depend on the
    torques after L, e.g. ``hnn-rollout``) is called once at the longest length and windowed,
    so all lengths come from one batched call. The request seed depends on (seed, policy,
@@ -59,7 +60,10 @@ DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
 # confirmed on another (docs/diffusion.md, "The energy lag"); the classes keep the paper's.
 DEFAULT_LAM = 1e4  # SNIS lambda (eq. 17)
 DEFAULT_LAG = 100  # energy lag in rows, 20 ms at the simulator's Δt
-CAUSAL_BUILTINS = frozenset({"hnn-rollout"})  # prefix-consistent built-in generators
+CAUSAL_BUILTINS = frozenset({"hnn-rollout", "hold", "constant-velocity"})  # prefix-consistent
+#: Untrained reference generators ``--baselines`` may add (hamcheck.generators.baselines).
+REFERENCE_BASELINES = ("hold", "constant-velocity")
+DEFAULT_BASELINES = REFERENCE_BASELINES
 #: The CLI flag of each guidance keyword that EvalConfig carries.
 GUIDANCE_FLAGS = {
     "m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag", "form": "--energy-form",
@@ -138,6 +142,7 @@ class EvalConfig:
     energy: str = "hnn"
     compare: bool = True
     hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
+    baselines: tuple[str, ...] = DEFAULT_BASELINES  # reference rows; () for none
     seen_lengths: tuple[int, ...] | None = None  # None: multiples of 100 (the paper's rule)
     qualitative: int = 3  # trajectories per (method, policy) kept for the qualitative figures
     figures: bool = True
@@ -231,6 +236,7 @@ class Plan:
         if c.energy not in ("hnn", "pinocchio"):
             raise InputError(f"--energy must be 'hnn' or 'pinocchio', got {c.energy!r}")
         self.lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))
+        self.baselines = check_baselines(c.baselines)
         self.arm = load_arm(c.arm)
         self.generator_cls = registry.get("generators", c.generator)
         registry.get("guidance", c.guidance)  # did-you-mean for an unknown name
@@ -248,6 +254,7 @@ class Plan:
         self.methods = self._methods()
         self.generators: dict[str, Any] = {}
         self.hnn_scales: dict[str, Any] | None = None
+        self.hnn_scales_status: str | None = None
         self.hnn = self._load_hnn()
         for method in self.methods:
             self._check_length(method.generator, self._generator(method.generator))
@@ -308,6 +315,10 @@ class Plan:
             if self.hnn_path is None:
                 raise InputError("the hnn-rollout baseline needs --hnn CHECKPOINT")
             methods.append(Method("hnn-rollout", "hnn-rollout", "none", "baseline"))
+        # After hnn-rollout: readers that take the first baseline row (report.study) mean it.
+        for name in self.baselines:
+            if name != gen:  # --generator hold already is that row
+                methods.append(Method(name, name, "none", "baseline"))
         return methods
 
     def _generator(self, name: str) -> Any:
@@ -324,8 +335,8 @@ class Plan:
             if c.device is not None:
                 options["device"] = c.device
             checkpoint = self.checkpoint
-        else:  # the hnn-rollout baseline
-            checkpoint = self.hnn_path
+        else:  # a baseline: only hnn-rollout has a checkpoint, the HNN
+            checkpoint = self.hnn_path if name == "hnn-rollout" else None
         load = getattr(cls, "load", None)
         if not callable(load):
             raise InputError(f"generator {name!r} has no load(arm, checkpoint=None, **options)")
@@ -360,10 +371,11 @@ class Plan:
         if self.hnn_path is None:
             return None
         from hamcheck.nn.hnn import HNNHamiltonian, load_hnn
-        from hamcheck.scoring import checkpoint_residual_scales
+        from hamcheck.scoring import checkpoint_residual_scales, checkpoint_scales_status
 
         model, ckpt = load_hnn(self.hnn_path, arm=self.arm)
         sq, sp = checkpoint_residual_scales(ckpt, self.arm.dof)
+        self.hnn_scales_status = checkpoint_scales_status(ckpt)
         if sq is not None:
             self.hnn_scales = {"q": np.asarray(sq).tolist(), "p": np.asarray(sp).tolist()}
         return HNNHamiltonian(model)
@@ -438,6 +450,8 @@ class Plan:
 
     def resolved(self) -> dict[str, Any]:
         """The config as run, with versions, seeds and checkpoint hashes."""
+        from hamcheck.scoring import ROBUST, SCALES_DEFINITION
+
         c = self.config
         plugins = {}
         for kind, name in {("generators", m.generator) for m in self.methods} | {
@@ -449,7 +463,7 @@ class Plan:
             if path is not None:
                 checkpoints[role] = {"path": str(path), "sha256": file_sha256(path)}
         return {
-            "config": c.as_dict(),
+            "config": {**c.as_dict(), "baselines": list(self.baselines)},
             "lengths": list(self.lengths),
             "seen_lengths": [x for x in self.lengths if is_seen(x, c.seen_lengths)],
             "methods": [_jsonable(asdict(m)) for m in self.methods],
@@ -475,6 +489,9 @@ class Plan:
                 "energy_checks": "pinocchio",
                 "robust_scales": self.scales,
                 "robust_scales_from": self.scales_from,
+                "robust_scales_definition": SCALES_DEFINITION,
+                "robust_floor": ROBUST["floor"],
+                "hnn_checkpoint_scales": self.hnn_scales_status,
             },
             "checkpoints": checkpoints,
             "plugins": plugins,
@@ -910,6 +927,26 @@ def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
 
         results["figures"] = fig.write_all(out, rows, results)
     return results
+
+
+def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
+    """``--baselines``: "hold,constant-velocity", "none" or names -> the known names, deduped."""
+    if names is None:
+        return ()
+    if isinstance(names, str):
+        names = () if names.strip().lower() in ("", "none") else names.split(",")
+    out = tuple(dict.fromkeys(str(n).strip() for n in names))
+    for name in out:
+        if name not in REFERENCE_BASELINES:
+            import difflib
+
+            close = difflib.get_close_matches(name, REFERENCE_BASELINES, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else "."
+            raise InputError(
+                f"unknown baseline {name!r} in --baselines{hint} Known: "
+                f"{', '.join(REFERENCE_BASELINES)}, or 'none' for no baselines"
+            )
+    return out
 
 
 def parse_int_list(text: str | Iterable[int] | None, what: str) -> tuple[int, ...] | None:

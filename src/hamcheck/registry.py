@@ -26,6 +26,8 @@ BUILTIN_GENERATORS: dict[str, str] = {
     "dpf": "hamcheck.generators.dpf:DPF",
     "transformer": "hamcheck.generators.transformer:TransformerDiffusion",
     "hnn-rollout": "hamcheck.generators.hnn_rollout:HNNRollout",
+    "hold": "hamcheck.generators.baselines:Hold",
+    "constant-velocity": "hamcheck.generators.baselines:ConstantVelocity",
 }
 BUILTIN_GUIDANCE: dict[str, str] = {
     "none": "hamcheck.guidance.none:NoGuidance",

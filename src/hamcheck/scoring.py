@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.metrics.scales import DEFINITION as _SCALES_DEFINITION
 from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
 
 #: Per-trajectory metrics, in report order.
@@ -64,7 +65,11 @@ SCALE_REFERENCE_SEED = 20240517
 SCALE_REFERENCE_N = 32
 SCALE_REFERENCE_LENGTH = 1000
 ARM_SCALES_FROM = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
-_ARM_SCALES: dict[Any, dict[str, list[float]]] = {}
+#: The arm reference scales' floor, as a fraction of each block's largest std.
+ARM_SCALE_FLOOR = 1e-3
+#: What the robust-HamRes scales σ_q, σ_p are (std of q̇ and of ṗ, floored).
+SCALES_DEFINITION = _SCALES_DEFINITION
+_ARM_STD: dict[Any, dict[str, np.ndarray]] = {}
 
 
 # --- reading --------------------------------------------------------------------------------
@@ -254,31 +259,46 @@ def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice
         ) from None
     model, checkpoint = loader(path, arm=arm)
     scale_q, scale_p = checkpoint_residual_scales(checkpoint, arm.dof)
-    info = {"checkpoint": str(path), "scales_from_checkpoint": scale_q is not None}
+    info = {
+        "checkpoint": str(path),
+        "scales_from_checkpoint": scale_q is not None,
+        "checkpoint_scales": checkpoint_scales_status(checkpoint),
+    }
+    if scale_q is not None:
+        record = checkpoint.config["residual_scales"]
+        info["checkpoint_scale_floor_fraction"] = record.get("floor_fraction")
     return HamiltonianChoice(str(path), adapter(model), scale_q, scale_p, info)
 
 
 def checkpoint_residual_scales(checkpoint: Any, dof: int) -> tuple[Any, Any]:
-    """(scale_q, scale_p) for robust HamRes from an HNN checkpoint, or (None, None) (= 1).
+    """(scale_q, scale_p) for robust HamRes from an HNN checkpoint, or (None, None).
 
-    TO BE AGREED with the hnn branch; this reads what it writes today:
-    ``config["residual_scales"]["sigma_q"]`` and ``["sigma_p"]``, per-dimension lists of the
-    training targets' std (q̇ for the q-equation, τ − ṗ for the p-equation). The paper's
-    Appendix C divides the residuals by exactly such training statistics ("with minimum
-    floors": the metric's ``floor`` applies on top).
+    Reads ``config["residual_scales"]``: ``sigma_q``, ``sigma_p`` (per-dimension lists, the
+    std of q̇ and of ṗ over the HNN's training states, floored; ``hamcheck.metrics.scales``)
+    and ``version``. A checkpoint without them gives (None, None); one whose scales have the
+    old definition (no ``version``: σ_p was the std of τ − ṗ) gives (None, None) too, with an
+    :class:`~hamcheck.metrics.OldScalesWarning`, so that the caller falls back to the arm's
+    reference scales instead of using them as if they were current. The metric's ``floor``
+    applies on top.
     """
+    from hamcheck.metrics.scales import recorded_scales
+
+    config = getattr(checkpoint, "config", None) or {}
+    scales = config.get("residual_scales") if isinstance(config, Mapping) else None
+    where = str(getattr(checkpoint, "path", None) or "checkpoint")
+    return recorded_scales(scales, dof, where)
+
+
+def checkpoint_scales_status(checkpoint: Any) -> str:
+    """What an HNN checkpoint's residual scales are: ``"current"`` (version 2: std of q̇ and
+    ṗ), ``"old definition, not used"`` (std of τ − ṗ, no version) or ``"absent"``."""
+    from hamcheck.metrics.scales import is_current
+
     config = getattr(checkpoint, "config", None) or {}
     scales = config.get("residual_scales") if isinstance(config, Mapping) else None
     if not isinstance(scales, Mapping) or "sigma_q" not in scales or "sigma_p" not in scales:
-        return None, None
-    out = []
-    for key in ("sigma_q", "sigma_p"):
-        s = np.asarray(scales[key], dtype=np.float64)
-        if s.shape not in ((), (dof,)) or not np.all(np.isfinite(s)) or np.any(s < 0):
-            where = getattr(checkpoint, "path", None) or "checkpoint"
-            raise InputError(f"{where}: residual_scales.{key} {s.tolist()} is not {dof} scales")
-        out.append(s)
-    return out[0], out[1]
+        return "absent"
+    return "current" if is_current(scales) else "old definition, not used"
 
 
 # --- scoring --------------------------------------------------------------------------------
@@ -390,30 +410,90 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return path
 
 
-def residual_scales(traj: Any, floor_fraction: float = 1e-3) -> dict[str, list[float]]:
-    """Per-dimension std of q̇ and τ − ṗ (finite differences, numpy.gradient) over all rows:
-    the scales of the q- and p-equation residuals, floored at ``floor_fraction`` x the largest."""
-    qdot = np.gradient(traj.q, traj.dt, axis=1)
-    force = traj.tau[..., : traj.dof] - np.gradient(traj.p, traj.dt, axis=1)
-    out = {}
-    for key, x in (("q", qdot), ("p", force)):
-        s = x.reshape(-1, traj.dof).std(axis=0)
-        out[key] = np.maximum(s, floor_fraction * s.max()).tolist()
-    return out
+def residual_scales(traj: Any, floor_fraction: float = ARM_SCALE_FLOOR) -> dict[str, list[float]]:
+    """Per-dimension σ_q = std of q̇ and σ_p = std of ṗ (finite differences, numpy.gradient)
+    over all rows, each floored at ``floor_fraction`` x the largest of its block; a scale that
+    is only its floor raises a :class:`~hamcheck.metrics.ScaleFloorWarning` naming it
+    (:func:`hamcheck.metrics.scales.residual_scales`)."""
+    from hamcheck.metrics.scales import residual_scales as scales_of
+
+    return scales_of(traj, floor_fraction)
 
 
 def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
-    """Residual scales of the arm: 32 sinusoidal MuJoCo trajectories of 1000 rows, fixed seed
-    (computed once per arm model and process)."""
+    """Residual scales of the arm: σ_q = std of q̇, σ_p = std of ṗ over 32 sinusoidal MuJoCo
+    trajectories of 1000 rows, fixed seed, floored at ``ARM_SCALE_FLOOR`` x the largest of
+    each block (the simulation runs once per arm model and process; a floored dimension is
+    warned about at every call)."""
     from hamcheck.data import simulate
+    from hamcheck.metrics.scales import derivative_std, floor_scales
 
     key = getattr(arm, "sha256", None) or id(arm)
-    if key not in _ARM_SCALES:
+    if key not in _ARM_STD:
         ref = simulate(
             arm, "sinusoidal", SCALE_REFERENCE_N, SCALE_REFERENCE_LENGTH, SCALE_REFERENCE_SEED
         )
-        _ARM_SCALES[key] = residual_scales(ref)
-    return _ARM_SCALES[key]
+        qdot, pdot = (np.gradient(x, ref.dt, axis=1) for x in (ref.q, ref.p))
+        _ARM_STD[key] = derivative_std(qdot, pdot)
+    name = getattr(arm, "name", None) or "arm"
+    return floor_scales(_ARM_STD[key], ARM_SCALE_FLOOR, f"the {name} {ARM_SCALES_FROM}")
+
+
+def _scales(values: Any, dof: int, name: str) -> np.ndarray:
+    s = np.asarray(values, dtype=np.float64)
+    if s.ndim > 1 or (s.ndim == 1 and s.shape[0] != dof):
+        raise InputError(f"{name} must be one number or {dof} numbers, got shape {s.shape}")
+    if not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise InputError(f"{name} must be finite and non-negative, got {s.tolist()}")
+    return np.broadcast_to(s, (dof,)).copy()
+
+
+def robust_scales(
+    arm: Any, choice: HamiltonianChoice | None = None, scale_q: Any = None, scale_p: Any = None
+) -> dict[str, Any]:
+    """The robust-HamRes scales of a scoring run and where they come from.
+
+    Per block, in order: the caller's (``scale_q``/``scale_p``: one number or one per
+    dimension, >= 0; the metric's ``floor`` applies on top), else the HNN checkpoint's
+    training statistics (``choice.scale_q``, ``choice.scale_p``), else the arm's reference
+    scales (:func:`arm_oracle_scales`). Returns ``{"q": [d], "p": [d], "from": str,
+    "definition": str, "notes": [str]}``; ``from`` names each block's source when they
+    differ.
+    """
+    dof = arm.dof
+    given = {"q": scale_q, "p": scale_p}
+    own = {"q": None, "p": None} if choice is None else {"q": choice.scale_q, "p": choice.scale_p}
+    out: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    arm_scales = None
+    for key in ("q", "p"):
+        if given[key] is not None:
+            out[key], sources[key] = _scales(given[key], dof, f"scale_{key}"), "given"
+        elif own[key] is not None:
+            out[key], sources[key] = _scales(own[key], dof, f"sigma_{key}"), "checkpoint"
+        else:
+            if arm_scales is None:
+                arm_scales = arm_oracle_scales(arm)  # the same as hamcheck eval's without an HNN
+            out[key], sources[key] = np.asarray(arm_scales[key], dtype=np.float64), ARM_SCALES_FROM
+    if sources["q"] == sources["p"]:
+        out["from"] = sources["q"]
+    else:
+        out["from"] = f"sigma_q: {sources['q']}; sigma_p: {sources['p']}"
+    floor = None if choice is None else choice.info.get("checkpoint_scale_floor_fraction")
+    defined = {
+        "given": "given by the caller",
+        "checkpoint": f"{SCALES_DEFINITION} (HNN training states, floor_fraction {floor})",
+        ARM_SCALES_FROM: f"{SCALES_DEFINITION} (arm reference, floor_fraction {ARM_SCALE_FLOOR:g})",
+    }
+    out["definition"] = "; ".join(dict.fromkeys(defined[sources[k]] for k in ("q", "p")))
+    out["notes"] = []
+    status = (choice.info.get("checkpoint_scales") if choice is not None else None) or ""
+    if status.startswith("old") and "checkpoint" not in sources.values():
+        out["notes"].append(
+            f"{choice.name}: its residual_scales have the old definition (sigma_p = std of "
+            f"tau - pdot) and were not used; robust HamRes scales: {out['from']}"
+        )
+    return out
 
 
 def score(
@@ -434,9 +514,12 @@ def score(
 
     ``hamiltonian``: ``"pinocchio"``, an HNN checkpoint path or an object with
     ``energy``/``grad`` (numpy protocol). ``scale_q``/``scale_p`` override the residual scales
-    (default: the checkpoint's, else the arm's reference scales, as in ``hamcheck eval``); they apply to ``hamres_robust`` and ``hamres_oracle``
-    alike, so the two are comparable. Without ``reference`` the MuJoCo rollout uses
-    ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else rk4/1/linear.
+    (default: the checkpoint's, else the arm's reference scales, as in ``hamcheck eval``;
+    :func:`robust_scales`); they apply to ``hamres_robust`` and ``hamres_oracle`` alike, so
+    the two are comparable. ``settings`` records them (``scale_q``, ``scale_p``), their source
+    (``scales_from``) and definition (``scales_definition``). Without ``reference`` the MuJoCo
+    rollout uses ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else
+    rk4/1/linear.
     """
     from hamcheck.arms import load as load_arm
     from hamcheck.metrics import (
@@ -457,18 +540,8 @@ def score(
         raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
     check_arm(traj, arm)
     choice = resolve_hamiltonian(hamiltonian, arm)
-    scales_from = "checkpoint" if choice.scale_q is not None else None
-    if scale_q is not None or scale_p is not None:
-        scales_from = "given"
-    if scale_q is not None:
-        choice.scale_q = scale_q
-    if scale_p is not None:
-        choice.scale_p = scale_p
-    if choice.scale_q is None and choice.scale_p is None:
-        # The same scales hamcheck eval uses without an HNN, so the two tools agree.
-        arm_scales = arm_oracle_scales(arm)
-        choice.scale_q, choice.scale_p = np.asarray(arm_scales["q"]), np.asarray(arm_scales["p"])
-        scales_from = ARM_SCALES_FROM
+    scales = robust_scales(arm, choice, scale_q, scale_p)
+    choice.scale_q, choice.scale_p = scales["q"], scales["p"]
     oracle_h = PinocchioHamiltonian(arm)
     same_h = choice.name == "pinocchio"
     settings: dict[str, Any] = {
@@ -480,9 +553,10 @@ def score(
         "dt": traj.dt,
         "hamiltonian": choice.name,
         **choice.info,
-        "scale_q": None if choice.scale_q is None else np.asarray(choice.scale_q).tolist(),
-        "scale_p": None if choice.scale_p is None else np.asarray(choice.scale_p).tolist(),
-        "scales_from": scales_from,
+        "scale_q": scales["q"].tolist(),
+        "scale_p": scales["p"].tolist(),
+        "scales_from": scales["from"],
+        "scales_definition": scales["definition"],
         "robust": dict(ROBUST),
         "energy_checks_hamiltonian": "pinocchio",
     }
@@ -500,7 +574,7 @@ def score(
 
     robust = {"scale_q": choice.scale_q, "scale_p": choice.scale_p, **ROBUST}
     parts: dict[str, list[np.ndarray]] = {m: [] for m in METRICS}
-    notes: list[str] = []
+    notes: list[str] = list(scales["notes"])
     bar = None
     if progress:
         from tqdm.auto import tqdm

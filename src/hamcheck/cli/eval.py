@@ -8,6 +8,9 @@ from pathlib import Path
 
 import click
 
+# Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
+DEFAULT_BASELINES = ("hold", "constant-velocity")
+
 
 def _options(pairs: tuple[str, ...]) -> dict:
     from hamcheck.errors import InputError
@@ -117,6 +120,13 @@ def _options(pairs: tuple[str, ...]) -> dict:
     help="Add the hnn-rollout baseline [default: when an HNN checkpoint is known].",
 )
 @click.option(
+    "--baselines",
+    default=",".join(DEFAULT_BASELINES),
+    show_default=True,
+    help="Reference rows scored alongside (comma list, or 'none'): hold keeps the initial "
+    "state, constant-velocity moves at M(q0)⁻¹p0 from the Pinocchio oracle.",
+)
+@click.option(
     "--option",
     "options",
     multiple=True,
@@ -140,7 +150,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 out, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, options,
+                 out, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     from hamcheck import evaluate
@@ -154,7 +164,8 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         n=n, seed=seed, device=device, steps=steps, eta=eta,
         candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, lag=lag,
         energy_form=energy_form, energy=energy,
-        compare=compare, hnn_rollout=hnn_rollout, figures=figures, progress=not quiet,
+        compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
+        figures=figures, progress=not quiet,
         generator_options=_options(options), guidance_options=_options(guidance_options),
     )  # fmt: skip
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written

@@ -14,6 +14,30 @@ def _fmt(x: float) -> str:
     return "nan" if not math.isfinite(x) else f"{x:.3e}"
 
 
+def _scales_option(ctx, param, value):
+    """'0.5' or '0.5,2.0' -> [floats]; None when not given."""
+    if value is None:
+        return None
+    try:
+        out = [float(x) for x in value.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: one number or comma-separated numbers") from None
+    if not all(math.isfinite(x) and x >= 0 for x in out):
+        raise click.BadParameter(f"{value!r}: scales must be finite and >= 0")
+    return out[0] if len(out) == 1 else out
+
+
+def _scales_line(settings) -> str:
+    def fmt(values):
+        return "[" + ", ".join(f"{x:.3g}" for x in values) + "]"
+
+    return (
+        f"robust HamRes scales: sigma_q {fmt(settings['scale_q'])}, sigma_p "
+        f"{fmt(settings['scale_p'])} from {settings['scales_from']} (then floored at "
+        f"{settings['robust']['floor']:g})"
+    )
+
+
 def _table(result) -> list[str]:
     s = result.settings
     ref = s["reference"]
@@ -27,6 +51,7 @@ def _table(result) -> list[str]:
     lines = [
         f"{s['n']} trajectories x {s['length']} steps of {s['arm']} (dt={s['dt']:g} s) "
         f"vs {against}; H = {s['hamiltonian']}",
+        _scales_line(s),
         f"{'metric':<15} {'n':>6} {'nan':>5} {'median':>10} {'p25':>10} {'p75':>10} {'mean':>10}",
     ]
     for metric, r in result.summary().items():
@@ -69,6 +94,21 @@ def _table(result) -> list[str]:
     default=None,
     help="Rollout torque hold [default: the dataset's, else linear].",
 )
+@click.option(
+    "--scale-q",
+    default=None,
+    callback=_scales_option,
+    help="Robust-HamRes scales sigma_q of the q-equation residual: one number or one per "
+    "dimension, comma-separated [default: the HNN checkpoint's, else the arm's reference "
+    "scales: std of q̇].",
+)
+@click.option(
+    "--scale-p",
+    default=None,
+    callback=_scales_option,
+    help="Robust-HamRes scales sigma_p of the p-equation residual, as --scale-q [default: the "
+    "HNN checkpoint's, else the arm's reference scales: std of ṗ].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option(
     "--out",
@@ -76,12 +116,27 @@ def _table(result) -> list[str]:
     help="Write one CSV row per trajectory here (atomically).",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def score(traj, arm, reference, hamiltonian, integrator, substeps, hold, as_json, out, quiet):
+def score(
+    traj,
+    arm,
+    reference,
+    hamiltonian,
+    integrator,
+    substeps,
+    hold,
+    scale_q,
+    scale_p,
+    as_json,
+    out,
+    quiet,
+):
     """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
 
     Reports rmse/nmse against the reference, hamres and hamres_robust under the chosen
     Hamiltonian, hamres_oracle (robust HamRes under the Pinocchio oracle), power_residual and
-    energy_drift, per trajectory (--out) and summarised (stdout).
+    energy_drift, per trajectory (--out) and summarised (stdout). The robust-HamRes scales
+    (--scale-q/--scale-p, else the HNN checkpoint's std of q̇ and ṗ, else the arm's reference
+    ones) are printed with their source and recorded in the JSON settings.
     """
     from hamcheck.errors import InputError
 
@@ -112,6 +167,8 @@ def score(traj, arm, reference, hamiltonian, integrator, substeps, hold, as_json
             arm,
             reference=reference,
             hamiltonian=hamiltonian,
+            scale_q=scale_q,
+            scale_p=scale_p,
             integrator=integrator,
             substeps=substeps,
             hold=hold,

@@ -55,6 +55,36 @@ def hnn(data, out, preset, seed, epochs, resume, arm, oracle, kinetic, progress)
     else:
         line += f" ({report['reference_note']})"
     click.echo(line)
+    from hamcheck.nn.checkpoint import load_checkpoint
+    from hamcheck.report.training_curve import curve_path, draw_epoch_curve
+
+    history = load_checkpoint(out, kind="hnn").config["training"].get("history", [])
+    if draw_epoch_curve(history, curve_path(out), f"hnn training, {data}"):
+        click.echo(f"wrote {curve_path(out)}: the training curve")
+
+
+@train.command("hnn-scales")
+@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.option(
+    "--data", required=True, type=click.Path(dir_okay=False), help="The HNN's training HDF5."
+)
+def hnn_scales(checkpoint, data) -> None:
+    """Recompute CHECKPOINT's robust-HamRes scales (std of q̇ and ṗ) from its training data.
+
+    For HNN checkpoints whose residual_scales have the old definition (σ_p = std of τ − ṗ).
+    Only that config entry is rewritten; the weights are left as they are.
+    """
+    for what, path in (("data file", data), ("checkpoint", checkpoint)):
+        if not Path(path).exists():
+            raise InputError(f"{what} {path} does not exist")
+    from hamcheck.data import load as load_data
+    from hamcheck.train.hnn import recompute_residual_scales
+
+    command = shlex.join(["hamcheck", *sys.argv[1:]])
+    record = recompute_residual_scales(checkpoint, load_data(data), command=command)
+    q = ", ".join(f"{x:.4g}" for x in record["sigma_q"])
+    p = ", ".join(f"{x:.4g}" for x in record["sigma_p"])
+    click.echo(f"rewrote {checkpoint}: residual_scales sigma_q [{q}], sigma_p [{p}] (version 2)")
 
 
 # ``train dpf`` and ``train transformer`` (their options in their own module).

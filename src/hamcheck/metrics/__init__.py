@@ -16,11 +16,14 @@ from hamcheck.metrics.energy import (
 )
 from hamcheck.metrics.hamiltonians import Hamiltonian, QuadraticHamiltonian
 from hamcheck.metrics.residuals import hamres, hamres_robust, pseudo_huber, residuals
+from hamcheck.metrics.scales import OldScalesWarning, ScaleFloorWarning, residual_scales
 
 __all__ = [
     "DegenerateReferenceWarning",
     "Hamiltonian",
+    "OldScalesWarning",
     "QuadraticHamiltonian",
+    "ScaleFloorWarning",
     "UndefinedNormalisationWarning",
     "energy_drift",
     "hamres",
@@ -28,6 +31,7 @@ __all__ = [
     "nmse",
     "power_residual",
     "pseudo_huber",
+    "residual_scales",
     "residuals",
     "rmse",
     "unforced_mask",

@@ -31,6 +31,7 @@ import torch
 from torch import nn
 
 from hamcheck.errors import InputError
+from hamcheck.metrics.scales import recorded_scales
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint
 
 TorchEnergy = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
@@ -252,16 +253,25 @@ class HNNHamiltonian:
         self.model = model.eval()
         self.dof = model.arch.dof
         self.chunk = int(chunk)
-        scales = residual_scales or {}
-        # σ_q, σ_p for robust HamRes (hamres_robust(..., scale_q=h.scale_q, scale_p=h.scale_p))
-        self.scale_q = scales.get("sigma_q")
-        self.scale_p = scales.get("sigma_p")
+        # σ_q, σ_p for robust HamRes (hamres_robust(..., scale_q=h.scale_q, scale_p=h.scale_p)):
+        # the std of q̇ and ṗ over the training states. A record of the old definition (σ_p from
+        # τ − ṗ, no version) is refused with an OldScalesWarning and leaves both None.
+        self.scale_q = self.scale_p = None
+        if residual_scales is not None:
+            sq, sp = recorded_scales(residual_scales, self.dof, "HNN residual_scales")
+            if sq is not None:
+                self.scale_q, self.scale_p = sq.tolist(), sp.tolist()
 
     @classmethod
     def from_checkpoint(cls, path: Any, arm: Any = None, chunk: int = 65536) -> HNNHamiltonian:
-        """The numpy-protocol HNN of an ``hnn`` checkpoint, with its σ_q, σ_p attached."""
+        """The numpy-protocol HNN of an ``hnn`` checkpoint, with its σ_q, σ_p attached (None
+        when the checkpoint has none, or only old-definition ones: an OldScalesWarning)."""
         model, ckpt = load_hnn(path, arm=arm)
-        return cls(model, chunk=chunk, residual_scales=ckpt.config.get("residual_scales"))
+        h = cls(model, chunk=chunk)
+        sq, sp = recorded_scales(ckpt.config.get("residual_scales"), h.dof, str(path))
+        if sq is not None:
+            h.scale_q, h.scale_p = sq.tolist(), sp.tolist()
+        return h
 
     def torch_energy(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         return self.model(q, p)

@@ -24,6 +24,7 @@ import torch
 from tqdm import tqdm
 
 from hamcheck.errors import InputError
+from hamcheck.metrics.scales import derivative_std, floor_scales, scales_record
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from hamcheck.nn.hnn import (
     KIND,
@@ -35,13 +36,21 @@ from hamcheck.nn.hnn import (
 )
 from hamcheck.train.presets import HNNPreset
 
-__all__ = ["load_hnn", "train_hnn"]  # load_hnn lives in hamcheck.nn.hnn (re-exported)
+# load_hnn lives in hamcheck.nn.hnn (re-exported)
+__all__ = ["load_hnn", "recompute_residual_scales", "train_hnn"]
 
+#: What the checkpoint's ``residual_scales`` (robust HamRes σ_q, σ_p) are.
 SIGMA_DEFINITION = (
-    "per-dimension std over the training states of the central-difference targets, "
-    "floored at preset.scale_floor x the largest dimension's: sigma_q of q̇ (scale of the "
-    "q-equation residual dH/dp - q̇), sigma_p of τ - ṗ (scale of the p-equation residual "
-    "dH/dq - (τ - ṗ)); residuals divided by them are relative errors"
+    "sigma_q[j] = std of qdot[j], sigma_p[j] = std of pdot[j] over the training states' "
+    "central-difference targets (population std), each floored at preset.scale_floor x the "
+    "largest sigma of its block; residuals divided by them are errors relative to how fast "
+    "each coordinate moves"
+)
+#: What the training loss divides its residuals by (``loss_scales``; not the HamRes scales).
+LOSS_SCALE_DEFINITION = (
+    "q: std of the q-equation target qdot, p: std of the p-equation target tau - pdot "
+    "(= dH/dq), each floored at preset.scale_floor x the largest of its block "
+    "(preset.normalize_targets); ones when off"
 )
 
 
@@ -125,14 +134,24 @@ def hnn_loss(
 
 
 def target_scales(target: torch.Tensor, rel_floor: float) -> torch.Tensor:
-    """Per-dimension std of a target, floored at ``rel_floor`` x its largest dimension's.
+    """Per-dimension std of a loss target, floored at ``rel_floor`` x its largest dimension's.
 
-    The floor matters: on the planar arm ∂H/∂q1 ≡ 0, so std(τ1 − ṗ1) is pure
-    finite-difference noise, and dividing by it would make the loss fit that noise.
+    The training loss's weights, not the robust-HamRes scales (:func:`hamres_scales`). The
+    floor matters: on the planar arm ∂H/∂q1 ≡ 0, so std(τ1 − ṗ1) is pure finite-difference
+    noise, and dividing by it would make the loss fit that noise.
     """
     std = target.std(0)
     floor = (rel_floor * std.max()).clamp_min(torch.finfo(target.dtype).tiny ** 0.5)
     return std.clamp_min(floor)
+
+
+def hamres_scales(targets: StateTargets, floor_fraction: float) -> dict[str, Any]:
+    """The robust-HamRes scales of an HNN's training states, as the checkpoint records them:
+    σ_q = std of q̇, σ_p = std of ṗ = τ − (τ − ṗ), floored at ``floor_fraction`` x each block's
+    largest (a floored dimension raises a :class:`~hamcheck.metrics.ScaleFloorWarning`)."""
+    std = derivative_std(targets.qdot, targets.tau - targets.force)
+    scales = floor_scales(std, floor_fraction, "the HNN training states")
+    return scales_record(scales, floor_fraction)
 
 
 def cosine_lr(step: int, total: int, lr: float, min_lr: float) -> float:
@@ -216,12 +235,13 @@ def train_hnn(
     arch = HNNArchitecture(dof=dof, width=preset.width, depth=preset.depth, kinetic=preset.kinetic)
     model = _seeded_model(arch, seed, dtype)
     model.set_normalisation(q, p, qdot, force)
-    sigma_q = target_scales(qdot, preset.scale_floor)
-    sigma_p = target_scales(force, preset.scale_floor)
-    if preset.normalize_targets:
-        scale_q, scale_p = sigma_q, sigma_p
+    if preset.normalize_targets:  # the loss's weights: targets q̇ and τ − ṗ
+        scale_q = target_scales(qdot, preset.scale_floor)
+        scale_p = target_scales(force, preset.scale_floor)
     else:
         scale_q = scale_p = torch.ones(dof, dtype=dtype)
+    # robust HamRes σ_q, σ_p: std of q̇ and ṗ over the same training states
+    scales = hamres_scales(train_t, preset.scale_floor)
 
     optimizer = torch.optim.AdamW(
         model.parameters(), lr=preset.lr, weight_decay=preset.weight_decay
@@ -251,10 +271,11 @@ def train_hnn(
             "preset": preset.to_dict(),
             "architecture": arch.to_dict(),
             "normalisation": model.normalisation(),
-            "residual_scales": {
-                "sigma_q": sigma_q.tolist(),
-                "sigma_p": sigma_p.tolist(),
-                "definition": SIGMA_DEFINITION,
+            "residual_scales": {**scales, "definition": SIGMA_DEFINITION},
+            "loss_scales": {
+                "q": scale_q.tolist(),
+                "p": scale_p.tolist(),
+                "definition": LOSS_SCALE_DEFINITION,
             },
             "data": {
                 "sha256": data_hash,
@@ -325,6 +346,67 @@ def train_hnn(
     if out is not None:
         _save(out, model, optimizer, cfg)
     return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx)
+
+
+def recompute_residual_scales(
+    path: str | Path, traj: Any, command: str | None = None, arm: Any = None
+) -> dict[str, Any]:
+    """Rewrite the ``residual_scales`` of HNN checkpoint ``path`` from its training data.
+
+    For checkpoints written before the scales had a ``version`` (σ_p from τ − ṗ). ``traj``
+    must be the data the checkpoint was trained on (its recorded hash is checked); the
+    training states are rebuilt from the recorded held-out indices and the preset's stride,
+    and an old record must be reproduced from them exactly before it is replaced. Only the
+    config's ``residual_scales`` (and a ``loss_scales`` entry, the old values, which were the
+    loss's weights) change: the tensors and the optimizer state are written back untouched.
+    The new record keeps the old one and the previous file's sha256 under ``recomputed``.
+    Returns the new record.
+    """
+    from hamcheck.metrics.scales import is_current
+    from hamcheck.nn.checkpoint import file_sha256
+
+    ckpt = load_checkpoint(path, kind=KIND, arm=arm)
+    cfg = ckpt.config
+    if cfg["data"]["sha256"] != data_sha256(traj):
+        raise InputError(f"{ckpt.path} was not trained on this data (data hash differs)")
+    defaults = {f.name: f.default for f in fields(HNNPreset) if f.default is not MISSING}
+    preset = HNNPreset(**{**defaults, **cfg["preset"]})
+    val = np.asarray(cfg["data"]["val_indices"], dtype=int)
+    train_idx = np.setdiff1d(np.arange(traj.n), val)
+    targets = central_difference_targets(traj.select(train_idx), preset.time_stride)
+    if len(targets) != cfg["data"]["n_train_states"]:
+        raise InputError(f"{ckpt.path}: the rebuilt training set has {len(targets)} states, "
+                         f"the checkpoint records {cfg['data']['n_train_states']}")  # fmt: skip
+    old = cfg.get("residual_scales") or {}
+    has_old = isinstance(old, dict) and {"sigma_q", "sigma_p"} <= old.keys()
+    if has_old and not is_current(old):  # the old definition, the loss's weights: reproduce
+        dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
+        qdot, force = (torch.from_numpy(x).to(dtype) for x in (targets.qdot, targets.force))
+        again = {"sigma_q": target_scales(qdot, preset.scale_floor).tolist(),
+                 "sigma_p": target_scales(force, preset.scale_floor).tolist()}  # fmt: skip
+        for key, values in again.items():
+            if not np.allclose(values, old[key], rtol=1e-6, atol=0):
+                raise InputError(
+                    f"{ckpt.path}: its recorded {key} {old[key]} is not reproduced from this "
+                    f"data ({values}); not rewritten"
+                )
+        if "loss_scales" not in cfg:
+            ones = [1.0] * traj.dof
+            cfg["loss_scales"] = {
+                "q": old["sigma_q"] if preset.normalize_targets else ones,
+                "p": old["sigma_p"] if preset.normalize_targets else ones,
+                "definition": LOSS_SCALE_DEFINITION,
+            }
+    record = {**hamres_scales(targets, preset.scale_floor), "definition": SIGMA_DEFINITION}
+    record["recomputed"] = {
+        "previous": old,
+        "previous_file_sha256": file_sha256(ckpt.path),
+        "command": command,
+        "hamcheck": _hamcheck_version(),
+    }
+    cfg["residual_scales"] = record
+    save_checkpoint(ckpt.path, KIND, cfg, ckpt.tensors, ckpt.optimizer)
+    return record
 
 
 def _epoch_generator(seed: int, epoch: int) -> torch.Generator:

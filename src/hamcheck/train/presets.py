@@ -23,7 +23,8 @@ class HNNPreset:
     ``normalize_targets`` divides each dimension of both residuals of eq. 10 by the std of its
     target (q̇ or τ − ṗ), so joints and the two equations weigh the same; off = eq. 10 verbatim.
     ``scale_floor`` floors each of those stds at that fraction of the equation's largest one
-    (a dimension whose target is identically zero must not be scaled by its noise).
+    (a dimension whose target is identically zero must not be scaled by its noise), and
+    likewise the robust-HamRes scales the checkpoint records (std of q̇ and of ṗ).
     """
 
     name: str

@@ -1,3 +1,3 @@
-"""Example hamcheck plugin: the ``linear-extrapolation`` generator."""
+"""Example hamcheck plugin: the ``quadratic-extrapolation`` generator."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

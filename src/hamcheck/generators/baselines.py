@@ -1,0 +1,93 @@
+"""Reference generators that need no training: ``hold`` and ``constant-velocity``.
+
+- ``hold``: (q_t, p_t) = (q0, p0) at every row, the arm frozen at its initial state.
+- ``constant-velocity``: q_t = q0 + t·Δt·M(q0)⁻¹p0 and p_t = p0, the initial velocity kept.
+  M(q0) is the arm's analytic mass matrix from the Pinocchio oracle (CRBA), so this baseline
+  borrows the oracle's own physics for its first step: it is a reference to read the other
+  rows against, not a learned competitor.
+
+Both ignore the torques, take no checkpoint, option or guidance, draw no noise (the seed
+changes nothing) and are causal: row t never depends on what comes after it. Numpy only.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.generators.base import check_sample, guidance_name
+from hamcheck.types import SampleRequest, Trajectories
+
+
+class _Reference:
+    """Shared load/sample plumbing; subclasses give the states in ``_states``."""
+
+    name = "reference"
+    causal = True  # prefix-consistent: one call at the longest length serves every length
+    max_length = None
+
+    def __init__(self, arm: Any) -> None:
+        self.arm = arm
+
+    @classmethod
+    def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> _Reference:
+        if checkpoint is not None:
+            raise InputError(f"{cls.name} needs no checkpoint (got {checkpoint})")
+        if options:
+            raise InputError(f"{cls.name} has no option(s) {', '.join(sorted(options))}")
+        if isinstance(arm, str):
+            from hamcheck.arms import load as load_arm
+
+            arm = load_arm(arm)
+        return cls(arm)
+
+    def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:
+        if guidance_name(guidance) != "none":
+            raise InputError(
+                f"{self.name} is a fixed reference; it takes no guidance "
+                f"(got {guidance_name(guidance)!r}, use 'none')"
+            )
+        q, p = self._states(request)
+        q[:, 0], p[:, 0] = request.q0, request.p0  # exactly the requested first state
+        traj = Trajectories(
+            q=q, p=p, tau=request.tau, dt=request.dt,
+            meta={"generator": self.name, "seed": request.seed},
+        )  # fmt: skip
+        return check_sample(request, traj)
+
+    def _states(self, request: SampleRequest) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+
+def _repeat(x: np.ndarray, length: int) -> np.ndarray:
+    """[N, d] -> [N, length, d], a writable copy."""
+    return np.repeat(x[:, None, :], length, axis=1)
+
+
+class Hold(_Reference):
+    """``hold``: the initial state (q0, p0) at every row."""
+
+    name = "hold"
+
+    def _states(self, request: SampleRequest) -> tuple[np.ndarray, np.ndarray]:
+        return _repeat(request.q0, request.length), _repeat(request.p0, request.length)
+
+
+class ConstantVelocity(_Reference):
+    """``constant-velocity``: q moves at q̇0 = M(q0)⁻¹p0 (Pinocchio's CRBA), p stays p0."""
+
+    name = "constant-velocity"
+
+    def __init__(self, arm: Any) -> None:
+        from hamcheck.oracles import PinocchioHamiltonian
+
+        super().__init__(arm)
+        self.oracle = PinocchioHamiltonian(arm)
+
+    def _states(self, request: SampleRequest) -> tuple[np.ndarray, np.ndarray]:
+        qdot0 = self.oracle.velocity(request.q0, request.p0)  # [N, d]
+        t = np.arange(request.length) * request.dt  # [T]: row i at i·Δt, whatever the length
+        q = request.q0[:, None, :] + t[None, :, None] * qdot0[:, None, :]
+        return q, _repeat(request.p0, request.length)

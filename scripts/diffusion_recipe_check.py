@@ -1,6 +1,7 @@
 """Does a diffusion recipe learn the motion? Learning curves of recipe variants on held-out data.
 
-Trains each variant of the DPF or Transformer ``cpu`` preset for ``--steps`` steps on a
+Trains each variant of the DPF or Transformer recipe (``VARIANTS``: the first shipped ``cpu``
+recipe, single changes of it, and the ``cpu`` preset as it is) for ``--steps`` steps on a
 training file and, every ``--eval-every`` steps, samples the EMA model unguided (DDIM 20
 steps) on a fresh test set (sinusoidal torques, seed 1000 as ``hamcheck eval`` draws it) and
 prints one CSV row: median NMSE_q and NMSE_p against MuJoCo, the median cosine between the
@@ -32,22 +33,38 @@ import hamcheck.arms
 import hamcheck.data
 from hamcheck.metrics import nmse
 from hamcheck.train.diffusion import train_diffusion
-from hamcheck.train.diffusion_presets import diffusion_preset
+from hamcheck.train.diffusion_presets import PAPER_QUERY_FRACTIONS, diffusion_preset
 from hamcheck.types import SampleRequest, Trajectories
 
-# Each variant: (training-settings changes, network-settings changes) on the cpu preset.
-VARIANTS = {
-    "shipped": ({"representation": "offset"}, {"initial_conditioning": False}),
-    "velocity": ({"representation": "velocity"}, {"initial_conditioning": False}),
-    "initial": ({"representation": "offset"}, {"initial_conditioning": True}),
-    "velocity+initial": ({"representation": "velocity"}, {"initial_conditioning": True}),
+# The recipe of the first shipped cpu models (offset latent, causal conditioning only, the
+# paper's prefix queries, lr 5e-4, DPF batch 16), and single changes of it; "cpu" is the
+# cpu preset as it is now. Each: (training-settings changes, network-settings changes).
+SHIPPED_TRAINING = {"representation": "offset", "lr": 5e-4}
+SHIPPED_NETWORK = {
+    "initial_conditioning": False,
+    "query_rows": "prefix",
+    "query_fractions": PAPER_QUERY_FRACTIONS,
 }
+VARIANTS = {
+    "shipped": (SHIPPED_TRAINING, SHIPPED_NETWORK),
+    "velocity": ({**SHIPPED_TRAINING, "representation": "velocity"}, SHIPPED_NETWORK),
+    "initial": (SHIPPED_TRAINING, {**SHIPPED_NETWORK, "initial_conditioning": True}),
+    "velocity+initial": (
+        {**SHIPPED_TRAINING, "representation": "velocity"},
+        {**SHIPPED_NETWORK, "initial_conditioning": True},
+    ),
+    "cpu": ({}, {}),
+}
+SHIPPED_BATCH = {"dpf": 16, "transformer": 8}
 
 
 def variant_preset(kind: str, name: str, base: str = "cpu"):
     spec = name.split("@")  # "velocity+initial@batch_size=48:lr=0.001": extra preset fields
     training, network = VARIANTS[spec[0]]
+    if spec[0] != "cpu":
+        training = {**training, "batch_size": SHIPPED_BATCH[kind]}
     preset = diffusion_preset(kind, base)
+    network = {k: v for k, v in network.items() if hasattr(preset, k)}  # DPF-only fields
     extra = dict(kv.split("=") for kv in spec[1].split(":")) if len(spec) > 1 else {}
     for key, value in extra.items():
         target = preset.training if hasattr(preset.training, key) else preset

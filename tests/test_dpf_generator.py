@@ -166,12 +166,17 @@ def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, da
 
 def test_default_clip_keeps_samples_in_the_training_range(dpf_path, data):
     gen = DPF.load("2dof", dpf_path)
-    assert gen.model.representation == "offset"  # the clip bounds deviations from row 0
+    # The clip bounds average velocities since row 0 (rows at the training spacing here).
+    assert gen.model.representation == "velocity"
     traj = gen.sample(request_from(data, n=4, length=30, seed=8), None)
-    states = np.concatenate([traj.q, traj.p], -1)
-    moves = (states - states[:, :1]).reshape(-1, 4)
-    s_train = np.concatenate([data.q, data.p], -1)
-    train = (s_train - s_train[:, :1]).reshape(-1, 4)
+
+    def velocities(q, p):
+        s = np.concatenate([q, p], -1)
+        t = np.arange(1, s.shape[1])[None, :, None]
+        return ((s[:, 1:] - s[:, :1]) / t).reshape(-1, 4)
+
+    moves, train = velocities(traj.q, traj.p), velocities(data.q, data.p)
     assert (moves >= train.min(0) - 1e-4).all() and (moves <= train.max(0) + 1e-4).all()
     unclipped = DPF.load("2dof", dpf_path, clip=None).sample(request_from(data, n=4, seed=8), None)
-    assert np.abs(unclipped.q).max() > np.abs(train).max()  # what the clip is there for
+    wild = velocities(unclipped.q, unclipped.p)
+    assert (np.abs(wild) > np.abs(train).max(0)).any()  # what the clip is there for

@@ -32,11 +32,13 @@ class DiffusionTraining:
     # diffusion step 0, in the queries and (DPF) the context, and is left out of the loss.
     # False = Algorithm 1 verbatim (row 0 noised like the rest).
     clean_observed: bool = True
-    # How a trajectory sits in the latent (hamcheck.nn.diffusion_model): "offset" = the
-    # deviation from the initial state, "absolute" = the normalised state itself (the
-    # first shipped checkpoints; it follows (q0, p0) poorly at the cpu scale, see
-    # docs/results.md). The paper says only "normalized state".
-    representation: str = "offset"
+    # How a trajectory sits in the latent (hamcheck.nn.diffusion_model): "velocity" = the
+    # average velocity since the initial state, "offset" = the deviation from it,
+    # "absolute" = the normalised state itself (the first shipped checkpoints; it follows
+    # (q0, p0) poorly at the cpu scale, see docs/results.md). The paper says only
+    # "normalized state". docs/diffusion.md, "Learning the motion at CPU scale", has the
+    # ablation behind the default.
+    representation: str = "velocity"
     # The network's target: "v" (v-prediction) or "epsilon" (the paper's noise prediction,
     # whose first DDIM clean estimate is only the clip; hamcheck.nn.diffusion_model).
     prediction: str = "v"
@@ -131,11 +133,12 @@ class TransformerPreset:
 _TINY_TRAINING = DiffusionTraining(
     batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10
 )
-# cpu: ~0.37 s (DPF, batch 16) / ~0.41 s (Transformer, batch 8) per step on 1 thread of the
-# shared 2-core machine (load ~3), so 6000 steps are ~40 min; twice the width and depth at
-# batch 32 took 3.8-7 s per step there. Under heavier load a step can take several times longer.
+# cpu: ~0.16 s (DPF, batch 48 of random query rows) / ~0.17 s (Transformer, batch 8) per
+# step on the idle 2-core machine at 2 threads, so 6000 steps are ~17 min. The first
+# shipped models' lr 5e-4 learnt 2-4x slower (docs/diffusion.md, "Learning the motion at
+# CPU scale"); both take 2e-3.
 _CPU_TRAINING = DiffusionTraining(
-    batch_size=16, steps=6000, lr=5e-4, warmup=300, ema_decay=0.999, checkpoint_every=500
+    batch_size=48, steps=6000, lr=2e-3, warmup=300, ema_decay=0.999, checkpoint_every=500
 )
 # Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0; the paper's own target and latent
 # (noise prediction of the normalised state), plus the clean row-0 token.
@@ -143,16 +146,21 @@ _PAPER_TRAINING = DiffusionTraining(
     batch_size=128, steps=940_000, lr=1e-4, warmup=1000, ema_decay=0.9999,
     checkpoint_every=5000, representation="absolute", prediction="epsilon",
 )  # fmt: skip
+# N_q of a step for random query rows: 100-300 of T = 1000 rows, so a step costs about what
+# the paper's prefixes of 100-1000 rows cost at a third of the batch.
+CPU_QUERY_FRACTIONS = (0.1, 0.2, 0.3)
 
 DPF_PRESETS: dict[str, DPFPreset] = {
     "tiny": DPFPreset(
         name="tiny", training=_TINY_TRAINING, latents=8, dim=32, encoder_self_blocks=1,
         decoder_self_blocks=1, heads=2, head_dim=16, ff_mult=2, adaln_dim=32,
-        step_bands=8, time_bands=8,
+        step_bands=8, time_bands=8, initial_conditioning=True, query_rows="random",
+        query_fractions=CPU_QUERY_FRACTIONS,
     ),
     "cpu": DPFPreset(
         name="cpu", training=_CPU_TRAINING, latents=32, dim=64, encoder_self_blocks=2,
         decoder_self_blocks=1, heads=4, head_dim=16, ff_mult=2, adaln_dim=64,
+        initial_conditioning=True, query_rows="random", query_fractions=CPU_QUERY_FRACTIONS,
     ),
     "paper": DPFPreset(  # Table 1
         name="paper", training=_PAPER_TRAINING, latents=256, dim=256, encoder_self_blocks=8,
@@ -163,11 +171,11 @@ DPF_PRESETS: dict[str, DPFPreset] = {
 TRANSFORMER_PRESETS: dict[str, TransformerPreset] = {
     "tiny": TransformerPreset(
         name="tiny", training=_TINY_TRAINING, length=32, dim=32, layers=1, heads=2,
-        head_dim=16, ff_mult=2, step_bands=8, time_bands=8,
+        head_dim=16, ff_mult=2, step_bands=8, time_bands=8, initial_conditioning=True,
     ),
     "cpu": TransformerPreset(
         name="cpu", training=replace(_CPU_TRAINING, batch_size=8), length=1000, dim=64,
-        layers=2, heads=4, head_dim=16, ff_mult=2,
+        layers=2, heads=4, head_dim=16, ff_mult=2, initial_conditioning=True,
     ),
     "paper": TransformerPreset(  # Table 3
         name="paper", training=_PAPER_TRAINING, length=1000, dim=256, layers=4, heads=8,

@@ -88,6 +88,7 @@ TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 #: Columns of the stdout table (label, metric).
 TABLE_METRICS = (
+    ("NMSE_q", "nmse_q"),  # scale-free: holding still scores ~4 against near-linear motion
     ("RMSE_q", "rmse_q"),
     ("RMSE_p", "rmse_p"),
     ("HamRes(HNN)", "hamres_robust"),

@@ -1,4 +1,5 @@
-"""``hamcheck report DIR``: the table and figures of a run, from its files alone."""
+"""``hamcheck report DIR``: the table and figures of a run, from its files alone; ``hamcheck
+report CHECKPOINT.pt``: a model's training curve."""
 
 from __future__ import annotations
 
@@ -9,13 +10,20 @@ import click
 
 
 @click.command()
-@click.argument("run_dir", type=click.Path(file_okay=False))
+@click.argument("run_dir", type=click.Path())
 @click.option("--figures/--no-figures", default=True, show_default=True)
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the rebuilt results instead of the table."
 )
 def report(run_dir, figures, as_json):
-    """Rebuild the table, results.json summary and figures of a (finished or interrupted) run."""
+    """Rebuild the table, results.json summary and figures of a (finished or interrupted) run.
+
+    Given a checkpoint (a .pt file) instead, draw its training curve to <stem>.loss.png."""
+    if Path(run_dir).is_file():
+        from hamcheck.report.training_curve import draw_checkpoint_curve
+
+        click.echo(f"wrote {draw_checkpoint_curve(run_dir)}: the training curve")
+        return
     from hamcheck import evaluate
     from hamcheck.report.table import format_table
 

@@ -74,3 +74,26 @@ def draw_epoch_curve(history: list[dict], png_path: str | Path, title: str) -> P
     fig.tight_layout()
     fig.savefig(png_path)
     return Path(png_path)
+
+
+def draw_checkpoint_curve(checkpoint: str | Path) -> Path:
+    """``hamcheck report CHECKPOINT.pt``: the curve of any hamcheck checkpoint, beside it.
+
+    A diffusion model's comes from its ``<stem>.loss.csv``; an HNN's from the per-epoch
+    history its checkpoint records."""
+    from hamcheck.errors import InputError
+    from hamcheck.nn.checkpoint import load_checkpoint
+
+    checkpoint = Path(checkpoint)
+    ckpt = load_checkpoint(checkpoint)
+    png, title = curve_path(checkpoint), f"{ckpt.kind} training, {checkpoint.name}"
+    if ckpt.kind == "hnn":
+        drawn = draw_epoch_curve(ckpt.config.get("training", {}).get("history", []), png, title)
+    else:
+        csv = checkpoint.with_name(f"{checkpoint.stem}.loss.csv")
+        if not csv.is_file():
+            raise InputError(f"{checkpoint}: no {csv.name} beside it (trained before the loss log)")
+        drawn = draw_diffusion_curve(csv, png, title)
+    if drawn is None:
+        raise InputError(f"{checkpoint} records no training losses to draw")
+    return drawn

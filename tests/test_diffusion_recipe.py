@@ -142,3 +142,22 @@ def test_training_curve_png(tmp_path):
     png = draw_epoch_curve(history, tmp_path / "h.loss.png", "hnn")
     assert png.stat().st_size > 1000
     assert draw_epoch_curve([], tmp_path / "none.png", "empty") is None
+
+
+def test_report_of_a_checkpoint_draws_its_curve(tmp_path, capsys):
+    import shutil
+
+    from hamcheck.cli.main import main
+    from hamcheck.evaluate import shipped_checkpoint
+
+    out = tmp_path / "dpf.pt"
+    train_diffusion(_tiny_data(), DPF_PRESETS["tiny"], out, steps=4, progress=False)
+    hnn = tmp_path / "hnn.pt"
+    shutil.copy(shipped_checkpoint("hnn", "2dof"), hnn)
+    for checkpoint in (out, hnn):
+        main(["report", str(checkpoint)])
+        assert checkpoint.with_name(f"{checkpoint.stem}.loss.png").stat().st_size > 1000
+    loss_path(out).unlink()  # a diffusion checkpoint from before the loss log
+    with pytest.raises(SystemExit) as exit_info:
+        main(["report", str(out)])
+    assert exit_info.value.code == 2 and "loss.csv" in capsys.readouterr().err

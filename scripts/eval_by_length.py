@@ -19,7 +19,10 @@ def main() -> None:
     parser.add_argument("--metric", default="nmse_q")
     parser.add_argument("--policy", default="sinusoidal")
     args = parser.parse_args()
-    results = json.loads((Path(args.run) / "results.json").read_text())
+    path = Path(args.run) / "results.json"
+    if not path.is_file():
+        raise SystemExit(f"{path}: no such file (is the run finished? hamcheck report rebuilds it)")
+    results = json.loads(path.read_text())
     rows = [
         r
         for r in results["summary"]["by_length"]

@@ -36,6 +36,9 @@ def test_assets_are_small_and_documented():
             assert record["train_command"].startswith(f"hamcheck train {path.stem}")
             assert record["data_sha256"] == load_checkpoint(path).config["data"]["sha256"]
             assert record["data"]["policy"] == "sinusoidal" and record["data"]["seed"] == 0
+            losses = np.loadtxt(path.with_suffix(".loss.csv"), delimiter=",", skiprows=1)
+            assert losses[-1, 0] == record["steps"] == len(losses)  # every step's loss
+        assert path.with_suffix(".loss.png").is_file(), f"{rel} has no training curve"
 
 
 @pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
@@ -86,6 +89,47 @@ def test_shipped_diffusion_models_follow_their_initial_state(arm, kind):
     dof = fresh.q.shape[-1]
     assert np.allclose(model[:dof], mujoco[:dof], atol=0.1), (model, mujoco)
     assert np.allclose(model[dof:], mujoco[dof:], atol=0.25), (model, mujoco)
+
+
+@pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
+def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
+    """On 16 fresh trajectories of 250 rows, against holding the first state still (which
+    scores about 4 against near-linear motion): on 2dof median NMSE_q below it; on 3dof
+    median NMSE_p ten times below it. The 3dof models' positions do not beat holding still
+    at every length at this scale (docs/diffusion.md, "The shipped models against the
+    baselines"), so NMSE_q is not asserted there.
+    And the motion depends on the initial momentum the way MuJoCo's does: the cosine between
+    the displacements q_T - q0 sampled from (q0, p0) and from (q0, -p0) with the same noise
+    is closer to MuJoCo's own (-1.00 on 2dof, -0.20 on 3dof) than to the 1.00 of a model
+    that ignores p0. The diffusion models shipped before the velocity latent and
+    initial-state conditioning scored NMSE_q 8-18 on 2dof and a cosine of 1.00."""
+    from hamcheck import registry
+    from hamcheck.metrics import nmse
+    from hamcheck.oracles import MujocoOracle
+    from hamcheck.types import SampleRequest, Trajectories
+
+    gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
+    fresh = hamcheck.data.simulate(arm, "sinusoidal", n=16, length=250, seed=4545)
+    q0, p0 = fresh.q[:, 0], fresh.p[:, 0]
+    out = gen.sample(SampleRequest(None, q0, p0, fresh.tau, fresh.dt, seed=9))
+    flipped = gen.sample(SampleRequest(None, q0, -p0, fresh.tau, fresh.dt, seed=9))
+    held = Trajectories(*(np.repeat(x[:, :1], fresh.length, 1) for x in (fresh.q, fresh.p)),
+                        fresh.tau, fresh.dt)  # fmt: skip
+    model, hold = nmse(out, fresh), nmse(held, fresh)
+    if arm == "2dof":
+        assert np.median(model["q"]) < np.median(hold["q"]), np.median(model["q"])
+    else:
+        assert np.median(model["p"]) < 0.1 * np.median(hold["p"]), np.median(model["p"])
+
+    def cosine(a, b):
+        a, b = a.q[:, -1] - q0, b.q[:, -1] - q0
+        return np.median(
+            (a * b).sum(-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+        )
+
+    oracle = MujocoOracle(arm)
+    mujoco = cosine(fresh, oracle.rollout(q0, -p0, fresh.tau, fresh.dt))
+    assert cosine(out, flipped) < (1 + mujoco) / 2, (cosine(out, flipped), mujoco)
 
 
 @pytest.mark.slow

@@ -426,15 +426,14 @@ def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
     each block (the simulation runs once per arm model and process; a floored dimension is
     warned about at every call)."""
     from hamcheck.data import simulate
-    from hamcheck.metrics.scales import derivative_std, floor_scales
+    from hamcheck.metrics.scales import floor_scales, trajectory_std
 
     key = getattr(arm, "sha256", None) or id(arm)
     if key not in _ARM_STD:
         ref = simulate(
             arm, "sinusoidal", SCALE_REFERENCE_N, SCALE_REFERENCE_LENGTH, SCALE_REFERENCE_SEED
         )
-        qdot, pdot = (np.gradient(x, ref.dt, axis=1) for x in (ref.q, ref.p))
-        _ARM_STD[key] = derivative_std(qdot, pdot)
+        _ARM_STD[key] = trajectory_std(ref)
     name = getattr(arm, "name", None) or "arm"
     return floor_scales(_ARM_STD[key], ARM_SCALE_FLOOR, f"the {name} {ARM_SCALES_FROM}")
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from hamcheck.bench.timing import machine
 
-TARGET_SPEEDUP = 10.0  # the requirement, vectorised vs loop
+TARGET_SPEEDUP = 10.0  # the target: vectorised vs loop
 
 
 def _timed(fn, repeat: int) -> tuple[float, Any]:

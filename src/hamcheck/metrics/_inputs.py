@@ -51,7 +51,7 @@ def require_derivable(traj: Trajectories) -> None:
 
 
 def per_dim_scale(scale: Any, floor: float, dof: int, name: str) -> np.ndarray:
-    """max(scale, floor) per dimension; ``None`` means 1 (the issue's default)."""
+    """max(scale, floor) per dimension; ``None`` means 1 (the default)."""
     if not (np.isfinite(floor) and floor > 0):
         raise InputError(f"floor must be a positive finite number, got {floor}")
     s = np.ones(dof) if scale is None else np.asarray(scale, dtype=np.float64)

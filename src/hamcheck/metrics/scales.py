@@ -100,14 +100,20 @@ def derivative_std(qdot: Any, pdot: Any) -> dict[str, np.ndarray]:
     return out
 
 
+def trajectory_std(traj: Any) -> dict[str, np.ndarray]:
+    """Per-dimension std of q̇ and ṗ over all rows of ``traj`` (q, p [N, T, d], dt), the
+    derivatives by ``numpy.gradient`` along time: the unfloored scales."""
+    qdot = np.gradient(np.asarray(traj.q, dtype=np.float64), traj.dt, axis=1)
+    pdot = np.gradient(np.asarray(traj.p, dtype=np.float64), traj.dt, axis=1)
+    return derivative_std(qdot, pdot)
+
+
 def residual_scales(
     traj: Any, floor_fraction: float = 1e-3, source: str = "the scale data"
 ) -> dict[str, list[float]]:
-    """σ_q = std of q̇, σ_p = std of ṗ per dimension over all rows of ``traj`` (q, p [N, T, d],
-    dt), derivatives by ``numpy.gradient`` along time, floored as in :func:`floor_scales`."""
-    qdot = np.gradient(np.asarray(traj.q, dtype=np.float64), traj.dt, axis=1)
-    pdot = np.gradient(np.asarray(traj.p, dtype=np.float64), traj.dt, axis=1)
-    return floor_scales(derivative_std(qdot, pdot), floor_fraction, source)
+    """σ_q = std of q̇, σ_p = std of ṗ per dimension over all rows of ``traj``
+    (:func:`trajectory_std`), floored as in :func:`floor_scales`."""
+    return floor_scales(trajectory_std(traj), floor_fraction, source)
 
 
 def scales_record(scales: Mapping[str, Any], floor_fraction: float) -> dict[str, Any]:

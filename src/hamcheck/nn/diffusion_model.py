@@ -179,7 +179,9 @@ class DiffusionModel(nn.Module):
         if self.representation == "offset":
             return self.states.std / self.offsets.std
         if self.representation == "velocity":
-            t = (pos if pos is not None else torch.arange(1)).to(self.states.std).unsqueeze(-1)
+            if pos is None:
+                raise ValueError("the velocity latent's step scale depends on the rows' positions")
+            t = pos.to(self.states.std).unsqueeze(-1)
             ratio = self.states.std / self.velocities.std
             return torch.where(t > 0, ratio / torch.where(t > 0, t, 1), torch.zeros_like(t))
         return None

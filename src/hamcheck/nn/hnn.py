@@ -249,6 +249,7 @@ class HNNHamiltonian:
         model: SeparableHNN,
         chunk: int = 65536,
         residual_scales: dict[str, Any] | None = None,
+        source: str = "HNN residual_scales",
     ) -> None:
         self.model = model.eval()
         self.dof = model.arch.dof
@@ -258,7 +259,7 @@ class HNNHamiltonian:
         # τ − ṗ, no version) is refused with an OldScalesWarning and leaves both None.
         self.scale_q = self.scale_p = None
         if residual_scales is not None:
-            sq, sp = recorded_scales(residual_scales, self.dof, "HNN residual_scales")
+            sq, sp = recorded_scales(residual_scales, self.dof, source)
             if sq is not None:
                 self.scale_q, self.scale_p = sq.tolist(), sp.tolist()
 
@@ -267,11 +268,7 @@ class HNNHamiltonian:
         """The numpy-protocol HNN of an ``hnn`` checkpoint, with its σ_q, σ_p attached (None
         when the checkpoint has none, or only old-definition ones: an OldScalesWarning)."""
         model, ckpt = load_hnn(path, arm=arm)
-        h = cls(model, chunk=chunk)
-        sq, sp = recorded_scales(ckpt.config.get("residual_scales"), h.dof, str(path))
-        if sq is not None:
-            h.scale_q, h.scale_p = sq.tolist(), sp.tolist()
-        return h
+        return cls(model, chunk, ckpt.config.get("residual_scales"), source=str(path))
 
     def torch_energy(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         return self.model(q, p)

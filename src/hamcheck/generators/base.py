@@ -1,4 +1,5 @@
-"""The generator protocol (`../shared/design.md` beside the repository): what ``hamcheck eval`` and plugins rely on.
+"""The generator protocol (``../shared/design.md`` beside the repository): what
+``hamcheck eval`` and plugins rely on.
 
 A generator class provides
 

@@ -1,7 +1,7 @@
 """Does guidance beat unguided sampling once its energy can see the physics? A sweep.
 
-Runs ``hamcheck eval`` with the shipped 2dof DPF once per guidance setting: SNIS over a grid
-of energy lags x λ, and gradient guidance (the paper's one-step rule and the authors'
+Runs ``hamcheck eval`` with an arm's shipped DPF once per guidance setting: SNIS over a grid
+of energy lags x λ (x the energy's form with ``--forms state,momentum``), and gradient guidance (the paper's one-step rule and the authors'
 practical variant) over the lags. Every run pairs the guided samples with the unguided ones
 of the same noise (``--compare``'s default). Prints one Markdown row per setting: the guided
 median RMSE_q and the paired guided/unguided ratios of RMSE_q and oracle HamRes with their
@@ -10,6 +10,7 @@ are reused, so an interrupted sweep resumes.
 
     python scripts/guidance_sweep.py [--out runs/guidance-sweep] [--lengths 200,500] [--n 16]
         [--seed 5] [--lags 1,10,50] [--lambdas 1,100,1000,10000] [--no-gradient]
+        [--arm 2dof] [--forms state] [--policy sinusoidal]
         [--figure docs/images/guidance-sweep.png]
 
 ``--figure`` draws the SNIS RMSE_q ratio against λ, one line per lag, from every finished
@@ -29,12 +30,16 @@ from hamcheck.report.study import Run
 PRACTICAL = "--guidance-option normalize=l2 --guidance-option inner_steps=50"
 
 
-def settings(lags: list[int], lambdas: list[str], gradient: bool) -> list[tuple[str, str]]:
-    """(run name, hamcheck eval arguments) for every point of the sweep."""
+def settings(
+    lags: list[int], lambdas: list[str], gradient: bool, forms: tuple[str, ...] = ("state",)
+) -> list[tuple[str, str]]:
+    """(run name, hamcheck eval arguments) for every point of the sweep. The state form keeps
+    the plain names, so runs of earlier sweeps are reused."""
     runs = [
-        (f"snis-lag{lag}-lam{lam}", f"--guidance snis --lam {lam} --guidance-option lag={lag}")
-        for lag, lam in itertools.product(lags, lambdas)
-    ]
+        (f"snis-lag{lag}-lam{lam}" + ("" if form == "state" else f"-{form}"),
+         f"--guidance snis --lam {lam} --guidance-option lag={lag} --energy-form {form}")
+        for form, lag, lam in itertools.product(forms, lags, lambdas)
+    ]  # fmt: skip
     for lag in lags if gradient else ():
         runs.append((f"gradient-lag{lag}", f"--guidance gradient --guidance-option lag={lag}"))
         runs.append(
@@ -48,7 +53,7 @@ def ratio_cell(run: Run, guided: str, unguided: str, policy: str, metric: str) -
     return "n/a" if r is None else f"{r['ratio']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
 
 
-def figure(out: Path, policy: str, path: Path) -> None:
+def figure(out: Path, policy: str, path: Path, arm: str = "2dof") -> None:
     """RMSE_q ratio (with its CI) against λ, one line per lag, over every finished SNIS run."""
     import matplotlib
 
@@ -57,6 +62,8 @@ def figure(out: Path, policy: str, path: Path) -> None:
 
     points: dict[int, list[tuple[float, float, float, float]]] = {}
     for results in out.glob("snis-lag*-lam*/results.json"):
+        if not results.parent.name.split("-lam")[1].isdigit():
+            continue  # another energy form
         lag, lam = results.parent.name.removeprefix("snis-lag").split("-lam")
         run = Run(results)
         r = run.ratio(run.label("guided"), run.label("unguided"), policy, "seen", "rmse_q")
@@ -74,7 +81,7 @@ def figure(out: Path, policy: str, path: Path) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("SNIS λ")
     ax.set_ylabel("RMSE_q ratio, SNIS (M=4) / M=1")
-    ax.set_title(f"shipped 2dof DPF, {policy}, seen lengths (95 % CI)")
+    ax.set_title(f"shipped {arm} DPF, {policy}, seen lengths (95 % CI)")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -93,13 +100,16 @@ def main() -> None:
     parser.add_argument("--gradient", action=argparse.BooleanOptionalAction, default=True,
                         help="also the one-step and practical gradient runs per lag")  # fmt: skip
     parser.add_argument("--figure", type=Path, help="write the λ x lag figure here")
+    parser.add_argument("--arm", default="2dof")
+    parser.add_argument("--forms", default="state", help="energy forms: state, momentum")
     args = parser.parse_args()
     lags = [int(x) for x in args.lags.split(",")]
     rows = []
-    for name, extra in settings(lags, args.lambdas.split(","), args.gradient):
+    forms = tuple(args.forms.split(","))
+    for name, extra in settings(lags, args.lambdas.split(","), args.gradient, forms):
         out = args.out / name
         if not (out / "results.json").exists():
-            command = (f"hamcheck eval --generator dpf --policies {args.policy} --lengths "
+            command = (f"hamcheck eval --arm {args.arm} --generator dpf --policies {args.policy} --lengths "
                        f"{args.lengths} --n {args.n} --seed {args.seed} --no-figures --quiet "
                        f"--out {out} {extra}")  # fmt: skip
             print(f"$ {command}", flush=True)
@@ -112,12 +122,12 @@ def main() -> None:
             f"| {ratio_cell(run, guided, unguided, args.policy, 'hamres_oracle')} "
             f"| {run.data['wall_seconds']:.0f} |"
         )
-    print(f"\n{args.policy}, seen lengths {args.lengths}, n = {args.n} per length")
+    print(f"\n{args.arm}, {args.policy}, seen lengths {args.lengths}, n = {args.n} per length")
     print("| setting | guided median RMSE_q | ratio RMSE_q | ratio HamRes (oracle) | wall s |")
     print("|---|---|---|---|---|")
     print("\n".join(rows))
     if args.figure:
-        figure(args.out, args.policy, args.figure)
+        figure(args.out, args.policy, args.figure, args.arm)
 
 
 if __name__ == "__main__":

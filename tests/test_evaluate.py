@@ -368,3 +368,31 @@ def test_the_cli_default_is_the_pipelines():
     from hamcheck.cli import eval as cli_eval
 
     assert cli_eval.DEFAULT_BASELINES == evaluate.DEFAULT_BASELINES
+
+
+def test_authors_columns_follow_their_definitions():
+    """nmse_*_authors divide by the generated trajectory's variance; hamres_authors is the mean
+    of r²/σ² under the HNN with the run's scales; without an HNN it is NaN."""
+    from hamcheck import Trajectories
+    from hamcheck.arms import load as load_arm
+    from hamcheck.data import simulate
+    from hamcheck.metrics import residuals
+    from hamcheck.oracles import PinocchioHamiltonian
+
+    arm = load_arm("2dof")
+    ref = simulate("2dof", "sinusoidal", 3, 60, 5)
+    rng = np.random.default_rng(0)
+    pred = Trajectories(ref.q + rng.normal(0, 1e-3, ref.q.shape), ref.p * 1.1, ref.tau, ref.dt)
+    oracle = PinocchioHamiltonian(arm)
+    scales = {"q": [0.5, 2.0], "p": [0.3, 0.7]}
+    got = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
+    for block, x, xr in (("q", pred.q, ref.q), ("p", pred.p, ref.p)):
+        by_hand = np.mean(np.mean((x - xr) ** 2, axis=1) / np.var(x, axis=1), axis=1)
+        np.testing.assert_allclose(got[f"nmse_{block}_authors"], by_hand, rtol=1e-12)
+    r_q, r_p = residuals(pred.q, pred.p, pred.tau, pred.dt, oracle)
+    by_hand = np.mean((r_q / scales["q"]) ** 2, axis=(1, 2)) + np.mean(
+        (r_p / scales["p"]) ** 2, axis=(1, 2)
+    )
+    np.testing.assert_allclose(got["hamres_authors"], by_hand, rtol=1e-12)
+    without = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales)
+    assert np.isnan(without["hamres_authors"]).all()

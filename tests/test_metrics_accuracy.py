@@ -47,6 +47,31 @@ def test_nmse_tiny_by_hand_and_constant_dims_left_out():
     np.testing.assert_array_equal(out["p_used"], [[True, True]])
 
 
+def test_nmse_generated_normalisation_by_hand():
+    # The paper authors divide by the prediction's variance. q: pred dim0 [1, 2] has Var 0.25,
+    # error [1, 0] -> MSE 0.5 -> 2.0; pred dim1 [5, 5] is constant -> left out. NMSE_q = 2.
+    # p: pred dim0 [1, 3] Var 1, MSE 1 -> 1; pred dim1 [2, 4] Var 1, MSE 2 -> 2. NMSE_p = 1.5.
+    ref = _traj([[[0, 5], [2, 5]]], [[[0, 0], [2, 4]]])
+    pred = _traj([[[1, 5], [2, 5]]], [[[1, 2], [3, 4]]])
+    out = nmse(pred, ref, normalise="generated", with_mask=True)
+    assert out["q"][0] == pytest.approx(2.0, rel=1e-15)
+    assert out["p"][0] == pytest.approx(1.5, rel=1e-15)
+    np.testing.assert_array_equal(out["q_used"], [[True, False]])
+    # Noise added to the prediction raises its own variance, so the authors' NMSE of a noisy
+    # prediction can fall below the default's: the reason the default divides by the reference.
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 200)[None, :, None]
+    clean = _traj(np.sin(t), np.cos(t))
+    noisy = _traj(np.sin(t) + rng.normal(0, 1, t.shape), np.cos(t))
+    assert nmse(noisy, clean, normalise="generated")["q"][0] < nmse(noisy, clean)["q"][0]
+
+
+def test_nmse_unknown_normalisation_is_an_input_error():
+    ref = _traj(np.zeros((1, 3, 1)), np.zeros((1, 3, 1)))
+    with pytest.raises(InputError, match="normalise"):
+        nmse(ref, ref, normalise="training")
+
+
 def test_nmse_all_constant_is_nan_and_warned():
     # p refs: [3, 3] (Var 0) and [0, 1e-7] (Var 2.5e-15 < 1e-12); q ref 1: [1, 1] (Var 0)
     ref = _traj([[[0], [2]], [[1], [1]]], [[[3], [3]], [[0], [1e-7]]])

@@ -92,6 +92,10 @@ def test_agrees_with_numpy_on_random_trajectories(seed, length):
             np.testing.assert_allclose(
                 getattr(MJ, name)(_jt(traj), h_jax), getattr(M, name)(traj, h_np), rtol=RTOL
             )
+        scales = dict(scale_q=[0.5, 2.0, 1e-3], scale_p=0.3)  # the authors' normalised form
+        np.testing.assert_allclose(
+            MJ.hamres(_jt(traj), h_jax, **scales), M.hamres(traj, h_np, **scales), rtol=RTOL
+        )
         for kw in (
             dict(smooth_sigma=0.0),
             dict(smooth_sigma=1.0),
@@ -107,9 +111,9 @@ def test_agrees_with_numpy_on_random_trajectories(seed, length):
             MJ.energy_drift(_jt(unforced), h_jax), M.energy_drift(unforced, h_np), rtol=RTOL
         )
         assert np.isnan(np.asarray(MJ.energy_drift(_jt(traj), h_jax))).all()
-    for name in ("rmse", "nmse"):
-        ref = getattr(M, name)(traj, other)
-        got = getattr(MJ, name)(_jt(traj), _jt(other))
+    for name, kw in (("rmse", {}), ("nmse", {}), ("nmse", {"normalise": "generated"})):
+        ref = getattr(M, name)(traj, other, **kw)
+        got = getattr(MJ, name)(_jt(traj), _jt(other), **kw)
         for b in ("q", "p"):
             np.testing.assert_allclose(got[b], ref[b], rtol=RTOL)
 

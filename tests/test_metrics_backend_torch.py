@@ -74,6 +74,12 @@ def test_agrees_with_numpy_on_random_trajectories(seed, length):
             ref = getattr(M, name)(traj, h_np)
             got = getattr(MT, name)(_tt(traj), h_torch).detach().numpy()
             np.testing.assert_allclose(got, ref, rtol=RTOL, err_msg=name)
+        scales = dict(scale_q=[0.5, 2.0, 1e-3], scale_p=0.3)  # the authors' normalised form
+        np.testing.assert_allclose(
+            MT.hamres(_tt(traj), h_torch, **scales).detach().numpy(),
+            M.hamres(traj, h_np, **scales),
+            rtol=RTOL,
+        )
         for kw in ROBUST_CASES:
             ref = M.hamres_robust(traj, h_np, **kw)
             np.testing.assert_allclose(
@@ -93,9 +99,9 @@ def test_agrees_with_numpy_on_random_trajectories(seed, length):
             M.power_residual(unforced, h_np),
             rtol=RTOL,
         )
-    for name in ("rmse", "nmse"):
-        ref = getattr(M, name)(traj, other)
-        got = getattr(MT, name)(_tt(traj), _tt(other))
+    for name, kw in (("rmse", {}), ("nmse", {}), ("nmse", {"normalise": "generated"})):
+        ref = getattr(M, name)(traj, other, **kw)
+        got = getattr(MT, name)(_tt(traj), _tt(other), **kw)
         for b in ("q", "p"):
             np.testing.assert_allclose(got[b].numpy(), ref[b], rtol=RTOL)
 

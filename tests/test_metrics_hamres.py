@@ -6,7 +6,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from hamcheck import Trajectories
 from hamcheck.errors import InputError
-from hamcheck.metrics import QuadraticHamiltonian, hamres, hamres_robust
+from hamcheck.metrics import QuadraticHamiltonian, hamres, hamres_robust, residuals
 from metrics_cases import constant_force, oscillator
 
 M, K = 2.0, 8.0  # ω = 2 rad/s
@@ -75,6 +75,24 @@ def test_constant_offset_in_p_adds_c_over_m_squared():
     # φ(0.25) = √(1 + 0.0625) - 1
     robust = hamres_robust(traj, H, smooth_sigma=0)[0]
     assert robust == pytest.approx(np.sqrt(1.0625) - 1, abs=1e-4)
+
+
+def test_normalised_form_divides_each_block_by_its_variance():
+    # With the offset c in p, r_q = c/m + O(dt²) and r_p = O(dt²) (previous test), so the
+    # authors' normalised HamRes is ≈ (c/m)²/σ_q² + O(dt²)/σ_p², and scaling σ_q by 2
+    # divides the q half by 4 exactly.
+    H = QuadraticHamiltonian(M, K)
+    c = 0.5
+    traj, _, _ = oscillator(m=M, k=K, dt=1e-2, steps=400, offset_p=c)
+    plain = hamres(traj, H, scale_q=1.0, scale_p=1.0)[0]
+    assert plain == pytest.approx(hamres(traj, H)[0], rel=1e-12)  # d = 1: mean = sum
+    r_q, r_p = residuals(traj.q, traj.p, traj.tau, traj.dt, H)
+    q_half, p_half = np.mean(r_q**2), np.mean(r_p**2)
+    got = hamres(traj, H, scale_q=2.0, scale_p=0.5)[0]
+    assert got == pytest.approx(q_half / 4 + p_half / 0.25, rel=1e-12)
+    assert q_half == pytest.approx((c / M) ** 2, rel=0.05)
+    with pytest.raises(InputError, match="both"):
+        hamres(traj, H, scale_q=1.0)
 
 
 def test_sinusoidal_perturbation_of_the_rest_state():

@@ -121,8 +121,19 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
         "analytic (Pinocchio) energy",
         "published runs",
         "## Stages, commands and times",
+        "### Verdicts, one line per claim",
+        "hold (reference)",  # every claim table carries the baselines
+        "constant-velocity (reference)",
+        "hnn-rollout (reference)",
+        "NMSE_q, authors'",  # the paper authors' definitions beside hamcheck's
+        "HamRes, authors'",
+        "GFLOP/s",  # latency read against the machine's matmul
     ):
         assert heading in text, heading
+    verdicts = text.split("### Verdicts, one line per claim")[1].split("###")[0]
+    assert verdicts.count("\n- **") == 6
+    assert all(any(w in line for w in ("holds", "does not hold", "no ")) for line in
+               verdicts.strip().splitlines())  # fmt: skip
     for stage in plan:  # every command is written down with its time
         assert stage.command()[1] in text
     figures = list((results.parent / "figures").glob("2dof-*.png"))

@@ -39,6 +39,7 @@ import math
 import os
 import platform
 import time
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -83,7 +84,12 @@ METRIC_COLUMNS = (
     "hamres", "hamres_robust",  # under the HNN (NaN without one)
     "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
     "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
+    # The paper authors' definitions (docs/metrics.md): NMSE over Var_t of the generated
+    # trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
+    "nmse_q_authors", "nmse_p_authors", "hamres_authors",
 )  # fmt: skip
+#: Columns that runs written before they existed lack: read back as NaN.
+OPTIONAL_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 #: Columns of the stdout table (label, metric).
@@ -570,8 +576,10 @@ def score(
 
     The per-trajectory metrics are :func:`hamcheck.scoring.score`'s (the same numbers as
     ``hamcheck score --reference``), with the MuJoCo reference ``ref`` and ``scales`` for both
-    robust HamRes columns. ``hamres``/``hamres_robust`` are NaN without an HNN;
-    ``hamres_oracle_raw`` is eq. 18 under the Pinocchio oracle ``oracle``.
+    robust HamRes columns. ``hamres``/``hamres_robust``/``hamres_authors`` are NaN without an
+    HNN; ``hamres_oracle_raw`` is eq. 18 under the Pinocchio oracle ``oracle``. The
+    ``*_authors`` columns are the paper authors' NMSE (over the generated trajectory's
+    variance) and HamRes (eq. 18's residuals over the squared ``scales``, as a mean).
     """
     from hamcheck import metrics
     from hamcheck.scoring import score as score_trajectories
@@ -583,11 +591,17 @@ def score(
     v = result.values
     out = {k: v[k] for k in ("rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres_oracle",
                              "power_residual", "energy_drift")}  # fmt: skip
+    with warnings.catch_warnings():  # holding still has no variance of its own: NaN, expected
+        warnings.simplefilter("ignore", metrics.DegenerateReferenceWarning)
+        authors = metrics.nmse(pred, ref, normalise="generated")
+    out["nmse_q_authors"], out["nmse_p_authors"] = authors["q"], authors["p"]
     if hnn is not None:
         out["hamres"], out["hamres_robust"] = v["hamres"], v["hamres_robust"]
         out["hamres_oracle_raw"] = metrics.hamres(pred, oracle)
+        out["hamres_authors"] = metrics.hamres(pred, hnn, scale_q=scales["q"], scale_p=scales["p"])
     else:
         out["hamres"] = out["hamres_robust"] = np.full(pred.n, np.nan)
+        out["hamres_authors"] = np.full(pred.n, np.nan)
         out["hamres_oracle_raw"] = v["hamres"]  # scored under Pinocchio
     return {k: np.asarray(out[k], dtype=np.float64) for k in METRIC_COLUMNS}
 
@@ -637,7 +651,9 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
     rows = []
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
-        missing = set(ID_COLUMNS + METRIC_COLUMNS) - set(reader.fieldnames or ())
+        missing = (
+            set(ID_COLUMNS + METRIC_COLUMNS) - set(reader.fieldnames or ()) - set(OPTIONAL_COLUMNS)
+        )
         if missing:
             raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
         for line, raw in enumerate(reader, start=2):

@@ -5,6 +5,14 @@ one run on one machine. Networks are freshly initialised at a preset's architect
 depends on the architecture, not on the weights. The guidance energy is an HNN of the
 ``hnn_preset`` architecture, as in the paper. Each cell gets one untimed warm-up call ("only
 start to record ... when running is stable") and the best of ``repeat`` timed calls.
+
+Throughput, to read a CPU figure against the machine's limit: per cell ``trajectories_per_s``
+(batch / best seconds) and, counted by ``torch.utils.flop_counter.FlopCounterMode`` on one
+extra untimed batch-1 call of the same code path (the guidance's autograd backward included)
+and multiplied by the batch, the ``flops`` of one call, the achieved ``flop_per_s`` and its ``fraction_of_matmul``: the share of
+a dense float32 matmul's FLOP/s (``matmul_reference``) measured in the same run at the same
+torch threads, before and after the cells (the better of the two is the reference). The
+counter omits elementwise ops, so ``flop_per_s`` and the fraction are lower bounds.
 """
 
 from __future__ import annotations
@@ -12,11 +20,12 @@ from __future__ import annotations
 import resource
 import sys
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from hamcheck.bench.timing import machine
+from hamcheck.bench.timing import FLOP_COUNTER, count_flops, machine, matmul_reference
 
 METHODS = ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")
 
@@ -89,6 +98,8 @@ def run(
     device: str = "cpu",
     threads: int | None = None,
     progress: bool = True,
+    flops: bool = True,
+    matmul_n: int = 1024,
 ) -> dict[str, Any]:
     import torch
 
@@ -100,7 +111,9 @@ def run(
 
         raise InputError(f"unknown methods {sorted(unknown)}; choose from {', '.join(METHODS)}")
     built = _build(preset, hnn_preset, dof, m, device)
+    reference_before = matmul_reference(matmul_n, device=device)
     rows = []
+    per_trajectory: dict[tuple[str, int], int] = {}  # counted FLOPs of one trajectory
     for length in lengths:
         for method in methods:
             if method == "transformer" and length > built["transformer_length"]:
@@ -115,14 +128,39 @@ def run(
                 row = {
                     "method": method, "length": length, "batch": batch, "seconds": best,
                     "ms_per_trajectory": 1e3 * best / batch, "peak_rss_gib": _peak_rss_gib(),
+                    "trajectories_per_s": batch / best,
                 }  # fmt: skip
+                # Counted on its own untimed call of the same path at batch 1, then times the
+                # batch (each trajectory's work is independent: the count is exactly linear in
+                # the batch, tests/test_bench_throughput.py): no counting overhead in
+                # ``seconds``, and one counted call per (method, length), not per cell.
+                if flops and (method, length) not in per_trajectory:
+                    per_trajectory[method, length] = count_flops(
+                        partial(built["call"], method, 1, length)
+                    )
+                count = per_trajectory[method, length] * batch if flops else None
+                row["flops"] = count
+                row["flop_per_s"] = count / best if count is not None else None
                 rows.append(row)
                 if progress:
+                    gflops = f"{row['flop_per_s'] / 1e9:8.3f} GFLOP/s" if flops else ""
                     print(
                         f"{method:>13} T={length:<5} B={batch:<4} "
-                        f"{row['ms_per_trajectory']:9.2f} ms/traj",
+                        f"{row['ms_per_trajectory']:9.2f} ms/traj "
+                        f"{row['trajectories_per_s']:10.2f} traj/s {gflops}",
                         file=sys.stderr,
                     )
+    reference_after = matmul_reference(matmul_n, device=device)
+    reference = max(reference_before, reference_after, key=lambda r: r["flop_per_s"])
+    reference = {
+        **reference,
+        "flop_per_s_before": reference_before["flop_per_s"],
+        "flop_per_s_after": reference_after["flop_per_s"],
+    }
+    for row in rows:
+        row["fraction_of_matmul"] = (
+            row["flop_per_s"] / reference["flop_per_s"] if row["flop_per_s"] is not None else None
+        )
     return {
         "benchmark": "latency per trajectory vs batch size",
         "preset": preset,
@@ -133,6 +171,8 @@ def run(
         "device": device,
         "torch_threads": torch.get_num_threads(),
         "machine": machine(),
+        "flop_counter": FLOP_COUNTER if flops else None,
+        "matmul_reference": reference,
         "rows": rows,
         "snis_vs_rollout": compare(rows, "dpf-snis", "hnn-rollout"),
     }

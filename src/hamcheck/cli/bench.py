@@ -135,21 +135,50 @@ def _ints(text: str) -> tuple[int, ...]:
 @click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--device", default="cpu", show_default=True)
 @click.option("--threads", type=click.IntRange(min=1), default=None)
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count each cell's FLOPs (FlopCounterMode) on one extra untimed call.",
+)
+@click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_latency(
-    batches, lengths, methods, preset, hnn_preset, dof, m, repeat, device, threads, as_json
-):
+    batches, lengths, methods, preset, hnn_preset, dof, m, repeat, device, threads, flops,
+    matmul_n, as_json,
+):  # fmt: skip
     """Latency per trajectory vs batch: DPF none/gradient/SNIS, Transformer, HNN rollout."""
     from hamcheck.bench.latency import run
 
     res = run(
         _ints(batches), _ints(lengths), tuple(x for x in methods.split(",") if x), preset,
-        hnn_preset, dof, m, repeat, device, threads, progress=not as_json,
+        hnn_preset, dof, m, repeat, device, threads, progress=not as_json, flops=flops,
+        matmul_n=matmul_n,
     )  # fmt: skip
+
+    def cell(r: dict) -> str:
+        text = f"{r['ms_per_trajectory']:.2f} ms/traj, {r['trajectories_per_s']:,.1f} traj/s"
+        if r["flop_per_s"] is not None:
+            text += (
+                f", {r['flop_per_s'] / 1e9:.3f} GFLOP/s ({r['fraction_of_matmul']:.2%} of matmul)"
+            )
+        return text
+
+    ref = res["matmul_reference"]
     rows = [
-        (f"{r['method']} T={r['length']} B={r['batch']}", f"{r['ms_per_trajectory']:.2f} ms/traj")
-        for r in res["rows"]
+        (
+            f"matmul n={ref['n']} threads={ref['threads']}",
+            f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
+            f"after {ref['flop_per_s_after'] / 1e9:.2f})",
+        )
     ]
+    rows += [(f"{r['method']} T={r['length']} B={r['batch']}", cell(r)) for r in res["rows"]]
     rows += [
         (f"snis/rollout T={c['length']} B={c['batch']}", f"{c['ratio']:.2f}x")
         for c in res["snis_vs_rollout"]

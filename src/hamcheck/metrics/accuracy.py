@@ -40,22 +40,41 @@ def rmse(pred: Any, ref: Any) -> dict[str, np.ndarray]:
     return out
 
 
+#: What NMSE divides by: the reference's variance over time (the default, which noise in the
+#: prediction cannot lower) or the prediction's own (the paper authors' definition).
+NORMALISATIONS = ("reference", "generated")
+
+
+def check_normalise(normalise: str) -> None:
+    if normalise not in NORMALISATIONS:
+        raise InputError(f"normalise must be one of {', '.join(NORMALISATIONS)}, got {normalise!r}")
+
+
 def nmse(
-    pred: Any, ref: Any, *, min_variance: float = MIN_REFERENCE_VARIANCE, with_mask: bool = False
+    pred: Any,
+    ref: Any,
+    *,
+    min_variance: float = MIN_REFERENCE_VARIANCE,
+    with_mask: bool = False,
+    normalise: str = "reference",
 ) -> dict[str, np.ndarray]:
     """NMSE_b = mean over used dims j of  mean_t (x_tj - x̂_tj)² / Var_t(x̂_j).
 
-    Var_t is the population variance (ddof=0) of the reference over time. A dimension is used
-    only where Var_t(x̂_j) >= ``min_variance`` (default 1e-12): a constant reference coordinate
-    has no scale to normalise by. If no dimension of a block is used for a trajectory, that
-    entry is NaN and a :class:`DegenerateReferenceWarning` names the trajectories. With
-    ``with_mask=True`` the result also holds ``"q_used"`` and ``"p_used"``: boolean [N, d]
-    masks of the dimensions that entered the mean.
+    Var_t is the population variance (ddof=0) of the reference x̂ over time. With
+    ``normalise="generated"`` it is the prediction's own Var_t(x_j) instead, as the paper
+    authors define NMSE: a prediction that wanders more is then forgiven more, so it can score
+    lower than the default. A dimension is used only where the variance divided by is
+    >= ``min_variance`` (default 1e-12): a constant coordinate has no scale to normalise by.
+    If no dimension of a block is used for a trajectory, that entry is NaN and a
+    :class:`DegenerateReferenceWarning` names the trajectories. With ``with_mask=True`` the
+    result also holds ``"q_used"`` and ``"p_used"``: boolean [N, d] masks of the dimensions
+    that entered the mean.
     """
+    check_normalise(normalise)
     out: dict[str, np.ndarray] = {}
     for block, (x, xr) in _paired_states(pred, ref).items():
         mse = np.mean((x - xr) ** 2, axis=1)  # [N, d]
-        var = np.var(xr, axis=1)
+        var = np.var(xr if normalise == "reference" else x, axis=1)
         used = var >= min_variance
         ratio = np.where(used, mse / np.where(used, var, 1.0), 0.0)
         count = used.sum(axis=1)
@@ -65,7 +84,7 @@ def nmse(
         if empty.size:
             shown = ", ".join(map(str, empty[:10])) + (" ..." if empty.size > 10 else "")
             warnings.warn(
-                f"nmse[{block!r}] is NaN for trajectories [{shown}]: every reference dimension "
+                f"nmse[{block!r}] is NaN for trajectories [{shown}]: every {normalise} dimension "
                 f"has variance below {min_variance:g}",
                 DegenerateReferenceWarning,
                 stacklevel=2,

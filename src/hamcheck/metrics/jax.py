@@ -38,9 +38,14 @@ from hamcheck.metrics._kernels import (
     gaussian_weights,
     nearest_pad_index,
 )
-from hamcheck.metrics.accuracy import MIN_REFERENCE_VARIANCE, DegenerateReferenceWarning
+from hamcheck.metrics.accuracy import (
+    MIN_REFERENCE_VARIANCE,
+    DegenerateReferenceWarning,
+    check_normalise,
+)
 from hamcheck.metrics.energy import UndefinedNormalisationWarning
 from hamcheck.metrics.hamiltonians import QuadraticHamiltonian
+from hamcheck.metrics.residuals import MIN_SCALE
 
 __all__ = [
     "JaxHamiltonian",
@@ -249,13 +254,23 @@ def rmse(pred: Any, ref: Any) -> dict:
 
 
 def nmse(
-    pred: Any, ref: Any, *, min_variance: float = MIN_REFERENCE_VARIANCE, with_mask: bool = False
+    pred: Any,
+    ref: Any,
+    *,
+    min_variance: float = MIN_REFERENCE_VARIANCE,
+    with_mask: bool = False,
+    normalise: str = "reference",
 ) -> dict:
-    """mean over used dims of MSE_t / Var_t(ref) (population variance); see the numpy nmse."""
+    """mean over used dims of MSE_t / Var_t(ref) (population variance); see the numpy nmse.
+
+    ``normalise="generated"`` divides by Var_t(pred) instead (the paper authors' NMSE).
+    """
+    check_normalise(normalise)
     out = {}
     for b, (x, xr) in _pair(pred, ref).items():
+        v = xr if normalise == "reference" else x
         mse = jnp.mean((x - xr) ** 2, axis=1)
-        var = jnp.mean((xr - xr.mean(axis=1, keepdims=True)) ** 2, axis=1)
+        var = jnp.mean((v - v.mean(axis=1, keepdims=True)) ** 2, axis=1)
         used = var >= min_variance
         ratio = jnp.where(used, mse / jnp.where(used, var, 1.0), 0.0)
         count = used.sum(axis=1)
@@ -263,7 +278,7 @@ def nmse(
         if _concrete(count) and bool((count == 0).any()):
             rows = np.flatnonzero(np.asarray(count) == 0)[:10].tolist()
             warnings.warn(
-                f"nmse[{b!r}] is NaN for trajectories {rows}: every reference dimension has "
+                f"nmse[{b!r}] is NaN for trajectories {rows}: every {normalise} dimension has "
                 f"variance below {min_variance:g}",
                 DegenerateReferenceWarning,
                 stacklevel=2,
@@ -279,11 +294,17 @@ def _residuals(q, p, tau, dt, H):
     return dh_dp - gradient(q, dt), dh_dq - (tau - gradient(p, dt))
 
 
-def hamres(traj: Any, hamiltonian: Any):
-    """mean_t ‖r_q‖² + ‖r_p‖² (eq. 18), [N]; see :func:`hamcheck.metrics.hamres`."""
+def hamres(traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = None):
+    """mean_t ‖r_q‖² + ‖r_p‖² (eq. 18), [N]; with both scales the paper authors' normalised
+    mean_{t,j} (r_q/σ_q)² + mean_{t,j} (r_p/σ_p)². See :func:`hamcheck.metrics.hamres`."""
+    if (scale_q is None) != (scale_p is None):
+        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
     q, p, tau, dt = _arrays(traj)
     r_q, r_p = _residuals(q, p, tau, dt, as_hamiltonian(hamiltonian))
-    return jnp.mean((r_q**2).sum(axis=2) + (r_p**2).sum(axis=2), axis=1)
+    if scale_q is None:
+        return jnp.mean((r_q**2).sum(axis=2) + (r_p**2).sum(axis=2), axis=1)
+    sq, sp = _scale(scale_q, MIN_SCALE, q), _scale(scale_p, MIN_SCALE, q)
+    return jnp.mean((r_q / sq) ** 2, axis=(1, 2)) + jnp.mean((r_p / sp) ** 2, axis=(1, 2))
 
 
 def hamres_robust(

@@ -57,12 +57,28 @@ def residuals(q, p, tau, dt, hamiltonian) -> tuple[np.ndarray, np.ndarray]:
     return r_q, r_p
 
 
-def hamres(traj: Any, hamiltonian: Any) -> np.ndarray:
-    """HamRes = mean_t (‖r_q(t)‖² + ‖r_p(t)‖²), eq. 18; shape [N]. Needs T >= 2."""
+#: Smallest scale accepted by the normalised raw HamRes: a zero scale would divide by zero.
+MIN_SCALE = 1e-12
+
+
+def hamres(traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = None) -> np.ndarray:
+    """HamRes = mean_t (‖r_q(t)‖² + ‖r_p(t)‖²), eq. 18; shape [N]. Needs T >= 2.
+
+    With ``scale_q`` and ``scale_p`` (σ per dimension, scalars or [d]; both or neither), the
+    paper authors' normalised form instead: mean_{t,j} (r_q,j/σ_q,j)² + mean_{t,j} (r_p,j/σ_p,j)²,
+    i.e. MSE(r_q)/Var(q̇) + MSE(r_p)/Var(ṗ) with σ² the variances of q̇ and ṗ in the HNN's
+    training data (the HNN checkpoint's ``residual_scales``). No smoothing, no robust loss.
+    """
     traj = as_trajectories(traj)
     require_derivable(traj)
+    if (scale_q is None) != (scale_p is None):
+        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
     r_q, r_p = residuals(traj.q, traj.p, traj.tau, traj.dt, hamiltonian)
-    return np.mean(np.sum(r_q**2, axis=2) + np.sum(r_p**2, axis=2), axis=1)
+    if scale_q is None:
+        return np.mean(np.sum(r_q**2, axis=2) + np.sum(r_p**2, axis=2), axis=1)
+    sq = per_dim_scale(scale_q, MIN_SCALE, traj.dof, "scale_q")
+    sp = per_dim_scale(scale_p, MIN_SCALE, traj.dof, "scale_p")
+    return np.mean((r_q / sq) ** 2, axis=(1, 2)) + np.mean((r_p / sp) ** 2, axis=(1, 2))
 
 
 def hamres_robust(

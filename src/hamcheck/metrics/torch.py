@@ -40,9 +40,14 @@ from hamcheck.metrics._kernels import (
     gaussian_weights,
     nearest_pad_index,
 )
-from hamcheck.metrics.accuracy import MIN_REFERENCE_VARIANCE, DegenerateReferenceWarning
+from hamcheck.metrics.accuracy import (
+    MIN_REFERENCE_VARIANCE,
+    DegenerateReferenceWarning,
+    check_normalise,
+)
 from hamcheck.metrics.energy import UndefinedNormalisationWarning
 from hamcheck.metrics.hamiltonians import QuadraticHamiltonian
+from hamcheck.metrics.residuals import MIN_SCALE
 
 __all__ = [
     "AutogradHamiltonian",
@@ -245,13 +250,23 @@ def rmse(pred: Any, ref: Any) -> dict[str, torch.Tensor]:
 
 
 def nmse(
-    pred: Any, ref: Any, *, min_variance: float = MIN_REFERENCE_VARIANCE, with_mask: bool = False
+    pred: Any,
+    ref: Any,
+    *,
+    min_variance: float = MIN_REFERENCE_VARIANCE,
+    with_mask: bool = False,
+    normalise: str = "reference",
 ) -> dict[str, torch.Tensor]:
-    """mean over used dims of MSE_t / Var_t(ref) (population variance); see the numpy nmse."""
+    """mean over used dims of MSE_t / Var_t(ref) (population variance); see the numpy nmse.
+
+    ``normalise="generated"`` divides by Var_t(pred) instead (the paper authors' NMSE).
+    """
+    check_normalise(normalise)
     out = {}
     for b, (x, xr) in _pair(pred, ref).items():
+        v = xr if normalise == "reference" else x
         mse = torch.mean((x - xr) ** 2, dim=1)
-        var = torch.mean((xr - xr.mean(dim=1, keepdim=True)) ** 2, dim=1)
+        var = torch.mean((v - v.mean(dim=1, keepdim=True)) ** 2, dim=1)
         used = var >= min_variance
         ratio = torch.where(used, mse / torch.where(used, var, torch.ones_like(var)), 0.0)
         count = used.sum(dim=1)
@@ -259,7 +274,7 @@ def nmse(
         if bool((count == 0).any()):
             rows = torch.nonzero(count == 0).flatten().tolist()[:10]
             warnings.warn(
-                f"nmse[{b!r}] is NaN for trajectories {rows}: every reference dimension has "
+                f"nmse[{b!r}] is NaN for trajectories {rows}: every {normalise} dimension has "
                 f"variance below {min_variance:g}",
                 DegenerateReferenceWarning,
                 stacklevel=2,
@@ -275,11 +290,19 @@ def _residuals(q, p, tau, dt, H):
     return dh_dp - gradient(q, dt), dh_dq - (tau - gradient(p, dt))
 
 
-def hamres(traj: Any, hamiltonian: Any) -> torch.Tensor:
-    """mean_t ‖r_q‖² + ‖r_p‖² (eq. 18), [N]; see :func:`hamcheck.metrics.hamres`."""
+def hamres(
+    traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = None
+) -> torch.Tensor:
+    """mean_t ‖r_q‖² + ‖r_p‖² (eq. 18), [N]; with both scales the paper authors' normalised
+    mean_{t,j} (r_q/σ_q)² + mean_{t,j} (r_p/σ_p)². See :func:`hamcheck.metrics.hamres`."""
+    if (scale_q is None) != (scale_p is None):
+        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
     q, p, tau, dt = _tensors(traj)
     r_q, r_p = _residuals(q, p, tau, dt, as_hamiltonian(hamiltonian))
-    return torch.mean((r_q**2).sum(dim=2) + (r_p**2).sum(dim=2), dim=1)
+    if scale_q is None:
+        return torch.mean((r_q**2).sum(dim=2) + (r_p**2).sum(dim=2), dim=1)
+    sq, sp = _scale(scale_q, MIN_SCALE, q), _scale(scale_p, MIN_SCALE, q)
+    return torch.mean((r_q / sq) ** 2, dim=(1, 2)) + torch.mean((r_p / sp) ** 2, dim=(1, 2))
 
 
 def hamres_robust(

@@ -111,6 +111,20 @@ def _load(out: Path, arm: str, name: str) -> Run | None:
     return Run(path) if path.is_file() else None
 
 
+#: The reference rows of every claim table: doing nothing, first-order physics, learned physics.
+BASELINES = ("hold", "constant-velocity", "hnn-rollout")
+#: The run whose test set every eval of a study shares and which alone adds the HNN rollout.
+BASELINE_RUN = "dpf-snis"
+
+
+def _baselines(run: Run | None) -> list[str]:
+    """The reference methods a run scored, in :data:`BASELINES` order."""
+    if run is None:
+        return []
+    have = {m["label"] for m in run.data["methods"] if m["role"] == "baseline"}
+    return [b for b in BASELINES if b in have]
+
+
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
@@ -174,6 +188,12 @@ def guidance_section(out: Path, arm: str) -> list[str]:
             )
     if not rows:
         return [*lines, "No guided runs finished.", ""]
+    base = _load(out, arm, BASELINE_RUN)
+    for policy in POLICIES:
+        for label in _baselines(base):
+            median = base.median(label, policy, "all", "rmse_q")
+            if math.isfinite(median):
+                rows.append([label, "–", "reference", policy, _g(median), *("–",) * 4])
     lines += _table(
         [
             "generator",
@@ -210,12 +230,18 @@ def seen_guided_check(out: Path, arm: str) -> list[str]:
             continue
         g, u = run.label("guided"), run.label("unguided")
         cells = [f"dpf + {guidance}, {setting} energy"]
+        cells.append(_g(run.median(g, "sinusoidal", "seen", "rmse_q")))
         for _, metric in METRICS:
             cells.append(_ratio(run.ratio(g, u, "sinusoidal", "seen", metric)))
         rows.append(cells)
     if not rows:
         return []
-    return lines + _table(["method", *(f"{name} ratio" for name, _ in METRICS)], rows) + [""]
+    base = _load(out, arm, BASELINE_RUN)
+    for label in _baselines(base):
+        median = base.median(label, "sinusoidal", "seen", "rmse_q")
+        rows.append([f"{label} (reference)", _g(median), *("–",) * len(METRICS)])
+    header = ["method", "median RMSE_q", *(f"{name} ratio" for name, _ in METRICS)]
+    return lines + _table(header, rows) + [""]
 
 
 def lengths_section(out: Path, arm: str) -> list[str]:
@@ -243,6 +269,7 @@ def lengths_section(out: Path, arm: str) -> list[str]:
             nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
             ratios[key].append(at / nb)
             cells += [_g(at), _g(nb), f"{at / nb:.2f}"]
+        cells += [_g(run.at(b, "sinusoidal", length, "rmse_q")) for b in _baselines(run)]
         rows.append(cells)
     lines += _table(
         [
@@ -254,6 +281,7 @@ def lengths_section(out: Path, arm: str) -> list[str]:
             "SNIS",
             "neighbours",
             "ratio",
+            *(f"{b} (reference)" for b in _baselines(run)),
         ],
         rows,
     )
@@ -279,12 +307,15 @@ def policies_section(out: Path, arm: str) -> list[str]:
         ("dpf-snis", "guided"),
         ("transformer-snis", "unguided"),
         ("transformer-snis", "guided"),
-        ("dpf-snis", "baseline"),
+        *((BASELINE_RUN, b) for b in BASELINES),
     ]
     rows = []
     for name, role in runs:
         run = _load(out, arm, name)
-        label = run.label(role) if run else None
+        if role in BASELINES:
+            label = role if role in _baselines(run) else None
+        else:
+            label = run.label(role) if run else None
         if label is None:
             continue
         for _, metric in METRICS:
@@ -311,12 +342,13 @@ def sweep_section(out: Path, arm: str) -> list[str]:
         "noise with nothing to choose); seconds per trajectory from the timed calls.",
         "",
     ]
+    base = _load(out, arm, BASELINE_RUN)
     for run, setting in finished:
-        lines += [f"With the {setting} energy:", "", *_sweep_table(run)]
+        lines += [f"With the {setting} energy:", "", *_sweep_table(run, base)]
     return lines
 
 
-def _sweep_table(run: Run) -> list[str]:
+def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
     base = run.label("unguided")
     policy = run.data["config"]["policies"][0]
     rows = []
@@ -329,8 +361,20 @@ def _sweep_table(run: Run) -> list[str]:
             cells.append(_g(med) + (f" ({_ratio(r)})" if r else ""))
         cells.append(_g(run.median(label, policy, "all", "seconds")))
         rows.append(cells)
+    for label in _baselines(reference):  # the same test set: every eval of a study shares it
+        cells = [f"{label} (reference)"]
+        cells += [_g(reference.median(label, policy, "all", metric)) for _, metric in METRICS]
+        rows.append([*cells, "–"])
     header = ["M", *(f"{name} (ratio)" for name, _ in METRICS), "s / trajectory"]
     return [*_table(header, rows), ""]
+
+
+def _throughput(row: dict[str, Any]) -> str:
+    """trajectories/s, GFLOP/s and % of the matmul reference of one latency cell."""
+    cell = f"{row['trajectories_per_s']:.3g}/s" if "trajectories_per_s" in row else "–"
+    if row.get("flop_per_s") is not None:
+        cell += f", {row['flop_per_s'] / 1e9:.3g} GFLOP/s ({100 * row['fraction_of_matmul']:.2g} %)"
+    return cell
 
 
 def latency_section(out: Path, arm: str) -> list[str]:
@@ -339,38 +383,59 @@ def latency_section(out: Path, arm: str) -> list[str]:
     if not path.is_file():
         return [*lines, "No latency benchmark finished.", ""]
     data = json.loads(path.read_text())
-    index = {(r["method"], r["length"], r["batch"]): r["ms_per_trajectory"] for r in data["rows"]}
+    index = {(r["method"], r["length"], r["batch"]): r for r in data["rows"]}
+    cpus = data.get("machine", {}).get("cpus", "?")
     lines += [
         f"`hamcheck bench latency` ({data['preset']} architectures, {data['ddim_steps']} "
         f"DDIM steps, SNIS M = {data['snis_m']}, torch threads: {data['torch_threads']}); "
-        "ms per trajectory; ratio < 1: DPF + SNIS is faster.",
+        "ms per trajectory; ratio < 1: DPF + SNIS is faster. **The paper measured latency on "
+        f"a GPU; this benchmark ran on {cpus} CPU cores ({data.get('device', 'cpu')})**, where "
+        "the HNN rollout's small sequential steps cost relatively less than a GPU's kernel "
+        "launches would make them, so the two need not agree.",
         "",
     ]
+    reference = data.get("matmul_reference")
+    if reference:
+        lines += [
+            f"Throughput is trajectories per second, and FLOP/s counted by "
+            f"{data.get('flop_counter') or 'no counter'} against a dense "
+            f"{reference['n']}x{reference['n']} {reference.get('dtype', 'float32')} torch "
+            f"matmul measured in the same run at {reference['threads']} threads: "
+            f"{reference['flop_per_s'] / 1e9:.3g} GFLOP/s, the machine's practical limit. "
+            "Elementwise ops are not counted, so the percentages are lower bounds.",
+            "",
+        ]
     rows, faster = [], []
     for c in data["snis_vs_rollout"]:
         key = (c["length"], c["batch"])
+        snis, rollout = index[("dpf-snis", *key)], index[("hnn-rollout", *key)]
         rows.append(
             [
                 str(c["length"]),
                 str(c["batch"]),
-                _g(index[("dpf-snis", *key)]),
-                _g(index[("hnn-rollout", *key)]),
+                _g(snis["ms_per_trajectory"]),
+                _g(rollout["ms_per_trajectory"]),
                 f"{c['ratio']:.2f}",
+                _throughput(snis),
+                _throughput(rollout),
             ]
         )
         faster.append(c["faster"])
-    lines += _table(["length", "batch", "DPF + SNIS", "HNN rollout", "ratio"], rows)
+    header = ["length", "batch", "DPF + SNIS ms", "HNN rollout ms", "ratio",
+              "DPF + SNIS throughput", "HNN rollout throughput"]  # fmt: skip
+    lines += _table(header, rows)
     lines += ["", f"DPF + SNIS faster in {sum(faster)} of {len(faster)} (length, batch) cells.", ""]
     return lines
 
 
 def rollout_section(out: Path, arm: str) -> list[str]:
     lines = ["### 6. HNN rollout: error against length, and against DPF", ""]
-    run = _load(out, arm, "dpf-snis")
-    label = run.label("baseline") if run else None
+    run = _load(out, arm, BASELINE_RUN)
+    label = "hnn-rollout" if "hnn-rollout" in _baselines(run) else None
     if label is None:
         return [*lines, "No HNN-rollout baseline finished.", ""]
     guided = run.label("guided")
+    others = [b for b in _baselines(run) if b != label]
     rows = []
     for length in run.data["lengths"]:
         rows.append(
@@ -378,6 +443,7 @@ def rollout_section(out: Path, arm: str) -> list[str]:
                 str(length),
                 _g(run.at(label, "sinusoidal", length, "rmse_q")),
                 _g(run.at(guided, "sinusoidal", length, "rmse_q")),
+                *(_g(run.at(b, "sinusoidal", length, "rmse_q")) for b in others),
                 _g(run.at(label, "sinusoidal", length, "hamres_oracle")),
                 _g(run.at(guided, "sinusoidal", length, "hamres_oracle")),
             ]
@@ -388,6 +454,7 @@ def rollout_section(out: Path, arm: str) -> list[str]:
             "length",
             "RMSE_q HNN rollout",
             "RMSE_q DPF + SNIS",
+            *(f"RMSE_q {b} (reference)" for b in others),
             "HamRes (oracle) HNN rollout",
             "HamRes (oracle) DPF + SNIS",
         ],
@@ -406,8 +473,7 @@ def extras_section(out: Path, arm: str) -> list[str]:
             "",
         ]
         rows = []
-        for role in ("unguided", "guided", "baseline"):
-            label = run.label(role)
+        for label in (run.label("unguided"), run.label("guided"), *_baselines(run)):
             if label:
                 rows.append([label, _g(run.median(label, "zero", "all", "energy_drift"))])
         lines += [*_table(["method", "energy drift (zero torque)"], rows), ""]
@@ -425,42 +491,258 @@ def extras_section(out: Path, arm: str) -> list[str]:
     return lines
 
 
+#: (generator, row, eval run, role) of the table next to the paper authors' runs. The energy
+#: of each guided row is read from its run's config.
+PUBLISHED_ROWS = (
+    ("dpf", "unguided (SNIS, M = 1)", "dpf-snis", "unguided"),
+    ("dpf", "SNIS", "dpf-snis", "guided"),
+    ("dpf", "SNIS", "dpf-snis-lag", "guided"),
+    ("dpf", "unguided (DDIM)", "dpf-gradient", "unguided"),
+    ("dpf", "gradient", "dpf-gradient", "guided"),
+    ("transformer", "unguided (SNIS, M = 1)", "transformer-snis", "unguided"),
+    ("transformer", "SNIS", "transformer-snis", "guided"),
+    ("transformer", "SNIS", "transformer-snis-lag", "guided"),
+    ("transformer", "gradient", "transformer-gradient", "guided"),
+)
+#: (column, metric): hamcheck's definitions beside the paper authors' (docs/metrics.md).
+PUBLISHED_METRICS = (
+    ("NMSE_q", "nmse_q"),
+    ("NMSE_q, authors'", "nmse_q_authors"),
+    ("NMSE_p", "nmse_p"),
+    ("NMSE_p, authors'", "nmse_p_authors"),
+    ("HamRes (HNN)", "hamres_robust"),
+    ("HamRes, authors'", "hamres_authors"),
+)
+_MEDIANS: dict[Path, dict[tuple[str, str, str], dict[str, Any]]] = {}
+
+
+def _median_ci(run: Run, method: str, policy: str, metric: str) -> str:
+    """Median over all lengths of one method and policy with its 95 % bootstrap CI, from the
+    run's metrics.csv (results.json holds quartiles, not the median's CI)."""
+    if run.path not in _MEDIANS:
+        from hamcheck.evaluate import read_metrics
+        from hamcheck.metrics.aggregate import GroupedSummary
+
+        summary = GroupedSummary()
+        wanted = [m for _, m in PUBLISHED_METRICS]
+        for row in read_metrics(run.path.parent / "metrics.csv"):
+            values = {m: math.nan if row.get(m) is None else row[m] for m in wanted}
+            summary.add((row["method"], row["policy"]), values)
+        _MEDIANS[run.path] = {
+            (*g, m): summary.stats(g, m) for g in summary.groups() for m in summary.metrics()
+        }
+    st = _MEDIANS[run.path].get((method, policy, metric))
+    if st is None or not math.isfinite(st.get("median", math.nan)):
+        return "–"
+    return f"{st['median']:.3g} [{st['median_ci_low']:.3g}, {st['median_ci_high']:.3g}]"
+
+
+def _energy(run: Run) -> str:
+    c = run.data["config"]
+    if c.get("guidance") == "gradient":
+        return f"lag {c.get('lag')}"
+    return f"λ {c.get('lam'):g}, lag {c.get('lag')}"
+
+
 def published_section(out: Path, arm: str) -> list[str]:
-    run = _load(out, arm, "dpf-snis")
     keys = [k for k in PUBLISHED if k[0] == arm]
-    if run is None or not keys:
+    base = _load(out, arm, BASELINE_RUN)
+    if base is None or not keys:
         return []
-    u, g = run.label("unguided"), run.label("guided")
     lines = [
         "### Next to the paper authors' published runs",
         "",
         "Theirs: DPF at the paper's size after ~24.5 GPU-hours, N = 100, medians over "
-        "lengths 50-1000, HamRes under their HNN (reference-setup.md). Ours: the same "
-        "medians from the runs above (unguided = SNIS M = 1), HamRes (HNN) under our HNN.",
+        "lengths 50-1000, with their definitions (reference-setup.md): NMSE over the variance "
+        "of the *generated* trajectory, HamRes as MSE(r_q)/Var(q̇) + MSE(r_p)/Var(ṗ) under "
+        "their HNN with its training data's variances. Ours: medians over this study's lengths "
+        "with 95 % bootstrap CIs, in both definitions: hamcheck's NMSE divides by the "
+        "MuJoCo reference's variance (which noise in a sample cannot lower) and its HamRes "
+        "(HNN) is the robust Appendix C form; the `authors'` columns recompute the paper "
+        "authors' definitions on the same samples, with our HNN and its σ_q, σ_p (docs/"
+        "metrics.md). So a gap in the `authors'` columns is the models', and a gap between a "
+        "column and its `authors'` twin is the definitions'. Energy: the paper's λ 1, lag 1 "
+        "next to hamcheck eval's defaults.",
         "",
     ]
-    rows = []
+    header = ["method", "energy", *(name for name, _ in PUBLISHED_METRICS)]
     for _, policy in keys:
-        pub = PUBLISHED[(arm, policy)]
-        ours = [
-            (run.median(u, policy, "all", m), run.median(g, policy, "all", m))
-            for m in ("nmse_q", "nmse_p", "hamres_robust")
-        ]
-        rows.append(
-            [policy, *(f"{a} → {b}" for a, b in pub), *(f"{_g(a)} → {_g(b)}" for a, b in ours)]
+        (nq_u, nq_g), (np_u, np_g), (hr_u, hr_g) = PUBLISHED[(arm, policy)]
+        rows = [
+            ["paper authors' DPF, unguided", "–", "–", str(nq_u), "–", str(np_u), "–", str(hr_u)],
+            ["paper authors' DPF, guided", "paper's", "–", str(nq_g), "–", str(np_g), "–",
+             str(hr_g)],
+        ]  # fmt: skip
+        for kind, what, name, role in PUBLISHED_ROWS:
+            run = _load(out, arm, name)
+            label = run.label(role) if run else None
+            if label is None:
+                continue
+            energy = _energy(run) if role == "guided" else "–"
+            cells = [_median_ci(run, label, policy, m) for _, m in PUBLISHED_METRICS]
+            rows.append([f"{kind}, {what}", energy, *cells])
+        for label in _baselines(base):
+            cells = [_median_ci(base, label, policy, m) for _, m in PUBLISHED_METRICS]
+            rows.append([f"{label} (reference)", "–", *cells])
+        lines += [f"**{policy}**", "", *_table(header, rows), ""]
+    return lines
+
+
+# ---------------------------------------------------------------------------- verdicts
+
+
+def _word(n_yes: int, n: int) -> str:
+    return "holds" if n_yes == n else ("does not hold" if n_yes == 0 else "holds partly")
+
+
+def _span(values: list[float]) -> str:
+    vals = [v for v in values if math.isfinite(v)]
+    return "–" if not vals else f"{min(vals):.2f}–{max(vals):.2f}"
+
+
+def _claim_guidance(out: Path, arm: str) -> str:
+    parts = []
+    by_setting: dict[str, list[tuple[dict | None, dict | None]]] = {}
+    for _, _, name, setting in GUIDED_RUNS:
+        run = _load(out, arm, name)
+        if run is None:
+            continue
+        g, u = run.label("guided"), run.label("unguided")
+        for policy in POLICIES:
+            r_q = run.ratio(g, u, policy, "all", "rmse_q")
+            if r_q is not None:
+                r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
+                by_setting.setdefault(setting, []).append((r_q, r_o))
+    for setting, pairs in by_setting.items():
+        n = len(pairs)
+        q_yes = sum(bool(_holds(q)) for q, _ in pairs)
+        h_yes = sum(bool(_holds(h)) for _, h in pairs)
+        both = sum(bool(_holds(q)) and bool(_holds(h)) for q, h in pairs)
+        word = "holds" if both == n else ("does not hold" if q_yes + h_yes == 0 else "holds partly")
+        parts.append(
+            f"{setting} energy: **{word}**; RMSE_q ratio {_span([q['ratio'] for q, _ in pairs])}"
+            f" with its CI below 1 in {q_yes} of {n} (generator, guidance, policy) cases, "
+            f"oracle HamRes in {h_yes} of {n}"
         )
-    lines += _table(
-        [
-            "policy",
-            "paper NMSE_q",
-            "paper NMSE_p",
-            "paper HamRes",
-            "ours NMSE_q",
-            "ours NMSE_p",
-            "ours HamRes (HNN)",
-        ],
-        rows,
+    return "; ".join(parts) if parts else "no guided run finished"
+
+
+def _claim_lengths(out: Path, arm: str) -> str:
+    run = _load(out, arm, BASELINE_RUN)
+    if run is None:
+        return "no DPF run finished"
+    seen, lengths = set(run.data["seen_lengths"]), run.data["lengths"]
+    ratios = []
+    for length in (x for x in lengths if x not in seen):
+        near = [x for x in lengths if x in seen and abs(x - length) <= 50]
+        for label in (run.label("unguided"), run.label("guided")):
+            if near:
+                nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
+                ratios.append(run.at(label, "sinusoidal", length, "rmse_q") / nb)
+    ok = sum(r <= LENGTH_PENALTY for r in ratios if math.isfinite(r))
+    return (
+        f"**{_word(ok, len(ratios))}**: unseen / seen-neighbour RMSE_q ratio {_span(ratios)}, "
+        f"within {LENGTH_PENALTY}x in {ok} of {len(ratios)} (length, guidance) cases"
     )
+
+
+def _claim_policies(out: Path, arm: str) -> str:
+    run = _load(out, arm, BASELINE_RUN)
+    if run is None:
+        return "no DPF run finished"
+    label = run.label("guided")
+    home = run.median(label, "sinusoidal", "all", "rmse_q")
+    ratios = [run.median(label, p, "all", "rmse_q") / home for p in POLICIES[1:]]
+    ratios = [r for r in ratios if math.isfinite(r)]
+    ok = sum(r <= POLICY_PENALTY for r in ratios)
+    hold = [run.median("hold", p, "all", "rmse_q") for p in POLICIES[1:]]
+    beats = sum(
+        run.median(label, p, "all", "rmse_q") < h for p, h in zip(POLICIES[1:], hold, strict=True)
+    )
+    return (
+        f"**{_word(ok, len(ratios))}**: DPF + SNIS median RMSE_q under gp, spline, zero is "
+        f"{_span(ratios)}x its sinusoidal one (within {POLICY_PENALTY}x in {ok} of "
+        f"{len(ratios)}); below holding still's under {beats} of {len(hold)}"
+    )
+
+
+def _claim_sweep(out: Path, arm: str) -> str:
+    parts = []
+    for name, setting in SWEEPS:
+        run = _load(out, arm, name)
+        if run is None:
+            continue
+        policy, base = run.data["config"]["policies"][0], run.label("unguided")
+        ratios = {}
+        for m in run.data["methods"]:
+            if (m.get("candidates") or 1) > 1:
+                ratios[m["candidates"]] = run.ratio(m["label"], base, policy, "all", "rmse_q")
+        known = {m: r for m, r in ratios.items() if r is not None}
+        if not known:
+            continue
+        yes = sum(bool(_holds(r)) for r in known.values())
+        cells = ", ".join(f"M = {m}: {r['ratio']:.2f}" for m, r in sorted(known.items()))
+        parts.append(
+            f"{setting} energy: **{_word(yes, len(known))}**; RMSE_q ratio to M = 1 {cells} "
+            f"(CI below 1 for {yes} of {len(known)})"
+        )
+    return "; ".join(parts) if parts else "no sweep finished"
+
+
+def _claim_latency(out: Path, arm: str) -> str:
+    path = out / arm / "latency.json"
+    if not path.is_file():
+        return "no latency benchmark finished"
+    cells = json.loads(path.read_text())["snis_vs_rollout"]
+    smallest = min(c["batch"] for c in cells)
+    small = [c for c in cells if c["batch"] == smallest]
+    yes = sum(bool(c["faster"]) for c in small)
+    ratios = ", ".join(f"{c['ratio']:.2f} at {c['length']} rows" for c in small)
+    return (
+        f"**{_word(yes, len(small))}** on this CPU: DPF + SNIS / HNN rollout time at batch "
+        f"{smallest}: {ratios} (the paper measured a GPU)"
+    )
+
+
+def _claim_rollout(out: Path, arm: str) -> str:
+    run = _load(out, arm, BASELINE_RUN)
+    if run is None or "hnn-rollout" not in _baselines(run):
+        return "no HNN-rollout baseline finished"
+    lengths, guided = run.data["lengths"], run.label("guided")
+    first, last = min(lengths), max(lengths)
+
+    def growth(label: str) -> tuple[float, float]:
+        end = run.at(label, "sinusoidal", last, "rmse_q")
+        return end, end / run.at(label, "sinusoidal", first, "rmse_q")
+
+    (r_end, r_growth), (d_end, d_growth) = growth("hnn-rollout"), growth(guided)
+    word = "holds" if d_end < r_end else ("holds partly" if d_growth < r_growth else
+                                           "does not hold")  # fmt: skip
+    return (
+        f"**{word}**: from {first} to {last} rows the HNN rollout's RMSE_q grows {r_growth:.3g}x "
+        f"to {r_end:.3g}, DPF + SNIS's {d_growth:.3g}x to {d_end:.3g}"
+    )
+
+
+#: Stated thresholds of the verdicts whose numbers have no CI (ratios of medians).
+LENGTH_PENALTY, POLICY_PENALTY = 1.5, 2.0
+CLAIMS = (
+    ("1. Guidance lowers RMSE against MuJoCo and HamRes", _claim_guidance),
+    (f"2. No penalty at unseen lengths (ratio ≤ {LENGTH_PENALTY})", _claim_lengths),
+    (f"3. Unseen torque policies as good as the training one (≤ {POLICY_PENALTY}x)",
+     _claim_policies),
+    ("4. SNIS improves with more candidates M", _claim_sweep),
+    ("5. DPF + SNIS faster than HNN rollout at small batch", _claim_latency),
+    ("6. Diffusion avoids the rollout's accumulated error (DPF + SNIS below it at the "
+     "longest length; partly: it grows less)", _claim_rollout),
+)  # fmt: skip
+
+
+def verdicts_section(out: Path, arm: str) -> list[str]:
+    """One line per claim, by the rules of the sections below: a ratio with a CI holds when
+    its whole 95 % CI lies below 1; ratios without one are held to the stated thresholds."""
+    lines = ["### Verdicts, one line per claim", ""]
+    lines += [f"- **{title}**: {judge(out, arm)}." for title, judge in CLAIMS]
     return [*lines, ""]
 
 
@@ -519,6 +801,7 @@ def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None
     for arm in arms:
         lines += [f"## {arm}", ""]
         for section in (
+            verdicts_section,
             guidance_section,
             seen_guided_check,
             lengths_section,

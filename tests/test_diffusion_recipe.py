@@ -161,3 +161,18 @@ def test_report_of_a_checkpoint_draws_its_curve(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["report", str(out)])
     assert exit_info.value.code == 2 and "loss.csv" in capsys.readouterr().err
+
+
+def test_header_only_loss_csv_draws_nothing_and_warns_nothing(tmp_path):
+    """A checkpoint resumed without its loss CSV leaves a header-only file: no curve, and no
+    numpy warning in the user's terminal."""
+    import warnings
+
+    from hamcheck.report.training_curve import draw_diffusion_curve
+
+    csv_path = tmp_path / "dpf.loss.csv"
+    csv_path.write_text("step,loss,lr\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert draw_diffusion_curve(csv_path, tmp_path / "dpf.loss.png", "t") is None
+    assert not (tmp_path / "dpf.loss.png").exists()

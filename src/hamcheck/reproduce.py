@@ -226,6 +226,11 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
                                        f"--no-figures {short}"),
         ("dpf-snis-lag", f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
                          "--no-hnn-rollout --no-figures"),
+        # hamcheck eval's default one-step gradient (η 0.01) with the lagged energy.
+        ("dpf-gradient-lag", f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
+                             "{dpf} --no-hnn-rollout --no-figures"),
+        ("transformer-gradient-lag", f"--generator transformer --guidance gradient --lag {LAG} "
+                                     "--checkpoint {tr} --no-hnn-rollout --no-figures"),
         ("transformer-snis-lag", f"--generator transformer --guidance snis {lag} --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),
         # The position half in momentum units (docs/diffusion.md, "The energy's form").

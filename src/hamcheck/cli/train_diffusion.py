@@ -68,6 +68,10 @@ def _run(
         png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
         extra = f", {loss_path(out).name}" + (f", {png.name}" if png else "")
         click.echo(f"wrote {out}, {record_path(out).name}{extra}: {summary(result)}")
+        if png is None:
+            click.echo(f"no training curve: {loss_path(out).name} holds no steps (a checkpoint "
+                       "resumed without its loss CSV keeps only the steps trained from then on)",
+                       err=True)  # fmt: skip
 
 
 def _rank() -> int:

@@ -45,7 +45,9 @@ GUIDED_RUNS = (
     ("transformer", "gradient", "transformer-gradient", PAPER),
     ("transformer", "snis", "transformer-snis", PAPER),
     ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical-lag", LAGGED),
+    ("dpf", "gradient", "dpf-gradient-lag", LAGGED),
     ("dpf", "snis", "dpf-snis-lag", LAGGED),
+    ("transformer", "gradient", "transformer-gradient-lag", LAGGED),
     ("transformer", "snis", "transformer-snis-lag", LAGGED),
     ("dpf", "snis", "dpf-snis-lag-momentum", MOMENTUM),
     ("transformer", "snis", "transformer-snis-lag-momentum", MOMENTUM),
@@ -499,10 +501,13 @@ PUBLISHED_ROWS = (
     ("dpf", "SNIS", "dpf-snis-lag", "guided"),
     ("dpf", "unguided (DDIM)", "dpf-gradient", "unguided"),
     ("dpf", "gradient", "dpf-gradient", "guided"),
+    ("dpf", "gradient", "dpf-gradient-lag", "guided"),
     ("transformer", "unguided (SNIS, M = 1)", "transformer-snis", "unguided"),
     ("transformer", "SNIS", "transformer-snis", "guided"),
     ("transformer", "SNIS", "transformer-snis-lag", "guided"),
+    ("transformer", "unguided (DDIM)", "transformer-gradient", "unguided"),
     ("transformer", "gradient", "transformer-gradient", "guided"),
+    ("transformer", "gradient", "transformer-gradient-lag", "guided"),
 )
 #: (column, metric): hamcheck's definitions beside the paper authors' (docs/metrics.md).
 PUBLISHED_METRICS = (

@@ -8,6 +8,7 @@ with a moving average over the noisy per-step loss. The figure is a standalone m
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,9 @@ def _figure(title: str):
 
 def draw_diffusion_curve(csv_path: str | Path, png_path: str | Path, title: str) -> Path | None:
     """Per-step loss (light), its moving average and the learning rate; None if no rows."""
-    rows = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
+    with warnings.catch_warnings():  # a header-only file is an answer (None), not a warning
+        warnings.simplefilter("ignore", UserWarning)
+        rows = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
     if rows.size == 0:
         return None
     step, loss, lr = rows[:, 0], rows[:, 1], rows[:, 2]

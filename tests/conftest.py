@@ -33,6 +33,22 @@ def run_python(code: str, env: dict | None = None, timeout=300):
     )
 
 
+def run_main(capsys, *args: str) -> tuple[int, str, str]:
+    """Run ``hamcheck ARGS`` in this process through the real entry point (its error
+    handling included); returns (exit code, stdout, stderr). Faster than a subprocess and
+    lets a test monkeypatch the run."""
+    from hamcheck.cli.main import main
+
+    capsys.readouterr()
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 @pytest.fixture
 def cli():
     return run_hamcheck

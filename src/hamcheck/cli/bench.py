@@ -155,6 +155,9 @@ def bench_latency(
 ):  # fmt: skip
     """Latency per trajectory vs batch: DPF none/gradient/SNIS, Transformer, HNN rollout."""
     from hamcheck.bench.latency import run
+    from hamcheck.devices import check_device
+
+    check_device(device)
 
     res = run(
         _ints(batches), _ints(lengths), tuple(x for x in methods.split(",") if x), preset,

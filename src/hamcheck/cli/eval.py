@@ -153,6 +153,10 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
                  out, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
+    if device is not None:  # checked first: torch would fail only once generation starts
+        from hamcheck.devices import check_device
+
+        device = check_device(device)
     from hamcheck import evaluate
     from hamcheck.report.table import format_table
 

@@ -50,6 +50,9 @@ def _with_options(presets: dict):
 def _run(
     kind: str, data, out, preset, steps, batch_size, device, seed, resume, arm, threads, progress
 ):
+    from hamcheck.devices import check_device
+
+    check_device(device)  # before any work: a missing GPU is not a traceback mid-run
     import torch
 
     from hamcheck.train.diffusion import record_path, summary, train_from_file

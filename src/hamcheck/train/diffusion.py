@@ -270,6 +270,14 @@ def train_diffusion(
         ema.load_state_dict({k[4:]: v for k, v in ckpt.tensors.items() if k.startswith("ema.")})
         optimizer.load_state_dict(ckpt.optimizer)
         start = int(ckpt.config["training"]["step"])
+        if cfg_t.steps < start:  # equal is fine: a finished run resumes to itself
+            given = (
+                f"--steps {steps}" if steps else f"the {preset.name} preset's {cfg_t.steps} steps"
+            )
+            raise InputError(
+                f"{out} is at step {start}; {given} would end before it: --steps must be at "
+                f"least {start}"
+            )
         losses = list(ckpt.config["training"].get("losses", []))
         commands = list(ckpt.config["training"].get("commands", [])) + commands
         seconds = float(ckpt.config["training"].get("seconds", 0.0))

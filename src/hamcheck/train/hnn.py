@@ -263,6 +263,11 @@ def train_hnn(
         seconds = tr["seconds"]
         if epochs is None:
             total_epochs = tr["epochs_total"]
+        elif total_epochs < start_epoch:  # equal is fine: a finished run resumes to itself
+            raise InputError(
+                f"{out} is at epoch {start_epoch}; --epochs {total_epochs} would end before "
+                f"it: --epochs must be at least {start_epoch}"
+            )
 
     def config() -> dict[str, Any]:
         return {

@@ -1,5 +1,5 @@
 """``hamcheck train ... --resume``: a total below what the checkpoint reached is refused (equal
-is a no-op that succeeds)."""
+is a no-op that succeeds), and Ctrl-C says what was saved and how to continue."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import pytest
 import torch
 
 import hamcheck.data
+import hamcheck.train.diffusion as diffusion_train
+import hamcheck.train.hnn as hnn_train
 from conftest import run_main
 from hamcheck.nn.checkpoint import load_checkpoint
 
@@ -64,3 +66,59 @@ def test_hnn_resume_to_fewer_epochs_is_refused_and_equal_epochs_succeed(
     assert code == 0, err
     training = load_checkpoint(out).config["training"]
     assert training["epochs_done"] == training["epochs_total"] == 2
+
+
+def _interrupt_on_call(monkeypatch, module, name, call):
+    real, calls = getattr(module, name), []
+
+    def wrapped(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, wrapped)
+
+
+def test_ctrl_c_in_diffusion_training_says_what_was_saved(capsys, monkeypatch, data_file, tmp_path):
+    out, whole = tmp_path / "dpf.pt", tmp_path / "whole.pt"
+    assert run_main(capsys, *_diffusion("dpf", data_file, whole), "--steps", "6")[0] == 0
+    args = _diffusion("dpf", data_file, out)
+    with monkeypatch.context() as m:
+        _interrupt_on_call(m, diffusion_train, "diffusion_loss", 3)  # during the third step
+        code, _, err = run_main(capsys, *args, "--steps", "6")
+    assert code == 130
+    assert err.strip().splitlines()[-1] == (
+        f"hamcheck: interrupted; checkpoint {out} saved at step 2 of 6; rerun the same command "
+        "with --resume to continue it"
+    )
+    assert load_checkpoint(out).config["training"]["step"] == 2
+    code, stdout, err = run_main(capsys, *args, "--steps", "6", "--resume")
+    assert code == 0 and "6 steps" in stdout, err
+    resumed, uninterrupted = load_checkpoint(out).tensors, load_checkpoint(whole).tensors
+    assert all(torch.equal(resumed[k], uninterrupted[k]) for k in uninterrupted)
+
+
+def test_ctrl_c_in_hnn_training_says_what_was_saved(capsys, monkeypatch, data_file, tmp_path):
+    out = tmp_path / "hnn.pt"
+    args = _hnn(data_file, out)
+    with monkeypatch.context() as m:
+        _interrupt_on_call(m, hnn_train, "_evaluate", 1)  # the end of the first epoch
+        code, _, err = run_main(capsys, *args, "--epochs", "3")
+    assert code == 130 and not out.exists()
+    assert err.strip().splitlines()[-1] == (
+        f"hamcheck: interrupted; no epoch finished, nothing was saved to {out}; rerun the same "
+        "command to start over"
+    )
+    with monkeypatch.context() as m:
+        _interrupt_on_call(m, hnn_train, "_evaluate", 2)
+        code, _, err = run_main(capsys, *args, "--epochs", "3")
+    assert code == 130
+    assert err.strip().splitlines()[-1] == (
+        f"hamcheck: interrupted; checkpoint {out} saved at epoch 1 of 3; rerun the same command "
+        "with --resume to continue it"
+    )
+    assert load_checkpoint(out).config["training"]["epochs_done"] == 1
+    code, _, err = run_main(capsys, *args, "--epochs", "3", "--resume")
+    assert code == 0, err
+    assert load_checkpoint(out).config["training"]["epochs_done"] == 3

@@ -70,9 +70,8 @@ def main(argv: list[str] | None = None) -> None:
     debug = "--debug" in args
     try:
         cli.main(args=args, prog_name="hamcheck", standalone_mode=False)
-    except click.exceptions.Abort:
-        click.echo("hamcheck: interrupted", err=True)
-        sys.exit(130)
+    except click.exceptions.Abort as exc:  # click turns Ctrl-C into Abort, from the original
+        _interrupted(exc.__cause__)
     except click.UsageError as exc:  # a bad option or value: one line too, not click's three
         if isinstance(exc, _NO_ARGS_IS_HELP):  # bare ``hamcheck``/``hamcheck train``: the help
             exc.show()
@@ -90,6 +89,12 @@ def main(argv: list[str] | None = None) -> None:
             raise
         click.echo(f"hamcheck: error: {exc}", err=True)
         sys.exit(2)
-    except KeyboardInterrupt:
-        click.echo("hamcheck: interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
+
+
+def _interrupted(exc: BaseException | None) -> None:
+    # A training run's interrupt says what it saved and how to continue (its text).
+    detail = str(exc) if isinstance(exc, KeyboardInterrupt) else ""
+    click.echo("hamcheck: interrupted" + (f"; {detail}" if detail else ""), err=True)
+    sys.exit(130)

@@ -32,6 +32,7 @@ from hamcheck.errors import InputError
 from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
+from hamcheck.train.interrupt import TrainingInterrupted
 
 
 @dataclass
@@ -300,7 +301,7 @@ def train_diffusion(
         total=cfg_t.steps, initial=start, desc=f"train {preset.kind}", unit="step",
         disable=not progress or rank != 0, file=sys.stderr,
     )  # fmt: skip
-    step = start
+    done = start  # optimiser steps whose weights and EMA are both in place
     try:
         core.train()
         for step in range(start, cfg_t.steps):
@@ -315,22 +316,22 @@ def train_diffusion(
             torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)
             optimizer.step()
             _ema_update(ema, core, cfg_t.ema_decay, step)
-            if on_step is not None:
-                on_step(step + 1, ema)
+            done = step + 1
             losses.append(float(loss.detach()))
-            curve.append((step + 1, losses[-1], lr))
+            curve.append((done, losses[-1], lr))
+            if on_step is not None:
+                on_step(done, ema)
             bar.update(1)
             bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{lr:.1e}")
-            if (step + 1) % cfg_t.checkpoint_every == 0 and step + 1 < cfg_t.steps:
-                save(step + 1)
-        step = cfg_t.steps
+            if done % cfg_t.checkpoint_every == 0 and done < cfg_t.steps:
+                save(done)
     except KeyboardInterrupt:
-        save(step)  # resumable from the last completed step
-        raise
+        save(done)  # resumable from the last completed step
+        raise TrainingInterrupted(out, "step", done, cfg_t.steps) from None
     finally:
         bar.close()
-    save(step)
-    return TrainResult(model=ema.eval(), config=config(step), losses=losses)
+    save(done)
+    return TrainResult(model=ema.eval(), config=config(done), losses=losses)
 
 
 @torch.no_grad()

@@ -34,6 +34,7 @@ from hamcheck.nn.hnn import (
     load_hnn,
     load_state_checked,
 )
+from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.presets import HNNPreset
 
 # load_hnn lives in hamcheck.nn.hnn (re-exported)
@@ -316,35 +317,41 @@ def train_hnn(
         initial=start_epoch,
         total=total_epochs,
     )
-    for epoch in bar:
-        t0 = time.perf_counter()
-        model.train()
-        order = torch.randperm(len(train_t), generator=_epoch_generator(seed, epoch))
-        running = 0.0
-        for b in range(steps_per_epoch):
-            idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
-            lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-            loss = hnn_loss(model, q[idx], p[idx], qdot[idx], force[idx], scale_q, scale_p)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), preset.grad_clip)
-            optimizer.step()
-            running += loss.item() * idx.numel()
-            step += 1
-        model.eval()
-        val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
-        seconds += time.perf_counter() - t0
-        epoch_done = epoch + 1
-        history.append(
-            {"epoch": epoch_done, "train_loss": running / len(train_t), "val_loss": val_loss}
-        )
-        bar.set_postfix(train=f"{running / len(train_t):.3g}", val=f"{val_loss:.3g}")
-        periodic = epoch_done % max(1, checkpoint_every) == 0 and epoch_done < end_epoch
-        if out is not None and periodic:  # the final one is written below
-            _save(out, model, optimizer, config())
-    bar.close()
+    saved = start_epoch if resume else None  # the epoch the checkpoint at ``out`` holds
+    try:
+        for epoch in bar:
+            t0 = time.perf_counter()
+            model.train()
+            order = torch.randperm(len(train_t), generator=_epoch_generator(seed, epoch))
+            running = 0.0
+            for b in range(steps_per_epoch):
+                idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
+                lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+                loss = hnn_loss(model, q[idx], p[idx], qdot[idx], force[idx], scale_q, scale_p)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), preset.grad_clip)
+                optimizer.step()
+                running += loss.item() * idx.numel()
+                step += 1
+            model.eval()
+            val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
+            seconds += time.perf_counter() - t0
+            epoch_done = epoch + 1
+            history.append(
+                {"epoch": epoch_done, "train_loss": running / len(train_t), "val_loss": val_loss}
+            )
+            bar.set_postfix(train=f"{running / len(train_t):.3g}", val=f"{val_loss:.3g}")
+            periodic = epoch_done % max(1, checkpoint_every) == 0 and epoch_done < end_epoch
+            if out is not None and periodic:  # the final one is written below
+                _save(out, model, optimizer, config())
+                saved = epoch_done
+    except KeyboardInterrupt:
+        raise TrainingInterrupted(out, "epoch", saved, total_epochs) from None
+    finally:
+        bar.close()
     model.eval()
     cfg = config()
     cfg["residual_std_val"] = residual_std(model, val_t)

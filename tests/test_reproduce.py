@@ -45,6 +45,8 @@ def test_every_stage_is_a_valid_hamcheck_command(tmp_path, preset, arm):
         _parse(stage.command())
         if stage.resumable:
             _parse(stage.command(resume=True))
+        if stage.overwrite:
+            _parse(stage.command(overwrite=True))
     # Only the training stages are asked for with --only-train.
     assert [s.name for s in rp.stages(preset, arm, tmp_path, only_train=True)] == [
         n for n in names if n.startswith(("simulate", "train"))

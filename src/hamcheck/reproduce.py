@@ -124,7 +124,8 @@ RECIPES: dict[str, dict[str, Recipe]] = {
 @dataclass(frozen=True)
 class Stage:
     """One command of the study. ``output`` exists once it has run; ``resumable`` stages
-    (training) continue a partial ``output`` with ``--resume``."""
+    (training) continue a partial ``output`` with ``--resume``; ``overwrite`` stages
+    (simulate) rerun over an ``output`` left without a marker with ``--overwrite``."""
 
     arm: str
     name: str
@@ -132,13 +133,15 @@ class Stage:
     output: Path
     resumable: bool = False
     stdout_to: Path | None = None  # stages whose result is what they print (bench --json)
+    overwrite: bool = False
 
     @property
     def key(self) -> str:
         return f"{self.arm}-{self.name}"
 
-    def command(self, resume: bool = False) -> list[str]:
-        return ["hamcheck", *self.args, *(["--resume"] if resume else [])]
+    def command(self, resume: bool = False, overwrite: bool = False) -> list[str]:
+        extra = ["--resume"] if resume else ["--overwrite"] if overwrite else []
+        return ["hamcheck", *self.args, *extra]
 
 
 def recipe(preset: str, arm: str) -> Recipe:
@@ -165,11 +168,12 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     train, hnn_data = d / "train.h5", d / f"train-hnn{r.hnn_n}.h5"
     hnn, dpf, transformer = d / "hnn.pt", d / "dpf.pt", d / "transformer.pt"
     sim = f"simulate --arm {arm} --policy sinusoidal --length {r.train_length} --seed 0"
-    plan = [Stage(arm, "simulate", _args(f"{sim} --n {r.train_n} --out {{o}}", o=train), train)]
+    plan = [Stage(arm, "simulate", _args(f"{sim} --n {r.train_n} --out {{o}}", o=train), train,
+                  overwrite=True)]  # fmt: skip
     if r.hnn_n != r.train_n:
         plan.append(
             Stage(arm, "simulate-hnn", _args(f"{sim} --n {r.hnn_n} --out {{o}}", o=hnn_data),
-                  hnn_data)
+                  hnn_data, overwrite=True)
         )  # fmt: skip
     else:
         hnn_data = train
@@ -271,8 +275,8 @@ def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[
     """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
     from hamcheck.scoring import atomic_write_text  # numpy: not at CLI start-up
 
-    resume = stage.resumable and stage.output.exists()
-    command = stage.command(resume)
+    exists = stage.output.exists()  # without a marker: a run that did not finish
+    command = stage.command(resume=stage.resumable and exists, overwrite=stage.overwrite and exists)
     echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
     env = dict(os.environ)
     if threads is not None:

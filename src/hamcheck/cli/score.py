@@ -115,6 +115,7 @@ def _table(result) -> list[str]:
     default=None,
     help="Write one CSV row per trajectory here (atomically).",
 )
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def score(
     traj,
@@ -128,6 +129,7 @@ def score(
     scale_p,
     as_json,
     out,
+    overwrite,
     quiet,
 ):
     """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
@@ -155,6 +157,9 @@ def score(
             raise InputError(f"--out {out} is a directory; give a file name such as metrics.csv")
         if not target.parent.exists():
             raise InputError(f"--out {out}: directory {target.parent} does not exist")
+        from hamcheck.outfile import check_out_file
+
+        check_out_file(out, overwrite=overwrite)
 
     import warnings
 

@@ -41,17 +41,23 @@ import click
     default=None,
     help="Output HDF5 file [default: ARM-POLICY-nN-TLENGTH-sSEED.h5].",
 )
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def simulate(arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, quiet):
-    """Simulate an arm under a torque policy and write an HDF5 dataset."""
+def simulate(
+    arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, overwrite, quiet
+):
+    """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
+    replaced only with --overwrite)."""
     from hamcheck.arms import load as load_arm
     from hamcheck.data import save
     from hamcheck.data import simulate as run_simulation
     from hamcheck.data.policies import check_policy
+    from hamcheck.outfile import check_out_file
 
     arm_obj = load_arm(arm)
     check_policy(policy)
     out = out or f"{arm_obj.name}-{policy}-n{n}-T{length}-s{seed}.h5"
+    check_out_file(out, overwrite=overwrite)  # before the simulation, not after it
     start = time.perf_counter()
     traj = run_simulation(
         arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,

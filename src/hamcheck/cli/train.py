@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from hamcheck.errors import InputError
+from hamcheck.outfile import check_out_file
 from hamcheck.train.presets import HNN_PRESETS
 
 
@@ -25,6 +26,7 @@ def train() -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--epochs", type=click.IntRange(min=1), default=None, help="Override the preset.")
 @click.option("--resume", is_flag=True, help="Continue the run saved in --out.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out (a new run).")
 @click.option("--arm", default=None, help="Arm of the data (default: read from the data file).")
 @click.option(
     "--oracle/--no-oracle", default=True, help="Compare gradients with the Pinocchio oracle."
@@ -38,10 +40,13 @@ def train() -> None:
     "arm needs a quadratic form).",
 )
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
-def hnn(data, out, preset, seed, epochs, resume, arm, oracle, kinetic, progress) -> None:
-    """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report."""
+def hnn(data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic, progress) -> None:
+    """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report.
+
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
+    check_out_file(out, overwrite=overwrite, resume=resume)
     from hamcheck.train.hnn_job import report_path, train_from_file
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])

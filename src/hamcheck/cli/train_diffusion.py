@@ -32,6 +32,7 @@ def _options(presets: dict) -> list:
         click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
         click.option("--seed", type=int, default=0, show_default=True),
         click.option("--resume", is_flag=True, help="Continue the run saved in --out."),
+        click.option("--overwrite", is_flag=True, help="Replace an existing --out (a new run)."),
         click.option("--arm", default=None, help="Arm of the data (default: from the data file)."),
         click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads."),
         click.option("--progress/--no-progress", default=True, help="Progress bar on stderr."),
@@ -48,11 +49,14 @@ def _with_options(presets: dict):
 
 
 def _run(
-    kind: str, data, out, preset, steps, batch_size, device, seed, resume, arm, threads, progress
-):
+    kind: str, data, out, preset, steps, batch_size, device, seed, resume, overwrite, arm, threads,
+    progress,
+):  # fmt: skip
     from hamcheck.devices import check_device
+    from hamcheck.outfile import check_out_file
 
     check_device(device)  # before any work: a missing GPU is not a traceback mid-run
+    check_out_file(out, overwrite=overwrite, resume=resume)
     import torch
 
     from hamcheck.train.diffusion import record_path, summary, train_from_file
@@ -86,14 +90,18 @@ def _rank() -> int:
 @click.command("dpf")
 @_with_options(DPF_PRESETS)
 def dpf(**kwargs) -> None:
-    """Train the DPF (Perceiver IO + AdaLN causal conditioning; Algorithm 1)."""
+    """Train the DPF (Perceiver IO + AdaLN causal conditioning; Algorithm 1).
+
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
     _run("dpf", **kwargs)
 
 
 @click.command("transformer")
 @_with_options(TRANSFORMER_PRESETS)
 def transformer(**kwargs) -> None:
-    """Train the fixed-length Transformer diffusion baseline (Table 3)."""
+    """Train the fixed-length Transformer diffusion baseline (Table 3).
+
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
     _run("transformer", **kwargs)
 
 

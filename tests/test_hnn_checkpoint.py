@@ -89,3 +89,34 @@ def test_written_with_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def _raw_pickles(tmp_path):
+    """Files torch's safe loader refuses after warning about their pickle protocol."""
+    import pickle
+
+    raw = tmp_path / "raw.pt"  # pickle.dump, not torch.save
+    raw.write_bytes(pickle.dumps({"weights": [1.0, 2.0]}, protocol=4))
+    saved = tmp_path / "protocol4.pt"
+    torch.save({"weights": SimpleNamespace(x=1)}, saved, pickle_protocol=4)
+    return [raw, saved]
+
+
+def test_a_raw_pickle_is_refused_without_torch_warnings(tmp_path):
+    import warnings
+
+    for path in _raw_pickles(tmp_path):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with pytest.raises(InputError, match="not a readable hamcheck checkpoint"):
+                load_checkpoint(path)
+        assert [str(w.message) for w in caught] == [], path
+
+
+def test_cli_a_raw_pickle_checkpoint_is_one_line(cli, tmp_path):
+    raw = _raw_pickles(tmp_path)[0]
+    proc = cli("eval", "--generator", "dpf", "--guidance", "none", "--checkpoint", raw, "--n", "1",
+               "--lengths", "10", "--out", tmp_path / "run", "--no-figures", "--quiet")  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("hamcheck: error: ") and proc.stderr.count("\n") == 1, proc.stderr
+    assert "not a readable hamcheck checkpoint" in proc.stderr and "Warning" not in proc.stderr

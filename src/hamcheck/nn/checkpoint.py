@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -111,7 +112,11 @@ def load_checkpoint(
     if path.is_dir():
         raise InputError(f"checkpoint {path} is a directory, not a file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # A raw pickle (not torch.save) of protocol > 2 makes torch warn before it refuses
+            # the file: the refusal below says all there is to say.
+            warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle, zip and EOF errors all mean "not a readable file"
         # torch's own text suggests weights_only=False, the one thing not to do with a file
         # of unknown origin: name the error class only.

@@ -237,7 +237,7 @@ def _bad_inputs(d, gt):
         [gt_h5, "--arm", "2dof", "--reference", str(d / "ref_tau.npz")],
         "torques differ",
     )
-    cases["no arm"] = ([gt_h5], "--arm is required")
+    cases["no arm"] = ([gt_h5], "Missing option '--arm'")
     (d / "hnn.pt").write_bytes(b"not loadable here")
     cases["corrupted hnn checkpoint"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", str(d / "hnn.pt")],
@@ -268,3 +268,10 @@ def test_cli_bad_inputs(cli, files, truth, tmp_path):
         assert "Traceback" not in res.stderr and res.stdout == "", name
         assert not out.exists(), name
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_cli_help_marks_arm_required(cli):
+    res = cli("score", "--help")
+    assert res.returncode == 0, res.stderr
+    arm_help = res.stdout.split("--arm TEXT")[1].split("--reference")[0]
+    assert "[required]" in arm_help

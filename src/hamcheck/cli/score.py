@@ -64,7 +64,11 @@ def _table(result) -> list[str]:
 
 @click.command()
 @click.argument("traj", metavar="TRAJ")
-@click.option("--arm", default=None, help="Arm of the trajectories: shipped name or MJCF path.")
+@click.option(
+    "--arm",
+    required=True,
+    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical) or an MJCF path.",
+)
 @click.option(
     "--reference",
     default=None,
@@ -142,8 +146,6 @@ def score(
     """
     from hamcheck.errors import InputError
 
-    if arm is None:
-        raise InputError("--arm is required: 2dof, 3dof, 2dof-vertical or an MJCF path")
     if reference is not None and (integrator or substeps or hold):
         raise InputError(
             "--integrator/--substeps/--hold configure the MuJoCo rollout and have no effect "

@@ -355,7 +355,9 @@ def test_a_baseline_as_the_generator_is_not_doubled(tmp_path):
 
 
 def test_baseline_names():
-    assert evaluate.check_baselines("none") == evaluate.check_baselines("") == ()
+    assert evaluate.check_baselines("none") == evaluate.check_baselines(()) == ()
+    with pytest.raises(InputError, match="--baselines is empty"):  # 'none' says no baselines
+        evaluate.check_baselines("")
     assert evaluate.check_baselines(" hold , hold") == ("hold",)
     assert evaluate.check_baselines(["constant-velocity"]) == ("constant-velocity",)
     with pytest.raises(InputError, match="unknown baseline 'hodl' in --baselines; did you mean"):

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.parsing import parse_int_list, parse_name_list  # noqa: F401 (parse_int_list: API)
 
 POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
 SEED_STRIDE = 1000
@@ -951,7 +952,9 @@ def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
     if names is None:
         return ()
     if isinstance(names, str):
-        names = () if names.strip().lower() in ("", "none") else names.split(",")
+        if names.strip().lower() == "none":
+            return ()
+        names = parse_name_list(names, "--baselines", "hold,constant-velocity, or 'none'")
     out = tuple(dict.fromkeys(str(n).strip() for n in names))
     for name in out:
         if name not in REFERENCE_BASELINES:
@@ -964,27 +967,3 @@ def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
                 f"{', '.join(REFERENCE_BASELINES)}, or 'none' for no baselines"
             )
     return out
-
-
-def parse_int_list(text: str | Iterable[int] | None, what: str) -> tuple[int, ...] | None:
-    """ "50,100,150" or "50:1000:50" (start:stop:step, stop included) -> (50, 100, ...)."""
-    if text is None or (isinstance(text, str) and not text.strip()):
-        return None
-    if not isinstance(text, str):
-        return tuple(int(x) for x in text)
-    values: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        try:
-            if ":" in part:
-                bits = [int(b) for b in part.split(":")]
-                if len(bits) != 3 or bits[2] <= 0:
-                    raise ValueError
-                values.extend(range(bits[0], bits[1] + 1, bits[2]))
-            else:
-                values.append(int(part))
-        except ValueError:
-            raise InputError(
-                f"{what} must be integers separated by commas (or start:stop:step), got {text!r}"
-            ) from None
-    return tuple(values)

@@ -116,16 +116,9 @@ def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_t
     _emit(res, as_json, rows)
 
 
-def _ints(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise click.BadParameter(f"expected comma-separated integers, got {text!r}") from None
-
-
 @bench.command("latency")
-@click.option("--batches", default="1,4,16,64,256", show_default=True)
-@click.option("--lengths", default="100,1000", show_default=True)
+@click.option("--batches", default="1,4,16,64,256", show_default=True, help="Comma list.")
+@click.option("--lengths", default="100,1000", show_default=True, help="Comma list.")
 @click.option("--methods", default=",".join(
     ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")), show_default=True)  # fmt: skip
 @click.option("--preset", default="cpu", show_default=True, help="DPF/Transformer architecture.")
@@ -154,10 +147,15 @@ def bench_latency(
     matmul_n, as_json,
 ):  # fmt: skip
     """Latency per trajectory vs batch: DPF none/gradient/SNIS, Transformer, HNN rollout."""
+    from hamcheck.parsing import parse_int_list, parse_name_list
+
+    batches = parse_int_list(batches, "--batches", "1,4,16")  # before torch is imported
+    lengths = parse_int_list(lengths, "--lengths", "100,1000")
+    methods = parse_name_list(methods, "--methods", "dpf-none,hnn-rollout")
     from hamcheck.bench.latency import run
 
     res = run(
-        _ints(batches), _ints(lengths), tuple(x for x in methods.split(",") if x), preset,
+        batches, lengths, methods, preset,
         hnn_preset, dof, m, repeat, device, threads, progress=not as_json, flops=flops,
         matmul_n=matmul_n,
     )  # fmt: skip

@@ -156,13 +156,14 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
     from hamcheck import evaluate
     from hamcheck.report.table import format_table
 
+    lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
-        policies=tuple(p.strip() for p in policies.split(",") if p.strip()),
-        lengths=evaluate.parse_int_list(lengths, "--lengths") or evaluate.DEFAULT_LENGTHS,
+        policies=evaluate.parse_name_list(policies, "--policies", "sinusoidal,gp"),
+        lengths=evaluate.DEFAULT_LENGTHS if lengths is None else lengths,
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=seed, device=device, steps=steps, eta=eta,
-        candidates=evaluate.parse_int_list(candidates, "--candidates"), lam=lam, lag=lag,
+        candidates=evaluate.parse_int_list(candidates, "--candidates", "4 or 1,2,4,8"), lam=lam, lag=lag,
         energy_form=energy_form, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,

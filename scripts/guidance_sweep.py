@@ -108,10 +108,10 @@ def main() -> None:
     forms = tuple(args.forms.split(","))
     for name, extra in settings(lags, args.lambdas.split(","), args.gradient, forms):
         out = args.out / name
-        if not (out / "results.json").exists():
+        if not (out / "results.json").exists():  # --resume finishes an interrupted run
             command = (f"hamcheck eval --arm {args.arm} --generator dpf --policies {args.policy} --lengths "
                        f"{args.lengths} --n {args.n} --seed {args.seed} --no-figures --quiet "
-                       f"--out {out} {extra}")  # fmt: skip
+                       f"--out {out} --resume {extra}")  # fmt: skip
             print(f"$ {command}", flush=True)
             subprocess.run(command.split(), check=True)
         run = Run(out / "results.json")

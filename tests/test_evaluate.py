@@ -268,7 +268,7 @@ def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
 def test_a_rerun_leaves_no_stale_outputs(tmp_path):
     for name in ("boxplots-old.png", "snis-sweep.png", "results.json"):
         (tmp_path / name).write_text("stale")
-    evaluate.run(_config(policies=("zero",), lengths=(20,), n=2), tmp_path)
+    evaluate.run(_config(policies=("zero",), lengths=(20,), n=2), tmp_path, overwrite=True)
     assert not (tmp_path / "boxplots-old.png").exists()
     assert not (tmp_path / "snis-sweep.png").exists()
     assert json.loads((tmp_path / "results.json").read_text())["n_rows"] == 2

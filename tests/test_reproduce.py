@@ -51,6 +51,16 @@ def test_every_stage_is_a_valid_hamcheck_command(tmp_path, preset, arm):
     ]
 
 
+def test_an_interrupted_eval_stage_resumes(tmp_path):
+    stage = next(s for s in rp.stages("tiny", "2dof", tmp_path) if s.name == "eval-dpf-snis")
+    assert not stage.resume and "--resume" not in stage.command(stage.resume)
+    stage.output.parent.mkdir(parents=True)
+    (stage.output.parent / "metrics.csv").write_text("method\n")  # what an interrupted eval leaves
+    assert stage.resume and stage.command(stage.resume)[-1] == "--resume"
+    training = next(s for s in rp.stages("tiny", "2dof", tmp_path) if s.name == "train-dpf")
+    assert not training.resume  # its checkpoint does not exist yet
+
+
 def test_test_sets_never_reuse_the_training_seed(tmp_path):
     for stage in rp.stages("cpu", "2dof", tmp_path):
         args = list(stage.args)

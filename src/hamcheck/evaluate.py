@@ -24,7 +24,8 @@ Stages, for each torque policy:
    length) only, so guided and unguided runs draw the same noise.
 4. **Metrics** per trajectory (see ``METRIC_COLUMNS``), with the wall time of the call, are
    appended to ``metrics.csv`` and flushed after every (method, policy, length) group: an
-   interrupted run keeps every finished group.
+   interrupted run keeps every finished group, and ``run(..., resume=True)`` computes only the
+   others (:mod:`hamcheck.eval_runs`).
 5. **Results.** ``results.json`` (resolved config, versions, seeds, checkpoint hashes, summary
    rows and paired guided/unguided ratios) and the figures (``hamcheck.report``).
 """
@@ -613,11 +614,12 @@ def score(
 class MetricsWriter:
     """``metrics.csv``, appended group by group and flushed (and fsynced) after each."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, append: bool = False):
         self.path = Path(path)
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self._file = open(self.path, "a" if append else "w", newline="", encoding="utf-8")
         self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
-        self._writer.writeheader()
+        if not append:
+            self._writer.writeheader()
         self._file.flush()
         self.rows = 0
 
@@ -775,18 +777,24 @@ def run(
     *,
     on_group: Callable[[int], None] | None = None,
     plan: Plan | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Run the pipeline into directory ``out``; returns the results dict (also results.json).
 
-    ``on_group(k)`` is called after the k-th (method, policy, length) group has been written
+    An ``out`` that holds a run already is refused unless ``resume`` (keep its finished groups,
+    compute the rest; the same config only) or ``overwrite`` (start again) says otherwise.
+    ``on_group(k)`` is called after the k-th (method, policy, length) group this call writes
     to metrics.csv (tests use it to interrupt a run).
     """
+    from hamcheck import eval_runs
     from hamcheck.data import simulate
     from hamcheck.oracles import PinocchioHamiltonian
     from hamcheck.types import SampleRequest
 
     plan = plan or Plan(config)  # validates everything before any file is written
     out = prepare_out(out)
+    eval_runs.check_out(out, resume, overwrite)
     c = plan.config
     oracle = PinocchioHamiltonian(plan.arm)
     if plan.hnn_scales is not None:  # as hamcheck score does: the HNN's scales for both
@@ -797,68 +805,79 @@ def run(
         plan.scales = arm_oracle_scales(plan.arm)
         plan.scales_from = ARM_SCALES_FROM
     resolved = plan.resolved()
+    done: set[tuple[str, str, int]] = set()
+    samples: dict[str, np.ndarray] = {}
+    resuming = resume and (out / "metrics.csv").is_file()
+    if resuming:
+        eval_runs.check_same_run(out, json.loads(json.dumps(_jsonable(resolved))))
+        done = eval_runs.keep_finished(out / "metrics.csv", c.n, COLUMNS)
+        read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
+        samples = eval_runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
-    for stale in ("results.json", "samples.npz", "snis-sweep.png", "latency.png"):
-        (out / stale).unlink(missing_ok=True)  # a previous run's outputs must not linger
+    stale = ["results.json", "snis-sweep.png", "latency.png"]
+    for name in stale if resuming else [*stale, "samples.npz"]:
+        (out / name).unlink(missing_ok=True)  # a previous run's outputs must not linger
     for pattern in ("boxplots-*.png", "trajectories-*.png"):
         for path in out.glob(pattern):
             path.unlink()
-    writer = MetricsWriter(out / "metrics.csv")
-    samples: dict[str, np.ndarray] = {}
+    writer = MetricsWriter(out / "metrics.csv", append=resuming)
     groups_done = 0
-    call_id = 0
+    call_id = 0  # numbered as in an uninterrupted run: skipped calls count too
     max_len = plan.lengths[-1]
     started = time.perf_counter()
     try:
         for policy in c.policies:
+            calls = []
+            for method in plan.methods:
+                pending = (
+                    [(max_len, plan.lengths)]
+                    if plan.causal(method.generator)
+                    else [(length, (length,)) for length in plan.lengths]
+                )
+                for call_length, windows in pending:
+                    call_id += 1
+                    todo = [x for x in windows if (method.label, policy, x) not in done]
+                    if todo:
+                        calls.append((method, call_length, todo, call_id))
+            if not calls:
+                continue  # every group of this policy is in metrics.csv already
             seed = test_seed(c.seed, policy)
             test = simulate(plan.arm, policy, c.n, max(max_len, 2), seed, progress=c.progress)
-            calls = sum(1 if plan.causal(m.generator) else len(plan.lengths) for m in plan.methods)
-            bar = _bar(c.progress, calls, f"generate+score {policy}")
+            bar = _bar(c.progress, len(calls), f"generate+score {policy}")
             try:
-                for method in plan.methods:
+                for method, call_length, windows, call_no in calls:
                     gen = plan.generators[method.generator]
                     guidance = plan.guidance_objects[method.label]
-                    pending = (
-                        [(max_len, plan.lengths)]
-                        if plan.causal(method.generator)
-                        else [(length, (length,)) for length in plan.lengths]
-                    )
-                    for call_length, windows in pending:
-                        ref_full = test.window(call_length)
-                        request = SampleRequest(
-                            arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
-                            dt=test.dt, seed=request_seed(c.seed, policy, call_length),
-                        )  # fmt: skip
-                        t0 = time.perf_counter()
-                        generated = gen.sample(request, guidance)
-                        call_seconds = time.perf_counter() - t0
-                        generated = _check_output(method, request, generated)
-                        call_id += 1
-                        bar.update(1)
-                        for length in windows:
-                            pred = generated.window(length)
-                            ref = ref_full.window(length)
-                            values = score(pred, ref, arm=plan.arm, oracle=oracle,
-                                           scales=plan.scales, hnn=plan.hnn)  # fmt: skip
-                            rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
-                                         values, call_seconds, c.n, call_id)  # fmt: skip
-                            writer.write_group(rows)
-                            groups_done += 1
-                            if length == max_len:
-                                _keep_samples(
-                                    samples, method.label, policy, pred, ref, c.qualitative
-                                )
-                            if on_group is not None:
-                                on_group(groups_done)
+                    ref_full = test.window(call_length)
+                    request = SampleRequest(
+                        arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
+                        dt=test.dt, seed=request_seed(c.seed, policy, call_length),
+                    )  # fmt: skip
+                    t0 = time.perf_counter()
+                    generated = gen.sample(request, guidance)
+                    call_seconds = time.perf_counter() - t0
+                    generated = _check_output(method, request, generated)
+                    bar.update(1)
+                    for length in windows:
+                        pred = generated.window(length)
+                        ref = ref_full.window(length)
+                        values = score(pred, ref, arm=plan.arm, oracle=oracle,
+                                       scales=plan.scales, hnn=plan.hnn)  # fmt: skip
+                        rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
+                                     values, call_seconds, c.n, call_no)  # fmt: skip
+                        if length == max_len and c.qualitative > 0:
+                            # Saved before the group: a resumed run finds the samples of every
+                            # group metrics.csv holds.
+                            _keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
+                            _save_samples(out, samples)
+                        writer.write_group(rows)
+                        groups_done += 1
+                        if on_group is not None:
+                            on_group(groups_done)
             finally:
                 bar.close()
     finally:
         writer.close()
-    if samples:
-        tmp = out / ".samples.tmp.npz"
-        np.savez_compressed(tmp, **samples)
-        os.replace(tmp, out / "samples.npz")
     rows = read_metrics(out / "metrics.csv")
     results = {
         **resolved,
@@ -866,6 +885,8 @@ def run(
         "n_rows": len(rows),
         "summary": summarize(rows, resolved["methods"]),
     }
+    if resuming:
+        results["resumed_groups"] = len(done)
     write_json(out / "results.json", results)
     if c.figures:
         from hamcheck.report import figures
@@ -873,6 +894,12 @@ def run(
         results["figures"] = figures.write_all(out, rows, results)
         write_json(out / "results.json", results)
     return results
+
+
+def _save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
+    tmp = out / ".samples.tmp.npz"
+    np.savez_compressed(tmp, **samples)
+    os.replace(tmp, out / "samples.npz")
 
 
 def _check_output(method: Method, request: Any, traj: Any) -> Any:

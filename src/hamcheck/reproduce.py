@@ -4,7 +4,7 @@ Every stage is one ordinary ``hamcheck`` command (simulate, train, bench, eval),
 subprocess so that what the study did is exactly what a user can type. A stage that finished
 leaves a marker (``OUT/.done/ARM-STAGE.json``: its command, exit code and wall time); rerunning
 the same ``hamcheck reproduce`` skips finished stages and resumes an interrupted training run
-from its last checkpoint (``--resume``). The last stage writes ``results.md``
+from its last checkpoint and an interrupted eval from its finished groups (``--resume``). The last stage writes ``results.md``
 (:mod:`hamcheck.report.study`).
 
 The recipes (how much data, how long to train, what to evaluate) are the table ``RECIPES``;
@@ -124,7 +124,7 @@ RECIPES: dict[str, dict[str, Recipe]] = {
 @dataclass(frozen=True)
 class Stage:
     """One command of the study. ``output`` exists once it has run; ``resumable`` stages
-    (training) continue a partial ``output`` with ``--resume``."""
+    (training, evals) rerun with ``--resume`` once ``partial`` (default ``output``) exists."""
 
     arm: str
     name: str
@@ -132,6 +132,12 @@ class Stage:
     output: Path
     resumable: bool = False
     stdout_to: Path | None = None  # stages whose result is what they print (bench --json)
+    partial: Path | None = None  # what an interrupted run leaves (an eval's metrics.csv)
+
+    @property
+    def resume(self) -> bool:
+        """Rerun with --resume: an earlier try left something to continue."""
+        return self.resumable and (self.partial or self.output).exists()
 
     @property
     def key(self) -> str:
@@ -252,7 +258,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
             options += f" --lengths {_csv(r.eval_lengths)}"
         args = _args(f"{common} {options} --out {{o}}", hnn=hnn, dpf=dpf, tr=transformer,
                      lat=latency, o=where)  # fmt: skip
-        plan.append(Stage(arm, f"eval-{name}", args, where / "results.json"))
+        plan.append(Stage(arm, f"eval-{name}", args, where / "results.json", resumable=True,
+                          partial=where / "metrics.csv"))  # fmt: skip
     return plan
 
 
@@ -271,8 +278,7 @@ def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[
     """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
     from hamcheck.scoring import atomic_write_text  # numpy: not at CLI start-up
 
-    resume = stage.resumable and stage.output.exists()
-    command = stage.command(resume)
+    command = stage.command(stage.resume)
     echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
     env = dict(os.environ)
     if threads is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import click
@@ -74,6 +75,12 @@ def _options(pairs: tuple[str, ...]) -> dict:
     type=click.Path(file_okay=False),
     help="Output directory (metrics.csv, results.json, *.png).",
 )
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="Finish the run in --out: keep its finished groups, compute the rest (same options).",
+)
+@click.option("--overwrite", is_flag=True, help="Replace a run that --out already holds.")
 @click.option("--device", default=None, help="Generator device (e.g. cpu, cuda).")
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="DDIM steps.")
 @click.option(
@@ -150,10 +157,10 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 out, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
+                 out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
-    from hamcheck import evaluate
+    from hamcheck import eval_runs, evaluate
     from hamcheck.report.table import format_table
 
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
@@ -171,21 +178,33 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
     )  # fmt: skip
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     out_dir = evaluate.prepare_out(out)
+    eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
     if latency:
         shutil.copyfile(latency, out_dir / "latency.json")
     try:
-        results = evaluate.run(config, out_dir, plan=plan)
+        results = evaluate.run(config, out_dir, plan=plan, resume=resume, overwrite=overwrite)
     except KeyboardInterrupt:
+        # Said here, once: a KeyboardInterrupt reaching click would be reported again.
         click.echo(
-            f"hamcheck: interrupted; {out_dir / 'metrics.csv'} keeps every finished group "
-            f"(`hamcheck report {out_dir}` summarises them)",
+            f"hamcheck: interrupted; {out_dir / 'metrics.csv'} keeps every finished group: "
+            f"rerun with --resume to finish, or `hamcheck report {out_dir}` to summarise them",
             err=True,
         )
-        raise
+        sys.exit(130)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return
     click.echo(format_table(results))
+    click.echo("\n" + _written(out_dir, results))
+
+
+def _written(out_dir: Path, results: dict) -> str:
     figs = ", ".join(results.get("figures", [])) or "none"
-    click.echo(f"\nwrote {Path(out_dir) / 'metrics.csv'} ({results['n_rows']} rows), "
-               f"results.json, figures: {figs} in {results['wall_seconds']:.1f} s")  # fmt: skip
+    resumed = results.get("resumed_groups")
+    kept = f"; {resumed} group{'s' * (resumed != 1)} kept from before" if resumed else ""
+    samples = ", samples.npz" if (out_dir / "samples.npz").is_file() else ""
+    return (
+        f"wrote {out_dir}/: metrics.csv ({results['n_rows']} rows{kept}), results.json"
+        f"{samples}; figures: {figs} ({results['wall_seconds']:.1f} s). "
+        f"`hamcheck report {out_dir}` rebuilds the table and figures"
+    )

@@ -1,0 +1,159 @@
+"""An eval run's folder: refusing to overwrite it by accident, and resuming it (``hamcheck
+eval --resume``).
+
+A group is *finished* when ``metrics.csv`` holds its ``n`` rows, samples 0..n-1. The run
+writes groups in a fixed order and each generator call's noise depends on (seed, policy,
+length) only, so the finished groups of an interrupted run are the first groups of an
+uninterrupted one, and computing the rest gives the same rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hamcheck.errors import InputError
+
+#: resolved-config keys that must match for --resume; figures and progress bars change no row.
+COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "checkpoints",
+            "hamiltonians")  # fmt: skip
+FREE_CONFIG_KEYS = ("figures", "progress")
+
+Group = tuple[str, str, int]  # (method, policy, length)
+
+
+def check_out(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to replace an earlier run in ``out`` unless --resume or --overwrite says so."""
+    if resume and overwrite:
+        raise InputError("--resume and --overwrite exclude each other: pick one")
+    if resume or overwrite:
+        return
+    results = out / "results.json"
+    if results.is_file() and not _reported_unfinished(results):
+        what = "a finished hamcheck eval run (results.json)"
+    elif any((out / name).is_file() for name in ("results.json", "metrics.csv", "config.json")):
+        what = "an unfinished hamcheck eval run"
+    else:
+        return
+    raise InputError(
+        f"--out {out} already holds {what}: pass --resume to finish it (finished groups are "
+        "kept) or --overwrite to replace it, or choose another --out"
+    )
+
+
+def _reported_unfinished(path: Path) -> bool:
+    """results.json written by ``hamcheck report`` for an interrupted run."""
+    try:
+        return "incomplete" in json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+
+
+def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
+    """--resume only continues the same run: the first differing key of config.json is named."""
+    path = out / "config.json"
+    if not path.is_file():
+        raise InputError(
+            f"--resume: {out} has a metrics.csv but no config.json, so which run it belongs to "
+            "is unknown; use --overwrite or another --out"
+        )
+    try:
+        before = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"--resume: {path} is not valid JSON: {exc}") from None
+    for key in COMPARED:
+        a, b = before.get(key), resolved.get(key)
+        if key == "config" and isinstance(a, dict) and isinstance(b, dict):
+            a = {k: v for k, v in a.items() if k not in FREE_CONFIG_KEYS}
+            b = {k: v for k, v in b.items() if k not in FREE_CONFIG_KEYS}
+        where = _first_difference(a, b, key)
+        if where is not None:
+            name, old, new = where
+            raise InputError(
+                f"--resume: {out} holds a different run: {name} is {old} there, {new} here; "
+                "resume with the same options, or use --overwrite or another --out"
+            )
+
+
+_ABSENT = object()
+
+
+def _first_difference(a: Any, b: Any, name: str) -> tuple[str, str, str] | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in [*b, *(k for k in a if k not in b)]:
+            found = _first_difference(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{name}.{key}")
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            found = _first_difference(x, y, f"{name}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (name, _show(a), _show(b))
+
+
+def _show(value: Any) -> str:
+    if value is _ABSENT:
+        return "absent"
+    text = json.dumps(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def keep_finished(path: Path, n: int, columns: Sequence[str]) -> set[Group]:
+    """Rewrite ``metrics.csv`` with only its finished groups (as written); return their keys.
+
+    A last line cut short (a run killed mid-write) is dropped; any other malformed line is an
+    error, since resuming would then build on rows nobody can read.
+    """
+    with open(path, newline="", encoding="utf-8") as f:
+        lines = list(csv.reader(f))
+    if not lines:
+        return set()
+    header, body = lines[0], lines[1:]
+    if not {"method", "policy", "length", "sample"} <= set(header):
+        raise InputError(f"--resume: {path} is not a hamcheck metrics.csv")
+    if body and len(body[-1]) != len(header):
+        body = body[:-1]
+    groups: dict[Group, list[dict[str, str]]] = {}
+    for number, cells in enumerate(body, start=2):
+        if len(cells) != len(header):
+            raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
+        row = dict(zip(header, cells, strict=True))
+        try:
+            key = (row["method"], row["policy"], int(row["length"]))
+        except ValueError:
+            raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite") from None
+        groups.setdefault(key, []).append(row)
+    done = {
+        key
+        for key, rows in groups.items()
+        if len(rows) == n and sorted(r["sample"] for r in rows) == sorted(map(str, range(n)))
+    }
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=list(columns), restval="", extrasaction="ignore")
+        writer.writeheader()
+        for key, rows in groups.items():
+            if key in done:
+                writer.writerows(rows)
+    os.replace(tmp, path)
+    return done
+
+
+def load_samples(path: Path) -> dict[str, Any]:
+    """The qualitative samples an interrupted run saved (``samples.npz``), if any."""
+    import numpy as np
+
+    if not path.is_file():
+        return {}
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError):  # cut short: the groups' figures lose their sample, no more
+        return {}

@@ -1,0 +1,171 @@
+"""``hamcheck eval --resume`` / ``--overwrite`` and Ctrl-C."""
+
+from __future__ import annotations
+
+import csv
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from conftest import run_hamcheck, run_python
+from eval_helpers import Halve, NoisyOracle, ensure_registered
+from hamcheck import evaluate
+from hamcheck.errors import InputError
+
+N = 3
+TIMING = ("seconds", "call_seconds", "call_id")
+# hold is causal (one call windowed to every length), noisy-oracle is called per length.
+CONFIG = dict(generator="noisy-oracle", guidance="halve", energy="pinocchio", n=N,
+              lengths=(20, 50), policies=("sinusoidal", "zero"), baselines=("hold",),
+              figures=False, progress=False)  # fmt: skip
+GROUPS = 3 * 2 * 2  # methods x policies x lengths
+TINY = ["--generator", "hold", "--n", "2", "--lengths", "20,30", "--policies", "sinusoidal",
+        "--baselines", "none", "--quiet", "--no-figures"]  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _registered(no_shipped_checkpoints):
+    ensure_registered("generators", "noisy-oracle", NoisyOracle)
+    ensure_registered("guidance", "halve", Halve)
+
+
+def _config(**kw):
+    return evaluate.EvalConfig(**{**CONFIG, **kw})
+
+
+def _interrupted(out, after, **kw):
+    def stop(k):
+        if k == after:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        evaluate.run(_config(**kw), out, on_group=stop)
+
+
+def _csv_rows(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(f)]
+
+
+def _summary(results):
+    return {
+        level: [r for r in rows if r.get("metric") != "seconds"]
+        for level, rows in results["summary"].items()
+    }
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("full")
+    return out, evaluate.run(_config(), out)
+
+
+# 5: hold's 50-row window is missing (its one call is made again); 8: mid-way through "zero".
+@pytest.mark.parametrize("after", [5, 8])
+def test_resume_equals_an_uninterrupted_run(tmp_path, uninterrupted, after):
+    full, full_results = uninterrupted
+    _interrupted(tmp_path, after)
+    assert len(evaluate.read_metrics(tmp_path / "metrics.csv")) == after * N
+    plan = evaluate.Plan(_config())
+    results = evaluate.run(plan.config, tmp_path, plan=plan, resume=True)
+    assert results["resumed_groups"] == after
+    # Finished groups are not generated again: noisy-oracle is called once per missing length.
+    missing = {5: 4, 8: 2}[after]  # its (method, policy, length) groups left to compute
+    assert plan.generators["noisy-oracle"].calls == missing
+    assert _csv_rows(tmp_path / "metrics.csv") == _csv_rows(full / "metrics.csv")
+    assert _summary(results) == _summary(full_results)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert _summary(saved) == _summary(json.loads((full / "results.json").read_text()))
+    with np.load(full / "samples.npz") as a, np.load(tmp_path / "samples.npz") as b:
+        assert a.files == b.files
+        assert all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def test_resume_drops_a_partial_group_and_a_cut_line(tmp_path, uninterrupted):
+    full, _ = uninterrupted
+    _interrupted(tmp_path, 2)
+    text = (tmp_path / "metrics.csv").read_text()
+    row = text.splitlines()[1]  # noisy-oracle+none, sinusoidal, 20, sample 0
+    partial = row.replace(
+        "noisy-oracle+none,noisy-oracle,none,", "noisy-oracle+halve,noisy-oracle,halve,"
+    )
+    assert partial != row
+    (tmp_path / "metrics.csv").write_text(f"{text}{partial}\n{row[:30]}")  # a last line cut short
+    evaluate.run(_config(), tmp_path, resume=True)
+    assert _csv_rows(tmp_path / "metrics.csv") == _csv_rows(full / "metrics.csv")
+
+
+def test_resume_refuses_another_config_and_touches_nothing(tmp_path):
+    _interrupted(tmp_path, 3)
+    before = _files(tmp_path)
+    with pytest.raises(InputError, match=r"different run: config\.n is 3 there, 2 here"):
+        evaluate.run(_config(n=2), tmp_path, resume=True)
+    with pytest.raises(InputError, match=r"config\.lengths\[1\] is 50 there, 60 here"):
+        evaluate.run(_config(lengths=(20, 60)), tmp_path, resume=True)
+    assert _files(tmp_path) == before
+    # Figures and progress bars change no row: they may differ.
+    evaluate.run(_config(figures=True), tmp_path, resume=True)
+
+
+def test_a_rerun_without_resume_or_overwrite_is_refused(tmp_path):
+    _interrupted(tmp_path, 3)
+    before = _files(tmp_path)
+    with pytest.raises(InputError, match="holds an unfinished hamcheck eval run: pass --resume"):
+        evaluate.run(_config(), tmp_path)
+    assert _files(tmp_path) == before
+    evaluate.run(_config(), tmp_path, resume=True)
+    before = _files(tmp_path)
+    with pytest.raises(InputError, match="holds a finished hamcheck eval run"):
+        evaluate.run(_config(), tmp_path)
+    assert _files(tmp_path) == before
+    with pytest.raises(InputError, match="exclude each other"):
+        evaluate.run(_config(), tmp_path, resume=True, overwrite=True)
+    results = evaluate.run(_config(n=2), tmp_path, overwrite=True)
+    assert results["n_rows"] == 2 * GROUPS and "resumed_groups" not in results
+
+
+def test_cli_refuses_to_overwrite_and_leaves_files_alone(tmp_path):
+    out = tmp_path / "run"
+    assert run_hamcheck("eval", *TINY, "--out", str(out)).returncode == 0
+    before = _files(out)
+    latency = tmp_path / "latency.json"
+    latency.write_text("{}")
+    proc = run_hamcheck("eval", *TINY, "--out", str(out), "--latency", str(latency))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pass --resume to finish it" in lines[0], proc.stderr
+    assert "--overwrite to replace it" in lines[0]
+    assert _files(out) == before  # not even latency.json
+    proc = run_hamcheck("eval", *TINY, "--out", str(out), "--overwrite")
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_ctrl_c_says_interrupted_once_and_resume_finishes(tmp_path):
+    out = tmp_path / "run"
+    code = textwrap.dedent(f"""
+        from hamcheck import evaluate
+        from hamcheck.cli.main import main
+
+        real = evaluate.run
+
+        def stop(k):
+            if k == 1:
+                raise KeyboardInterrupt
+
+        evaluate.run = lambda *a, **kw: real(*a, on_group=stop, **kw)
+        main({["eval", *TINY, "--out", str(out)]!r})
+    """)
+    proc = run_python(code)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.count("hamcheck: interrupted") == 1, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "rerun with --resume" in proc.stderr
+    assert len(evaluate.read_metrics(out / "metrics.csv")) == 2  # one group of 2 rows
+    proc = run_hamcheck("eval", *TINY, "--out", str(out), "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert f"wrote {out}/: metrics.csv (4 rows; 1 group kept from before)" in proc.stdout

@@ -1,4 +1,5 @@
-"""``hamcheck eval --resume`` / ``--overwrite`` and Ctrl-C."""
+"""``hamcheck eval --resume`` / ``--overwrite``, Ctrl-C, and ``hamcheck report`` on an
+unfinished run."""
 
 from __future__ import annotations
 
@@ -169,3 +170,24 @@ def test_ctrl_c_says_interrupted_once_and_resume_finishes(tmp_path):
     proc = run_hamcheck("eval", *TINY, "--out", str(out), "--resume")
     assert proc.returncode == 0, proc.stderr
     assert f"wrote {out}/: metrics.csv (4 rows; 1 group kept from before)" in proc.stdout
+
+
+def test_report_names_the_missing_groups_and_pools_only_common_lengths(tmp_path):
+    # noisy-oracle+none has lengths 20 and 50 of sinusoidal, +halve only 20: a seen row
+    # pooling 20 and 50 for one and 20 alone for the other compares unequal data.
+    _interrupted(tmp_path, 3, seen_lengths=(20, 50), policies=("sinusoidal",), baselines=())
+    proc = run_hamcheck("report", str(tmp_path), "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    warning = proc.stderr.strip().splitlines()
+    assert len(warning) == 1 and warning[0].startswith("hamcheck: warning: unfinished run"), warning
+    assert (
+        "1 of 4 (method, policy, length) groups missing: noisy-oracle+halve sinusoidal 50"
+        in (warning[0])
+    )
+    assert "sinusoidal, seen lengths 20\n" in proc.stdout
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["incomplete"]["pooled_lengths"] == {"sinusoidal": [20]}
+    pooled = [r for r in results["summary"]["by_length_group"] if r["metric"] == "rmse_q"]
+    assert {r["n"] for r in pooled} == {N}  # one length of N trajectories, for every method
+    per_length = [r for r in results["summary"]["by_length"] if r["metric"] == "rmse_q"]
+    assert len(per_length) == 3  # the finished groups are all still reported per length

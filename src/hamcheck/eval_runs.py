@@ -1,5 +1,5 @@
-"""An eval run's folder: refusing to overwrite it by accident, and resuming it (``hamcheck
-eval --resume``).
+"""An eval run's folder: refusing to overwrite it by accident, resuming it (``hamcheck eval
+--resume``), and naming the (method, policy, length) groups an unfinished one lacks.
 
 A group is *finished* when ``metrics.csv`` holds its ``n`` rows, samples 0..n-1. The run
 writes groups in a fixed order and each generator call's noise depends on (seed, policy,
@@ -157,3 +157,64 @@ def load_samples(path: Path) -> dict[str, Any]:
             return {k: data[k] for k in data.files}
     except (OSError, ValueError):  # cut short: the groups' figures lose their sample, no more
         return {}
+
+
+# ---------------------------------------------------------------------------- report
+
+
+def completeness(rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any] | None:
+    """None for a finished run; else the missing groups and, per policy, the lengths that
+    every method with rows finished (the only ones the seen/unseen rows may pool)."""
+    cfg = meta.get("config", {})
+    labels = [m.get("label") for m in meta.get("methods", [])]
+    policies, lengths, n = cfg.get("policies"), meta.get("lengths"), cfg.get("n")
+    if not (labels and policies and lengths and n):
+        return None  # too little recorded to know what the run was meant to hold
+    counts: dict[Group, int] = {}
+    for row in rows:
+        key = (row["method"], row["policy"], row["length"])
+        counts[key] = counts.get(key, 0) + 1
+    missing = [
+        {"method": m, "policy": p, "length": x, "rows": counts.get((m, p, x), 0)}
+        for p in policies
+        for m in labels
+        for x in lengths
+        if counts.get((m, p, x), 0) != n
+    ]
+    if not missing:
+        return None
+    pooled = {}
+    for p in policies:
+        present = [m for m in labels if any(counts.get((m, p, x)) == n for x in lengths)]
+        if present:
+            pooled[p] = [x for x in lengths if all(counts.get((m, p, x)) == n for m in present)]
+    total = len(labels) * len(policies) * len(lengths)
+    return {"missing": missing, "groups": total, "pooled_lengths": pooled, "n": n}
+
+
+def describe(incomplete: dict[str, Any], limit: int = 12) -> str:
+    """One line: which groups are missing and what the pooled rows then cover."""
+    by_pair: dict[tuple[str, str], list[str]] = {}
+    for g in incomplete["missing"]:
+        partial = f" ({g['rows']} of {incomplete['n']} rows)" if g["rows"] else ""
+        by_pair.setdefault((g["method"], g["policy"]), []).append(f"{g['length']}{partial}")
+    parts = [f"{m} {p} {', '.join(xs)}" for (m, p), xs in by_pair.items()]
+    if len(parts) > limit:
+        parts = [*parts[:limit], f"and {len(parts) - limit} more (results.json 'incomplete')"]
+    pooled = "; ".join(
+        f"{p} {', '.join(map(str, xs)) or 'none'}" for p, xs in incomplete["pooled_lengths"].items()
+    )
+    return (
+        f"unfinished run: {len(incomplete['missing'])} of {incomplete['groups']} (method, "
+        f"policy, length) groups missing: {'; '.join(parts)}. The seen/unseen rows pool only "
+        f"the lengths every method with rows finished: {pooled or 'none'}"
+    )
+
+
+def finished_rows(rows: list[dict[str, Any]], n: int) -> list[dict[str, Any]]:
+    """Rows of groups with all n rows: a partial group (a write cut short) is not summarised."""
+    counts: dict[Group, int] = {}
+    for row in rows:
+        key = (row["method"], row["policy"], row["length"])
+        counts[key] = counts.get(key, 0) + 1
+    return [r for r in rows if counts[(r["method"], r["policy"], r["length"])] == n]

@@ -685,10 +685,17 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
 
 
 def summarize(
-    rows: list[dict[str, Any]], methods: list[dict[str, Any]], n_boot: int = 2000
+    rows: list[dict[str, Any]],
+    methods: list[dict[str, Any]],
+    n_boot: int = 2000,
+    pooled: dict[str, Sequence[int]] | None = None,
 ) -> dict:
     """Summary rows per (method, policy, length) and per (method, policy, length group), and
-    paired ratios of each compared method to its unguided counterpart."""
+    paired ratios of each compared method to its unguided counterpart.
+
+    ``pooled``: per policy, the only lengths the length groups may pool (an unfinished run's
+    lengths that every method finished), so no group row mixes lengths across methods.
+    """
     from hamcheck.metrics.aggregate import GroupedSummary
 
     by_length = GroupedSummary(n_boot=n_boot, seed=0)
@@ -698,6 +705,8 @@ def summarize(
         values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
         key = row["method"], row["policy"]
         by_length.add((*key, row["length"]), values, keys=[row["sample"]])
+        if pooled is not None and row["length"] not in pooled.get(row["policy"], ()):
+            continue
         group = "seen" if row["seen"] else "unseen"
         by_group.add((*key, group), values, keys=[row["length"] * 1_000_003 + row["sample"]])
         by_group.add((*key, "all"), values, keys=[row["length"] * 1_000_003 + row["sample"]])
@@ -962,11 +971,19 @@ def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, An
 
 def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
     """Summary (and figures) of a run directory from its files, without recomputing anything."""
+    from hamcheck import eval_runs
+
     out = Path(out)
     rows, meta = load_run(out)
-    results = {k: v for k, v in meta.items() if k not in ("summary", "figures")}
+    results = {k: v for k, v in meta.items() if k not in ("summary", "figures", "incomplete")}
     results["n_rows"] = len(rows)
-    results["summary"] = summarize(rows, meta.get("methods", []))
+    incomplete = eval_runs.completeness(rows, meta)
+    pooled = None
+    if incomplete is not None:
+        results["incomplete"] = incomplete
+        rows = eval_runs.finished_rows(rows, incomplete["n"])
+        pooled = incomplete["pooled_lengths"]
+    results["summary"] = summarize(rows, meta.get("methods", []), pooled=pooled)
     if figures:
         from hamcheck.report import figures as fig
 

@@ -18,17 +18,22 @@ import click
 def report(run_dir, figures, as_json):
     """Rebuild the table, results.json summary and figures of a (finished or interrupted) run.
 
+    An unfinished run's missing groups are named in a warning; its seen/unseen rows pool only
+    the lengths every method finished.
+
     Given a checkpoint (a .pt file) instead, draw its training curve to <stem>.loss.png."""
     if Path(run_dir).is_file():
         from hamcheck.report.training_curve import draw_checkpoint_curve
 
         click.echo(f"wrote {draw_checkpoint_curve(run_dir)}: the training curve")
         return
-    from hamcheck import evaluate
+    from hamcheck import eval_runs, evaluate
     from hamcheck.report.table import format_table
 
     results = evaluate.rebuild(run_dir, figures=figures)
     evaluate.write_json(Path(run_dir) / "results.json", results)
+    if "incomplete" in results:
+        click.echo(f"hamcheck: warning: {eval_runs.describe(results['incomplete'])}", err=True)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return

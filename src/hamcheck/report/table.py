@@ -60,10 +60,15 @@ def format_table(results: dict[str, Any]) -> str:
             listed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                                for k, v in options.items())  # fmt: skip
             lines.append(f"{m['label']}: {listed}")
+    pooled = results.get("incomplete", {}).get("pooled_lengths")
+    if pooled is not None:
+        lines.append("unfinished run: seen/unseen rows pool only the lengths every method with "
+                     "rows finished (hamcheck report's warning names the missing groups)")  # fmt: skip
     header = ["method", *(label for label, _ in TABLE_METRICS)]
     for policy in policies:
         for group in ("seen", "unseen"):
-            group_lengths = [x for x in lengths if (x in seen) == (group == "seen")]
+            shown = lengths if pooled is None else pooled.get(policy, [])
+            group_lengths = [x for x in shown if (x in seen) == (group == "seen")]
             if not any((m, policy, group, "rmse_q") in stats for m in methods):
                 continue
             body = []
@@ -85,6 +90,6 @@ def format_table(results: dict[str, Any]) -> str:
                 lines.append(
                     "  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
                 )
-    if len(lines) == 1:
+    if not any(line.startswith("  method") for line in lines):
         lines.append("(no finished groups)")
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""The CLI's inputs: list options given explicitly empty."""
+"""The CLI's inputs: list options given explicitly empty, and ``eval --help``."""
 
 from __future__ import annotations
 
@@ -55,3 +55,11 @@ def test_list_parsers():
     assert parse_name_list(" gp , zero", "--policies", "gp") == ("gp", "zero")
     with pytest.raises(InputError, match="is empty"):
         parse_name_list(",", "--policies", "gp")
+
+
+def test_eval_help_describes_every_list_option():
+    proc = run_hamcheck("eval", "--help")
+    assert proc.returncode == 0
+    text = " ".join(proc.stdout.split())
+    assert "--policies TEXT Torque policies of the test sets, comma list" in text
+    assert "--resume" in text and "--overwrite" in text

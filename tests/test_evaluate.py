@@ -138,6 +138,19 @@ def test_the_table_names_the_guided_settings():
     assert not any(line.startswith("dpf+snis(M=1):") for line in lines)
 
 
+def test_the_table_says_what_the_unguided_run_is():
+    def table(unguided: str, guidance: str) -> list[str]:
+        methods = [{"label": unguided, "role": "unguided", "guidance": guidance},
+                   {"label": "dpf+snis", "role": "guided", "guidance": "snis"}]  # fmt: skip
+        return format_table({"config": {}, "methods": methods}).splitlines()
+
+    snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
+    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis")
+    assert "unguided = dpf+none: the same generator and noise without guidance" in table(
+        "dpf+none", "none"
+    )
+
+
 def test_interrupted_run_keeps_finished_groups(tmp_path):
     def stop(k):
         if k == 3:

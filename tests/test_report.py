@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -81,6 +83,39 @@ def test_latency_series_formats():
     assert series[0][1] == [1.0, 4.0]
     script = {"benchmark": "hnn-rollout latency", "rows": [{"batch": 1, "ms_per_trajectory": 2}]}
     assert _latency_series([script]) == [("hnn-rollout latency", [1.0], [2.0])]
+
+
+def test_figures_leave_the_backend_and_pyplot_alone(tmp_path):
+    code = textwrap.dedent(f"""
+        import sys
+        import matplotlib
+        matplotlib.use("svg")  # a notebook user's choice
+        from hamcheck import evaluate
+        cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20,), policies=("zero",),
+                                  baselines=("constant-velocity",), progress=False)
+        results = evaluate.run(cfg, {str(tmp_path)!r})
+        print("FIGURES", results["figures"])
+        print("BACKEND", matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
+    """)
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    assert "FIGURES ['boxplots-zero.png', 'trajectories-zero.png']" in proc.stdout
+    assert "BACKEND svg False" in proc.stdout
+
+
+def test_the_trajectory_figure_names_its_length(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from hamcheck import evaluate
+
+    titles = {}
+    real = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda fig, path, **kw: titles.setdefault(
+        Path(path).name, fig.get_suptitle()) and real(fig, path, **kw))  # fmt: skip
+    cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20, 30), policies=("zero",),
+                              baselines=(), progress=False)  # fmt: skip
+    evaluate.run(cfg, tmp_path)
+    assert "length 30 rows" in titles["trajectories-zero.png"]  # the longest length
 
 
 @pytest.fixture(scope="module", autouse=True)

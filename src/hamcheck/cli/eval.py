@@ -49,7 +49,12 @@ def _options(pairs: tuple[str, ...]) -> dict:
     default=None,
     help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline.",
 )
-@click.option("--policies", default="sinusoidal,gp,spline,zero", show_default=True)
+@click.option(
+    "--policies",
+    default="sinusoidal,gp,spline,zero",
+    show_default=True,
+    help="Torque policies of the test sets, comma list (sinusoidal, gp, spline, zero).",
+)
 @click.option(
     "--lengths",
     default=None,

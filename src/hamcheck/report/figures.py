@@ -1,4 +1,4 @@
-"""Figures of an evaluation run (matplotlib, Agg backend, PNG), the paper's figure kinds:
+"""Figures of an evaluation run (matplotlib, PNG), the paper's figure kinds:
 
 - ``boxplots-<policy>.png``: RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle) over lengths, one
   box per method and length (Figures 2, 5-7); unseen lengths are marked with ``*`` and a grey
@@ -8,7 +8,10 @@
 - ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
   directory (``hamcheck bench latency --json`` or benchmarks/bench_latency.py) (Figure 4).
 - ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
-  the MuJoCo reference (Figures 8-15), from ``samples.npz``.
+  the MuJoCo reference (Figures 8-15), from ``samples.npz``, at the longest length.
+
+Each is a standalone ``matplotlib.figure.Figure`` (no pyplot, no ``matplotlib.use``), so
+drawing them never changes the backend or the open figures of a notebook.
 """
 
 from __future__ import annotations
@@ -29,15 +32,16 @@ PANELS = (
 COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
 
 
-def _plt():
-    import matplotlib
+STYLE = {"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8, "figure.dpi": 110,
+         "savefig.dpi": 110}  # fmt: skip
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
 
-    plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8,
-                         "figure.dpi": 110, "savefig.dpi": 110})  # fmt: skip
-    return plt
+def _subplots(*shape: int, **kw: Any):
+    """(figure, axes) like ``pyplot.subplots``, on a Figure that pyplot does not track."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=kw.pop("figsize", None))
+    return fig, fig.subplots(*shape, **kw)
 
 
 def _finite(values: list[Any]) -> np.ndarray:
@@ -58,26 +62,26 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
     if not rows:
         return written
     try:
-        plt = _plt()
+        import matplotlib
     except ImportError:
         import sys
 
         print("hamcheck: matplotlib is not installed: no figures (pip install matplotlib)",
               file=sys.stderr)  # fmt: skip
         return written
-    try:
+    with matplotlib.rc_context(STYLE):  # the style of these figures only
         methods = _method_labels(results, rows)
         box_methods = [m for m in methods if not _is_sweep(m, results)] or methods
         for policy in dict.fromkeys(r["policy"] for r in rows):
             name = f"boxplots-{policy}.png"
-            boxplots(plt, rows, policy, box_methods, results, out / name)
+            boxplots(rows, policy, box_methods, results, out / name)
             written.append(name)
         if any(_is_sweep(m, results) for m in methods):
-            snis_sweep(plt, rows, results, out / "snis-sweep.png")
+            snis_sweep(rows, results, out / "snis-sweep.png")
             written.append("snis-sweep.png")
         latency_file = out / "latency.json"
         if latency_file.is_file():
-            latency(plt, json.loads(latency_file.read_text()), out / "latency.png")
+            latency(json.loads(latency_file.read_text()), out / "latency.png")
             written.append("latency.png")
         samples_file = out / "samples.npz"
         if samples_file.is_file():
@@ -87,10 +91,8 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
                 k.split("|")[1] for k in samples if k.startswith("reference|")
             ):
                 name = f"trajectories-{policy}.png"
-                trajectories(plt, samples, policy, methods, results, out / name)
+                trajectories(samples, policy, methods, results, out / name)
                 written.append(name)
-    finally:
-        plt.close("all")
     return written
 
 
@@ -103,13 +105,13 @@ def _title(results: dict[str, Any], what: str) -> str:
     return f"{what} — {cfg.get('arm', '?')}, n={cfg.get('n', '?')} per length"
 
 
-def boxplots(plt, rows, policy, methods, results, path) -> None:
+def boxplots(rows, policy, methods, results, path) -> None:
     """Figures 2, 5-7: a box per (method, length) for each metric panel."""
     rows = [r for r in rows if r["policy"] == policy]
     lengths = sorted({r["length"] for r in rows})
     seen = {r["length"]: bool(r["seen"]) for r in rows}
     panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(panels)), squeeze=False)  # fmt: skip
+    fig, axes = _subplots(len(panels), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(panels)), squeeze=False)  # fmt: skip
     width = 0.8 / max(1, len(methods))
     for ax, (metric, label, log) in zip(axes[:, 0], panels, strict=True):
         log = log or _wide(rows, metric)
@@ -151,7 +153,6 @@ def boxplots(plt, rows, policy, methods, results, path) -> None:
     fig.suptitle(_title(results, f"{policy} torques"))
     fig.tight_layout(rect=(0, 0, 1, top - 0.08 / fig.get_figheight()))
     fig.savefig(path)
-    plt.close(fig)
 
 
 def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool:
@@ -168,7 +169,7 @@ def _sweep_m(label: str, results: dict[str, Any]) -> int | None:
     return None
 
 
-def snis_sweep(plt, rows, results, path) -> None:
+def snis_sweep(rows, results, path) -> None:
     """Figure 3: metric medians (IQR band) against the number of SNIS candidates M."""
     # SNIS with M=1 is the sweep's first point even when it is the unguided comparison.
     sweep = [
@@ -181,7 +182,7 @@ def snis_sweep(plt, rows, results, path) -> None:
     label_of = {m["candidates"]: m["label"] for m in sweep}
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
+    fig, axes = _subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
     for ax, (metric, label, log) in zip(axes[0], panels, strict=True):
         for i, policy in enumerate(policies):
             color = COLORS[i % len(COLORS)]
@@ -223,7 +224,6 @@ def snis_sweep(plt, rows, results, path) -> None:
     fig.suptitle(_title(results, "SNIS sensitivity to M (median, IQR band, all lengths)"))
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:
@@ -260,10 +260,12 @@ def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:
     return out
 
 
-def latency(plt, data, path) -> None:
+def latency(data, path) -> None:
     """Figure 4: per-trajectory latency against batch size (log-log)."""
+    from matplotlib.ticker import NullLocator
+
     series = _latency_series(data)
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = _subplots(figsize=(6.0, 4.0))
     for i, (label, xs, ys) in enumerate(series):
         ax.plot(xs, ys, marker="o", color=COLORS[i % len(COLORS)], label=label,
                 ls=("-", "--", ":", "-.")[(i // len(COLORS)) % 4])  # fmt: skip
@@ -273,7 +275,7 @@ def latency(plt, data, path) -> None:
     if batches:
         ax.set_xticks(batches)
         ax.set_xticklabels([f"{x:g}" for x in batches])
-        ax.xaxis.set_minor_locator(plt.NullLocator())
+        ax.xaxis.set_minor_locator(NullLocator())
     ax.set_xlabel("batch size (trajectories per call)")
     ax.set_ylabel("latency per trajectory (ms)")
     ax.grid(alpha=0.3, which="both")
@@ -284,17 +286,16 @@ def latency(plt, data, path) -> None:
     ax.set_title(f"Latency per trajectory vs batch size{f' ({device})' if device else ''}")
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
-def trajectories(plt, samples, policy, methods, results, path, index: int = 0) -> None:
+def trajectories(samples, policy, methods, results, path, index: int = 0) -> None:
     """Figures 8-15: one test trajectory's q and p per joint, methods against MuJoCo."""
     ref_q = samples[f"reference|{policy}|q"][index]
     ref_p = samples[f"reference|{policy}|p"][index]
     dt = float(samples[f"reference|{policy}|dt"])
     t = np.arange(ref_q.shape[0]) * dt * 1e3
     dof = ref_q.shape[1]
-    fig, axes = plt.subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
+    fig, axes = _subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
     shown = [m for m in methods if f"{m}|{policy}|q" in samples and not _is_sweep(m, results)]
     for j in range(dof):
         for col, (ref, key, sym) in enumerate(((ref_q, "q", "q"), (ref_p, "p", "p"))):
@@ -311,7 +312,7 @@ def trajectories(plt, samples, policy, methods, results, path, index: int = 0) -
     axes[0, 1].set_title("momentum p (kg m²/s)")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False)
-    fig.suptitle(_title(results, f"{policy} torques, test trajectory {index}"))
+    what = f"{policy} torques, test trajectory {index}, length {ref_q.shape[0]} rows"
+    fig.suptitle(_title(results, what))
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path)
-    plt.close(fig)

@@ -60,6 +60,7 @@ def format_table(results: dict[str, Any]) -> str:
             listed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                                for k, v in options.items())  # fmt: skip
             lines.append(f"{m['label']}: {listed}")
+    lines += _unguided_lines(results.get("methods", []))
     pooled = results.get("incomplete", {}).get("pooled_lengths")
     if pooled is not None:
         lines.append("unfinished run: seen/unseen rows pool only the lengths every method with "
@@ -93,3 +94,18 @@ def format_table(results: dict[str, Any]) -> str:
     if not any(line.startswith("  method") for line in lines):
         lines.append("(no finished groups)")
     return "\n".join(lines)
+
+
+def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:
+    """What the ratios' 'unguided' run is: its label alone (e.g. dpf+snis(M=1)) does not say."""
+    guided = [m for m in methods if m.get("role") in ("guided", "sweep")]
+    out = []
+    for m in methods:
+        if m.get("role") != "unguided" or not guided:
+            continue
+        if m.get("guidance") == "snis":
+            what = "the same sampler and noise with one candidate, so nothing to choose"
+        else:
+            what = "the same generator and noise without guidance"
+        out.append(f"unguided = {m['label']}: {what}")
+    return out

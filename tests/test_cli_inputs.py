@@ -1,13 +1,19 @@
-"""The CLI's inputs: list options given explicitly empty, and ``eval --help``."""
+"""The CLI's inputs: list options given explicitly empty, ``eval --help``, and a missing
+optional dependency."""
 
 from __future__ import annotations
 
+import textwrap
+import tomllib
+from pathlib import Path
+
 import pytest
 
-from conftest import run_hamcheck
+from conftest import run_hamcheck, run_python
 from hamcheck.errors import InputError
 from hamcheck.parsing import parse_int_list, parse_name_list
 
+ROOT = Path(__file__).resolve().parents[1]
 EVAL = ["eval", "--generator", "hold"]
 
 
@@ -63,3 +69,35 @@ def test_eval_help_describes_every_list_option():
     text = " ".join(proc.stdout.split())
     assert "--policies TEXT Torque policies of the test sets, comma list" in text
     assert "--resume" in text and "--overwrite" in text
+
+
+def _without(module: str, argv: list[str]) -> str:
+    return textwrap.dedent(f"""
+        import sys
+        sys.modules[{module!r}] = None  # as if it were not installed
+        from hamcheck.cli.main import main
+        main({argv!r})
+    """)
+
+
+def test_guidance_none_needs_no_torch(tmp_path):
+    argv = [*EVAL, "--guidance", "none", "--n", "2", "--lengths", "20", "--policies", "zero",
+            "--baselines", "none", "--quiet", "--no-figures", "--out", str(tmp_path / "o")]  # fmt: skip
+    proc = run_python(_without("torch", argv))
+    assert proc.returncode == 0, proc.stderr
+    assert "hold+none" in proc.stdout
+
+
+@pytest.mark.parametrize("what", ["generator", "hnn"])
+def test_a_missing_torch_is_one_line_naming_the_extra(tmp_path, what):
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert "torch" in extras["optional-dependencies"]  # the extra the message names exists
+    fake = tmp_path / "hnn.pt"
+    fake.write_bytes(b"")
+    args = ["--generator", "dpf"] if what == "generator" else [*EVAL[1:], "--hnn", str(fake)]
+    proc = run_python(_without("torch", ["eval", *args, "--out", str(tmp_path / "o")]))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hamcheck: error: "), proc.stderr
+    assert "torch, which is not installed: pip install 'hamcheck[torch]'" in lines[0]
+    assert not (tmp_path / "o").exists()

@@ -10,3 +10,20 @@ class InputError(ValueError):
 
 class RegistryError(InputError):
     """An unknown name, a name clash, or a plugin that fails to import."""
+
+
+#: Optional dependencies (top-level module) -> the pyproject.toml extra that installs them.
+EXTRAS = {"torch": "torch", "jax": "jax", "jaxlib": "jax"}
+
+
+def missing_extra(exc: BaseException) -> str | None:
+    """``torch, which is not installed: pip install 'hamcheck[torch]'`` when ``exc`` (or what
+    caused it) is the import of a missing optional dependency; None otherwise."""
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, ModuleNotFoundError) and exc.name:
+            root = exc.name.split(".")[0]
+            if root in EXTRAS:
+                return f"{root}, which is not installed: pip install 'hamcheck[{EXTRAS[root]}]'"
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return None

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
 
-from hamcheck.errors import RegistryError
+from hamcheck.errors import RegistryError, missing_extra
 
 # Built-in names per kind. Adding a built-in is one line here; nothing is imported until used.
 BUILTIN_GENERATORS: dict[str, str] = {
@@ -194,6 +194,9 @@ class Registry:
             who = {BUILTIN: "built-in", RUNTIME: "registered at runtime"}.get(
                 candidate.origin, f"plugin from {candidate.origin}"
             )
+            hint = missing_extra(exc)
+            if hint is not None:
+                raise RegistryError(f"{self.noun} {name!r} ({who}) needs {hint}") from exc
             raise RegistryError(
                 f"{self.noun} {name!r} ({who}) failed to import {candidate.target!r}: "
                 f"{type(exc).__name__}: {_one_line(exc)}"

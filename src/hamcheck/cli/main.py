@@ -8,7 +8,7 @@ import sys
 
 import click
 
-from hamcheck.errors import InputError
+from hamcheck.errors import InputError, missing_extra
 
 # name -> "module:attribute"; each module imports its heavy dependencies inside the command.
 COMMANDS = {
@@ -89,6 +89,13 @@ def main(argv: list[str] | None = None) -> None:
         if debug:
             raise
         click.echo(f"hamcheck: error: {exc}", err=True)
+        sys.exit(2)
+    except ImportError as exc:  # an optional dependency the command needs: say how to add it
+        hint = missing_extra(exc)
+        if hint is None or debug:
+            raise
+        text = str(exc) if "pip install 'hamcheck[" in str(exc) else f"this needs {hint}"
+        click.echo(f"hamcheck: error: {text}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
         click.echo("hamcheck: interrupted", err=True)

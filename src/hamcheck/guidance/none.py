@@ -1,10 +1,15 @@
-"""``none``: the plain DDIM update, no energy involved."""
+"""``none``: the plain DDIM update, no energy involved.
+
+The sampler's types are imported only when a diffusion sampler calls ``step``, so a numpy
+generator (a plugin) can take ``--guidance none`` without torch installed.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult
+if TYPE_CHECKING:
+    from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult
 
 
 class NoGuidance:
@@ -18,5 +23,7 @@ class NoGuidance:
         return {"name": self.name}
 
     def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
+        from hamcheck.generators.ddim import StepResult
+
         noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
         return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, step.sigma, noise))

@@ -1,5 +1,5 @@
-"""The generator protocol (``../shared/design.md`` beside the repository): what
-``hamcheck eval`` and plugins rely on.
+"""The generator protocol: what ``hamcheck eval`` and plugins rely on. (Its design notes,
+``design.md``, are not in this repository: they live in ``../shared/`` beside the checkout.)
 
 A generator class provides
 

@@ -223,7 +223,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
 
 
 def seen_guided_check(out: Path, arm: str) -> list[str]:
-    """Issue 6's acceptance check: sinusoidal torques, seen lengths, DPF."""
+    """The shipped-checkpoint check: DPF guided vs unguided, sinusoidal torques, seen lengths."""
     lines = ["#### Sinusoidal torques at seen lengths (the shipped-checkpoint check)", ""]
     rows = []
     for kind, guidance, name, setting in GUIDED_RUNS:

@@ -8,7 +8,7 @@ with q̇0 = M(q0)⁻¹ p0 (the Pinocchio Hamiltonian's mass matrix) and q̈0 the
 at the initial state under the first torque sample (MuJoCo's forward dynamics, on the arm's
 own model). ``torques=False`` leaves the torque out: the arm coasts under gravity.
 
-It implements the generator protocol of hamcheck (design.md, docs/plugins.md):
+It implements hamcheck's generator protocol (docs/plugins.md; hamcheck/generators/base.py):
 ``load(arm, checkpoint=None, **options)`` and ``sample(request, guidance)``.
 """
 

@@ -138,6 +138,19 @@ def test_the_table_names_the_guided_settings():
     assert not any(line.startswith("dpf+snis(M=1):") for line in lines)
 
 
+def test_the_table_says_what_the_unguided_run_is():
+    def table(unguided: str, guidance: str) -> list[str]:
+        methods = [{"label": unguided, "role": "unguided", "guidance": guidance},
+                   {"label": "dpf+snis", "role": "guided", "guidance": "snis"}]  # fmt: skip
+        return format_table({"config": {}, "methods": methods}).splitlines()
+
+    snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
+    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis")
+    assert "unguided = dpf+none: the same generator and noise without guidance" in table(
+        "dpf+none", "none"
+    )
+
+
 def test_interrupted_run_keeps_finished_groups(tmp_path):
     def stop(k):
         if k == 3:
@@ -268,7 +281,7 @@ def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
 def test_a_rerun_leaves_no_stale_outputs(tmp_path):
     for name in ("boxplots-old.png", "snis-sweep.png", "results.json"):
         (tmp_path / name).write_text("stale")
-    evaluate.run(_config(policies=("zero",), lengths=(20,), n=2), tmp_path)
+    evaluate.run(_config(policies=("zero",), lengths=(20,), n=2), tmp_path, overwrite=True)
     assert not (tmp_path / "boxplots-old.png").exists()
     assert not (tmp_path / "snis-sweep.png").exists()
     assert json.loads((tmp_path / "results.json").read_text())["n_rows"] == 2
@@ -355,7 +368,9 @@ def test_a_baseline_as_the_generator_is_not_doubled(tmp_path):
 
 
 def test_baseline_names():
-    assert evaluate.check_baselines("none") == evaluate.check_baselines("") == ()
+    assert evaluate.check_baselines("none") == evaluate.check_baselines(()) == ()
+    with pytest.raises(InputError, match="--baselines is empty"):  # 'none' says no baselines
+        evaluate.check_baselines("")
     assert evaluate.check_baselines(" hold , hold") == ("hold",)
     assert evaluate.check_baselines(["constant-velocity"]) == ("constant-velocity",)
     with pytest.raises(InputError, match="unknown baseline 'hodl' in --baselines; did you mean"):

@@ -24,7 +24,8 @@ Stages, for each torque policy:
    length) only, so guided and unguided runs draw the same noise.
 4. **Metrics** per trajectory (see ``METRIC_COLUMNS``), with the wall time of the call, are
    appended to ``metrics.csv`` and flushed after every (method, policy, length) group: an
-   interrupted run keeps every finished group.
+   interrupted run keeps every finished group, and ``run(..., resume=True)`` computes only the
+   others (:mod:`hamcheck.eval_runs`).
 5. **Results.** ``results.json`` (resolved config, versions, seeds, checkpoint hashes, summary
    rows and paired guided/unguided ratios) and the figures (``hamcheck.report``).
 """
@@ -48,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.parsing import parse_int_list, parse_name_list  # noqa: F401 (parse_int_list: API)
 
 POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
 SEED_STRIDE = 1000
@@ -612,11 +614,12 @@ def score(
 class MetricsWriter:
     """``metrics.csv``, appended group by group and flushed (and fsynced) after each."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, append: bool = False):
         self.path = Path(path)
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self._file = open(self.path, "a" if append else "w", newline="", encoding="utf-8")
         self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
-        self._writer.writeheader()
+        if not append:
+            self._writer.writeheader()
         self._file.flush()
         self.rows = 0
 
@@ -682,10 +685,17 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
 
 
 def summarize(
-    rows: list[dict[str, Any]], methods: list[dict[str, Any]], n_boot: int = 2000
+    rows: list[dict[str, Any]],
+    methods: list[dict[str, Any]],
+    n_boot: int = 2000,
+    pooled: dict[str, Sequence[int]] | None = None,
 ) -> dict:
     """Summary rows per (method, policy, length) and per (method, policy, length group), and
-    paired ratios of each compared method to its unguided counterpart."""
+    paired ratios of each compared method to its unguided counterpart.
+
+    ``pooled``: per policy, the only lengths the length groups may pool (an unfinished run's
+    lengths that every method finished), so no group row mixes lengths across methods.
+    """
     from hamcheck.metrics.aggregate import GroupedSummary
 
     by_length = GroupedSummary(n_boot=n_boot, seed=0)
@@ -695,6 +705,8 @@ def summarize(
         values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
         key = row["method"], row["policy"]
         by_length.add((*key, row["length"]), values, keys=[row["sample"]])
+        if pooled is not None and row["length"] not in pooled.get(row["policy"], ()):
+            continue
         group = "seen" if row["seen"] else "unseen"
         by_group.add((*key, group), values, keys=[row["length"] * 1_000_003 + row["sample"]])
         by_group.add((*key, "all"), values, keys=[row["length"] * 1_000_003 + row["sample"]])
@@ -774,18 +786,24 @@ def run(
     *,
     on_group: Callable[[int], None] | None = None,
     plan: Plan | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Run the pipeline into directory ``out``; returns the results dict (also results.json).
 
-    ``on_group(k)`` is called after the k-th (method, policy, length) group has been written
+    An ``out`` that holds a run already is refused unless ``resume`` (keep its finished groups,
+    compute the rest; the same config only) or ``overwrite`` (start again) says otherwise.
+    ``on_group(k)`` is called after the k-th (method, policy, length) group this call writes
     to metrics.csv (tests use it to interrupt a run).
     """
+    from hamcheck import eval_runs
     from hamcheck.data import simulate
     from hamcheck.oracles import PinocchioHamiltonian
     from hamcheck.types import SampleRequest
 
     plan = plan or Plan(config)  # validates everything before any file is written
     out = prepare_out(out)
+    eval_runs.check_out(out, resume, overwrite)
     c = plan.config
     oracle = PinocchioHamiltonian(plan.arm)
     if plan.hnn_scales is not None:  # as hamcheck score does: the HNN's scales for both
@@ -796,68 +814,79 @@ def run(
         plan.scales = arm_oracle_scales(plan.arm)
         plan.scales_from = ARM_SCALES_FROM
     resolved = plan.resolved()
+    done: set[tuple[str, str, int]] = set()
+    samples: dict[str, np.ndarray] = {}
+    resuming = resume and (out / "metrics.csv").is_file()
+    if resuming:
+        eval_runs.check_same_run(out, json.loads(json.dumps(_jsonable(resolved))))
+        done = eval_runs.keep_finished(out / "metrics.csv", c.n, COLUMNS)
+        read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
+        samples = eval_runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
-    for stale in ("results.json", "samples.npz", "snis-sweep.png", "latency.png"):
-        (out / stale).unlink(missing_ok=True)  # a previous run's outputs must not linger
+    stale = ["results.json", "snis-sweep.png", "latency.png"]
+    for name in stale if resuming else [*stale, "samples.npz"]:
+        (out / name).unlink(missing_ok=True)  # a previous run's outputs must not linger
     for pattern in ("boxplots-*.png", "trajectories-*.png"):
         for path in out.glob(pattern):
             path.unlink()
-    writer = MetricsWriter(out / "metrics.csv")
-    samples: dict[str, np.ndarray] = {}
+    writer = MetricsWriter(out / "metrics.csv", append=resuming)
     groups_done = 0
-    call_id = 0
+    call_id = 0  # numbered as in an uninterrupted run: skipped calls count too
     max_len = plan.lengths[-1]
     started = time.perf_counter()
     try:
         for policy in c.policies:
+            calls = []
+            for method in plan.methods:
+                pending = (
+                    [(max_len, plan.lengths)]
+                    if plan.causal(method.generator)
+                    else [(length, (length,)) for length in plan.lengths]
+                )
+                for call_length, windows in pending:
+                    call_id += 1
+                    todo = [x for x in windows if (method.label, policy, x) not in done]
+                    if todo:
+                        calls.append((method, call_length, todo, call_id))
+            if not calls:
+                continue  # every group of this policy is in metrics.csv already
             seed = test_seed(c.seed, policy)
             test = simulate(plan.arm, policy, c.n, max(max_len, 2), seed, progress=c.progress)
-            calls = sum(1 if plan.causal(m.generator) else len(plan.lengths) for m in plan.methods)
-            bar = _bar(c.progress, calls, f"generate+score {policy}")
+            bar = _bar(c.progress, len(calls), f"generate+score {policy}")
             try:
-                for method in plan.methods:
+                for method, call_length, windows, call_no in calls:
                     gen = plan.generators[method.generator]
                     guidance = plan.guidance_objects[method.label]
-                    pending = (
-                        [(max_len, plan.lengths)]
-                        if plan.causal(method.generator)
-                        else [(length, (length,)) for length in plan.lengths]
-                    )
-                    for call_length, windows in pending:
-                        ref_full = test.window(call_length)
-                        request = SampleRequest(
-                            arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
-                            dt=test.dt, seed=request_seed(c.seed, policy, call_length),
-                        )  # fmt: skip
-                        t0 = time.perf_counter()
-                        generated = gen.sample(request, guidance)
-                        call_seconds = time.perf_counter() - t0
-                        generated = _check_output(method, request, generated)
-                        call_id += 1
-                        bar.update(1)
-                        for length in windows:
-                            pred = generated.window(length)
-                            ref = ref_full.window(length)
-                            values = score(pred, ref, arm=plan.arm, oracle=oracle,
-                                           scales=plan.scales, hnn=plan.hnn)  # fmt: skip
-                            rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
-                                         values, call_seconds, c.n, call_id)  # fmt: skip
-                            writer.write_group(rows)
-                            groups_done += 1
-                            if length == max_len:
-                                _keep_samples(
-                                    samples, method.label, policy, pred, ref, c.qualitative
-                                )
-                            if on_group is not None:
-                                on_group(groups_done)
+                    ref_full = test.window(call_length)
+                    request = SampleRequest(
+                        arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
+                        dt=test.dt, seed=request_seed(c.seed, policy, call_length),
+                    )  # fmt: skip
+                    t0 = time.perf_counter()
+                    generated = gen.sample(request, guidance)
+                    call_seconds = time.perf_counter() - t0
+                    generated = _check_output(method, request, generated)
+                    bar.update(1)
+                    for length in windows:
+                        pred = generated.window(length)
+                        ref = ref_full.window(length)
+                        values = score(pred, ref, arm=plan.arm, oracle=oracle,
+                                       scales=plan.scales, hnn=plan.hnn)  # fmt: skip
+                        rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
+                                     values, call_seconds, c.n, call_no)  # fmt: skip
+                        if length == max_len and c.qualitative > 0:
+                            # Saved before the group: a resumed run finds the samples of every
+                            # group metrics.csv holds.
+                            _keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
+                            _save_samples(out, samples)
+                        writer.write_group(rows)
+                        groups_done += 1
+                        if on_group is not None:
+                            on_group(groups_done)
             finally:
                 bar.close()
     finally:
         writer.close()
-    if samples:
-        tmp = out / ".samples.tmp.npz"
-        np.savez_compressed(tmp, **samples)
-        os.replace(tmp, out / "samples.npz")
     rows = read_metrics(out / "metrics.csv")
     results = {
         **resolved,
@@ -865,6 +894,8 @@ def run(
         "n_rows": len(rows),
         "summary": summarize(rows, resolved["methods"]),
     }
+    if resuming:
+        results["resumed_groups"] = len(done)
     write_json(out / "results.json", results)
     if c.figures:
         from hamcheck.report import figures
@@ -872,6 +903,12 @@ def run(
         results["figures"] = figures.write_all(out, rows, results)
         write_json(out / "results.json", results)
     return results
+
+
+def _save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
+    tmp = out / ".samples.tmp.npz"
+    np.savez_compressed(tmp, **samples)
+    os.replace(tmp, out / "samples.npz")
 
 
 def _check_output(method: Method, request: Any, traj: Any) -> Any:
@@ -934,11 +971,19 @@ def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, An
 
 def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
     """Summary (and figures) of a run directory from its files, without recomputing anything."""
+    from hamcheck import eval_runs
+
     out = Path(out)
     rows, meta = load_run(out)
-    results = {k: v for k, v in meta.items() if k not in ("summary", "figures")}
+    results = {k: v for k, v in meta.items() if k not in ("summary", "figures", "incomplete")}
     results["n_rows"] = len(rows)
-    results["summary"] = summarize(rows, meta.get("methods", []))
+    incomplete = eval_runs.completeness(rows, meta)
+    pooled = None
+    if incomplete is not None:
+        results["incomplete"] = incomplete
+        rows = eval_runs.finished_rows(rows, incomplete["n"])
+        pooled = incomplete["pooled_lengths"]
+    results["summary"] = summarize(rows, meta.get("methods", []), pooled=pooled)
     if figures:
         from hamcheck.report import figures as fig
 
@@ -951,7 +996,9 @@ def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
     if names is None:
         return ()
     if isinstance(names, str):
-        names = () if names.strip().lower() in ("", "none") else names.split(",")
+        if names.strip().lower() == "none":
+            return ()
+        names = parse_name_list(names, "--baselines", "hold,constant-velocity, or 'none'")
     out = tuple(dict.fromkeys(str(n).strip() for n in names))
     for name in out:
         if name not in REFERENCE_BASELINES:
@@ -964,27 +1011,3 @@ def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
                 f"{', '.join(REFERENCE_BASELINES)}, or 'none' for no baselines"
             )
     return out
-
-
-def parse_int_list(text: str | Iterable[int] | None, what: str) -> tuple[int, ...] | None:
-    """ "50,100,150" or "50:1000:50" (start:stop:step, stop included) -> (50, 100, ...)."""
-    if text is None or (isinstance(text, str) and not text.strip()):
-        return None
-    if not isinstance(text, str):
-        return tuple(int(x) for x in text)
-    values: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        try:
-            if ":" in part:
-                bits = [int(b) for b in part.split(":")]
-                if len(bits) != 3 or bits[2] <= 0:
-                    raise ValueError
-                values.extend(range(bits[0], bits[1] + 1, bits[2]))
-            else:
-                values.append(int(part))
-        except ValueError:
-            raise InputError(
-                f"{what} must be integers separated by commas (or start:stop:step), got {text!r}"
-            ) from None
-    return tuple(values)

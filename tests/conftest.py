@@ -65,3 +65,13 @@ def no_shipped_checkpoints(tmp_path_factory):
         os.environ.pop("HAMCHECK_ASSETS", None)
     else:
         os.environ["HAMCHECK_ASSETS"] = old
+
+
+@pytest.fixture(scope="session")
+def data_file(tmp_path_factory):
+    """Six short 2dof trajectories in an HDF5 file: input for the tiny CLI runs."""
+    import hamcheck.data
+
+    path = tmp_path_factory.mktemp("data") / "train.h5"
+    hamcheck.data.save(hamcheck.data.simulate("2dof", "sinusoidal", n=6, length=40, seed=0), path)
+    return path

@@ -298,7 +298,9 @@ def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
     method = plan.methods[-1]
     assert plan._guidance(method).lag == 7 and method.guidance_options["lag"] == 7
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
-    assert default._guidance(default.methods[-1]).lag == evaluate.DEFAULT_LAG
+    expected = {"snis": evaluate.DEFAULT_LAG, "gradient": evaluate.DEFAULT_GRADIENT_LAG}
+    assert default._guidance(default.methods[-1]).lag == expected[guidance]
+    assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_GRADIENT_LAG) == (100, 1)
 
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])

@@ -15,13 +15,6 @@ from hamcheck import reproduce as rp
 SENTINEL = b"an earlier run's file, to be kept byte for byte\n"
 
 
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("outfiles") / "train.h5"
-    hamcheck.data.save(hamcheck.data.simulate("2dof", "sinusoidal", n=6, length=40, seed=0), path)
-    return path
-
-
 def _command(name, data, out):
     tiny = ["--preset", "tiny", "--no-progress"]
     return {

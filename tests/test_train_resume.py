@@ -6,20 +6,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-import hamcheck.data
 import hamcheck.train.diffusion as diffusion_train
 import hamcheck.train.hnn as hnn_train
 from conftest import run_main
 from hamcheck.nn.checkpoint import load_checkpoint
 
 torch.set_num_threads(1)
-
-
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("resume") / "train.h5"
-    hamcheck.data.save(hamcheck.data.simulate("2dof", "sinusoidal", n=6, length=40, seed=0), path)
-    return path
 
 
 def _diffusion(kind, data, out):

@@ -62,7 +62,11 @@ DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
 # units at Δt = 0.2 ms those give uniform weights (a random pick). Chosen on one test set and
 # confirmed on another (docs/diffusion.md, "The energy lag"); the classes keep the paper's.
 DEFAULT_LAM = 1e4  # SNIS lambda (eq. 17)
-DEFAULT_LAG = 100  # energy lag in rows, 20 ms at the simulator's Δt
+DEFAULT_LAG = 100  # SNIS energy lag in rows, 20 ms at the simulator's Δt
+# Gradient guidance keeps the paper's one-step energy: at lag 100 its step raised oracle HamRes
+# 4-27x on the models that learn the motion, on two test sets (docs/diffusion.md, "The
+# defaults on the models that learn").
+DEFAULT_GRADIENT_LAG = 1
 CAUSAL_BUILTINS = frozenset({"hnn-rollout", "hold", "constant-velocity"})  # prefix-consistent
 #: Untrained reference generators ``--baselines`` may add (hamcheck.generators.baselines).
 REFERENCE_BASELINES = ("hold", "constant-velocity")
@@ -409,7 +413,8 @@ class Plan:
         elif c.eta is not None:
             wanted["eta"] = c.eta
         if method.guidance in ("gradient", "snis"):
-            wanted["lag"] = DEFAULT_LAG if c.lag is None else c.lag
+            default = DEFAULT_GRADIENT_LAG if method.guidance == "gradient" else DEFAULT_LAG
+            wanted["lag"] = default if c.lag is None else c.lag
         elif c.lag is not None:
             wanted["lag"] = c.lag
         if c.energy_form is not None:

@@ -29,7 +29,8 @@ ARMS = ("2dof", "3dof")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
 GUIDED = ("gradient", "snis")
 SWEEP = (1, 2, 4, 8, 16)  # SNIS candidates M (paper Figure 3)
-# The *-lag stages: hamcheck eval's defaults, written out so the study does not follow them.
+# The *-lag stages: the lagged energy (hamcheck eval's SNIS default), written out so the study
+# does not follow the defaults.
 LAG, LAG_LAMBDA = 100, 1e4
 
 

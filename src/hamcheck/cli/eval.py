@@ -103,7 +103,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
     type=int,
     default=None,
     help="Energy lag in rows: each row against one Euler step of lag·Δt (gradient, snis) "
-    "[100; the paper's is 1].",
+    "[snis 100, gradient 1; the paper's is 1].",
 )
 @click.option(
     "--energy-form",

@@ -151,8 +151,9 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         "noise, all lengths, with 95 % bootstrap CIs. The unguided run is the same sampler "
         "with the same noise: DDIM (η = 0) for gradient guidance, SNIS with M = 1 for SNIS "
         "(docs/evaluation.md). Three energies: the paper's settings (λ = 1, eq. 11 as "
-        "written); the lagged energy that hamcheck eval uses by default (each row against one "
-        'Euler step of 100·Δt, λ = 1e4; docs/diffusion.md, "The energy lag"); and the same '
+        "written); the lagged energy, hamcheck eval's default for SNIS (each row against one "
+        'Euler step of 100·Δt, λ = 1e4; docs/diffusion.md, "The energy lag"; gradient '
+        "guidance defaults to lag 1 since it was measured here); and the same "
         "with its position half in momentum units, M(q)·Δq/(100·Δt) against p "
         '(docs/diffusion.md, "The energy\'s form").',
         "",
@@ -567,7 +568,7 @@ def published_section(out: Path, arm: str) -> list[str]:
         "authors' definitions on the same samples, with our HNN and its σ_q, σ_p (docs/"
         "metrics.md). So a gap in the `authors'` columns is the models', and a gap between a "
         "column and its `authors'` twin is the definitions'. Energy: the paper's λ 1, lag 1 "
-        "next to hamcheck eval's defaults.",
+        "next to the lagged energy (λ 1e4, lag 100, hamcheck eval's SNIS default).",
         "",
     ]
     header = ["method", "energy", *(name for name, _ in PUBLISHED_METRICS)]

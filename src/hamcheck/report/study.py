@@ -661,15 +661,19 @@ def _claim_policies(out: Path, arm: str) -> str:
     ratios = [run.median(label, p, "all", "rmse_q") / home for p in POLICIES[1:]]
     ratios = [r for r in ratios if math.isfinite(r)]
     ok = sum(r <= POLICY_PENALTY for r in ratios)
-    hold = [run.median("hold", p, "all", "rmse_q") for p in POLICIES[1:]]
-    beats = sum(
-        run.median(label, p, "all", "rmse_q") < h for p, h in zip(POLICIES[1:], hold, strict=True)
-    )
-    return (
+    line = (
         f"**{_word(ok, len(ratios))}**: DPF + SNIS median RMSE_q under gp, spline, zero is "
         f"{_span(ratios)}x its sinusoidal one (within {POLICY_PENALTY}x in {ok} of "
-        f"{len(ratios)}); below holding still's under {beats} of {len(hold)}"
+        f"{len(ratios)})"
     )
+    if "hold" in _baselines(run):
+        unseen = POLICIES[1:]
+        beats = sum(
+            run.median(label, p, "all", "rmse_q") < run.median("hold", p, "all", "rmse_q")
+            for p in unseen
+        )
+        line += f"; below holding still's under {beats} of {len(unseen)}"
+    return line
 
 
 def _claim_sweep(out: Path, arm: str) -> str:

@@ -70,7 +70,7 @@ def _run(
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
         from hamcheck.report.training_curve import curve_path, draw_diffusion_curve
-        from hamcheck.train.diffusion import loss_path
+        from hamcheck.train.loss_log import loss_path
 
         png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
         extra = f", {loss_path(out).name}" + (f", {png.name}" if png else "")

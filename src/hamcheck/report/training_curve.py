@@ -8,7 +8,6 @@ with a moving average over the noisy per-step loss. The figure is a standalone m
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -40,9 +39,9 @@ def _figure(title: str):
 
 def draw_diffusion_curve(csv_path: str | Path, png_path: str | Path, title: str) -> Path | None:
     """Per-step loss (light), its moving average and the learning rate; None if no rows."""
-    with warnings.catch_warnings():  # a header-only file is an answer (None), not a warning
-        warnings.simplefilter("ignore", UserWarning)
-        rows = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
+    from hamcheck.train.loss_log import read_loss_csv
+
+    rows = np.asarray(read_loss_csv(csv_path), dtype=np.float64)
     if rows.size == 0:
         return None
     step, loss, lr = rows[:, 0], rows[:, 1], rows[:, 2]
@@ -93,7 +92,9 @@ def draw_checkpoint_curve(checkpoint: str | Path) -> Path:
     if ckpt.kind == "hnn":
         drawn = draw_epoch_curve(ckpt.config.get("training", {}).get("history", []), png, title)
     else:
-        csv = checkpoint.with_name(f"{checkpoint.stem}.loss.csv")
+        from hamcheck.train.loss_log import loss_path
+
+        csv = loss_path(checkpoint)
         if not csv.is_file():
             raise InputError(f"{checkpoint}: no {csv.name} beside it (trained before the loss log)")
         drawn = draw_diffusion_curve(csv, png, title)

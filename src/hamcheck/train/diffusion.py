@@ -33,6 +33,7 @@ from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.interrupt import TrainingInterrupted
+from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
 
 
 @dataclass
@@ -366,27 +367,6 @@ def train_from_file(
     if int(os.environ.get("RANK", "0")) == 0:
         write_record(result, out, traj.meta)
     return result
-
-
-def loss_path(checkpoint: str | Path) -> Path:
-    """``<checkpoint stem>.loss.csv``: the training loss of every step (step, loss, lr)."""
-    checkpoint = Path(checkpoint)
-    return checkpoint.with_name(f"{checkpoint.stem}.loss.csv")
-
-
-def write_loss_csv(path: Path, curve: list[tuple[int, float, float]]) -> Path:
-    from hamcheck.scoring import atomic_write_text
-
-    lines = ["step,loss,lr"] + [f"{s},{loss:.6g},{lr:.6g}" for s, loss, lr in curve]
-    return atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-def read_loss_csv(path: Path) -> list[tuple[int, float, float]]:
-    """The rows of a loss CSV; none if it is missing (a checkpoint from before the CSV)."""
-    if not Path(path).exists():
-        return []
-    rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return [(int(r[0]), float(r[1]), float(r[2])) for r in rows]
 
 
 def record_path(checkpoint: str | Path) -> Path:

@@ -85,17 +85,18 @@ BUILTIN_GUIDANCE_FLAGS = {
 ID_COLUMNS = (
     "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "sample",
 )  # fmt: skip
+#: The paper authors' definitions (docs/metrics.md): NMSE over Var_t of the generated
+#: trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
+AUTHORS_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
 METRIC_COLUMNS = (
     "rmse_q", "rmse_p", "nmse_q", "nmse_p",
     "hamres", "hamres_robust",  # under the HNN (NaN without one)
     "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
     "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
-    # The paper authors' definitions (docs/metrics.md): NMSE over Var_t of the generated
-    # trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
-    "nmse_q_authors", "nmse_p_authors", "hamres_authors",
+    *AUTHORS_COLUMNS,
 )  # fmt: skip
 #: Columns that runs written before they existed lack: read back as NaN.
-OPTIONAL_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
+OPTIONAL_COLUMNS = AUTHORS_COLUMNS
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 #: Columns of the stdout table (label, metric).

@@ -4,8 +4,8 @@ Every stage is one ordinary ``hamcheck`` command (simulate, train, bench, eval),
 subprocess so that what the study did is exactly what a user can type. A stage that finished
 leaves a marker (``OUT/.done/ARM-STAGE.json``: its command, exit code and wall time); rerunning
 the same ``hamcheck reproduce`` skips finished stages and resumes an interrupted training run
-from its last checkpoint and an interrupted eval from its finished groups (``--resume``). The last stage writes ``results.md``
-(:mod:`hamcheck.report.study`).
+from its last checkpoint and an interrupted eval from its finished groups (``--resume``). The
+last stage writes ``results.md`` (:mod:`hamcheck.report.study`).
 
 The recipes (how much data, how long to train, what to evaluate) are the table ``RECIPES``;
 ``docs/results.md`` records the machine and the time each stage took.
@@ -238,7 +238,7 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
                                        f"--no-figures {short}"),
         ("dpf-snis-lag", f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
                          "--no-hnn-rollout --no-figures"),
-        # hamcheck eval's default one-step gradient (η 0.01) with the lagged energy.
+        # The paper's one-step gradient (η 0.01) with the lagged energy.
         ("dpf-gradient-lag", f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
                              "{dpf} --no-hnn-rollout --no-figures"),
         ("transformer-gradient-lag", f"--generator transformer --guidance gradient --lag {LAG} "

@@ -7,12 +7,13 @@ depends on the architecture, not on the weights. The guidance energy is an HNN o
 start to record ... when running is stable") and the best of ``repeat`` timed calls.
 
 Throughput, to read a CPU figure against the machine's limit: per cell ``trajectories_per_s``
-(batch / best seconds) and, counted by ``torch.utils.flop_counter.FlopCounterMode`` on one
-extra untimed batch-1 call of the same code path (the guidance's autograd backward included)
-and multiplied by the batch, the ``flops`` of one call, the achieved ``flop_per_s`` and its ``fraction_of_matmul``: the share of
-a dense float32 matmul's FLOP/s (``matmul_reference``) measured in the same run at the same
-torch threads, before and after the cells (the better of the two is the reference). The
-counter omits elementwise ops, so ``flop_per_s`` and the fraction are lower bounds.
+(batch / best seconds); the ``flops`` of one call, counted by
+``torch.utils.flop_counter.FlopCounterMode`` on one extra untimed batch-1 call of the same code
+path (the guidance's autograd backward included) and multiplied by the batch; the achieved
+``flop_per_s``; and its ``fraction_of_matmul``, the share of a dense float32 matmul's FLOP/s
+(``matmul_reference``) measured in the same run at the same torch threads, before and after
+the cells (the better of the two is the reference). The counter omits elementwise ops, so
+``flop_per_s`` and the fraction are lower bounds.
 """
 
 from __future__ import annotations

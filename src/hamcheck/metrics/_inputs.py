@@ -81,3 +81,10 @@ def check_energy_output(out: Any, shape: tuple[int, ...]) -> np.ndarray:
     if e.shape != shape:
         raise InputError(f"hamiltonian.energy returned shape {e.shape}; expected {shape}")
     return e
+
+
+def normalised_hamres_form(scale_q: Any, scale_p: Any) -> bool:
+    """Whether ``hamres`` takes the normalised form: both scales given; eq. 18 when neither."""
+    if (scale_q is None) != (scale_p is None):
+        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
+    return scale_q is not None

@@ -16,6 +16,7 @@ from hamcheck.errors import InputError
 from hamcheck.metrics._inputs import (
     as_trajectories,
     check_grad_output,
+    normalised_hamres_form,
     per_dim_scale,
     require_derivable,
 )
@@ -71,10 +72,9 @@ def hamres(traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = N
     """
     traj = as_trajectories(traj)
     require_derivable(traj)
-    if (scale_q is None) != (scale_p is None):
-        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
+    normalised = normalised_hamres_form(scale_q, scale_p)
     r_q, r_p = residuals(traj.q, traj.p, traj.tau, traj.dt, hamiltonian)
-    if scale_q is None:
+    if not normalised:
         return np.mean(np.sum(r_q**2, axis=2) + np.sum(r_p**2, axis=2), axis=1)
     sq = per_dim_scale(scale_q, MIN_SCALE, traj.dof, "scale_q")
     sp = per_dim_scale(scale_p, MIN_SCALE, traj.dof, "scale_p")

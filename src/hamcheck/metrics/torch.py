@@ -33,7 +33,7 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.metrics._inputs import per_dim_scale
+from hamcheck.metrics._inputs import normalised_hamres_form, per_dim_scale
 from hamcheck.metrics._kernels import (
     check_block_shapes,
     check_sigma_delta,
@@ -295,11 +295,10 @@ def hamres(
 ) -> torch.Tensor:
     """mean_t ‖r_q‖² + ‖r_p‖² (eq. 18), [N]; with both scales the paper authors' normalised
     mean_{t,j} (r_q/σ_q)² + mean_{t,j} (r_p/σ_p)². See :func:`hamcheck.metrics.hamres`."""
-    if (scale_q is None) != (scale_p is None):
-        raise InputError("give both scale_q and scale_p (the normalised form) or neither (eq. 18)")
+    normalised = normalised_hamres_form(scale_q, scale_p)
     q, p, tau, dt = _tensors(traj)
     r_q, r_p = _residuals(q, p, tau, dt, as_hamiltonian(hamiltonian))
-    if scale_q is None:
+    if not normalised:
         return torch.mean((r_q**2).sum(dim=2) + (r_p**2).sum(dim=2), dim=1)
     sq, sp = _scale(scale_q, MIN_SCALE, q), _scale(scale_p, MIN_SCALE, q)
     return torch.mean((r_q / sq) ** 2, dim=(1, 2)) + torch.mean((r_p / sp) ** 2, dim=(1, 2))

@@ -108,9 +108,16 @@ def _holds(r: dict[str, Any] | None) -> bool | None:
     return r["ci_high"] < 1.0
 
 
+#: The runs and median CIs read while writing one results.md (each section reads the same
+#: runs): emptied by :func:`write_results` before it starts.
+_RUNS: dict[Path, Run] = {}
+
+
 def _load(out: Path, arm: str, name: str) -> Run | None:
     path = out / arm / "eval" / name / "results.json"
-    return Run(path) if path.is_file() else None
+    if path not in _RUNS and path.is_file():
+        _RUNS[path] = Run(path)
+    return _RUNS.get(path)
 
 
 #: The reference rows of every claim table: doing nothing, first-order physics, learned physics.
@@ -144,6 +151,19 @@ def _verdict(flags: list[bool | None], what: str) -> str:
 # ---------------------------------------------------------------------------- sections
 
 
+def _guided_cases(out: Path, arm: str):
+    """(generator, guidance, energy setting, policy, run, guided label, unguided label) of every
+    finished guided run and policy with an all-lengths ratio, in :data:`GUIDED_RUNS` order."""
+    for kind, guidance, name, setting in GUIDED_RUNS:
+        run = _load(out, arm, name)
+        if run is None:
+            continue
+        g, u = run.label("guided"), run.label("unguided")
+        for policy in POLICIES:
+            if run.ratio(g, u, policy, "all", "rmse_q") is not None:
+                yield kind, guidance, setting, policy, run, g, u
+
+
 def guidance_section(out: Path, arm: str) -> list[str]:
     lines = ["### 1. Guidance lowers RMSE against MuJoCo and HamRes", ""]
     lines += [
@@ -160,35 +180,22 @@ def guidance_section(out: Path, arm: str) -> list[str]:
     ]
     rows: list[list[str]] = []
     flags: dict[str, tuple[list[bool | None], list[bool | None]]] = {}
-    for kind, guidance, name, setting in GUIDED_RUNS:
-        run = _load(out, arm, name)
-        if run is None:
-            continue
-        g, u = run.label("guided"), run.label("unguided")
+    for kind, guidance, setting, policy, run, g, u in _guided_cases(out, arm):
+        ratio = {m: run.ratio(g, u, policy, "all", m) for _, m in METRICS}
         flags_rmse, flags_hr = flags.setdefault(setting, ([], []))
-        for policy in POLICIES:
-            r_q = run.ratio(g, u, policy, "all", "rmse_q")
-            r_p = run.ratio(g, u, policy, "all", "rmse_p")
-            r_h = run.ratio(g, u, policy, "all", "hamres_robust")
-            r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
-            if r_q is None:
-                continue
-            flags_rmse.append(_holds(r_q))
-            flags_hr.append(_holds(r_o))
-            rows.append(
-                [
-                    kind,
-                    guidance,
-                    setting,
-                    policy,
-                    f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
-                    f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
-                    _ratio(r_q),
-                    _ratio(r_p),
-                    _ratio(r_h),
-                    _ratio(r_o),
-                ]
-            )
+        flags_rmse.append(_holds(ratio["rmse_q"]))
+        flags_hr.append(_holds(ratio["hamres_oracle"]))
+        rows.append(
+            [
+                kind,
+                guidance,
+                setting,
+                policy,
+                f"{_g(run.median(u, policy, 'all', 'rmse_q'))} → "
+                f"{_g(run.median(g, policy, 'all', 'rmse_q'))}",
+                *(_ratio(ratio[m]) for _, m in METRICS),
+            ]
+        )
     if not rows:
         return [*lines, "No guided runs finished.", ""]
     base = _load(out, arm, BASELINE_RUN)
@@ -247,14 +254,26 @@ def seen_guided_check(out: Path, arm: str) -> list[str]:
     return lines + _table(header, rows) + [""]
 
 
+def _unseen_against_neighbours(run: Run):
+    """(unseen length, its seen neighbours within ±50 steps, ((median, neighbours' mean) of
+    the unguided run, the same of the guided run)), sinusoidal RMSE_q."""
+    seen, lengths = set(run.data["seen_lengths"]), run.data["lengths"]
+    for length in (x for x in lengths if x not in seen):
+        near = [x for x in lengths if x in seen and abs(x - length) <= 50]
+        if not near:
+            continue
+        pairs = []
+        for label in (run.label("unguided"), run.label("guided")):
+            nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
+            pairs.append((run.at(label, "sinusoidal", length, "rmse_q"), nb))
+        yield length, near, tuple(pairs)
+
+
 def lengths_section(out: Path, arm: str) -> list[str]:
     lines = ["### 2. DPF at lengths it never saw in training", ""]
     run = _load(out, arm, "dpf-snis")
     if run is None:
         return [*lines, "No DPF run finished.", ""]
-    seen = set(run.data["seen_lengths"])
-    lengths = run.data["lengths"]
-    unseen = [length for length in lengths if length not in seen]
     lines += [
         "Median RMSE_q (sinusoidal) at each unseen length against the mean of the medians "
         "at its seen neighbours (±50 steps). Ratio near 1: no penalty for an unseen "
@@ -262,14 +281,9 @@ def lengths_section(out: Path, arm: str) -> list[str]:
         "",
     ]
     rows, ratios = [], {"u": [], "g": []}
-    for length in unseen:
-        near = [x for x in lengths if x in seen and abs(x - length) <= 50]
-        if not near:
-            continue
+    for length, near, (u, g) in _unseen_against_neighbours(run):
         cells = [str(length), ",".join(map(str, near))]
-        for key, label in (("u", run.label("unguided")), ("g", run.label("guided"))):
-            at = run.at(label, "sinusoidal", length, "rmse_q")
-            nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
+        for key, (at, nb) in (("u", u), ("g", g)):
             ratios[key].append(at / nb)
             cells += [_g(at), _g(nb), f"{at / nb:.2f}"]
         cells += [_g(run.at(b, "sinusoidal", length, "rmse_q")) for b in _baselines(run)]
@@ -609,16 +623,9 @@ def _span(values: list[float]) -> str:
 def _claim_guidance(out: Path, arm: str) -> str:
     parts = []
     by_setting: dict[str, list[tuple[dict | None, dict | None]]] = {}
-    for _, _, name, setting in GUIDED_RUNS:
-        run = _load(out, arm, name)
-        if run is None:
-            continue
-        g, u = run.label("guided"), run.label("unguided")
-        for policy in POLICIES:
-            r_q = run.ratio(g, u, policy, "all", "rmse_q")
-            if r_q is not None:
-                r_o = run.ratio(g, u, policy, "all", "hamres_oracle")
-                by_setting.setdefault(setting, []).append((r_q, r_o))
+    for _, _, setting, policy, run, g, u in _guided_cases(out, arm):
+        pair = (run.ratio(g, u, policy, "all", m) for m in ("rmse_q", "hamres_oracle"))
+        by_setting.setdefault(setting, []).append(tuple(pair))
     for setting, pairs in by_setting.items():
         n = len(pairs)
         q_yes = sum(bool(_holds(q)) for q, _ in pairs)
@@ -637,14 +644,7 @@ def _claim_lengths(out: Path, arm: str) -> str:
     run = _load(out, arm, BASELINE_RUN)
     if run is None:
         return "no DPF run finished"
-    seen, lengths = set(run.data["seen_lengths"]), run.data["lengths"]
-    ratios = []
-    for length in (x for x in lengths if x not in seen):
-        near = [x for x in lengths if x in seen and abs(x - length) <= 50]
-        for label in (run.label("unguided"), run.label("guided")):
-            if near:
-                nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
-                ratios.append(run.at(label, "sinusoidal", length, "rmse_q") / nb)
+    ratios = [at / nb for _, _, pairs in _unseen_against_neighbours(run) for at, nb in pairs]
     ok = sum(r <= LENGTH_PENALTY for r in ratios if math.isfinite(r))
     return (
         f"**{_word(ok, len(ratios))}**: unseen / seen-neighbour RMSE_q ratio {_span(ratios)}, "
@@ -794,6 +794,8 @@ def stage_times(out: Path, arms: list[str]) -> list[str]:
 def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None:
     from hamcheck.bench.timing import machine
 
+    _RUNS.clear()
+    _MEDIANS.clear()
     m = machine()
     lines = [
         f"# Reproduction study ({preset} preset)",

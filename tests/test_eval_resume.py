@@ -181,7 +181,7 @@ def test_report_names_the_missing_groups_and_pools_only_common_lengths(tmp_path)
     warning = proc.stderr.strip().splitlines()
     assert len(warning) == 1 and warning[0].startswith("hamcheck: warning: unfinished run"), warning
     assert (
-        "1 of 4 (method, policy, length) groups missing: noisy-oracle+halve sinusoidal 50"
+        "1 of 4 (method, policy, length, seed) groups missing: noisy-oracle+halve sinusoidal 50"
         in (warning[0])
     )
     assert "sinusoidal, seen lengths 20\n" in proc.stdout

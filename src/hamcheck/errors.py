@@ -13,7 +13,8 @@ class RegistryError(InputError):
 
 
 #: Optional dependencies (top-level module) -> the pyproject.toml extra that installs them.
-EXTRAS = {"torch": "torch", "jax": "jax", "jaxlib": "jax"}
+EXTRAS = {"torch": "torch", "jax": "jax", "jaxlib": "jax", "distributed": "cluster",
+          "dask": "cluster", "dask_jobqueue": "cluster"}  # fmt: skip
 
 
 def missing_extra(exc: BaseException) -> str | None:

@@ -1,10 +1,11 @@
 """An eval run's folder: refusing to overwrite it by accident, resuming it (``hamcheck eval
---resume``), and naming the (method, policy, length) groups an unfinished one lacks.
+--resume``), and naming the (method, policy, length, seed) groups an unfinished one lacks.
 
 A group is *finished* when ``metrics.csv`` holds its ``n`` rows, samples 0..n-1. The run
 writes groups in a fixed order and each generator call's noise depends on (seed, policy,
 length) only, so the finished groups of an interrupted run are the first groups of an
-uninterrupted one, and computing the rest gives the same rows.
+uninterrupted one, and computing the rest gives the same rows. A shard of a split run
+(``--shard K/N``) is finished when it holds the groups of its own calls.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "
             "hamiltonians")  # fmt: skip
 FREE_CONFIG_KEYS = ("figures", "progress")
 
-Group = tuple[str, str, int]  # (method, policy, length)
+Group = tuple[str, str, int, int | None]  # (method, policy, length, seed)
 
 
 def check_out(out: Path, resume: bool, overwrite: bool) -> None:
@@ -68,9 +69,10 @@ def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
     for key in COMPARED:
         a, b = before.get(key), resolved.get(key)
         if key == "config" and isinstance(a, dict) and isinstance(b, dict):
-            a = {k: v for k, v in a.items() if k not in FREE_CONFIG_KEYS}
-            b = {k: v for k, v in b.items() if k not in FREE_CONFIG_KEYS}
-        where = _first_difference(a, b, key)
+            # Options added since a run was written read as their default, None.
+            a = {k: v for k, v in a.items() if k not in FREE_CONFIG_KEYS and v is not None}
+            b = {k: v for k, v in b.items() if k not in FREE_CONFIG_KEYS and v is not None}
+        where = first_difference(a, b, key)
         if where is not None:
             name, old, new = where
             raise InputError(
@@ -82,16 +84,16 @@ def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
 _ABSENT = object()
 
 
-def _first_difference(a: Any, b: Any, name: str) -> tuple[str, str, str] | None:
+def first_difference(a: Any, b: Any, name: str) -> tuple[str, str, str] | None:
     if isinstance(a, dict) and isinstance(b, dict):
         for key in [*b, *(k for k in a if k not in b)]:
-            found = _first_difference(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{name}.{key}")
+            found = first_difference(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{name}.{key}")
             if found:
                 return found
         return None
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            found = _first_difference(x, y, f"{name}[{i}]")
+            found = first_difference(x, y, f"{name}[{i}]")
             if found:
                 return found
         return None
@@ -105,11 +107,12 @@ def _show(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def keep_finished(path: Path, n: int, columns: Sequence[str]) -> set[Group]:
+def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[Group]:
     """Rewrite ``metrics.csv`` with only its finished groups (as written); return their keys.
 
     A last line cut short (a run killed mid-write) is dropped; any other malformed line is an
-    error, since resuming would then build on rows nobody can read.
+    error, since resuming would then build on rows nobody can read. Rows without a seed (a
+    run written before the seed column) are the run's one ``seed``.
     """
     with open(path, newline="", encoding="utf-8") as f:
         lines = list(csv.reader(f))
@@ -125,8 +128,9 @@ def keep_finished(path: Path, n: int, columns: Sequence[str]) -> set[Group]:
         if len(cells) != len(header):
             raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
         row = dict(zip(header, cells, strict=True))
+        row["seed"] = row.get("seed") or str(seed)
         try:
-            key = (row["method"], row["policy"], int(row["length"]))
+            key = (row["method"], row["policy"], int(row["length"]), int(row["seed"]))
         except ValueError:
             raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite") from None
         groups.setdefault(key, []).append(row)
@@ -165,39 +169,51 @@ def load_samples(path: Path) -> dict[str, Any]:
 def completeness(rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any] | None:
     """None for a finished run; else the missing groups and, per policy, the lengths that
     every method with rows finished (the only ones the seen/unseen rows may pool)."""
+    from hamcheck.eval_units import expected_groups, run_seeds
+
     cfg = meta.get("config", {})
     labels = [m.get("label") for m in meta.get("methods", [])]
     policies, lengths, n = cfg.get("policies"), meta.get("lengths"), cfg.get("n")
     if not (labels and policies and lengths and n):
         return None  # too little recorded to know what the run was meant to hold
-    counts: dict[Group, int] = {}
-    for row in rows:
-        key = (row["method"], row["policy"], row["length"])
-        counts[key] = counts.get(key, 0) + 1
+    counts = _counts(rows, run_seeds(meta)[0])
+    expected = expected_groups(meta)
     missing = [
-        {"method": m, "policy": p, "length": x, "rows": counts.get((m, p, x), 0)}
-        for p in policies
-        for m in labels
-        for x in lengths
-        if counts.get((m, p, x), 0) != n
+        {"method": m, "policy": p, "length": x, "seed": s, "rows": counts.get((m, p, x, s), 0)}
+        for m, p, x, s in expected
+        if counts.get((m, p, x, s), 0) != n
     ]
     if not missing:
         return None
+    finished = {g for g in expected if counts.get(g) == n}
     pooled = {}
     for p in policies:
-        present = [m for m in labels if any(counts.get((m, p, x)) == n for x in lengths)]
+        present = {(m, s) for m, q, _, s in finished if q == p}
         if present:
-            pooled[p] = [x for x in lengths if all(counts.get((m, p, x)) == n for m in present)]
-    total = len(labels) * len(policies) * len(lengths)
-    return {"missing": missing, "groups": total, "pooled_lengths": pooled, "n": n}
+            pooled[p] = [x for x in lengths if all((m, p, x, s) in finished for m, s in present)]
+    return {"missing": missing, "groups": len(expected), "pooled_lengths": pooled, "n": n}
+
+
+def _counts(rows: list[dict[str, Any]], seed: int) -> dict[Group, int]:
+    counts: dict[Group, int] = {}
+    for row in rows:
+        key = (row["method"], row["policy"], row["length"], _seed(row, seed))
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def _seed(row: dict[str, Any], seed: int) -> int:
+    return seed if row.get("seed") is None else row["seed"]
 
 
 def describe(incomplete: dict[str, Any], limit: int = 12) -> str:
     """One line: which groups are missing and what the pooled rows then cover."""
+    several_seeds = len({g.get("seed") for g in incomplete["missing"]}) > 1
     by_pair: dict[tuple[str, str], list[str]] = {}
     for g in incomplete["missing"]:
         partial = f" ({g['rows']} of {incomplete['n']} rows)" if g["rows"] else ""
-        by_pair.setdefault((g["method"], g["policy"]), []).append(f"{g['length']}{partial}")
+        where = f"{g['policy']} seed {g.get('seed')}" if several_seeds else g["policy"]
+        by_pair.setdefault((g["method"], where), []).append(f"{g['length']}{partial}")
     parts = [f"{m} {p} {', '.join(xs)}" for (m, p), xs in by_pair.items()]
     if len(parts) > limit:
         parts = [*parts[:limit], f"and {len(parts) - limit} more (results.json 'incomplete')"]
@@ -206,15 +222,12 @@ def describe(incomplete: dict[str, Any], limit: int = 12) -> str:
     )
     return (
         f"unfinished run: {len(incomplete['missing'])} of {incomplete['groups']} (method, "
-        f"policy, length) groups missing: {'; '.join(parts)}. The seen/unseen rows pool only "
+        f"policy, length, seed) groups missing: {'; '.join(parts)}. The seen/unseen rows pool only "
         f"the lengths every method with rows finished: {pooled or 'none'}"
     )
 
 
 def finished_rows(rows: list[dict[str, Any]], n: int) -> list[dict[str, Any]]:
     """Rows of groups with all n rows: a partial group (a write cut short) is not summarised."""
-    counts: dict[Group, int] = {}
-    for row in rows:
-        key = (row["method"], row["policy"], row["length"])
-        counts[key] = counts.get(key, 0) + 1
-    return [r for r in rows if counts[(r["method"], r["policy"], r["length"])] == n]
+    counts = _counts(rows, 0)
+    return [r for r in rows if counts[(r["method"], r["policy"], r["length"], _seed(r, 0))] == n]

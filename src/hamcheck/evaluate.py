@@ -49,6 +49,8 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.eval_units import Call, parse_shard, shard_calls
+from hamcheck.eval_units import expand as expand_calls
 from hamcheck.parsing import parse_int_list, parse_name_list  # noqa: F401 (parse_int_list: API)
 
 POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
@@ -83,7 +85,8 @@ BUILTIN_GUIDANCE_FLAGS = {
 }
 
 ID_COLUMNS = (
-    "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "sample",
+    "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "seed",
+    "sample",
 )  # fmt: skip
 #: The paper authors' definitions (docs/metrics.md): NMSE over Var_t of the generated
 #: trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
@@ -95,8 +98,9 @@ METRIC_COLUMNS = (
     "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
     *AUTHORS_COLUMNS,
 )  # fmt: skip
-#: Columns that runs written before they existed lack: read back as NaN.
-OPTIONAL_COLUMNS = AUTHORS_COLUMNS
+#: Columns that runs written before they existed lack: read back as NaN (the seed as None: the
+#: run's one --seed).
+OPTIONAL_COLUMNS = (*AUTHORS_COLUMNS, "seed")
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 #: Columns of the stdout table (label, metric).
@@ -146,6 +150,8 @@ class EvalConfig:
     lengths: tuple[int, ...] = DEFAULT_LENGTHS
     n: int = DEFAULT_N
     seed: int = 0
+    seeds: tuple[int, ...] | None = None  # several test seeds in one run; None: (seed,)
+    shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.eval_units)
     device: str | None = None
     steps: int | None = None
     eta: float | None = None
@@ -238,6 +244,8 @@ class Plan:
         self.config = c = config
         if c.n < 1:
             raise InputError(f"--n must be a positive number of trajectories, got {c.n}")
+        self.seeds = check_seeds(c)
+        self.shard = parse_shard(c.shard)
         if not c.lengths:
             raise InputError("--lengths is empty")
         bad = [length for length in c.lengths if length < 2]
@@ -448,7 +456,7 @@ class Plan:
         return str(self.hnn_path)
 
     def _check_training_seeds(self) -> None:
-        seeds = {test_seed(self.config.seed, p): p for p in self.config.policies}
+        seeds = {test_seed(s, p): p for s in self.seeds for p in self.config.policies}
         for path in {self.checkpoint, self.hnn_path} - {None}:
             trained = _training_data_seed(path)
             if trained is not None and trained in seeds:
@@ -462,6 +470,37 @@ class Plan:
     def causal(self, name: str) -> bool:
         gen = self.generators[name]
         return bool(getattr(gen, "causal", name in CAUSAL_BUILTINS))
+
+    def calls(self) -> list[Call]:
+        """Every generator call of the whole run, in its order (hamcheck.eval_units)."""
+        return expand_calls(
+            [asdict(m) for m in self.methods],
+            {m.generator: self.causal(m.generator) for m in self.methods},
+            self.config.policies, self.lengths, self.seeds,
+        )  # fmt: skip
+
+    def _seeds_record(self) -> dict[str, Any]:
+        c = self.config
+
+        def of(seed: int) -> tuple[dict, dict]:
+            test = {p: test_seed(seed, p) for p in c.policies}
+            request = {p: {str(x): request_seed(seed, p, x) for x in self.lengths}
+                       for p in c.policies}  # fmt: skip
+            return test, request
+
+        record: dict[str, Any] = {
+            "rule": "test seed = seed + 1000 * (1 + index in POLICY_ORDER); request seed = "
+            "SeedSequence([seed, test seed, length])",
+            "policy_order": list(POLICY_ORDER),
+        }
+        if c.seeds is None:  # one --seed: the layout runs have always had
+            record["test"], record["request"] = of(c.seed)
+        else:
+            per_seed = {str(s): of(s) for s in self.seeds}
+            record["seeds"] = list(self.seeds)
+            record["test"] = {s: t for s, (t, _) in per_seed.items()}
+            record["request"] = {s: r for s, (_, r) in per_seed.items()}
+        return record
 
     def resolved(self) -> dict[str, Any]:
         """The config as run, with versions, seeds and checkpoint hashes."""
@@ -483,16 +522,7 @@ class Plan:
             "seen_lengths": [x for x in self.lengths if is_seen(x, c.seen_lengths)],
             "methods": [_jsonable(asdict(m)) for m in self.methods],
             "causal": {m.generator: self.causal(m.generator) for m in self.methods},
-            "seeds": {
-                "rule": "test seed = seed + 1000 * (1 + index in POLICY_ORDER); request seed = "
-                "SeedSequence([seed, test seed, length])",
-                "policy_order": list(POLICY_ORDER),
-                "test": {p: test_seed(c.seed, p) for p in c.policies},
-                "request": {
-                    p: {str(x): request_seed(c.seed, p, x) for x in self.lengths}
-                    for p in c.policies
-                },
-            },
+            "seeds": self._seeds_record(),
             "reference": {
                 "oracle": "mujoco",
                 "how": "the simulated test set is the MuJoCo rollout from each initial state "
@@ -514,6 +544,22 @@ class Plan:
             "machine": {"platform": platform.platform(), "processor": platform.processor() or
                         platform.machine(), "cpus": os.cpu_count()},
         }  # fmt: skip
+
+
+def check_seeds(config: EvalConfig) -> tuple[int, ...]:
+    """The test seeds of a run: ``--seeds`` (distinct, non-negative), else ``(--seed,)``."""
+    if config.seeds is None:
+        return (int(config.seed),)
+    seeds = tuple(int(s) for s in config.seeds)
+    if not seeds:
+        raise InputError("--seeds is empty")
+    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    if twice:
+        raise InputError(f"--seeds lists {', '.join(map(str, twice))} more than once")
+    negative = [s for s in seeds if s < 0]
+    if negative:
+        raise InputError(f"--seeds must be non-negative, got {negative}")
+    return seeds
 
 
 def _guidance_values(config: EvalConfig) -> dict[str, Any]:
@@ -655,7 +701,7 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
-    ints = {"length", "sample", "call_n", "call_id", "candidates", "seen"}
+    ints = {"length", "seed", "sample", "call_n", "call_id", "candidates", "seen"}
     floats = set(METRIC_COLUMNS) | {"seconds", "call_seconds"}
     rows = []
     with open(path, newline="", encoding="utf-8") as f:
@@ -706,16 +752,20 @@ def summarize(
 
     by_length = GroupedSummary(n_boot=n_boot, seed=0)
     by_group = GroupedSummary(n_boot=n_boot, seed=0)
+    # A trajectory is (seed, sample): the seed's rank in the run keys it, so a one-seed run
+    # keeps the keys it always had and the pairs of a paired ratio are the same trajectory.
+    rank = {s: i for i, s in enumerate(sorted({r.get("seed") for r in rows}, key=_seed_order))}
     for row in rows:
         values = {m: np.nan if row.get(m) is None else row[m] for m in METRIC_COLUMNS}
         values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
-        key = row["method"], row["policy"]
-        by_length.add((*key, row["length"]), values, keys=[row["sample"]])
+        key, seed_rank = (row["method"], row["policy"]), rank[row.get("seed")]
+        by_length.add((*key, row["length"]), values, keys=[seed_rank * _KEYS + row["sample"]])
         if pooled is not None and row["length"] not in pooled.get(row["policy"], ()):
             continue
         group = "seen" if row["seen"] else "unseen"
-        by_group.add((*key, group), values, keys=[row["length"] * 1_000_003 + row["sample"]])
-        by_group.add((*key, "all"), values, keys=[row["length"] * 1_000_003 + row["sample"]])
+        pooled_key = [(seed_rank * _KEYS + row["length"]) * _KEYS + row["sample"]]
+        by_group.add((*key, group), values, keys=pooled_key)
+        by_group.add((*key, "all"), values, keys=pooled_key)
 
     def rows_of(summary: GroupedSummary, level: str) -> list[dict]:
         out = []
@@ -745,6 +795,13 @@ def summarize(
         "by_length_group": rows_of(by_group, "length_group"),
         "ratios": ratios,
     }
+
+
+_KEYS = 1_000_003  # more than any sample index or length: packs (seed, length, sample) in one
+
+
+def _seed_order(seed: int | None) -> tuple[bool, int]:
+    return seed is not None, seed or 0  # a run written before the seed column: one seed
 
 
 def _pairs(methods: list[dict[str, Any]]) -> list[tuple[str, str]]:
@@ -820,12 +877,12 @@ def run(
         plan.scales = arm_oracle_scales(plan.arm)
         plan.scales_from = ARM_SCALES_FROM
     resolved = plan.resolved()
-    done: set[tuple[str, str, int]] = set()
+    done: set[tuple[str, str, int, int]] = set()
     samples: dict[str, np.ndarray] = {}
     resuming = resume and (out / "metrics.csv").is_file()
     if resuming:
         eval_runs.check_same_run(out, json.loads(json.dumps(_jsonable(resolved))))
-        done = eval_runs.keep_finished(out / "metrics.csv", c.n, COLUMNS)
+        done = eval_runs.keep_finished(out / "metrics.csv", c.n, COLUMNS, plan.seeds[0])
         read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
         samples = eval_runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
@@ -837,36 +894,31 @@ def run(
             path.unlink()
     writer = MetricsWriter(out / "metrics.csv", append=resuming)
     groups_done = 0
-    call_id = 0  # numbered as in an uninterrupted run: skipped calls count too
     max_len = plan.lengths[-1]
+    methods = {m.label: m for m in plan.methods}
+    todo_by_set: dict[tuple[int, str], list[tuple[Call, list[int]]]] = {}
+    for call in shard_calls(plan.calls(), plan.shard):
+        todo = [x for x in call.windows if (call.method, call.policy, x, call.seed) not in done]
+        if todo:
+            todo_by_set.setdefault((call.seed, call.policy), []).append((call, todo))
     started = time.perf_counter()
     try:
-        for policy in c.policies:
-            calls = []
-            for method in plan.methods:
-                pending = (
-                    [(max_len, plan.lengths)]
-                    if plan.causal(method.generator)
-                    else [(length, (length,)) for length in plan.lengths]
-                )
-                for call_length, windows in pending:
-                    call_id += 1
-                    todo = [x for x in windows if (method.label, policy, x) not in done]
-                    if todo:
-                        calls.append((method, call_length, todo, call_id))
-            if not calls:
-                continue  # every group of this policy is in metrics.csv already
-            seed = test_seed(c.seed, policy)
-            test = simulate(plan.arm, policy, c.n, max(max_len, 2), seed, progress=c.progress)
-            bar = _bar(c.progress, len(calls), f"generate+score {policy}")
+        for (seed, policy), calls in todo_by_set.items():
+            test = simulate(
+                plan.arm, policy, c.n, max(max_len, 2), test_seed(seed, policy),
+                progress=c.progress,
+            )  # fmt: skip
+            where = policy if len(plan.seeds) == 1 else f"{policy} seed {seed}"
+            bar = _bar(c.progress, len(calls), f"generate+score {where}")
             try:
-                for method, call_length, windows, call_no in calls:
+                for call, windows in calls:
+                    method = methods[call.method]
                     gen = plan.generators[method.generator]
                     guidance = plan.guidance_objects[method.label]
-                    ref_full = test.window(call_length)
+                    ref_full = test.window(call.length)
                     request = SampleRequest(
                         arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
-                        dt=test.dt, seed=request_seed(c.seed, policy, call_length),
+                        dt=test.dt, seed=request_seed(seed, policy, call.length),
                     )  # fmt: skip
                     t0 = time.perf_counter()
                     generated = gen.sample(request, guidance)
@@ -878,13 +930,16 @@ def run(
                         ref = ref_full.window(length)
                         values = score(pred, ref, arm=plan.arm, oracle=oracle,
                                        scales=plan.scales, hnn=plan.hnn)  # fmt: skip
-                        rows = _rows(method, c.arm, policy, length, is_seen(length, c.seen_lengths),
-                                     values, call_seconds, c.n, call_no)  # fmt: skip
-                        if length == max_len and c.qualitative > 0:
+                        group = Group(method, c.arm, policy, length,
+                                      is_seen(length, c.seen_lengths), seed)  # fmt: skip
+                        rows = _rows(group, values, call_seconds, c.n, call.call_id)
+                        # The figures' samples come from the first seed, so every shard of a
+                        # split run keeps the same ones as the whole run.
+                        if length == max_len and c.qualitative > 0 and seed == plan.seeds[0]:
                             # Saved before the group: a resumed run finds the samples of every
                             # group metrics.csv holds.
                             _keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
-                            _save_samples(out, samples)
+                            save_samples(out, samples)
                         writer.write_group(rows)
                         groups_done += 1
                         if on_group is not None:
@@ -911,7 +966,7 @@ def run(
     return results
 
 
-def _save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
+def save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
     tmp = out / ".samples.tmp.npz"
     np.savez_compressed(tmp, **samples)
     os.replace(tmp, out / "samples.npz")
@@ -931,13 +986,26 @@ def _check_output(method: Method, request: Any, traj: Any) -> Any:
     return traj
 
 
-def _rows(method, arm, policy, length, seen, values, call_seconds, n, call_id) -> list[dict]:
+@dataclass(frozen=True)
+class Group:
+    """What the n rows of one (method, policy, length, seed) share."""
+
+    method: Method
+    arm: str
+    policy: str
+    length: int
+    seen: bool
+    seed: int
+
+
+def _rows(group: Group, values, call_seconds, n, call_id) -> list[dict]:
+    m = group.method
     rows = []
     for i in range(n):
         row = {
-            "method": method.label, "generator": method.generator, "guidance": method.guidance,
-            "candidates": method.candidates, "arm": arm, "policy": policy, "length": length,
-            "seen": seen, "sample": i,
+            "method": m.label, "generator": m.generator, "guidance": m.guidance,
+            "candidates": m.candidates, "arm": group.arm, "policy": group.policy,
+            "length": group.length, "seen": group.seen, "seed": group.seed, "sample": i,
         }  # fmt: skip
         row.update({k: float(values[k][i]) for k in METRIC_COLUMNS})
         row.update(seconds=call_seconds / n, call_seconds=call_seconds, call_n=n, call_id=call_id)

@@ -69,9 +69,39 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option(
     "--seed",
     type=int,
-    default=0,
-    show_default=True,
-    help="Base seed; policy i's test set uses seed + 1000*(i+1).",
+    default=None,
+    help="Base seed; policy i's test set uses seed + 1000*(i+1) [0].",
+)
+@click.option(
+    "--seeds",
+    default=None,
+    help="Several base seeds in one run, comma list or start:stop:step (e.g. 0,1,2 or 0:9:1).",
+)
+@click.option(
+    "--shard",
+    default=None,
+    metavar="K/N",
+    help="Run only shard K of N of the work (1 <= K <= N); `hamcheck merge` joins the shards.",
+)
+@click.option(
+    "--launcher",
+    type=click.Choice(["dask"]),
+    default=None,
+    help="Run --shards N shards on a Dask cluster and merge them into --out "
+    "(pip install 'hamcheck[cluster]').",
+)
+@click.option("--shards", type=int, default=None, help="Number of shards for --launcher.")
+@click.option(
+    "--scheduler",
+    default=None,
+    help="--launcher dask: a scheduler address (tcp://host:8786) or scheduler file "
+    "[default: a local cluster].",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="--launcher dask without --scheduler: local worker processes [one per core].",
 )
 @click.option(
     "--out",
@@ -162,7 +192,7 @@ def _options(pairs: tuple[str, ...]) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
+                 seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     if device is not None:  # checked first: torch would fail only once generation starts
@@ -170,21 +200,31 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
 
         device = check_device(device)
     from hamcheck import eval_runs, evaluate
+    from hamcheck.errors import InputError
+    from hamcheck.eval_units import parse_shard
     from hamcheck.report.table import format_table
 
+    if seed is not None and seeds is not None:
+        raise InputError("--seed and --seeds exclude each other: give one")
+    _check_launch(shard, launcher, shards, scheduler, workers, latency)
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
         policies=evaluate.parse_name_list(policies, "--policies", "sinusoidal,gp"),
         lengths=evaluate.DEFAULT_LENGTHS if lengths is None else lengths,
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
-        n=n, seed=seed, device=device, steps=steps, eta=eta,
+        n=n, seed=0 if seed is None else seed,
+        seeds=evaluate.parse_int_list(seeds, "--seeds", "0,1,2 or 0:9:1"),
+        shard=parse_shard(shard), device=device, steps=steps, eta=eta,
         candidates=evaluate.parse_int_list(candidates, "--candidates", "4 or 1,2,4,8"), lam=lam, lag=lag,
         energy_form=energy_form, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
         generator_options=_options(options), guidance_options=_options(guidance_options),
     )  # fmt: skip
+    if launcher is not None:
+        _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
+        return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     out_dir = evaluate.prepare_out(out)
     eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
@@ -205,6 +245,60 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         return
     click.echo(format_table(results))
     click.echo("\n" + _written(out_dir, results))
+
+
+def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
+    from hamcheck.errors import InputError
+
+    if launcher is None:
+        given = [f for f, v in (("--shards", shards), ("--scheduler", scheduler),
+                                ("--workers", workers)) if v is not None]  # fmt: skip
+        if given:
+            verb = "go" if len(given) > 1 else "goes"
+            raise InputError(f"{', '.join(given)} {verb} with --launcher dask")
+        return
+    if shard is not None:
+        raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
+    if latency is not None:
+        raise InputError(
+            "--latency goes with a run in one process; after --launcher, copy the file to "
+            "OUT/latency.json and run `hamcheck report OUT`"
+        )
+    if shards is None:
+        raise InputError("--launcher needs --shards N, the number of shards")
+    if shards < 1:
+        raise InputError(f"--shards must be at least 1, got {shards}")
+
+
+def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json) -> None:
+    from tqdm.auto import tqdm
+
+    from hamcheck import cluster
+    from hamcheck.report.table import format_table
+
+    bar = tqdm(total=shards, desc="shards", unit="shard", disable=not config.progress,
+               dynamic_ncols=True, leave=False)  # fmt: skip
+
+    def advance(done: int, total: int) -> None:
+        bar.update(done - bar.n)
+
+    try:
+        results = cluster.run_sharded(config, out, shards, scheduler=scheduler, workers=workers,
+                                      resume=resume, overwrite=overwrite, on_shard=advance)  # fmt: skip
+    except KeyboardInterrupt:
+        click.echo(
+            f"hamcheck: interrupted; {Path(out) / 'shards'} keeps every finished shard: rerun "
+            "with --resume to run the rest",
+            err=True,
+        )
+        sys.exit(130)
+    finally:
+        bar.close()
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    click.echo(format_table(results))
+    click.echo(f"\n{_written(Path(out), results)}; shards in {Path(out) / 'shards'}")
 
 
 def _written(out_dir: Path, results: dict) -> str:

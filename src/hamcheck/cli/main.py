@@ -15,6 +15,7 @@ COMMANDS = {
     "simulate": ("hamcheck.cli.simulate:simulate", "Simulate an arm under a torque policy."),
     "eval": ("hamcheck.cli.eval:eval_command", "Score a generator against the MuJoCo oracle."),
     "report": ("hamcheck.cli.report:report", "Rebuild the table and figures of an eval run."),
+    "merge": ("hamcheck.cli.merge:merge", "Join the shards of a split eval run into one run."),
     "score": (
         "hamcheck.cli.score:score",
         "Score trajectories: accuracy vs MuJoCo, Hamiltonian residuals.",

@@ -1,0 +1,35 @@
+"""``hamcheck merge OUT DIR...``: join the shards of a split eval run into one run folder."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+@click.command()
+@click.argument("out", type=click.Path(file_okay=False))
+@click.argument("shards", nargs=-1, required=True, type=click.Path())
+@click.option("--overwrite", is_flag=True, help="Replace a run that OUT already holds.")
+@click.option("--figures/--no-figures", default=True, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
+def merge(out, shards, overwrite, figures, as_json):
+    """Merge the folders of `hamcheck eval --shard K/N` (every K of one run) into OUT.
+
+    OUT then holds what the run in one process writes: metrics.csv in its row order,
+    results.json with the summary of all rows, samples.npz and the figures. Shards of different
+    configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard are
+    refused before anything is written."""
+    from hamcheck import eval_merge
+    from hamcheck.report.table import format_table
+
+    results = eval_merge.merge(out, list(shards), overwrite=overwrite, figures=figures)
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    click.echo(format_table(results))
+    click.echo(
+        f"\nmerged {len(shards)} shard{'s' * (len(shards) != 1)} into {out}/: metrics.csv "
+        f"({results['n_rows']} rows), results.json; figures: "
+        f"{', '.join(results.get('figures', [])) or 'none'}"
+    )

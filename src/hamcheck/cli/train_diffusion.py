@@ -1,7 +1,8 @@
 """``hamcheck train dpf`` and ``hamcheck train transformer`` (added to the ``train`` group).
 
 torch is imported inside the commands only. Under ``torchrun --nproc_per_node N -m hamcheck
-train dpf ...`` the run is data-parallel (DDP); rank 0 writes the checkpoint.
+train dpf ... --device cuda`` the run is data-parallel (DDP), each process on cuda:LOCAL_RANK;
+rank 0 writes the checkpoint, its loss CSV, record and curve, and prints.
 """
 
 from __future__ import annotations
@@ -52,10 +53,12 @@ def _run(
     kind: str, data, out, preset, steps, batch_size, device, seed, resume, overwrite, arm, threads,
     progress,
 ):  # fmt: skip
-    from hamcheck.devices import check_device
+    from hamcheck.devices import check_rank_device
     from hamcheck.outfile import check_out_file
 
-    check_device(device)  # before any work: a missing GPU is not a traceback mid-run
+    # Before any work: a missing GPU is not a traceback mid-run; under torchrun, neither is a
+    # rank without a GPU of its own. The training picks the same cuda:LOCAL_RANK from --device.
+    check_rank_device(device)
     check_out_file(out, overwrite=overwrite, resume=resume)
     import torch
 

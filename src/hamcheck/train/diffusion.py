@@ -9,17 +9,21 @@ a tqdm bar on stderr, and atomic checkpoints every ``checkpoint_every`` steps (a
 Ctrl-C) that resume exactly: the batch of step i is a function of (seed, i, rank) only.
 
 Under ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel (gloo on
-CPU, nccl on CUDA); each rank draws its own share of the global batch and rank 0 writes.
+CPU, nccl on CUDA, each rank on its own GPU: ``hamcheck.devices.rank_device``); each rank draws
+its own share of the global batch and rank 0 writes. A process group initialised here is taken
+down when training returns or fails.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -28,6 +32,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from hamcheck.devices import check_rank_device, world_size
 from hamcheck.errors import InputError
 from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
@@ -127,16 +132,42 @@ def diffusion_loss(
     return torch.nn.functional.mse_loss(pred[:, scored], target[:, scored])
 
 
-def _distributed(device: str) -> tuple[int, int]:
-    """(rank, world size), initialising the process group under torchrun."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return 0, 1
+@contextlib.contextmanager
+def _process_group(device: str) -> Iterator[tuple[int, int]]:
+    """(rank, world size) of this process, for the duration of the ``with``.
+
+    Under torchrun (WORLD_SIZE > 1) this pins a CUDA ``device`` (``cuda:LOCAL_RANK``) as the
+    process's current GPU and initialises the default process group (nccl on CUDA, gloo
+    otherwise) unless the caller already has. A group initialised here is taken down at the
+    end: ``destroy_process_group`` when the body returns; on an error or Ctrl-C an abort
+    instead, which does not wait on ranks that may still sit in a collective (NCCL's destroy
+    flushes pending collectives first, and would hang there)."""
+    if world_size(os.environ) == 1:
+        yield 0, 1
+        return
     import torch.distributed as dist
 
-    if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if device.startswith("cuda") else "gloo")
-    return dist.get_rank(), dist.get_world_size()
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        torch.cuda.set_device(dev)
+    owned = not dist.is_initialized()
+    if owned:
+        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
+    try:
+        yield dist.get_rank(), dist.get_world_size()
+    except BaseException:
+        if owned:
+            _abort_process_group(dist)
+        raise
+    if owned:
+        dist.destroy_process_group()
+
+
+def _abort_process_group(dist: Any) -> None:
+    """Take down the default process group after a failure, without raising over it."""
+    abort = getattr(dist.distributed_c10d, "_abort_process_group", None)  # not in older torch
+    with contextlib.suppress(Exception):  # the error that got us here is the one to report
+        (abort or dist.destroy_process_group)()
 
 
 def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
@@ -178,14 +209,16 @@ def train_diffusion(
 
     The checkpoint records the data hash, every command that trained it (the first one and
     each ``--resume``) and the accumulated training wall time. ``on_step(step, ema)``, if
-    given, is called after every optimiser step with the EMA model (learning curves)."""
-    from hamcheck.train.hnn import data_sha256
+    given, is called after every optimiser step with the EMA model (learning curves).
 
+    Under torchrun each rank trains on :func:`hamcheck.devices.rank_device`'s device (``cuda``
+    becomes ``cuda:LOCAL_RANK``); rank 0 writes, so the checkpoint records rank 0's device."""
     changes = {k: v for k, v in {"steps": steps, "batch_size": batch_size}.items() if v}
     if changes:
         preset = replace(preset, training=replace(preset.training, **changes))
     cfg_t = preset.training
-    rank, world = _distributed(device)
+    device = check_rank_device(device)  # under torchrun: this rank's own GPU, cuda:LOCAL_RANK
+    world = world_size(os.environ)
     if cfg_t.batch_size % world:
         raise InputError(f"batch size {cfg_t.batch_size} does not split over {world} processes")
     if traj.tau.shape[2] < 1 or traj.length < 2:
@@ -195,8 +228,34 @@ def train_diffusion(
             f"the {preset.name} transformer trains on {preset.length} rows; the data has "
             f"only {traj.length} (simulate longer trajectories or pick another preset)"
         )
+    with _process_group(device) as (rank, world):
+        return _train(
+            traj, preset, out, rank, world, torch.device(device), seed=seed, steps=steps,
+            resume=resume, arm=arm, progress=progress, command=command, on_step=on_step,
+        )  # fmt: skip
+
+
+def _train(
+    traj: Any,
+    preset: DPFPreset | TransformerPreset,
+    out: str | Path | None,
+    rank: int,
+    world: int,
+    dev: torch.device,
+    *,
+    seed: int,
+    steps: int | None,
+    resume: bool,
+    arm: Any,
+    progress: bool,
+    command: str | None,
+    on_step: Any,
+) -> TrainResult:
+    """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``."""
+    from hamcheck.train.hnn import data_sha256
+
+    cfg_t = preset.training
     dof, tau_dim = traj.dof, traj.tau.shape[2]
-    dev = torch.device(device)
     data_hash = data_sha256(traj)
 
     with torch.random.fork_rng(devices=[]):
@@ -327,6 +386,9 @@ def train_diffusion(
             if done % cfg_t.checkpoint_every == 0 and done < cfg_t.steps:
                 save(done)
     except KeyboardInterrupt:
+        if rank != 0:  # rank 0 saves and says where; this rank saved nothing
+            said = f"rank {rank} of {world}; rank 0 saves the checkpoint"
+            raise KeyboardInterrupt(said) from None
         save(done)  # resumable from the last completed step
         raise TrainingInterrupted(out, "step", done, cfg_t.steps) from None
     finally:

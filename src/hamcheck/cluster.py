@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.outfile import check_writable_folder
 
 #: A shard's files sent back to the client (figures are drawn once, after the merge).
 SHARD_FILES = ("config.json", "metrics.csv", "results.json", "samples.npz")
@@ -57,9 +58,15 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> Any:
     from distributed import Client, LocalCluster  # the cluster extra; the CLI names it if missing
 
     if scheduler is None:
+        import dask
+
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
+        # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_ set, which turns off glibc's
+        # adaptive mmap threshold: every large tensor is then a fresh mmap, and the shipped
+        # DPF samples 1.47x slower (docs/scaling.md). OMP_NUM_THREADS=1 stays.
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)  # fmt: skip
         return Client(cluster)
     if workers is not None:
         raise InputError("--workers sizes a local cluster; with --scheduler the cluster is sized")
@@ -98,7 +105,10 @@ def run_sharded(
     if config.shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
     evaluate.Plan(config)  # every input checked before a worker starts
-    out = evaluate.prepare_out(out)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory")
+    check_writable_folder(out / "shards")
     eval_runs.check_out(out, resume, overwrite)
     held = out / "shards"
     if held.is_dir() and any(held.iterdir()) and not (resume or overwrite):
@@ -106,8 +116,6 @@ def run_sharded(
             f"--out {out} holds the shards of an unfinished split run ({held}): pass --resume to "
             "keep the finished shards and run the rest, or --overwrite to start again"
         )
-    if overwrite:
-        shutil.rmtree(held, ignore_errors=True)
     pending, done = [], 0
     for k in range(1, shards + 1):
         if resume and _finished(shard_folder(out, k, shards), replace(config, shard=(k, shards))):
@@ -120,6 +128,9 @@ def run_sharded(
     if pending:
         client = client or connect(scheduler, workers)
     try:
+        evaluate.prepare_out(out)  # once the cluster answers: a refused run leaves no folder
+        if overwrite:
+            shutil.rmtree(held, ignore_errors=True)
         if pending:
             from distributed import as_completed
 

@@ -1,7 +1,7 @@
 """The evaluation pipeline behind ``hamcheck eval``: test set -> references -> generator ->
 metrics -> ``metrics.csv`` / ``results.json`` -> figures.
 
-Stages, for each torque policy:
+Stages, for each torque policy (and each seed of ``--seeds``):
 
 1. **Test set.** ``hamcheck.data.simulate(arm, policy, n, max(lengths), seed=test_seed(...))``.
    The test seed is ``seed + 1000 * (1 + index of the policy in POLICIES)`` (sinusoidal 1000,
@@ -28,6 +28,11 @@ Stages, for each torque policy:
    others (:mod:`hamcheck.eval_runs`).
 5. **Results.** ``results.json`` (resolved config, versions, seeds, checkpoint hashes, summary
    rows and paired guided/unguided ratios) and the figures (``hamcheck.report``).
+
+``--seeds`` repeats stages 1-4 for each base seed (a ``seed`` column tells them apart; the
+summaries pool them). The generator calls of stage 3 are listed by
+:mod:`hamcheck.eval_units`; ``--shard K/N`` makes only shard K's, and
+:mod:`hamcheck.eval_merge` joins the shards into the whole run's files.
 """
 
 from __future__ import annotations

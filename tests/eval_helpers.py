@@ -10,6 +10,9 @@ import numpy as np
 
 from hamcheck.types import SampleRequest, Trajectories
 
+#: metrics.csv columns that differ between two runs of the same work: wall times.
+TIMING = ("seconds", "call_seconds", "call_id")
+
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "hamcheck-plugin-example"
 
 
@@ -68,3 +71,19 @@ def ensure_registered(kind: str, name: str, obj: Any) -> None:
 
     if name not in registry.registry_for(kind):
         registry.register(kind, name, obj, origin="tests")
+
+
+def csv_rows(path: Any, timing: tuple[str, ...] = TIMING) -> list[dict[str, str]]:
+    """metrics.csv rows as written, without the ``timing`` columns."""
+    import csv
+
+    with open(path, newline="") as f:
+        return [{k: v for k, v in row.items() if k not in timing} for row in csv.DictReader(f)]
+
+
+def summary_without_timing(results: dict) -> dict:
+    """A results summary without its ``seconds`` rows (wall time differs between runs)."""
+    return {
+        level: [r for r in rows if r.get("metric") != "seconds"]
+        for level, rows in results["summary"].items()
+    }

@@ -7,13 +7,13 @@ and the HNN (for the energy, HamRes and the hnn-rollout baseline) as a cluster's
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 
 import pytest
 
 from conftest import run_hamcheck
+from eval_helpers import csv_rows, summary_without_timing
 from hamcheck.errors import InputError
 
 pytestmark = pytest.mark.slow
@@ -24,17 +24,11 @@ ONE_THREAD = {"OMP_NUM_THREADS": "1"}  # as the local cluster's workers run
 
 
 def _rows(path):
-    timing = ("seconds", "call_seconds")
-    with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(f)]
+    return csv_rows(path, timing=("seconds", "call_seconds"))
 
 
 def _summary(folder):
-    results = json.loads((folder / "results.json").read_text())
-    return {
-        level: [r for r in rows if r.get("metric") != "seconds"]
-        for level, rows in results["summary"].items()
-    }
+    return summary_without_timing(json.loads((folder / "results.json").read_text()))
 
 
 def _table(stdout):

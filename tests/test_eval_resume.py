@@ -3,7 +3,6 @@ unfinished run."""
 
 from __future__ import annotations
 
-import csv
 import json
 import textwrap
 
@@ -11,12 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import run_hamcheck, run_python
-from eval_helpers import Halve, NoisyOracle, ensure_registered
+from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
 from hamcheck import evaluate
 from hamcheck.errors import InputError
 
 N = 3
-TIMING = ("seconds", "call_seconds", "call_id")
 # hold is causal (one call windowed to every length), noisy-oracle is called per length.
 CONFIG = dict(generator="noisy-oracle", guidance="halve", energy="pinocchio", n=N,
               lengths=(20, 50), policies=("sinusoidal", "zero"), baselines=("hold",),
@@ -45,18 +43,6 @@ def _interrupted(out, after, **kw):
         evaluate.run(_config(**kw), out, on_group=stop)
 
 
-def _csv_rows(path):
-    with open(path, newline="") as f:
-        return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(f)]
-
-
-def _summary(results):
-    return {
-        level: [r for r in rows if r.get("metric") != "seconds"]
-        for level, rows in results["summary"].items()
-    }
-
-
 def _files(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
 
@@ -79,10 +65,12 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, uninterrupted, after):
     # Finished groups are not generated again: noisy-oracle is called once per missing length.
     missing = {5: 4, 8: 2}[after]  # its (method, policy, length) groups left to compute
     assert plan.generators["noisy-oracle"].calls == missing
-    assert _csv_rows(tmp_path / "metrics.csv") == _csv_rows(full / "metrics.csv")
-    assert _summary(results) == _summary(full_results)
+    assert csv_rows(tmp_path / "metrics.csv") == csv_rows(full / "metrics.csv")
+    assert summary_without_timing(results) == summary_without_timing(full_results)
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert _summary(saved) == _summary(json.loads((full / "results.json").read_text()))
+    assert summary_without_timing(saved) == summary_without_timing(
+        json.loads((full / "results.json").read_text())
+    )
     with np.load(full / "samples.npz") as a, np.load(tmp_path / "samples.npz") as b:
         assert a.files == b.files
         assert all(np.array_equal(a[k], b[k]) for k in a.files)
@@ -99,7 +87,7 @@ def test_resume_drops_a_partial_group_and_a_cut_line(tmp_path, uninterrupted):
     assert partial != row
     (tmp_path / "metrics.csv").write_text(f"{text}{partial}\n{row[:30]}")  # a last line cut short
     evaluate.run(_config(), tmp_path, resume=True)
-    assert _csv_rows(tmp_path / "metrics.csv") == _csv_rows(full / "metrics.csv")
+    assert csv_rows(tmp_path / "metrics.csv") == csv_rows(full / "metrics.csv")
 
 
 def test_resume_refuses_another_config_and_touches_nothing(tmp_path):

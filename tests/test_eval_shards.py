@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 
 from conftest import run_hamcheck
-from eval_helpers import Halve, NoisyOracle, ensure_registered
+from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
 from hamcheck import eval_merge, eval_units, evaluate
 from hamcheck.errors import InputError
 from hamcheck.report.table import format_table
 
 N = 3
-TIMING = ("seconds", "call_seconds")
 # hold is causal (one call serves both lengths); noisy-oracle is called once per length.
 CONFIG = dict(generator="noisy-oracle", guidance="halve", energy="pinocchio", n=N,
               lengths=(20, 50), policies=("sinusoidal", "zero"), seeds=(0, 7),
@@ -36,16 +35,8 @@ def _config(**kw):
     return evaluate.EvalConfig(**{**CONFIG, **kw})
 
 
-def _csv_rows(path):
-    with open(path, newline="") as f:
-        return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(f)]
-
-
-def _summary(results):
-    return {
-        level: [r for r in rows if r.get("metric") != "seconds"]
-        for level, rows in results["summary"].items()
-    }
+def _rows(path):  # call_id kept: a shard's calls keep the whole run's numbers
+    return csv_rows(path, timing=("seconds", "call_seconds"))
 
 
 def _samples(folder):
@@ -75,7 +66,7 @@ def test_calls_are_numbered_as_the_run_writes_them(whole):
     out, results = whole
     calls = eval_units.from_resolved(results)
     written = {(r["method"], r["policy"], int(r["length"]), int(r["seed"])): int(r["call_id"])
-               for r in _csv_rows(out / "metrics.csv")}  # fmt: skip
+               for r in _rows(out / "metrics.csv")}  # fmt: skip
     assert {g: c.call_id for c in calls for g in c.groups()} == written
     # 2 seeds x 2 policies x (noisy-oracle+none and +halve per length, hold once)
     assert len(calls) == 2 * 2 * (2 * 2 + 1)
@@ -133,8 +124,8 @@ def test_one_seed_of_a_seeds_run_equals_that_seed_run_alone(tmp_path, whole):
     alone = evaluate.run(_config(seeds=None, seed=7), tmp_path)
     assert alone["seeds"]["test"] == {"sinusoidal": 1007, "zero": 4007}  # the one-seed layout
     ids = ("method", "policy", "length", "sample", *evaluate.METRIC_COLUMNS)
-    pick = [{k: r[k] for k in ids} for r in _csv_rows(out / "metrics.csv") if r["seed"] == "7"]
-    assert pick == [{k: r[k] for k in ids} for r in _csv_rows(tmp_path / "metrics.csv")]
+    pick = [{k: r[k] for k in ids} for r in _rows(out / "metrics.csv") if r["seed"] == "7"]
+    assert pick == [{k: r[k] for k in ids} for r in _rows(tmp_path / "metrics.csv")]
 
 
 def test_runs_of_different_seeds_concatenated_keep_their_ratios(tmp_path):
@@ -162,7 +153,7 @@ def test_a_run_written_before_the_seed_column_still_reads_and_resumes(tmp_path, 
     assert "incomplete" in rebuilt and all(g["seed"] == 0 for g in rebuilt["incomplete"]["missing"])
     resumed = evaluate.run(_config(seeds=None), one, resume=True)
     assert resumed["resumed_groups"] == len(rows) // 2 // N
-    assert _summary(resumed) == _summary(results)
+    assert summary_without_timing(resumed) == summary_without_timing(results)
 
 
 # ---------------------------------------------------------------------------- merge
@@ -173,10 +164,10 @@ def test_merged_shards_equal_the_whole_run(tmp_path, whole, count):
     full, full_results = whole
     folders = _shards(tmp_path, count)
     merged = eval_merge.merge(tmp_path / "merged", folders[::-1], figures=False)  # any order
-    assert _csv_rows(tmp_path / "merged" / "metrics.csv") == _csv_rows(full / "metrics.csv")
-    assert _summary(merged) == _summary(full_results)
+    assert _rows(tmp_path / "merged" / "metrics.csv") == _rows(full / "metrics.csv")
+    assert summary_without_timing(merged) == summary_without_timing(full_results)
     saved = json.loads((tmp_path / "merged" / "results.json").read_text())
-    assert _summary(saved) == _summary(full_results)
+    assert summary_without_timing(saved) == summary_without_timing(full_results)
     assert saved["config"] == full_results["config"]
     assert [m["shard"] for m in saved["merged_from"]] == [[k, count] for k in range(1, count + 1)]
     a, b = _samples(full), _samples(tmp_path / "merged")
@@ -279,9 +270,7 @@ def test_cli_shards_and_merge_equal_the_whole_run(tmp_path):
     result = run_hamcheck("merge", str(tmp_path / "merged"), *shards, "--no-figures")
     assert result.returncode == 0, result.stderr
     assert "merged 2 shards" in result.stdout
-    assert _csv_rows(tmp_path / "merged" / "metrics.csv") == _csv_rows(
-        tmp_path / "whole" / "metrics.csv"
-    )
+    assert _rows(tmp_path / "merged" / "metrics.csv") == _rows(tmp_path / "whole" / "metrics.csv")
     for args, message in (
         ([shards[0], shards[0]], "given twice"),
         ([shards[0]], "shard 2 of 2 missing"),

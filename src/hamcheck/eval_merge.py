@@ -34,10 +34,7 @@ def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str
     config_path = folder / "config.json"
     if not config_path.is_file():
         raise InputError(f"{folder} has no config.json: not a hamcheck eval run or shard")
-    try:
-        resolved = json.loads(config_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{config_path} is not valid JSON: {exc}") from None
+    resolved = evaluate.read_json(config_path)
     rows = evaluate.read_metrics(folder / "metrics.csv")
     incomplete = eval_runs.completeness(rows, resolved)
     if incomplete is not None or not (folder / "results.json").is_file():

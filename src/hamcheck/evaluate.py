@@ -1041,11 +1041,15 @@ def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, An
         meta_path = out / "config.json"
     if not meta_path.is_file():
         raise InputError(f"{out} has neither results.json nor config.json: not a hamcheck eval run")
+    return read_metrics(out / "metrics.csv"), read_json(meta_path)
+
+
+def read_json(path: Path) -> Any:
+    """A run's config.json or results.json; one clear error if it does not parse."""
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise InputError(f"{meta_path} is not valid JSON: {exc}") from None
-    return read_metrics(out / "metrics.csv"), meta
+        raise InputError(f"{path} is not valid JSON: {exc}") from None
 
 
 def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:

@@ -40,6 +40,7 @@ def run(n: int = 100, length: int = 1000, repeat: int = 3) -> dict:
         batched_s = best_of(lambda H=H, q=q, p=p: H.grad(q, p), repeat)
         naive_s = best_of(lambda H=H, q=q, p=p: naive_grad(H, q, p), 1)
         results["arms"][name] = {
+            "states_per_s": n * length / batched_s,
             "batched_us_per_state": batched_s / (n * length) * 1e6,
             "naive_us_per_state": naive_s / (n * length) * 1e6,
             "speedup": naive_s / batched_s,

@@ -1,8 +1,16 @@
-"""``hamcheck bench simulate``: batched native rollout vs a plain Python ``mj_step`` loop, and
-the projected cost of the paper's 40,000 x 1000-step 2dof training set."""
+"""``hamcheck bench simulate``: batched native rollout vs a plain Python ``mj_step`` loop, the
+dataset pipeline against the native rollout alone (its efficiency: how much of the pipeline's
+time is the simulation itself), the batched momenta against MuJoCo's per-state loop, the HDF5
+write, whole processes, and the projected cost of the paper's 40,000 x 1000-step 2dof set."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,20 +60,120 @@ def _one_arm(name: str, n: int, length: int, pipeline_n: int, repeat: int) -> di
         batched_times.append(best_of(lambda: rollout(arm, q0, qdot0, tau, 2e-4, hold="zoh"), 1))
     ratios = np.array(loop_times) / np.array(batched_times)
     pipe_s = best_of(lambda: simulate(arm, "sinusoidal", pipeline_n, length, seed=1), 1)
+    pipe_steps = pipeline_n * (length - 1)
+    loop_rate = steps / float(np.median(loop_times))
+    native_rate = steps / float(np.median(batched_times))
     return {
-        "python_loop_steps_per_s": steps / float(np.median(loop_times)),
-        "batched_rollout_steps_per_s": steps / float(np.median(batched_times)),
+        "python_loop_steps_per_s": loop_rate,
+        "batched_rollout_steps_per_s": native_rate,
         "speedup": float(np.median(ratios)),
         "speedup_per_trial": ratios.round(3).tolist(),
         "pipeline_seconds_per_trajectory": pipe_s / pipeline_n,
+        "pipeline_steps_per_s": pipe_steps / pipe_s,
+        # The efficiency figure: the pipeline's steps/s as a share of the rollout alone's.
+        "pipeline_fraction_of_native_rollout": pipe_steps / pipe_s / native_rate,
+        "pipeline_speedup_vs_python_loop": pipe_steps / pipe_s / loop_rate,
+        "momenta": _momenta(arm, n, length, repeat),
+        "write": _write(arm, min(n, 64), length),
     }
 
 
-def run(n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 5) -> dict:
-    """Steps/s of both rollouts on the same work per arm, and the dataset pipeline's cost."""
+def _momenta(arm: Any, n: int, length: int, repeat: int) -> dict:
+    """p = M(q)q̇ and V(q) at n x length states: batched route vs MuJoCo one state at a time."""
+    from hamcheck.arms import mechanics
+
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-1.2, 1.2, (n, length, arm.dof))
+    qdot = rng.uniform(-2, 2, q.shape)
+    batched = best_of(lambda: mechanics.momentum_and_potential(arm.model, q, qdot), repeat)
+    loop = best_of(lambda: mechanics.momentum_and_potential_mujoco(arm.model, q, qdot), 1)
+    states = n * length
+    return {
+        "batched_us_per_state": batched / states * 1e6,
+        "mujoco_loop_us_per_state": loop / states * 1e6,
+        "speedup": loop / batched,
+    }
+
+
+def _write(arm: Any, n: int, length: int) -> dict:
+    """Seconds per trajectory to write a simulated set, gzip (the default) and raw."""
+    from hamcheck.data import save, simulate
+
+    traj = simulate(arm, "sinusoidal", n, length, seed=2)
+    out: dict[str, Any] = {"n": n}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, compress in (("gzip", True), ("raw", False)):
+            path = Path(tmp) / f"{label}.h5"
+            seconds = best_of(lambda p=path, c=compress: save(traj, p, compress=c), 2)
+            out[f"{label}_seconds_per_trajectory"] = seconds / n
+            out[f"{label}_bytes_per_trajectory"] = path.stat().st_size / n
+    return out
+
+
+_LOOP_PROCESS = """
+import sys, numpy as np
+from hamcheck.arms import load
+from hamcheck.bench.simulate import python_loop
+from hamcheck.data.policies import torques
+n, length = int(sys.argv[1]), int(sys.argv[2])
+arm = load("2dof")
+rng = np.random.default_rng(0)
+tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
+python_loop(arm, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), tau)
+"""
+
+_ROLLOUT_PROCESS = """
+import sys, numpy as np
+from hamcheck.arms import load
+from hamcheck.data.policies import torques
+from hamcheck.data.rollout import rollout
+n, length = int(sys.argv[1]), int(sys.argv[2])
+arm = load("2dof")
+rng = np.random.default_rng(0)
+tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
+rollout(arm, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), tau, 2e-4)
+"""
+
+
+def whole_processes(n: int = 400, length: int = 1000) -> dict:
+    """Wall seconds of whole processes on the same 2dof work (n x length steps, RK4): a Python
+    ``mj_step`` loop, the native rollout alone, and ``hamcheck simulate`` with and without gzip
+    (each imports what it needs; the simulate ones also filter and write the file)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+
+    def timed(args: list[str]) -> float:
+        start = time.perf_counter()
+        subprocess.run(args, check=True, env=env, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - start
+
+    py = sys.executable
+    with tempfile.TemporaryDirectory() as tmp:
+        simulate_args = [py, "-m", "hamcheck", "simulate", "--arm", "2dof", "--n", str(n),
+                         "--length", str(length), "--seed", "0", "--quiet", "--overwrite"]  # fmt: skip
+        out = {
+            "n": n,
+            "length": length,
+            "python_loop_s": timed([py, "-c", _LOOP_PROCESS, str(n), str(length)]),
+            "native_rollout_s": timed([py, "-c", _ROLLOUT_PROCESS, str(n), str(length)]),
+            "simulate_s": timed([*simulate_args, "--out", f"{tmp}/a.h5"]),
+            "simulate_no_compress_s": timed([*simulate_args, "--no-compress", "--out", f"{tmp}/b.h5"]),
+        }  # fmt: skip
+    for key in ("simulate_s", "simulate_no_compress_s"):
+        out[f"{key[:-2]}_speedup_vs_python_loop"] = out["python_loop_s"] / out[key]
+        out[f"{key[:-2]}_fraction_of_native_rollout"] = out["native_rollout_s"] / out[key]
+    return out
+
+
+def run(
+    n: int = 128, length: int = 1000, pipeline_n: int = 512, repeat: int = 5, process_n: int = 400
+) -> dict:
+    """Steps/s of both rollouts on the same work per arm, the dataset pipeline's cost and
+    efficiency, and (``process_n`` > 0) whole processes on process_n x length 2dof steps."""
     results: dict[str, Any] = {"machine": machine(), "n": n, "length": length, "arms": {}}
     for name in ("2dof", "3dof"):
         results["arms"][name] = _one_arm(name, n, length, pipeline_n, repeat)
+    if process_n > 0:
+        results["whole_process"] = whole_processes(process_n, length)
     per_traj = results["arms"]["2dof"]["pipeline_seconds_per_trajectory"]
     scale = PAPER_TRAINING_SET[1] / length
     results["paper_training_set_2dof_projected_minutes"] = (

@@ -25,27 +25,46 @@ def bench() -> None:
 @click.option("--n", type=click.IntRange(min=1), default=128, show_default=True)
 @click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
 @click.option("--pipeline-n", type=click.IntRange(min=1), default=512, show_default=True)
+@click.option(
+    "--process-n",
+    type=click.IntRange(min=0),
+    default=400,
+    show_default=True,
+    help="Trajectories of the whole-process runs (2dof); 0 skips them.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
-def bench_simulate(n, length, pipeline_n, as_json):
-    """Batched native rollout vs a Python mj_step loop; cost of the paper's training set."""
+def bench_simulate(n, length, pipeline_n, process_n, as_json):
+    """Native rollout vs a Python mj_step loop; the pipeline's share of the native rollout;
+    batched momenta; the HDF5 write; whole processes; the paper's training set."""
     from hamcheck.bench.simulate import run
 
-    res = run(n=n, length=length, pipeline_n=pipeline_n)
+    res = run(n=n, length=length, pipeline_n=pipeline_n, process_n=process_n)
     rows = []
     for arm, r in res["arms"].items():
-        rows.append(
-            (
-                f"{arm} rollout",
-                f"{r['batched_rollout_steps_per_s']:,.0f} steps/s batched vs "
-                f"{r['python_loop_steps_per_s']:,.0f} loop = {r['speedup']:.2f}x",
-            )
-        )
-        rows.append(
-            (
-                f"{arm} dataset pipeline",
-                f"{r['pipeline_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory",
-            )
-        )
+        m, w = r["momenta"], r["write"]
+        rows += [
+            (f"{arm} rollout", f"{r['batched_rollout_steps_per_s']:,.0f} steps/s native vs "
+             f"{r['python_loop_steps_per_s']:,.0f} loop = {r['speedup']:.2f}x"),
+            (f"{arm} dataset pipeline", f"{r['pipeline_steps_per_s']:,.0f} steps/s = "
+             f"{r['pipeline_fraction_of_native_rollout']:.0%} of the native rollout, "
+             f"{r['pipeline_speedup_vs_python_loop']:.2f}x the loop "
+             f"({r['pipeline_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory)"),
+            (f"{arm} momenta + potential", f"{m['batched_us_per_state']:.2f} µs/state batched vs "
+             f"{m['mujoco_loop_us_per_state']:.2f} MuJoCo loop = {m['speedup']:.1f}x"),
+            (f"{arm} HDF5 write", f"{w['gzip_seconds_per_trajectory'] * 1e3:.1f} ms/trajectory "
+             f"gzip, {w['raw_seconds_per_trajectory'] * 1e3:.1f} raw"),
+        ]  # fmt: skip
+    if "whole_process" in res:
+        p = res["whole_process"]
+        rows += [
+            ("whole process (2dof)", f"{p['n']} x {p['length']} steps: loop "
+             f"{p['python_loop_s']:.2f} s, native rollout {p['native_rollout_s']:.2f} s"),
+            ("  hamcheck simulate", f"{p['simulate_s']:.2f} s = {p['simulate_speedup_vs_python_loop']:.2f}x "
+             f"the loop, {p['simulate_fraction_of_native_rollout']:.0%} of the native rollout"),
+            ("  ... --no-compress", f"{p['simulate_no_compress_s']:.2f} s = "
+             f"{p['simulate_no_compress_speedup_vs_python_loop']:.2f}x the loop, "
+             f"{p['simulate_no_compress_fraction_of_native_rollout']:.0%} of the native rollout"),
+        ]  # fmt: skip
     rows.append(
         (
             "40,000 x 1000 2dof set",
@@ -67,8 +86,8 @@ def bench_oracle(n, length, as_json):
     rows = [
         (
             f"{arm} grad",
-            f"{r['batched_us_per_state']:.2f} µs/state vs naive {r['naive_us_per_state']:.2f} "
-            f"= {r['speedup']:.2f}x",
+            f"{r['states_per_s']:,.0f} states/s = {r['batched_us_per_state']:.2f} µs/state vs "
+            f"naive {r['naive_us_per_state']:.2f} = {r['speedup']:.2f}x",
         )
         for arm, r in res["arms"].items()
     ]

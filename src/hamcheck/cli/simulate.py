@@ -42,10 +42,18 @@ import click
     help="Output HDF5 file [default: ARM-POLICY-nN-TLENGTH-sSEED.h5].",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing --out.")
+@click.option(
+    "--compress/--no-compress",
+    default=True,
+    show_default=True,
+    help="gzip the arrays: 0.75x the size, at the cost of a write several times slower "
+    "(docs/benchmarks.md).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
-    arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, overwrite, quiet
-):
+    arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, overwrite,
+    compress, quiet,
+):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
     from hamcheck.arms import load as load_arm
@@ -64,11 +72,13 @@ def simulate(
         hold=hold, nthread=threads, progress=not quiet,
     )  # fmt: skip
     elapsed = time.perf_counter() - start
-    save(traj, out)
+    written = time.perf_counter()
+    save(traj, out, compress=compress)
+    written = time.perf_counter() - written
     rejected = {k: v for k, v in traj.meta["rejected"].items() if v}
     reasons = ", ".join(f"{k}: {v}" for k, v in rejected.items()) or "none"
     click.echo(
         f"wrote {out}: {traj.n} trajectories x {traj.length} steps of {arm_obj.name} "
-        f"({policy}, {integrator}, dt={dt:g} s) in {elapsed:.1f} s; "
+        f"({policy}, {integrator}, dt={dt:g} s) in {elapsed:.1f} s (+{written:.1f} s writing); "
         f"drawn {traj.meta['drawn']}, rejected {traj.meta['n_rejected']} ({reasons})"
     )

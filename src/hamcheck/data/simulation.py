@@ -112,7 +112,7 @@ def simulate(
                 arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
                 nthread=nthread,
             )  # fmt: skip
-            p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel)
+            p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel, nthread)
             energy = 0.5 * np.einsum("ntd,ntd->nt", qvel, p) + potential
             fails = rejections(qpos, qvel, energy, dt, filters)
             bad = np.zeros(batch, dtype=bool)

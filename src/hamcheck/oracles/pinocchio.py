@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.arms import Arm, load
-from hamcheck.oracles.pinocchio_model import build_pinocchio_model
+from hamcheck.arms.pinocchio_model import build_pinocchio_model
 
 
 class IllConditionedMassMatrix(RuntimeWarning):

@@ -1,22 +1,33 @@
-"""Small timing helpers shared by the benchmarks."""
+"""Small timing helpers shared by the benchmarks.
+
+The FLOP helpers live in :mod:`hamcheck.flops` (training reports FLOP/s too, and must not
+depend on the benchmarks); they are re-exported here.
+"""
 
 from __future__ import annotations
 
 import os
 import platform
-import time
-from collections.abc import Callable
 from typing import Any
 
+from hamcheck.flops import (
+    FLOP_COUNTER,
+    best_of,
+    count_flops,
+    fraction_of_matmul,
+    matmul_flops,
+    matmul_reference,
+)
 
-def best_of(fn: Callable[[], Any], repeat: int = 3) -> float:
-    """Best wall-clock seconds of ``repeat`` calls (the least disturbed by other load)."""
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+__all__ = [
+    "FLOP_COUNTER",
+    "best_of",
+    "count_flops",
+    "fraction_of_matmul",
+    "machine",
+    "matmul_flops",
+    "matmul_reference",
+]
 
 
 def machine() -> dict[str, Any]:
@@ -24,81 +35,4 @@ def machine() -> dict[str, Any]:
         "cpus": os.cpu_count(),
         "processor": platform.processor() or platform.machine(),
         "python": platform.python_version(),
-    }
-
-
-#: What ``torch.utils.flop_counter.FlopCounterMode`` counts (and what it does not).
-FLOP_COUNTER = "torch.utils.flop_counter (matmul, conv, attention; elementwise ops not counted)"
-
-
-def count_flops(fn: Callable[[], Any]) -> int:
-    """Floating-point operations of one ``fn()`` call, counted by ``FlopCounterMode``.
-
-    Only the ops the counter has formulas for (matmul, conv, attention and their backward
-    passes, run inside the call through autograd) are counted; elementwise ops are not, so the
-    figure is a lower bound. Counting slows the call: run it on its own, never timed.
-    """
-    from torch.utils.flop_counter import FlopCounterMode
-
-    counter = FlopCounterMode(display=False)
-    if hasattr(counter, "mod_tracker"):
-        # The counter's per-module breakdown (torch's ModuleTracker) hooks every module's
-        # inputs that require grad, which fails on a no-grad view of a parameter (the DPF's
-        # latents) and around autograd.grad (pytorch/pytorch#131753). Only the total is needed:
-        # count everything under "Global" alone. The counted ops are unchanged.
-        counter.mod_tracker = _GlobalOnly()
-    with counter:
-        fn()
-    return int(counter.get_total_flops())
-
-
-class _GlobalOnly:
-    """Stand-in for ``FlopCounterMode``'s module tracker: no hooks, one parent, "Global"."""
-
-    parents = frozenset({"Global"})
-
-    def __enter__(self) -> _GlobalOnly:
-        return self
-
-    def __exit__(self, *args: Any) -> None:
-        return None
-
-
-def matmul_flops(n: int) -> int:
-    """FLOPs of one dense ``n x n`` by ``n x n`` matmul: ``n^3`` multiply-adds = ``2 n^3``."""
-    return 2 * n**3
-
-
-def matmul_reference(
-    n: int = 1024, repeat: int = 5, warmup: int = 2, device: str = "cpu"
-) -> dict[str, Any]:
-    """Achieved FLOP/s of a dense float32 ``n x n`` matmul at ``torch.get_num_threads()``.
-
-    The machine's practical compute limit, measured in the caller's run: best of ``repeat``
-    timed calls after ``warmup`` untimed ones.
-    """
-    import torch
-
-    gen = torch.Generator().manual_seed(0)
-    a = torch.randn(n, n, generator=gen).to(device)
-    b = torch.randn(n, n, generator=gen).to(device)
-    out = torch.empty(n, n, device=device)
-    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
-
-    def call() -> None:
-        torch.mm(a, b, out=out)
-        sync()
-
-    for _ in range(warmup):
-        call()
-    seconds = best_of(call, repeat)
-    flops = matmul_flops(n)
-    return {
-        "n": n,
-        "dtype": "float32",
-        "device": device,
-        "threads": torch.get_num_threads(),
-        "flops": flops,
-        "seconds": seconds,
-        "flop_per_s": flops / seconds,
     }

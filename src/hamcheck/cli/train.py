@@ -40,10 +40,19 @@ def train() -> None:
     "arm needs a quadratic form).",
 )
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
-def hnn(data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic, progress) -> None:
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count a step's FLOPs and time a float32 matmul for the throughput report.",
+)
+def hnn(
+    data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic, progress, flops
+) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report.
 
-    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently.
+    The last line gives this run's epochs/s, optimiser steps/s, states/s and FLOP/s."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
     check_out_file(out, overwrite=overwrite, resume=resume)
@@ -51,7 +60,7 @@ def hnn(data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     report = train_from_file(
-        data, out, preset, seed, epochs, resume, arm, oracle, progress, command, kinetic
+        data, out, preset, seed, epochs, resume, arm, oracle, progress, command, kinetic, flops
     )
     ref = report.get("vs_reference")
     line = f"wrote {out} and {report_path(out)}: vector-field R² {report['vector_field_r2']['mean']:.4f}"
@@ -59,7 +68,9 @@ def hnn(data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic
         line += f", rel. error ∂H/∂q {ref['rel_err_dH_dq']:.3%}, ∂H/∂p {ref['rel_err_dH_dp']:.3%}"
     else:
         line += f" ({report['reference_note']})"
-    click.echo(line)
+    from hamcheck.train.throughput import describe
+
+    click.echo(f"{line}; {describe(report['throughput'], 'states')}")
     from hamcheck.nn.checkpoint import load_checkpoint
     from hamcheck.report.training_curve import curve_path, draw_epoch_curve
 

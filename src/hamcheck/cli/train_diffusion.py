@@ -37,6 +37,12 @@ def _options(presets: dict) -> list:
         click.option("--arm", default=None, help="Arm of the data (default: from the data file)."),
         click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads."),
         click.option("--progress/--no-progress", default=True, help="Progress bar on stderr."),
+        click.option(
+            "--flops/--no-flops",
+            default=True,
+            show_default=True,
+            help="Count the steps' FLOPs and time a float32 matmul for the throughput report.",
+        ),
     ]
 
 
@@ -51,7 +57,7 @@ def _with_options(presets: dict):
 
 def _run(
     kind: str, data, out, preset, steps, batch_size, device, seed, resume, overwrite, arm, threads,
-    progress,
+    progress, flops,
 ):  # fmt: skip
     from hamcheck.devices import check_rank_device
     from hamcheck.outfile import check_out_file
@@ -69,7 +75,8 @@ def _run(
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     result = train_from_file(
         data, out, kind, preset, steps=steps, batch_size=batch_size, device=device, seed=seed,
-        resume=resume, arm=arm, progress=progress, command=command,
+        resume=resume, arm=arm, progress=progress, command=command, flops=flops,
+        matmul_reference=flops,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
         from hamcheck.report.training_curve import curve_path, draw_diffusion_curve
@@ -95,7 +102,8 @@ def _rank() -> int:
 def dpf(**kwargs) -> None:
     """Train the DPF (Perceiver IO + AdaLN causal conditioning; Algorithm 1).
 
-    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently.
+    The last line gives this run's steps/s, trajectories/s and FLOP/s."""
     _run("dpf", **kwargs)
 
 
@@ -104,7 +112,8 @@ def dpf(**kwargs) -> None:
 def transformer(**kwargs) -> None:
     """Train the fixed-length Transformer diffusion baseline (Table 3).
 
-    An existing OUT is continued with --resume or replaced with --overwrite, never silently."""
+    An existing OUT is continued with --resume or replaced with --overwrite, never silently.
+    The last line gives this run's steps/s, trajectories/s and FLOP/s."""
     _run("transformer", **kwargs)
 
 

@@ -12,6 +12,11 @@ Under ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParal
 CPU, nccl on CUDA, each rank on its own GPU: ``hamcheck.devices.rank_device``); each rank draws
 its own share of the global batch and rank 0 writes. A process group initialised here is taken
 down when training returns or fails.
+
+Each call records its throughput (``config["training"]["throughput"]``,
+:mod:`hamcheck.train.throughput`): optimiser steps/s, trajectories/s, and the FLOP/s of the
+steps against a float32 matmul. A DPF step's FLOPs depend on its N_q and N_c; they are counted
+after the loop on copies, once per N_q and once more for the cost of a context pair.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -39,6 +44,7 @@ from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
+from hamcheck.train.throughput import StepLog, reference, summarise
 
 
 @dataclass
@@ -46,6 +52,7 @@ class TrainResult:
     model: DiffusionModel  # EMA weights, eval mode
     config: dict[str, Any]
     losses: list[float]
+    steps: StepLog | None = None  # this call's optimiser steps: seconds, trajectories, FLOPs
 
 
 def lr_at(step: int, total: int, lr: float, warmup: int, min_lr: float) -> float:
@@ -65,6 +72,14 @@ def _step_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) * 101 + rank)
 
 
+def _query_sizes(preset: DPFPreset, length: int, gen: torch.Generator) -> tuple[int, int]:
+    """A DPF step's (N_q, N_c), the first draws of its generator after the batch."""
+    choices = query_counts(preset.query_fractions, length)
+    n_q = choices[int(torch.randint(len(choices), (1,), generator=gen))]
+    n_c = int(torch.randint(1, n_q, (1,), generator=gen))
+    return n_q, n_c
+
+
 def diffusion_loss(
     model: Any,
     core: DiffusionModel,
@@ -73,23 +88,30 @@ def diffusion_loss(
     preset: DPFPreset | TransformerPreset,
     gen: torch.Generator,
     first: torch.Tensor,
+    sizes: list[tuple[int, int]] | None = None,
+    force_sizes: tuple[int, int] | None = None,
 ) -> torch.Tensor:
     """ε- or v-prediction loss of one batch of latent states [B, T, S] and torques [B, T, dτ].
 
-    ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``)."""
+    ``first`` [B, S]: the clean row-0 token the network reads (``core.condition``). The step's
+    (N_q, N_c) (the Transformer's: (L, 0)) is appended to ``sizes`` if given; ``force_sizes``
+    replaces the drawn ones (after the same draws), to count the FLOPs of a step of that shape.
+    """
     b, length, s_dim = states.shape
     dev = states.device
     rows = None  # the query rows: the first n_q, or (DPF "random") row 0 + a sorted subset
     if isinstance(preset, DPFPreset):
-        choices = query_counts(preset.query_fractions, length)
-        n_q = choices[int(torch.randint(len(choices), (1,), generator=gen))]
-        n_c = int(torch.randint(1, n_q, (1,), generator=gen))
+        n_q, n_c = _query_sizes(preset, length, gen)
+        if force_sizes is not None:
+            n_q, n_c = force_sizes
         if preset.query_rows == "random":
             later = torch.rand((b, length - 1), generator=gen).argsort(dim=1)[:, : n_q - 1] + 1
             rows = torch.cat([torch.zeros((b, 1), dtype=torch.long), later.sort(1).values], 1)
             rows = rows.to(dev)
     else:
         n_q, n_c = core.arch.length, 0
+    if sizes is not None:
+        sizes.append((n_q, n_c))
     if rows is None:
         s0, tau_q = states[:, :n_q], tau[:, :n_q]
         pos = core.positions(n_q, core.dt_train, dev).expand(b, -1)
@@ -130,6 +152,85 @@ def diffusion_loss(
     target = core.target(s0, eps, k)
     scored = slice(1, None) if clean and n_q > 1 else slice(None)
     return torch.nn.functional.mse_loss(pred[:, scored], target[:, scored])
+
+
+def _optimiser_step(
+    model: Any,
+    core: DiffusionModel,
+    ema: DiffusionModel,
+    optimizer: torch.optim.Optimizer,
+    preset: DPFPreset | TransformerPreset,
+    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    gen: torch.Generator,
+    lr: float,
+    step: int,
+    sizes: list[tuple[int, int]] | None = None,
+    force_sizes: tuple[int, int] | None = None,
+) -> torch.Tensor:
+    """One training step on ``batch`` = (latent states, torques, first tokens): the loss,
+    backward, clipping, AdamW and the EMA update. ``model`` is ``core`` or its DDP wrapper."""
+    cfg_t = preset.training
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    states, tau, first = batch
+    loss = diffusion_loss(
+        model, core, states, tau, preset, gen, first, sizes=sizes, force_sizes=force_sizes
+    )
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)
+    optimizer.step()
+    _ema_update(ema, core, cfg_t.ema_decay, step)
+    return loss
+
+
+def step_flops(
+    core: DiffusionModel,
+    preset: DPFPreset | TransformerPreset,
+    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    sizes: tuple[int, int] | None = None,
+) -> int:
+    """Counted FLOPs of one training step on ``batch`` (forward, backward, clipping, AdamW,
+    EMA; elementwise ops uncounted), a DPF step with ``sizes`` = (N_q, N_c). Runs on copies of
+    ``core``, a fresh optimizer and its own generator: the training's model, optimizer, EMA
+    and random streams are left as they were."""
+    from hamcheck.flops import count_flops
+
+    cfg_t = preset.training
+    twin = copy.deepcopy(core).train()
+    twin_ema = copy.deepcopy(twin).requires_grad_(False)
+    optimizer = torch.optim.AdamW(twin.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
+    gen = _step_generator(0, 0, 0)
+    with torch.random.fork_rng(devices=[]):
+        return count_flops(
+            lambda: _optimiser_step(
+                twin, twin, twin_ema, optimizer, preset, batch, gen, cfg_t.lr, 0,
+                force_sizes=sizes,
+            )
+        )  # fmt: skip
+
+
+def steps_flops(
+    core: DiffusionModel,
+    preset: DPFPreset | TransformerPreset,
+    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    sizes: list[tuple[int, int]],
+) -> list[int]:
+    """Counted FLOPs of each of the steps whose (N_q, N_c) are ``sizes``, all of ``batch``'s
+    size. A step's count is the same for every step of one shape. The DPF's N_c context pairs
+    enter only the context embedding and the latents' cross-attention, each linear in N_c:
+    one count per N_q at N_c = 1, and one at N_c = 2 for the cost of a further pair (the sum
+    over a run equals counting every step, tests/test_train_throughput.py)."""
+    if not sizes:
+        return []
+    if not isinstance(preset, DPFPreset):
+        return [step_flops(core, preset, batch)] * len(sizes)
+    by_q = {n_q: step_flops(core, preset, batch, (n_q, 1)) for n_q in sorted({s[0] for s in sizes})}
+    per_pair = 0
+    if any(n_c > 1 for _, n_c in sizes):
+        n_q = max(n_q for n_q, n_c in sizes if n_c > 1)
+        per_pair = step_flops(core, preset, batch, (n_q, 2)) - by_q[n_q]
+    return [by_q[n_q] + per_pair * (n_c - 1) for n_q, n_c in sizes]
 
 
 @contextlib.contextmanager
@@ -204,12 +305,18 @@ def train_diffusion(
     progress: bool = True,
     command: str | None = None,
     on_step: Any = None,
+    flops: bool = True,
+    matmul_reference: bool = True,
 ) -> TrainResult:
     """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
 
     The checkpoint records the data hash, every command that trained it (the first one and
     each ``--resume``) and the accumulated training wall time. ``on_step(step, ema)``, if
     given, is called after every optimiser step with the EMA model (learning curves).
+
+    ``training.throughput`` in the config is this call's (:mod:`hamcheck.train.throughput`):
+    ``flops`` counts the steps' FLOPs after the loop, ``matmul_reference`` times the float32
+    matmul they are compared with (rank 0 only); neither changes the training.
 
     Under torchrun each rank trains on :func:`hamcheck.devices.rank_device`'s device (``cuda``
     becomes ``cuda:LOCAL_RANK``); rank 0 writes, so the checkpoint records rank 0's device."""
@@ -232,6 +339,7 @@ def train_diffusion(
         return _train(
             traj, preset, out, rank, world, torch.device(device), seed=seed, steps=steps,
             resume=resume, arm=arm, progress=progress, command=command, on_step=on_step,
+            flops=flops, matmul_reference=matmul_reference,
         )  # fmt: skip
 
 
@@ -249,7 +357,9 @@ def _train(
     arm: Any,
     progress: bool,
     command: str | None,
-    on_step: Any,
+    on_step: Callable[[int, DiffusionModel], None] | None,
+    flops: bool,
+    matmul_reference: bool,
 ) -> TrainResult:
     """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``."""
     from hamcheck.train.hnn import data_sha256
@@ -276,6 +386,7 @@ def _train(
     optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
     start, losses, curve = 0, [], []  # curve: (step, loss, lr) of every step, for the CSV
     commands, seconds, clock = ([command] if command else []), 0.0, time.perf_counter()
+    log, sizes, throughput = StepLog(), [], None  # this call's steps and their (N_q, N_c)
 
     def config(step: int) -> dict[str, Any]:
         elapsed = seconds + time.perf_counter() - clock
@@ -305,7 +416,8 @@ def _train(
                 "seconds": round(elapsed, 3),
                 "torch_threads": torch.get_num_threads(),
                 "device": str(dev),
-            },
+            }
+            | ({"throughput": throughput} if throughput is not None else {}),
             "hamcheck_version": _version(),
         }
 
@@ -365,19 +477,15 @@ def _train(
     try:
         core.train()
         for step in range(start, cfg_t.steps):
+            t_step = time.perf_counter()
             gen = _step_generator(seed, step, rank)
             idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
             lr = lr_at(step, cfg_t.steps, cfg_t.lr, cfg_t.warmup, cfg_t.min_lr)
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-            loss = diffusion_loss(model, core, states[idx], tau_n[idx], preset, gen, firsts[idx])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(core.parameters(), cfg_t.grad_clip)
-            optimizer.step()
-            _ema_update(ema, core, cfg_t.ema_decay, step)
+            batch = (states[idx], tau_n[idx], firsts[idx])
+            loss = _optimiser_step(model, core, ema, optimizer, preset, batch, gen, lr, step, sizes)
             done = step + 1
-            losses.append(float(loss.detach()))
+            losses.append(float(loss.detach()))  # waits for the step (on a GPU too)
+            log.add(time.perf_counter() - t_step, local_batch)
             curve.append((done, losses[-1], lr))
             if on_step is not None:
                 on_step(done, ema)
@@ -393,8 +501,13 @@ def _train(
         raise TrainingInterrupted(out, "step", done, cfg_t.steps) from None
     finally:
         bar.close()
+    if flops and rank == 0:
+        rows = torch.arange(local_batch, device=dev) % traj.n
+        log.flops = steps_flops(core, preset, (states[rows], tau_n[rows], firsts[rows]), sizes)
+    ref = reference(str(dev)) if matmul_reference and log.flops else None
+    throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
-    return TrainResult(model=ema.eval(), config=config(done), losses=losses)
+    return TrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
 
 
 @torch.no_grad()
@@ -457,6 +570,7 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
         "data": {k: data_meta.get(k) for k in ("arm", "policy", "seed", "integrator")}
         | {"n": cfg["data"]["n"], "length": cfg["data"]["length"]},
         "torch_threads": training["torch_threads"],
+        "throughput": training.get("throughput"),
         "machine": machine(),
     }
     from hamcheck.scoring import atomic_write_text
@@ -465,8 +579,11 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
 
 
 def summary(result: TrainResult) -> str:
+    from hamcheck.train.throughput import describe
+
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     return (
         f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "
-        f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}"
+        f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}; "
+        f"{describe(result.config['training'].get('throughput'), 'trajectories')}"
     )

@@ -7,14 +7,20 @@ by state would leak), a tqdm bar on stderr, and checkpoints written atomically e
 ``checkpoint_every`` epochs that resume bit-identically: the shuffling order of epoch e is a
 function of (seed, e) and the learning rate a function of the step, so nothing but the
 weights, the optimizer state and the step counter needs saving.
+
+Each call also records its throughput (``config["training"]["throughput"]``,
+:mod:`hamcheck.train.throughput`): epochs/s, optimiser steps/s, states/s, and the FLOP/s of
+the steps, counted after the loop on a copy of the model, against a float32 matmul.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -36,6 +42,7 @@ from hamcheck.nn.hnn import (
 )
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.presets import HNNPreset
+from hamcheck.train.throughput import StepLog, reference, summarise
 
 # load_hnn lives in hamcheck.nn.hnn (re-exported)
 __all__ = ["load_hnn", "recompute_residual_scales", "train_hnn"]
@@ -166,6 +173,7 @@ class TrainResult:
     config: dict[str, Any]
     val_targets: StateTargets
     val_indices: np.ndarray
+    steps: StepLog | None = None  # this call's optimiser steps: seconds, states, FLOPs
 
 
 def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
@@ -192,6 +200,50 @@ def _evaluate(model, tensors, scale_q, scale_p, chunk: int = 16384) -> float:
     return total / max(q.shape[0], 1)
 
 
+def _optimiser_step(
+    model: SeparableHNN,
+    optimizer: torch.optim.Optimizer,
+    batch: tuple[torch.Tensor, ...],
+    scale_q: torch.Tensor,
+    scale_p: torch.Tensor,
+    lr: float,
+    grad_clip: float,
+) -> torch.Tensor:
+    """One training step on ``batch`` = (q, p, q̇, F): loss, backward, clipping, AdamW."""
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    loss = hnn_loss(model, *batch, scale_q, scale_p)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    optimizer.step()
+    return loss
+
+
+def step_flops(
+    model: SeparableHNN,
+    preset: HNNPreset,
+    tensors: tuple[torch.Tensor, ...],
+    scale_q: torch.Tensor,
+    scale_p: torch.Tensor,
+    batch: int,
+) -> int:
+    """Counted FLOPs of one training step on ``batch`` states (forward, the double backward,
+    clipping and AdamW; elementwise ops uncounted), on a copy of ``model`` and a fresh
+    optimizer: the model, its optimizer and every random stream are left as they were."""
+    from hamcheck.flops import count_flops
+
+    twin = copy.deepcopy(model).train()
+    optimizer = torch.optim.AdamW(twin.parameters(), lr=preset.lr, weight_decay=preset.weight_decay)
+    rows = tuple(x[:batch] for x in tensors)
+    with torch.random.fork_rng(devices=[]):
+        return count_flops(
+            lambda: _optimiser_step(
+                twin, optimizer, rows, scale_q, scale_p, preset.lr, preset.grad_clip
+            )
+        )
+
+
 def residual_std(model: SeparableHNN, targets: StateTargets) -> dict[str, list[float]]:
     """Per-dim std of the learned residuals on some states (reported, not used as σ)."""
     q, p, qdot, force = targets.tensors(model.dtype)
@@ -216,6 +268,9 @@ def train_hnn(
     command: str | None = None,
     data_info: dict[str, Any] | None = None,
     stop_after: int | None = None,
+    flops: bool = True,
+    matmul_reference: bool = True,
+    on_step: Callable[[int], None] | None = None,
 ) -> TrainResult:
     """Train (or, with ``resume``, continue training) an HNN on ``traj``.
 
@@ -224,6 +279,11 @@ def train_hnn(
     every ``checkpoint_every`` epochs and at the end. ``stop_after`` ends this call after
     that many epochs (the schedule still spans the full total), for time-boxed jobs that
     ``resume`` later; it gives the same result as an uninterrupted run.
+
+    The config's ``training.throughput`` is this call's (:mod:`hamcheck.train.throughput`):
+    ``flops`` counts the FLOPs of a step (once per batch size, after the loop) and
+    ``matmul_reference`` times the float32 matmul it is compared with; neither changes the
+    training. ``on_step(step)`` is called after every optimiser step.
     """
     dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
     dof = traj.dof
@@ -251,6 +311,7 @@ def train_hnn(
     total_epochs = int(epochs if epochs is not None else preset.epochs)
     data_hash = data_sha256(traj)
     start_epoch, step, history, seconds = 0, 0, [], 0.0
+    log, epoch_seconds, throughput = StepLog(), 0.0, None  # this call's
 
     if resume:
         if out is None or not Path(out).exists():
@@ -302,7 +363,8 @@ def train_hnn(
                 "seconds": round(seconds, 3),
                 "command": command,
                 "history": history,
-            },
+            }
+            | ({"throughput": throughput} if throughput is not None else {}),
             "versions": {"hamcheck": _hamcheck_version(), "torch": torch.__version__},
         }
 
@@ -325,20 +387,22 @@ def train_hnn(
             order = torch.randperm(len(train_t), generator=_epoch_generator(seed, epoch))
             running = 0.0
             for b in range(steps_per_epoch):
+                t_step = time.perf_counter()
                 idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
                 lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
-                loss = hnn_loss(model, q[idx], p[idx], qdot[idx], force[idx], scale_q, scale_p)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), preset.grad_clip)
-                optimizer.step()
+                batch = (q[idx], p[idx], qdot[idx], force[idx])
+                loss = _optimiser_step(
+                    model, optimizer, batch, scale_q, scale_p, lr, preset.grad_clip
+                )
                 running += loss.item() * idx.numel()
                 step += 1
+                log.add(time.perf_counter() - t_step, idx.numel())
+                if on_step is not None:
+                    on_step(step)
             model.eval()
             val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
             seconds += time.perf_counter() - t0
+            epoch_seconds += time.perf_counter() - t0
             epoch_done = epoch + 1
             history.append(
                 {"epoch": epoch_done, "train_loss": running / len(train_t), "val_loss": val_loss}
@@ -353,11 +417,33 @@ def train_hnn(
     finally:
         bar.close()
     model.eval()
+    if flops:
+        counted = {
+            n: step_flops(model, preset, (q, p, qdot, force), scale_q, scale_p, n)
+            for n in sorted(set(log.samples))
+        }
+        log.flops = [counted[n] for n in log.samples]
+    throughput = _throughput(log, end_epoch - start_epoch, epoch_seconds, matmul_reference)
     cfg = config()
     cfg["residual_std_val"] = residual_std(model, val_t)
     if out is not None:
         _save(out, model, optimizer, cfg)
-    return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx)
+    return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log)
+
+
+def _throughput(
+    log: StepLog, epochs: int, epoch_seconds: float, with_reference: bool
+) -> dict[str, Any]:
+    """This call's throughput record: :func:`~hamcheck.train.throughput.summarise` of its
+    steps (``samples`` are states), with its epochs and their wall time (validation included).
+    """
+    record = summarise(log, reference() if with_reference and log.flops else None)
+    return {
+        "epochs": epochs,
+        "epoch_seconds": epoch_seconds,
+        "epochs_per_s": epochs / epoch_seconds if epochs and epoch_seconds > 0 else None,
+        **record,
+    }
 
 
 def recompute_residual_scales(

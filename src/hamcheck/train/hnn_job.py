@@ -64,10 +64,12 @@ def train_and_report(
     command: str | None = None,
     data_info: dict[str, Any] | None = None,
     kinetic: str | None = None,
+    flops: bool = True,
 ) -> dict[str, Any]:
     """Train, write the checkpoint ``out`` and its accuracy report; return the report.
 
-    ``kinetic`` overrides the preset's kinetic-energy form (None: the preset's)."""
+    ``kinetic`` overrides the preset's kinetic-energy form (None: the preset's). ``flops``:
+    count the steps' FLOPs for the throughput record (``train_hnn``)."""
     out = Path(out)
     result = train_hnn(
         traj,
@@ -80,6 +82,8 @@ def train_and_report(
         progress=progress,
         command=command,
         data_info=data_info,
+        flops=flops,
+        matmul_reference=flops,
     )
     held_out = _subsample(result.val_targets, MAX_REPORT_STATES)
     figures = gradient_accuracy(
@@ -100,6 +104,7 @@ def train_and_report(
         "seed": seed,
         "epochs": cfg["training"]["epochs_done"],
         "train_seconds": cfg["training"]["seconds"],
+        "throughput": cfg["training"]["throughput"],
         "final_train_loss": cfg["training"]["history"][-1]["train_loss"],
         "final_val_loss": cfg["training"]["history"][-1]["val_loss"],
         "data_sha256": cfg["data"]["sha256"],
@@ -140,6 +145,7 @@ def train_from_file(
     progress: bool,
     command: str | None,
     kinetic: str | None = None,
+    flops: bool = True,
 ) -> dict[str, Any]:
     """What the CLI runs: read the HDF5 dataset, resolve the arm, train and report."""
     data = Path(data)
@@ -178,4 +184,5 @@ def train_from_file(
         command=command,
         data_info={"path": str(data), "file_sha256": file_sha256(data)},
         kinetic=kinetic,
+        flops=flops,
     )

@@ -24,6 +24,7 @@ __all__ = [
     "best_of",
     "count_flops",
     "fraction_of_matmul",
+    "load_average",
     "machine",
     "matmul_flops",
     "matmul_reference",
@@ -36,3 +37,11 @@ def machine() -> dict[str, Any]:
         "processor": platform.processor() or platform.machine(),
         "python": platform.python_version(),
     }
+
+
+def load_average() -> float | None:
+    """The 1-minute load average (other work on the machine disturbs the timings)."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None

@@ -185,3 +185,65 @@ def bench_latency(
         for c in res["snis_vs_rollout"]
     ]
     _emit(res, as_json, rows)
+
+
+@bench.command("train")
+@click.option("--kinds", default="hnn,dpf,transformer", show_default=True, help="Comma list.")
+@click.option("--preset", default="cpu", show_default=True, help="Training recipe of each kind.")
+@click.option(
+    "--steps", type=click.IntRange(min=1), default=20, show_default=True, help="Timed steps."
+)
+@click.option(
+    "--warmup", type=click.IntRange(min=0), default=2, show_default=True, help="Untimed steps."
+)
+@click.option("--length", type=click.IntRange(min=3), default=1000, show_default=True,
+              help="Rows per synthetic trajectory (the Transformer's at least its preset's).")  # fmt: skip
+@click.option("--dof", type=click.IntRange(min=1), default=2, show_default=True)
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads.")
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count the steps' FLOPs (FlopCounterMode) after the timed loop.",
+)
+@click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmul_n, as_json):
+    """Training steps/s, samples/s and FLOP/s of the HNN, DPF and Transformer recipes."""
+    from hamcheck.parsing import parse_name_list
+
+    kinds = parse_name_list(kinds, "--kinds", "hnn,dpf")  # before torch is imported
+    from hamcheck.bench.train import run
+
+    res = run(
+        kinds, preset, steps, warmup, length, dof, threads, flops=flops, matmul_n=matmul_n,
+        progress=not as_json,
+    )  # fmt: skip
+
+    def cell(r: dict) -> str:
+        text = f"{r['steps_per_s']:,.2f} steps/s, {r['samples_per_s']:,.0f} {r['samples']}/s"
+        if r["flop_per_s"] is not None:
+            text += (
+                f", {r['flops_per_step'] / 1e9:.3f} GFLOP/step, "
+                f"{r['flop_per_s'] / 1e9:.3f} GFLOP/s ({r['fraction_of_matmul']:.2%} of matmul)"
+            )
+        return text
+
+    ref = res["matmul_reference"]
+    rows = [
+        (
+            f"matmul n={ref['n']} threads={ref['threads']}",
+            f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
+            f"after {ref['flop_per_s_after'] / 1e9:.2f})",
+        )
+    ]
+    rows += [
+        (f"{r['kind']} ({r['preset']}, batch {r['batch_size']})", cell(r)) for r in res["rows"]
+    ]
+    _emit(res, as_json, rows)

@@ -25,12 +25,14 @@ def main() -> None:
     ap.add_argument("--depth", type=int, default=2)
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32")
     ap.add_argument("--skip-torch", action="store_true")
+    ap.add_argument("--no-flops", action="store_true")
+    ap.add_argument("--matmul-n", type=int, default=1024)
     args = ap.parse_args()
     backends = ("pinocchio",) if args.skip_torch else ("pinocchio", "torch_mlp")
     result = run(
         n=args.n, length=args.length, arm=args.arm, repeat=args.repeat,
         per_state=args.per_state, width=args.width, depth=args.depth, dtype=args.dtype,
-        backends=backends,
+        backends=backends, flops=not args.no_flops, matmul_n=args.matmul_n,
     )  # fmt: skip
     print(json.dumps(result, indent=2))
 

@@ -20,6 +20,16 @@ Three ways to compute the same [N] numbers, each timed in the same run:
   reported per trajectory (the JSON says how many).
 
 Every figure is wall-clock on whatever the machine is doing; the ratios are what carries over.
+
+Efficiency of the vectorised call: ``vectorised_states_per_s`` (N x T / seconds) for both
+Hamiltonians; for ``torch_mlp`` also its ``flops``, counted by
+``torch.utils.flop_counter.FlopCounterMode`` on one untimed call on the first trajectory and
+multiplied by N (each trajectory's work is independent: the count is exactly linear in N,
+tests/test_metrics_bench.py), the achieved ``flop_per_s`` and its ``fraction_of_matmul``,
+the share of a dense float32 matmul's FLOP/s (``matmul_reference``) timed in the same run at
+the same torch threads, before and after the torch block (the better of the two). Elementwise
+ops are not counted, so both are lower bounds. The Pinocchio oracle runs in C++ and numpy,
+outside torch: the counter sees none of its operations, so it has no FLOP figure.
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.bench.timing import machine
+from hamcheck.bench.timing import FLOP_COUNTER, count_flops, machine, matmul_reference
 
 TARGET_SPEEDUP = 10.0  # the target: vectorised vs loop
 
@@ -70,11 +80,14 @@ def naive_per_state(traj: Any, grad_one, *, smooth_sigma=1.0, delta=1.0, floor=1
     return out
 
 
-def _figures(n: int, k: int, vec_s: float, loop_s: float, state_s: float) -> dict[str, Any]:
+def _figures(
+    n: int, k: int, vec_s: float, loop_s: float, state_s: float, length: int
+) -> dict[str, Any]:
     vec_tps, loop_tps, state_tps = n / vec_s, n / loop_s, k / state_s
     res = {
         "vectorised_s": vec_s,
         "vectorised_traj_per_s": vec_tps,
+        "vectorised_states_per_s": n * length / vec_s,
         "per_trajectory_loop_s": loop_s,
         "per_trajectory_loop_traj_per_s": loop_tps,
         "speedup_vs_per_trajectory_loop": vec_tps / loop_tps,
@@ -101,7 +114,7 @@ def bench_pinocchio(traj: Any, arm: str, repeat: int, per_state: int) -> dict[st
     vec_s, vec = _timed(lambda: hamres_robust(traj, H), repeat)
     loop_s, loop = _timed(lambda: np.concatenate([hamres_robust(s, H) for s in singles]), repeat)
     state_s, state = _timed(lambda: naive_per_state(subset, H.grad), 1)
-    res = _figures(traj.n, per_state, vec_s, loop_s, state_s)
+    res = _figures(traj.n, per_state, vec_s, loop_s, state_s, traj.length)
     res["max_rel_diff_per_trajectory_loop"] = _max_rel(loop, vec)
     res["max_rel_diff_per_state_loop"] = _max_rel(state, vec[:per_state])
     return res
@@ -130,7 +143,13 @@ def separable_mlp(dof: int, width: int = 64, depth: int = 2, seed: int = 0, dtyp
 
 
 def bench_torch(
-    traj: Any, repeat: int, per_state: int, width: int, depth: int, dtype_name: str
+    traj: Any,
+    repeat: int,
+    per_state: int,
+    width: int,
+    depth: int,
+    dtype_name: str,
+    flops: bool = True,
 ) -> dict[str, Any]:
     import torch
 
@@ -159,8 +178,13 @@ def bench_torch(
         vec_s, vec = _timed(lambda: mt.hamres_robust(batch, H), repeat)
         loop_s, loop = _timed(lambda: torch.cat([mt.hamres_robust(s, H) for s in singles]), repeat)
         state_s, state = _timed(lambda: naive_per_state(subset, grad_one), 1)
+        # Counted on its own untimed call on one trajectory, then times N (linear in N).
+        per_trajectory = count_flops(lambda: mt.hamres_robust(singles[0], H)) if flops else None
     vec = vec.double().numpy()
-    res = _figures(traj.n, per_state, vec_s, loop_s, state_s)
+    res = _figures(traj.n, per_state, vec_s, loop_s, state_s, traj.length)
+    count = per_trajectory * traj.n if flops else None
+    res["flops"] = count
+    res["flop_per_s"] = count / vec_s if flops else None
     res["max_rel_diff_per_trajectory_loop"] = _max_rel(loop.double().numpy(), vec)
     res["max_rel_diff_per_state_loop"] = _max_rel(state, vec[:per_state])
     res.update(
@@ -182,6 +206,8 @@ def run(
     depth: int = 2,
     dtype: str = "float32",
     backends: tuple[str, ...] = ("pinocchio", "torch_mlp"),
+    flops: bool = True,
+    matmul_n: int = 1024,
 ) -> dict[str, Any]:
     """All figures as one JSON-ready dict (see the module docstring)."""
     import hamcheck.data
@@ -210,7 +236,20 @@ def run(
     if "pinocchio" in backends:
         results["pinocchio"] = bench_pinocchio(traj, arm, repeat, per_state)
     if "torch_mlp" in backends:
-        results["torch_mlp"] = bench_torch(traj, repeat, per_state, width, depth, dtype)
+        before = matmul_reference(matmul_n)
+        res = bench_torch(traj, repeat, per_state, width, depth, dtype, flops)
+        after = matmul_reference(matmul_n)
+        reference = {
+            **max(before, after, key=lambda r: r["flop_per_s"]),
+            "flop_per_s_before": before["flop_per_s"],
+            "flop_per_s_after": after["flop_per_s"],
+        }
+        res["fraction_of_matmul"] = (
+            res["flop_per_s"] / reference["flop_per_s"] if res["flop_per_s"] is not None else None
+        )
+        results["torch_mlp"] = res
+        results["matmul_reference"] = reference
+        results["flop_counter"] = FLOP_COUNTER if flops else None
     results["load_average_1min_end"] = _load()
     return results
 

@@ -91,15 +91,30 @@ def bench_oracle(n, length, as_json):
 @click.option("--depth", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--dtype", type=click.Choice(["float32", "float64"]), default="float32")
 @click.option("--skip-torch", is_flag=True, help="Only the Pinocchio oracle.")
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count the torch MLP call's FLOPs (FlopCounterMode) on one extra untimed call.",
+)
+@click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
-def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, as_json):
+def bench_metrics(
+    n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, flops, matmul_n, as_json
+):
     """Robust HamRes on N x LENGTH states: vectorised vs per-trajectory and per-state loops."""
     from hamcheck.bench.metrics import run
 
     backends = ("pinocchio",) if skip_torch else ("pinocchio", "torch_mlp")
     res = run(
         n=n, length=length, arm=arm, repeat=repeat, per_state=per_state, width=width,
-        depth=depth, dtype=dtype, backends=backends,
+        depth=depth, dtype=dtype, backends=backends, flops=flops, matmul_n=matmul_n,
     )  # fmt: skip
     rows = []
     for name in backends:
@@ -113,6 +128,18 @@ def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_t
                 f"(on {r['per_state_loop_trajectories']} traj)",
             )
         )
+        efficiency = f"{r['vectorised_states_per_s']:,.0f} states/s vectorised"
+        if r.get("flop_per_s") is not None:
+            efficiency += (
+                f", {r['flop_per_s'] / 1e9:.3f} GFLOP/s ({r['fraction_of_matmul']:.2%} of matmul)"
+            )
+        elif name == "pinocchio":
+            efficiency += " (C++ and numpy: no torch FLOPs to count)"
+        rows.append((f"{name} efficiency", efficiency))
+    if "matmul_reference" in res:
+        ref = res["matmul_reference"]
+        rows.append((f"matmul n={ref['n']} threads={ref['threads']}",
+                     f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s"))  # fmt: skip
     _emit(res, as_json, rows)
 
 

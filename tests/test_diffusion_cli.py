@@ -15,6 +15,7 @@ import hamcheck.data
 from hamcheck.cli.train_diffusion import register
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
+from hamcheck.nn.checkpoint import load_checkpoint
 from hamcheck.types import SampleRequest
 
 torch.set_num_threads(1)
@@ -45,6 +46,12 @@ def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, c
     result = CliRunner().invoke(_group(), [*args, "--steps", "6"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert f"wrote {out}" in result.output and "6 steps" in result.output
+    # The last line's throughput: steps/s, trajectories/s, FLOP/s and the matmul share.
+    assert " steps/s, " in result.output and " trajectories/s, " in result.output
+    assert " GFLOP/s (" in result.output and "% of matmul)" in result.output
+    throughput = json.loads(out.with_name(f"{kind}.train.json").read_text())["throughput"]
+    assert throughput["steps"] == 6 and throughput["samples_per_step"] == 4
+    assert throughput["flop_per_s"] > 0 and throughput["fraction_of_matmul"] > 0
     gen = cls.load("2dof", out)  # the arm came from the data file
     request = SampleRequest(
         arm=None, q0=traj.q[:2, 0], p0=traj.p[:2, 0], tau=traj.tau[:2, :20], dt=traj.dt, seed=0
@@ -62,6 +69,9 @@ def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, c
     assert "--resume" in record["commands"][1] and record["train_seconds"] > 0
     assert record["data"] == {"arm": "2dof", "policy": "sinusoidal", "seed": 0,
                               "integrator": "rk4", "n": 6, "length": 40}  # fmt: skip
+    # The throughput is the resumed call's own: its 2 steps, in the checkpoint and the record.
+    assert record["throughput"]["steps"] == 2
+    assert load_checkpoint(out).config["training"]["throughput"]["steps"] == 2
 
 
 def test_train_command_refuses_an_arm_of_another_dof(data_file, tmp_path):

@@ -52,11 +52,20 @@ def test_train_hnn_end_to_end_and_resume(tmp_path):
     args = ["train", "hnn", "--data", str(data), "--out", str(out), "--preset", "tiny"]
     r = run_hamcheck(*args, "--epochs", "2", "--no-progress", "--arm", "2dof")
     assert r.returncode == 0, r.stderr
+    # The line ends with the run's throughput: epochs/s, optimiser steps/s, states/s, FLOP/s.
+    line = r.stdout.strip().splitlines()[0]
+    for part in (" epochs/s, ", " steps/s, ", " states/s, ", " GFLOP/s (", "% of matmul)"):
+        assert part in line, line
     report = json.loads((tmp_path / "hnn.accuracy.json").read_text())
     assert report["arm"]["name"] == "2dof" and report["arm"]["sha256"] == arm.sha256
     assert report["epochs"] == 2 and "vector_field_r2" in report
     assert report["reference"] == "PinocchioHamiltonian"
     assert report["vs_reference"]["rel_err_dH_dq"] > 0
+    throughput = report["throughput"]
+    assert throughput["epochs"] == 2 and throughput["flop_per_s"] > 0
+    from hamcheck.nn.checkpoint import load_checkpoint
+
+    assert load_checkpoint(out).config["training"]["throughput"] == throughput
     r = run_hamcheck(*args, "--epochs", "3", "--resume", "--no-progress", "--arm", "2dof")
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "hnn.accuracy.json").read_text())["epochs"] == 3

@@ -37,6 +37,7 @@ def _without_shipped_checkpoints(no_shipped_checkpoints):
         (["bench", "latency", "--batches", ""], "--batches is empty (''): give integers"),
         (["bench", "latency", "--lengths", "9:1:1"], "--lengths '9:1:1' gives no values"),
         (["bench", "latency", "--methods", ""], "--methods is empty (''): give names"),
+        (["bench", "train", "--kinds", ""], "--kinds is empty (''): give names"),
     ],
 )
 def test_an_explicitly_empty_list_is_an_error_not_the_defaults(tmp_path, args, message):

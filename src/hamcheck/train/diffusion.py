@@ -44,7 +44,7 @@ from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
-from hamcheck.train.throughput import StepLog, reference, summarise
+from hamcheck.train.throughput import StepLog, describe, reference, summarise
 
 
 @dataclass
@@ -579,8 +579,6 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
 
 
 def summary(result: TrainResult) -> str:
-    from hamcheck.train.throughput import describe
-
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     return (
         f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "

@@ -20,7 +20,6 @@ import hashlib
 import math
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -270,7 +269,6 @@ def train_hnn(
     stop_after: int | None = None,
     flops: bool = True,
     matmul_reference: bool = True,
-    on_step: Callable[[int], None] | None = None,
 ) -> TrainResult:
     """Train (or, with ``resume``, continue training) an HNN on ``traj``.
 
@@ -283,7 +281,7 @@ def train_hnn(
     The config's ``training.throughput`` is this call's (:mod:`hamcheck.train.throughput`):
     ``flops`` counts the FLOPs of a step (once per batch size, after the loop) and
     ``matmul_reference`` times the float32 matmul it is compared with; neither changes the
-    training. ``on_step(step)`` is called after every optimiser step.
+    training.
     """
     dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
     dof = traj.dof
@@ -397,8 +395,6 @@ def train_hnn(
                 running += loss.item() * idx.numel()
                 step += 1
                 log.add(time.perf_counter() - t_step, idx.numel())
-                if on_step is not None:
-                    on_step(step)
             model.eval()
             val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
             seconds += time.perf_counter() - t0

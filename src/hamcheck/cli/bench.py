@@ -110,15 +110,30 @@ def bench_oracle(n, length, as_json):
 @click.option("--depth", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--dtype", type=click.Choice(["float32", "float64"]), default="float32")
 @click.option("--skip-torch", is_flag=True, help="Only the Pinocchio oracle.")
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count the torch MLP call's FLOPs (FlopCounterMode) on one extra untimed call.",
+)
+@click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
-def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, as_json):
+def bench_metrics(
+    n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, flops, matmul_n, as_json
+):
     """Robust HamRes on N x LENGTH states: vectorised vs per-trajectory and per-state loops."""
     from hamcheck.bench.metrics import run
 
     backends = ("pinocchio",) if skip_torch else ("pinocchio", "torch_mlp")
     res = run(
         n=n, length=length, arm=arm, repeat=repeat, per_state=per_state, width=width,
-        depth=depth, dtype=dtype, backends=backends,
+        depth=depth, dtype=dtype, backends=backends, flops=flops, matmul_n=matmul_n,
     )  # fmt: skip
     rows = []
     for name in backends:
@@ -132,6 +147,18 @@ def bench_metrics(n, length, arm, repeat, per_state, width, depth, dtype, skip_t
                 f"(on {r['per_state_loop_trajectories']} traj)",
             )
         )
+        efficiency = f"{r['vectorised_states_per_s']:,.0f} states/s vectorised"
+        if r.get("flop_per_s") is not None:
+            efficiency += (
+                f", {r['flop_per_s'] / 1e9:.3f} GFLOP/s ({r['fraction_of_matmul']:.2%} of matmul)"
+            )
+        elif name == "pinocchio":
+            efficiency += " (C++ and numpy: no torch FLOPs to count)"
+        rows.append((f"{name} efficiency", efficiency))
+    if "matmul_reference" in res:
+        ref = res["matmul_reference"]
+        rows.append((f"matmul n={ref['n']} threads={ref['threads']}",
+                     f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s"))  # fmt: skip
     _emit(res, as_json, rows)
 
 
@@ -202,5 +229,67 @@ def bench_latency(
     rows += [
         (f"snis/rollout T={c['length']} B={c['batch']}", f"{c['ratio']:.2f}x")
         for c in res["snis_vs_rollout"]
+    ]
+    _emit(res, as_json, rows)
+
+
+@bench.command("train")
+@click.option("--kinds", default="hnn,dpf,transformer", show_default=True, help="Comma list.")
+@click.option("--preset", default="cpu", show_default=True, help="Training recipe of each kind.")
+@click.option(
+    "--steps", type=click.IntRange(min=1), default=20, show_default=True, help="Timed steps."
+)
+@click.option(
+    "--warmup", type=click.IntRange(min=0), default=2, show_default=True, help="Untimed steps."
+)
+@click.option("--length", type=click.IntRange(min=3), default=1000, show_default=True,
+              help="Rows per synthetic trajectory (the Transformer's at least its preset's).")  # fmt: skip
+@click.option("--dof", type=click.IntRange(min=1), default=2, show_default=True)
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads.")
+@click.option(
+    "--flops/--no-flops",
+    default=True,
+    show_default=True,
+    help="Count the steps' FLOPs (FlopCounterMode) after the timed loop.",
+)
+@click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmul_n, as_json):
+    """Training steps/s, samples/s and FLOP/s of the HNN, DPF and Transformer recipes."""
+    from hamcheck.parsing import parse_name_list
+
+    kinds = parse_name_list(kinds, "--kinds", "hnn,dpf")  # before torch is imported
+    from hamcheck.bench.train import run
+
+    res = run(
+        kinds, preset, steps, warmup, length, dof, threads, flops=flops, matmul_n=matmul_n,
+        progress=not as_json,
+    )  # fmt: skip
+
+    def cell(r: dict) -> str:
+        text = f"{r['steps_per_s']:,.2f} steps/s, {r['samples_per_s']:,.0f} {r['samples']}/s"
+        if r["flop_per_s"] is not None:
+            text += (
+                f", {r['flops_per_step'] / 1e9:.3f} GFLOP/step, "
+                f"{r['flop_per_s'] / 1e9:.3f} GFLOP/s ({r['fraction_of_matmul']:.2%} of matmul)"
+            )
+        return text
+
+    ref = res["matmul_reference"]
+    rows = [
+        (
+            f"matmul n={ref['n']} threads={ref['threads']}",
+            f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
+            f"after {ref['flop_per_s_after'] / 1e9:.2f})",
+        )
+    ]
+    rows += [
+        (f"{r['kind']} ({r['preset']}, batch {r['batch_size']})", cell(r)) for r in res["rows"]
     ]
     _emit(res, as_json, rows)

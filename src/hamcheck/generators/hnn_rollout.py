@@ -17,6 +17,16 @@ treats τ as the linear interpolant of its samples; ``hold="zoh"`` holds τ_i ov
 
 States are accumulated in float64 whatever the model's dtype (the model sees its own dtype),
 so the first state is exactly (q0, p0) and round-off does not build up in the sum.
+
+Gradients (``backend``): for a :class:`~hamcheck.nn.hnn.SeparableHNN` (or an
+:class:`~hamcheck.nn.hnn.HNNHamiltonian` over one) with the "mlp" or "quadratic" kinetic form,
+``"auto"`` runs the fused loops of :mod:`hamcheck.nn.hnn_fused`: ∂H/∂q, ∂H/∂p by the
+networks' analytic backward, every buffer allocated before the loop, the states written in
+place into the [N, T, d] output, under ``torch.inference_mode()``, compiled by TorchScript
+where available. They do the step functions' arithmetic in the same order, so the
+trajectories are bit-for-bit those of ``backend="autograd"`` (the reference:
+:func:`hamiltonian_grad` and the step functions below, for any torch H). docs/hnn.md,
+"hnn-rollout", has the per-step times.
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ import torch
 from hamcheck.errors import InputError
 from hamcheck.generators.base import check_sample, guidance_name
 from hamcheck.nn.hnn import as_torch_energy, hamiltonian_grad
+from hamcheck.nn.hnn_fused import fused_model, fused_rollout_rows
 from hamcheck.types import SampleRequest, Trajectories
 
 Step = Callable[..., tuple[torch.Tensor, torch.Tensor]]
@@ -77,6 +88,16 @@ INTEGRATORS: dict[str, Step] = {
 
 
 HOLDS = ("zoh", "linear")
+BACKENDS = ("auto", "fused", "fused-eager", "autograd")
+
+
+def fused_applies(hamiltonian: Any, q0: torch.Tensor, p0: torch.Tensor, tau: torch.Tensor) -> bool:
+    """Whether ``rollout(..., backend="auto")`` takes the fused path for these inputs: an HNN
+    that :func:`~hamcheck.nn.hnn_fused.fused_model` accepts, q0, p0, tau of one float dtype
+    (the reference's type promotion is then the fused loops'), none of them requiring grad."""
+    same = q0.dtype == p0.dtype == tau.dtype and q0.dtype.is_floating_point
+    no_grad = not (q0.requires_grad or p0.requires_grad or tau.requires_grad)
+    return same and no_grad and fused_model(hamiltonian) is not None
 
 
 def rollout(
@@ -87,12 +108,19 @@ def rollout(
     dt: float,
     integrator: str = "symplectic-euler",
     hold: str = "zoh",
+    backend: str = "auto",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """q, p [N, T, d] from q0, p0 [N, d] under tau [N, T, d] (sampled at the rows).
 
     ``hold="zoh"``: τ_i drives step i → i+1 (eq. 12's convention). ``hold="linear"``: τ is
     the linear interpolant of the samples, as ``hamcheck.data.simulate`` applies it by
     default; each integrator then evaluates it at its own stage times.
+
+    ``backend``: "autograd" (the reference, any torch H); "fused" (an HNN's analytic
+    gradient on preallocated buffers, the loops compiled by TorchScript where it is
+    available; an error where the fused path does not apply); "fused-eager" (the same loops
+    run by Python); "auto" (the default: "fused" where :func:`fused_applies`, else
+    "autograd"). All give the same trajectories, bit for bit.
     """
     if integrator not in INTEGRATORS:
         raise InputError(
@@ -100,6 +128,21 @@ def rollout(
         )
     if hold not in HOLDS:
         raise InputError(f"unknown torque hold {hold!r}; choose one of {', '.join(HOLDS)}")
+    if backend not in BACKENDS:
+        raise InputError(
+            f"unknown rollout backend {backend!r}; choose one of {', '.join(BACKENDS)}"
+        )
+    if backend != "autograd":
+        if fused_applies(hamiltonian, q0, p0, tau):
+            route = "eager" if backend == "fused-eager" else "torchscript"
+            model = fused_model(hamiltonian)
+            return _fused_rollout(model, q0, p0, tau, dt, integrator, hold, route)
+        if backend != "auto":
+            raise InputError(
+                f"backend={backend!r} needs a SeparableHNN (kinetic 'mlp' or 'quadratic') "
+                "and q0, p0, tau of one float dtype, not requiring grad; use backend='auto' "
+                "or 'autograd'"
+            )
     step = INTEGRATORS[integrator]
     energy = as_torch_energy(hamiltonian)
     n, length = tau.shape[:2]
@@ -112,6 +155,25 @@ def rollout(
         q, p = step(energy, q, p, tau[:, i], tau_b, dt)
         q, p = q.detach(), p.detach()  # no graph across steps: memory stays O(N d)
         qs[:, i + 1], ps[:, i + 1] = q, p
+    return qs, ps
+
+
+def _fused_rollout(model, q0, p0, tau, dt, integrator, hold, route="torchscript"):
+    """The fused loops (hamcheck.nn.hnn_fused): the step functions' arithmetic, op for op."""
+    n, length = tau.shape[:2]
+    qs = torch.empty((n, length, q0.shape[1]), dtype=q0.dtype, device=q0.device)
+    ps = torch.empty_like(qs)
+    qs[:, 0], ps[:, 0] = q0, p0
+    if length < 2:
+        return qs, ps
+    # Row views made once, outside inference mode (the outputs stay ordinary tensors).
+    q_rows, p_rows, tau_rows = list(qs.unbind(1)), list(ps.unbind(1)), list(tau.unbind(1))
+    tau_b = tau_rows[1:] if hold == "linear" else tau_rows[:-1]
+    with torch.inference_mode():
+        # the steps' tau_mid = 0.5 * (tau_a + tau_b), for all steps at once (same arithmetic)
+        b = tau[:, 1:] if hold == "linear" else tau[:, :-1]
+        mids = list((0.5 * (tau[:, :-1] + b)).unbind(1)) if integrator != "leapfrog" else []
+        fused_rollout_rows(model, integrator, q_rows, p_rows, tau_rows[:-1], mids, tau_b, dt, route)
     return qs, ps
 
 

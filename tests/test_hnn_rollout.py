@@ -1,4 +1,5 @@
-"""hnn-rollout: shapes, exact first state, determinism, energy behaviour per integrator."""
+"""hnn-rollout: shapes, exact first state, determinism, energy behaviour per integrator; the
+fused path (analytic HNN gradient, TorchScript or Python) against the autograd reference."""
 
 from types import SimpleNamespace
 
@@ -8,8 +9,14 @@ import torch
 
 from hamcheck.errors import InputError
 from hamcheck.generators.base import Generator, check_sample
-from hamcheck.generators.hnn_rollout import HNNRollout, rollout
-from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
+from hamcheck.generators.hnn_rollout import (
+    HOLDS,
+    INTEGRATORS,
+    HNNRollout,
+    fused_applies,
+    rollout,
+)
+from hamcheck.nn.hnn import HNNArchitecture, HNNHamiltonian, SeparableHNN, hamiltonian_grad
 from hamcheck.train.hnn import train_hnn
 from hamcheck.train.presets import get_preset
 from hamcheck.types import SampleRequest
@@ -200,3 +207,150 @@ def test_registered_as_a_builtin_generator():
     from hamcheck import registry
 
     assert registry.get("generators", "hnn-rollout") is HNNRollout
+
+
+# -- the fused path (hamcheck.nn.hnn_fused) against the autograd reference ----------------------
+
+
+def _hnn(kinetic="mlp", dof=2, dtype=torch.float32, seed=0, width=16, depth=2):
+    # Non-trivial normalisation and energy scale, so every term of the gradient is exercised.
+    torch.manual_seed(seed)
+    arch = HNNArchitecture(dof=dof, width=width, depth=depth, kinetic=kinetic)
+    model = SeparableHNN(arch).to(dtype).eval()
+    with torch.no_grad():
+        model.q_mean.uniform_(-0.2, 0.2)
+        model.q_std.uniform_(0.5, 2.0)
+        model.p_mean.uniform_(-0.2, 0.2)
+        model.p_std.uniform_(0.5, 2.0)
+        model.energy_scale.fill_(3.7)
+    return model
+
+
+def _states(n, dof, seed=0, length=20):
+    g = torch.Generator().manual_seed(seed)
+    q0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
+    p0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
+    tau = 0.5 * torch.randn(n, length, dof, generator=g, dtype=torch.float64)
+    return q0, p0, tau
+
+
+@pytest.mark.parametrize("route", ["torchscript", "eager"])
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize(
+    "kinetic,dof", [("mlp", 2), ("mlp", 3), ("quadratic", 2), ("quadratic", 3)]
+)
+def test_fused_gradient_equals_autograd(kinetic, dof, dtype, route):
+    # The same ATen kernels in the same order as autograd's backward: equal bit for bit, which
+    # is stronger than the 1e-12 (float64) one would otherwise allow for a reordered sum.
+    from hamcheck.nn.hnn_fused import fused_grad
+
+    model = _hnn(kinetic, dof, dtype, seed=dof, depth=3)
+    for n in (1, 7):
+        q, p, _ = _states(n, dof, seed=n)
+        q, p = 2 * q, 2 * p  # pre-activations of both signs, both branches of celu'
+        ref_q, ref_p = hamiltonian_grad(model, q, p)
+        got_q, got_p = fused_grad(model, q, p, route=route)
+        assert got_q.dtype == dtype and not got_q.is_inference()
+        assert torch.equal(got_q, ref_q) and torch.equal(got_p, ref_p)
+        if dtype == torch.float64:
+            torch.testing.assert_close(got_q, ref_q, rtol=1e-12, atol=0)
+            torch.testing.assert_close(got_p, ref_p, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("n", [1, 5])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("kinetic", ["mlp", "quadratic"])
+@pytest.mark.parametrize("integrator", ["symplectic-euler", "leapfrog", "rk4"])
+def test_fused_rollout_is_the_autograd_rollout(integrator, kinetic, dtype, n):
+    # float32 models (as trained) with float64 states, and the model cast to double: the fused
+    # loops repeat the step functions' arithmetic op for op, so the trajectories are identical.
+    model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2, dtype, seed=n)
+    q0, p0, tau = _states(n, model.arch.dof, seed=7)
+    for hold in HOLDS:
+        ref = rollout(model, q0, p0, tau, 0.05, integrator, hold, backend="autograd")
+        for backend in ("auto", "fused", "fused-eager"):
+            q, p = rollout(model, q0, p0, tau, 0.05, integrator, hold, backend=backend)
+            assert torch.equal(q, ref[0]) and torch.equal(p, ref[1]), (backend, hold)
+    assert (ref[0][:, -1] != q0).all()  # it moved
+
+
+def test_fused_rollout_states_narrower_than_the_model():
+    # float32 states under a float64 model: the step functions' .to(float32) is a rounding, and
+    # the fused loops copy into float32 buffers to repeat it.
+    model = _hnn("mlp", 2, torch.float64)
+    q0, p0, tau = (x.float() for x in _states(3, 2))
+    for integrator in INTEGRATORS:
+        ref = rollout(model, q0, p0, tau, 0.05, integrator, backend="autograd")
+        got = rollout(model, q0, p0, tau, 0.05, integrator, backend="fused")
+        assert got[0].dtype == torch.float32
+        assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+
+
+def test_generator_takes_the_fused_path_with_the_same_trajectories():
+    model = _hnn("mlp", 2, torch.float32)
+    req = _request(n=3, length=15)
+    for integrator in INTEGRATORS:
+        out = HNNRollout.load(ARM2, hamiltonian=model, integrator=integrator).sample(req, None)
+        q0, p0, tau = (torch.from_numpy(x) for x in (req.q0, req.p0, req.tau))
+        ref = rollout(model, q0, p0, tau, req.dt, integrator, "linear", backend="autograd")
+        assert np.array_equal(out.q, ref[0].numpy()) and np.array_equal(out.p, ref[1].numpy())
+        via_adapter = rollout(HNNHamiltonian(model), q0, p0, tau, req.dt, integrator, "linear")
+        assert torch.equal(via_adapter[0], ref[0])
+
+
+def test_backend_choice_and_fallbacks():
+    q0, p0, tau = _states(2, 2)
+    assert fused_applies(_hnn("mlp"), q0, p0, tau)
+    assert fused_applies(_hnn("quadratic"), q0, p0, tau)
+    assert fused_applies(HNNHamiltonian(_hnn("mlp")), q0, p0, tau)
+    assert not fused_applies(_hnn("mass"), q0, p0, tau)  # no fused solve: autograd
+    assert not fused_applies(Oscillator(dof=2), q0, p0, tau)  # any torch H: autograd
+    assert not fused_applies(_hnn("mlp"), q0.float(), p0, tau)  # mixed dtypes: autograd
+    assert not fused_applies(_hnn("mlp"), q0.requires_grad_(True), p0, tau)
+    q0 = q0.detach()
+    # "auto" falls back and still integrates; "fused" says why it cannot
+    mass = _hnn("mass")
+    a = rollout(mass, q0, p0, tau, 0.05)
+    b = rollout(mass, q0, p0, tau, 0.05, backend="autograd")
+    assert torch.equal(a[0], b[0])
+    with pytest.raises(InputError, match="needs a SeparableHNN"):
+        rollout(Oscillator(dof=2), q0, p0, tau, 0.05, backend="fused")
+    with pytest.raises(InputError, match="unknown rollout backend"):
+        rollout(mass, q0, p0, tau, 0.05, backend="jit")
+
+
+def test_fused_rollout_outputs_are_ordinary_tensors_and_length_one_works():
+    model = _hnn("mlp")
+    q0, p0, tau = _states(2, 2)
+    q, p = rollout(model, q0, p0, tau, 0.05)
+    assert not q.is_inference() and not p.is_inference()
+    hamiltonian_grad(model, q[:, -1], p[:, -1])  # usable by autograd afterwards
+    q1, p1 = rollout(model, q0, p0, tau[:, :1], 0.05)
+    assert q1.shape == (2, 1, 2) and torch.equal(q1[:, 0], q0) and torch.equal(p1[:, 0], p0)
+    with torch.inference_mode():  # the fused path also runs inside inference mode
+        qi, _ = rollout(model, q0, p0, tau, 0.05)
+    assert torch.equal(qi, q)
+
+
+@pytest.mark.skipif(not hasattr(torch.jit, "script"), reason="this torch has no TorchScript")
+def test_the_torchscript_route_compiles_here():
+    # Where TorchScript exists the fast route must not fall back to Python silently.
+    from hamcheck.nn.hnn_fused import available_route
+
+    assert available_route() == "torchscript"
+
+
+def test_a_failing_torchscript_falls_back_to_the_same_code_in_python(monkeypatch):
+    from hamcheck.nn import hnn_fused
+
+    def broken(fn):
+        raise RuntimeError("no TorchScript here")
+
+    monkeypatch.setattr(hnn_fused, "_SCRIPTED", {})  # forget the compiled functions
+    monkeypatch.setattr(torch.jit, "script", broken)
+    assert hnn_fused.available_route() == "eager"
+    model = _hnn("quadratic", 3)
+    q0, p0, tau = _states(2, 3)
+    ref = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="autograd")
+    got = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="fused")
+    assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])

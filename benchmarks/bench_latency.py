@@ -2,29 +2,46 @@
 
     python benchmarks/bench_latency.py [--checkpoint hnn.pt | --preset cpu] [--length 1000]
         [--batches 1,4,16,64,256] [--integrator symplectic-euler] [--repeats 3]
+        [--backend auto] [--kinetic mlp] [--dof 2] [--per-step-length 200 | --no-per-step]
         [--device cpu] [--threads N] [--out latency.json]
 
 Without a checkpoint, a freshly initialised HNN of the preset's architecture is timed
 (latency depends on the architecture, not on the weights). One warm-up rollout runs before
-timing, as in the paper ("only start to record ... when running is stable"). Prints JSON.
+timing, as in the paper ("only start to record ... when running is stable"). ``rows`` time
+``rollout(..., backend=--backend)`` (the default "auto": the fused path for an HNN).
+
+``per_step``: the per-step cost at batch 1, where it is all overhead (Python, dispatch,
+autograd), for the autograd reference and the fused path (its TorchScript route and the same
+code run by Python), every integrator, measured in the same run (interleaved, best of
+``--per-step-repeats``), with the ratios, the FLOPs counted per step
+(``torch.utils.flop_counter``: matmuls only) and the FLOP/s they reach against a dense
+float32 matmul timed in the same run at the same threads. The load average at the start and
+the end is recorded: the ratios carry over between machines, the absolute times only between
+equally loaded ones. Prints JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hamcheck.generators.hnn_rollout import rollout
+from hamcheck.bench.timing import FLOP_COUNTER, count_flops, matmul_reference
+from hamcheck.generators.hnn_rollout import BACKENDS, INTEGRATORS, fused_applies, rollout
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, load_hnn
+from hamcheck.nn.hnn_fused import available_route
 from hamcheck.train.presets import get_preset
+
+PER_STEP_BACKENDS = ("autograd", "fused", "fused-eager")
 
 
 def _model(args) -> tuple[SeparableHNN, str]:
@@ -33,7 +50,8 @@ def _model(args) -> tuple[SeparableHNN, str]:
         return model, f"checkpoint {args.checkpoint}"
     preset = get_preset("hnn", args.preset)
     torch.manual_seed(0)
-    arch = HNNArchitecture(dof=args.dof, width=preset.width, depth=preset.depth)
+    kinetic = args.kinetic or preset.kinetic
+    arch = HNNArchitecture(dof=args.dof, width=preset.width, depth=preset.depth, kinetic=kinetic)
     return SeparableHNN(arch).eval(), f"untrained {args.preset} architecture"
 
 
@@ -42,21 +60,79 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def time_rollout(model, batch, length, integrator, device, repeats) -> list[float]:
+def _inputs(model, batch, length, device):
     dof = model.arch.dof
     g = torch.Generator().manual_seed(batch)
     q0 = torch.rand(batch, dof, generator=g, dtype=torch.float64).to(device) - 0.5
     p0 = torch.rand(batch, dof, generator=g, dtype=torch.float64).to(device) - 0.5
     tau = torch.zeros(batch, length, dof, dtype=torch.float64, device=device)
-    rollout(model, q0, p0, tau[:, : min(length, 20)], 2e-4, integrator)  # warm-up
-    times = []
-    for _ in range(repeats):
-        _sync(device)
-        t0 = time.perf_counter()
-        rollout(model, q0, p0, tau, 2e-4, integrator)
-        _sync(device)
-        times.append(time.perf_counter() - t0)
-    return times
+    return q0, p0, tau
+
+
+def _timed(fn, device) -> float:
+    _sync(device)
+    t0 = time.perf_counter()
+    fn()
+    _sync(device)
+    return time.perf_counter() - t0
+
+
+def time_rollout(model, batch, length, integrator, device, repeats, backend="auto") -> list[float]:
+    q0, p0, tau = _inputs(model, batch, length, device)
+    rollout(model, q0, p0, tau[:, : min(length, 20)], 2e-4, integrator, backend=backend)  # warm-up
+    return [
+        _timed(lambda: rollout(model, q0, p0, tau, 2e-4, integrator, backend=backend), device)
+        for _ in range(repeats)
+    ]
+
+
+def per_step(model, length, repeats, device) -> dict:
+    """ms per step at batch 1 for each backend and integrator, same run, interleaved."""
+    q0, p0, tau = _inputs(model, 1, length, device)
+    reference = matmul_reference(device=device)
+    out: dict = {
+        "batch": 1,
+        "length": length,
+        "repeats": repeats,
+        "fused_route": available_route(),
+        "flop_counter": FLOP_COUNTER,
+        "matmul_reference": reference,
+        "integrators": {},
+    }
+    for integrator in INTEGRATORS:
+        best = {}
+        for backend in PER_STEP_BACKENDS:  # warm-up (and the one-off TorchScript compile)
+            rollout(model, q0, p0, tau[:, :20], 2e-4, integrator, backend=backend)
+            best[backend] = float("inf")
+        for _ in range(repeats):
+            for backend in PER_STEP_BACKENDS:
+                call = partial(rollout, model, q0, p0, tau, 2e-4, integrator, backend=backend)
+                best[backend] = min(best[backend], _timed(call, device))
+        steps = length - 1
+        short = tau[:, :11]  # counting slows the call: 10 steps, never timed
+        row: dict = {"ms_per_step": {b: 1e3 * t / steps for b, t in best.items()}}
+        row["autograd_over_fused"] = best["autograd"] / best["fused"]
+        row["autograd_over_fused_eager"] = best["autograd"] / best["fused-eager"]
+        row["fused_eager_over_fused"] = best["fused-eager"] / best["fused"]
+        row["flops_per_step"] = {}
+        row["flop_per_s"] = {}
+        row["share_of_matmul"] = {}
+        for backend in ("autograd", "fused"):
+            call = partial(rollout, model, q0, p0, short, 2e-4, integrator, backend=backend)
+            flops = count_flops(call) / 10
+            rate = flops / (best[backend] / steps)
+            row["flops_per_step"][backend] = flops
+            row["flop_per_s"][backend] = rate
+            row["share_of_matmul"][backend] = rate / reference["flop_per_s"]
+        out["integrators"][integrator] = row
+        ms = row["ms_per_step"]
+        print(
+            f"per step, batch 1, {integrator}: autograd {ms['autograd']:.4f} ms, fused "
+            f"{ms['fused']:.4f} ms ({out['fused_route']}), fused-eager {ms['fused-eager']:.4f}"
+            f" ms; autograd / fused = {row['autograd_over_fused']:.1f}",
+            file=sys.stderr,
+        )
+    return out
 
 
 def main() -> None:
@@ -68,17 +144,27 @@ def main() -> None:
     ap.add_argument("--batches", default="1,4,16,64,256")
     ap.add_argument("--integrator", default="symplectic-euler")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--backend", default="auto", choices=BACKENDS, help="what the rows time")
+    ap.add_argument("--kinetic", help="kinetic form of the untrained model (default: preset's)")
+    ap.add_argument("--per-step-length", type=int, default=200)
+    ap.add_argument("--per-step-repeats", type=int, default=5)
+    ap.add_argument("--no-per-step", action="store_true", help="skip the batch-1 comparison")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int)
     ap.add_argument("--out")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    load_start = os.getloadavg()
     model, what = _model(args)
     model = model.to(args.device)
+    one = _inputs(model, 1, 2, args.device)
+    fused = args.backend != "autograd" and fused_applies(model, *one)
     rows = []
     for batch in (int(b) for b in args.batches.split(",")):
-        times = time_rollout(model, batch, args.length, args.integrator, args.device, args.repeats)
+        times = time_rollout(
+            model, batch, args.length, args.integrator, args.device, args.repeats, args.backend
+        )
         best = min(times)
         rows.append(
             {
@@ -95,19 +181,26 @@ def main() -> None:
         if args.device.startswith("cuda")
         else platform.processor() or platform.machine()
     )
+    steps = None
+    if not args.no_per_step and fused_applies(model, *one):
+        steps = per_step(model, args.per_step_length, args.per_step_repeats, args.device)
     result = {
         "benchmark": "hnn-rollout latency",
         "model": what,
         "architecture": model.arch.to_dict(),
         "model_dtype": str(model.dtype),
         "integrator": args.integrator,
+        "backend": args.backend,
+        "gradient": (f"fused ({available_route()})" if fused else "autograd"),
         "length": args.length,
         "repeats": args.repeats,
         "device": args.device,
         "device_name": device_name,
         "torch_threads": torch.get_num_threads(),
         "torch": torch.__version__,
+        "load_average": {"start": load_start, "end": os.getloadavg()},
         "rows": rows,
+        "per_step": steps,
     }
     text = json.dumps(result, indent=2)
     if args.out:

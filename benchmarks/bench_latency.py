@@ -2,13 +2,15 @@
 
     python benchmarks/bench_latency.py [--checkpoint hnn.pt | --preset cpu] [--length 1000]
         [--batches 1,4,16,64,256] [--integrator symplectic-euler] [--repeats 3]
-        [--backend auto] [--kinetic mlp] [--dof 2] [--per-step-length 200 | --no-per-step]
+        [--backends auto] [--kinetic mlp] [--dof 2] [--per-step-length 200 | --no-per-step]
         [--device cpu] [--threads N] [--out latency.json]
 
 Without a checkpoint, a freshly initialised HNN of the preset's architecture is timed
 (latency depends on the architecture, not on the weights). One warm-up rollout runs before
 timing, as in the paper ("only start to record ... when running is stable"). ``rows`` time
-``rollout(..., backend=--backend)`` (the default "auto": the fused path for an HNN).
+``rollout(..., backend=B)`` for each B of ``--backends`` (default "auto": the fused path for
+an HNN; "autograd,auto" times the reference too, batch by batch in the same run, and names
+each row's series by its ``method``).
 
 ``per_step``: the per-step cost at batch 1, where it is all overhead (Python, dispatch,
 autograd), for the autograd reference and the fused path (its TorchScript route and the same
@@ -144,7 +146,7 @@ def main() -> None:
     ap.add_argument("--batches", default="1,4,16,64,256")
     ap.add_argument("--integrator", default="symplectic-euler")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--backend", default="auto", choices=BACKENDS, help="what the rows time")
+    ap.add_argument("--backends", default="auto", help=f"what the rows time: {', '.join(BACKENDS)}")
     ap.add_argument("--kinetic", help="kinetic form of the untrained model (default: preset's)")
     ap.add_argument("--per-step-length", type=int, default=200)
     ap.add_argument("--per-step-repeats", type=int, default=5)
@@ -159,30 +161,47 @@ def main() -> None:
     model, what = _model(args)
     model = model.to(args.device)
     one = _inputs(model, 1, 2, args.device)
-    fused = args.backend != "autograd" and fused_applies(model, *one)
+    backends = args.backends.split(",")
+    if not set(backends) <= set(BACKENDS):
+        ap.error(f"--backends: choose from {', '.join(BACKENDS)}")
+    fused = fused_applies(model, *one)
+    gradient = {
+        b: f"fused ({available_route() if b != 'fused-eager' else 'eager'})"
+        if b != "autograd" and fused
+        else "autograd"
+        for b in backends
+    }
     rows = []
     for batch in (int(b) for b in args.batches.split(",")):
-        times = time_rollout(
-            model, batch, args.length, args.integrator, args.device, args.repeats, args.backend
-        )
-        best = min(times)
-        rows.append(
-            {
+        for backend in backends:
+            times = time_rollout(
+                model, batch, args.length, args.integrator, args.device, args.repeats, backend
+            )
+            best = min(times)
+            row = {
                 "batch": batch,
+                "backend": backend,
+                "gradient": gradient[backend],
                 "seconds_best": best,
                 "seconds_all": times,
                 "ms_per_trajectory": 1e3 * best / batch,
+                "ms_per_step": 1e3 * best / (args.length - 1),
                 "steps_per_second": batch * (args.length - 1) / best,
             }
-        )
-        print(f"batch {batch}: {1e3 * best / batch:.2f} ms/trajectory", file=sys.stderr)
+            if len(backends) > 1:  # one series per backend in the latency figure
+                row["method"] = f"hnn-rollout ({gradient[backend]})"
+            rows.append(row)
+            print(
+                f"batch {batch}, {gradient[backend]}: {1e3 * best / batch:.2f} ms/trajectory",
+                file=sys.stderr,
+            )
     device_name = (
         torch.cuda.get_device_name(args.device)
         if args.device.startswith("cuda")
         else platform.processor() or platform.machine()
     )
     steps = None
-    if not args.no_per_step and fused_applies(model, *one):
+    if not args.no_per_step and fused:
         steps = per_step(model, args.per_step_length, args.per_step_repeats, args.device)
     result = {
         "benchmark": "hnn-rollout latency",
@@ -190,8 +209,7 @@ def main() -> None:
         "architecture": model.arch.to_dict(),
         "model_dtype": str(model.dtype),
         "integrator": args.integrator,
-        "backend": args.backend,
-        "gradient": (f"fused ({available_route()})" if fused else "autograd"),
+        "backends": backends,
         "length": args.length,
         "repeats": args.repeats,
         "device": args.device,

@@ -1,6 +1,7 @@
 """hnn-rollout: shapes, exact first state, determinism, energy behaviour per integrator; the
 fused path (analytic HNN gradient, TorchScript or Python) against the autograd reference."""
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -354,3 +355,21 @@ def test_a_failing_torchscript_falls_back_to_the_same_code_in_python(monkeypatch
     ref = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="autograd")
     got = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="fused")
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+
+
+@pytest.mark.slow  # the profiler's first start takes ~2 s
+def test_fused_rollout_allocates_nothing_per_step():
+    # Every tensor is allocated before the loop: rollouts 5 steps longer allocate no more.
+    from torch.profiler import ProfilerActivity, profile
+
+    for kinetic, backend in itertools.product(("mlp", "quadratic"), ("fused", "fused-eager")):
+        model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2)
+        counts = []
+        for length in (3, 8):
+            q0, p0, tau = _states(1, model.arch.dof, length=length)
+            rollout(model, q0, p0, tau, 0.05, backend=backend)  # compiled before profiling
+            with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+                for integrator in INTEGRATORS:
+                    rollout(model, q0, p0, tau, 0.05, integrator, backend=backend)
+            counts.append(sum(e.cpu_memory_usage > 0 for e in prof.events()))
+        assert counts[0] == counts[1], (kinetic, backend, counts)

@@ -2,7 +2,7 @@
 rollout loops built on them.
 
 Autograd rebuilds a graph of a few dozen nodes for every gradient, which at batch 1 costs far
-more than the arithmetic of networks of a few thousand parameters. Here each CELU MLP runs
+more than the arithmetic of networks of some ten thousand parameters. Here each CELU MLP runs
 forward and then its analytic backward to the input, for
 y = W_L celu(W_{L-1} ... celu(W_1 x + b_1) ...) + b_L:
 
@@ -26,7 +26,7 @@ anything else ("mass" needs a triangular solve's backward).
 
 **Two routes, one source.** :func:`_run` and :func:`_grad` (and the class) are written in the
 subset of Python that TorchScript compiles. The "torchscript" route compiles them once per
-process (``torch.jit.script``, about 0.15 s) and runs them unoptimised
+process (``torch.jit.script``, about 0.13 s) and runs them unoptimised
 (``torch.jit.optimized_execution(False)``: no profiling pass, no fusion, the very same ATen
 calls) in TorchScript's interpreter, which dispatches an op for about half the Python
 interpreter's cost: at batch 1 a symplectic-Euler step takes about 0.065 ms there against
@@ -77,6 +77,13 @@ def fused_model(hamiltonian: Any) -> SeparableHNN | None:
     if not (_plain_mlp(net) and _plain_mlp(model.potential)):
         return None
     return model
+
+
+def _scalar(x: float, like: Tensor) -> Tensor:
+    """A Python float as a 0-dim tensor of ``like``'s dtype, rounded as an op on ``like``
+    rounds the number: ops given a Python number wrap it into a new tensor on every call (an
+    allocation per step), and a 0-dim tensor of another dtype is cast on every call."""
+    return torch.full([], x, dtype=like.dtype, device=like.device)
 
 
 class _FusedCore:
@@ -169,11 +176,11 @@ class _FusedCore:
         self.gout_below = self.gout.narrow(1, d, m - d)
         self.gh_top = new([n, k_w[-1].shape[1]])
         self.l_ok = False  # L (and its network's activations) are those of the current q
-        # the step functions' ``.to(state dtype)``: free where the cast is exact (float32 into
-        # float64, or none), as the mixed-dtype ops below then promote exactly; else a copy
-        self.exact = torch.promote_types(state.dtype, q_mean.dtype) == state.dtype
+        # the step functions' ``.to(state dtype)`` of ∂H/∂q, into a buffer: a mixed-dtype op
+        # would cast into a temporary at every step
+        self.same_dtype = state.dtype == q_mean.dtype
         self.gq_s = state.new_empty([n, d])
-        self.gp_s = state.new_empty([n, d])
+        self.eps_t = _scalar(eps, q_mean)
 
     # -- state ------------------------------------------------------------------------------
     def set_q(self, q: Tensor) -> None:
@@ -245,7 +252,7 @@ class _FusedCore:
         h = self._forward(self.zq, self.k_wt, self.k_b, self.k_z, self.k_h)
         torch.addmm(self.k_out_b, h, self.k_out_wt, out=self.out)
         torch._C._nn.softplus(self.out_diag, 1.0, 20.0, out=self.sp)
-        torch.add(self.sp, self.eps, out=self.diag)
+        torch.add(self.sp, self.eps_t, out=self.diag)
         self.lower_flat.index_copy_(1, self.below, self.out_below)
         self.l_ok = True
 
@@ -310,34 +317,24 @@ class _FusedCore:
         self.gq.div_(self.q_std)
         return self.gq, self.gp
 
-    def _state_q(self) -> Tensor:  # ∂H/∂q as the step functions see it: .to(state dtype)
-        if self.exact:
-            return self.grad_q()
-        return self.gq_s.copy_(self.grad_q())
-
-    def _state_p(self) -> Tensor:
-        if self.exact:
-            return self.grad_p()
-        return self.gp_s.copy_(self.grad_p())
-
-    def _state_qp(self) -> tuple[Tensor, Tensor]:
-        gq, gp = self.grad_qp()
-        if self.exact:
-            return gq, gp
-        return self.gq_s.copy_(gq), self.gp_s.copy_(gp)
+    def _as_state(self, gq: Tensor) -> Tensor:  # ∂H/∂q.to(state dtype), as the steps cast it
+        if self.same_dtype:
+            return gq
+        return self.gq_s.copy_(gq)
 
     # -- rollout loops: the step functions of hamcheck.generators.hnn_rollout, op for op ---
     # q_rows, p_rows: the [n, d] rows of the [n, T, d] output, row 0 set; the state set to it.
     def euler(self, q_rows: list[Tensor], p_rows: list[Tensor], mids: list[Tensor], dt: float):
         # p' = p + dt * (tau_mid - dH/dq(q, p));  q' = q + dt * dH/dp(q, p')
         t = torch.empty_like(q_rows[0])
+        dt_t = _scalar(dt, t)
         for i in range(len(q_rows) - 1):
-            torch.sub(mids[i], self._state_q(), out=t)
-            t.mul_(dt)
+            torch.sub(mids[i], self._as_state(self.grad_q()), out=t)
+            t.mul_(dt_t)
             torch.add(p_rows[i], t, out=p_rows[i + 1])
             self.set_p(p_rows[i + 1])
-            t.copy_(self._state_p())  # .to(q.dtype)
-            t.mul_(dt)
+            t.copy_(self.grad_p())  # .to(q.dtype)
+            t.mul_(dt_t)
             torch.add(q_rows[i], t, out=q_rows[i + 1])
             self.set_q(q_rows[i + 1])
 
@@ -350,47 +347,48 @@ class _FusedCore:
         dt: float,
     ):
         # half kick at (q, p), drift at (q, p_half), half kick at (q', p_half)
-        h = 0.5 * dt
         t = torch.empty_like(q_rows[0])
         p_half = torch.empty_like(p_rows[0])
+        h = _scalar(0.5 * dt, t)
+        dt_t = _scalar(dt, t)
         for i in range(len(q_rows) - 1):
-            torch.sub(tau_a[i], self._state_q(), out=t)
+            torch.sub(tau_a[i], self._as_state(self.grad_q()), out=t)
             t.mul_(h)
             torch.add(p_rows[i], t, out=p_half)
             self.set_p(p_half)
-            t.copy_(self._state_p())
-            t.mul_(dt)
+            t.copy_(self.grad_p())
+            t.mul_(dt_t)
             torch.add(q_rows[i], t, out=q_rows[i + 1])
             self.set_q(q_rows[i + 1])
-            torch.sub(tau_b[i], self._state_q(), out=t)
+            torch.sub(tau_b[i], self._as_state(self.grad_q()), out=t)
             t.mul_(h)
             torch.add(p_half, t, out=p_rows[i + 1])
             self.set_p(p_rows[i + 1])
 
     def _rk4_k(self, kq: Tensor, kp: Tensor, tau: Tensor) -> None:
         # k = (dH/dp, tau - dH/dq) at the current state
-        gq, gp = self._state_qp()
-        kq.copy_(gp)
-        torch.sub(tau, gq, out=kp)
+        gq, gp = self.grad_qp()
+        kq.copy_(gp)  # .to(q.dtype)
+        torch.sub(tau, self._as_state(gq), out=kp)
 
     def _rk4_stage(
-        self, kq: Tensor, kp: Tensor, c: float, q: Tensor, p: Tensor, sq: Tensor, sp: Tensor
+        self, kq: Tensor, kp: Tensor, c: Tensor, q: Tensor, p: Tensor, sq: Tensor, sp: Tensor
     ) -> None:
-        # the state (q + c * kq, p + c * kp)
+        # the state (q + c * kq, p + c * kp); c a 0-dim tensor of the step's Python float
         torch.mul(kq, c, out=sq)
         sq.add_(q)
         torch.mul(kp, c, out=sp)
         sp.add_(p)
         self.set_state(sq, sp)
 
-    def _rk4_combine(self, k: list[Tensor], x: Tensor, dt: float, out: Tensor) -> None:
-        # x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), k overwritten
-        k[1].mul_(2)
+    def _rk4_combine(self, k: list[Tensor], x: Tensor, sixth: Tensor, out: Tensor) -> None:
+        # x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), k overwritten (k + k = 2 * k exactly)
+        k[1].add_(k[1])
         k[0].add_(k[1])
-        k[2].mul_(2)
+        k[2].add_(k[2])
         k[0].add_(k[2])
         k[0].add_(k[3])
-        k[0].mul_(dt / 6)
+        k[0].mul_(sixth)
         torch.add(x, k[0], out=out)
 
     def rk4(
@@ -402,8 +400,10 @@ class _FusedCore:
         tau_b: list[Tensor],
         dt: float,
     ):
-        h = 0.5 * dt
         like = q_rows[0]
+        h = _scalar(0.5 * dt, like)
+        dt_t = _scalar(dt, like)
+        sixth = _scalar(dt / 6, like)
         kq = [torch.empty_like(like) for _ in range(4)]  # k_j[0] = dH/dp
         kp = [torch.empty_like(like) for _ in range(4)]  # k_j[1] = tau - dH/dq
         sq = torch.empty_like(like)  # a stage's state
@@ -416,10 +416,10 @@ class _FusedCore:
             self._rk4_k(kq[1], kp[1], mids[i])
             self._rk4_stage(kq[1], kp[1], h, q, p, sq, sp)
             self._rk4_k(kq[2], kp[2], mids[i])
-            self._rk4_stage(kq[2], kp[2], dt, q, p, sq, sp)
+            self._rk4_stage(kq[2], kp[2], dt_t, q, p, sq, sp)
             self._rk4_k(kq[3], kp[3], tau_b[i])
-            self._rk4_combine(kq, q, dt, q_rows[i + 1])
-            self._rk4_combine(kp, p, dt, p_rows[i + 1])
+            self._rk4_combine(kq, q, sixth, q_rows[i + 1])
+            self._rk4_combine(kp, p, sixth, p_rows[i + 1])
             self.set_state(q_rows[i + 1], p_rows[i + 1])
 
 

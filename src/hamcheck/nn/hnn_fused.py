@@ -110,10 +110,7 @@ class _FusedCore:
         q_mean = norm[0]
         d = q_mean.shape[0]
         m = d * (d + 1) // 2
-        self.n = n
-        self.d = d
         self.quadratic = quadratic
-        self.eps = eps
         self.q_mean = q_mean
         self.q_std = norm[1]
         self.p_mean = norm[2]

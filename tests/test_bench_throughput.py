@@ -156,3 +156,18 @@ def test_cli_shows_and_prints_the_new_fields():
     data = json.loads(res.output)
     assert data["matmul_reference"]["n"] == 32 and data["matmul_reference"]["threads"] == 1
     assert all(_finite_positive(r["fraction_of_matmul"]) for r in data["rows"])
+
+
+def test_cpu_attention_is_counted_like_its_two_matmuls():
+    """torch's registry has no formula for the CPU flash-attention op SDPA uses on CPU; the
+    counter's own SDPA formula is added, and agrees with an explicit q kᵀ, softmax, @ v."""
+    gen = torch.Generator().manual_seed(0)
+    q = torch.randn(2, 4, 10, 16, generator=gen)
+    k = torch.randn(2, 4, 7, 16, generator=gen)
+    v = torch.randn(2, 4, 7, 8, generator=gen)
+    sdpa = torch.nn.functional.scaled_dot_product_attention
+    explicit = count_flops(lambda: torch.softmax(q @ k.transpose(-1, -2) / 4, -1) @ v)
+    assert explicit == 2 * 2 * 4 * 10 * 7 * (16 + 8)
+    assert count_flops(lambda: sdpa(q, k, v)) == explicit
+    leaf = q.clone().requires_grad_(True)
+    assert count_flops(lambda: torch.autograd.grad(sdpa(leaf, k, v).sum(), leaf)) > explicit

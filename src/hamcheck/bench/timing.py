@@ -31,16 +31,48 @@ def machine() -> dict[str, Any]:
 FLOP_COUNTER = "torch.utils.flop_counter (matmul, conv, attention; elementwise ops not counted)"
 
 
+def _cpu_attention_formulas() -> dict[Any, Any]:
+    """Formulas for the CPU flash-attention ops, which ``FlopCounterMode`` has none for.
+
+    ``scaled_dot_product_attention`` on CPU dispatches to
+    ``aten._scaled_dot_product_flash_attention_for_cpu``, which torch's registry (2.13) lacks,
+    so without these every attention of a CPU run counts as 0 FLOPs. The counts are torch's
+    own formulas for the other SDPA backends (``sdpa_flop_count``: 2·B·H·Nq·Nk·(Dqk + Dv),
+    the two batched matmuls), the same as an explicit ``q @ kᵀ``, ``softmax``, ``@ v`` counts.
+    """
+    import torch
+    from torch.utils import flop_counter
+
+    aten = torch.ops.aten
+    formulas: dict[Any, Any] = {}
+    forward = getattr(aten, "_scaled_dot_product_flash_attention_for_cpu", None)
+    if forward is not None and forward not in flop_counter.flop_registry:
+
+        def sdpa_cpu(query, key, value, *args: Any, out_shape: Any = None, **kw: Any) -> int:
+            return flop_counter.sdpa_flop_count(query, key, value)
+
+        formulas[forward] = sdpa_cpu
+    backward = getattr(aten, "_scaled_dot_product_flash_attention_for_cpu_backward", None)
+    if backward is not None and backward not in flop_counter.flop_registry:
+
+        def sdpa_cpu_backward(grad_out, query, key, value, *args: Any, **kw: Any) -> int:
+            return flop_counter.sdpa_backward_flop_count(grad_out, query, key, value)
+
+        formulas[backward] = sdpa_cpu_backward
+    return formulas
+
+
 def count_flops(fn: Callable[[], Any]) -> int:
     """Floating-point operations of one ``fn()`` call, counted by ``FlopCounterMode``.
 
     Only the ops the counter has formulas for (matmul, conv, attention and their backward
     passes, run inside the call through autograd) are counted; elementwise ops are not, so the
-    figure is a lower bound. Counting slows the call: run it on its own, never timed.
+    figure is a lower bound. CPU attention is counted too (:func:`_cpu_attention_formulas`).
+    Counting slows the call: run it on its own, never timed.
     """
     from torch.utils.flop_counter import FlopCounterMode
 
-    counter = FlopCounterMode(display=False)
+    counter = FlopCounterMode(display=False, custom_mapping=_cpu_attention_formulas())
     if hasattr(counter, "mod_tracker"):
         # The counter's per-module breakdown (torch's ModuleTracker) hooks every module's
         # inputs that require grad, which fails on a no-grad view of a parameter (the DPF's

@@ -16,7 +16,7 @@ exactly on the result, so each sample starts at (q0, p0) to the last bit.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -52,14 +52,35 @@ class Observed:
     index: torch.Tensor
     values: torch.Tensor
     noise: torch.Tensor
+    # values and noise repeated r times (SNIS candidates), made once per r; treat the three
+    # fields as read-only once imposing started.
+    _repeated: dict[int, tuple[torch.Tensor, torch.Tensor]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    _prefix: bool | None = field(default=None, init=False, repr=False, compare=False)
+
+    def repeated(self, reps: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(values, noise) for r·B rows: each trajectory's r times in a row."""
+        if reps == 1:
+            return self.values, self.noise
+        if reps not in self._repeated:
+            self._repeated[reps] = (
+                self.values.repeat_interleave(reps, 0),
+                self.noise.repeat_interleave(reps, 0),
+            )
+        return self._repeated[reps]
 
     def impose(self, x: torch.Tensor, ab: float) -> torch.Tensor:
         """x [r·B, N, S] with the observed rows at noise level ᾱ = ``ab`` (1 = clean)."""
-        reps = x.shape[0] // self.values.shape[0]
-        values = self.values.repeat_interleave(reps, 0) if reps > 1 else self.values
-        noise = self.noise.repeat_interleave(reps, 0) if reps > 1 else self.noise
+        values, noise = self.repeated(x.shape[0] // self.values.shape[0])
+        known = (ab**0.5) * values + ((1 - ab) ** 0.5) * noise
+        if self._prefix is None:  # rows 0..n-1, as the generators observe them
+            first = torch.arange(self.index.numel(), device=self.index.device)
+            self._prefix = torch.equal(self.index.reshape(-1).to(first.dtype), first)
+        if self._prefix and known.dtype == x.dtype:
+            return torch.cat([known, x[:, known.shape[1] :]], dim=1)  # the same values, one op
         x = x.clone()
-        x[:, self.index] = (ab**0.5) * values + ((1 - ab) ** 0.5) * noise
+        x[:, self.index] = known
         return x
 
 
@@ -139,6 +160,8 @@ class DDIMSampler:
         self.eta = float(eta)
         self.clip = clip
         self.timesteps = ddim_timesteps(schedule.steps, self.steps)
+        # ᾱ_k as Python floats (exactly float(schedule.ab(k))), read several times a step.
+        self._alpha_bar = [float(a) for a in schedule.alpha_bar.tolist()]
         # Set for the duration of one ``sample`` call, for guidance to use.
         self.observed: Observed | None = None
         self.noise_generator: torch.Generator | None = None
@@ -151,7 +174,8 @@ class DDIMSampler:
         return {"steps": self.steps, "eta": self.eta, "clip": clip, "smooth": self.smooth}
 
     def ab(self, k: int) -> float:
-        return float(self.schedule.ab(k))
+        """ᾱ_k; k = -1 is the clean target of the last step (ᾱ = 1)."""
+        return self._alpha_bar[k] if k >= 0 else 1.0
 
     # -- the pieces of one step, used by the loop and by guidance -------------------------
 

@@ -147,8 +147,10 @@ def test_observed_prefix_is_kept_exactly(dpf_path, transformer_path, data, use_t
         gen.sample(request, None, prefix=(data.q[:3, 1:7], data.p[:3, 1:7]))
 
 
-def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, data):
+@pytest.mark.parametrize("fast", [True, False])
+def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, data, fast):
     gen = DPF.load("2dof", dpf_path)
+    gen.fast = fast  # the sampler's fast path, or the reference path it is tested against
     seen = []
     hook = gen.model.net.register_forward_pre_hook(lambda mod, args: seen.append(args))
     try:
@@ -160,6 +162,9 @@ def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, da
     x, steps, _, _, context = seen[0]
     assert len(seen) == 20 and steps[:, 1:].eq(999).all() and steps[:, 0].eq(0).all()
     assert torch.allclose(x[:, 0], gen.model.states.normalise(s0))
+    if fast:  # the context pairs as indices of the queries: row 0 (clean, step 0) first
+        assert context.dtype == torch.long and context[:, 0].eq(0).all()
+        return
     ctx_states, _, ctx_steps = context
     assert torch.equal(ctx_states[:, 0], x[:, 0]) and ctx_steps[:, 0].eq(0).all()
 

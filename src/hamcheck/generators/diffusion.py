@@ -3,6 +3,16 @@ turning a :class:`SampleRequest` into a DDIM run, and back into :class:`Trajecto
 
 Randomness is a function of ``request.seed`` only: one torch generator for the initial noise
 and the DDIM / SNIS candidate noise, one for the DPF context subsets, one for SNIS choices.
+
+The network is called through :meth:`DiffusionGenerator._fast_denoise` (``fast = True``, the
+default): under ``torch.inference_mode``, with what does not change between DDIM steps
+computed once per run (time encodings, the torque embedding, the initial conditioning, the
+step encodings as a table; :class:`hamcheck.nn.diffusion.SamplingCache`), the DPF's context
+tokens gathered from the query tokens, and the batch split into chunks of about
+``chunk_tokens`` query tokens (the per-trajectory cost of these small networks rises once a
+batch's activations outgrow the CPU's caches: docs/benchmarks.md). It returns the same ε̂,
+bit for bit, as ``fast = False``, which recomputes everything at every step as the network is
+called in training (tests/test_sampler_fast.py).
 """
 
 from __future__ import annotations
@@ -21,6 +31,27 @@ from hamcheck.nn.diffusion_model import DiffusionModel
 from hamcheck.types import SampleRequest, Trajectories
 
 SAMPLER_OPTIONS = {"steps", "eta", "clip", "smooth"}
+
+#: Query tokens per network call when sampling (a batch above it runs in chunks). On the
+#: 2-core machine the DPF's cost per trajectory was lowest at 1600-2400 query tokens per call.
+CHUNK_TOKENS = 2048
+
+
+def chunk_bounds(rows: int, tokens_per_row: int, budget: int) -> list[tuple[int, int]]:
+    """[(start, stop)] splitting ``rows`` trajectories into the fewest chunks of at most
+    ``budget`` tokens (at least one row each), of sizes differing by at most one: no small
+    last chunk, so every matmul of a chunk still has many rows. ``budget`` <= 0: one chunk."""
+    if budget <= 0 or rows * tokens_per_row <= budget:
+        return [(0, rows)]
+    per_chunk = max(1, budget // max(1, tokens_per_row))
+    count = -(-rows // per_chunk)
+    size, extra = divmod(rows, count)
+    bounds, start = [], 0
+    for i in range(count):
+        stop = start + size + (1 if i < extra else 0)
+        bounds.append((start, stop))
+        start = stop
+    return bounds
 
 
 def resolve_guidance(guidance: Any) -> Any:
@@ -79,7 +110,13 @@ class DiffusionGenerator:
         device: str = "cpu",
         checkpoint: Any = None,
         smooth: float = 0.0,
+        fast: bool = True,
+        chunk_tokens: int = CHUNK_TOKENS,
     ) -> None:
+        """``fast``/``chunk_tokens``: how the network is called (module docstring); the
+        samples do not depend on them."""
+        self.fast = bool(fast)
+        self.chunk_tokens = int(chunk_tokens)
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.arm = arm
@@ -158,6 +195,54 @@ class DiffusionGenerator:
                 f"the request has {request.tau.shape[2]}"
             )
 
+    def _fast_denoise(
+        self,
+        b: int,
+        pos: torch.Tensor,
+        tau_n: torch.Tensor,
+        clean_values: torch.Tensor,
+        clean: bool,
+        contexts: list[torch.Tensor] | None,
+    ) -> Any:
+        """The ``denoise(x, k, step)`` of one run: the reference denoiser's ε̂, with the run's
+        constants made once per number of copies r of each trajectory (1, or SNIS's M)."""
+        model, dev, budget = self.model, self.device, self.chunk_tokens
+        n_known = clean_values.shape[1]
+        runs: dict[int, dict[str, Any]] = {}
+
+        def run_for(reps: int) -> dict[str, Any]:
+            if reps not in runs:
+                rep = (lambda a: a.repeat_interleave(reps, 0)) if reps > 1 else (lambda a: a)
+                pos_r, tau_r, clean_r = rep(pos), rep(tau_n), rep(clean_values)
+                runs[reps] = {
+                    "pos": pos_r,
+                    "tau": tau_r,
+                    "clean": clean_r,
+                    "cache": model.prepare(pos_r, tau_r, clean_r[:, :1] if clean else None),
+                    "contexts": None if contexts is None else [rep(c).to(dev) for c in contexts],
+                    "chunks": chunk_bounds(b * reps, pos.shape[1], budget),
+                }
+            return runs[reps]
+
+        def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
+            with torch.inference_mode():
+                run = run_for(x.shape[0] // b)
+                steps = torch.full(x.shape[:2], k, dtype=torch.long, device=dev)
+                if clean:  # the network reads the observed rows clean, as step-0 tokens
+                    x = torch.cat([run["clean"], x[:, n_known:]], dim=1)
+                    steps[:, :n_known] = 0
+                index = None if run["contexts"] is None else run["contexts"][step]
+                pos_r, tau_r, cache = run["pos"], run["tau"], run["cache"]
+                outs = []
+                for lo, hi in run["chunks"]:
+                    ctx = None if index is None else index[lo:hi]
+                    rows = (x[lo:hi], steps[lo:hi], pos_r[lo:hi], tau_r[lo:hi], ctx)
+                    outs.append(model(*rows, cache=cache.rows(lo, hi)))
+                out = outs[0] if len(outs) == 1 else torch.cat(outs)
+                return model.eps(x, out, steps)
+
+        return denoise
+
     def sample(
         self, request: SampleRequest, guidance: Any = None, prefix: Any = None
     ) -> Trajectories:
@@ -201,7 +286,7 @@ class DiffusionGenerator:
         clean_values[:, 0] = model.condition(s_first)
         clean = model.clean_observed
 
-        def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
+        def reference_denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
             reps = x.shape[0] // b
             rep = (lambda a: a.repeat_interleave(reps, 0)) if reps > 1 else (lambda a: a)
             steps = torch.full(x.shape[:2], k, dtype=torch.long, device=dev)
@@ -217,6 +302,10 @@ class DiffusionGenerator:
             with torch.no_grad():
                 return model.eps(x, model(x, steps, rep(pos), rep(tau_n), context), steps)
 
+        if self.fast:
+            denoise = self._fast_denoise(b, pos, tau_n, clean_values, clean, contexts)
+        else:
+            denoise = reference_denoise
         problem = GuidanceProblem(
             unnormalise=lambda z: model.decode(z, s_first, pos[0]),
             tau=tau_phys,

@@ -6,6 +6,8 @@
   the sampler work on normalised states; guidance energies and outputs are physical.
 - :func:`fourier_step_encoding` / :func:`sinusoidal_time_encoding`: the token encodings of
   Table 1 (diffusion step: 64 bands -> R^128; time: 32 bands -> R^64).
+- :class:`SamplingCache` / :func:`step_encoding_table`: what a denoiser reads at every step
+  of one sampling run that does not change between steps, computed once (sampling only).
 
 Indices are 0-based: k ∈ {0, ..., K-1}, ᾱ[k] = Π_{s<=k} (1 - β_s) (the paper's k = 1..K).
 """
@@ -13,6 +15,7 @@ Indices are 0-based: k ∈ {0, ..., K-1}, ᾱ[k] = Π_{s<=k} (1 - β_s) (the pap
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
 
 import torch
 from torch import nn
@@ -138,3 +141,44 @@ def sinusoidal_time_encoding(
     freqs = base ** (-torch.arange(bands, device=position.device, dtype=torch.float32) / bands)
     angles = position.to(torch.float32).unsqueeze(-1) * freqs
     return torch.cat([torch.sin(angles), torch.cos(angles)], dim=-1)
+
+
+def step_encoding_table(
+    bands: int, steps: int, dtype: torch.dtype, device: torch.device | str | None = None
+) -> torch.Tensor:
+    """[K, 2·bands]: :func:`fourier_step_encoding` of every step 0..K-1, in ``dtype``.
+
+    Row k is bit for bit the encoding of a token at step k: the encoding is elementwise in k
+    (sin and cos go through the same vectorised kernels whatever a tensor's size), so looking
+    rows up replaces computing B·N·bands sines and cosines at every DDIM step.
+    """
+    k = torch.arange(steps, device=device)
+    return fourier_step_encoding(k, bands, steps).to(dtype)
+
+
+@dataclass
+class SamplingCache:
+    """The inputs of one sampling run that stay the same at every DDIM step, per trajectory
+    row [B, ...], computed once by the network's ``prepare`` (the DPF's and the Transformer's
+    ``forward(..., cache=...)`` then reuse them instead of recomputing them each step):
+
+    - ``time``: the time encoding of the query positions [B, N, 2·time_bands];
+    - ``tau``: the DPF's torque embedding MLP_τ(τ_{t_{i-1}}) [B, N-1, adaln_dim]; the
+      Transformer's torques in the network's dtype [B, N, dτ];
+    - ``initial``: the initial-conditioning embedding of the clean row-0 token [B, 1, dim]
+      (None: the network has none, or row 0 is not clean and changes between steps);
+    - ``steps``: :func:`step_encoding_table` of the network.
+
+    ``rows(a, b)`` is the cache of trajectories a..b-1 (views), for a batch run in chunks.
+    """
+
+    time: torch.Tensor
+    tau: torch.Tensor
+    initial: torch.Tensor | None
+    steps: torch.Tensor
+
+    def rows(self, start: int, stop: int) -> SamplingCache:
+        def cut(value: torch.Tensor | None, name: str) -> torch.Tensor | None:
+            return value if value is None or name == "steps" else value[start:stop]
+
+        return SamplingCache(**{f.name: cut(getattr(self, f.name), f.name) for f in fields(self)})

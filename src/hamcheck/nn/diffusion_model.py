@@ -33,7 +33,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from hamcheck.nn.diffusion import CosineSchedule, StateNormaliser
+from hamcheck.nn.diffusion import CosineSchedule, SamplingCache, StateNormaliser
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 
@@ -195,9 +195,18 @@ class DiffusionModel(nn.Module):
         """Time positions of rows 0..length-1 at spacing ``dt``, in training steps."""
         return torch.arange(length, device=device, dtype=torch.float32) * (dt / self.dt_train)
 
-    def forward(self, x, k, pos, tau_normalised, context=None) -> torch.Tensor:
-        """The network's raw output (ε̂ or v̂, per ``prediction``) for tokens x at steps k."""
-        return self.net(x, k, pos, tau_normalised, context)
+    def forward(self, x, k, pos, tau_normalised, context=None, cache=None) -> torch.Tensor:
+        """The network's raw output (ε̂ or v̂, per ``prediction``) for tokens x at steps k;
+        ``cache`` (sampling): :meth:`prepare` of these positions and torques."""
+        return self.net(x, k, pos, tau_normalised, context, cache=cache)
+
+    def prepare(
+        self, pos: torch.Tensor, tau_normalised: torch.Tensor, first: torch.Tensor | None = None
+    ) -> SamplingCache:
+        """The network's per-run constants of sampling (:class:`SamplingCache`): every DDIM
+        step reads the same positions pos [B, N] and torques [B, N, dτ]; ``first`` [B, 1, S]
+        is the clean row-0 token when the network reads row 0 clean (``clean_observed``)."""
+        return self.net.prepare(pos, tau_normalised, first)
 
     def target(self, s0: torch.Tensor, eps: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """What the network is trained to output for clean latents s0 [B, N, S] noised with

@@ -20,14 +20,17 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from hamcheck.nn.blocks import AdaLNBlock, Block, mlp
 from hamcheck.nn.diffusion import (
     DEFAULT_STEPS,
+    SamplingCache,
     fourier_step_encoding,
     per_token_steps,
     sinusoidal_time_encoding,
+    step_encoding_table,
 )
 
 
@@ -65,11 +68,14 @@ class CausalConditioning(nn.Module):
         self.first = nn.Parameter(torch.zeros(dim))
         nn.init.normal_(self.first, std=0.02)
 
-    def forward(self, states: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
-        """states [B, N, S] (noisy, in query order), tau [B, N, dτ] -> h [B, N, dim]."""
-        prev = self.fuse(
-            torch.cat([self.embed_tau(tau[:, :-1]), self.embed_state(states[:, :-1])], dim=-1)
-        )
+    def forward(
+        self, states: torch.Tensor, tau: torch.Tensor, embedded_tau: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """states [B, N, S] (noisy, in query order), tau [B, N, dτ] -> h [B, N, dim].
+        ``embedded_tau``: MLP_τ(tau[:, :-1]) computed already (it is the same at every step)."""
+        if embedded_tau is None:
+            embedded_tau = self.embed_tau(tau[:, :-1])
+        prev = self.fuse(torch.cat([embedded_tau, self.embed_state(states[:, :-1])], dim=-1))
         first = self.first.expand(states.shape[0], 1, -1).to(prev.dtype)
         return torch.cat([first, prev], dim=1)
 
@@ -106,30 +112,66 @@ class PerceiverDenoiser(nn.Module):
         time = sinusoidal_time_encoding(pos, c.time_bands).to(states.dtype)
         return torch.cat([states, step, time], dim=-1)
 
+    def prepare(
+        self, pos: torch.Tensor, tau: torch.Tensor, first: torch.Tensor | None = None
+    ) -> SamplingCache:
+        """What :meth:`forward` recomputes at every sampling step for queries at positions
+        pos [B, N] with torques tau [B, N, dτ], computed once (:class:`SamplingCache`).
+        ``first`` [B, 1, S]: the clean row-0 token every step reads, for the initial
+        conditioning (None: row 0 changes between steps, so it is not cached)."""
+        c = self.config
+        dtype = self.embed_query.weight.dtype
+        initial = None
+        if self.initial is not None and first is not None:
+            initial = self.initial(torch.cat([first, tau[:, :1].to(first.dtype)], dim=-1))
+        return SamplingCache(
+            time=sinusoidal_time_encoding(pos, c.time_bands).to(dtype),
+            tau=self.causal.embed_tau(tau[:, :-1]),
+            initial=initial,
+            steps=step_encoding_table(c.step_bands, c.diffusion_steps, dtype, pos.device),
+        )
+
     def forward(
         self,
         x: torch.Tensor,
         k: torch.Tensor,
         pos: torch.Tensor,
         tau: torch.Tensor,
-        context: tuple[torch.Tensor, ...] | None = None,
+        context: tuple[torch.Tensor, ...] | torch.Tensor | None = None,
+        cache: SamplingCache | None = None,
     ) -> torch.Tensor:
         """x [B, N, S] noisy queries, k [B] or per token [B, N], pos [B, N] time positions,
         tau [B, N, dτ]; context = (states [B, Nc, S], pos [B, Nc][, steps [B, Nc]]), noised at
-        the queries' k unless per-token steps are given -> ε̂ [B, N, S]."""
+        the queries' k unless per-token steps are given, or the indices [B, Nc] of the queries
+        that are the context pairs (their tokens are the queries' own, as when sampling)
+        -> ε̂ [B, N, S]. ``cache``: :meth:`prepare` of these pos and tau (sampling)."""
         if context is None:
             raise ValueError("the DPF denoiser needs a context set (at least one pair)")
-        ctx_states, ctx_pos = context[0], context[1]
-        ctx_k = context[2] if len(context) > 2 else k  # per-token steps: clean observed pairs
-        ctx = self.embed_context(self.tokens(ctx_states, ctx_k, ctx_pos))
+        if cache is None:
+            queries = self.tokens(x, k, pos)
+        else:  # the same values, from the run's constants and a lookup of the step encoding
+            steps = per_token_steps(k, x.shape[1])
+            queries = torch.cat([x, F.embedding(steps, cache.steps), cache.time], dim=-1)
+        if isinstance(context, torch.Tensor):  # rows of the flattened queries (a fast gather)
+            b, n, width = queries.shape
+            rows = context + torch.arange(b, device=context.device).unsqueeze(1) * n
+            picked = queries.reshape(b * n, width).index_select(0, rows.reshape(-1))
+            ctx = self.embed_context(picked.view(b, context.shape[1], width))
+        else:
+            ctx_states, ctx_pos = context[0], context[1]
+            ctx_k = context[2] if len(context) > 2 else k  # per-token steps: clean observed pairs
+            ctx = self.embed_context(self.tokens(ctx_states, ctx_k, ctx_pos))
         latents = self.latents.expand(x.shape[0], -1, -1).to(x.dtype)
         latents = self.encoder_cross(latents, ctx)
         for block in self.encoder_self:
             latents = block(latents)
-        h = self.causal(x, tau)
+        h = self.causal(x, tau, None if cache is None else cache.tau)
         if self.initial is not None:  # row 0 is the clean initial state (clean_observed)
-            h = h + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
-        z = self.embed_query(self.tokens(x, k, pos))
+            if cache is not None and cache.initial is not None:
+                h = h + cache.initial
+            else:
+                h = h + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
+        z = self.embed_query(queries)
         z = self.decoder_cross(z, h, latents)
         for block in self.decoder_self:
             z = block(z, h)

@@ -15,14 +15,17 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from hamcheck.nn.blocks import Block, mlp
 from hamcheck.nn.diffusion import (
     DEFAULT_STEPS,
+    SamplingCache,
     fourier_step_encoding,
     per_token_steps,
     sinusoidal_time_encoding,
+    step_encoding_table,
 )
 
 
@@ -59,6 +62,24 @@ class TransformerDenoiser(nn.Module):
         )
         self.out = nn.Sequential(nn.LayerNorm(c.dim), nn.Linear(c.dim, c.state_dim))
 
+    def prepare(
+        self, pos: torch.Tensor, tau: torch.Tensor, first: torch.Tensor | None = None
+    ) -> SamplingCache:
+        """What :meth:`forward` recomputes at every sampling step for tokens at positions
+        pos [B, N] with torques tau [B, N, dτ], computed once (:class:`SamplingCache`);
+        ``first`` [B, 1, S] is the clean row-0 token (None: row 0 is not fixed)."""
+        c = self.config
+        dtype = self.embed[0].weight.dtype
+        initial = None
+        if self.initial is not None and first is not None:
+            initial = self.initial(torch.cat([first, tau[:, :1].to(first.dtype)], dim=-1))
+        return SamplingCache(
+            time=sinusoidal_time_encoding(pos, c.time_bands).to(dtype),
+            tau=tau.to(dtype),
+            initial=initial,
+            steps=step_encoding_table(c.step_bands, c.diffusion_steps, dtype, pos.device),
+        )
+
     def forward(
         self,
         x: torch.Tensor,
@@ -66,14 +87,25 @@ class TransformerDenoiser(nn.Module):
         pos: torch.Tensor,
         tau: torch.Tensor,
         context: Any = None,  # unused: the baseline has no context set
+        cache: SamplingCache | None = None,
     ) -> torch.Tensor:
+        """``cache``: :meth:`prepare` of these pos and tau (sampling): the same tokens from the
+        run's constants and a lookup of the step encoding."""
         c = self.config
         steps = per_token_steps(k, x.shape[1])  # observed rows are clean tokens (step 0)
-        step = fourier_step_encoding(steps, c.step_bands, c.diffusion_steps).to(x.dtype)
-        time = sinusoidal_time_encoding(pos, c.time_bands).to(x.dtype)
-        z = self.embed(torch.cat([x, tau.to(x.dtype), step, time], dim=-1))
+        if cache is None:
+            step = fourier_step_encoding(steps, c.step_bands, c.diffusion_steps).to(x.dtype)
+            time = sinusoidal_time_encoding(pos, c.time_bands).to(x.dtype)
+            z = self.embed(torch.cat([x, tau.to(x.dtype), step, time], dim=-1))
+        else:
+            z = self.embed(
+                torch.cat([x, cache.tau, F.embedding(steps, cache.steps), cache.time], -1)
+            )
         if self.initial is not None:  # row 0 is the clean initial state (clean_observed)
-            z = z + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
+            if cache is not None and cache.initial is not None:
+                z = z + cache.initial
+            else:
+                z = z + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
         for block in self.blocks:
             z = block(z)
         return self.out(z)

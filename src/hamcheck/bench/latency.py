@@ -13,7 +13,9 @@ path (the guidance's autograd backward included) and multiplied by the batch; th
 ``flop_per_s``; and its ``fraction_of_matmul``, the share of a dense float32 matmul's FLOP/s
 (``matmul_reference``) measured in the same run at the same torch threads, before and after
 the cells (the better of the two is the reference). The counter omits elementwise ops, so
-``flop_per_s`` and the fraction are lower bounds.
+``flop_per_s`` and the fraction are lower bounds; CPU attention is counted
+(:func:`hamcheck.bench.timing.count_flops`; before 2026-12-15 it counted 0). What limits the
+fraction, op by op: ``benchmarks/bench_sampler_ceiling.py`` and docs/benchmarks.md.
 """
 
 from __future__ import annotations

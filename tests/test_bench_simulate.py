@@ -30,12 +30,10 @@ def test_bench_simulate_reports_efficiency_against_the_native_rollout():
         w = r["write"]
         assert w["raw_bytes_per_trajectory"] > w["gzip_bytes_per_trajectory"] > 0
     p = res["whole_process"]
-    assert p["simulate_speedup_vs_python_loop"] == pytest.approx(
-        p["python_loop_s"] / p["simulate_s"]
-    )
-    assert p["simulate_no_compress_fraction_of_native_rollout"] == pytest.approx(
-        p["native_rollout_s"] / p["simulate_no_compress_s"]
-    )
+    assert p["repeat"] == len(p["simulate_fraction_per_round"]) >= 1
+    assert min(p["simulate_fraction_per_round"]) <= p["simulate_fraction_of_native_rollout"]
+    assert p["simulate_fraction_of_native_rollout"] <= max(p["simulate_fraction_per_round"])
+    assert all(p[k] > 0 for k in ("python_loop_s", "native_rollout_s", "simulate_no_compress_s"))
 
 
 def test_bench_oracle_reports_states_per_second():

@@ -132,6 +132,27 @@ def test_schema_on_disk(tmp_path):
         assert f["q"].compression is None
 
 
+@pytest.mark.parametrize("shape", [(5, 30, 2), (3, 70_000, 3)])  # one chunk each; edge chunks
+def test_parallel_compression_writes_what_hdf5_writes(tmp_path, shape):
+    """The chunks compressed in the thread pool are the bytes HDF5's own shuffle + gzip filters
+    make (same zlib level), and read back bit for bit, edge chunks included."""
+    data = np.random.default_rng(0).standard_normal(shape).cumsum(axis=1)
+    with h5py.File(tmp_path / "ours.h5", "w") as f:
+        io._write_compressed(f, "q", data)
+    with h5py.File(tmp_path / "hdf5.h5", "w") as f:
+        f.create_dataset("q", data=data, chunks=io._chunks(shape), **io._COMPRESSION)
+    with h5py.File(tmp_path / "ours.h5", "r") as a, h5py.File(tmp_path / "hdf5.h5", "r") as b:
+        assert a["q"].chunks == b["q"].chunks and a["q"].compression == "gzip" and a["q"].shuffle
+        assert np.array_equal(a["q"][:], data)
+        n_chunks = a["q"].id.get_num_chunks()
+        assert n_chunks == b["q"].id.get_num_chunks() > 0
+        if shape[1] > 65536 // shape[2]:
+            assert n_chunks > shape[0]  # edge chunks were exercised
+        for i in range(n_chunks):
+            offset = a["q"].id.get_chunk_info(i).chunk_offset
+            assert a["q"].id.read_direct_chunk(offset) == b["q"].id.read_direct_chunk(offset)
+
+
 def test_load_length_reads_a_window(tmp_path):
     tr = _traj()
     path = hamcheck.data.save(tr, tmp_path / "d.h5")

@@ -135,10 +135,12 @@ rollout(arm, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), tau, 2e-4)
 """
 
 
-def whole_processes(n: int = 400, length: int = 1000) -> dict:
+def whole_processes(n: int = 400, length: int = 1000, repeat: int = 3) -> dict:
     """Wall seconds of whole processes on the same 2dof work (n x length steps, RK4): a Python
     ``mj_step`` loop, the native rollout alone, and ``hamcheck simulate`` with and without gzip
-    (each imports what it needs; the simulate ones also filter and write the file)."""
+    (each imports what it needs; the simulate ones also filter and write the file). ``repeat``
+    rounds of the four, one after the other; the medians are reported, and the ratios are the
+    medians of each round's ratios (the machine's speed drifts between rounds)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
 
     def timed(args: list[str]) -> float:
@@ -147,20 +149,28 @@ def whole_processes(n: int = 400, length: int = 1000) -> dict:
         return time.perf_counter() - start
 
     py = sys.executable
+    rounds: list[dict[str, float]] = []
     with tempfile.TemporaryDirectory() as tmp:
         simulate_args = [py, "-m", "hamcheck", "simulate", "--arm", "2dof", "--n", str(n),
                          "--length", str(length), "--seed", "0", "--quiet", "--overwrite"]  # fmt: skip
-        out = {
-            "n": n,
-            "length": length,
-            "python_loop_s": timed([py, "-c", _LOOP_PROCESS, str(n), str(length)]),
-            "native_rollout_s": timed([py, "-c", _ROLLOUT_PROCESS, str(n), str(length)]),
-            "simulate_s": timed([*simulate_args, "--out", f"{tmp}/a.h5"]),
-            "simulate_no_compress_s": timed([*simulate_args, "--no-compress", "--out", f"{tmp}/b.h5"]),
-        }  # fmt: skip
+        for _ in range(repeat):
+            rounds.append({
+                "python_loop_s": timed([py, "-c", _LOOP_PROCESS, str(n), str(length)]),
+                "native_rollout_s": timed([py, "-c", _ROLLOUT_PROCESS, str(n), str(length)]),
+                "simulate_s": timed([*simulate_args, "--out", f"{tmp}/a.h5"]),
+                "simulate_no_compress_s": timed(
+                    [*simulate_args, "--no-compress", "--out", f"{tmp}/b.h5"]
+                ),
+            })  # fmt: skip
+    out: dict[str, Any] = {"n": n, "length": length, "repeat": repeat}
+    for key in rounds[0]:
+        out[key] = float(np.median([r[key] for r in rounds]))
     for key in ("simulate_s", "simulate_no_compress_s"):
-        out[f"{key[:-2]}_speedup_vs_python_loop"] = out["python_loop_s"] / out[key]
-        out[f"{key[:-2]}_fraction_of_native_rollout"] = out["native_rollout_s"] / out[key]
+        speedup = [r["python_loop_s"] / r[key] for r in rounds]
+        fraction = [r["native_rollout_s"] / r[key] for r in rounds]
+        out[f"{key[:-2]}_speedup_vs_python_loop"] = float(np.median(speedup))
+        out[f"{key[:-2]}_fraction_of_native_rollout"] = float(np.median(fraction))
+        out[f"{key[:-2]}_fraction_per_round"] = np.round(fraction, 3).tolist()
     return out
 
 

@@ -30,8 +30,8 @@ OPTIONAL_ARRAYS = ("qdot",)
 META_GROUP = "meta"
 META_JSON_ATTR = "meta_json"
 
-# gzip 4 + shuffle: 0.75x the raw size of simulated float64 data at ~35 MB/s written (see
-# docs/data-format.md for the measurement); gzip is in every HDF5 build, so any reader works.
+# gzip 4 + shuffle: 0.75x the raw size of simulated float64 data (see docs/data-format.md for
+# the measurement); gzip is in every HDF5 build, so any reader works.
 _COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 _MAX_CHUNK_BYTES = 1 << 20
 _ARRAY_KINDS = "biufc"  # bool, ints, floats, complex: what HDF5 stores exactly
@@ -110,13 +110,50 @@ def _write(f, traj, meta_json, meta_arrays, compress):
         data = getattr(traj, name)
         if data is None:
             continue
-        options = {}
-        if data.size:  # HDF5 cannot chunk (nor so compress) an empty dataset
-            options = {"chunks": _chunks(data.shape), **(_COMPRESSION if compress else {})}
-        f.create_dataset(name, data=data, dtype=np.float64, **options)
+        if data.size and compress:
+            _write_compressed(f, name, np.ascontiguousarray(data, dtype=np.float64))
+        elif data.size:  # HDF5 cannot chunk (nor so compress) an empty dataset
+            f.create_dataset(name, data=data, dtype=np.float64, chunks=_chunks(data.shape))
+        else:
+            f.create_dataset(name, data=data, dtype=np.float64)
     group = f.create_group(META_GROUP)
     for key_path, array in meta_arrays.items():
         group.create_dataset(key_path, data=array)  # intermediate groups are created
+
+
+def _write_compressed(f, name: str, data: np.ndarray) -> None:
+    """A gzip + shuffle dataset whose chunks are compressed on every core at once.
+
+    HDF5 runs its filters on one chunk at a time, on one core. Here each chunk goes through
+    the same two filters in a thread pool (zlib releases the GIL): the shuffle filter's byte
+    transposition in numpy, then zlib at the same level; the results are written as they are
+    (``write_direct_chunk``). The file is the same HDF5 dataset, with the same filters, that
+    any reader decodes; tests/test_io.py checks it reads back bit for bit."""
+    import itertools
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    chunks = _chunks(data.shape)
+    dset = f.create_dataset(name, shape=data.shape, dtype=np.float64, chunks=chunks, **_COMPRESSION)
+    level = int(_COMPRESSION["compression_opts"])
+    offsets = list(
+        itertools.product(*(range(0, n, c) for n, c in zip(data.shape, chunks, strict=True)))
+    )
+
+    def compress(offset: tuple[int, ...]) -> bytes:
+        part = data[tuple(slice(o, o + c) for o, c in zip(offset, chunks, strict=True))]
+        if part.shape != chunks:  # an edge chunk is stored whole: pad it as HDF5 would
+            block = np.zeros(chunks)
+            block[tuple(slice(0, k) for k in part.shape)] = part
+            part = block
+        shuffled = np.ascontiguousarray(part).view(np.uint8).reshape(-1, 8).T.tobytes()
+        return zlib.compress(shuffled, level)
+
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        for start in range(0, len(offsets), 256):  # bounded: a few MB in flight at a time
+            batch = offsets[start : start + 256]
+            for offset, chunk in zip(batch, pool.map(compress, batch), strict=True):
+                dset.id.write_direct_chunk(offset, chunk)
 
 
 def _chunks(shape):

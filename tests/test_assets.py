@@ -138,12 +138,16 @@ def test_shipped_checkpoints_were_trained_on_the_documented_data():
     from hamcheck.train.hnn import data_sha256
 
     for arm in DIFFUSION_ARMS:
-        big = data_sha256(hamcheck.data.simulate(arm, "sinusoidal", n=2000, length=1000, seed=0))
+        big = data_sha256(
+            hamcheck.data.simulate(arm, "sinusoidal", 2000, 1000, seed=0, momenta="mujoco")
+        )
         for kind in DIFFUSION:
             assert load_checkpoint(ASSETS / arm / f"{kind}.pt").config["data"]["sha256"] == big
         if arm == "3dof":  # its HNN was trained on the same set
             assert load_checkpoint(ASSETS / arm / "hnn.pt").config["data"]["sha256"] == big
-    small = data_sha256(hamcheck.data.simulate("2dof", "sinusoidal", n=400, length=1000, seed=0))
+    small = data_sha256(
+        hamcheck.data.simulate("2dof", "sinusoidal", 400, 1000, seed=0, momenta="mujoco")
+    )
     assert load_checkpoint(ASSETS / "2dof" / "hnn.pt").config["data"]["sha256"] == small
 
 

@@ -135,3 +135,22 @@ def fraction_of_matmul(flop_per_s: float | None, reference: dict[str, Any] | Non
     if flop_per_s is None or not reference:
         return None
     return flop_per_s / reference["flop_per_s"]
+
+
+def combined_reference(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """The better of two matmul references timed before and after a benchmark's work, with
+    both rates kept (``flop_per_s_before``, ``flop_per_s_after``) to show a change of load."""
+    best = max(before, after, key=lambda r: r["flop_per_s"])
+    return {
+        **best,
+        "flop_per_s_before": before["flop_per_s"],
+        "flop_per_s_after": after["flop_per_s"],
+    }
+
+
+def add_fractions(rows: list[dict[str, Any]], reference: dict[str, Any]) -> None:
+    """Set each row's ``fraction_of_matmul`` from its ``flop_per_s`` (None stays None)."""
+    for row in rows:
+        row["fraction_of_matmul"] = (
+            row["flop_per_s"] / reference["flop_per_s"] if row["flop_per_s"] is not None else None
+        )

@@ -175,7 +175,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     d = out / arm
     train, hnn_data = d / "train.h5", d / f"train-hnn{r.hnn_n}.h5"
     hnn, dpf, transformer = d / "hnn.pt", d / "dpf.pt", d / "transformer.pt"
-    sim = f"simulate --arm {arm} --policy sinusoidal --length {r.train_length} --seed 0"
+    # The momenta the shipped checkpoints' data were made with: the sets rebuild bit for bit.
+    sim = f"simulate --arm {arm} --policy sinusoidal --length {r.train_length} --seed 0 --momenta mujoco"
     plan = [Stage(arm, "simulate", _args(f"{sim} --n {r.train_n} --out {{o}}", o=train), train,
                   overwrite=True)]  # fmt: skip
     if r.hnn_n != r.train_n:

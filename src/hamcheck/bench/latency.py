@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.bench.timing import FLOP_COUNTER, count_flops, machine, matmul_reference
+from hamcheck.flops import add_fractions, combined_reference
 
 METHODS = ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")
 
@@ -154,16 +155,8 @@ def run(
                         file=sys.stderr,
                     )
     reference_after = matmul_reference(matmul_n, device=device)
-    reference = max(reference_before, reference_after, key=lambda r: r["flop_per_s"])
-    reference = {
-        **reference,
-        "flop_per_s_before": reference_before["flop_per_s"],
-        "flop_per_s_after": reference_after["flop_per_s"],
-    }
-    for row in rows:
-        row["fraction_of_matmul"] = (
-            row["flop_per_s"] / reference["flop_per_s"] if row["flop_per_s"] is not None else None
-        )
+    reference = combined_reference(reference_before, reference_after)
+    add_fractions(rows, reference)
     return {
         "benchmark": "latency per trajectory vs batch size",
         "preset": preset,

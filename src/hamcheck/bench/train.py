@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.bench.timing import FLOP_COUNTER, load_average, machine, matmul_reference
+from hamcheck.flops import add_fractions, combined_reference
 
 KINDS = ("hnn", "dpf", "transformer")
 DT = 2e-4  # the arms' time step
@@ -144,16 +145,8 @@ def run(
                 file=sys.stderr,
             )
     reference_after = matmul_reference(matmul_n)
-    reference = max(reference_before, reference_after, key=lambda r: r["flop_per_s"])
-    reference = {
-        **reference,
-        "flop_per_s_before": reference_before["flop_per_s"],
-        "flop_per_s_after": reference_after["flop_per_s"],
-    }
-    for row in rows:
-        row["fraction_of_matmul"] = (
-            row["flop_per_s"] / reference["flop_per_s"] if row["flop_per_s"] is not None else None
-        )
+    reference = combined_reference(reference_before, reference_after)
+    add_fractions(rows, reference)
     return {
         "benchmark": "training throughput per model kind",
         "preset": preset,

@@ -16,6 +16,16 @@ def _emit(results: dict, as_json: bool, rows: list[tuple[str, str]]) -> None:
         click.echo(f"{key:<{width}}  {value}")
 
 
+#: The FLOP/s reference of every command that counts FLOPs (hamcheck.flops.matmul_reference).
+_matmul_n_option = click.option(
+    "--matmul-n",
+    type=click.IntRange(min=1),
+    default=1024,
+    show_default=True,
+    help="Size of the square float32 matmul timed as the FLOP/s reference.",
+)
+
+
 @click.group()
 def bench() -> None:
     """Speed benchmarks against baselines in the same run."""
@@ -116,13 +126,7 @@ def bench_oracle(n, length, as_json):
     show_default=True,
     help="Count the torch MLP call's FLOPs (FlopCounterMode) on one extra untimed call.",
 )
-@click.option(
-    "--matmul-n",
-    type=click.IntRange(min=1),
-    default=1024,
-    show_default=True,
-    help="Size of the square float32 matmul timed as the FLOP/s reference.",
-)
+@_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_metrics(
     n, length, arm, repeat, per_state, width, depth, dtype, skip_torch, flops, matmul_n, as_json
@@ -180,13 +184,7 @@ def bench_metrics(
     show_default=True,
     help="Count each cell's FLOPs (FlopCounterMode) on one extra untimed call.",
 )
-@click.option(
-    "--matmul-n",
-    type=click.IntRange(min=1),
-    default=1024,
-    show_default=True,
-    help="Size of the square float32 matmul timed as the FLOP/s reference.",
-)
+@_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_latency(
     batches, lengths, methods, preset, hnn_preset, dof, m, repeat, device, threads, flops,
@@ -252,13 +250,7 @@ def bench_latency(
     show_default=True,
     help="Count the steps' FLOPs (FlopCounterMode) after the timed loop.",
 )
-@click.option(
-    "--matmul-n",
-    type=click.IntRange(min=1),
-    default=1024,
-    show_default=True,
-    help="Size of the square float32 matmul timed as the FLOP/s reference.",
-)
+@_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmul_n, as_json):
     """Training steps/s, samples/s and FLOP/s of the HNN, DPF and Transformer recipes."""

@@ -36,6 +36,14 @@ import click
 )
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="Rollout threads.")
 @click.option(
+    "--momenta",
+    type=click.Choice(["batched", "mujoco"]),
+    default="batched",
+    show_default=True,
+    help="p = M(q)q̇ for all states at once, or MuJoCo state by state (equal to 1e-12; "
+    "'mujoco' rebuilds the shipped checkpoints' training sets bit for bit).",
+)
+@click.option(
     "--out",
     type=click.Path(dir_okay=False, writable=True),
     default=None,
@@ -51,8 +59,8 @@ import click
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
-    arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, out, overwrite,
-    compress, quiet,
+    arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, momenta, out,
+    overwrite, compress, quiet,
 ):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
@@ -69,7 +77,7 @@ def simulate(
     start = time.perf_counter()
     traj = run_simulation(
         arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,
-        hold=hold, nthread=threads, progress=not quiet,
+        hold=hold, nthread=threads, progress=not quiet, momenta=momenta,
     )  # fmt: skip
     elapsed = time.perf_counter() - start
     written = time.perf_counter()

@@ -58,6 +58,10 @@ def _pad_concat(arrays: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(padded)
 
 
+#: How p = M(q)q̇ and V(q) are computed (see :func:`simulate`).
+MOMENTA = ("batched", "mujoco")
+
+
 def simulate(
     arm: Arm | str,
     policy: str,
@@ -73,6 +77,7 @@ def simulate(
     max_draws: int | None = None,
     nthread: int | None = None,
     progress: bool = False,
+    momenta: str = "batched",
 ) -> Trajectories:
     """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
 
@@ -80,7 +85,14 @@ def simulate(
     :func:`hamcheck.data.policies.sample_policy`; trajectories failing the Appendix B filters
     are redrawn until ``n`` are kept, at most ``max_draws`` in all (default 10·n + 1000).
     Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``.
+
+    ``momenta``: "batched" (:func:`hamcheck.arms.mechanics.momentum_and_potential`) or
+    "mujoco", MuJoCo one state at a time, which the two agree with to 1e-12 but not bit for
+    bit: the shipped checkpoints' training sets were made with "mujoco", which rebuilds them
+    (and their recorded sha256) exactly.
     """
+    if momenta not in MOMENTA:
+        raise InputError(f"unknown momenta {momenta!r}; choose one of {', '.join(MOMENTA)}")
     arm = load(arm)
     if n < 1 or length < 2:
         raise InputError(f"need n >= 1 and length >= 2, got n={n}, length={length}")
@@ -112,7 +124,10 @@ def simulate(
                 arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
                 nthread=nthread,
             )  # fmt: skip
-            p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel, nthread)
+            if momenta == "mujoco":  # the per-state loop the shipped data were made with
+                p, potential = mechanics.momentum_and_potential_mujoco(arm.model, qpos, qvel)
+            else:
+                p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel, nthread)
             energy = 0.5 * np.einsum("ntd,ntd->nt", qvel, p) + potential
             fails = rejections(qpos, qvel, energy, dt, filters)
             bad = np.zeros(batch, dtype=bool)
@@ -147,6 +162,7 @@ def simulate(
         "integrator": integrator.lower(),
         "substeps": int(substeps),
         "torque_hold": hold,
+        "momenta": momenta,
         "init_range": INIT_RANGE,
         "filters": {
             k: (list(v) if isinstance(v, tuple) else v) for k, v in filters.as_dict().items()

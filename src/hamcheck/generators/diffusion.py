@@ -302,7 +302,9 @@ class DiffusionGenerator:
             with torch.no_grad():
                 return model.eps(x, model(x, steps, rep(pos), rep(tau_n), context), steps)
 
-        if self.fast:
+        # A network without the sampling cache (one swapped in by a caller) takes the
+        # reference path: the same ε̂, recomputed at every step.
+        if self.fast and callable(getattr(self.model.net, "prepare", None)):
             denoise = self._fast_denoise(b, pos, tau_n, clean_values, clean, contexts)
         else:
             denoise = reference_denoise

@@ -198,6 +198,8 @@ class DiffusionModel(nn.Module):
     def forward(self, x, k, pos, tau_normalised, context=None, cache=None) -> torch.Tensor:
         """The network's raw output (ε̂ or v̂, per ``prediction``) for tokens x at steps k;
         ``cache`` (sampling): :meth:`prepare` of these positions and torques."""
+        if cache is None:  # the training call: a network need not know the sampling cache
+            return self.net(x, k, pos, tau_normalised, context)
         return self.net(x, k, pos, tau_normalised, context, cache=cache)
 
     def prepare(

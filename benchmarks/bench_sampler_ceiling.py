@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from collections import defaultdict
 from typing import Any
 
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
-from hamcheck.bench.timing import count_flops, machine, matmul_reference
+from hamcheck.bench.timing import best_of, count_flops, machine, matmul_reference
 
 aten = torch.ops.aten
 MATMUL_OPS = {
@@ -60,13 +59,8 @@ class _Record(TorchDispatchMode):
 
 
 def _best(fn, repeat: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+    fn()  # warm-up, untimed
+    return best_of(fn, repeat)
 
 
 def _shape(args: list[Any]) -> str:

@@ -54,6 +54,18 @@ def cli():
     return run_hamcheck
 
 
+@pytest.fixture
+def one_torch_thread():
+    """torch at one thread for the test: tiny models on a shared 2-core machine would only
+    stall on oversubscription."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="module")
 def no_shipped_checkpoints(tmp_path_factory):
     """Point the shipped-checkpoint lookup at an empty folder (in-process and subprocesses), so

@@ -27,12 +27,8 @@ ARM2 = SimpleNamespace(name="synthetic-2link", sha256="1" * 64, dof=2)
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    # Tiny models on a shared 2-core machine: one thread avoids oversubscription stalls.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_thread(one_torch_thread):
+    """Every test here at one torch thread (conftest.one_torch_thread)."""
 
 
 def _random_hnn(seed=0):

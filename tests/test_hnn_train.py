@@ -25,12 +25,8 @@ ARM = SimpleNamespace(name="oscillator", sha256="0" * 64)
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    # Tiny models on a shared 2-core machine: one thread avoids oversubscription stalls.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_thread(one_torch_thread):
+    """Every test here at one torch thread (conftest.one_torch_thread)."""
 
 
 @pytest.fixture(scope="module")

@@ -29,11 +29,8 @@ RECORD_FIELDS = ("steps", "seconds", "steps_per_s", "samples_per_s", "samples_pe
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_thread(one_torch_thread):
+    """Every test here at one torch thread (conftest.one_torch_thread)."""
 
 
 @pytest.fixture(scope="module")

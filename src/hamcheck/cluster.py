@@ -162,13 +162,14 @@ def run_sharded(
 def _finished(folder: Path, config: Any) -> bool:
     """``folder`` holds that shard of this very config, finished: --resume keeps it."""
     from hamcheck import eval_merge
+    from hamcheck.eval_runs import FREE_CONFIG_KEYS
     from hamcheck.evaluate import check_baselines
 
     try:
         resolved, _ = eval_merge.read_shard(folder)
     except InputError:
         return False
-    free = ("figures", "progress")
+    free = FREE_CONFIG_KEYS  # what changes no row
     before = {k: v for k, v in resolved.get("config", {}).items() if k not in free}
     now = json.loads(json.dumps(config.as_dict()))
     now = {k: v for k, v in now.items() if k not in free}

@@ -17,11 +17,14 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.eval_runs import COMPARED
+from hamcheck.eval_runs import FREE_CONFIG_KEYS as RESUME_FREE_KEYS
 
-#: Keys of config.json that every shard of one run shares (the machine and versions may differ).
-SHARED = ("lengths", "seen_lengths", "methods", "causal", "seeds", "hamiltonians")
+#: Keys of config.json that every shard of one run shares, as --resume compares them (the
+#: machine and versions may differ); the config and the checkpoints are compared on their own.
+SHARED = tuple(k for k in COMPARED if k not in ("config", "checkpoints"))
 #: Config keys the shards may set differently: which shard, and what changes no row.
-FREE_CONFIG_KEYS = ("shard", "figures", "progress")
+FREE_CONFIG_KEYS = ("shard", *RESUME_FREE_KEYS)
 
 
 def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str, Any]]]:

@@ -151,6 +151,4 @@ def combined_reference(before: dict[str, Any], after: dict[str, Any]) -> dict[st
 def add_fractions(rows: list[dict[str, Any]], reference: dict[str, Any]) -> None:
     """Set each row's ``fraction_of_matmul`` from its ``flop_per_s`` (None stays None)."""
     for row in rows:
-        row["fraction_of_matmul"] = (
-            row["flop_per_s"] / reference["flop_per_s"] if row["flop_per_s"] is not None else None
-        )
+        row["fraction_of_matmul"] = fraction_of_matmul(row["flop_per_s"], reference)

@@ -99,7 +99,7 @@ def _batched_potential(model: Any, qf: np.ndarray) -> np.ndarray:
     for b in range(1, model.nbody):
         w, h = frame[int(model.body_parentid[b])]
         h = h + _dot(w, model.body_pos[b])
-        quat = _quat_matrix(model.body_quat[b])
+        quat = quat_matrix(model.body_quat[b])
         w = [_dot(w, quat[:, i]) for i in range(3)]  # (R_parent Q)ᵀ g = Qᵀ w
         for j in range(int(model.body_jntadr[b]), int(model.body_jntadr[b] + model.body_jntnum[b])):
             adr = int(model.jnt_qposadr[j])
@@ -125,7 +125,8 @@ def _dot(w: list[np.ndarray], vector: Any) -> np.ndarray:
     return w[0] * x + w[1] * y + w[2] * z
 
 
-def _quat_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+def quat_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """The 3 x 3 rotation of a MuJoCo quaternion (w, x, y, z), by MuJoCo's own conversion."""
     import mujoco
 
     mat = np.empty(9)

@@ -17,13 +17,7 @@ from typing import Any
 
 import numpy as np
 
-
-def _rotation(quat_wxyz: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat_wxyz, dtype=np.float64))
-    return mat.reshape(3, 3)
+from hamcheck.arms.mechanics import quat_matrix
 
 
 def build_pinocchio_model(m: Any) -> Any:
@@ -38,7 +32,7 @@ def build_pinocchio_model(m: Any) -> Any:
     armature = []
     for b in range(1, m.nbody):
         parent_joint, parent_in_joint = frame_of_body[int(m.body_parentid[b])]
-        body_in_parent = pin.SE3(_rotation(m.body_quat[b]), m.body_pos[b].copy())
+        body_in_parent = pin.SE3(quat_matrix(m.body_quat[b]), m.body_pos[b].copy())
         placement = parent_in_joint * body_in_parent  # joint-frame -> this body's frame
         joint_id = parent_joint
         first = int(m.body_jntadr[b])
@@ -57,7 +51,7 @@ def build_pinocchio_model(m: Any) -> Any:
         frame_of_body[b] = (joint_id, placement)
         mass = float(m.body_mass[b])
         if mass > 0 and joint_id != 0:
-            r_inertial = _rotation(m.body_iquat[b])
+            r_inertial = quat_matrix(m.body_iquat[b])
             inertia_body = r_inertial @ np.diag(m.body_inertia[b]) @ r_inertial.T
             inertia = pin.Inertia(mass, m.body_ipos[b].copy(), inertia_body)
             model.appendBodyToJoint(joint_id, inertia, placement)

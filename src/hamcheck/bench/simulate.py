@@ -110,28 +110,20 @@ def _write(arm: Any, n: int, length: int) -> dict:
     return out
 
 
-_LOOP_PROCESS = """
+#: A whole process of the baseline (``loop``) or of the native rollout alone (``rollout``) on
+#: n x length 2dof steps: the same torques and initial states as ``hamcheck.data`` draws them.
+_PROCESS = """
 import sys, numpy as np
 from hamcheck.arms import load
 from hamcheck.bench.simulate import python_loop
 from hamcheck.data.policies import torques
-n, length = int(sys.argv[1]), int(sys.argv[2])
-arm = load("2dof")
-rng = np.random.default_rng(0)
-tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
-python_loop(arm, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), tau)
-"""
-
-_ROLLOUT_PROCESS = """
-import sys, numpy as np
-from hamcheck.arms import load
-from hamcheck.data.policies import torques
 from hamcheck.data.rollout import rollout
-n, length = int(sys.argv[1]), int(sys.argv[2])
+mode, n, length = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 arm = load("2dof")
 rng = np.random.default_rng(0)
 tau = torques("sinusoidal", arm, n, length, 2e-4, seed=0)
-rollout(arm, rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2)), tau, 2e-4)
+q0, qdot0 = rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2))
+python_loop(arm, q0, qdot0, tau) if mode == "loop" else rollout(arm, q0, qdot0, tau, 2e-4)
 """
 
 
@@ -155,8 +147,8 @@ def whole_processes(n: int = 400, length: int = 1000, repeat: int = 3) -> dict:
                          "--length", str(length), "--seed", "0", "--quiet", "--overwrite"]  # fmt: skip
         for _ in range(repeat):
             rounds.append({
-                "python_loop_s": timed([py, "-c", _LOOP_PROCESS, str(n), str(length)]),
-                "native_rollout_s": timed([py, "-c", _ROLLOUT_PROCESS, str(n), str(length)]),
+                "python_loop_s": timed([py, "-c", _PROCESS, "loop", str(n), str(length)]),
+                "native_rollout_s": timed([py, "-c", _PROCESS, "rollout", str(n), str(length)]),
                 "simulate_s": timed([*simulate_args, "--out", f"{tmp}/a.h5"]),
                 "simulate_no_compress_s": timed(
                     [*simulate_args, "--no-compress", "--out", f"{tmp}/b.h5"]

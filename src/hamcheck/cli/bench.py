@@ -26,6 +26,15 @@ _matmul_n_option = click.option(
 )
 
 
+def _matmul_row(ref: dict) -> tuple[str, str]:
+    """The table row of a same-run matmul reference (hamcheck.flops.combined_reference)."""
+    return (
+        f"matmul n={ref['n']} threads={ref['threads']}",
+        f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
+        f"after {ref['flop_per_s_after'] / 1e9:.2f})",
+    )
+
+
 @click.group()
 def bench() -> None:
     """Speed benchmarks against baselines in the same run."""
@@ -215,14 +224,7 @@ def bench_latency(
             )
         return text
 
-    ref = res["matmul_reference"]
-    rows = [
-        (
-            f"matmul n={ref['n']} threads={ref['threads']}",
-            f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
-            f"after {ref['flop_per_s_after'] / 1e9:.2f})",
-        )
-    ]
+    rows = [_matmul_row(res["matmul_reference"])]
     rows += [(f"{r['method']} T={r['length']} B={r['batch']}", cell(r)) for r in res["rows"]]
     rows += [
         (f"snis/rollout T={c['length']} B={c['batch']}", f"{c['ratio']:.2f}x")
@@ -273,14 +275,7 @@ def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmu
             )
         return text
 
-    ref = res["matmul_reference"]
-    rows = [
-        (
-            f"matmul n={ref['n']} threads={ref['threads']}",
-            f"{ref['flop_per_s'] / 1e9:.2f} GFLOP/s (before {ref['flop_per_s_before'] / 1e9:.2f}, "
-            f"after {ref['flop_per_s_after'] / 1e9:.2f})",
-        )
-    ]
+    rows = [_matmul_row(res["matmul_reference"])]
     rows += [
         (f"{r['kind']} ({r['preset']}, batch {r['batch_size']})", cell(r)) for r in res["rows"]
     ]

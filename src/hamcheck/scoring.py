@@ -36,6 +36,15 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.metrics.scales import DEFINITION as _SCALES_DEFINITION
+
+# One Hamiltonian resolver for every command; its names stay importable from here.
+from hamcheck.nn.hamiltonians import (  # noqa: F401
+    HamiltonianChoice,
+    checkpoint_residual_scales,
+    checkpoint_scales_status,
+    load_hnn_hamiltonian,
+    resolve_hamiltonian,
+)
 from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
 
 #: Per-trajectory metrics, in report order.
@@ -198,108 +207,6 @@ def check_reference(traj: Trajectories, ref: Trajectories, where: str = "referen
 
 
 # --- Hamiltonians ---------------------------------------------------------------------------
-
-
-@dataclass
-class HamiltonianChoice:
-    """The Hamiltonian of ``hamres``/``hamres_robust`` and the residual scales it comes with."""
-
-    name: str  # "pinocchio", a checkpoint path, or a class name for an object given
-    hamiltonian: Any
-    scale_q: Any = None
-    scale_p: Any = None
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-def resolve_hamiltonian(spec: Any, arm: Any) -> HamiltonianChoice:
-    """``"pinocchio"``, a path to an HNN checkpoint, or an object with ``energy``/``grad``."""
-    if not isinstance(spec, str | os.PathLike):
-        if not (callable(getattr(spec, "grad", None)) and callable(getattr(spec, "energy", None))):
-            raise InputError(
-                f"a Hamiltonian needs energy(q, p) and grad(q, p); got {type(spec).__name__}"
-            )
-        return HamiltonianChoice(type(spec).__name__, spec)
-    if str(spec) == "pinocchio":
-        from hamcheck.oracles import PinocchioHamiltonian
-
-        return HamiltonianChoice("pinocchio", PinocchioHamiltonian(arm))
-    path = Path(spec)
-    if not path.exists():
-        raise InputError(f"--hamiltonian {spec}: neither 'pinocchio' nor an existing checkpoint")
-    if path.is_dir():
-        raise InputError(f"--hamiltonian {spec}: is a directory, not a checkpoint file")
-    return load_hnn_hamiltonian(path, arm)
-
-
-def _hnn_loader() -> tuple[Any, Any]:
-    """(load_hnn(path, arm) -> (model, checkpoint), HNNHamiltonian): the hnn module's hook.
-
-    The HNN lives in :mod:`hamcheck.nn.hnn` (torch); its checkpoint loader is looked up there
-    first, then in :mod:`hamcheck.train.hnn`. Raises ImportError when either is missing.
-    """
-    import importlib
-
-    hnn = importlib.import_module("hamcheck.nn.hnn")
-    adapter = hnn.HNNHamiltonian
-    loader = getattr(hnn, "load_hnn", None)
-    if loader is None:
-        loader = importlib.import_module("hamcheck.train.hnn").load_hnn
-    return loader, adapter
-
-
-def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice:
-    """The numpy-protocol Hamiltonian of an HNN checkpoint and its residual scales."""
-    try:
-        loader, adapter = _hnn_loader()
-    except (ImportError, AttributeError) as exc:
-        raise InputError(
-            f"HNN checkpoints need the hnn module (hamcheck.nn.hnn with its checkpoint loader "
-            f"and torch), which this installation lacks ({exc}); score with --hamiltonian "
-            f"pinocchio instead"
-        ) from None
-    model, checkpoint = loader(path, arm=arm)
-    scale_q, scale_p = checkpoint_residual_scales(checkpoint, arm.dof)
-    info = {
-        "checkpoint": str(path),
-        "scales_from_checkpoint": scale_q is not None,
-        "checkpoint_scales": checkpoint_scales_status(checkpoint),
-    }
-    if scale_q is not None:
-        record = checkpoint.config["residual_scales"]
-        info["checkpoint_scale_floor_fraction"] = record.get("floor_fraction")
-    return HamiltonianChoice(str(path), adapter(model), scale_q, scale_p, info)
-
-
-def checkpoint_residual_scales(checkpoint: Any, dof: int) -> tuple[Any, Any]:
-    """(scale_q, scale_p) for robust HamRes from an HNN checkpoint, or (None, None).
-
-    Reads ``config["residual_scales"]``: ``sigma_q``, ``sigma_p`` (per-dimension lists, the
-    std of q̇ and of ṗ over the HNN's training states, floored; ``hamcheck.metrics.scales``)
-    and ``version``. A checkpoint without them gives (None, None); one whose scales have the
-    old definition (no ``version``: σ_p was the std of τ − ṗ) gives (None, None) too, with an
-    :class:`~hamcheck.metrics.OldScalesWarning`, so that the caller falls back to the arm's
-    reference scales instead of using them as if they were current. The metric's ``floor``
-    applies on top.
-    """
-    from hamcheck.metrics.scales import recorded_scales
-
-    config = getattr(checkpoint, "config", None) or {}
-    scales = config.get("residual_scales") if isinstance(config, Mapping) else None
-    where = str(getattr(checkpoint, "path", None) or "checkpoint")
-    return recorded_scales(scales, dof, where)
-
-
-def checkpoint_scales_status(checkpoint: Any) -> str:
-    """What an HNN checkpoint's residual scales are: ``"current"`` (version 2: std of q̇ and
-    ṗ), ``"old definition, not used"`` (std of τ − ṗ, no version) or ``"absent"``."""
-    from hamcheck.metrics.scales import is_current
-
-    config = getattr(checkpoint, "config", None) or {}
-    scales = config.get("residual_scales") if isinstance(config, Mapping) else None
-    if not isinstance(scales, Mapping) or "sigma_q" not in scales or "sigma_p" not in scales:
-        return "absent"
-    return "current" if is_current(scales) else "old definition, not used"
-
 
 # --- scoring --------------------------------------------------------------------------------
 

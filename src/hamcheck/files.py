@@ -1,0 +1,165 @@
+"""Files and provenance on the ground floor: atomic writes, hashes, versions, strict JSON.
+
+Every file hamcheck writes for a user goes through :func:`atomic_path` (or the text / bytes /
+JSON helpers built on it), so every writer gives the same guarantee: the data is written to a
+temporary file of a unique name in the target's folder, flushed to disk (``fsync``), and
+renamed over the target in one step. An interrupted write (KeyboardInterrupt included) removes
+the temporary file and leaves an existing target untouched, and two writers never share a
+temporary name.
+
+This module imports nothing from hamcheck but the errors, so every layer may use it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import uuid
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from hamcheck.errors import InputError
+
+#: Distributions whose versions a run records (the ones installed).
+RECORDED_DISTRIBUTIONS = ("numpy", "scipy", "mujoco", "pin", "torch")
+
+
+# --- atomic writes --------------------------------------------------------------------------
+
+
+def temporary_name(path: Path, suffix: str = "") -> Path:
+    """A hidden, unique name beside ``path`` (``suffix`` for writers that insist on one, such as
+    ``numpy.savez``'s ``.npz``)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp{suffix}")
+
+
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush a closed file's data to disk (for files a library wrote: h5py, torch, numpy)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def check_file_target(path: str | os.PathLike, *, make_parents: bool = False) -> Path:
+    """``path`` as a Path once it can take a file: not a directory, and its folder exists (or
+    is created with ``make_parents``); an :class:`InputError` of one line otherwise."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a directory; give a file name such as {path / 'out'}")
+    if make_parents:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    elif not path.parent.exists():
+        raise InputError(f"{path}: directory {path.parent} does not exist")
+    return path
+
+
+@contextmanager
+def atomic_path(
+    path: str | os.PathLike, *, suffix: str = "", make_parents: bool = False
+) -> Iterator[Path]:
+    """Yield a temporary path to write ``path``'s content to; on a clean exit it is fsynced
+    and renamed over ``path``, on any exception it is removed."""
+    target = check_file_target(path, make_parents=make_parents)
+    tmp = temporary_name(target, suffix)
+    try:
+        yield tmp
+        fsync_file(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, make_parents: bool = False) -> Path:
+    with atomic_path(path, make_parents=make_parents) as tmp:
+        with open(tmp, "xb") as f:
+            f.write(data)
+    return Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, *, make_parents: bool = False) -> Path:
+    """``text`` as UTF-8, newlines as given (CSV writers pass their own)."""
+    with atomic_path(path, make_parents=make_parents) as tmp:
+        with open(tmp, "x", encoding="utf-8", newline="") as f:
+            f.write(text)
+    return Path(path)
+
+
+def json_text(data: Any) -> str:
+    """Strict JSON (NaN and infinities as null, see :func:`jsonable`), indented, one newline."""
+    return json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
+
+
+def atomic_write_json(path: str | os.PathLike, data: Any, *, make_parents: bool = False) -> Path:
+    return atomic_write_text(path, json_text(data), make_parents=make_parents)
+
+
+# --- hashes ---------------------------------------------------------------------------------
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# --- JSON -----------------------------------------------------------------------------------
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with what JSON cannot hold made plain: mapping keys as strings, tuples as
+    lists, paths as strings, numpy scalars as Python numbers, and NaN / infinities as None."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    item = getattr(obj, "item", None)
+    if callable(item) and type(obj).__module__ == "numpy" and getattr(obj, "ndim", 1) == 0:
+        obj = item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+# --- provenance -----------------------------------------------------------------------------
+
+
+def hamcheck_version() -> str:
+    import hamcheck
+
+    return hamcheck.__version__
+
+
+def versions(distributions: Iterable[str] = RECORDED_DISTRIBUTIONS) -> dict[str, str]:
+    """hamcheck's and Python's versions, and those of the ``distributions`` installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"hamcheck": hamcheck_version(), "python": platform.python_version()}
+    for dist in distributions:
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def machine() -> dict[str, Any]:
+    """The machine a number was measured on: CPU count, processor, Python, platform."""
+    return {
+        "cpus": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }

@@ -91,7 +91,8 @@ def test_an_unreachable_scheduler_is_one_line_and_leaves_no_folder(tmp_path):
 
 
 def test_a_shard_that_fails_on_its_worker_is_named(tmp_path):
-    from hamcheck import cluster, evaluate
+    from hamcheck import evaluate
+    from hamcheck.evaluate import cluster
 
     config = evaluate.EvalConfig(generator="hnn-rollout", n=2, lengths=(20,), policies=("zero",),
                                  baselines=(), figures=False, progress=False)  # fmt: skip

@@ -12,7 +12,9 @@ import pytest
 
 from conftest import run_hamcheck
 from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
-from hamcheck import eval_merge, eval_units, evaluate
+from hamcheck import evaluate
+from hamcheck.evaluate import merge as eval_merge
+from hamcheck.evaluate import units as eval_units
 from hamcheck.errors import InputError
 from hamcheck.report.table import format_table
 

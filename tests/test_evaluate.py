@@ -296,10 +296,10 @@ def _without_shipped_checkpoints(no_shipped_checkpoints):
 def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
     plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, lag=7))
     method = plan.methods[-1]
-    assert plan._guidance(method).lag == 7 and method.guidance_options["lag"] == 7
+    assert plan.guidance_objects[method.label].lag == 7 and method.guidance_options["lag"] == 7
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
     expected = {"snis": evaluate.DEFAULT_LAG, "gradient": evaluate.DEFAULT_GRADIENT_LAG}
-    assert default._guidance(default.methods[-1]).lag == expected[guidance]
+    assert default.guidance_objects[default.methods[-1].label].lag == expected[guidance]
     assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_GRADIENT_LAG) == (100, 1)
 
 
@@ -307,10 +307,10 @@ def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
 def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
     plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, energy_form="momentum"))
     method = plan.methods[-1]
-    assert plan._guidance(method).form == "momentum"
+    assert plan.guidance_objects[method.label].form == "momentum"
     assert method.guidance_options["form"] == "momentum"
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
-    assert default._guidance(default.methods[-1]).form == "state"  # eq. 11 unless asked
+    assert default.guidance_objects[default.methods[-1].label].form == "state"  # eq. 11 unless asked
 
 
 @pytest.mark.parametrize(

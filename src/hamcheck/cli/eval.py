@@ -199,9 +199,10 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         from hamcheck.devices import check_device
 
         device = check_device(device)
-    from hamcheck import eval_runs, evaluate
+    from hamcheck import evaluate
     from hamcheck.errors import InputError
-    from hamcheck.eval_units import parse_shard
+    from hamcheck.evaluate import runs as eval_runs
+    from hamcheck.evaluate.units import parse_shard
     from hamcheck.report.table import format_table
 
     if seed is not None and seeds is not None:
@@ -273,7 +274,7 @@ def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
 def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json) -> None:
     from tqdm.auto import tqdm
 
-    from hamcheck import cluster
+    from hamcheck.evaluate import cluster
     from hamcheck.report.table import format_table
 
     bar = tqdm(total=shards, desc="shards", unit="shard", disable=not config.progress,

@@ -20,7 +20,7 @@ def merge(out, shards, overwrite, figures, as_json):
     results.json with the summary of all rows, samples.npz and the figures. Shards of different
     configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard are
     refused before anything is written."""
-    from hamcheck import eval_merge
+    from hamcheck.evaluate import merge as eval_merge
     from hamcheck.report.table import format_table
 
     results = eval_merge.merge(out, list(shards), overwrite=overwrite, figures=figures)

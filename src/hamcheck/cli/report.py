@@ -27,7 +27,8 @@ def report(run_dir, figures, as_json):
 
         click.echo(f"wrote {draw_checkpoint_curve(run_dir)}: the training curve")
         return
-    from hamcheck import eval_runs, evaluate
+    from hamcheck import evaluate
+    from hamcheck.evaluate import runs as eval_runs
     from hamcheck.report.table import format_table
 
     results = evaluate.rebuild(run_dir, figures=figures)

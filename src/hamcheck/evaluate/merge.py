@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.eval_runs import COMPARED
-from hamcheck.eval_runs import FREE_CONFIG_KEYS as RESUME_FREE_KEYS
+from hamcheck.evaluate.runs import COMPARED
+from hamcheck.evaluate.runs import FREE_CONFIG_KEYS as RESUME_FREE_KEYS
 
 #: Keys of config.json that every shard of one run shares, as --resume compares them (the
 #: machine and versions may differ); the config and the checkpoints are compared on their own.
@@ -29,7 +29,8 @@ FREE_CONFIG_KEYS = ("shard", *RESUME_FREE_KEYS)
 
 def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """(config.json, rows) of a finished shard (or a finished whole run, taken as shard 1/1)."""
-    from hamcheck import eval_runs, evaluate
+    from hamcheck import evaluate
+    from hamcheck.evaluate import runs as eval_runs
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -52,14 +53,14 @@ def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str
 
 
 def shard_label(resolved: dict[str, Any]) -> tuple[int, int]:
-    from hamcheck.eval_units import shard_of
+    from hamcheck.evaluate.units import shard_of
 
     return shard_of(resolved) or (1, 1)
 
 
 def check_same_run(first: tuple[Path, dict], other: tuple[Path, dict]) -> None:
     """Two shards belong to one run: same config but for the shard, same checkpoints."""
-    from hamcheck.eval_runs import first_difference
+    from hamcheck.evaluate.runs import first_difference
 
     (path_a, a), (path_b, b) = first, other
     pairs = [("config", _config(a), _config(b)), ("checkpoints", _hashes(a), _hashes(b))]
@@ -93,7 +94,7 @@ def merge(
 ) -> dict[str, Any]:
     """Merge the shard ``folders`` of one split run into ``out``; returns its results."""
     from hamcheck import evaluate
-    from hamcheck.eval_units import from_resolved, group_order
+    from hamcheck.evaluate.units import from_resolved, group_order
 
     if not folders:
         raise InputError("hamcheck merge needs the folders of the shards to merge")
@@ -171,7 +172,7 @@ def merge(
 
 
 def _group(row: dict[str, Any], resolved: dict[str, Any]) -> tuple[str, str, int, int]:
-    from hamcheck.eval_units import run_seeds
+    from hamcheck.evaluate.units import run_seeds
 
     seed = run_seeds(resolved)[0] if row.get("seed") is None else row["seed"]
     return row["method"], row["policy"], row["length"], seed
@@ -179,7 +180,7 @@ def _group(row: dict[str, Any], resolved: dict[str, Any]) -> tuple[str, str, int
 
 def _merged_samples(folders: list[Path]) -> dict[str, np.ndarray]:
     """The figures' samples: each (method, policy) comes from the one shard that made it."""
-    from hamcheck.eval_runs import load_samples
+    from hamcheck.evaluate.runs import load_samples
 
     merged: dict[str, np.ndarray] = {}
     for folder in folders:

@@ -1,9 +1,9 @@
 """A split eval run on a Dask cluster: ``hamcheck eval ... --launcher dask --shards N``.
 
-Each shard (``--shard K/N``, :mod:`hamcheck.eval_units`) is one Dask task that runs the
+Each shard (``--shard K/N``, :mod:`hamcheck.evaluate.units`) is one Dask task that runs the
 pipeline into a temporary folder on its worker and sends the folder's files back; the client
 writes them to ``OUT/shards/K-of-N`` and merges the shards into ``OUT``
-(:mod:`hamcheck.eval_merge`). The workers need hamcheck and the checkpoints, not a shared
+(:mod:`hamcheck.evaluate.merge`). The workers need hamcheck and the checkpoints, not a shared
 file system. The cluster is the caller's (a ``distributed.Client``: a scheduler address, a
 scheduler file, or a dask-jobqueue ``SLURMCluster``) or, by default, a local one with one
 single-threaded worker process per core.
@@ -98,7 +98,9 @@ def run_sharded(
     ``on_shard(done, total)`` is called as shards come back. ``threads``: torch threads per
     shard (a local cluster's workers run one thread each already).
     """
-    from hamcheck import eval_merge, eval_runs, evaluate
+    from hamcheck import evaluate
+    from hamcheck.evaluate import merge as eval_merge
+    from hamcheck.evaluate import runs as eval_runs
 
     if shards < 1:
         raise InputError(f"--shards must be at least 1, got {shards}")
@@ -161,9 +163,9 @@ def run_sharded(
 
 def _finished(folder: Path, config: Any) -> bool:
     """``folder`` holds that shard of this very config, finished: --resume keeps it."""
-    from hamcheck import eval_merge
-    from hamcheck.eval_runs import FREE_CONFIG_KEYS
     from hamcheck.evaluate import check_baselines
+    from hamcheck.evaluate import merge as eval_merge
+    from hamcheck.evaluate.runs import FREE_CONFIG_KEYS
 
     try:
         resolved, _ = eval_merge.read_shard(folder)

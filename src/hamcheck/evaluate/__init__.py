@@ -1,0 +1,118 @@
+"""The evaluation pipeline behind ``hamcheck eval``: test set -> references -> generator ->
+metrics -> ``metrics.csv`` / ``results.json`` -> figures.
+
+Stages, for each torque policy (and each seed of ``--seeds``):
+
+1. **Test set.** ``hamcheck.data.simulate(arm, policy, n, max(lengths), seed=test_seed(...))``.
+   The test seed is ``seed + 1000 * (1 + index of the policy in POLICIES)`` (sinusoidal 1000,
+   gp 2000, spline 3000, zero 4000 for ``--seed 0``): never the seed itself, so the default
+   ``--seed 0`` never draws the training set of ``hamcheck simulate --seed 0``, and a policy's
+   test set does not depend on which other policies are evaluated. A checkpoint whose config
+   records its training data seed is refused if that seed equals a test seed.
+2. **References** (the oracle is MuJoCo, ``reference="mujoco"``): the MuJoCo rollout from each
+   test trajectory's initial state under its torques. The simulated test set *is* that rollout
+   (``MujocoOracle.for_dataset(arm, test.meta).reference(test)`` reproduces it bit for bit;
+   tests/test_evaluate.py checks this), so it is reused rather than simulated twice. The
+   reference for length L is the first L rows.
+3. **Generation.** For every method (the requested generator + guidance, the unguided run of
+   the same generator for ``compare``, an SNIS sweep over M, an HNN-rollout baseline, the
+   reference baselines ``hold`` and ``constant-velocity``) and every length: one
+   ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories.
+   A *causal* generator (``generator.causal is True``: its first L rows do not depend on the
+   torques after L, e.g. ``hnn-rollout``) is called once at the longest length and windowed,
+   so all lengths come from one batched call. The request seed depends on (seed, policy,
+   length) only, so guided and unguided runs draw the same noise.
+4. **Metrics** per trajectory (see ``METRIC_COLUMNS``), with the wall time of the call, are
+   appended to ``metrics.csv`` and flushed after every (method, policy, length) group: an
+   interrupted run keeps every finished group, and ``run(..., resume=True)`` computes only the
+   others (:mod:`hamcheck.evaluate.runs`).
+5. **Results.** ``results.json`` (resolved config, versions, seeds, checkpoint hashes, summary
+   rows and paired guided/unguided ratios) and the figures (``hamcheck.report``).
+
+``--seeds`` repeats stages 1-4 for each base seed (a ``seed`` column tells them apart; the
+summaries pool them). The generator calls of stage 3 are listed by
+:mod:`hamcheck.evaluate.units`; ``--shard K/N`` makes only shard K's, and
+:mod:`hamcheck.evaluate.merge` joins the shards into the whole run's files.
+
+The package, one module per job (each imports only the ones before it, and layers below):
+
+- ``seeds``: the test-set and request seeds;
+- ``units``: the run's generator calls, and which shard makes which;
+- ``config``: :class:`EvalConfig` and the checks that need nothing loaded;
+- ``methods``: the pure expansion of a config into methods;
+- ``loading``: checkpoints, generators, the HNN judge, guidance objects;
+- ``provenance``: what a run records about itself;
+- ``results``: the run folder's files (metrics.csv, JSON, samples);
+- ``measure``: one call's metrics;
+- ``summary``: summary rows and paired ratios;
+- ``plan``: :class:`Plan`, a validated, loaded run;
+- ``runs``: resuming and completeness; ``merge``: joining shards; ``cluster``: a Dask launcher;
+- ``pipeline``: :func:`run` and :func:`rebuild`.
+"""
+
+from hamcheck.evaluate.config import (
+    DEFAULT_BASELINES,
+    DEFAULT_LENGTHS,
+    DEFAULT_N,
+    REFERENCE_BASELINES,
+    CheckedConfig,
+    EvalConfig,
+    check_baselines,
+    check_config,
+    check_seeds,
+    is_seen,
+)
+from hamcheck.evaluate.loading import (
+    DEFAULT_CANDIDATES,
+    DEFAULT_ETA,
+    DEFAULT_GRADIENT_LAG,
+    DEFAULT_LAG,
+    DEFAULT_LAM,
+    shipped_checkpoint,
+)
+from hamcheck.evaluate.measure import batch_metrics
+from hamcheck.evaluate.methods import Method, expand_methods
+from hamcheck.evaluate.pipeline import rebuild, run
+from hamcheck.evaluate.plan import CAUSAL_BUILTINS, Plan
+from hamcheck.evaluate.results import (
+    AUTHORS_COLUMNS,
+    COLUMNS,
+    ID_COLUMNS,
+    METRIC_COLUMNS,
+    OPTIONAL_COLUMNS,
+    TABLE_METRICS,
+    TIME_COLUMNS,
+    MetricsWriter,
+    load_run,
+    prepare_out,
+    read_json,
+    read_metrics,
+    save_samples,
+    write_json,
+)
+from hamcheck.evaluate.seeds import (
+    POLICY_ORDER,
+    SEED_STRIDE,
+    policy_test_seed,
+    request_seed,
+    test_seed,
+)
+from hamcheck.evaluate.summary import summarize
+from hamcheck.files import file_sha256
+from hamcheck.parsing import parse_int_list, parse_name_list
+
+#: Deprecated alias (one release) of :func:`batch_metrics`; ``hamcheck.scoring.score`` is the
+#: per-file scorer.
+score = batch_metrics
+
+__all__ = [
+    "AUTHORS_COLUMNS", "CAUSAL_BUILTINS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_CANDIDATES",
+    "DEFAULT_ETA", "DEFAULT_GRADIENT_LAG", "DEFAULT_LAG", "DEFAULT_LAM", "DEFAULT_LENGTHS",
+    "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "OPTIONAL_COLUMNS", "POLICY_ORDER",
+    "REFERENCE_BASELINES", "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
+    "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
+    "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",
+    "parse_int_list", "parse_name_list", "policy_test_seed", "prepare_out", "read_json",
+    "read_metrics", "rebuild", "request_seed", "run", "save_samples", "score",
+    "shipped_checkpoint", "summarize", "test_seed", "write_json",
+]  # fmt: skip

@@ -1,0 +1,139 @@
+"""What ``hamcheck eval`` was asked to do (:class:`EvalConfig`) and the checks on it that need
+nothing loaded: counts, lengths, policies, seeds, shards and baselines."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from hamcheck.errors import InputError
+from hamcheck.evaluate.seeds import POLICY_ORDER
+from hamcheck.evaluate.units import parse_shard
+from hamcheck.files import jsonable
+from hamcheck.parsing import parse_name_list
+
+#: A mix of lengths seen in training (multiples of 100, as in the paper) and unseen ones.
+DEFAULT_LENGTHS = (50, 100, 250, 500)  # sized for the 10-minute CPU default run
+
+DEFAULT_N = 16
+
+#: Untrained reference generators ``--baselines`` may add (hamcheck.generators.baselines).
+REFERENCE_BASELINES = ("hold", "constant-velocity")
+
+DEFAULT_BASELINES = REFERENCE_BASELINES
+
+
+@dataclass
+class EvalConfig:
+    """Everything ``hamcheck eval`` was asked to do (CLI options map one to one)."""
+
+    generator: str
+    guidance: str = "none"
+    arm: str = "2dof"
+    checkpoint: str | None = None
+    hnn: str | None = None
+    policies: tuple[str, ...] = POLICY_ORDER
+    lengths: tuple[int, ...] = DEFAULT_LENGTHS
+    n: int = DEFAULT_N
+    seed: int = 0
+    seeds: tuple[int, ...] | None = None  # several test seeds in one run; None: (seed,)
+    shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.evaluate.units)
+    device: str | None = None
+    steps: int | None = None
+    eta: float | None = None
+    candidates: tuple[int, ...] | None = None
+    lam: float | None = None
+    lag: int | None = None  # energy lag in rows (hamcheck.guidance.energy)
+    energy_form: str | None = None  # None: the class's ("state", eq. 11); or "momentum"
+    energy: str = "hnn"
+    compare: bool = True
+    hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
+    baselines: tuple[str, ...] = DEFAULT_BASELINES  # reference rows; () for none
+    seen_lengths: tuple[int, ...] | None = None  # None: multiples of 100 (the paper's rule)
+    qualitative: int = 3  # trajectories per (method, policy) kept for the qualitative figures
+    figures: bool = True
+    progress: bool = True
+    generator_options: dict[str, Any] = field(default_factory=dict)
+    guidance_options: dict[str, Any] = field(default_factory=dict)  # extra guidance kwargs
+
+    def as_dict(self) -> dict[str, Any]:
+        return jsonable(asdict(self))
+
+
+def is_seen(length: int, seen: Sequence[int] | None) -> bool:
+    return length in seen if seen is not None else length % 100 == 0
+
+
+@dataclass(frozen=True)
+class CheckedConfig:
+    """The parts of a config that validation normalises: sorted distinct lengths, the test
+    seeds, the shard and the baselines."""
+
+    lengths: tuple[int, ...]
+    seeds: tuple[int, ...]
+    shard: tuple[int, int] | None
+    baselines: tuple[str, ...]
+
+
+def check_config(config: EvalConfig) -> CheckedConfig:
+    """Every check of ``config`` that needs nothing loaded; one clear error on the first
+    problem."""
+    from hamcheck.data.policies import check_policy
+
+    c = config
+    if c.n < 1:
+        raise InputError(f"--n must be a positive number of trajectories, got {c.n}")
+    seeds = check_seeds(c)
+    shard = parse_shard(c.shard)
+    if not c.lengths:
+        raise InputError("--lengths is empty")
+    bad = [length for length in c.lengths if length < 2]
+    if bad:
+        raise InputError(f"every length must be >= 2 (HamRes needs two rows), got {bad}")
+    if not c.policies:
+        raise InputError("--policies is empty")
+    for policy in c.policies:
+        check_policy(policy)
+    if c.energy not in ("hnn", "pinocchio"):
+        raise InputError(f"--energy must be 'hnn' or 'pinocchio', got {c.energy!r}")
+    lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))
+    return CheckedConfig(lengths, seeds, shard, check_baselines(c.baselines))
+
+
+def check_seeds(config: EvalConfig) -> tuple[int, ...]:
+    """The test seeds of a run: ``--seeds`` (distinct, non-negative), else ``(--seed,)``."""
+    if config.seeds is None:
+        return (int(config.seed),)
+    seeds = tuple(int(s) for s in config.seeds)
+    if not seeds:
+        raise InputError("--seeds is empty")
+    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    if twice:
+        raise InputError(f"--seeds lists {', '.join(map(str, twice))} more than once")
+    negative = [s for s in seeds if s < 0]
+    if negative:
+        raise InputError(f"--seeds must be non-negative, got {negative}")
+    return seeds
+
+
+def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
+    """``--baselines``: "hold,constant-velocity", "none" or names -> the known names, deduped."""
+    if names is None:
+        return ()
+    if isinstance(names, str):
+        if names.strip().lower() == "none":
+            return ()
+        names = parse_name_list(names, "--baselines", "hold,constant-velocity, or 'none'")
+    out = tuple(dict.fromkeys(str(n).strip() for n in names))
+    for name in out:
+        if name not in REFERENCE_BASELINES:
+            import difflib
+
+            close = difflib.get_close_matches(name, REFERENCE_BASELINES, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else "."
+            raise InputError(
+                f"unknown baseline {name!r} in --baselines{hint} Known: "
+                f"{', '.join(REFERENCE_BASELINES)}, or 'none' for no baselines"
+            )
+    return out

@@ -1,0 +1,233 @@
+"""The pipeline behind ``hamcheck eval``: :func:`run` makes a run folder from a config,
+:func:`rebuild` remakes its summary and figures from its files."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.evaluate import runs
+from hamcheck.evaluate.config import EvalConfig, is_seen
+from hamcheck.evaluate.measure import batch_metrics
+from hamcheck.evaluate.plan import Plan
+from hamcheck.evaluate.results import (
+    COLUMNS,
+    Group,
+    MetricsWriter,
+    group_rows,
+    keep_samples,
+    load_run,
+    prepare_out,
+    read_metrics,
+    save_samples,
+    write_json,
+)
+from hamcheck.evaluate.seeds import policy_test_seed, request_seed
+from hamcheck.evaluate.summary import summarize
+from hamcheck.evaluate.units import Call, shard_calls
+from hamcheck.files import jsonable
+
+#: Files of an earlier run that a new one removes before it starts (figures by pattern too).
+STALE_OUTPUTS = ("results.json", "snis-sweep.png", "latency.png")
+STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png")
+
+
+def _bar(enabled: bool, total: int, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="call", disable=not enabled, dynamic_ncols=True,
+                leave=False)  # fmt: skip
+
+
+@dataclass
+class _Folder:
+    """A run folder opened for writing: the groups it holds already and the kept samples."""
+
+    out: Path
+    resuming: bool
+    done: set[tuple[str, str, int, int]]
+    samples: dict[str, np.ndarray]
+
+
+def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) -> _Folder:
+    """Check a resumed folder is the same run and keep its finished groups; write
+    config.json; remove what an earlier run left that this one will remake."""
+    done: set[tuple[str, str, int, int]] = set()
+    samples: dict[str, np.ndarray] = {}
+    resuming = resume and (out / "metrics.csv").is_file()
+    if resuming:
+        runs.check_same_run(out, json.loads(json.dumps(jsonable(resolved))))
+        done = runs.keep_finished(out / "metrics.csv", plan.config.n, COLUMNS, plan.seeds[0])
+        read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
+        samples = runs.load_samples(out / "samples.npz")
+    write_json(out / "config.json", resolved)
+    for name in STALE_OUTPUTS if resuming else [*STALE_OUTPUTS, "samples.npz"]:
+        (out / name).unlink(missing_ok=True)  # a previous run's outputs must not linger
+    for pattern in STALE_PATTERNS:
+        for path in out.glob(pattern):
+            path.unlink()
+    return _Folder(out, resuming, done, samples)
+
+
+def _pending(plan: Plan, done: set) -> dict[tuple[int, str], list[tuple[Call, list[int]]]]:
+    """This shard's calls still to make, by test set (seed, policy), with the lengths each
+    still has to score."""
+    todo_by_set: dict[tuple[int, str], list[tuple[Call, list[int]]]] = {}
+    for call in shard_calls(plan.calls(), plan.shard):
+        todo = [x for x in call.windows if (call.method, call.policy, x, call.seed) not in done]
+        if todo:
+            todo_by_set.setdefault((call.seed, call.policy), []).append((call, todo))
+    return todo_by_set
+
+
+class _Scorer:
+    """Makes one call and writes the groups it fills."""
+
+    def __init__(self, plan: Plan, folder: _Folder, writer: MetricsWriter, scales: Any,
+                 on_group: Callable[[int], None] | None) -> None:  # fmt: skip
+        from hamcheck.oracles import PinocchioHamiltonian
+
+        self.plan, self.folder, self.writer, self.on_group = plan, folder, writer, on_group
+        self.scales = scales
+        self.oracle = PinocchioHamiltonian(plan.arm)
+        self.methods = {m.label: m for m in plan.methods}
+        self.groups_done = 0
+
+    def call(self, test: Any, seed: int, policy: str, call: Call, windows: list[int]) -> None:
+        from hamcheck.types import SampleRequest
+
+        plan, c = self.plan, self.plan.config
+        method = self.methods[call.method]
+        ref_full = test.window(call.length)
+        request = SampleRequest(
+            arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
+            dt=test.dt, seed=request_seed(seed, policy, call.length),
+        )  # fmt: skip
+        t0 = time.perf_counter()
+        generated = plan.generators[method.generator].sample(
+            request, plan.guidance_objects[method.label]
+        )
+        call_seconds = time.perf_counter() - t0
+        generated = check_output(method, request, generated)
+        max_len = plan.lengths[-1]
+        for length in windows:
+            pred, ref = generated.window(length), ref_full.window(length)
+            values = batch_metrics(pred, ref, arm=plan.arm, oracle=self.oracle,
+                                   scales=self.scales, hnn=plan.hnn)  # fmt: skip
+            group = Group(method, c.arm, policy, length, is_seen(length, c.seen_lengths), seed)
+            rows = group_rows(group, values, call_seconds, c.n, call.call_id)
+            # The figures' samples come from the first seed, so every shard of a split run
+            # keeps the same ones as the whole run. Saved before the group: a resumed run
+            # finds the samples of every group metrics.csv holds.
+            if length == max_len and c.qualitative > 0 and seed == plan.seeds[0]:
+                samples = self.folder.samples
+                keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
+                save_samples(self.folder.out, samples)
+            self.writer.write_group(rows)
+            self.groups_done += 1
+            if self.on_group is not None:
+                self.on_group(self.groups_done)
+
+
+def run(
+    config: EvalConfig,
+    out: str | os.PathLike,
+    *,
+    on_group: Callable[[int], None] | None = None,
+    plan: Plan | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+) -> dict[str, Any]:
+    """Run the pipeline into directory ``out``; returns the results dict (also results.json).
+
+    An ``out`` that holds a run already is refused unless ``resume`` (keep its finished groups,
+    compute the rest; the same config only) or ``overwrite`` (start again) says otherwise.
+    ``on_group(k)`` is called after the k-th (method, policy, length) group this call writes
+    to metrics.csv (tests use it to interrupt a run).
+    """
+    from hamcheck.data import simulate
+
+    plan = plan or Plan(config)  # validates everything before any file is written
+    out = prepare_out(out)
+    runs.check_out(out, resume, overwrite)
+    c = plan.config
+    scales = plan.robust_scales()
+    resolved = plan.resolved(scales)
+    folder = _open_folder(out, plan, resolved, resume)
+    writer = MetricsWriter(out / "metrics.csv", append=folder.resuming)
+    scorer = _Scorer(plan, folder, writer, scales.scales, on_group)
+    started = time.perf_counter()
+    try:
+        for (seed, policy), calls in _pending(plan, folder.done).items():
+            test = simulate(
+                plan.arm, policy, c.n, max(plan.lengths[-1], 2), policy_test_seed(seed, policy),
+                progress=c.progress,
+            )  # fmt: skip
+            where = policy if len(plan.seeds) == 1 else f"{policy} seed {seed}"
+            bar = _bar(c.progress, len(calls), f"generate+score {where}")
+            try:
+                for call, windows in calls:
+                    scorer.call(test, seed, policy, call, windows)
+                    bar.update(1)
+            finally:
+                bar.close()
+    finally:
+        writer.close()
+    rows = read_metrics(out / "metrics.csv")
+    results = {
+        **resolved,
+        "wall_seconds": round(time.perf_counter() - started, 3),
+        "n_rows": len(rows),
+        "summary": summarize(rows, resolved["methods"]),
+    }
+    if folder.resuming:
+        results["resumed_groups"] = len(folder.done)
+    write_json(out / "results.json", results)
+    if c.figures:
+        from hamcheck.report import figures
+
+        results["figures"] = figures.write_all(out, rows, results)
+        write_json(out / "results.json", results)
+    return results
+
+
+def check_output(method: Any, request: Any, traj: Any) -> Any:
+    from hamcheck.errors import InputError
+    from hamcheck.types import Trajectories
+
+    if not isinstance(traj, Trajectories):
+        traj = Trajectories(q=traj.q, p=traj.p, tau=traj.tau, dt=traj.dt)
+    want = (request.n, request.length, request.q0.shape[1])
+    if (traj.n, traj.length, traj.dof) != want:
+        raise InputError(
+            f"generator {method.generator!r} returned [N, T, d] = "
+            f"{(traj.n, traj.length, traj.dof)} for a request of {want}"
+        )
+    return traj
+
+
+def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
+    """Summary (and figures) of a run directory from its files, without recomputing anything."""
+    out = Path(out)
+    rows, meta = load_run(out)
+    results = {k: v for k, v in meta.items() if k not in ("summary", "figures", "incomplete")}
+    results["n_rows"] = len(rows)
+    incomplete = runs.completeness(rows, meta)
+    pooled = None
+    if incomplete is not None:
+        results["incomplete"] = incomplete
+        rows = runs.finished_rows(rows, incomplete["n"])
+        pooled = incomplete["pooled_lengths"]
+    results["summary"] = summarize(rows, meta.get("methods", []), pooled=pooled)
+    if figures:
+        from hamcheck.report import figures as fig
+
+        results["figures"] = fig.write_all(out, rows, results)
+    return results

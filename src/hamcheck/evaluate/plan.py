@@ -1,0 +1,104 @@
+"""A validated run (:class:`Plan`): the config checked, the methods expanded, and every
+generator, Hamiltonian and guidance object loaded, before anything is written."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+from typing import Any
+
+from hamcheck.evaluate.config import EvalConfig, check_config
+from hamcheck.evaluate.loading import (
+    DEFAULT_CANDIDATES,
+    build_guidance,
+    check_guidance_flags,
+    check_length,
+    check_training_seeds,
+    generator_options,
+    load_generator,
+    load_judge,
+    locate_checkpoints,
+)
+from hamcheck.evaluate.methods import expand_methods
+from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
+from hamcheck.evaluate.units import Call
+from hamcheck.evaluate.units import expand as expand_calls
+
+#: Generators that are prefix-consistent but may not say so (``causal`` unset).
+CAUSAL_BUILTINS = frozenset({"hnn-rollout", "hold", "constant-velocity"})
+
+
+class Plan:
+    """A validated run: arm, methods, loaded generators and Hamiltonians. Building it checks
+    every input (names, checkpoints, lengths) before anything is written."""
+
+    def __init__(self, config: EvalConfig):
+        from hamcheck import registry
+        from hamcheck.arms import load as load_arm
+
+        self.config = c = config
+        checked = check_config(c)
+        self.lengths, self.seeds = checked.lengths, checked.seeds
+        self.shard, self.baselines = checked.shard, checked.baselines
+        self.arm = load_arm(c.arm)
+        registry.get("generators", c.generator)  # did-you-mean for an unknown name
+        registry.get("guidance", c.guidance)
+        found = locate_checkpoints(c, self.arm.name)
+        self.checkpoint, self.hnn_path = found.generator, found.hnn
+        methods = expand_methods(
+            c,
+            hnn_known=self.hnn_path is not None,
+            baselines=self.baselines,
+            default_candidates=DEFAULT_CANDIDATES,
+        )
+        check_guidance_flags(c)
+        self.judge = load_judge(self.hnn_path, self.arm)
+        self.generators: dict[str, Any] = {}
+        for method in methods:
+            self._generator(method.generator)
+        self.guidance_objects: dict[str, Any] = {}
+        self.methods = []
+        for method in methods:
+            guidance, options = build_guidance(method, c, self.hnn_path)
+            self.guidance_objects[method.label] = guidance
+            self.methods.append(replace(method, guidance_options=options))
+        check_training_seeds(found, self.seeds, c.policies)
+
+    def _generator(self, name: str) -> Any:
+        if name not in self.generators:
+            c = self.config
+            if name == c.generator:
+                checkpoint = self.checkpoint
+            else:  # a baseline: only hnn-rollout has a checkpoint, the HNN
+                checkpoint = self.hnn_path if name == "hnn-rollout" else None
+            gen = load_generator(name, self.arm, checkpoint, generator_options(c, name))
+            check_length(name, gen, self.lengths[-1])
+            self.generators[name] = gen
+        return self.generators[name]
+
+    def causal(self, name: str) -> bool:
+        gen = self.generators[name]
+        return bool(getattr(gen, "causal", name in CAUSAL_BUILTINS))
+
+    def calls(self) -> list[Call]:
+        """Every generator call of the whole run, in its order (hamcheck.evaluate.units)."""
+        return expand_calls(
+            [asdict(m) for m in self.methods],
+            {m.generator: self.causal(m.generator) for m in self.methods},
+            self.config.policies, self.lengths, self.seeds,
+        )  # fmt: skip
+
+    @property
+    def hnn(self) -> Any:
+        """The HNN's numpy-protocol Hamiltonian (HamRes judge), or None."""
+        return None if self.judge is None else self.judge.hamiltonian
+
+    @property
+    def hnn_scales_status(self) -> str | None:
+        return None if self.judge is None else self.judge.scales_status
+
+    def robust_scales(self) -> RobustScales:
+        return robust_scales_for(self.judge, self.arm)
+
+    def resolved(self, scales: RobustScales | None = None) -> dict[str, Any]:
+        """The config as run, with versions, seeds and checkpoint hashes."""
+        return resolved_record(self, scales or self.robust_scales())

@@ -1,0 +1,107 @@
+"""What a run records about itself (``config.json``, the head of ``results.json``): the config
+as resolved, the methods, the seeds of every test set and call, the robust-HamRes scales, the
+checkpoints' hashes, plugin origins, versions and the machine. ``--resume`` and ``hamcheck
+merge`` compare these records (:mod:`hamcheck.evaluate.runs`)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from hamcheck.evaluate.config import is_seen
+from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
+from hamcheck.files import file_sha256, jsonable, machine, versions
+
+
+@dataclass(frozen=True)
+class RobustScales:
+    """The σ_q, σ_p of both robust HamRes columns (``{"q": [d], "p": [d]}``) and their source."""
+
+    scales: dict[str, Any]
+    source: str
+
+
+def robust_scales_for(judge: Any, arm: Any) -> RobustScales:
+    """As ``hamcheck score`` does: the HNN checkpoint's scales for both robust columns, else
+    the arm's reference scales."""
+    if judge is not None and judge.scales is not None:
+        return RobustScales(judge.scales, "hnn checkpoint residual_scales")
+    from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales
+
+    return RobustScales(arm_oracle_scales(arm), ARM_SCALES_FROM)
+
+
+def seeds_record(config: Any, seeds: tuple[int, ...], lengths: tuple[int, ...]) -> dict[str, Any]:
+    """Every test seed and request seed of the run, and the rule that made them."""
+
+    def of(seed: int) -> tuple[dict, dict]:
+        test = {p: policy_test_seed(seed, p) for p in config.policies}
+        request = {p: {str(x): request_seed(seed, p, x) for x in lengths}
+                   for p in config.policies}  # fmt: skip
+        return test, request
+
+    record: dict[str, Any] = {
+        "rule": "test seed = seed + 1000 * (1 + index in POLICY_ORDER); request seed = "
+        "SeedSequence([seed, test seed, length])",
+        "policy_order": list(POLICY_ORDER),
+    }
+    if config.seeds is None:  # one --seed: the layout runs have always had
+        record["test"], record["request"] = of(config.seed)
+    else:
+        per_seed = {str(s): of(s) for s in seeds}
+        record["seeds"] = list(seeds)
+        record["test"] = {s: t for s, (t, _) in per_seed.items()}
+        record["request"] = {s: r for s, (_, r) in per_seed.items()}
+    return record
+
+
+def plugin_origin(kind: str, name: str) -> str | None:
+    from hamcheck import registry
+
+    for entry in registry.registry_for(kind).entries():
+        if entry.name == name:
+            return entry.origin
+    return None
+
+
+def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
+    """The config as run, with versions, seeds and checkpoint hashes."""
+    from hamcheck.scoring import ROBUST, SCALES_DEFINITION
+
+    c = plan.config
+    plugins = {}
+    for kind, name in {("generators", m.generator) for m in plan.methods} | {
+        ("guidance", m.guidance) for m in plan.methods
+    }:
+        plugins[f"{kind}:{name}"] = plugin_origin(kind, name) or "fallback"
+    checkpoints = {}
+    for role, path in (("generator", plan.checkpoint), ("hnn", plan.hnn_path)):
+        if path is not None:
+            checkpoints[role] = {"path": str(path), "sha256": file_sha256(path)}
+    return {
+        "config": {**c.as_dict(), "baselines": list(plan.baselines)},
+        "lengths": list(plan.lengths),
+        "seen_lengths": [x for x in plan.lengths if is_seen(x, c.seen_lengths)],
+        "methods": [jsonable(asdict(m)) for m in plan.methods],
+        "causal": {m.generator: plan.causal(m.generator) for m in plan.methods},
+        "seeds": seeds_record(c, plan.seeds, plan.lengths),
+        "reference": {
+            "oracle": "mujoco",
+            "how": "the simulated test set is the MuJoCo rollout from each initial state "
+            "under the same torques (hamcheck.data.simulate); length L uses its first L rows",
+        },
+        "hamiltonians": {
+            "hamres": "hnn" if plan.hnn is not None else None,
+            "hamres_oracle": "pinocchio",
+            "energy_checks": "pinocchio",
+            "robust_scales": scales.scales,
+            "robust_scales_from": scales.source,
+            "robust_scales_definition": SCALES_DEFINITION,
+            "robust_floor": ROBUST["floor"],
+            "hnn_checkpoint_scales": plan.hnn_scales_status,
+        },
+        "checkpoints": checkpoints,
+        "plugins": plugins,
+        "versions": versions(),
+        "machine": machine(),
+    }

@@ -1,0 +1,209 @@
+"""The files of a run folder: ``metrics.csv`` (its columns, the writer that appends group by
+group, the reader), ``config.json`` / ``results.json``, and ``samples.npz`` (the trajectories
+the qualitative figures draw)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.evaluate.methods import Method
+from hamcheck.files import atomic_path, atomic_write_json
+
+ID_COLUMNS = (
+    "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "seed",
+    "sample",
+)  # fmt: skip
+
+#: The paper authors' definitions (docs/metrics.md): NMSE over Var_t of the generated
+#: trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
+AUTHORS_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
+
+METRIC_COLUMNS = (
+    "rmse_q", "rmse_p", "nmse_q", "nmse_p",
+    "hamres", "hamres_robust",  # under the HNN (NaN without one)
+    "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
+    "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
+    *AUTHORS_COLUMNS,
+)  # fmt: skip
+
+#: Columns that runs written before they existed lack: read back as NaN (the seed as None: the
+#: run's one --seed).
+OPTIONAL_COLUMNS = (*AUTHORS_COLUMNS, "seed")
+
+TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
+
+COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
+
+
+#: Columns of the stdout table (label, metric).
+TABLE_METRICS = (
+    ("NMSE_q", "nmse_q"),  # scale-free: holding still scores ~4 against near-linear motion
+    ("RMSE_q", "rmse_q"),
+    ("RMSE_p", "rmse_p"),
+    ("HamRes(HNN)", "hamres_robust"),
+    ("HamRes(oracle)", "hamres_oracle"),
+)
+
+
+def prepare_out(out: str | os.PathLike) -> Path:
+    """Create ``out`` (a directory) and check it is writable; one clear error otherwise."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".hamcheck-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out} is not writable: {exc.strerror or exc}") from None
+    return out
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Strict JSON, written atomically: never a half-written file."""
+    atomic_write_json(path, data)
+
+
+def save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
+    with atomic_path(out / "samples.npz", suffix=".npz") as tmp:
+        np.savez_compressed(tmp, **samples)
+
+
+def keep_samples(store: dict, label: str, policy: str, pred: Any, ref: Any, k: int) -> None:
+    if k <= 0:
+        return
+    k = min(k, pred.n)
+    store[f"{label}|{policy}|q"] = pred.q[:k]
+    store[f"{label}|{policy}|p"] = pred.p[:k]
+    if f"reference|{policy}|q" not in store:
+        store[f"reference|{policy}|q"] = ref.q[:k]
+        store[f"reference|{policy}|p"] = ref.p[:k]
+        store[f"reference|{policy}|tau"] = ref.tau[:k]
+        store[f"reference|{policy}|dt"] = np.array(ref.dt)
+
+
+@dataclass(frozen=True)
+class Group:
+    """What the n rows of one (method, policy, length, seed) share."""
+
+    method: Method
+    arm: str
+    policy: str
+    length: int
+    seen: bool
+    seed: int
+
+
+def group_rows(group: Group, values, call_seconds, n, call_id) -> list[dict]:
+    m = group.method
+    rows = []
+    for i in range(n):
+        row = {
+            "method": m.label, "generator": m.generator, "guidance": m.guidance,
+            "candidates": m.candidates, "arm": group.arm, "policy": group.policy,
+            "length": group.length, "seen": group.seen, "seed": group.seed, "sample": i,
+        }  # fmt: skip
+        row.update({k: float(values[k][i]) for k in METRIC_COLUMNS})
+        row.update(seconds=call_seconds / n, call_seconds=call_seconds, call_n=n, call_id=call_id)
+        rows.append(row)
+    return rows
+
+
+class MetricsWriter:
+    """``metrics.csv``, appended group by group and flushed (and fsynced) after each."""
+
+    def __init__(self, path: Path, append: bool = False):
+        self.path = Path(path)
+        self._file = open(self.path, "a" if append else "w", newline="", encoding="utf-8")
+        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
+        if not append:
+            self._writer.writeheader()
+        self._file.flush()
+        self.rows = 0
+
+    def write_group(self, rows: list[dict[str, Any]]) -> None:
+        for row in rows:
+            self._writer.writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self.rows += len(rows)
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _csv_value(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return "nan" if not np.isfinite(value) else repr(float(value))
+    return value
+
+
+def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
+    ints = {"length", "seed", "sample", "call_n", "call_id", "candidates", "seen"}
+    floats = set(METRIC_COLUMNS) | {"seconds", "call_seconds"}
+    rows = []
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = (
+            set(ID_COLUMNS + METRIC_COLUMNS) - set(reader.fieldnames or ()) - set(OPTIONAL_COLUMNS)
+        )
+        if missing:
+            raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
+        for line, raw in enumerate(reader, start=2):
+            row: dict[str, Any] = {}
+            try:
+                for key, value in raw.items():
+                    if key is None:
+                        raise ValueError("too many fields")
+                    if value is None:
+                        raise ValueError("too few fields")
+                    if value == "":
+                        row[key] = None
+                    elif key in ints:
+                        row[key] = int(value)
+                    elif key in floats:
+                        row[key] = float(value)
+                    else:
+                        row[key] = value
+            except ValueError as exc:
+                raise InputError(f"{path}:{line}: malformed row ({exc})") from None
+            rows.append(row)
+    return rows
+
+
+def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """(rows of metrics.csv, results or config JSON) of a run directory."""
+    out = Path(out)
+    if not out.is_dir():
+        raise InputError(f"{out}: no such run directory")
+    meta_path = out / "results.json"
+    if not meta_path.is_file():
+        meta_path = out / "config.json"
+    if not meta_path.is_file():
+        raise InputError(f"{out} has neither results.json nor config.json: not a hamcheck eval run")
+    return read_metrics(out / "metrics.csv"), read_json(meta_path)
+
+
+def read_json(path: Path) -> Any:
+    """A run's config.json or results.json; one clear error if it does not parse."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path} is not valid JSON: {exc}") from None

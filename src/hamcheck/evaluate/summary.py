@@ -1,0 +1,89 @@
+"""Summary rows of a run: per (method, policy, length) and per length group, with paired
+ratios of each guided method to its unguided counterpart (bootstrap CIs,
+:mod:`hamcheck.metrics.aggregate`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+from hamcheck.evaluate.results import METRIC_COLUMNS
+from hamcheck.files import jsonable
+
+
+def summarize(
+    rows: list[dict[str, Any]],
+    methods: list[dict[str, Any]],
+    n_boot: int = 2000,
+    pooled: dict[str, Sequence[int]] | None = None,
+) -> dict:
+    """Summary rows per (method, policy, length) and per (method, policy, length group), and
+    paired ratios of each compared method to its unguided counterpart.
+
+    ``pooled``: per policy, the only lengths the length groups may pool (an unfinished run's
+    lengths that every method finished), so no group row mixes lengths across methods.
+    """
+    from hamcheck.metrics.aggregate import GroupedSummary
+
+    by_length = GroupedSummary(n_boot=n_boot, seed=0)
+    by_group = GroupedSummary(n_boot=n_boot, seed=0)
+    # A trajectory is (seed, sample): the seed's rank in the run keys it, so a one-seed run
+    # keeps the keys it always had and the pairs of a paired ratio are the same trajectory.
+    rank = {s: i for i, s in enumerate(sorted({r.get("seed") for r in rows}, key=_seed_order))}
+    for row in rows:
+        values = {m: np.nan if row.get(m) is None else row[m] for m in METRIC_COLUMNS}
+        values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
+        key, seed_rank = (row["method"], row["policy"]), rank[row.get("seed")]
+        by_length.add((*key, row["length"]), values, keys=[seed_rank * _KEYS + row["sample"]])
+        if pooled is not None and row["length"] not in pooled.get(row["policy"], ()):
+            continue
+        group = "seen" if row["seen"] else "unseen"
+        pooled_key = [(seed_rank * _KEYS + row["length"]) * _KEYS + row["sample"]]
+        by_group.add((*key, group), values, keys=pooled_key)
+        by_group.add((*key, "all"), values, keys=pooled_key)
+
+    def rows_of(summary: GroupedSummary, level: str) -> list[dict]:
+        out = []
+        for s in summary.summary():
+            method, policy, where = s.pop("group")
+            out.append({"method": method, "policy": policy, level: where, **jsonable(s)})
+        return out
+
+    pairs = _pairs(methods)
+    ratios = []
+    for summary, level in ((by_length, "length"), (by_group, "length_group")):
+        groups = set(summary.groups())
+        for num, den in pairs:
+            for g in summary.groups():
+                if g[0] != num or (den, *g[1:]) not in groups:
+                    continue
+                for metric in METRIC_COLUMNS:
+                    try:
+                        r = summary.paired_ratio(g, (den, *g[1:]), metric)
+                    except InputError:
+                        continue
+                    r.pop("numerator"), r.pop("denominator")
+                    ratios.append({"method": num, "baseline": den, "policy": g[1],
+                                   level: g[2], **jsonable(r)})  # fmt: skip
+    return {
+        "by_length": rows_of(by_length, "length"),
+        "by_length_group": rows_of(by_group, "length_group"),
+        "ratios": ratios,
+    }
+
+
+_KEYS = 1_000_003  # more than any sample index or length: packs (seed, length, sample) in one
+
+
+def _seed_order(seed: int | None) -> tuple[bool, int]:
+    return seed is not None, seed or 0  # a run written before the seed column: one seed
+
+
+def _pairs(methods: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    unguided = [m["label"] for m in methods if m["role"] == "unguided"]
+    if not unguided:
+        return []
+    return [(m["label"], unguided[0]) for m in methods if m["role"] in ("guided", "sweep")]

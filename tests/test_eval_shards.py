@@ -13,9 +13,9 @@ import pytest
 from conftest import run_hamcheck
 from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
 from hamcheck import evaluate
+from hamcheck.errors import InputError
 from hamcheck.evaluate import merge as eval_merge
 from hamcheck.evaluate import units as eval_units
-from hamcheck.errors import InputError
 from hamcheck.report.table import format_table
 
 N = 3

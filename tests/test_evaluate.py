@@ -345,7 +345,7 @@ def _labels(plan):
 
 
 def test_reference_baselines_follow_the_other_rows(tmp_path):
-    """By default hold and constant-velocity are baseline rows, after hnn-rollout (report.study
+    """By default hold and constant-velocity are baseline rows, after hnn-rollout (the study
     reads the first baseline row as the HNN rollout)."""
     default = evaluate.EvalConfig(generator="quadratic-extrapolation")
     assert default.baselines == evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity")

@@ -10,7 +10,7 @@ import pytest
 
 import hamcheck.data
 from conftest import run_main
-from hamcheck import reproduce as rp
+from hamcheck.study import reproduce as rp
 
 SENTINEL = b"an earlier run's file, to be kept byte for byte\n"
 

@@ -9,9 +9,9 @@ import shlex
 import click
 import pytest
 
-from hamcheck import reproduce as rp
 from hamcheck.cli.main import cli as root
 from hamcheck.errors import InputError
+from hamcheck.study import reproduce as rp
 
 
 def _parse(command: list[str]) -> None:
@@ -169,7 +169,7 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
 
 
 def test_verdicts_follow_the_stated_rule():
-    from hamcheck.report.study import _holds, _verdict
+    from hamcheck.study.document import _holds, _verdict
 
     below, across = {"ratio": 0.5, "ci_low": 0.4, "ci_high": 0.9}, {"ratio": 0.9, "ci_high": 1.2}
     assert _holds(below) is True and _holds(across) is False and _holds(None) is None

@@ -22,7 +22,7 @@ _LAZY = {
 }
 _SUBMODULES = {
     "arms", "data", "oracles", "metrics", "registry", "types", "errors", "scoring", "evaluate",
-    "report", "testing", "nn", "train", "generators", "guidance",
+    "report", "testing", "nn", "train", "generators", "guidance", "files", "sampling", "study",
 }  # fmt: skip
 
 __all__ = ["SampleRequest", "Trajectories", "__version__", *sorted(_SUBMODULES)]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from hamcheck.reproduce import ARMS, RECIPES
+from hamcheck.study.reproduce import ARMS, RECIPES
 
 
 @click.command()
@@ -34,8 +34,8 @@ def reproduce(preset, arm_choice, out, only_train, results, threads, dry_run) ->
     """Run the study from nothing: data, HNN/DPF/Transformer training, latency, every
     generator x guidance x policy x length, then results.md. Finished stages are skipped, an
     interrupted training resumes from its checkpoint: rerun the same command to continue."""
-    from hamcheck import reproduce as rp
     from hamcheck.errors import InputError
+    from hamcheck.study import reproduce as rp
 
     out_dir = Path(out or f"runs/reproduce-{preset}")
     arms = list(ARMS) if arm_choice == "all" else [arm_choice]
@@ -61,7 +61,7 @@ def reproduce(preset, arm_choice, out, only_train, results, threads, dry_run) ->
     if only_train:
         click.echo(f"trained every model of {', '.join(arms)} in {out_dir}")
         return
-    from hamcheck.report.study import write_results
+    from hamcheck.study.document import write_results
 
     target = Path(results) if results else out_dir / "results.md"
     try:

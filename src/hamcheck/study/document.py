@@ -773,7 +773,7 @@ def _figures(out: Path, arm: str, target: Path) -> list[str]:
 
 
 def stage_times(out: Path, arms: list[str]) -> list[str]:
-    from hamcheck.reproduce import records
+    from hamcheck.study.reproduce import records
 
     recs = {k: v for k, v in records(out).items() if k.split("-", 1)[0] in arms}
     if not recs:

@@ -9,7 +9,7 @@ import pytest
 
 import hamcheck
 import hamcheck.data
-from hamcheck import Trajectories, arms
+from hamcheck import Trajectories, arms, files
 from hamcheck.data import io
 from hamcheck.data.policies import sample_policy
 from hamcheck.errors import InputError
@@ -182,7 +182,7 @@ def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch, error):
 def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
     path = hamcheck.data.save(_traj(n=2), tmp_path / "d.h5")
     before = path.read_bytes()
-    monkeypatch.setattr(io, "_fsync", lambda p: (_ for _ in ()).throw(OSError("no space")))
+    monkeypatch.setattr(files, "fsync_file", lambda p: (_ for _ in ()).throw(OSError("no space")))
     with pytest.raises(OSError, match="no space"):
         hamcheck.data.save(_traj(n=3), path)
     assert path.read_bytes() == before and os.listdir(tmp_path) == ["d.h5"]

@@ -5,15 +5,15 @@ The schema is documented in ``docs/data-format.md``. In short: root attributes `
 ``p``, ``tau`` (and optional ``qdot``) shaped [N, T, d]; numpy arrays from ``meta`` under the
 group ``meta/`` (nested dicts as sub-groups), everything else of ``meta`` in ``meta_json``.
 
-Writing is atomic (temporary file + ``os.replace``); every problem found while reading is an
-:class:`~hamcheck.errors.InputError` of one line that names the file.
+Writing is atomic (:func:`hamcheck.files.atomic_path`: temporary file, fsync, rename); every
+problem found while reading is an :class:`~hamcheck.errors.InputError` of one line that names
+the file.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_path, hamcheck_version
 from hamcheck.types import Trajectories
 
 FORMAT = "hamcheck-trajectories"
@@ -53,17 +54,9 @@ def save(traj: Trajectories, path: str | os.PathLike, *, compress: bool = True) 
     if path.is_dir():
         raise InputError(f"{path} is a directory; give a file name such as {path / 'data.h5'}")
     meta_json, meta_arrays = encode_meta(traj.meta)  # bad meta fails before any file exists
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        with h5py.File(tmp, "w-") as f:
-            _write(f, traj, meta_json, meta_arrays, compress)
-            f.flush()
-        _fsync(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path, make_parents=True) as tmp, h5py.File(tmp, "w-") as f:
+        _write(f, traj, meta_json, meta_arrays, compress)
+        f.flush()
     return path
 
 
@@ -99,11 +92,9 @@ def load(path: str | os.PathLike, *, length: int | None = None) -> Trajectories:
 
 
 def _write(f, traj, meta_json, meta_arrays, compress):
-    from hamcheck import __version__
-
     f.attrs["format"] = FORMAT
     f.attrs["format_version"] = FORMAT_VERSION
-    f.attrs["hamcheck_version"] = __version__
+    f.attrs["hamcheck_version"] = hamcheck_version()
     f.attrs["dt"] = float(traj.dt)
     f.attrs[META_JSON_ATTR] = meta_json
     for name in STATE_ARRAYS + OPTIONAL_ARRAYS:
@@ -160,14 +151,6 @@ def _chunks(shape):
     # one trajectory per chunk: reading or windowing one trajectory touches one chunk
     _, t, d = shape
     return (1, max(1, min(t, _MAX_CHUNK_BYTES // (8 * d))), d)
-
-
-def _fsync(path):
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def encode_meta(meta: Mapping[str, Any]) -> tuple[str, dict[str, np.ndarray]]:

@@ -17,10 +17,7 @@ Every config carries at least ``kind`` (e.g. "hnn", "dpf") and ``arm`` ({"name",
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +26,8 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_path
+from hamcheck.files import file_sha256 as file_sha256  # re-exported: callers import it from here
 
 FORMAT = "hamcheck-checkpoint"
 VERSION = 1
@@ -47,26 +46,6 @@ class Checkpoint:
         return self.config.get("arm", {})
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def replace_atomically(tmp: str | Path, path: Path) -> None:
-    """Give the temporary file ordinary permissions (mkstemp makes it 0600), then rename."""
-    os.chmod(tmp, _umask_mode())
-    os.replace(tmp, path)
-
-
 def save_checkpoint(
     path: str | Path,
     kind: str,
@@ -74,7 +53,9 @@ def save_checkpoint(
     tensors: dict[str, torch.Tensor],
     optimizer: dict[str, Any] | None = None,
 ) -> Path:
-    """Write atomically (temporary file + rename): an interrupt never leaves half a file."""
+    """Write atomically (:func:`hamcheck.files.atomic_path`: a temporary file beside the
+    target, fsynced, then renamed): an interrupt never leaves half a file. Missing parent
+    folders are created; the file gets ordinary (umask) permissions."""
     path = Path(path)
     config = {**config, "kind": kind}
     if "arm" not in config:
@@ -86,15 +67,8 @@ def save_checkpoint(
         "tensors": {k: v.detach().cpu().clone() for k, v in tensors.items()},
         "optimizer": optimizer or {},
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-        replace_atomically(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path, make_parents=True) as tmp, open(tmp, "xb") as f:
+        torch.save(payload, f)
     return path
 
 

@@ -1,15 +1,15 @@
 """Small timing helpers shared by the benchmarks.
 
 The FLOP helpers live in :mod:`hamcheck.flops` (training reports FLOP/s too, and must not
-depend on the benchmarks); they are re-exported here.
+depend on the benchmarks) and :func:`machine` in :mod:`hamcheck.files` (training records the
+machine too); they are re-exported here.
 """
 
 from __future__ import annotations
 
 import os
-import platform
-from typing import Any
 
+from hamcheck.files import machine
 from hamcheck.flops import (
     FLOP_COUNTER,
     best_of,
@@ -29,14 +29,6 @@ __all__ = [
     "matmul_flops",
     "matmul_reference",
 ]
-
-
-def machine() -> dict[str, Any]:
-    return {
-        "cpus": os.cpu_count(),
-        "processor": platform.processor() or platform.machine(),
-        "python": platform.python_version(),
-    }
 
 
 def load_average() -> float | None:

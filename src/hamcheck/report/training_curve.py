@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hamcheck.files import atomic_path
+
 
 def curve_path(checkpoint: str | Path) -> Path:
     checkpoint = Path(checkpoint)
@@ -24,6 +26,13 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     sums = np.cumsum(np.insert(values, 0, 0.0))
     counts = np.minimum(np.arange(1, len(values) + 1), window)
     return (sums[1:] - sums[np.maximum(np.arange(1, len(values) + 1) - window, 0)]) / counts
+
+
+def _save(fig, png_path: str | Path) -> Path:
+    """``fig`` written atomically to ``png_path`` (its format from the name, as savefig's)."""
+    with atomic_path(png_path, suffix=Path(png_path).suffix) as tmp:
+        fig.savefig(tmp)
+    return Path(png_path)
 
 
 def _figure(title: str):
@@ -58,8 +67,7 @@ def draw_diffusion_curve(csv_path: str | Path, png_path: str | Path, title: str)
     lines = ax.get_lines() + twin.get_lines()
     ax.legend(lines, [line.get_label() for line in lines], loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(png_path)
-    return Path(png_path)
+    return _save(fig, png_path)
 
 
 def draw_epoch_curve(history: list[dict], png_path: str | Path, title: str) -> Path | None:
@@ -74,8 +82,7 @@ def draw_epoch_curve(history: list[dict], png_path: str | Path, title: str) -> P
     ax.set_ylabel("loss")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(png_path)
-    return Path(png_path)
+    return _save(fig, png_path)
 
 
 def draw_checkpoint_curve(checkpoint: str | Path) -> Path:

@@ -39,6 +39,7 @@ from tqdm import tqdm
 
 from hamcheck.devices import check_rank_device, world_size
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_write_text, hamcheck_version, machine
 from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
@@ -277,12 +278,6 @@ def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
     return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
 
 
-def _version() -> str:
-    import hamcheck
-
-    return hamcheck.__version__
-
-
 def _comparable(preset_dict: dict[str, Any]) -> dict[str, Any]:
     """A preset without the knobs a resumed run may change (its length, checkpointing)."""
     out = json.loads(json.dumps(preset_dict))  # tuples -> lists, as read back from a file
@@ -418,7 +413,7 @@ def _train(
                 "device": str(dev),
             }
             | ({"throughput": throughput} if throughput is not None else {}),
-            "hamcheck_version": _version(),
+            "hamcheck_version": hamcheck_version(),
         }
 
     def save(step: int) -> None:
@@ -553,8 +548,6 @@ def record_path(checkpoint: str | Path) -> Path:
 def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[str, Any]) -> Path:
     """The training record beside the checkpoint: commands, wall time, data identity, losses.
     The checkpoint holds the same facts; this file is for people and for the assets test."""
-    from hamcheck.bench.timing import machine
-
     cfg, training = result.config, result.config["training"]
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     record = {
@@ -573,8 +566,6 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
         "throughput": training.get("throughput"),
         "machine": machine(),
     }
-    from hamcheck.scoring import atomic_write_text
-
     return atomic_write_text(record_path(checkpoint), json.dumps(record, indent=2) + "\n")
 
 

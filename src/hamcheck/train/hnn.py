@@ -29,6 +29,7 @@ import torch
 from tqdm import tqdm
 
 from hamcheck.errors import InputError
+from hamcheck.files import file_sha256, hamcheck_version
 from hamcheck.metrics.scales import derivative_std, floor_scales, scales_record
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from hamcheck.nn.hnn import (
@@ -363,7 +364,7 @@ def train_hnn(
                 "history": history,
             }
             | ({"throughput": throughput} if throughput is not None else {}),
-            "versions": {"hamcheck": _hamcheck_version(), "torch": torch.__version__},
+            "versions": {"hamcheck": hamcheck_version(), "torch": torch.__version__},
         }
 
     total_steps = total_epochs * steps_per_epoch
@@ -457,7 +458,6 @@ def recompute_residual_scales(
     Returns the new record.
     """
     from hamcheck.metrics.scales import is_current
-    from hamcheck.nn.checkpoint import file_sha256
 
     ckpt = load_checkpoint(path, kind=KIND, arm=arm)
     cfg = ckpt.config
@@ -496,7 +496,7 @@ def recompute_residual_scales(
         "previous": old,
         "previous_file_sha256": file_sha256(ckpt.path),
         "command": command,
-        "hamcheck": _hamcheck_version(),
+        "hamcheck": hamcheck_version(),
     }
     cfg["residual_scales"] = record
     save_checkpoint(ckpt.path, KIND, cfg, ckpt.tensors, ckpt.optimizer)
@@ -528,9 +528,3 @@ def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: 
         )
     if cfg["training"]["seed"] != seed:
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
-
-
-def _hamcheck_version() -> str:
-    import hamcheck
-
-    return hamcheck.__version__

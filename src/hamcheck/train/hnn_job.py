@@ -9,15 +9,13 @@ Pinocchio oracle for shipped arms; any object with the numpy protocol in the API
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.nn.checkpoint import file_sha256, replace_atomically
+from hamcheck.files import atomic_write_text, file_sha256
 from hamcheck.nn.hnn import HNNHamiltonian
 from hamcheck.train.hnn import StateTargets, train_hnn
 from hamcheck.train.hnn_accuracy import gradient_accuracy
@@ -39,15 +37,8 @@ def _subsample(t: StateTargets, n_max: int) -> StateTargets:
 
 
 def _write_json(path: Path, obj: Any) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-            f.write("\n")
-        replace_atomically(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """The report as ``json.dump`` writes it (indent 2, one newline), atomically."""
+    atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
 def train_and_report(

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hamcheck.files import atomic_write_text
+
 HEADER = "step,loss,lr"
 
 
@@ -20,8 +22,6 @@ def loss_path(checkpoint: str | Path) -> Path:
 
 
 def write_loss_csv(path: Path, curve: list[tuple[int, float, float]]) -> Path:
-    from hamcheck.scoring import atomic_write_text
-
     lines = [HEADER] + [f"{s},{loss:.6g},{lr:.6g}" for s, loss, lr in curve]
     return atomic_write_text(path, "\n".join(lines) + "\n")
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
-import math
 import os
 import sys
 import time
@@ -45,6 +44,7 @@ from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
+from hamcheck.train.schedule import warmup_cosine_lr
 from hamcheck.train.throughput import StepLog, describe, reference, summarise
 
 
@@ -54,14 +54,6 @@ class TrainResult:
     config: dict[str, Any]
     losses: list[float]
     steps: StepLog | None = None  # this call's optimiser steps: seconds, trajectories, FLOPs
-
-
-def lr_at(step: int, total: int, lr: float, warmup: int, min_lr: float) -> float:
-    """Linear warmup to ``lr`` over ``warmup`` steps, then cosine decay to ``min_lr``."""
-    if warmup > 0 and step < warmup:
-        return lr * (step + 1) / warmup
-    frac = (step - warmup) / max(total - warmup, 1)
-    return min_lr + 0.5 * (lr - min_lr) * (1 + math.cos(math.pi * min(frac, 1.0)))
 
 
 def query_counts(fractions: tuple[float, ...], length: int) -> list[int]:
@@ -475,7 +467,7 @@ def _train(
             t_step = time.perf_counter()
             gen = _step_generator(seed, step, rank)
             idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
-            lr = lr_at(step, cfg_t.steps, cfg_t.lr, cfg_t.warmup, cfg_t.min_lr)
+            lr = warmup_cosine_lr(step, cfg_t.steps, cfg_t.lr, cfg_t.min_lr, cfg_t.warmup)
             batch = (states[idx], tau_n[idx], firsts[idx])
             loss = _optimiser_step(model, core, ema, optimizer, preset, batch, gen, lr, step, sizes)
             done = step + 1

@@ -42,6 +42,7 @@ from hamcheck.nn.hnn import (
 )
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.presets import HNNPreset
+from hamcheck.train.schedule import warmup_cosine_lr
 from hamcheck.train.throughput import StepLog, reference, summarise
 
 # load_hnn lives in hamcheck.nn.hnn (re-exported)
@@ -160,11 +161,6 @@ def hamres_scales(targets: StateTargets, floor_fraction: float) -> dict[str, Any
     std = derivative_std(targets.qdot, targets.tau - targets.force)
     scales = floor_scales(std, floor_fraction, "the HNN training states")
     return scales_record(scales, floor_fraction)
-
-
-def cosine_lr(step: int, total: int, lr: float, min_lr: float) -> float:
-    frac = min(step, total) / max(total, 1)
-    return min_lr + 0.5 * (lr - min_lr) * (1.0 + math.cos(math.pi * frac))
 
 
 @dataclass
@@ -388,7 +384,7 @@ def train_hnn(
             for b in range(steps_per_epoch):
                 t_step = time.perf_counter()
                 idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
-                lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
+                lr = warmup_cosine_lr(step, total_steps, preset.lr, preset.min_lr)
                 batch = (q[idx], p[idx], qdot[idx], force[idx])
                 loss = _optimiser_step(
                     model, optimizer, batch, scale_q, scale_p, lr, preset.grad_clip

@@ -56,10 +56,10 @@ def hnn(
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
     check_out_file(out, overwrite=overwrite, resume=resume)
-    from hamcheck.train.hnn_job import report_path, train_from_file
+    from hamcheck.train.hnn_job import report_path, train_hnn_from_file
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
-    report = train_from_file(
+    report = train_hnn_from_file(
         data, out, preset, seed, epochs, resume, arm, oracle, progress, command, kinetic, flops
     )
     ref = report.get("vs_reference")

@@ -15,7 +15,9 @@ import click
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
 
 
-def _options(presets: dict) -> list:
+def _train_command_options(presets: dict) -> list:
+    """The click options of ``hamcheck train dpf|transformer``; ``--preset`` chooses among
+    the names of ``presets`` (the model kind's preset table)."""
     return [
         click.option(
             "--data", required=True, type=click.Path(dir_okay=False), help="Training HDF5."
@@ -46,9 +48,11 @@ def _options(presets: dict) -> list:
     ]
 
 
-def _with_options(presets: dict):
+def _with_train_command_options(presets: dict):
+    """Decorate a command with :func:`_train_command_options`, in their listed order."""
+
     def wrap(fn):
-        for option in reversed(_options(presets)):
+        for option in reversed(_train_command_options(presets)):
             fn = option(fn)
         return fn
 
@@ -68,12 +72,12 @@ def _run(
     check_out_file(out, overwrite=overwrite, resume=resume)
     import torch
 
-    from hamcheck.train.diffusion import record_path, summary, train_from_file
+    from hamcheck.train.diffusion import record_path, summary, train_diffusion_from_file
 
     if threads:
         torch.set_num_threads(threads)
     command = shlex.join(["hamcheck", *sys.argv[1:]])
-    result = train_from_file(
+    result = train_diffusion_from_file(
         data, out, kind, preset, steps=steps, batch_size=batch_size, device=device, seed=seed,
         resume=resume, arm=arm, progress=progress, command=command, flops=flops,
         matmul_reference=flops,
@@ -98,7 +102,7 @@ def _rank() -> int:
 
 
 @click.command("dpf")
-@_with_options(DPF_PRESETS)
+@_with_train_command_options(DPF_PRESETS)
 def dpf(**kwargs) -> None:
     """Train the DPF (Perceiver IO + AdaLN causal conditioning; Algorithm 1).
 
@@ -108,7 +112,7 @@ def dpf(**kwargs) -> None:
 
 
 @click.command("transformer")
-@_with_options(TRANSFORMER_PRESETS)
+@_with_train_command_options(TRANSFORMER_PRESETS)
 def transformer(**kwargs) -> None:
     """Train the fixed-length Transformer diffusion baseline (Table 3).
 

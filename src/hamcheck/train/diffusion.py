@@ -49,7 +49,7 @@ from hamcheck.train.throughput import StepLog, describe, reference, summarise
 
 
 @dataclass
-class TrainResult:
+class DiffusionTrainResult:
     model: DiffusionModel  # EMA weights, eval mode
     config: dict[str, Any]
     losses: list[float]
@@ -294,7 +294,7 @@ def train_diffusion(
     on_step: Any = None,
     flops: bool = True,
     matmul_reference: bool = True,
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
 
     The checkpoint records the data hash, every command that trained it (the first one and
@@ -347,7 +347,7 @@ def _train(
     on_step: Callable[[int, DiffusionModel], None] | None,
     flops: bool,
     matmul_reference: bool,
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``."""
     from hamcheck.train.hnn import data_sha256
 
@@ -494,7 +494,7 @@ def _train(
     ref = reference(str(dev)) if matmul_reference and log.flops else None
     throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
-    return TrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
+    return DiffusionTrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
 
 
 @torch.no_grad()
@@ -507,9 +507,9 @@ def _ema_update(ema: DiffusionModel, model: DiffusionModel, decay: float, step: 
         e.copy_(b)
 
 
-def train_from_file(
+def train_diffusion_from_file(
     data: str | Path, out: str | Path, kind: str, preset_name: str, **kwargs: Any
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """``hamcheck train dpf|transformer``: load the HDF5 dataset, train, write ``out``."""
     from hamcheck.data import load
     from hamcheck.train.diffusion_presets import diffusion_preset
@@ -537,7 +537,9 @@ def record_path(checkpoint: str | Path) -> Path:
     return checkpoint.with_name(f"{checkpoint.stem}.train.json")
 
 
-def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[str, Any]) -> Path:
+def write_record(
+    result: DiffusionTrainResult, checkpoint: str | Path, data_meta: dict[str, Any]
+) -> Path:
     """The training record beside the checkpoint: commands, wall time, data identity, losses.
     The checkpoint holds the same facts; this file is for people and for the assets test."""
     cfg, training = result.config, result.config["training"]
@@ -561,10 +563,16 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
     return atomic_write_text(record_path(checkpoint), json.dumps(record, indent=2) + "\n")
 
 
-def summary(result: TrainResult) -> str:
+def summary(result: DiffusionTrainResult) -> str:
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     return (
         f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "
         f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}; "
         f"{describe(result.config['training'].get('throughput'), 'trajectories')}"
     )
+
+
+# Deprecated aliases, kept for one release: the old names, which train/hnn.py and
+# train/hnn_job.py also used for their own.
+TrainResult = DiffusionTrainResult
+train_from_file = train_diffusion_from_file

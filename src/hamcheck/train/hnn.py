@@ -164,7 +164,7 @@ def hamres_scales(targets: StateTargets, floor_fraction: float) -> dict[str, Any
 
 
 @dataclass
-class TrainResult:
+class HNNTrainResult:
     model: SeparableHNN
     config: dict[str, Any]
     val_targets: StateTargets
@@ -266,7 +266,7 @@ def train_hnn(
     stop_after: int | None = None,
     flops: bool = True,
     matmul_reference: bool = True,
-) -> TrainResult:
+) -> HNNTrainResult:
     """Train (or, with ``resume``, continue training) an HNN on ``traj``.
 
     ``epochs`` overrides the preset's total; on resume it may extend a finished run (the
@@ -421,7 +421,9 @@ def train_hnn(
     cfg["residual_std_val"] = residual_std(model, val_t)
     if out is not None:
         _save(out, model, optimizer, cfg)
-    return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log)
+    return HNNTrainResult(
+        model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log
+    )
 
 
 def _throughput(
@@ -524,3 +526,7 @@ def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: 
         )
     if cfg["training"]["seed"] != seed:
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
+
+
+# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
+TrainResult = HNNTrainResult

@@ -124,7 +124,7 @@ def pinocchio_reference(arm: Any) -> tuple[Any, str | None]:
     return PinocchioHamiltonian(arm), None
 
 
-def train_from_file(
+def train_hnn_from_file(
     data: str | Path,
     out: str | Path,
     preset: str,
@@ -177,3 +177,7 @@ def train_from_file(
         kinetic=kinetic,
         flops=flops,
     )
+
+
+# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
+train_from_file = train_hnn_from_file

@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
-import math
 import os
 import sys
 import time
@@ -39,28 +38,22 @@ from tqdm import tqdm
 
 from hamcheck.devices import check_rank_device, world_size
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_write_text, hamcheck_version, machine
 from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
+from hamcheck.train.schedule import warmup_cosine_lr
 from hamcheck.train.throughput import StepLog, describe, reference, summarise
 
 
 @dataclass
-class TrainResult:
+class DiffusionTrainResult:
     model: DiffusionModel  # EMA weights, eval mode
     config: dict[str, Any]
     losses: list[float]
     steps: StepLog | None = None  # this call's optimiser steps: seconds, trajectories, FLOPs
-
-
-def lr_at(step: int, total: int, lr: float, warmup: int, min_lr: float) -> float:
-    """Linear warmup to ``lr`` over ``warmup`` steps, then cosine decay to ``min_lr``."""
-    if warmup > 0 and step < warmup:
-        return lr * (step + 1) / warmup
-    frac = (step - warmup) / max(total - warmup, 1)
-    return min_lr + 0.5 * (lr - min_lr) * (1 + math.cos(math.pi * min(frac, 1.0)))
 
 
 def query_counts(fractions: tuple[float, ...], length: int) -> list[int]:
@@ -277,12 +270,6 @@ def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
     return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
 
 
-def _version() -> str:
-    import hamcheck
-
-    return hamcheck.__version__
-
-
 def _comparable(preset_dict: dict[str, Any]) -> dict[str, Any]:
     """A preset without the knobs a resumed run may change (its length, checkpointing)."""
     out = json.loads(json.dumps(preset_dict))  # tuples -> lists, as read back from a file
@@ -307,7 +294,7 @@ def train_diffusion(
     on_step: Any = None,
     flops: bool = True,
     matmul_reference: bool = True,
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
 
     The checkpoint records the data hash, every command that trained it (the first one and
@@ -360,7 +347,7 @@ def _train(
     on_step: Callable[[int, DiffusionModel], None] | None,
     flops: bool,
     matmul_reference: bool,
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``."""
     from hamcheck.train.hnn import data_sha256
 
@@ -418,7 +405,7 @@ def _train(
                 "device": str(dev),
             }
             | ({"throughput": throughput} if throughput is not None else {}),
-            "hamcheck_version": _version(),
+            "hamcheck_version": hamcheck_version(),
         }
 
     def save(step: int) -> None:
@@ -480,7 +467,7 @@ def _train(
             t_step = time.perf_counter()
             gen = _step_generator(seed, step, rank)
             idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
-            lr = lr_at(step, cfg_t.steps, cfg_t.lr, cfg_t.warmup, cfg_t.min_lr)
+            lr = warmup_cosine_lr(step, cfg_t.steps, cfg_t.lr, cfg_t.min_lr, cfg_t.warmup)
             batch = (states[idx], tau_n[idx], firsts[idx])
             loss = _optimiser_step(model, core, ema, optimizer, preset, batch, gen, lr, step, sizes)
             done = step + 1
@@ -507,7 +494,7 @@ def _train(
     ref = reference(str(dev)) if matmul_reference and log.flops else None
     throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
-    return TrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
+    return DiffusionTrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
 
 
 @torch.no_grad()
@@ -520,9 +507,9 @@ def _ema_update(ema: DiffusionModel, model: DiffusionModel, decay: float, step: 
         e.copy_(b)
 
 
-def train_from_file(
+def train_diffusion_from_file(
     data: str | Path, out: str | Path, kind: str, preset_name: str, **kwargs: Any
-) -> TrainResult:
+) -> DiffusionTrainResult:
     """``hamcheck train dpf|transformer``: load the HDF5 dataset, train, write ``out``."""
     from hamcheck.data import load
     from hamcheck.train.diffusion_presets import diffusion_preset
@@ -550,11 +537,11 @@ def record_path(checkpoint: str | Path) -> Path:
     return checkpoint.with_name(f"{checkpoint.stem}.train.json")
 
 
-def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[str, Any]) -> Path:
+def write_record(
+    result: DiffusionTrainResult, checkpoint: str | Path, data_meta: dict[str, Any]
+) -> Path:
     """The training record beside the checkpoint: commands, wall time, data identity, losses.
     The checkpoint holds the same facts; this file is for people and for the assets test."""
-    from hamcheck.bench.timing import machine
-
     cfg, training = result.config, result.config["training"]
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     record = {
@@ -573,15 +560,19 @@ def write_record(result: TrainResult, checkpoint: str | Path, data_meta: dict[st
         "throughput": training.get("throughput"),
         "machine": machine(),
     }
-    from hamcheck.scoring import atomic_write_text
-
     return atomic_write_text(record_path(checkpoint), json.dumps(record, indent=2) + "\n")
 
 
-def summary(result: TrainResult) -> str:
+def summary(result: DiffusionTrainResult) -> str:
     losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
     return (
         f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "
         f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}; "
         f"{describe(result.config['training'].get('throughput'), 'trajectories')}"
     )
+
+
+# Deprecated aliases, kept for one release: the old names, which train/hnn.py and
+# train/hnn_job.py also used for their own.
+TrainResult = DiffusionTrainResult
+train_from_file = train_diffusion_from_file

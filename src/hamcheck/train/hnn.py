@@ -29,6 +29,7 @@ import torch
 from tqdm import tqdm
 
 from hamcheck.errors import InputError
+from hamcheck.files import file_sha256, hamcheck_version
 from hamcheck.metrics.scales import derivative_std, floor_scales, scales_record
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from hamcheck.nn.hnn import (
@@ -41,6 +42,7 @@ from hamcheck.nn.hnn import (
 )
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.presets import HNNPreset
+from hamcheck.train.schedule import warmup_cosine_lr
 from hamcheck.train.throughput import StepLog, reference, summarise
 
 # load_hnn lives in hamcheck.nn.hnn (re-exported)
@@ -161,13 +163,8 @@ def hamres_scales(targets: StateTargets, floor_fraction: float) -> dict[str, Any
     return scales_record(scales, floor_fraction)
 
 
-def cosine_lr(step: int, total: int, lr: float, min_lr: float) -> float:
-    frac = min(step, total) / max(total, 1)
-    return min_lr + 0.5 * (lr - min_lr) * (1.0 + math.cos(math.pi * frac))
-
-
 @dataclass
-class TrainResult:
+class HNNTrainResult:
     model: SeparableHNN
     config: dict[str, Any]
     val_targets: StateTargets
@@ -269,7 +266,7 @@ def train_hnn(
     stop_after: int | None = None,
     flops: bool = True,
     matmul_reference: bool = True,
-) -> TrainResult:
+) -> HNNTrainResult:
     """Train (or, with ``resume``, continue training) an HNN on ``traj``.
 
     ``epochs`` overrides the preset's total; on resume it may extend a finished run (the
@@ -363,7 +360,7 @@ def train_hnn(
                 "history": history,
             }
             | ({"throughput": throughput} if throughput is not None else {}),
-            "versions": {"hamcheck": _hamcheck_version(), "torch": torch.__version__},
+            "versions": {"hamcheck": hamcheck_version(), "torch": torch.__version__},
         }
 
     total_steps = total_epochs * steps_per_epoch
@@ -387,7 +384,7 @@ def train_hnn(
             for b in range(steps_per_epoch):
                 t_step = time.perf_counter()
                 idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
-                lr = cosine_lr(step, total_steps, preset.lr, preset.min_lr)
+                lr = warmup_cosine_lr(step, total_steps, preset.lr, preset.min_lr)
                 batch = (q[idx], p[idx], qdot[idx], force[idx])
                 loss = _optimiser_step(
                     model, optimizer, batch, scale_q, scale_p, lr, preset.grad_clip
@@ -424,7 +421,9 @@ def train_hnn(
     cfg["residual_std_val"] = residual_std(model, val_t)
     if out is not None:
         _save(out, model, optimizer, cfg)
-    return TrainResult(model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log)
+    return HNNTrainResult(
+        model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log
+    )
 
 
 def _throughput(
@@ -457,7 +456,6 @@ def recompute_residual_scales(
     Returns the new record.
     """
     from hamcheck.metrics.scales import is_current
-    from hamcheck.nn.checkpoint import file_sha256
 
     ckpt = load_checkpoint(path, kind=KIND, arm=arm)
     cfg = ckpt.config
@@ -496,7 +494,7 @@ def recompute_residual_scales(
         "previous": old,
         "previous_file_sha256": file_sha256(ckpt.path),
         "command": command,
-        "hamcheck": _hamcheck_version(),
+        "hamcheck": hamcheck_version(),
     }
     cfg["residual_scales"] = record
     save_checkpoint(ckpt.path, KIND, cfg, ckpt.tensors, ckpt.optimizer)
@@ -530,7 +528,5 @@ def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: 
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
 
 
-def _hamcheck_version() -> str:
-    import hamcheck
-
-    return hamcheck.__version__
+# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
+TrainResult = HNNTrainResult

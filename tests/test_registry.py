@@ -139,13 +139,14 @@ def test_listing_builtins_imports_nothing(fakeplug):
     assert entries["oracles", "pinocchio"]["target"] == (
         "hamcheck.oracles.pinocchio:PinocchioHamiltonian"
     )
-    assert entries["metrics", "hamres-robust"]["target"] == "hamcheck.metrics:hamres_robust"
-    for name in ("rmse", "nmse", "hamres"):
+    # The built-in metrics are the catalog's Metric objects, listed without importing it.
+    assert entries["metrics", "hamres-robust"]["target"] == "hamcheck.metrics.catalog:HAMRES_ROBUST"
+    for name in ("rmse", "nmse", "hamres", "hamres-oracle", "power-residual", "authors"):
         assert entries["metrics", name] == {
             "kind": "metrics",
             "name": name,
             "origin": "builtin",
-            "target": f"hamcheck.metrics:{name}",
+            "target": f"hamcheck.metrics.catalog:{name.upper().replace('-', '_')}",
             "problem": None,
         }
     assert entries["generators", "fakegen"]["origin"] == "fakeplug==1.2"
@@ -238,7 +239,10 @@ def test_unknown_name_through_cli_exits_2_with_did_you_mean(fakeplug):
     assert proc.returncode == 2
     [line] = proc.stderr.strip().splitlines()
     assert line.startswith("hamcheck: error: unknown metric 'hamress'; did you mean 'hamres'?")
-    assert "Known: fake-metric, hamres, hamres-robust, nmse, rmse" in line
+    assert (
+        "Known: authors, energy-drift, fake-metric, hamres, hamres-oracle, hamres-oracle-raw, "
+        "hamres-robust, nmse, power-residual, rmse" in line
+    )
 
 
 def test_clash_with_builtin_is_listed_and_refused(clashplug):
@@ -355,7 +359,10 @@ def test_unknown_name_did_you_mean(monkeypatch):
         registry.get("metrics", "hamress")
     message = str(info.value)
     assert message.startswith("unknown metric 'hamress'; did you mean 'hamres'?")
-    assert "Known: hamres, hamres-robust, nmse, rmse" in message
+    assert (
+        "Known: authors, energy-drift, hamres, hamres-oracle, hamres-oracle-raw, "
+        "hamres-robust, nmse, power-residual, rmse" in message
+    )
     assert isinstance(info.value, InputError)  # so the CLI turns it into exit code 2
 
     with pytest.raises(

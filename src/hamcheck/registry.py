@@ -38,11 +38,18 @@ BUILTIN_ORACLES: dict[str, str] = {
     "mujoco": "hamcheck.oracles.mujoco:MujocoOracle",
     "pinocchio": "hamcheck.oracles.pinocchio:PinocchioHamiltonian",
 }
+# The metrics are the catalog's Metric objects (columns and metadata; each callable with the
+# old functional signature), in report order; hamcheck.metrics.catalog.BUILTIN is the same list.
 BUILTIN_METRICS: dict[str, str] = {
-    "rmse": "hamcheck.metrics:rmse",
-    "nmse": "hamcheck.metrics:nmse",
-    "hamres": "hamcheck.metrics:hamres",
-    "hamres-robust": "hamcheck.metrics:hamres_robust",
+    "rmse": "hamcheck.metrics.catalog:RMSE",
+    "nmse": "hamcheck.metrics.catalog:NMSE",
+    "hamres": "hamcheck.metrics.catalog:HAMRES",
+    "hamres-robust": "hamcheck.metrics.catalog:HAMRES_ROBUST",
+    "hamres-oracle": "hamcheck.metrics.catalog:HAMRES_ORACLE",
+    "hamres-oracle-raw": "hamcheck.metrics.catalog:HAMRES_ORACLE_RAW",
+    "power-residual": "hamcheck.metrics.catalog:POWER_RESIDUAL",
+    "energy-drift": "hamcheck.metrics.catalog:ENERGY_DRIFT",
+    "authors": "hamcheck.metrics.catalog:AUTHORS",
 }
 
 BUILTIN = "builtin"

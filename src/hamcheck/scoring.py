@@ -7,13 +7,15 @@ A layer above :mod:`hamcheck.metrics` and :mod:`hamcheck.oracles` (the eval pipe
 
     traj = read_trajectories("generated.npz", arm="2dof")  # .h5 (our schema) or .npz
     result = score(traj, "2dof")                            # MuJoCo reference rolled out here
-    result.values["hamres_oracle"]                          # [N]
+    result.values["hamres_oracle_robust"]                   # [N]
     result.summary()                                        # {metric: {median, p25, ...}}
     result.write_csv("metrics.csv")                         # atomic
 
-Per trajectory (see docs/scoring.md): ``rmse_q, rmse_p, nmse_q, nmse_p`` against the
-reference; ``hamres, hamres_robust`` under the chosen Hamiltonian; ``hamres_oracle`` (robust
-HamRes under the Pinocchio oracle, whatever the chosen Hamiltonian); ``power_residual`` and
+Per trajectory (see docs/scoring.md), the ``"score"`` columns of the metrics catalog
+(:mod:`hamcheck.metrics.catalog`, plugin metrics included): ``rmse_q, rmse_p, nmse_q,
+nmse_p`` against the reference; ``hamres, hamres_robust`` under the chosen Hamiltonian;
+``hamres_oracle_robust`` (robust HamRes under the Pinocchio oracle, whatever the chosen
+Hamiltonian; also written as ``hamres_oracle``, its deprecated name); ``power_residual`` and
 ``energy_drift`` under the Pinocchio oracle (``energy_drift`` is NaN for forced trajectories).
 Every problem with the input is an :class:`~hamcheck.errors.InputError` of one line.
 """
@@ -24,7 +26,6 @@ import csv
 import io
 import math
 import os
-import uuid
 import warnings
 import zipfile
 from collections.abc import Mapping
@@ -35,6 +36,8 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_write_text, jsonable
+from hamcheck.metrics.catalog import ROBUST, column_names
 from hamcheck.metrics.scales import DEFINITION as _SCALES_DEFINITION
 
 # One Hamiltonian resolver for every command; its names stay importable from here.
@@ -47,24 +50,16 @@ from hamcheck.nn.hamiltonians import (  # noqa: F401
 )
 from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
 
-#: Per-trajectory metrics, in report order.
-METRICS = (
-    "rmse_q",
-    "rmse_p",
-    "nmse_q",
-    "nmse_p",
-    "hamres",
-    "hamres_robust",
-    "hamres_oracle",
-    "power_residual",
-    "energy_drift",
-)
+#: The built-in per-trajectory columns, in report order, deprecated names included (after
+#: the current one): the metrics catalog's ``"score"`` columns. A result's own columns (plugin
+#: metrics included) are its ``values``' keys.
+METRICS = column_names("score", plugins=False)
 #: MuJoCo rollout settings when neither the caller nor the dataset's meta gives them.
 DEFAULT_ROLLOUT = {"integrator": "rk4", "substeps": 1, "hold": "linear"}
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 HOLDS = ("linear", "zoh")
-#: Robust HamRes settings of the paper's evaluation (Appendix C).
-ROBUST = {"smooth_sigma": 1.0, "delta": 1.0, "floor": 1e-3}
+#: Robust HamRes settings of the paper's evaluation (Appendix C): ``ROBUST``, imported above
+#: from the metrics catalog.
 #: Trajectories scored at a time: bounds the memory of the intermediate arrays.
 BATCH_SIZE = 1024
 #: Relative tolerance on the reference's torques and dt agreeing with the trajectories'.
@@ -259,17 +254,22 @@ class ScoreResult:
             out[row["metric"]] = stats
         return out
 
+    @property
+    def columns(self) -> list[str]:
+        """The metric columns, in order (the catalog's score columns, aliases included)."""
+        return list(self.values)
+
     def rows(self) -> list[dict[str, Any]]:
         arm, length = self.settings["arm"], self.settings["length"]
         return [
             {"sample": i, "arm": arm, "length": length}
-            | {m: float(self.values[m][i]) for m in METRICS}
+            | {m: float(self.values[m][i]) for m in self.columns}
             for i in range(self.n)
         ]
 
     def csv_text(self) -> str:
         buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=["sample", "arm", "length", *METRICS])
+        writer = csv.DictWriter(buf, fieldnames=["sample", "arm", "length", *self.columns])
         writer.writeheader()
         for row in self.rows():
             writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
@@ -281,40 +281,11 @@ class ScoreResult:
 
     def to_json(self) -> dict[str, Any]:
         """Settings, summary and notes; NaN and infinities become null (strict JSON)."""
-        return _json_safe(
-            {"settings": self.settings, "summary": self.summary(), "notes": self.notes}
-        )
+        return jsonable({"settings": self.settings, "summary": self.summary(), "notes": self.notes})
 
 
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"{path} is a directory; give a file name such as {path / 'x.csv'}")
-    if not path.parent.exists():
-        raise InputError(f"{path}: directory {path.parent} does not exist")
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+# ``hamcheck.scoring.atomic_write_text`` stays importable (other modules use it): it is
+# :func:`hamcheck.files.atomic_write_text`, imported above.
 
 
 def residual_scales(traj: Any, floor_fraction: float = ARM_SCALE_FLOOR) -> dict[str, list[float]]:
@@ -421,23 +392,18 @@ def score(
     ``hamiltonian``: ``"pinocchio"``, an HNN checkpoint path or an object with
     ``energy``/``grad`` (numpy protocol). ``scale_q``/``scale_p`` override the residual scales
     (default: the checkpoint's, else the arm's reference scales, as in ``hamcheck eval``;
-    :func:`robust_scales`); they apply to ``hamres_robust`` and ``hamres_oracle`` alike, so
-    the two are comparable. ``settings`` records them (``scale_q``, ``scale_p``), their source
+    :func:`robust_scales`); they apply to ``hamres_robust`` and ``hamres_oracle_robust``
+    alike, so the two are comparable. ``settings`` records them (``scale_q``, ``scale_p``), their source
     (``scales_from``) and definition (``scales_definition``). Without ``reference`` the MuJoCo
     rollout uses ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else
-    rk4/1/linear.
+    rk4/1/linear. The values are the metrics catalog's ``"score"`` columns
+    (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included.
     """
     from hamcheck.arms import load as load_arm
-    from hamcheck.metrics import (
-        energy_drift,
-        hamres,
-        hamres_robust,
-        nmse,
-        power_residual,
-        rmse,
-        unforced_mask,
-    )
+    from hamcheck.metrics import unforced_mask
     from hamcheck.metrics.accuracy import DegenerateReferenceWarning
+    from hamcheck.metrics.catalog import MetricInputs, columns_for
+    from hamcheck.metrics.catalog import compute as compute_metrics
     from hamcheck.metrics.energy import UndefinedNormalisationWarning
     from hamcheck.oracles import MujocoOracle, PinocchioHamiltonian
 
@@ -448,8 +414,8 @@ def score(
     choice = resolve_hamiltonian(hamiltonian, arm)
     scales = robust_scales(arm, choice, scale_q, scale_p)
     choice.scale_q, choice.scale_p = scales["q"], scales["p"]
-    oracle_h = PinocchioHamiltonian(arm)
-    same_h = choice.name == "pinocchio"
+    # Judged by the oracle itself: one object, so its robust HamRes is computed once.
+    oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings: dict[str, Any] = {
         "arm": arm.name,
         "arm_sha256": arm.sha256,
@@ -478,8 +444,7 @@ def score(
         check_reference(traj, reference)
         settings["reference"] = {"source": str(reference.meta.get("source", "given"))}
 
-    robust = {"scale_q": choice.scale_q, "scale_p": choice.scale_p, **ROBUST}
-    parts: dict[str, list[np.ndarray]] = {m: [] for m in METRICS}
+    parts: dict[str, list[np.ndarray]] = {}
     notes: list[str] = list(scales["notes"])
     bar = None
     if progress:
@@ -493,39 +458,28 @@ def score(
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 ref = oracle.reference(part) if oracle is not None else reference.select(idx)
-                errors = rmse(part, ref)
-                normalised = nmse(part, ref)
-                oracle_robust = hamres_robust(part, oracle_h, **robust)
-                values = {
-                    "rmse_q": errors["q"],
-                    "rmse_p": errors["p"],
-                    "nmse_q": normalised["q"],
-                    "nmse_p": normalised["p"],
-                    "hamres": hamres(part, choice.hamiltonian),
-                    "hamres_robust": oracle_robust
-                    if same_h
-                    else hamres_robust(part, choice.hamiltonian, **robust),
-                    "hamres_oracle": oracle_robust,
-                    "power_residual": power_residual(part, oracle_h),
-                    "energy_drift": energy_drift(part, oracle_h),
-                }
+                inputs = MetricInputs(
+                    part, ref, oracle_h, choice.hamiltonian, choice.scale_q, choice.scale_p,
+                    dict(ROBUST),
+                )  # fmt: skip
+                values = compute_metrics(inputs, "score")
             expected = (DegenerateReferenceWarning, UndefinedNormalisationWarning)
             for w in caught:  # NaN flags are re-derived below with global indices
                 if not issubclass(w.category, expected):
                     where = f"trajectories {idx[0]}..{idx[-1]}"
                     notes.append(f"{where}: {w.category.__name__}: {w.message}")
-            for m in METRICS:
-                parts[m].append(np.asarray(values[m], dtype=np.float64))
+            for m, v in values.items():
+                parts.setdefault(m, []).append(v)
             if bar is not None:
                 bar.update(idx.size)
     finally:
         if bar is not None:
             bar.close()
-    out = {m: np.concatenate(parts[m]) for m in METRICS}
+    out = {m: np.concatenate(v) for m, v in parts.items()}
     forced = ~unforced_mask(traj)
     if forced.any():
         notes.append(f"energy_drift is NaN for the {int(forced.sum())} forced trajectories")
-    for m in METRICS:
+    for m in (c.name for c in columns_for("score", aliases=False)):  # aliases: no second note
         bad = ~np.isfinite(out[m]) & ~(forced if m == "energy_drift" else False)
         if bad.any():
             notes.append(f"{m} is NaN for trajectories [{_indices(bad)}]")

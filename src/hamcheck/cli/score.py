@@ -39,6 +39,13 @@ def _scales_line(settings) -> str:
 
 
 def _table(result) -> list[str]:
+    from hamcheck.metrics.catalog import columns_for
+
+    # The catalog's score columns (plugins included); a deprecated name (hamres_oracle) is in
+    # the CSV and the JSON, not in this table, where it would repeat the row above it.
+    deprecated = {c.name for c in columns_for("score") if c.alias_of is not None}
+    summary = {m: r for m, r in result.summary().items() if m not in deprecated}
+    width = max(15, *(len(m) + 1 for m in summary))
     s = result.settings
     ref = s["reference"]
     if ref["source"] == "mujoco-rollout":
@@ -52,11 +59,12 @@ def _table(result) -> list[str]:
         f"{s['n']} trajectories x {s['length']} steps of {s['arm']} (dt={s['dt']:g} s) "
         f"vs {against}; H = {s['hamiltonian']}",
         _scales_line(s),
-        f"{'metric':<15} {'n':>6} {'nan':>5} {'median':>10} {'p25':>10} {'p75':>10} {'mean':>10}",
+        f"{'metric':<{width}} {'n':>6} {'nan':>5} {'median':>10} {'p25':>10} {'p75':>10} "
+        f"{'mean':>10}",
     ]
-    for metric, r in result.summary().items():
+    for metric, r in summary.items():
         lines.append(
-            f"{metric:<15} {r['n']:>6} {r['n_nan']:>5} {_fmt(r['median']):>10} "
+            f"{metric:<{width}} {r['n']:>6} {r['n_nan']:>5} {_fmt(r['median']):>10} "
             f"{_fmt(r['p25']):>10} {_fmt(r['p75']):>10} {_fmt(r['mean']):>10}"
         )
     return lines
@@ -139,8 +147,9 @@ def score(
     """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
 
     Reports rmse/nmse against the reference, hamres and hamres_robust under the chosen
-    Hamiltonian, hamres_oracle (robust HamRes under the Pinocchio oracle), power_residual and
-    energy_drift, per trajectory (--out) and summarised (stdout). The robust-HamRes scales
+    Hamiltonian, hamres_oracle_robust (robust HamRes under the Pinocchio oracle; also written
+    as hamres_oracle, its deprecated name), power_residual, energy_drift and the columns of
+    metric plugins, per trajectory (--out) and summarised (stdout). The robust-HamRes scales
     (--scale-q/--scale-p, else the HNN checkpoint's std of q̇ and ṗ, else the arm's reference
     ones) are printed with their source and recorded in the JSON settings.
     """

@@ -2,7 +2,8 @@
 
 - ``boxplots-<policy>.png``: RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle) over lengths, one
   box per method and length (Figures 2, 5-7); unseen lengths are marked with ``*`` and a grey
-  background.
+  background. The panels are the metrics catalog's table columns but NMSE_q (:func:`panels`),
+  so a metric plugin's table column gets a panel too.
 - ``snis-sweep.png``: median (and IQR) of each metric against the SNIS candidate number M, one
   line per policy, the unguided median dashed (Figure 3); only for a ``--candidates`` sweep.
 - ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
@@ -23,17 +24,28 @@ from typing import Any
 
 import numpy as np
 
-PANELS = (
-    ("rmse_q", "RMSE$_q$ (rad)", False),
-    ("rmse_p", "RMSE$_p$ (kg m$^2$/s)", False),
-    ("hamres_robust", "HamRes (HNN, robust)", True),
-    ("hamres_oracle", "HamRes (Pinocchio oracle, robust)", True),
-)
+#: Table columns the figures leave out: the paper's figures show RMSE and HamRes only.
+NOT_PLOTTED = ("nmse_q",)
 COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
 
 
 STYLE = {"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8, "figure.dpi": 110,
          "savefig.dpi": 110}  # fmt: skip
+
+
+def panels() -> list[tuple[str, str, bool]]:
+    """(column, axis label, log scale) per metric panel: the catalog's table columns but
+    :data:`NOT_PLOTTED`, labelled with their label and units; HamRes panels are logarithmic."""
+    from hamcheck.metrics.catalog import table_columns
+
+    out = []
+    for c in table_columns():
+        if c.name in NOT_PLOTTED:
+            continue
+        kind = {True: ", robust", False: ", raw"}.get(c.robust, "")
+        units = "" if c.units == "1" else f" ({c.units})"
+        out.append((c.name, f"{c.label}{kind}{units}", c.robust is not None))
+    return out
 
 
 def _subplots(*shape: int, **kw: Any):
@@ -69,6 +81,9 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
         print("hamcheck: matplotlib is not installed: no figures (pip install matplotlib)",
               file=sys.stderr)  # fmt: skip
         return written
+    from hamcheck.metrics.catalog import upgrade_rows
+
+    rows = upgrade_rows(rows)  # a run written before a column was renamed plots the same
     with matplotlib.rc_context(STYLE):  # the style of these figures only
         methods = _method_labels(results, rows)
         box_methods = [m for m in methods if not _is_sweep(m, results)] or methods
@@ -110,10 +125,10 @@ def boxplots(rows, policy, methods, results, path) -> None:
     rows = [r for r in rows if r["policy"] == policy]
     lengths = sorted({r["length"] for r in rows})
     seen = {r["length"]: bool(r["seen"]) for r in rows}
-    panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = _subplots(len(panels), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(panels)), squeeze=False)  # fmt: skip
+    shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
+    fig, axes = _subplots(len(shown), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(shown)), squeeze=False)  # fmt: skip
     width = 0.8 / max(1, len(methods))
-    for ax, (metric, label, log) in zip(axes[:, 0], panels, strict=True):
+    for ax, (metric, label, log) in zip(axes[:, 0], shown, strict=True):
         log = log or _wide(rows, metric)
         for j, x in enumerate(lengths):
             if not seen[x]:
@@ -181,9 +196,9 @@ def snis_sweep(rows, results, path) -> None:
     ms = sorted(m["candidates"] for m in sweep)
     label_of = {m["candidates"]: m["label"] for m in sweep}
     policies = list(dict.fromkeys(r["policy"] for r in rows))
-    panels = [p for p in PANELS if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = _subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
-    for ax, (metric, label, log) in zip(axes[0], panels, strict=True):
+    shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
+    fig, axes = _subplots(1, len(shown), figsize=(3.2 * len(shown), 3.0), squeeze=False)
+    for ax, (metric, label, log) in zip(axes[0], shown, strict=True):
         for i, policy in enumerate(policies):
             color = COLORS[i % len(COLORS)]
             med, lo, hi, xs = [], [], [], []

@@ -12,6 +12,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from hamcheck.metrics.catalog import column as _column
+from hamcheck.metrics.catalog import renames as _renames
+
 #: The paper authors' own runs (reference-setup.md): medians over lengths 50-1000, N = 100;
 #: (NMSE_q, NMSE_p, HamRes) unguided -> guided.
 PUBLISHED = {
@@ -22,12 +25,11 @@ PUBLISHED = {
     ("3dof", "gp"): ((1.20, 0.556), (0.059, 0.020), (0.035, 0.0041)),
 }
 POLICIES = ("sinusoidal", "gp", "spline", "zero")
-METRICS = (
-    ("RMSE_q", "rmse_q"),
-    ("RMSE_p", "rmse_p"),
-    ("HamRes (HNN)", "hamres_robust"),
-    ("HamRes (oracle)", "hamres_oracle"),
-)
+#: The columns the claim tables discuss, (label, column): labels from the metrics catalog.
+STUDY_COLUMNS = ("rmse_q", "rmse_p", "hamres_robust", "hamres_oracle_robust")
+METRICS = tuple((_column(name, plugins=False).label, name) for name in STUDY_COLUMNS)
+#: The oracle's robust HamRes: the column the verdicts hold guidance to, besides RMSE_q.
+ORACLE = "hamres_oracle_robust"
 FIGURES = {  # eval run -> the figures results.md shows from it
     "dpf-snis": ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
                  "trajectories-sinusoidal.png"),
@@ -61,18 +63,27 @@ class Run:
         self.path = path
         self.data = json.loads(path.read_text())
         s = self.data["summary"]
+        # Keyed by the metric's current name: a run written before a column was renamed
+        # (hamres_oracle) reads the same; where a run has both names, the current one's row.
+        new = _renames()
+        rows = {
+            k: sorted(s[k], key=lambda r: r["metric"] not in new)
+            for k in ("by_length_group", "by_length", "ratios")
+        }
         self.by_group = {
-            (r["method"], r["policy"], r["length_group"], r["metric"]): r
-            for r in s["by_length_group"]
+            (r["method"], r["policy"], r["length_group"], new.get(r["metric"], r["metric"])): r
+            for r in rows["by_length_group"]
         }
         self.by_length = {
-            (r["method"], r["policy"], r["length"], r["metric"]): r for r in s["by_length"]
+            (r["method"], r["policy"], r["length"], new.get(r["metric"], r["metric"])): r
+            for r in rows["by_length"]
         }
         self.ratios = {
-            (r["method"], r["baseline"], r["policy"], r.get("length_group"), r["metric"]): r
-            for r in s["ratios"]
+            (r["method"], r["baseline"], r["policy"], r.get("length_group"),
+             new.get(r["metric"], r["metric"])): r
+            for r in rows["ratios"]
             if "length_group" in r
-        }
+        }  # fmt: skip
 
     def label(self, role: str, candidates: int | None = None) -> str | None:
         for m in self.data["methods"]:
@@ -184,7 +195,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
         ratio = {m: run.ratio(g, u, policy, "all", m) for _, m in METRICS}
         flags_rmse, flags_hr = flags.setdefault(setting, ([], []))
         flags_rmse.append(_holds(ratio["rmse_q"]))
-        flags_hr.append(_holds(ratio["hamres_oracle"]))
+        flags_hr.append(_holds(ratio[ORACLE]))
         rows.append(
             [
                 kind,
@@ -211,10 +222,7 @@ def guidance_section(out: Path, arm: str) -> list[str]:
             "energy",
             "policy",
             "median RMSE_q unguided → guided",
-            "RMSE_q ratio",
-            "RMSE_p ratio",
-            "HamRes (HNN) ratio",
-            "HamRes (oracle) ratio",
+            *(f"{name} ratio" for name, _ in METRICS),
         ],
         rows,
     )
@@ -461,8 +469,8 @@ def rollout_section(out: Path, arm: str) -> list[str]:
                 _g(run.at(label, "sinusoidal", length, "rmse_q")),
                 _g(run.at(guided, "sinusoidal", length, "rmse_q")),
                 *(_g(run.at(b, "sinusoidal", length, "rmse_q")) for b in others),
-                _g(run.at(label, "sinusoidal", length, "hamres_oracle")),
-                _g(run.at(guided, "sinusoidal", length, "hamres_oracle")),
+                _g(run.at(label, "sinusoidal", length, ORACLE)),
+                _g(run.at(guided, "sinusoidal", length, ORACLE)),
             ]
         )
     lines += ["Sinusoidal torques, median per length.", ""]
@@ -472,8 +480,8 @@ def rollout_section(out: Path, arm: str) -> list[str]:
             "RMSE_q HNN rollout",
             "RMSE_q DPF + SNIS",
             *(f"RMSE_q {b} (reference)" for b in others),
-            "HamRes (oracle) HNN rollout",
-            "HamRes (oracle) DPF + SNIS",
+            f"{_column(ORACLE, plugins=False).label} HNN rollout",
+            f"{_column(ORACLE, plugins=False).label} DPF + SNIS",
         ],
         rows,
     )
@@ -525,14 +533,10 @@ PUBLISHED_ROWS = (
     ("transformer", "gradient", "transformer-gradient-lag", "guided"),
 )
 #: (column, metric): hamcheck's definitions beside the paper authors' (docs/metrics.md).
-PUBLISHED_METRICS = (
-    ("NMSE_q", "nmse_q"),
-    ("NMSE_q, authors'", "nmse_q_authors"),
-    ("NMSE_p", "nmse_p"),
-    ("NMSE_p, authors'", "nmse_p_authors"),
-    ("HamRes (HNN)", "hamres_robust"),
-    ("HamRes, authors'", "hamres_authors"),
-)
+PUBLISHED_COLUMNS = (
+    "nmse_q", "nmse_q_authors", "nmse_p", "nmse_p_authors", "hamres_robust", "hamres_authors",
+)  # fmt: skip
+PUBLISHED_METRICS = tuple((_column(name, plugins=False).label, name) for name in PUBLISHED_COLUMNS)
 _MEDIANS: dict[Path, dict[tuple[str, str, str], dict[str, Any]]] = {}
 
 
@@ -624,7 +628,7 @@ def _claim_guidance(out: Path, arm: str) -> str:
     parts = []
     by_setting: dict[str, list[tuple[dict | None, dict | None]]] = {}
     for _, _, setting, policy, run, g, u in _guided_cases(out, arm):
-        pair = (run.ratio(g, u, policy, "all", m) for m in ("rmse_q", "hamres_oracle"))
+        pair = (run.ratio(g, u, policy, "all", m) for m in ("rmse_q", ORACLE))
         by_setting.setdefault(setting, []).append(tuple(pair))
     for setting, pairs in by_setting.items():
         n = len(pairs)

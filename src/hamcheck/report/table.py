@@ -1,9 +1,11 @@
 """The compact stdout table of ``hamcheck eval`` / ``hamcheck report``.
 
 Per policy and length group (seen / unseen lengths): one line per method with the median and
-interquartile range [p25, p75] of RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle), then one
-line per guided method with the paired guided/unguided ratio of medians and its bootstrap 95%
-CI (below 1: guidance lowered the metric).
+interquartile range [p25, p75] of the metrics catalog's table columns (``table=True``: NMSE_q,
+RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins), then one line
+per guided method with the paired guided/unguided ratio of medians and its bootstrap 95% CI
+(below 1: guidance lowered the metric). A results.json written before a column was renamed
+(``hamres_oracle``, now ``hamres_oracle_robust``) reads the same.
 """
 
 from __future__ import annotations
@@ -11,7 +13,25 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hamcheck.evaluate import TABLE_METRICS
+
+def table_metrics() -> list[tuple[str, str]]:
+    """(label, column) of the table's columns: the catalog's ``table_columns()``."""
+    from hamcheck.metrics.catalog import table_columns
+
+    return [(c.label, c.name) for c in table_columns()]
+
+
+def _by_metric(rows: list[dict[str, Any]], key: tuple[str, ...]) -> dict[tuple, dict[str, Any]]:
+    """Rows keyed by ``key`` fields and the metric's current name (the last row of a key
+    wins): a row under a deprecated name (an older run) stands for its column, unless the run
+    also has the current one."""
+    from hamcheck.metrics.catalog import renames
+
+    current = renames()
+    out: dict[tuple, dict[str, Any]] = {}
+    for r in sorted(rows, key=lambda r: r["metric"] not in current):  # deprecated names first
+        out[(*(r[k] for k in key), current.get(r["metric"], r["metric"]))] = r
+    return out
 
 
 def _num(x: Any) -> str:
@@ -37,10 +57,10 @@ def format_table(results: dict[str, Any]) -> str:
     summary = results.get("summary", {})
     methods = [m["label"] for m in results.get("methods", [])]
     cfg = results.get("config", {})
-    stats = {(r["method"], r["policy"], r["length_group"], r["metric"]): r
-             for r in summary.get("by_length_group", [])}  # fmt: skip
-    ratios = {(r["method"], r["policy"], r["length_group"], r["metric"]): r
-              for r in summary.get("ratios", []) if "length_group" in r}  # fmt: skip
+    where = ("method", "policy", "length_group")
+    stats = _by_metric(summary.get("by_length_group", []), where)
+    ratios = _by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
+    columns = table_metrics()
     ratio_methods = list(
         dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))
     )
@@ -65,7 +85,7 @@ def format_table(results: dict[str, Any]) -> str:
     if pooled is not None:
         lines.append("unfinished run: seen/unseen rows pool only the lengths every method with "
                      "rows finished (hamcheck report's warning names the missing groups)")  # fmt: skip
-    header = ["method", *(label for label, _ in TABLE_METRICS)]
+    header = ["method", *(label for label, _ in columns)]
     for policy in policies:
         for group in ("seen", "unseen"):
             shown = lengths if pooled is None else pooled.get(policy, [])
@@ -76,14 +96,12 @@ def format_table(results: dict[str, Any]) -> str:
             for m in methods:
                 if (m, policy, group, "rmse_q") not in stats:
                     continue
-                body.append(
-                    [m, *(_cell(stats.get((m, policy, group, k))) for _, k in TABLE_METRICS)]
-                )
+                body.append([m, *(_cell(stats.get((m, policy, group, k))) for _, k in columns)])
             for num, den in ratio_methods:
                 if (num, policy, group, "rmse_q") not in ratios:
                     continue
                 body.append([f"ratio {num} / {den}",
-                             *(_ratio_cell(ratios.get((num, policy, group, k))) for _, k in TABLE_METRICS)])  # fmt: skip
+                             *(_ratio_cell(ratios.get((num, policy, group, k))) for _, k in columns)])  # fmt: skip
             widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
             lines.append("")
             lines.append(f"{policy}, {group} lengths {', '.join(map(str, group_lengths))}")

@@ -393,10 +393,10 @@ def score(
     ``energy``/``grad`` (numpy protocol). ``scale_q``/``scale_p`` override the residual scales
     (default: the checkpoint's, else the arm's reference scales, as in ``hamcheck eval``;
     :func:`robust_scales`); they apply to ``hamres_robust`` and ``hamres_oracle_robust``
-    alike, so the two are comparable. ``settings`` records them (``scale_q``, ``scale_p``), their source
-    (``scales_from``) and definition (``scales_definition``). Without ``reference`` the MuJoCo
-    rollout uses ``integrator``/``substeps``/``hold``, defaulting to ``traj.meta``, else
-    rk4/1/linear. The values are the metrics catalog's ``"score"`` columns
+    alike, so the two are comparable. ``settings`` records them (``scale_q``, ``scale_p``),
+    their source (``scales_from``) and definition (``scales_definition``). Without
+    ``reference`` the MuJoCo rollout uses ``integrator``/``substeps``/``hold``, defaulting to
+    ``traj.meta``, else rk4/1/linear. The values are the metrics catalog's ``"score"`` columns
     (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included.
     """
     from hamcheck.arms import load as load_arm

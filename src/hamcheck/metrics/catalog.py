@@ -89,7 +89,8 @@ class Column:
                 raise InputError(f"metric column name {name!r} must be an identifier (a-z, 0-9, _)")
         if not scopes or not scopes <= set(SCOPES):
             raise InputError(
-                f"metric column {self.name!r}: scopes must be some of {SCOPES}, got {sorted(scopes)}"
+                f"metric column {self.name!r}: scopes must be some of {SCOPES}, "
+                f"got {sorted(scopes)}"
             )
         if self.robust not in (True, False, None):
             raise InputError(f"metric column {self.name!r}: robust must be True, False or None")
@@ -464,7 +465,7 @@ def _alias_map(plugins: bool = True) -> dict[str, tuple[str, ...]]:
 
 
 def renames() -> dict[str, str]:
-    """Deprecated column name -> its current name (``{"hamres_oracle": "hamres_oracle_robust"}``)."""
+    """Deprecated column name -> current name: ``{"hamres_oracle": "hamres_oracle_robust"}``."""
     return {old: new for new, olds in _alias_map().items() for old in olds}
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import hamcheck.data
-from conftest import SRC, run_hamcheck
+from conftest import SRC, run_hamcheck, run_python
 from hamcheck import Trajectories, metrics, registry
 from hamcheck.errors import InputError, RegistryError
 from hamcheck.metrics import catalog
@@ -271,6 +271,19 @@ def test_report_table_reads_old_and_new_runs():
     row = next(line for line in old if line.strip().startswith("g+none")).split()
     assert row[-3:] == ["4.5", "[0.25,", "1]"]  # the old name's row fills HamRes(oracle)
     assert next(line for line in new if line.strip().startswith("g+none")).split()[-3] == "4.5"
+
+
+def test_the_catalog_imports_nothing_heavy():
+    code = (
+        "import sys, json\n"
+        "import hamcheck.metrics.catalog, hamcheck.report.table, hamcheck.scoring\n"
+        "heavy = {'torch', 'jax', 'mujoco', 'pinocchio'}\n"
+        "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in heavy\n"
+        "                        or m == 'hamcheck.evaluate')))\n"
+    )
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == []
 
 
 def test_report_table_does_not_import_evaluate():

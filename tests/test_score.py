@@ -74,7 +74,8 @@ def test_ground_truth_scores_near_zero(truth, arm):
     assert res.settings["scales_from"].startswith("arm reference")
     assert res.settings["scales_definition"].startswith("sigma_q[j] = std of qdot[j]")
     assert np.all(v["hamres_robust"] < 1e-6)
-    assert np.array_equal(v["hamres_oracle"], v["hamres_robust"])  # H is the oracle here
+    assert np.array_equal(v["hamres_oracle_robust"], v["hamres_robust"])  # H is the oracle here
+    assert np.array_equal(v["hamres_oracle"], v["hamres_oracle_robust"])  # the deprecated name
     assert np.all(v["power_residual"] < 1e-2)  # measured ≤ 3.5e-4
     assert np.all(np.isnan(v["energy_drift"]))  # forced: NaN by design
     assert res.settings["reference"] == {"source": "mujoco-rollout", **rollout_settings()}
@@ -88,7 +89,7 @@ def test_hamres_grows_monotonically_with_noise(truth):
         v = score(noisy(gt, eps), "2dof", reference=gt).values
         raw.append(v["hamres"])
         robust.append(v["hamres_robust"])
-        assert np.array_equal(v["hamres_oracle"], v["hamres_robust"])
+        assert np.array_equal(v["hamres_oracle_robust"], v["hamres_robust"])
     raw, robust = np.array(raw), np.array(robust)  # [levels, N]
     # every trajectory, each level strictly above the one before
     assert np.all(np.diff(raw, axis=0) > 0)
@@ -198,13 +199,15 @@ def test_cli_table_json_and_csv(cli, files, tmp_path):
     assert doc["settings"]["reference"]["source"] == "mujoco-rollout"
     assert doc["summary"]["rmse_q"]["median"] == 0 and doc["summary"]["rmse_q"]["n"] == N
     assert doc["summary"]["energy_drift"]["n_nan"] == N  # forced: NaN, null in the JSON
-    assert doc["summary"]["hamres_oracle"]["median"] < 5e-2  # arm-reference scales
+    assert doc["summary"]["hamres_oracle_robust"]["median"] < 5e-2  # arm-reference scales
+    assert doc["summary"]["hamres_oracle"] == doc["summary"]["hamres_oracle_robust"]
     assert doc["settings"]["scales_from"].startswith("arm reference")
     lines = out.read_text().splitlines()
     assert lines[0].split(",") == ["sample", "arm", "length", *METRICS] and len(lines) == N + 1
     table = cli("score", str(files / "gt.h5"), "--arm", "2dof", "--reference", str(files / "gt.h5"))
     assert table.returncode == 0, table.stderr
-    assert "hamres_oracle" in table.stdout and str(files / "gt.h5") in table.stdout.splitlines()[0]
+    assert "hamres_oracle_robust" in table.stdout
+    assert str(files / "gt.h5") in table.stdout.splitlines()[0]
 
 
 def _bad_inputs(d, gt):

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_write_bytes
 from hamcheck.outfile import check_writable_folder
 
 #: A shard's files sent back to the client (figures are drawn once, after the merge).
@@ -184,6 +185,4 @@ def _write_shard(folder: Path, files: dict[str, bytes]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "results.json").unlink(missing_ok=True)
     for name in sorted(files, key=lambda n: n == "results.json"):
-        tmp = folder / f".{name}.tmp"
-        tmp.write_bytes(files[name])
-        os.replace(tmp, folder / name)
+        atomic_write_bytes(folder / name, files[name])

@@ -16,6 +16,7 @@ import numpy as np
 from hamcheck.errors import InputError
 from hamcheck.evaluate.methods import Method
 from hamcheck.files import atomic_path, atomic_write_json
+from hamcheck.metrics import catalog
 
 ID_COLUMNS = (
     "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "seed",
@@ -26,13 +27,9 @@ ID_COLUMNS = (
 #: trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
 AUTHORS_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
 
-METRIC_COLUMNS = (
-    "rmse_q", "rmse_p", "nmse_q", "nmse_p",
-    "hamres", "hamres_robust",  # under the HNN (NaN without one)
-    "hamres_oracle", "hamres_oracle_raw",  # robust / raw HamRes under the Pinocchio oracle
-    "power_residual", "energy_drift",  # energy checks under Pinocchio (as hamcheck score)
-    *AUTHORS_COLUMNS,
-)  # fmt: skip
+#: The built-in metric columns, from the metric catalog (deprecated names included, after
+#: the current ones); a run's own list adds the metric plugins installed (metric_columns).
+METRIC_COLUMNS = catalog.column_names("eval", plugins=False)
 
 #: Columns that runs written before they existed lack: read back as NaN (the seed as None: the
 #: run's one --seed).
@@ -42,15 +39,22 @@ TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 
+#: Columns read back as text; every other column but the integer ones is a number.
+TEXT_COLUMNS = ("method", "generator", "guidance", "arm", "policy")
+INT_COLUMNS = ("length", "seed", "sample", "call_n", "call_id", "candidates", "seen")
 
-#: Columns of the stdout table (label, metric).
-TABLE_METRICS = (
-    ("NMSE_q", "nmse_q"),  # scale-free: holding still scores ~4 against near-linear motion
-    ("RMSE_q", "rmse_q"),
-    ("RMSE_p", "rmse_p"),
-    ("HamRes(HNN)", "hamres_robust"),
-    ("HamRes(oracle)", "hamres_oracle"),
-)
+#: Columns of the stdout table (label, metric), from the catalog.
+TABLE_METRICS = tuple((c.label, c.name) for c in catalog.table_columns(plugins=False))
+
+
+def metric_columns() -> tuple[str, ...]:
+    """The metric columns of a run made now: the catalog's, metric plugins included."""
+    return catalog.column_names("eval")
+
+
+def run_columns(metrics: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """Every column of a metrics.csv with these metric columns (default: the built-ins)."""
+    return ID_COLUMNS + (METRIC_COLUMNS if metrics is None else tuple(metrics)) + TIME_COLUMNS
 
 
 def prepare_out(out: str | os.PathLike) -> Path:
@@ -112,19 +116,23 @@ def group_rows(group: Group, values, call_seconds, n, call_id) -> list[dict]:
             "candidates": m.candidates, "arm": group.arm, "policy": group.policy,
             "length": group.length, "seen": group.seen, "seed": group.seed, "sample": i,
         }  # fmt: skip
-        row.update({k: float(values[k][i]) for k in METRIC_COLUMNS})
+        row.update({k: float(v[i]) for k, v in values.items()})
         row.update(seconds=call_seconds / n, call_seconds=call_seconds, call_n=n, call_id=call_id)
         rows.append(row)
     return rows
 
 
 class MetricsWriter:
-    """``metrics.csv``, appended group by group and flushed (and fsynced) after each."""
+    """``metrics.csv``, appended group by group and flushed (and fsynced) after each.
 
-    def __init__(self, path: Path, append: bool = False):
+    ``columns``: the file's columns (default: :data:`COLUMNS`, the built-in metrics'; a run
+    passes its own, with the metric plugins it found when it started)."""
+
+    def __init__(self, path: Path, append: bool = False, columns: tuple[str, ...] | None = None):
         self.path = Path(path)
+        self.columns = COLUMNS if columns is None else tuple(columns)
         self._file = open(self.path, "a" if append else "w", newline="", encoding="utf-8")
-        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS)
+        self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
         if not append:
             self._writer.writeheader()
         self._file.flush()
@@ -132,7 +140,7 @@ class MetricsWriter:
 
     def write_group(self, rows: list[dict[str, Any]]) -> None:
         for row in rows:
-            self._writer.writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
+            self._writer.writerow({k: _csv_value(row.get(k)) for k in self.columns})
         self._file.flush()
         os.fsync(self._file.fileno())
         self.rows += len(rows)
@@ -151,19 +159,33 @@ def _csv_value(value: Any) -> Any:
     return value
 
 
+def _parse(key: str, value: str) -> Any:
+    if value == "":
+        return None
+    if key in INT_COLUMNS:
+        return int(value)
+    if key in TEXT_COLUMNS:
+        return value
+    try:  # a metric (a plugin's too) or a time
+        return float(value)
+    except ValueError:
+        if key in METRIC_COLUMNS or key in TIME_COLUMNS:
+            raise
+        return value  # a column this version does not know: kept as written
+
+
 def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None)."""
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None). A file written before a
+    column was renamed reads with both names (:func:`hamcheck.metrics.catalog.upgrade_row`)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
-    ints = {"length", "seed", "sample", "call_n", "call_id", "candidates", "seen"}
-    floats = set(METRIC_COLUMNS) | {"seconds", "call_seconds"}
     rows = []
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
-        missing = (
-            set(ID_COLUMNS + METRIC_COLUMNS) - set(reader.fieldnames or ()) - set(OPTIONAL_COLUMNS)
-        )
+        fields = reader.fieldnames or ()
+        missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
+        missing |= set(catalog.missing_columns(fields, "eval", optional=OPTIONAL_COLUMNS))
         if missing:
             raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
         for line, raw in enumerate(reader, start=2):
@@ -174,17 +196,10 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
                         raise ValueError("too many fields")
                     if value is None:
                         raise ValueError("too few fields")
-                    if value == "":
-                        row[key] = None
-                    elif key in ints:
-                        row[key] = int(value)
-                    elif key in floats:
-                        row[key] = float(value)
-                    else:
-                        row[key] = value
+                    row[key] = _parse(key, value)
             except ValueError as exc:
                 raise InputError(f"{path}:{line}: malformed row ({exc})") from None
-            rows.append(row)
+            rows.append(catalog.upgrade_row(row))
     return rows
 
 

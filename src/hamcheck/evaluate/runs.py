@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_path
+from hamcheck.metrics import catalog
 
 #: resolved-config keys that must match for --resume; figures and progress bars change no row.
 COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "checkpoints",
@@ -127,7 +128,8 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
     for number, cells in enumerate(body, start=2):
         if len(cells) != len(header):
             raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
-        row = dict(zip(header, cells, strict=True))
+        # A file written before a column was renamed gains its current name here.
+        row = catalog.upgrade_row(dict(zip(header, cells, strict=True)))
         row["seed"] = row.get("seed") or str(seed)
         try:
             key = (row["method"], row["policy"], int(row["length"]), int(row["seed"]))
@@ -139,14 +141,12 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
         for key, rows in groups.items()
         if len(rows) == n and sorted(r["sample"] for r in rows) == sorted(map(str, range(n)))
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, open(tmp, "x", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=list(columns), restval="", extrasaction="ignore")
         writer.writeheader()
         for key, rows in groups.items():
             if key in done:
                 writer.writerows(rows)
-    os.replace(tmp, path)
     return done
 
 

@@ -12,6 +12,21 @@ class RegistryError(InputError):
     """An unknown name, a name clash, or a plugin that fails to import."""
 
 
+class ConformanceError(AssertionError):
+    """A generator breaks the protocol; the message names the check (and the length).
+
+    ``hamcheck.testing`` raises it for the checks a test suite runs (determinism, prefix
+    consistency); an ``AssertionError``, so a failed check reads as a failed test."""
+
+
+class GeneratorOutputError(InputError, ConformanceError):
+    """A generator's answer does not fit its request (type, shape, dt, torques, first state,
+    finite values): :func:`hamcheck.types.check_answer`, the one output check.
+
+    Both an :class:`InputError` (the CLI prints one line and exits 2: a plugin returned the
+    wrong thing) and a :class:`ConformanceError` (an ``AssertionError`` in a test suite)."""
+
+
 #: Optional dependencies (top-level module) -> the pyproject.toml extra that installs them.
 EXTRAS = {"torch": "torch", "jax": "jax", "jaxlib": "jax", "distributed": "cluster",
           "dask": "cluster", "dask_jobqueue": "cluster"}  # fmt: skip

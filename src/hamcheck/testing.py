@@ -9,7 +9,9 @@ What is checked, for every length in ``lengths`` (default 1, 2, 10, 100, 1000):
 1. ``cls.load(arm, checkpoint=..., **options)`` returns an object with ``sample``;
 2. ``sample(request, guidance)`` returns :class:`hamcheck.Trajectories` (finite values are
    enforced by the type) of shape [n, length, dof] with the request's dt and torques;
-3. the first state is *exactly* (q0, p0), bit for bit;
+3. the first state is *exactly* (q0, p0), bit for bit (checks 2 and 3 are
+   :func:`hamcheck.types.check_answer`, which raises :class:`GeneratorOutputError`, a
+   :class:`ConformanceError`);
 4. the same request (same seed) gives identical trajectories twice (determinism per seed);
 5. causal generators (``causal = True``) are prefix-consistent: the first L rows of a longer
    request equal the answer to the shorter one.
@@ -20,18 +22,26 @@ and sinusoidal torques, all from ``seed``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from hamcheck.types import SampleRequest, Trajectories
+from hamcheck.errors import ConformanceError, GeneratorOutputError
+from hamcheck.types import SampleRequest, Trajectories, check_answer
+
+__all__ = [
+    "DEFAULT_LENGTHS",
+    "ConformanceError",
+    "GeneratorOutputError",
+    "check_answer",
+    "check_generator",
+    "check_output",
+    "make_request",
+]
 
 DEFAULT_LENGTHS = (1, 2, 10, 100, 1000)
-
-
-class ConformanceError(AssertionError):
-    """A generator breaks the protocol; the message names the check and the length."""
 
 
 def make_request(
@@ -57,26 +67,16 @@ def _fail(what: str, length: int | None = None) -> ConformanceError:
 
 
 def check_output(request: SampleRequest, traj: Any, length: int | None = None) -> Trajectories:
-    """Checks 2 and 3 on one answer; returns it."""
-    if not isinstance(traj, Trajectories):
-        raise _fail(
-            f"sample() must return hamcheck.Trajectories, got {type(traj).__name__}", length
-        )
-    want = (request.n, request.length, request.q0.shape[1])
-    got = (traj.n, traj.length, traj.dof)
-    if got != want:
-        raise _fail(f"sample() returned [N, T, d] = {got}, the request asks {want}", length)
-    if traj.dt != request.dt:
-        raise _fail(f"sample() returned dt={traj.dt}, the request has dt={request.dt}", length)
-    if traj.tau.shape[:2] != request.tau.shape[:2] or not np.array_equal(traj.tau, request.tau):
-        raise _fail("sample() must return the request's torques as tau", length)
-    if not np.array_equal(traj.q[:, 0], request.q0):
-        raise _fail("the first state's q is not exactly the request's q0", length)
-    if not np.array_equal(traj.p[:, 0], request.p0):
-        raise _fail("the first state's p is not exactly the request's p0", length)
-    if not (np.isfinite(traj.q).all() and np.isfinite(traj.p).all()):
-        raise _fail("sample() returned non-finite states", length)
-    return traj
+    """Checks 2 and 3 on one answer; returns it.
+
+    .. deprecated:: use :func:`hamcheck.types.check_answer` (``where=f"length {length}"``);
+       this alias goes in the next release."""
+    warnings.warn(
+        "hamcheck.testing.check_output is deprecated; use hamcheck.types.check_answer",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return check_answer(request, traj, where=None if length is None else f"length {length}")
 
 
 def check_generator(
@@ -98,6 +98,7 @@ def check_generator(
     ``{"generator": name, "lengths": [...], "causal": bool}``.
     """
     from hamcheck.arms import load
+    from hamcheck.generators.base import generator_causal
 
     arm = load(arm)
     if not callable(getattr(cls, "load", None)):
@@ -105,15 +106,16 @@ def check_generator(
     gen = cls.load(arm, checkpoint=checkpoint, **(options or {}))
     if not callable(getattr(gen, "sample", None)):
         raise _fail(f"{cls.__name__}.load() returned {type(gen).__name__}, which has no sample()")
-    causal = bool(getattr(gen, "causal", False)) if causal is None else bool(causal)
+    causal = generator_causal(gen) if causal is None else bool(causal)
     answers: dict[int, Trajectories] = {}
     lengths = sorted(set(int(x) for x in lengths))
     longest = make_request(arm, n=n, length=lengths[-1], seed=seed)
     for length in lengths:
         request = SampleRequest(arm=arm, q0=longest.q0, p0=longest.p0,
                                 tau=longest.tau[:, :length], dt=longest.dt, seed=seed)  # fmt: skip
-        first = check_output(request, gen.sample(request, guidance), length)
-        again = check_output(request, gen.sample(request, guidance), length)
+        where = f"length {length}"
+        first = check_answer(request, gen.sample(request, guidance), where=where)
+        again = check_answer(request, gen.sample(request, guidance), where=where)
         if not (np.array_equal(first.q, again.q) and np.array_equal(first.p, again.p)):
             raise _fail("the same request with the same seed gave different trajectories", length)
         answers[length] = first

@@ -1,4 +1,5 @@
-"""Plain containers shared by every layer: Trajectories and SampleRequest.
+"""Plain containers shared by every layer: Trajectories and SampleRequest, and the one check
+that a generator's answer fits its request (:func:`check_answer`).
 
 Both hold numpy arrays (torch/JAX arrays are accepted through ``np.asarray``) and validate
 their shapes and values on construction, raising ``ValueError`` that names what is wrong.
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.errors import InputError
+from hamcheck.errors import GeneratorOutputError, InputError
 
 
 def _as_float_array(name: str, value: Any, ndim: int) -> np.ndarray:
@@ -165,3 +166,59 @@ class SampleRequest:
     @property
     def length(self) -> int:
         return self.tau.shape[1]
+
+
+def check_answer(
+    request: SampleRequest,
+    traj: Any,
+    *,
+    where: str | None = None,
+    generator: str | None = None,
+    coerce: bool = False,
+) -> Trajectories:
+    """``traj`` if it answers ``request``, else :class:`~hamcheck.errors.GeneratorOutputError`.
+
+    The one output check of the generator protocol, used by the built-in generators, by
+    ``hamcheck.testing`` and by the evaluation pipeline. It checks, in this order:
+
+    1. the type: :class:`Trajectories` (with ``coerce=True``, an object with ``q``, ``p``,
+       ``tau`` and ``dt`` attributes is converted first, which validates it);
+    2. the shape [N, T, d] = (request.n, request.length, dof of q0);
+    3. ``dt`` equal to the request's;
+    4. ``tau`` equal to the request's torques;
+    5. the first state *exactly* (q0, p0), bit for bit;
+    6. finite q and p.
+
+    ``where`` (e.g. ``"length 100"``) is appended to the message in parentheses, and
+    ``generator`` (a name) prefixes it, so one failure reads as one line.
+    """
+
+    def fail(what: str) -> GeneratorOutputError:
+        who = f"generator {generator!r}: " if generator else ""
+        return GeneratorOutputError(f"{who}{what}" + (f" ({where})" if where else ""))
+
+    if not isinstance(traj, Trajectories):
+        fields = ("q", "p", "tau", "dt")
+        if not (coerce and all(hasattr(traj, f) for f in fields)):
+            raise fail(f"sample() must return hamcheck.Trajectories, got {type(traj).__name__}")
+        try:
+            traj = Trajectories(q=traj.q, p=traj.p, tau=traj.tau, dt=traj.dt)
+        except InputError as exc:
+            raise fail(f"sample() returned invalid trajectories: {exc}") from None
+    want = (request.n, request.length, request.q0.shape[1])
+    got = (traj.n, traj.length, traj.dof)
+    if got != want:
+        raise fail(f"sample() returned [N, T, d] = {got}, the request asks {want}")
+    if traj.dt != request.dt:
+        raise fail(f"sample() returned dt={traj.dt}, the request has dt={request.dt}")
+    if traj.tau.shape != request.tau.shape or not np.array_equal(traj.tau, request.tau):
+        raise fail("sample() must return the request's torques as tau")
+    for name, got_0, want_0 in (("q", traj.q[:, 0], request.q0), ("p", traj.p[:, 0], request.p0)):
+        if not np.array_equal(got_0, want_0):
+            raise fail(
+                f"the first state's {name} is not exactly the request's {name}0: the output "
+                "must start exactly at (q0, p0)"
+            )
+    if not (np.isfinite(traj.q).all() and np.isfinite(traj.p).all()):
+        raise fail("sample() returned non-finite states")
+    return traj

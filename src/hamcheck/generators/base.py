@@ -6,28 +6,66 @@ A generator class provides
 - ``load(arm, checkpoint=None, **options)`` (classmethod): a ready-to-sample instance for
   ``arm``; unknown options and a checkpoint of another kind or arm are :class:`InputError`;
 - ``sample(request, guidance) -> Trajectories``: ``request.n`` trajectories of
-  ``request.length`` steps whose first state is exactly ``(request.q0, request.p0)``.
+  ``request.length`` steps whose first state is exactly ``(request.q0, request.p0)``;
 
-:func:`check_sample` is the part of that contract a generator can check on its own output.
+and may declare (read them with :func:`generator_causal` and :func:`generator_max_length`,
+which supply the defaults for a generator that does not):
+
+- ``causal: bool`` (default False): True when the first L rows of an answer never depend on
+  the torques after row L (prefix consistency), so one call at the longest length serves
+  every shorter length;
+- ``max_length: int | None`` (default None, any length): the longest request it can answer
+  (a fixed-length network).
+
+:func:`hamcheck.types.check_answer` is the part of that contract a generator can check on its
+own output (:func:`check_sample` is its deprecated alias).
+
+Importing this module imports neither torch nor the sampling layer: the numpy baselines use it.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Protocol, runtime_checkable
 
-import numpy as np
+from hamcheck.types import SampleRequest, Trajectories, check_answer
 
-from hamcheck.types import SampleRequest, Trajectories
+#: What :func:`generator_causal` and :func:`generator_max_length` assume for a generator that
+#: does not declare ``causal`` / ``max_length``.
+DEFAULT_CAUSAL = False
+DEFAULT_MAX_LENGTH = None
 
 
 @runtime_checkable
 class Generator(Protocol):
+    """``name``, ``load`` and ``sample`` (checked by ``isinstance``), plus the optional
+    attributes
+
+    - ``causal: bool = False``: the first L rows do not depend on torques after L;
+    - ``max_length: int | None = None``: the longest request it answers (None: any).
+
+    The optional attributes are documented here but not part of the ``isinstance`` check (a
+    plugin without them is a generator with the defaults); read them through
+    :func:`generator_causal` / :func:`generator_max_length`.
+    """
+
     name: str
 
     @classmethod
     def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> Generator: ...
 
     def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories: ...
+
+
+def generator_causal(gen: Any) -> bool:
+    """``gen.causal`` as a bool; :data:`DEFAULT_CAUSAL` (False) where it declares none."""
+    return bool(getattr(gen, "causal", DEFAULT_CAUSAL))
+
+
+def generator_max_length(gen: Any) -> int | None:
+    """``gen.max_length`` as an int, or None (any length, :data:`DEFAULT_MAX_LENGTH`)."""
+    limit = getattr(gen, "max_length", DEFAULT_MAX_LENGTH)
+    return None if limit is None else int(limit)
 
 
 def guidance_name(guidance: Any) -> str:
@@ -40,11 +78,12 @@ def guidance_name(guidance: Any) -> str:
 
 
 def check_sample(request: SampleRequest, traj: Trajectories) -> Trajectories:
-    """Raise ``AssertionError`` unless ``traj`` answers ``request`` (shape, first state)."""
-    want = (request.n, request.length, request.q0.shape[1])
-    got = (traj.n, traj.length, traj.dof)
-    if got != want:
-        raise AssertionError(f"generator returned [N, T, d] = {got}, the request asks {want}")
-    if not (np.array_equal(traj.q[:, 0], request.q0) and np.array_equal(traj.p[:, 0], request.p0)):
-        raise AssertionError("generator output does not start exactly at (q0, p0)")
-    return traj
+    """Deprecated alias of :func:`hamcheck.types.check_answer` (goes in the next release).
+
+    Raises :class:`hamcheck.errors.GeneratorOutputError`, an ``AssertionError`` as before."""
+    warnings.warn(
+        "hamcheck.generators.base.check_sample is deprecated; use hamcheck.types.check_answer",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return check_answer(request, traj)

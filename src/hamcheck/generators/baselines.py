@@ -17,15 +17,17 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.generators.base import check_sample, guidance_name
-from hamcheck.types import SampleRequest, Trajectories
+from hamcheck.generators.base import guidance_name
+from hamcheck.types import SampleRequest, Trajectories, check_answer
 
 
 class _Reference:
     """Shared load/sample plumbing; subclasses give the states in ``_states``."""
 
     name = "reference"
-    causal = True  # prefix-consistent: one call at the longest length serves every length
+    # Prefix-consistent: row t depends on (q0, p0), Δt and t only, never on the torques, so
+    # one call at the longest length serves every length.
+    causal = True
     max_length = None
 
     def __init__(self, arm: Any) -> None:
@@ -55,7 +57,7 @@ class _Reference:
             q=q, p=p, tau=request.tau, dt=request.dt,
             meta={"generator": self.name, "seed": request.seed},
         )  # fmt: skip
-        return check_sample(request, traj)
+        return check_answer(request, traj, generator=self.name)
 
     def _states(self, request: SampleRequest) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError

@@ -38,10 +38,10 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.base import check_sample, guidance_name
+from hamcheck.generators.base import guidance_name
 from hamcheck.nn.hnn import as_torch_energy, hamiltonian_grad
 from hamcheck.nn.hnn_fused import fused_model, fused_rollout_rows
-from hamcheck.types import SampleRequest, Trajectories
+from hamcheck.types import SampleRequest, Trajectories, check_answer
 
 Step = Callable[..., tuple[torch.Tensor, torch.Tensor]]
 
@@ -181,6 +181,11 @@ class HNNRollout:
     """The ``hnn-rollout`` generator: a trained HNN (or any torch H) integrated step by step."""
 
     name = "hnn-rollout"
+    # Prefix-consistent: row i+1 comes from row i and τ_i, τ_{i+1} only (whichever the
+    # integrator and torque hold), so the first L rows never depend on the torques after row
+    # L and one call at the longest length serves every length.
+    causal = True
+    max_length = None
 
     def __init__(
         self,
@@ -265,4 +270,4 @@ class HNNRollout:
                 "seed": request.seed,
             },
         )
-        return check_sample(request, traj)
+        return check_answer(request, traj, generator=self.name)

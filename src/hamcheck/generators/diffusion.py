@@ -24,11 +24,21 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.base import check_sample
-from hamcheck.generators.ddim import DDIMSampler, Observed
-from hamcheck.guidance.base import GuidanceProblem
 from hamcheck.nn.diffusion_model import DiffusionModel
-from hamcheck.types import SampleRequest, Trajectories
+from hamcheck.sampling.ddim import DDIMSampler
+from hamcheck.sampling.guidance import resolve_guidance
+from hamcheck.sampling.observed import Observed
+from hamcheck.sampling.problem import GuidanceProblem
+from hamcheck.types import SampleRequest, Trajectories, check_answer
+
+__all__ = [
+    "CHUNK_TOKENS",
+    "SAMPLER_OPTIONS",
+    "DiffusionGenerator",
+    "chunk_bounds",
+    "load_diffusion_checkpoint",
+    "resolve_guidance",  # moved to hamcheck.sampling.guidance; re-exported here
+]
 
 SAMPLER_OPTIONS = {"steps", "eta", "clip", "smooth"}
 
@@ -52,21 +62,6 @@ def chunk_bounds(rows: int, tokens_per_row: int, budget: int) -> list[tuple[int,
         bounds.append((start, stop))
         start = stop
     return bounds
-
-
-def resolve_guidance(guidance: Any) -> Any:
-    """None / a registered name / a strategy object -> a strategy object."""
-    if guidance is None:
-        from hamcheck.guidance.none import NoGuidance
-
-        return NoGuidance()
-    if isinstance(guidance, str):
-        from hamcheck import registry
-
-        return registry.get("guidance", guidance)()
-    if not callable(getattr(guidance, "step", None)):
-        raise InputError(f"{type(guidance).__name__} is not a guidance strategy (no step())")
-    return guidance
 
 
 def load_diffusion_checkpoint(
@@ -99,6 +94,12 @@ class DiffusionGenerator:
     name = "diffusion"
     kind = "diffusion"
     extra_options: frozenset[str] = frozenset()
+    # The generator protocol's optional attributes (hamcheck.generators.base). Not causal:
+    # every row of a sample depends on the whole request (the noise is drawn for all rows,
+    # the network attends across them, the DPF's context subsets depend on the length).
+    # max_length None: any length; the fixed-length Transformer overrides it.
+    causal = False
+    max_length: int | None = None
 
     def __init__(
         self,
@@ -332,4 +333,4 @@ class DiffusionGenerator:
             "sampler": self.sampler.settings(),
         }
         traj = Trajectories(q=q, p=p, tau=np.asarray(request.tau), dt=request.dt, meta=meta)
-        return check_sample(request, traj)
+        return check_answer(request, traj, generator=self.name)

@@ -16,6 +16,11 @@ class TransformerDiffusion(DiffusionGenerator):
     name = "transformer"
     kind = "transformer"
 
+    @property
+    def max_length(self) -> int:
+        """The network's fixed length L: the longest request it can answer."""
+        return int(self.model.arch.length)
+
     def _length(self, request_length: int) -> int:
         fixed = self.model.arch.length
         if request_length > fixed:

@@ -1,61 +1,84 @@
-"""What every guidance strategy shares: the problem it is solving and its energy source.
+"""What the energy-based strategies share: :class:`EnergyGuidance` and its option declarations.
 
-A strategy implements ``step(step, sampler) -> StepResult`` (see
-:mod:`hamcheck.generators.ddim`). The generator attaches a :class:`GuidanceProblem` to the
-sampler (``sampler.problem``): the request's physical torques and Δt and the map from the
-network's normalised states to physical (q, p), so energies are always physical (eq. 11-12).
+A strategy implements the :class:`hamcheck.sampling.guidance.Guidance` protocol,
+``step(step, context) -> StepResult``. The generator builds a
+:class:`~hamcheck.sampling.problem.GuidanceProblem` per run, which reaches guidance as
+``context.problem``: the request's physical torques and Δt and the map from the network's
+normalised states to physical (q, p), so energies are always physical (eq. 11-12).
+
+``hamcheck.guidance.base.GuidanceProblem`` is a deprecated alias of
+:class:`hamcheck.sampling.problem.GuidanceProblem` (it goes in the next release).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
-
-import torch
+import warnings
+from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
-from hamcheck.guidance.energy import check_form
+from hamcheck.guidance.energy import RESIDUAL_FORMS, check_form
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
+from hamcheck.sampling import problem as _problem
+from hamcheck.sampling.guidance import UNSET, GuidanceOption
+
+if TYPE_CHECKING:
+    import torch
+
+    from hamcheck.sampling.problem import GuidanceProblem
+
+#: ``energy``: filled in by the pipeline (``--energy pinocchio``, else the ``--hnn`` path).
+ENERGY_OPTION = GuidanceOption(
+    "energy",
+    None,
+    object,
+    default=None,
+    help="the energy E of eq. 11-12: 'pinocchio', an HNN checkpoint path, a torch H(q, p) or "
+    "a numpy Hamiltonian (hamcheck eval passes --energy pinocchio, else --hnn)",
+    pipeline=True,
+)
+
+#: ``form``: the units of the energy's position half (hamcheck.guidance.energy).
+FORM_OPTION = GuidanceOption(
+    "form",
+    "--energy-form",
+    str,
+    default="state",
+    help="units of the energy's position half: 'state' compares radians (eq. 11), 'momentum' "
+    'compares M(q)·Δq/(lag·Δt) with p (docs/diffusion.md, "The energy\'s form")',
+    choices=RESIDUAL_FORMS,
+)
 
 
-@dataclass
-class GuidanceProblem:
-    """unnormalise: normalised [.., S] -> physical [.., S] = [q, p]; tau [B, N, d] physical."""
+def lag_option(eval_default: Any = UNSET) -> GuidanceOption:
+    """``lag`` (--lag; class default 1, the paper's eq. 11) with hamcheck eval's default; the
+    strategy's declaration says why it is what it is."""
+    return GuidanceOption(
+        "lag",
+        "--lag",
+        int,
+        default=1,
+        eval_default=eval_default,
+        help="energy lag in rows: each row against one Euler step of lag·Δt from the row lag "
+        "rows earlier (1 is eq. 11; hamcheck.guidance.energy)",
+    )
 
-    unnormalise: Callable[[torch.Tensor], torch.Tensor]
-    tau: torch.Tensor
-    dt: float
-    dof: int
-    arm: Any = None
-    rows: int | None = None  # only the first ``rows`` rows count (a fixed-length net's trim)
-    # Per state dimension, ∂(latent)/∂(absolutely normalised state); None = 1. Gradient
-    # guidance uses it so that its η means the same step for every latent representation.
-    step_scale: torch.Tensor | None = None
 
-    def energy(
-        self,
-        source: TorchEnergy | NumpyEnergy,
-        x0: torch.Tensor,
-        lag: int = 1,
-        form: str = "state",
-    ) -> torch.Tensor:
-        """E [r·B] of normalised clean estimates x0 [r·B, N, S] (r copies per trajectory);
-        ``lag`` and ``form`` as in :mod:`hamcheck.guidance.energy`."""
-        reps = x0.shape[0] // self.tau.shape[0]
-        tau = self.tau.repeat_interleave(reps, 0) if reps > 1 else self.tau
-        s = self.unnormalise(x0[:, : self.rows] if self.rows is not None else x0)
-        tau = tau[:, : s.shape[1]]
-        q, p = s[..., : self.dof], s[..., self.dof :]
-        # A source written before the lag and the form existed still works at their defaults.
-        options = {"lag": lag} if lag != 1 else {}
-        if form != "state":
-            options["form"] = form
-        return source.energy(q, p, tau.to(s.dtype), self.dt, **options)
+def __getattr__(name: str) -> Any:
+    if name == "GuidanceProblem":
+        warnings.warn(
+            "hamcheck.guidance.base.GuidanceProblem is deprecated (it goes in the next "
+            "release); import it from hamcheck.sampling.problem",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return _problem.GuidanceProblem
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class EnergyGuidance:
     """Base for strategies with an energy: resolves the spec once per arm.
+
+    Subclasses declare their options (``options``, :mod:`hamcheck.sampling.guidance`).
 
     ``lag`` (default 1, the paper's eq. 11) predicts each row from the row ``lag`` steps
     earlier with one Euler step of lag·Δt; ``form`` (default ``"state"``, eq. 11) or
@@ -64,6 +87,7 @@ class EnergyGuidance:
     """
 
     name = "energy"
+    options: tuple[GuidanceOption, ...] = (ENERGY_OPTION, lag_option(), FORM_OPTION)
 
     def __init__(self, energy: Any = None, lag: int = 1, form: str = "state") -> None:
         if isinstance(lag, bool) or not isinstance(lag, int) or lag < 1:

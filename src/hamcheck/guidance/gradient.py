@@ -20,8 +20,9 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult
-from hamcheck.guidance.base import EnergyGuidance
+from hamcheck.guidance.base import ENERGY_OPTION, FORM_OPTION, EnergyGuidance, lag_option
+from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
 
 NORMALIZE = ("none", "l2")
 
@@ -51,6 +52,43 @@ def parse_window(window: Any) -> slice | None:
 
 class GradientGuidance(EnergyGuidance):
     name = "gradient"
+    options: tuple[GuidanceOption, ...] = (
+        ENERGY_OPTION,
+        # η = 0.01: the paper's step size (§4.2), also hamcheck eval's.
+        GuidanceOption(
+            "eta",
+            "--eta",
+            float,
+            default=0.01,
+            help="step size on the clean estimate, in absolutely normalised-state units "
+            "(eq. 14; the paper's 0.01)",
+        ),
+        GuidanceOption(
+            "normalize",
+            None,
+            bool,
+            default=False,
+            help="divide the gradient by its L2 norm per trajectory (True or 'l2'; False or "
+            "'none')",
+        ),
+        GuidanceOption(
+            "inner_steps", None, int, default=1, help="gradient steps per DDIM step (the paper's 1)"
+        ),
+        GuidanceOption(
+            "window",
+            None,
+            str,
+            default=None,
+            help="the DDIM steps it acts on: 'start:stop' over grid indices, 0 = the noisiest "
+            "(None: every step)",
+        ),
+        # hamcheck eval keeps the paper's one-step energy (lag 1) for gradient guidance: at
+        # lag 100 (SNIS's eval default) its step raised oracle HamRes 4-27x on the models that
+        # learn the motion, on two test sets (docs/diffusion.md, "The defaults on the models
+        # that learn").
+        lag_option(eval_default=1),
+        FORM_OPTION,
+    )
 
     def __init__(
         self,
@@ -90,16 +128,16 @@ class GradientGuidance(EnergyGuidance):
     def active(self, step: DDIMStep) -> bool:
         return self.window is None or step.index in range(step.count)[self.window]
 
-    def guide(self, x0: torch.Tensor, step: DDIMStep, sampler: DDIMSampler) -> torch.Tensor:
+    def guide(self, x0: torch.Tensor, step: DDIMStep, context: StepContext) -> torch.Tensor:
         """x̃0 after ``inner_steps`` steps of size η√(1-ᾱ_k) along -∇E (or its unit direction)."""
-        problem = sampler.problem
+        problem = context.problem
         source = self.source(problem)
         if not source.differentiable:
             raise InputError(
                 f"gradient guidance needs a differentiable energy; {source.label} is not "
                 "(use snis, or an HNN / torch Hamiltonian)"
             )
-        size = self.eta * (1 - step.ab) ** 0.5
+        size = self.eta * (1 - step.alpha_bar) ** 0.5
         # c = ∂z/∂a per dimension (latent z, absolutely normalised state a): ∇_a E = c ∇_z E,
         # and a step Δa is Δz = c Δa in the latent. c = 1 for an absolute-latent model.
         c = 1.0 if problem.step_scale is None else problem.step_scale.to(x0)
@@ -112,11 +150,11 @@ class GradientGuidance(EnergyGuidance):
                 norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
                 grad = grad / norm.reshape(-1, 1, 1)
             x0 = x0.detach() - size * c * grad
-            if sampler.observed is not None:  # the known pairs are not the energy's to move
-                x0 = sampler.observed.impose(x0, 1.0)
+            if context.observed is not None:  # the known pairs are not the energy's to move
+                x0 = context.observed.impose(x0, 1.0)
         return x0
 
-    def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
-        x0 = self.guide(step.x0, step, sampler) if self.active(step) else step.x0
-        noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
-        return StepResult(sampler.update(x0, step.eps, step.ab_prev, step.sigma, noise))
+    def step(self, step: DDIMStep, context: StepContext) -> StepResult:
+        x0 = self.guide(step.x0, step, context) if self.active(step) else step.x0
+        noise = context.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
+        return StepResult(context.update(x0, step.eps, step.alpha_bar_prev, step.sigma, noise))

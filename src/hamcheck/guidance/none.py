@@ -1,19 +1,22 @@
 """``none``: the plain DDIM update, no energy involved.
 
-The sampler's types are imported only when a diffusion sampler calls ``step``, so a numpy
-generator (a plugin) can take ``--guidance none`` without torch installed.
+Neither this module nor the sampling types it uses import torch, so a numpy generator (a
+plugin) can take ``--guidance none`` without torch installed.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult
+from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
 
 
 class NoGuidance:
+    """The :class:`~hamcheck.sampling.guidance.Guidance` that guides nothing; no options."""
+
     name = "none"
+    options: tuple[GuidanceOption, ...] = ()
 
     def __init__(self, **options: Any) -> None:
         if options:
@@ -22,8 +25,6 @@ class NoGuidance:
     def settings(self) -> dict[str, Any]:
         return {"name": self.name}
 
-    def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
-        from hamcheck.generators.ddim import StepResult
-
-        noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
-        return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, step.sigma, noise))
+    def step(self, step: DDIMStep, context: StepContext) -> StepResult:
+        noise = context.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
+        return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, step.sigma, noise))

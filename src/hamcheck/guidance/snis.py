@@ -22,12 +22,47 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.ddim import DDIMSampler, DDIMStep, StepResult, ddim_sigma
-from hamcheck.guidance.base import EnergyGuidance
+from hamcheck.guidance.base import ENERGY_OPTION, FORM_OPTION, EnergyGuidance, lag_option
+from hamcheck.sampling.ddim import ddim_sigma
+from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
 
 
 class SNISGuidance(EnergyGuidance):
     name = "snis"
+    options: tuple[GuidanceOption, ...] = (
+        ENERGY_OPTION,
+        # M = 4: the paper's candidate count (§4.2), also hamcheck eval's.
+        GuidanceOption(
+            "m",
+            "--candidates",
+            int,
+            default=4,
+            help="candidates M per DDIM step (eq. 16; the paper's 4)",
+        ),
+        # hamcheck eval's λ and lag are not the paper's (λ = 1, lag 1): with E in physical
+        # units at Δt = 0.2 ms those give uniform weights (a random pick). λ = 1e4 and lag 100
+        # rows (20 ms at the simulator's Δt) were chosen on one test set and confirmed on
+        # another (docs/diffusion.md, "The energy lag"); the class keeps the paper's values.
+        GuidanceOption(
+            "lam",
+            "--lam",
+            float,
+            default=1.0,
+            eval_default=1e4,
+            help="λ of the weights ∝ exp(-λ E) (eq. 17; the paper's 1, hamcheck eval's 1e4)",
+        ),
+        lag_option(eval_default=100),
+        FORM_OPTION,
+        GuidanceOption(
+            "noise_eta",
+            None,
+            float,
+            default=1.0,
+            help="η of the candidates' DDIM noise σ_k, apart from the sampler's η (1: DDPM's "
+            "posterior; None: the sampler's σ_k, a no-op at η = 0)",
+        ),
+    )
 
     def __init__(
         self,
@@ -64,35 +99,35 @@ class SNISGuidance(EnergyGuidance):
     def sigma(self, step: DDIMStep) -> float:
         if self.noise_eta is None:
             return step.sigma
-        return ddim_sigma(self.noise_eta, step.ab, step.ab_prev)
+        return ddim_sigma(self.noise_eta, step.alpha_bar, step.alpha_bar_prev)
 
-    def step(self, step: DDIMStep, sampler: DDIMSampler) -> StepResult:
+    def step(self, step: DDIMStep, context: StepContext) -> StepResult:
         if step.is_last:
-            return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, 0.0, None))
+            return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, 0.0, None))
         b, m = step.x.shape[0], self.m
         sigma = self.sigma(step)
         # Eq. 16, all B·M candidates at once (row b·M + j is candidate j of trajectory b).
         noise = (
-            sampler.draw_noise((b, m, *step.x.shape[1:]), step.x).flatten(0, 1)
+            context.draw_noise((b, m, *step.x.shape[1:]), step.x).flatten(0, 1)
             if sigma > 0
             else None
         )
         x0 = step.x0.repeat_interleave(m, 0)
         eps = step.eps.repeat_interleave(m, 0)
-        candidates = sampler.update(x0, eps, step.ab_prev, sigma, noise)
+        candidates = context.update(x0, eps, step.alpha_bar_prev, sigma, noise)
         if m == 1:  # nothing to choose: exactly the unguided step with the same noise
             return StepResult(candidates)
         with torch.no_grad():
-            eps_next = sampler.denoise(candidates, step.k_prev, step.index + 1)
-            x0_next, _ = sampler.clean(candidates, eps_next, step.k_prev)
-            energy = self.energy(sampler.problem, x0_next)
+            eps_next = context.denoise(candidates, step.k_prev, step.index + 1)
+            x0_next, _ = context.clean(candidates, eps_next, step.k_prev)
+            energy = self.energy(context.problem, x0_next)
         log_w = -self.lam * energy.reshape(b, m).double()
         log_w = torch.nan_to_num(log_w, nan=-torch.inf)
         # A trajectory whose every candidate is non-finite falls back to uniform weights.
         log_w = torch.where(torch.isinf(log_w).all(1, keepdim=True), torch.zeros_like(log_w), log_w)
         weights = torch.softmax(log_w, dim=1)  # eq. 17, normalised via log-sum-exp
         self.last_weights = weights
-        pick = torch.multinomial(weights.cpu(), 1, generator=sampler.select_generator).squeeze(1)
+        pick = torch.multinomial(weights.cpu(), 1, generator=context.select_generator).squeeze(1)
         rows = torch.arange(b) * m + pick
         rows = rows.to(candidates.device)
         return StepResult(candidates[rows], eps_next[rows])

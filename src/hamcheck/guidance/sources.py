@@ -10,6 +10,7 @@ need. :func:`resolve_energy` turns a user's spec into a source.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
+from hamcheck.nn.hamiltonians import resolve_hamiltonian
 
 
 class TorchEnergy:
@@ -88,7 +90,11 @@ class NumpyEnergy:
 
 def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
     """A source from ``spec``: an existing source, ``"pinocchio"`` (needs ``arm``), a path to
-    an HNN checkpoint, a torch module / callable H(q, p), or a numpy Hamiltonian object."""
+    an HNN checkpoint, a torch module / callable H(q, p), or a numpy Hamiltonian object.
+
+    ``"pinocchio"`` and paths go through the project's one Hamiltonian resolver,
+    :func:`hamcheck.nn.hamiltonians.resolve_hamiltonian`: an HNN checkpoint gives its torch
+    model (differentiable), the oracle its numpy Hamiltonian."""
     if isinstance(spec, TorchEnergy | NumpyEnergy):
         return spec
     if spec is None:
@@ -96,18 +102,14 @@ def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
             "this guidance needs an energy: pass energy='pinocchio', an HNN checkpoint path, "
             "or a Hamiltonian object"
         )
-    if isinstance(spec, str | Path):
+    if isinstance(spec, str | os.PathLike):
         text = str(spec)
-        if text == "pinocchio":
-            if arm is None:
-                raise InputError("energy='pinocchio' needs the arm (it comes with the request)")
-            from hamcheck.oracles.pinocchio import PinocchioHamiltonian
-
-            return NumpyEnergy(PinocchioHamiltonian(arm), label="pinocchio")
-        from hamcheck.train.hnn import load_hnn
-
-        model, _ = load_hnn(text, arm=arm)
-        return TorchEnergy(model, label=f"hnn:{Path(text).name}")
+        if text == "pinocchio" and arm is None:
+            raise InputError("energy='pinocchio' needs the arm (it comes with the request)")
+        choice = resolve_hamiltonian(text, arm)
+        if choice.model is not None:
+            return TorchEnergy(choice.model, label=f"hnn:{Path(text).name}")
+        return NumpyEnergy(choice.hamiltonian, label="pinocchio" if choice.is_oracle else text)
     if isinstance(spec, torch.nn.Module) or callable(getattr(spec, "torch_energy", None)):
         return TorchEnergy(spec)
     if callable(getattr(spec, "grad", None)) and callable(getattr(spec, "energy", None)):

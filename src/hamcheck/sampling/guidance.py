@@ -1,0 +1,235 @@
+"""The guidance protocol: what the DDIM sampler calls, and what ``hamcheck eval`` builds.
+
+A guidance strategy is an object with
+
+- ``name: str``: its registry name (``"none"``, ``"gradient"``, ``"snis"``, a plugin's);
+- ``options``: a class attribute, the tuple of :class:`GuidanceOption` its constructor takes
+  (``()`` for none; see below);
+- ``settings() -> dict``: what it was built with, as JSON-able values (results metadata);
+- ``step(step: DDIMStep, context: StepContext) -> StepResult``: one DDIM step. ``step`` holds
+  the latent, ε̂, the clean estimate and ᾱ_k, ᾱ_{k_prev}, σ_k
+  (:class:`~hamcheck.sampling.steps.DDIMStep`); ``context`` what this ``sample`` call gives
+  it (:class:`~hamcheck.sampling.steps.StepContext`: ``denoise``, ``observed``, ``problem``,
+  ``noise_generator``, ``select_generator``, and ``clean``, ``update``, ``draw_noise`` with
+  this call's observed pairs). A strategy written against the older ``step(step, sampler)``
+  works unchanged: the context has the attribute names the sampler had.
+
+:class:`Guidance` is the matching ``typing.Protocol`` (runtime-checkable: ``isinstance``
+checks that the four members exist).
+
+Declared options
+----------------
+``options`` tells callers how to build the strategy, so ``hamcheck eval`` needs no table of
+its own. Each :class:`GuidanceOption` has
+
+- ``name``: the constructor keyword (``"m"``);
+- ``flag``: the ``hamcheck eval`` flag that sets it (``"--candidates"``), or None when no flag
+  does (then only ``--guidance-option name=VALUE`` does);
+- ``type``: the value's Python type (``int``, ``float``, ``str``, ``bool``; ``object`` for
+  anything, e.g. an energy spec);
+- ``default``: the class default, i.e. the constructor's (:data:`UNSET`: required);
+- ``eval_default``: the value ``hamcheck eval`` passes when the user gives nothing, where it
+  differs from the class default (:data:`UNSET`: use ``default``); ``eval_value`` is
+  whichever applies. The classes keep the paper's values; ``eval_default`` records where the
+  pipeline does not, and the declaration's comment says why;
+- ``help``: one line for ``--help`` and docs;
+- ``choices``: the allowed values, where there is a fixed set (``("state", "momentum")``);
+- ``pipeline``: True for an option the pipeline fills in itself rather than the user (the
+  energy spec: ``"pinocchio"`` from ``--energy pinocchio``, else the ``--hnn`` path); such an
+  option has no flag.
+
+Building a strategy from them (what ``hamcheck eval`` does for every method)::
+
+    cls = registry.get("guidance", name)
+    declared = declared_options(cls)
+    kwargs = {}
+    for opt in declared.values():
+        if opt.pipeline:                      # today only "energy"
+            kwargs[opt.name] = energy_spec
+        elif opt.flag and user_gave(opt.flag):
+            kwargs[opt.name] = user_value(opt.flag)
+        elif opt.eval_default is not UNSET:
+            kwargs[opt.name] = opt.eval_default
+    # a flag given that no declared option has: "guidance NAME takes no --FLAG"
+    # each --guidance-option KEY=VALUE: accepts_option(cls, KEY) or an error; then kwargs[KEY]
+    strategy = cls(**kwargs)
+
+:func:`declared_options` returns a class's (or an instance's class's) declarations keyed by
+name; for a third-party class that declares none it derives them from ``__init__``'s
+signature (keyword names and defaults, no flags; a keyword named ``energy`` is marked
+``pipeline``), so plugins written before declarations existed still work.
+:func:`declares_options` tells the two apart (a caller may keep mapping its own flags onto an
+undeclared plugin's keywords by name), and :func:`accepts_option` says whether a keyword can
+be passed (a declared one, or any keyword for an undeclared class whose ``__init__`` takes
+``**kwargs``).
+
+:func:`resolve_guidance` turns what a generator's ``sample`` receives (None, a registered
+name, an object) into a strategy.
+
+Importing this module does not import torch: a numpy generator can take ``--guidance none``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+from hamcheck import registry
+from hamcheck.errors import InputError
+from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
+
+__all__ = [
+    "UNSET",
+    "Guidance",
+    "GuidanceOption",
+    "accepts_option",
+    "declared_options",
+    "declares_options",
+    "resolve_guidance",
+]
+
+
+class _Unset:
+    """The type of :data:`UNSET`."""
+
+    _instance: _Unset | None = None
+
+    def __new__(cls) -> _Unset:
+        if cls._instance is None:
+            cls._instance = super().__new__(cls)
+        return cls._instance
+
+    def __repr__(self) -> str:
+        return "UNSET"
+
+    def __bool__(self) -> bool:
+        return False
+
+    def __reduce__(self) -> str:
+        return "UNSET"
+
+
+#: "No value": a required option's ``default``, or an ``eval_default`` equal to the class's.
+UNSET: Any = _Unset()
+
+
+@dataclass(frozen=True)
+class GuidanceOption:
+    """One constructor keyword of a guidance class (the module docstring has the fields)."""
+
+    name: str
+    flag: str | None = None
+    type: Any = object
+    default: Any = UNSET
+    eval_default: Any = UNSET
+    help: str = ""
+    choices: tuple[Any, ...] | None = None
+    pipeline: bool = False
+
+    @property
+    def required(self) -> bool:
+        """True when the constructor has no default for it."""
+        return self.default is UNSET
+
+    @property
+    def eval_value(self) -> Any:
+        """What ``hamcheck eval`` passes when the user gives nothing: ``eval_default`` where
+        set, else the class ``default`` (:data:`UNSET` for a required option)."""
+        return self.default if self.eval_default is UNSET else self.eval_default
+
+
+@runtime_checkable
+class Guidance(Protocol):
+    """A guidance strategy (module docstring)."""
+
+    name: str
+    options: tuple[GuidanceOption, ...]
+
+    def settings(self) -> dict[str, Any]: ...
+
+    def step(self, step: DDIMStep, context: StepContext) -> StepResult: ...
+
+
+def _owner(cls: Any) -> type:
+    return cls if isinstance(cls, type) else type(cls)
+
+
+def _declarations(owner: type) -> tuple[GuidanceOption, ...] | None:
+    declared = getattr(owner, "options", None)
+    if isinstance(declared, Sequence) and not isinstance(declared, str):
+        if all(isinstance(o, GuidanceOption) for o in declared):
+            return tuple(declared)
+    return None
+
+
+def _init_parameters(owner: type) -> list[inspect.Parameter] | None:
+    try:
+        return list(inspect.signature(owner).parameters.values())
+    except (TypeError, ValueError):
+        return None
+
+
+def declares_options(cls: Any) -> bool:
+    """True when ``cls`` (a class or an instance) declares its options (``options``: a
+    sequence of :class:`GuidanceOption`, possibly empty)."""
+    return _declarations(_owner(cls)) is not None
+
+
+def declared_options(cls: Any) -> dict[str, GuidanceOption]:
+    """The options of guidance class ``cls`` (or of an instance's class), keyed by keyword.
+
+    Its ``options`` declarations where it has them; otherwise options derived from its
+    ``__init__`` signature: every keyword parameter, with its default (or :data:`UNSET`), the
+    default's type (``object`` for none or None), no flag, ``pipeline`` for ``energy``.
+    """
+    owner = _owner(cls)
+    declared = _declarations(owner)
+    if declared is not None:
+        options: dict[str, GuidanceOption] = {}
+        for option in declared:
+            if option.name in options:
+                raise TypeError(f"{owner.__name__} declares option {option.name!r} twice")
+            options[option.name] = option
+        return options
+    derived = {}
+    keywords = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    for param in _init_parameters(owner) or []:
+        if param.kind not in keywords:
+            continue
+        default = UNSET if param.default is inspect.Parameter.empty else param.default
+        kind = object if default is UNSET or default is None else type(default)
+        derived[param.name] = GuidanceOption(
+            param.name, None, kind, default, pipeline=param.name == "energy"
+        )
+    return derived
+
+
+def accepts_option(cls: Any, name: str) -> bool:
+    """Whether ``cls(name=...)`` is a keyword it takes: a declared option, or for a class
+    that declares none, a keyword of ``__init__`` (any keyword where it takes ``**kwargs``,
+    or where its signature cannot be read)."""
+    if name in declared_options(cls):
+        return True
+    owner = _owner(cls)
+    if declares_options(owner):
+        return False
+    params = _init_parameters(owner)
+    if params is None:
+        return True
+    return any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
+def resolve_guidance(guidance: Any) -> Any:
+    """None / a registered name / a strategy object -> a strategy object.
+
+    None is the registry's ``"none"`` (the plain DDIM update); a name is looked up in the
+    ``guidance`` registry and built with its defaults; an object must have ``step()``."""
+    if guidance is None:
+        guidance = "none"
+    if isinstance(guidance, str):
+        return registry.get("guidance", guidance)()
+    if not callable(getattr(guidance, "step", None)):
+        raise InputError(f"{type(guidance).__name__} is not a guidance strategy (no step())")
+    return guidance

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from eval_helpers import NoisyOracle, example_generator
+from hamcheck.errors import GeneratorOutputError, InputError
 from hamcheck.testing import ConformanceError, check_generator, make_request
-from hamcheck.types import Trajectories
+from hamcheck.types import Trajectories, check_answer
 
 LENGTHS = (1, 2, 10, 100)
 
@@ -24,18 +26,21 @@ def test_noisy_oracle_conforms_3dof():
     assert check_generator(NoisyOracle, "3dof", lengths=(2, 10))["causal"] is False
 
 
-def test_hnn_rollout_conforms_and_is_causal():
-    """The built-in hnn-rollout passes, prefix consistency included (evaluate treats it as
-    causal and calls it once for all lengths)."""
+@pytest.mark.parametrize("hold", ["linear", "zoh"])
+def test_hnn_rollout_conforms_and_is_causal(hold):
+    """The built-in hnn-rollout passes, prefix consistency included; it declares itself
+    causal (evaluate calls it once for all lengths)."""
     torch = pytest.importorskip("torch")
+    from hamcheck.generators.base import generator_causal, generator_max_length
     from hamcheck.generators.hnn_rollout import HNNRollout
     from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
 
     torch.manual_seed(0)
     model = SeparableHNN(HNNArchitecture(dof=2, width=16, depth=2)).double().eval()
-    report = check_generator(HNNRollout, "2dof", options={"hamiltonian": model}, lengths=(1, 2, 60),
-                             causal=True)  # fmt: skip
+    options = {"hamiltonian": model, "hold": hold}
+    report = check_generator(HNNRollout, "2dof", options=options, lengths=(1, 2, 60))
     assert report["causal"] is True
+    assert generator_causal(HNNRollout) and generator_max_length(HNNRollout) is None
 
 
 class _Broken:
@@ -96,3 +101,88 @@ def test_make_request_is_seeded():
     np.testing.assert_array_equal(a.q0, b.q0)
     np.testing.assert_array_equal(a.tau, b.tau)
     assert a.tau.shape == (2, 5, 2)
+
+
+def test_generator_output_error_is_an_input_error_and_a_conformance_error():
+    from hamcheck import errors, testing
+
+    assert issubclass(GeneratorOutputError, InputError)
+    assert issubclass(GeneratorOutputError, ConformanceError)
+    assert issubclass(ConformanceError, AssertionError)
+    assert testing.ConformanceError is errors.ConformanceError
+    assert testing.GeneratorOutputError is errors.GeneratorOutputError
+
+
+def _answer(request):
+    t = request.length
+    q = np.repeat(request.q0[:, None], t, 1)
+    p = np.repeat(request.p0[:, None], t, 1)
+    return Trajectories(q=q, p=p, tau=request.tau, dt=request.dt)
+
+
+def test_check_answer_accepts_a_right_answer():
+    request = make_request("2dof", n=2, length=5)
+    traj = _answer(request)
+    assert check_answer(request, traj) is traj
+
+
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        (lambda t: t.window(4), r"\[N, T, d\] = \(2, 4, 2\), the request asks \(2, 5, 2\)"),
+        (lambda t: t.select([0]), r"\[N, T, d\] = \(1, 5, 2\)"),
+        (lambda t: replace(t, q=t.q + 1e-12), "first state's q is not exactly"),
+        (lambda t: replace(t, p=t.p + 1e-12), "first state's p is not exactly"),
+        (lambda t: replace(t, dt=t.dt * 2), "returned dt=0.0004, the request has dt=0.0002"),
+        (lambda t: replace(t, tau=t.tau + 1), "the request's torques"),
+        (lambda t: (t.q, t.p), "must return hamcheck.Trajectories, got tuple"),
+    ],
+)
+def test_check_answer_names_what_is_wrong(fault, message):
+    request = make_request("2dof", n=2, length=5)
+    with pytest.raises(GeneratorOutputError, match=message):
+        check_answer(request, fault(_answer(request)))
+
+
+def test_check_answer_where_generator_and_coerce():
+    request = make_request("2dof", n=2, length=5)
+    traj = _answer(request)
+    with pytest.raises(GeneratorOutputError, match=r"^generator 'mine': .* \(length 5\)$"):
+        check_answer(request, traj.window(4), where="length 5", generator="mine")
+    duck = SimpleNamespace(q=traj.q, p=traj.p, tau=traj.tau, dt=traj.dt)
+    with pytest.raises(GeneratorOutputError, match="got SimpleNamespace"):
+        check_answer(request, duck)
+    assert isinstance(check_answer(request, duck, coerce=True), Trajectories)
+    bad = SimpleNamespace(q=traj.q, p=traj.p[:, :3], tau=traj.tau, dt=traj.dt)
+    with pytest.raises(GeneratorOutputError, match="invalid trajectories"):
+        check_answer(request, bad, coerce=True)
+
+
+def test_the_old_checks_are_deprecated_aliases():
+    from hamcheck.generators.base import check_sample
+    from hamcheck.testing import check_output
+
+    request = make_request("2dof", n=2, length=5)
+    traj = _answer(request)
+    with pytest.warns(DeprecationWarning, match="check_answer"):
+        assert check_sample(request, traj) is traj
+    with pytest.warns(DeprecationWarning, match="check_answer"):
+        with pytest.raises(AssertionError, match="start exactly"):  # what check_sample raised
+            check_sample(request, replace(traj, q=traj.q + 1e-12))
+    with pytest.warns(DeprecationWarning, match="check_answer"):
+        with pytest.raises(ConformanceError, match=r"\(length 7\)"):
+            check_output(request, traj.window(4), 7)
+
+
+def test_generator_causal_and_max_length_defaults():
+    from hamcheck.generators.base import generator_causal, generator_max_length
+    from hamcheck.generators.baselines import ConstantVelocity, Hold
+
+    bare = SimpleNamespace()
+    assert generator_causal(bare) is False and generator_max_length(bare) is None
+    assert generator_causal(SimpleNamespace(causal=1)) is True
+    assert generator_max_length(SimpleNamespace(max_length=32.0)) == 32
+    for cls in (Hold, ConstantVelocity, NoisyOracle):
+        assert generator_max_length(cls) is None
+    assert generator_causal(Hold) and generator_causal(ConstantVelocity)
+    assert not generator_causal(NoisyOracle)

@@ -8,7 +8,6 @@ import math
 import pytest
 import torch
 
-from hamcheck.generators.ddim import DDIMSampler, Observed, ddim_sigma, ddim_timesteps
 from hamcheck.guidance.none import NoGuidance
 from hamcheck.nn.diffusion import (
     CosineSchedule,
@@ -16,6 +15,8 @@ from hamcheck.nn.diffusion import (
     fourier_step_encoding,
     sinusoidal_time_encoding,
 )
+from hamcheck.sampling.ddim import DDIMSampler, ddim_sigma, ddim_timesteps
+from hamcheck.sampling.observed import Observed
 
 torch.set_num_threads(1)  # 2 shared cores: more threads only oversubscribe
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from hamcheck.generators.ddim import gaussian_smooth_rows
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
+from hamcheck.sampling.ddim import gaussian_smooth_rows
 from hamcheck.train.diffusion import loss_path, read_loss_csv, train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS
 

@@ -8,12 +8,13 @@ import torch
 
 from diffusion_helpers import oscillator_data, request_from
 from hamcheck.errors import InputError
-from hamcheck.generators.base import check_sample
+from hamcheck.generators.base import generator_causal, generator_max_length
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
 from hamcheck.nn.checkpoint import load_checkpoint
 from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+from hamcheck.types import check_answer
 
 torch.set_num_threads(1)
 
@@ -42,7 +43,7 @@ def test_dpf_any_length_starts_at_the_given_state(dpf_path, data, length):
     gen = DPF.load("2dof", dpf_path)
     request = request_from(data, n=3, length=length, seed=5)
     traj = gen.sample(request, None)
-    check_sample(request, traj)
+    check_answer(request, traj)
     assert traj.q.shape == (3, length, 2) and traj.tau.shape == (3, length, 2)
     assert np.array_equal(traj.q[:, 0], request.q0) and np.array_equal(traj.p[:, 0], request.p0)
     assert np.isfinite(traj.q).all() and traj.dt == request.dt
@@ -70,12 +71,19 @@ def test_transformer_generates_whole_and_trims(transformer_path, data):
     gen = TransformerDiffusion.load("2dof", transformer_path)
     for length in (32, 10):
         request = request_from(data, n=2, length=length, seed=1)
-        traj = check_sample(request, gen.sample(request, None))
+        traj = check_answer(request, gen.sample(request, None))
         assert traj.length == length
     again = gen.sample(request_from(data, n=2, length=10, seed=1), None)
     assert np.array_equal(again.q, traj.q)
     with pytest.raises(InputError, match="cannot answer a request of 33"):
         gen.sample(request_from(data, n=2, length=33), None)
+    assert generator_max_length(gen) == gen.model.arch.length == 32
+    assert not generator_causal(gen)
+
+
+def test_dpf_declares_any_length_and_not_causal(dpf_path):
+    gen = DPF.load("2dof", dpf_path)
+    assert generator_max_length(gen) is None and not generator_causal(gen)
 
 
 def test_checkpoint_carries_config_stats_hash_version(dpf_path):

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.base import Generator, check_sample
+from hamcheck.generators.base import Generator
 from hamcheck.generators.hnn_rollout import (
     HOLDS,
     INTEGRATORS,
@@ -20,7 +20,7 @@ from hamcheck.generators.hnn_rollout import (
 from hamcheck.nn.hnn import HNNArchitecture, HNNHamiltonian, SeparableHNN, hamiltonian_grad
 from hamcheck.train.hnn import train_hnn
 from hamcheck.train.presets import get_preset
-from hamcheck.types import SampleRequest
+from hamcheck.types import SampleRequest, check_answer
 from hnn_systems import Oscillator, TwoLinkArm, simulate
 
 ARM2 = SimpleNamespace(name="synthetic-2link", sha256="1" * 64, dof=2)
@@ -192,12 +192,12 @@ def test_errors_and_loading_from_a_checkpoint(tmp_path):
         HNNRollout.load(other, checkpoint=out)
 
 
-def test_check_sample_catches_a_wrong_first_state():
+def test_check_answer_catches_a_wrong_first_state():
     req = _request(length=5)
     out = HNNRollout.load(ARM2, hamiltonian=_random_hnn()).sample(req, None)
     bad = type(out)(q=out.q + 1e-12, p=out.p, tau=out.tau, dt=out.dt)
     with pytest.raises(AssertionError, match="start exactly"):
-        check_sample(req, bad)
+        check_answer(req, bad)
 
 
 def test_registered_as_a_builtin_generator():

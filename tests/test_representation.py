@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from hamcheck.guidance.base import GuidanceProblem
 from hamcheck.guidance.gradient import GradientGuidance
 from hamcheck.guidance.sources import TorchEnergy
 from hamcheck.nn.diffusion_model import DiffusionModel
+from hamcheck.sampling.problem import GuidanceProblem
 from hamcheck.train.diffusion_presets import DPF_PRESETS
 
 DOF = 2
@@ -146,10 +146,10 @@ def guided_physical(representation: str, s: torch.Tensor, normalize: str) -> tor
         dof=DOF,
         step_scale=m.step_scale(pos),
     )
-    sampler = SimpleNamespace(problem=problem, observed=None)
-    step = SimpleNamespace(ab=0.75)  # size = η √(1 - ᾱ) = η / 2
+    context = SimpleNamespace(problem=problem, observed=None)
+    step = SimpleNamespace(alpha_bar=0.75)  # size = η √(1 - ᾱ) = η / 2
     guidance = GradientGuidance(SquareEnergy(), eta=0.1, normalize=normalize)
-    z = guidance.guide(m.encode(s, s[:, 0], pos), step, sampler)
+    z = guidance.guide(m.encode(s, s[:, 0], pos), step, context)
     return m.decode(z, s[:, 0], pos)
 
 

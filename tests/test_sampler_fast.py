@@ -22,7 +22,6 @@ import torch
 import torch.nn.functional as F
 
 from diffusion_helpers import oscillator_data, quadratic_h, request_from
-from hamcheck.generators.ddim import DDIMSampler, Observed
 from hamcheck.generators.diffusion import chunk_bounds
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
@@ -30,6 +29,8 @@ from hamcheck.guidance.gradient import GradientGuidance
 from hamcheck.guidance.snis import SNISGuidance
 from hamcheck.nn.diffusion import CosineSchedule, fourier_step_encoding, step_encoding_table
 from hamcheck.nn.diffusion_model import DiffusionModel
+from hamcheck.sampling.ddim import DDIMSampler
+from hamcheck.sampling.observed import Observed
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
 
 torch.set_num_threads(1)
@@ -198,7 +199,7 @@ def test_sampler_alpha_bar_is_the_schedule_s():
     schedule = CosineSchedule(1000)
     sampler = DDIMSampler(schedule)
     for k in [-1, 0, 1, 57, 500, 998, 999]:
-        assert sampler.ab(k) == float(schedule.ab(k))
+        assert sampler.alpha_bar(k) == float(schedule.ab(k))
 
 
 def test_imposing_a_prefix_is_the_indexed_assignment():

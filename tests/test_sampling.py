@@ -1,0 +1,380 @@
+"""The sampling layer (hamcheck.sampling): the Guidance protocol and its declared options, the
+per-call StepContext (old ``step(step, sampler)`` plugins included), the layering, and the
+deprecated aliases of the old paths."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import SRC, run_python
+from diffusion_helpers import oscillator_data, quadratic_h, request_from
+from hamcheck.errors import InputError
+from hamcheck.generators.dpf import DPF
+from hamcheck.guidance.gradient import GradientGuidance
+from hamcheck.guidance.none import NoGuidance
+from hamcheck.guidance.snis import SNISGuidance
+from hamcheck.nn.diffusion import CosineSchedule
+from hamcheck.nn.diffusion_model import DiffusionModel
+from hamcheck.sampling.ddim import DDIMSampler
+from hamcheck.sampling.guidance import (
+    UNSET,
+    Guidance,
+    GuidanceOption,
+    accepts_option,
+    declared_options,
+    declares_options,
+    resolve_guidance,
+)
+from hamcheck.sampling.observed import Observed
+from hamcheck.sampling.problem import GuidanceProblem
+from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
+from hamcheck.train.diffusion_presets import DPF_PRESETS
+
+torch.set_num_threads(1)
+
+PER_CALL = ("observed", "noise_generator", "select_generator", "denoise", "problem")
+
+# -- the protocol and its declared options ------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "make", [NoGuidance, lambda: GradientGuidance(quadratic_h), lambda: SNISGuidance(quadratic_h)]
+)
+def test_builtin_strategies_are_guidance(make):
+    strategy = make()
+    assert isinstance(strategy, Guidance)
+    assert declares_options(type(strategy)) and declares_options(strategy)
+    assert strategy.settings()["name"] == strategy.name
+
+
+def _table(cls):
+    return {
+        o.name: (o.flag, o.default, o.eval_value, o.pipeline)
+        for o in declared_options(cls).values()
+    }
+
+
+def test_declared_options_of_the_builtins():
+    assert declared_options(NoGuidance) == {}
+    assert _table(GradientGuidance) == {
+        "energy": (None, None, None, True),
+        "eta": ("--eta", 0.01, 0.01, False),
+        "normalize": (None, False, False, False),
+        "inner_steps": (None, 1, 1, False),
+        "window": (None, None, None, False),
+        "lag": ("--lag", 1, 1, False),
+        "form": ("--energy-form", "state", "state", False),
+    }
+    assert _table(SNISGuidance) == {
+        "energy": (None, None, None, True),
+        "m": ("--candidates", 4, 4, False),
+        "lam": ("--lam", 1.0, 1e4, False),
+        "lag": ("--lag", 1, 100, False),
+        "form": ("--energy-form", "state", "state", False),
+        "noise_eta": (None, 1.0, 1.0, False),
+    }
+    assert declared_options(SNISGuidance)["form"].choices == ("state", "momentum")
+    assert all(o.help for o in declared_options(SNISGuidance).values())
+
+
+@pytest.mark.parametrize("cls", [NoGuidance, GradientGuidance, SNISGuidance])
+def test_declarations_match_the_constructor(cls):
+    """Every declared option is a keyword of __init__ with the declared class default."""
+    params = inspect.signature(cls).parameters
+    for option in declared_options(cls).values():
+        assert option.name in params, option.name
+        assert params[option.name].default == option.default, option.name
+    if cls is not NoGuidance:  # NoGuidance's **options only exists to refuse them
+        assert set(declared_options(cls)) == set(params)
+
+
+class _Plugin:
+    """A third-party strategy from before declarations: options come from __init__."""
+
+    name = "plugin"
+    options = "not declarations"  # an unrelated attribute of the same name
+
+    def __init__(self, energy=None, lam: float = 2.0, *, window, steps=None, **rest):
+        self.lam = lam
+
+    def step(self, step, context):
+        raise NotImplementedError
+
+
+def test_declared_options_of_a_plugin_come_from_its_init():
+    assert not declares_options(_Plugin)
+    options = declared_options(_Plugin)
+    assert list(options) == ["energy", "lam", "window", "steps"]
+    assert options["energy"].pipeline and options["energy"].flag is None
+    assert options["lam"] == GuidanceOption("lam", None, float, 2.0)
+    assert options["window"].required and options["window"].eval_value is UNSET
+    assert options["steps"].type is object and not options["steps"].pipeline
+    assert accepts_option(_Plugin, "lam") and accepts_option(_Plugin, "anything")  # **rest
+    assert not accepts_option(SNISGuidance, "eta") and accepts_option(SNISGuidance, "m")
+    assert not accepts_option(NoGuidance, "m")
+
+
+def test_resolve_guidance():
+    assert isinstance(resolve_guidance(None), NoGuidance)
+    assert isinstance(resolve_guidance("snis"), SNISGuidance)
+    strategy = SNISGuidance(quadratic_h)
+    assert resolve_guidance(strategy) is strategy
+    with pytest.raises(InputError, match="not a guidance strategy"):
+        resolve_guidance(object())
+
+
+def test_the_protocol_and_none_do_not_import_torch():
+    code = (
+        "import sys\n"
+        "from hamcheck.sampling import Guidance, GuidanceOption, declared_options\n"
+        "from hamcheck.sampling.guidance import resolve_guidance\n"
+        "from hamcheck.guidance.none import NoGuidance\n"
+        "assert isinstance(resolve_guidance(None), NoGuidance)\n"
+        "assert isinstance(NoGuidance(), Guidance)\n"
+        "print('TORCH', 'torch' in sys.modules)\n"
+    )
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    assert "TORCH False" in proc.stdout
+
+
+# -- the loop: one StepContext per call, nothing on the sampler ---------------------------
+
+
+class _OracleDenoiser:
+    """The exact ε-predictor of a dataset holding one point: ε = (x - √ᾱ s*)/√(1-ᾱ)."""
+
+    def __init__(self, sampler, target):
+        self.sampler, self.target = sampler, target
+
+    def __call__(self, x, k, step):
+        ab = self.sampler.alpha_bar(k)
+        reps = x.shape[0] // self.target.shape[0]
+        return (x - ab**0.5 * self.target.repeat_interleave(reps, 0)) / (1 - ab) ** 0.5
+
+
+def _run(guidance, eta=0.5, seed=0):
+    """Sample B=3 trajectories of 7 rows with observed rows 0..1, noise drawn (η > 0)."""
+    sampler = DDIMSampler(CosineSchedule(1000), steps=6, eta=eta, clip=5.0)
+    gen = torch.Generator().manual_seed(seed)
+    target = torch.randn(3, 7, 4, generator=gen)
+    observed = Observed(torch.arange(2), torch.randn(3, 2, 4, generator=gen),
+                        torch.randn(3, 2, 4, generator=gen))  # fmt: skip
+    problem = GuidanceProblem(lambda z: z, torch.zeros(3, 7, 2), 0.01, 2)
+    x_init = torch.randn(3, 7, 4, generator=gen)
+    out = sampler.sample(
+        _OracleDenoiser(sampler, target), x_init, guidance, torch.Generator().manual_seed(seed + 1),
+        observed, problem, select_generator=torch.Generator().manual_seed(seed + 2),
+    )  # fmt: skip
+    return sampler, out
+
+
+class _OldPlain:
+    """A plugin written against ``step(step, sampler)`` and ``step.ab_prev``: the DDIM update."""
+
+    name = "old-plain"
+
+    def step(self, step, sampler):
+        noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
+        return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, step.sigma, noise))
+
+
+class _OldSNIS(SNISGuidance):
+    """SNIS's step as it was written against the sampler (``sampler.denoise``, ``.clean``,
+    ``.problem``, ``.select_generator``, ``step.ab``)."""
+
+    def sigma(self, step):
+        from hamcheck.sampling.ddim import ddim_sigma
+
+        return ddim_sigma(self.noise_eta, step.ab, step.ab_prev)
+
+    def step(self, step, sampler):
+        if step.is_last:
+            return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, 0.0, None))
+        b, m = step.x.shape[0], self.m
+        sigma = self.sigma(step)
+        noise = sampler.draw_noise((b, m, *step.x.shape[1:]), step.x).flatten(0, 1)
+        x0, eps = step.x0.repeat_interleave(m, 0), step.eps.repeat_interleave(m, 0)
+        candidates = sampler.update(x0, eps, step.ab_prev, sigma, noise)
+        with torch.no_grad():
+            eps_next = sampler.denoise(candidates, step.k_prev, step.index + 1)
+            x0_next, _ = sampler.clean(candidates, eps_next, step.k_prev)
+            energy = self.energy(sampler.problem, x0_next)
+        assert sampler.noise_generator is not None and sampler.eta == 0.5  # via the sampler
+        weights = torch.softmax(-self.lam * energy.reshape(b, m).double(), dim=1)
+        pick = torch.multinomial(weights, 1, generator=sampler.select_generator).squeeze(1)
+        rows = torch.arange(b) * m + pick
+        return StepResult(candidates[rows], eps_next[rows])
+
+
+def test_an_old_style_plugin_samples_like_none():
+    with pytest.warns(DeprecationWarning, match="ab_prev"):
+        _, old = _run(_OldPlain())
+    _, new = _run(NoGuidance())
+    assert torch.equal(old, new)
+
+
+def test_an_old_style_snis_samples_like_snis():
+    with pytest.warns(DeprecationWarning):
+        _, old = _run(_OldSNIS(quadratic_h, m=3, lam=0.5))
+    _, new = _run(SNISGuidance(quadratic_h, m=3, lam=0.5))
+    assert torch.equal(old, new)
+
+
+def test_an_old_style_plugin_samples_like_none_through_a_generator():
+    torch.manual_seed(0)
+    model = DiffusionModel("dpf", DPF_PRESETS["tiny"].architecture(2, 2), 2, 0.01)
+    gen = DPF(model, steps=5, eta=0.5)
+    request = request_from(oscillator_data(n=3, length=9), n=3, seed=2)
+    with pytest.warns(DeprecationWarning):
+        old = gen.sample(request, _OldPlain())
+    new = gen.sample(request, None)
+    assert np.array_equal(old.q, new.q) and np.array_equal(old.p, new.p)
+
+
+class _Watcher:
+    """Records the sampler's attributes and the context at every step."""
+
+    name = "watcher"
+    options = ()
+
+    def __init__(self):
+        self.seen = []
+
+    def settings(self):
+        return {"name": self.name}
+
+    def step(self, step, context):
+        assert isinstance(step, DDIMStep) and isinstance(context, StepContext)
+        self.seen.append((dict(vars(context.sampler)), context))
+        return NoGuidance().step(step, context)
+
+
+def test_the_sampler_holds_no_per_call_state():
+    watcher = _Watcher()
+    assert isinstance(watcher, Guidance)
+    sampler, _ = _run(watcher)
+    before = dict(vars(DDIMSampler(CosineSchedule(1000), steps=6, eta=0.5, clip=5.0)))
+    after = dict(vars(sampler))
+    assert set(after) == set(before) and not set(after) & set(PER_CALL)
+    assert len(watcher.seen) == 6
+    contexts = {id(context) for _, context in watcher.seen}
+    assert len(contexts) == 1  # one context per sample call
+    for state, context in watcher.seen:
+        assert set(state) == set(before)  # nothing attached during the call either
+        assert context.sampler is sampler and isinstance(context.problem, GuidanceProblem)
+        assert context.observed is not None and context.denoise is not None
+        assert context.noise_generator is not None and context.select_generator is not None
+    again = _Watcher()
+    _run(again)
+    assert again.seen[0][1] is not watcher.seen[0][1]  # a fresh context for every call
+
+
+def test_the_context_applies_its_own_observed_pairs():
+    sampler = DDIMSampler(CosineSchedule(1000), steps=4, clip=None)
+    values, noise = torch.ones(2, 1, 3), torch.zeros(2, 1, 3)
+    context = StepContext(sampler, lambda x, k, i: x, Observed(torch.arange(1), values, noise))
+    x0 = torch.zeros(2, 5, 3)
+    assert torch.equal(context.update(x0, x0, 1.0, 0.0, None)[:, :1], values)
+    assert torch.equal(sampler.update(x0, x0, 1.0, 0.0, None), x0)  # the sampler has none
+    clean, _ = context.clean(torch.zeros(2, 5, 3), torch.zeros(2, 5, 3), 10)
+    assert torch.equal(clean[:, :1], values)
+    gen_a, gen_b = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    drawn = StepContext(sampler, None, noise_generator=gen_a).draw_noise((2, 3), x0)
+    assert torch.equal(drawn, torch.randn((2, 3), generator=gen_b))
+    assert context.alpha_bar(-1) == 1.0 and context.timesteps == sampler.timesteps
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        _ = context.nothing
+
+
+# -- layering -----------------------------------------------------------------------------
+
+
+def _hamcheck_imports(package: str) -> dict[str, set[str]]:
+    """{file: the hamcheck modules it imports}, function-level imports included."""
+    found = {}
+    for path in sorted((SRC / "hamcheck" / package).glob("*.py")):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+                if node.module == "hamcheck":  # from hamcheck import registry
+                    names.update(f"hamcheck.{alias.name}" for alias in node.names)
+            elif isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+        found[str(path.relative_to(SRC))] = {n for n in names if n.startswith("hamcheck")}
+    return found
+
+
+def _top(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def test_the_layers_import_downward_only():
+    allowed = {"errors", "types", "files", "registry", "nn", "metrics", "oracles", "arms",
+               "data", "sampling", ""}  # fmt: skip
+    for path, modules in _hamcheck_imports("sampling").items():
+        assert {_top(m) for m in modules} <= allowed, (path, modules)
+    for package, other in (("generators", "guidance"), ("guidance", "generators")):
+        for path, modules in _hamcheck_imports(package).items():
+            tops = {_top(m) for m in modules}
+            assert not tops & {other, "train", "evaluate", "report", "cli", "scoring"}, path
+
+
+# -- deprecated aliases of the old paths ---------------------------------------------------
+
+
+def test_the_old_ddim_module_is_a_deprecated_alias():
+    import hamcheck.generators.ddim as old
+    import hamcheck.sampling as new
+
+    for name in old.__all__:
+        with pytest.warns(DeprecationWarning, match=f"generators.ddim.{name} is deprecated"):
+            assert getattr(old, name) is getattr(new, name)
+    with pytest.warns(DeprecationWarning):
+        from hamcheck.generators.ddim import DDIMSampler as OldSampler
+    assert OldSampler is DDIMSampler
+
+
+def test_the_old_guidance_problem_is_a_deprecated_alias():
+    import hamcheck.guidance.base as base
+
+    with pytest.warns(DeprecationWarning, match="hamcheck.sampling.problem"):
+        assert base.GuidanceProblem is GuidanceProblem
+    from hamcheck.generators.diffusion import resolve_guidance as re_exported
+
+    assert re_exported is resolve_guidance
+
+
+def test_ab_names_are_deprecated_aliases():
+    schedule = CosineSchedule(1000)
+    sampler = DDIMSampler(schedule)
+    with pytest.warns(DeprecationWarning, match="alpha_bar"):
+        assert sampler.ab(57) == sampler.alpha_bar(57) == float(schedule.ab(57))
+    x = torch.zeros(1, 2, 3)
+    step = DDIMStep(0, 1, 999, -1, 0.25, 1.0, 0.0, x, x, x)
+    with pytest.warns(DeprecationWarning, match="alpha_bar"):
+        assert (step.ab, step.ab_prev) == (0.25, 1.0)
+    with pytest.raises(AttributeError):
+        step.ab = 0.5  # read-only
+
+
+def test_sampling_package_exports_lazily():
+    import hamcheck.sampling as sampling
+
+    assert sampling.DDIMSampler is DDIMSampler and sampling.StepContext is StepContext
+    assert set(sampling.__all__) <= set(dir(sampling))
+    with pytest.raises(AttributeError):
+        _ = sampling.nothing
+
+
+def test_guidance_source_resolves_through_the_one_hamiltonian_resolver():
+    source = Path(SRC / "hamcheck" / "guidance" / "sources.py").read_text()
+    assert "resolve_hamiltonian" in source and "hamcheck.train" not in source

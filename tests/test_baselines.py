@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import run_python
-from hamcheck import evaluate, registry
+from hamcheck import registry
 from hamcheck.errors import InputError
 from hamcheck.generators.baselines import ConstantVelocity, Hold
 from hamcheck.testing import check_generator, make_request
@@ -27,7 +27,7 @@ def test_conforms_and_is_causal(cls, arm):
 @pytest.mark.parametrize("cls", BASELINES)
 def test_registered_causal_and_seed_independent(cls):
     assert registry.get("generators", cls.name) is cls
-    assert cls.name in evaluate.CAUSAL_BUILTINS
+    assert cls.causal is True
     request = make_request("2dof", n=4, length=50, seed=3)
     gen = cls.load("2dof")
     a, b = gen.sample(request), gen.sample(replace(request, seed=99))

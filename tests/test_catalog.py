@@ -302,7 +302,7 @@ def test_figure_panels_come_from_the_catalog():
 
 
 def test_study_reads_a_run_written_before_the_rename(tmp_path):
-    from hamcheck.report.study import METRICS, Run
+    from hamcheck.study.document import METRICS, Run
 
     assert METRICS[-1] == ("HamRes(oracle)", "hamres_oracle_robust")
     path = tmp_path / "results.json"

@@ -298,9 +298,21 @@ def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].lag == 7 and method.guidance_options["lag"] == 7
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
-    expected = {"snis": evaluate.DEFAULT_LAG, "gradient": evaluate.DEFAULT_GRADIENT_LAG}
+    expected = {"snis": 100, "gradient": 1}  # the declarations' eval defaults
     assert default.guidance_objects[default.methods[-1].label].lag == expected[guidance]
-    assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_GRADIENT_LAG) == (100, 1)
+
+
+def test_eval_defaults_come_from_the_declarations_and_the_old_names_still_read():
+    from hamcheck import registry
+    from hamcheck.sampling.guidance import declared_options
+
+    snis = declared_options(registry.get("guidance", "snis"))
+    assert (snis["lam"].default, snis["lam"].eval_value) == (1.0, 1e4)
+    assert (snis["lag"].default, snis["lag"].eval_value) == (1, 100)
+    with pytest.deprecated_call():
+        assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_LAM) == (100, 1e4)
+    with pytest.deprecated_call():
+        assert evaluate.DEFAULT_GRADIENT_LAG == 1
 
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
@@ -310,7 +322,9 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
     assert plan.guidance_objects[method.label].form == "momentum"
     assert method.guidance_options["form"] == "momentum"
     default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
-    assert default.guidance_objects[default.methods[-1].label].form == "state"  # eq. 11 unless asked
+    assert (
+        default.guidance_objects[default.methods[-1].label].form == "state"
+    )  # eq. 11 unless asked
 
 
 @pytest.mark.parametrize(

@@ -50,6 +50,9 @@ The package, one module per job (each imports only the ones before it, and layer
 - ``pipeline``: :func:`run` and :func:`rebuild`.
 """
 
+import warnings
+from typing import Any
+
 from hamcheck.evaluate.config import (
     DEFAULT_BASELINES,
     DEFAULT_LENGTHS,
@@ -62,18 +65,11 @@ from hamcheck.evaluate.config import (
     check_seeds,
     is_seen,
 )
-from hamcheck.evaluate.loading import (
-    DEFAULT_CANDIDATES,
-    DEFAULT_ETA,
-    DEFAULT_GRADIENT_LAG,
-    DEFAULT_LAG,
-    DEFAULT_LAM,
-    shipped_checkpoint,
-)
+from hamcheck.evaluate.loading import shipped_checkpoint
 from hamcheck.evaluate.measure import batch_metrics
 from hamcheck.evaluate.methods import Method, expand_methods
 from hamcheck.evaluate.pipeline import rebuild, run
-from hamcheck.evaluate.plan import CAUSAL_BUILTINS, Plan
+from hamcheck.evaluate.plan import Plan
 from hamcheck.evaluate.results import (
     AUTHORS_COLUMNS,
     COLUMNS,
@@ -105,9 +101,42 @@ from hamcheck.parsing import parse_int_list, parse_name_list
 #: per-file scorer.
 score = batch_metrics
 
+#: Deprecated names (one release) of values the guidance classes now declare
+#: (hamcheck.sampling.guidance): (registry name, option) of each.
+_DECLARED_DEFAULTS = {
+    "DEFAULT_CANDIDATES": ("snis", "m"),
+    "DEFAULT_LAM": ("snis", "lam"),
+    "DEFAULT_LAG": ("snis", "lag"),
+    "DEFAULT_ETA": ("gradient", "eta"),
+    "DEFAULT_GRADIENT_LAG": ("gradient", "lag"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _DECLARED_DEFAULTS:
+        from hamcheck import registry
+        from hamcheck.sampling.guidance import declared_options
+
+        guidance, option = _DECLARED_DEFAULTS[name]
+        warnings.warn(
+            f"hamcheck.evaluate.{name} is deprecated: read "
+            f"declared_options(registry.get('guidance', {guidance!r}))[{option!r}].eval_value",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return declared_options(registry.get("guidance", guidance))[option].eval_value
+    if name == "CAUSAL_BUILTINS":  # generators now say it themselves (``causal``)
+        warnings.warn(
+            "hamcheck.evaluate.CAUSAL_BUILTINS is deprecated: read generator.causal",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return frozenset({"hnn-rollout", "hold", "constant-velocity"})
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
-    "AUTHORS_COLUMNS", "CAUSAL_BUILTINS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_CANDIDATES",
-    "DEFAULT_ETA", "DEFAULT_GRADIENT_LAG", "DEFAULT_LAG", "DEFAULT_LAM", "DEFAULT_LENGTHS",
+    "AUTHORS_COLUMNS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
     "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "OPTIONAL_COLUMNS", "POLICY_ORDER",
     "REFERENCE_BASELINES", "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",

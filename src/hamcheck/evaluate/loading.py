@@ -4,9 +4,7 @@ objects, and the check that no test set is a checkpoint's training data."""
 
 from __future__ import annotations
 
-import inspect
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -122,14 +120,13 @@ def generator_options(config: Any, name: str) -> dict[str, Any]:
 
 def check_length(name: str, gen: Any, longest: int) -> None:
     """Refuse lengths a fixed-length generator cannot answer, before any work."""
-    limit = getattr(gen, "max_length", None)
+    from hamcheck.generators.base import generator_max_length
+
+    limit = generator_max_length(gen)
     if limit is not None and longest > int(limit):
         raise InputError(
             f"generator {name!r} generates at most {int(limit)} rows; --lengths asks {longest}"
         )
-    hook = getattr(gen, "_length", None)  # the built-in diffusion generators' own check
-    if limit is None and callable(hook):
-        hook(longest)
 
 
 # --- the HNN judge --------------------------------------------------------------------------
@@ -162,58 +159,60 @@ def load_judge(path: Any, arm: Any) -> Judge | None:
 
 
 # --- guidance -------------------------------------------------------------------------------
+# Each strategy declares its options (hamcheck.sampling.guidance): the keyword, the flag that
+# sets it, and hamcheck eval's default where the pipeline does not keep the class's. Only the
+# flags themselves live here: which EvalConfig field each one reads.
 
-DEFAULT_CANDIDATES = 4  # SNIS M (paper §4.2)
-DEFAULT_ETA = 0.01  # gradient guidance step size (paper §4.2)
-# hamcheck eval's SNIS λ and energy lag are not the paper's (λ = 1, lag 1): with E in physical
-# units at Δt = 0.2 ms those give uniform weights (a random pick). Chosen on one test set and
-# confirmed on another (docs/diffusion.md, "The energy lag"); the classes keep the paper's.
-DEFAULT_LAM = 1e4  # SNIS lambda (eq. 17)
-DEFAULT_LAG = 100  # SNIS energy lag in rows, 20 ms at the simulator's Δt
-# Gradient guidance keeps the paper's one-step energy: at lag 100 its step raised oracle HamRes
-# 4-27x on the models that learn the motion, on two test sets (docs/diffusion.md, "The
-# defaults on the models that learn").
-DEFAULT_GRADIENT_LAG = 1
-#: The CLI flag of each guidance keyword that EvalConfig carries.
-GUIDANCE_FLAGS = {
-    "m": "--candidates", "lam": "--lam", "eta": "--eta", "lag": "--lag", "form": "--energy-form",
+#: hamcheck eval's guidance flags and the EvalConfig field each reads.
+FLAG_FIELDS = {
+    "--candidates": "candidates", "--lam": "lam", "--eta": "eta", "--lag": "lag",
+    "--energy-form": "energy_form",
 }  # fmt: skip
-#: The CLI's guidance flags each built-in guidance takes (a plugin: what its __init__ takes).
-BUILTIN_GUIDANCE_FLAGS = {
-    "none": (),
-    "gradient": ("--eta", "--lag", "--energy-form"),
-    "snis": ("--candidates", "--lam", "--lag", "--energy-form"),
-}
+#: For a plugin that declares no options: the keyword each flag sets (the built-ins' names).
+UNDECLARED_KEYWORDS = {
+    "--candidates": "m", "--lam": "lam", "--eta": "eta", "--lag": "lag", "--energy-form": "form",
+}  # fmt: skip
 
 
-def _accepts(fn: Callable, name: str) -> bool:
-    try:
-        params = inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return True
-    return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+def default_candidates() -> int:
+    """SNIS's M when ``--candidates`` is not given (its declaration's eval value)."""
+    from hamcheck import registry
+    from hamcheck.sampling.guidance import declared_options
+
+    return int(declared_options(registry.get("guidance", "snis"))["m"].eval_value)
 
 
-def _guidance_values(config: Any) -> dict[str, Any]:
-    """The guidance settings the user gave (None: not given), by guidance keyword."""
-    return {
-        "m": config.candidates, "lam": config.lam, "eta": config.eta, "lag": config.lag,
-        "form": config.energy_form,
-    }  # fmt: skip
+def given_flags(config: Any, candidates: int | None = None) -> dict[str, Any]:
+    """The guidance flags the user gave, with their values; ``candidates``: the method's M
+    (a sweep point), which stands for ``--candidates``."""
+    given = {flag: getattr(config, field) for flag, field in FLAG_FIELDS.items()}
+    if config.candidates:
+        given["--candidates"] = config.candidates[0]
+    if candidates is not None:
+        given["--candidates"] = candidates
+    return {flag: value for flag, value in given.items() if value is not None}
+
+
+def _refuse(name: str, flags: list[str]) -> None:
+    if flags:
+        hint = " (--eta is gradient guidance's step size)" if "--eta" in flags else ""
+        raise InputError(f"guidance {name!r} takes no {', '.join(flags)}{hint}")
 
 
 def check_guidance_flags(config: Any) -> None:
-    """A built-in guidance refuses the flags it does not take."""
-    guide = config.guidance
-    if guide not in BUILTIN_GUIDANCE_FLAGS:
-        return
-    given = {GUIDANCE_FLAGS[key]: value for key, value in _guidance_values(config).items()}
-    extra = [
-        f for f, v in given.items() if v is not None and f not in BUILTIN_GUIDANCE_FLAGS[guide]
-    ]
-    if extra:
-        hint = " (--eta is gradient guidance's step size)" if "--eta" in extra else ""
-        raise InputError(f"guidance {guide!r} takes no {', '.join(extra)}{hint}")
+    """The requested guidance refuses the flags it does not take, before anything loads."""
+    from hamcheck import registry
+    from hamcheck.sampling.guidance import accepts_option, declared_options, declares_options
+
+    cls = registry.get("guidance", config.guidance)
+    given = given_flags(config)
+    if declares_options(cls):
+        flags = {o.flag for o in declared_options(cls).values() if o.flag}
+        _refuse(config.guidance, [f for f in given if f not in flags])
+    else:
+        _refuse(
+            config.guidance, [f for f in given if not accepts_option(cls, UNDECLARED_KEYWORDS[f])]
+        )
 
 
 def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
@@ -227,47 +226,50 @@ def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
     return str(hnn_path)
 
 
+def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dict[str, Any]:
+    """The keywords ``method``'s guidance class is built with: per declared option, the
+    pipeline's energy spec, else the user's flag, else hamcheck eval's default; then the
+    ``--guidance-option`` pairs. An undeclared plugin gets the flags the user gave, by the
+    built-ins' keyword names, and the energy if it takes one."""
+    from hamcheck.sampling.guidance import UNSET, accepts_option, declared_options, declares_options
+
+    # The user's flags are for the requested guidance; the unguided counterpart takes none.
+    asked = method.guidance == config.guidance
+    given = given_flags(config, method.candidates) if asked else {}
+    kwargs: dict[str, Any] = {}
+    if declares_options(cls):
+        declared = declared_options(cls)
+        _refuse(method.guidance, [f for f in given if f not in {o.flag for o in declared.values()}])
+        for option in declared.values():
+            if option.pipeline:
+                kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
+            elif option.flag in given:
+                kwargs[option.name] = given[option.flag]
+            elif option.eval_default is not UNSET:
+                kwargs[option.name] = option.eval_default
+    else:
+        for flag, value in given.items():
+            _refuse(
+                method.guidance, [] if accepts_option(cls, UNDECLARED_KEYWORDS[flag]) else [flag]
+            )
+            kwargs[UNDECLARED_KEYWORDS[flag]] = value
+        if accepts_option(cls, "energy"):
+            kwargs["energy"] = energy_spec(config, hnn_path, method.guidance)
+    for key, value in (config.guidance_options if asked else {}).items():
+        if not accepts_option(cls, key):
+            raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
+        kwargs[key] = value
+    return kwargs
+
+
 def build_guidance(method: Method, config: Any, hnn_path: Any) -> tuple[Any, dict[str, Any]]:
-    """(guidance object, the options it was built with) for ``method``: the registry's class
-    built with the options the user gave that it accepts; an option it does not accept is
-    an error."""
+    """(guidance object, the options it was built with, as recorded) for ``method``."""
     from hamcheck import registry
 
-    c = config
     cls = registry.get("guidance", method.guidance)
-    if method.guidance == "none":
-        return cls(), {}
-    values = _guidance_values(c)
-    wanted: dict[str, Any] = {}
-    if method.guidance == "snis" or method.candidates is not None:
-        wanted["m"] = method.candidates or DEFAULT_CANDIDATES
-        wanted["lam"] = DEFAULT_LAM if c.lam is None else c.lam
-    elif c.lam is not None:
-        wanted["lam"] = c.lam
-    if method.guidance == "gradient":
-        wanted["eta"] = DEFAULT_ETA if c.eta is None else c.eta
-    elif c.eta is not None:
-        wanted["eta"] = c.eta
-    if method.guidance in ("gradient", "snis"):
-        default = DEFAULT_GRADIENT_LAG if method.guidance == "gradient" else DEFAULT_LAG
-        wanted["lag"] = default if c.lag is None else c.lag
-    elif c.lag is not None:
-        wanted["lag"] = c.lag
-    if c.energy_form is not None:
-        wanted["form"] = c.energy_form
-    wanted["energy"] = energy_spec(c, hnn_path, method.guidance)
-    options = {}
-    for key, value in wanted.items():
-        if _accepts(cls, key):
-            options[key] = value
-        elif key != "energy" and values[key] is not None:
-            raise InputError(f"guidance {method.guidance!r} takes no {GUIDANCE_FLAGS[key]}")
-    for key, value in c.guidance_options.items():
-        if not _accepts(cls, key):
-            raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
-        options[key] = value
-    record = {k: (str(v) if k == "energy" else v) for k, v in options.items()}
+    kwargs = guidance_kwargs(cls, method, config, hnn_path)
+    record = {k: (str(v) if k == "energy" else v) for k, v in kwargs.items()}
     try:
-        return cls(**options), record
+        return cls(**kwargs), record
     except TypeError as exc:
         raise InputError(f"guidance {method.guidance!r}: {exc}") from None

@@ -101,7 +101,7 @@ class _Scorer:
         self.groups_done = 0
 
     def call(self, test: Any, seed: int, policy: str, call: Call, windows: list[int]) -> None:
-        from hamcheck.types import SampleRequest
+        from hamcheck.types import SampleRequest, check_answer
 
         plan, c = self.plan, self.plan.config
         method = self.methods[call.method]
@@ -115,7 +115,7 @@ class _Scorer:
             request, plan.guidance_objects[method.label]
         )
         call_seconds = time.perf_counter() - t0
-        generated = check_output(method, request, generated)
+        generated = check_answer(request, generated, generator=method.generator, coerce=True)
         max_len = plan.lengths[-1]
         for length in windows:
             pred, ref = generated.window(length), ref_full.window(length)
@@ -196,21 +196,6 @@ def run(
         results["figures"] = figures.write_all(out, rows, results)
         write_json(out / "results.json", results)
     return results
-
-
-def check_output(method: Any, request: Any, traj: Any) -> Any:
-    from hamcheck.errors import InputError
-    from hamcheck.types import Trajectories
-
-    if not isinstance(traj, Trajectories):
-        traj = Trajectories(q=traj.q, p=traj.p, tau=traj.tau, dt=traj.dt)
-    want = (request.n, request.length, request.q0.shape[1])
-    if (traj.n, traj.length, traj.dof) != want:
-        raise InputError(
-            f"generator {method.generator!r} returned [N, T, d] = "
-            f"{(traj.n, traj.length, traj.dof)} for a request of {want}"
-        )
-    return traj
 
 
 def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:

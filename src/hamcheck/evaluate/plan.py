@@ -8,11 +8,11 @@ from typing import Any
 
 from hamcheck.evaluate.config import EvalConfig, check_config
 from hamcheck.evaluate.loading import (
-    DEFAULT_CANDIDATES,
     build_guidance,
     check_guidance_flags,
     check_length,
     check_training_seeds,
+    default_candidates,
     generator_options,
     load_generator,
     load_judge,
@@ -22,9 +22,6 @@ from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
 from hamcheck.evaluate.units import Call
 from hamcheck.evaluate.units import expand as expand_calls
-
-#: Generators that are prefix-consistent but may not say so (``causal`` unset).
-CAUSAL_BUILTINS = frozenset({"hnn-rollout", "hold", "constant-velocity"})
 
 
 class Plan:
@@ -48,7 +45,7 @@ class Plan:
             c,
             hnn_known=self.hnn_path is not None,
             baselines=self.baselines,
-            default_candidates=DEFAULT_CANDIDATES,
+            default_candidates=default_candidates(),
         )
         check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)
@@ -76,8 +73,10 @@ class Plan:
         return self.generators[name]
 
     def causal(self, name: str) -> bool:
-        gen = self.generators[name]
-        return bool(getattr(gen, "causal", name in CAUSAL_BUILTINS))
+        """The generator's own word (``causal``, default False: the generator protocol)."""
+        from hamcheck.generators.base import generator_causal
+
+        return generator_causal(self.generators[name])
 
     def calls(self) -> list[Call]:
         """Every generator call of the whole run, in its order (hamcheck.evaluate.units)."""

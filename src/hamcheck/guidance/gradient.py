@@ -60,6 +60,7 @@ class GradientGuidance(EnergyGuidance):
             "--eta",
             float,
             default=0.01,
+            eval_default=0.01,
             help="step size on the clean estimate, in absolutely normalised-state units "
             "(eq. 14; the paper's 0.01)",
         ),

@@ -433,3 +433,25 @@ def test_runtime_metric_and_column_clash(fresh_metrics, monkeypatch):
     fresh_metrics.register("clash", clash)
     with pytest.raises(RegistryError, match="declares column 'rmse_q', which metric 'rmse'"):
         catalog.columns_for("score")
+
+
+def test_a_runtime_metric_in_an_eval_run(fresh_metrics, monkeypatch, tmp_path):
+    """A registered metric's column reaches metrics.csv, the summary and the table."""
+    from hamcheck import evaluate
+    from hamcheck.report.table import format_table
+
+    monkeypatch.setenv("HAMCHECK_DISABLE_PLUGINS", "1")
+    monkeypatch.setenv("HAMCHECK_ASSETS", str(tmp_path / "no-assets"))
+    peak = Metric(
+        "peak-p",
+        [Column("peak_p", "max|p|", "kg·m²/s", scopes={"eval"}, table=True)],
+        lambda x: {"peak_p": np.max(np.abs(x.pred.p), axis=(1, 2))},
+    )
+    fresh_metrics.register("peak-p", peak)
+    cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20,), policies=("zero",),
+                              baselines=(), figures=False, progress=False)  # fmt: skip
+    results = evaluate.run(cfg, tmp_path / "run")
+    rows = evaluate.read_metrics(tmp_path / "run" / "metrics.csv")
+    assert all(r["peak_p"] > 0 for r in rows) and len(rows) == 2
+    assert any(s["metric"] == "peak_p" for s in results["summary"]["by_length"])
+    assert "max|p|" in format_table(results)

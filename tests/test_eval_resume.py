@@ -179,3 +179,28 @@ def test_report_names_the_missing_groups_and_pools_only_common_lengths(tmp_path)
     assert {r["n"] for r in pooled} == {N}  # one length of N trajectories, for every method
     per_length = [r for r in results["summary"]["by_length"] if r["metric"] == "rmse_q"]
     assert len(per_length) == 3  # the finished groups are all still reported per length
+
+
+def test_resume_continues_a_run_written_before_the_column_rename(tmp_path, uninterrupted):
+    """A metrics.csv with only ``hamres_oracle`` (the robust oracle HamRes's old name) resumes
+    into the current layout with the same numbers under both names."""
+    import csv
+
+    full, _ = uninterrupted
+    _interrupted(tmp_path, 5)
+    path = tmp_path / "metrics.csv"
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    old = [c for c in rows[0] if c != "hamres_oracle_robust"]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=old, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    evaluate.run(_config(), tmp_path, resume=True)
+    resumed, whole = csv_rows(path), csv_rows(full / "metrics.csv")
+    assert list(resumed[0]) == list(whole[0])  # the current header, both names
+    key = ("method", "policy", "length", "sample")
+    by_key = {tuple(r[k] for k in key): r for r in whole}
+    for row in resumed:
+        other = by_key[tuple(row[k] for k in key)]
+        assert row["hamres_oracle_robust"] == row["hamres_oracle"] == other["hamres_oracle"]

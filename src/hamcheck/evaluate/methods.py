@@ -32,13 +32,14 @@ def expand_methods(
     *,
     hnn_known: bool,
     baselines: tuple[str, ...],
-    default_candidates: int,
+    default_candidates: int | None = None,
 ) -> list[Method]:
     """The methods of a run, in the order they are made and reported.
 
     ``hnn_known``: an HNN checkpoint is at hand (given or shipped), which adds the HNN-rollout
     baseline unless ``config.hnn_rollout`` is False; ``baselines``: the checked
-    ``--baselines``; ``default_candidates``: SNIS's M when ``--candidates`` is not given.
+    ``--baselines``; ``default_candidates``: SNIS's M when ``--candidates`` is not given
+    (needed only then).
     """
     c = config
     gen, guide = c.generator, c.guidance
@@ -66,7 +67,11 @@ def expand_methods(
             role = "unguided" if same_noise and m == 1 else "sweep"
             methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", role, m))
     else:
-        m = (c.candidates[0] if c.candidates else default_candidates) if guide == "snis" else None
+        m = None
+        if guide == "snis":
+            m = c.candidates[0] if c.candidates else default_candidates
+            if m is None:
+                raise ValueError("expand_methods needs default_candidates for SNIS")
         methods.append(Method(f"{gen}+{guide}", gen, guide, "guided", m))
     want_rollout = c.hnn_rollout
     if want_rollout is None:

@@ -18,7 +18,6 @@ from hamcheck.evaluate.config import EvalConfig, is_seen
 from hamcheck.evaluate.measure import batch_metrics
 from hamcheck.evaluate.plan import Plan
 from hamcheck.evaluate.results import (
-    COLUMNS,
     Group,
     MetricsWriter,
     group_rows,
@@ -64,7 +63,7 @@ def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) 
     resuming = resume and (out / "metrics.csv").is_file()
     if resuming:
         runs.check_same_run(out, json.loads(json.dumps(jsonable(resolved))))
-        done = runs.keep_finished(out / "metrics.csv", plan.config.n, COLUMNS, plan.seeds[0])
+        done = runs.keep_finished(out / "metrics.csv", plan.config.n, plan.columns, plan.seeds[0])
         read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
         samples = runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
@@ -161,7 +160,7 @@ def run(
     scales = plan.robust_scales()
     resolved = plan.resolved(scales)
     folder = _open_folder(out, plan, resolved, resume)
-    writer = MetricsWriter(out / "metrics.csv", append=folder.resuming)
+    writer = MetricsWriter(out / "metrics.csv", append=folder.resuming, columns=plan.columns)
     scorer = _Scorer(plan, folder, writer, scales.scales, on_group)
     started = time.perf_counter()
     try:

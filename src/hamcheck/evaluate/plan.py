@@ -20,6 +20,7 @@ from hamcheck.evaluate.loading import (
 )
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
+from hamcheck.evaluate.results import metric_columns, run_columns
 from hamcheck.evaluate.units import Call
 from hamcheck.evaluate.units import expand as expand_calls
 
@@ -45,7 +46,10 @@ class Plan:
             c,
             hnn_known=self.hnn_path is not None,
             baselines=self.baselines,
-            default_candidates=default_candidates(),
+            # SNIS's declaration imports torch: read only when it is the one asked for.
+            default_candidates=default_candidates()
+            if c.guidance == "snis" and not c.candidates
+            else None,
         )
         check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)
@@ -59,6 +63,9 @@ class Plan:
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         check_training_seeds(found, self.seeds, c.policies)
+        # The run's columns: the catalog's now, metric plugins included (a resumed run
+        # rewrites its file to them).
+        self.columns = run_columns(metric_columns())
 
     def _generator(self, name: str) -> Any:
         if name not in self.generators:

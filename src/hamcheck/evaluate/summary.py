@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.results import METRIC_COLUMNS
+from hamcheck.evaluate.results import METRIC_COLUMNS, metric_columns
 from hamcheck.files import jsonable
 
 
@@ -28,13 +28,14 @@ def summarize(
     """
     from hamcheck.metrics.aggregate import GroupedSummary
 
+    columns = summarized_columns(rows)
     by_length = GroupedSummary(n_boot=n_boot, seed=0)
     by_group = GroupedSummary(n_boot=n_boot, seed=0)
     # A trajectory is (seed, sample): the seed's rank in the run keys it, so a one-seed run
     # keeps the keys it always had and the pairs of a paired ratio are the same trajectory.
     rank = {s: i for i, s in enumerate(sorted({r.get("seed") for r in rows}, key=_seed_order))}
     for row in rows:
-        values = {m: np.nan if row.get(m) is None else row[m] for m in METRIC_COLUMNS}
+        values = {m: np.nan if row.get(m) is None else row[m] for m in columns}
         values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
         key, seed_rank = (row["method"], row["policy"]), rank[row.get("seed")]
         by_length.add((*key, row["length"]), values, keys=[seed_rank * _KEYS + row["sample"]])
@@ -60,7 +61,7 @@ def summarize(
             for g in summary.groups():
                 if g[0] != num or (den, *g[1:]) not in groups:
                     continue
-                for metric in METRIC_COLUMNS:
+                for metric in columns:
                     try:
                         r = summary.paired_ratio(g, (den, *g[1:]), metric)
                     except InputError:
@@ -73,6 +74,13 @@ def summarize(
         "by_length_group": rows_of(by_group, "length_group"),
         "ratios": ratios,
     }
+
+
+def summarized_columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The built-in metric columns, and the metric plugins' columns the rows have."""
+    present = set().union(*(row.keys() for row in rows)) if rows else set()
+    extra = [c for c in metric_columns() if c not in METRIC_COLUMNS and c in present]
+    return (*METRIC_COLUMNS, *extra)
 
 
 _KEYS = 1_000_003  # more than any sample index or length: packs (seed, length, sample) in one

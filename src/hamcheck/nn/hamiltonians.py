@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hamcheck.errors import InputError
+from hamcheck.errors import InputError, missing_extra
 
 
 @dataclass
@@ -76,6 +76,9 @@ def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice
     try:
         hnn = _hnn_module()
     except ImportError as exc:
+        extra = missing_extra(exc)
+        if extra is not None:  # the usual case: torch is missing
+            raise InputError(f"HNN checkpoints need {extra}") from None
         raise InputError(
             f"HNN checkpoints need the hnn module (hamcheck.nn.hnn with its checkpoint loader "
             f"and torch), which this installation lacks ({exc}); use the 'pinocchio' "

@@ -17,6 +17,7 @@ called in training (tests/test_sampler_fast.py).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,7 @@ from hamcheck.sampling.ddim import DDIMSampler
 from hamcheck.sampling.guidance import resolve_guidance
 from hamcheck.sampling.observed import Observed
 from hamcheck.sampling.problem import GuidanceProblem
+from hamcheck.sampling.steps import Denoise
 from hamcheck.types import SampleRequest, Trajectories, check_answer
 
 __all__ = [
@@ -244,18 +246,10 @@ class DiffusionGenerator:
 
         return denoise
 
-    def sample(
-        self, request: SampleRequest, guidance: Any = None, prefix: Any = None
-    ) -> Trajectories:
-        """``request.n`` trajectories of ``request.length`` rows starting at (q0, p0).
-
-        ``prefix`` = (q, p) arrays [N, P, d] optionally fixes the first P rows (an observed
-        prefix; its row 0 must be (q0, p0)): imposed like the initial state, and in the
-        DPF's context set at every step.
-        """
-        self._check(request)
-        known = self._known_rows(request, prefix)
-        strategy = resolve_guidance(guidance)
+    def _inputs(self, request: SampleRequest, known: np.ndarray) -> _RunInputs:
+        """The tensors of one run, and its random draws in their fixed order (the initial
+        latent, then the observed rows' noise, from the noise generator; the DPF's context
+        subsets from their own)."""
         model, dev = self.model, self.device
         b, t = request.n, request.length
         n = self._length(t)
@@ -263,11 +257,9 @@ class DiffusionGenerator:
         tau_phys = torch.as_tensor(request.tau, dtype=dtype, device=dev)
         if n > t:  # fixed-length network: hold the last torque over the rows to be trimmed
             tau_phys = torch.cat([tau_phys, tau_phys[:, -1:].expand(-1, n - t, -1)], dim=1)
-        tau_n = model.torques.normalise(tau_phys)
         pos = model.positions(n, request.dt, dev).expand(b, -1)
         s_known = torch.as_tensor(known, dtype=dtype, device=dev)  # [B, P, S] physical
         n_known, s_first = s_known.shape[1], s_known[:, 0]
-
         seed = request.seed
         noise_gen = torch.Generator().manual_seed(seed)
         context_gen = torch.Generator().manual_seed(seed + 1_000_003)
@@ -281,56 +273,105 @@ class DiffusionGenerator:
             ),
         )
         contexts = self._context(b, n, n_known, context_gen)
-
         # What the network reads on the observed rows: row 0 as the condition token.
         clean_values = observed.values.clone()
         clean_values[:, 0] = model.condition(s_first)
+        return _RunInputs(
+            b, t, tau_phys, model.torques.normalise(tau_phys), pos, s_first, n_known, x_init,
+            observed, contexts, clean_values, noise_gen, select_gen,
+        )  # fmt: skip
+
+    def _reference_denoise(self, run: _RunInputs) -> Denoise:
+        """ε̂ recomputed at every step, as the network is called in training."""
+        model, dev, n_known = self.model, self.device, run.n_known
         clean = model.clean_observed
 
-        def reference_denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
-            reps = x.shape[0] // b
+        def denoise(x: torch.Tensor, k: int, step: int) -> torch.Tensor:
+            reps = x.shape[0] // run.b
             rep = (lambda a: a.repeat_interleave(reps, 0)) if reps > 1 else (lambda a: a)
             steps = torch.full(x.shape[:2], k, dtype=torch.long, device=dev)
             if clean:  # the network reads the observed rows clean, as step-0 tokens
                 x = x.clone()
-                x[:, :n_known] = rep(clean_values)
+                x[:, :n_known] = rep(run.clean_values)
                 steps[:, :n_known] = 0
             context = None
-            if contexts is not None:
-                idx = rep(contexts[step]).to(dev)
+            if run.contexts is not None:
+                idx = rep(run.contexts[step]).to(dev)
                 ctx_states = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
-                context = (ctx_states, torch.gather(rep(pos), 1, idx), torch.gather(steps, 1, idx))
+                context = (ctx_states, torch.gather(rep(run.pos), 1, idx),
+                           torch.gather(steps, 1, idx))  # fmt: skip
             with torch.no_grad():
-                return model.eps(x, model(x, steps, rep(pos), rep(tau_n), context), steps)
+                return model.eps(x, model(x, steps, rep(run.pos), rep(run.tau_n), context), steps)
 
-        # A network without the sampling cache (one swapped in by a caller) takes the
-        # reference path: the same ε̂, recomputed at every step.
-        if self.fast and callable(getattr(self.model.net, "prepare", None)):
-            denoise = self._fast_denoise(b, pos, tau_n, clean_values, clean, contexts)
-        else:
-            denoise = reference_denoise
-        problem = GuidanceProblem(
-            unnormalise=lambda z: model.decode(z, s_first, pos[0]),
-            tau=tau_phys,
-            rows=t,  # the energy judges the requested rows only, not a fixed-length trim
+        return denoise
+
+    def _problem(self, request: SampleRequest, run: _RunInputs) -> GuidanceProblem:
+        """What guidance judges: physical states of the requested rows under their torques."""
+        model, pos0, s_first = self.model, run.pos[0], run.s_first
+        return GuidanceProblem(
+            unnormalise=lambda z: model.decode(z, s_first, pos0),
+            tau=run.tau_phys,
+            rows=run.t,  # the energy judges the requested rows only, not a fixed-length trim
             dt=request.dt,
             dof=model.dof,
             arm=self.arm if self.arm is not None else request.arm,
-            step_scale=model.step_scale(pos[0]),
+            step_scale=model.step_scale(pos0),
         )
+
+    def sample(
+        self, request: SampleRequest, guidance: Any = None, prefix: Any = None
+    ) -> Trajectories:
+        """``request.n`` trajectories of ``request.length`` rows starting at (q0, p0).
+
+        ``prefix`` = (q, p) arrays [N, P, d] optionally fixes the first P rows (an observed
+        prefix; its row 0 must be (q0, p0)): imposed like the initial state, and in the
+        DPF's context set at every step.
+        """
+        self._check(request)
+        known = self._known_rows(request, prefix)
+        strategy = resolve_guidance(guidance)
+        run = self._inputs(request, known)
+        # A network without the sampling cache (one swapped in by a caller) takes the
+        # reference path: the same ε̂, recomputed at every step.
+        if self.fast and callable(getattr(self.model.net, "prepare", None)):
+            denoise = self._fast_denoise(
+                run.b, run.pos, run.tau_n, run.clean_values, self.model.clean_observed, run.contexts
+            )
+        else:
+            denoise = self._reference_denoise(run)
         x = self.sampler.sample(
-            denoise, x_init, strategy, noise_gen, observed, problem, select_generator=select_gen
-        )
-        states = model.decode(x[:, :t], s_first, pos[0]).double().cpu().numpy()
-        d = model.dof
+            denoise, run.x_init, strategy, run.noise_gen, run.observed,
+            self._problem(request, run), select_generator=run.select_gen,
+        )  # fmt: skip
+        model, d, t = self.model, self.model.dof, run.t
+        states = model.decode(x[:, :t], run.s_first, run.pos[0]).double().cpu().numpy()
         q, p = states[..., :d].copy(), states[..., d:].copy()
         # The known rows exactly, not through a float32 round trip.
-        q[:, :n_known], p[:, :n_known] = known[..., :d], known[..., d:]
+        q[:, : run.n_known], p[:, : run.n_known] = known[..., :d], known[..., d:]
         meta = {
             "generator": self.name,
             "guidance": getattr(strategy, "name", type(strategy).__name__),
-            "seed": seed,
+            "seed": request.seed,
             "sampler": self.sampler.settings(),
         }
         traj = Trajectories(q=q, p=p, tau=np.asarray(request.tau), dt=request.dt, meta=meta)
         return check_answer(request, traj, generator=self.name)
+
+
+@dataclass(frozen=True)
+class _RunInputs:
+    """The tensors one ``sample`` call builds before the DDIM loop."""
+
+    b: int  # trajectories
+    t: int  # requested rows (the network may generate more: a fixed-length trim)
+    tau_phys: torch.Tensor  # [B, N, d] physical torques
+    tau_n: torch.Tensor  # normalised
+    pos: torch.Tensor  # [B, N] time positions
+    s_first: torch.Tensor  # [B, S] the initial physical state
+    n_known: int  # observed rows (1: the initial state; more with a prefix)
+    x_init: torch.Tensor  # [B, N, S] the initial latent
+    observed: Observed
+    contexts: list[torch.Tensor] | None  # per DDIM step, the DPF's context indices
+    clean_values: torch.Tensor  # what the network reads on the observed rows
+    noise_gen: torch.Generator
+    select_gen: torch.Generator

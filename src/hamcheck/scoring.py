@@ -400,12 +400,7 @@ def score(
     (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included.
     """
     from hamcheck.arms import load as load_arm
-    from hamcheck.metrics import unforced_mask
-    from hamcheck.metrics.accuracy import DegenerateReferenceWarning
-    from hamcheck.metrics.catalog import MetricInputs, columns_for
-    from hamcheck.metrics.catalog import compute as compute_metrics
-    from hamcheck.metrics.energy import UndefinedNormalisationWarning
-    from hamcheck.oracles import MujocoOracle, PinocchioHamiltonian
+    from hamcheck.oracles import PinocchioHamiltonian
 
     arm = load_arm(arm)
     if not isinstance(traj, Trajectories):
@@ -416,7 +411,42 @@ def score(
     choice.scale_q, choice.scale_p = scales["q"], scales["p"]
     # Judged by the oracle itself: one object, so its robust HamRes is computed once.
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
-    settings: dict[str, Any] = {
+    settings = _settings(arm, traj, choice, scales)
+    if reference is None:
+        from hamcheck.oracles import MujocoOracle
+
+        rs = rollout_settings(traj.meta, integrator, substeps, hold)
+        rollout = MujocoOracle(
+            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
+        )
+        settings["reference"] = {"source": "mujoco-rollout", **rs}
+
+        def reference_of(part: Trajectories, idx: np.ndarray) -> Trajectories:
+            return rollout.reference(part)
+    else:
+        check_arm(reference, arm, "reference")
+        check_reference(traj, reference)
+        settings["reference"] = {"source": str(reference.meta.get("source", "given"))}
+
+        def reference_of(part: Trajectories, idx: np.ndarray) -> Trajectories:
+            return reference.select(idx)
+
+    def inputs_of(part: Trajectories, idx: np.ndarray) -> Any:
+        from hamcheck.metrics.catalog import MetricInputs
+
+        return MetricInputs(
+            part, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
+            choice.scale_p, dict(ROBUST),
+        )  # fmt: skip
+
+    out, notes = _score_in_batches(traj, inputs_of, batch_size, progress)
+    notes = [*scales["notes"], *notes, *_nan_notes(traj, out)]
+    return ScoreResult(out, settings, list(dict.fromkeys(notes)))
+
+
+def _settings(arm: Any, traj: Trajectories, choice: Any, scales: dict[str, Any]) -> dict:
+    """What a score result records about how it was made (the reference is added after)."""
+    return {
         "arm": arm.name,
         "arm_sha256": arm.sha256,
         "n": traj.n,
@@ -432,20 +462,19 @@ def score(
         "robust": dict(ROBUST),
         "energy_checks_hamiltonian": "pinocchio",
     }
-    oracle = None
-    if reference is None:
-        rs = rollout_settings(traj.meta, integrator, substeps, hold)
-        oracle = MujocoOracle(
-            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
-        )
-        settings["reference"] = {"source": "mujoco-rollout", **rs}
-    else:
-        check_arm(reference, arm, "reference")
-        check_reference(traj, reference)
-        settings["reference"] = {"source": str(reference.meta.get("source", "given"))}
+
+
+def _score_in_batches(
+    traj: Trajectories, inputs_of: Any, batch_size: int, progress: bool
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The catalog's score columns, ``batch_size`` trajectories at a time (bounded memory),
+    and a note for each unexpected warning a batch raised."""
+    from hamcheck.metrics.accuracy import DegenerateReferenceWarning
+    from hamcheck.metrics.catalog import compute as compute_metrics
+    from hamcheck.metrics.energy import UndefinedNormalisationWarning
 
     parts: dict[str, list[np.ndarray]] = {}
-    notes: list[str] = list(scales["notes"])
+    notes: list[str] = []
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -457,14 +486,9 @@ def score(
             part = traj.select(idx)
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                ref = oracle.reference(part) if oracle is not None else reference.select(idx)
-                inputs = MetricInputs(
-                    part, ref, oracle_h, choice.hamiltonian, choice.scale_q, choice.scale_p,
-                    dict(ROBUST),
-                )  # fmt: skip
-                values = compute_metrics(inputs, "score")
+                values = compute_metrics(inputs_of(part, idx), "score")
             expected = (DegenerateReferenceWarning, UndefinedNormalisationWarning)
-            for w in caught:  # NaN flags are re-derived below with global indices
+            for w in caught:  # NaN flags are re-derived with global indices (_nan_notes)
                 if not issubclass(w.category, expected):
                     where = f"trajectories {idx[0]}..{idx[-1]}"
                     notes.append(f"{where}: {w.category.__name__}: {w.message}")
@@ -475,7 +499,15 @@ def score(
     finally:
         if bar is not None:
             bar.close()
-    out = {m: np.concatenate(v) for m, v in parts.items()}
+    return {m: np.concatenate(v) for m, v in parts.items()}, notes
+
+
+def _nan_notes(traj: Trajectories, out: dict[str, np.ndarray]) -> list[str]:
+    """Which trajectories each column is NaN for (forced ones' energy drift: by design)."""
+    from hamcheck.metrics import unforced_mask
+    from hamcheck.metrics.catalog import columns_for
+
+    notes = []
     forced = ~unforced_mask(traj)
     if forced.any():
         notes.append(f"energy_drift is NaN for the {int(forced.sum())} forced trajectories")
@@ -483,7 +515,7 @@ def score(
         bad = ~np.isfinite(out[m]) & ~(forced if m == "energy_drift" else False)
         if bad.any():
             notes.append(f"{m} is NaN for trajectories [{_indices(bad)}]")
-    return ScoreResult(out, settings, list(dict.fromkeys(notes)))
+    return notes
 
 
 def score_files(

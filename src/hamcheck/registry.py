@@ -104,6 +104,8 @@ class _Candidate:
     loaded: Any = _UNLOADED
 
 
+# Long as a class, short per method: listing, discovery, lookup and runtime registration
+# of one kind share its table of names.
 class Registry:
     """Names of one kind, each mapped to a lazily imported ``"module:Object"`` target."""
 

@@ -62,6 +62,8 @@ def _pad_concat(arrays: list[np.ndarray]) -> np.ndarray:
 MOMENTA = ("batched", "mujoco")
 
 
+# Over 100 lines with its argument list and docstring: the one documented entry point, whose
+# seeded draws run in a fixed order and whose meta record rebuilds a dataset bit for bit.
 def simulate(
     arm: Arm | str,
     policy: str,

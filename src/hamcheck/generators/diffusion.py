@@ -89,6 +89,8 @@ def load_diffusion_checkpoint(
     return model.eval(), ckpt
 
 
+# Long as a class, short per method: loading, the request checks and the pieces of a run
+# (inputs, both denoisers, the guidance problem) share the model and the sampler.
 class DiffusionGenerator:
     """Shared sampling; subclasses say how long the network's output is (``_length``) and
     which context pairs it reads at each step (``_context``)."""

@@ -50,6 +50,7 @@ def parse_window(window: Any) -> slice | None:
     return slice(start, stop)
 
 
+# Long mostly for its declared options: one GuidanceOption per keyword, each with its why.
 class GradientGuidance(EnergyGuidance):
     name = "gradient"
     options: tuple[GuidanceOption, ...] = (

@@ -28,6 +28,7 @@ from hamcheck.sampling.guidance import GuidanceOption
 from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
 
 
+# Long mostly for its declared options: one GuidanceOption per keyword, each with its why.
 class SNISGuidance(EnergyGuidance):
     name = "snis"
     options: tuple[GuidanceOption, ...] = (

@@ -91,6 +91,8 @@ class _Column:
         return self.arrays()
 
 
+# Long as a class, short per method: adding, the statistics and the paired ratios all read
+# one store of values per group.
 class GroupedSummary:
     """Accumulates [N] metric arrays per group and summarises them.
 

@@ -46,6 +46,8 @@ NETWORKS = {
 }
 
 
+# Long as a class, short per method: the normalisation, the latent representation, the
+# prediction target and the sampling cache are one model, saved and loaded together.
 class DiffusionModel(nn.Module):
     """ε_θ over normalised states s = [q, p]; time positions are t / Δt_train."""
 

@@ -86,6 +86,8 @@ def _scalar(x: float, like: Tensor) -> Tensor:
     return torch.full([], x, dtype=like.dtype, device=like.device)
 
 
+# Long because TorchScript compiles one class: the buffers and both rollout loops must share
+# it to run without Python between steps.
 class _FusedCore:
     """Buffers, gradients and rollout loops for ``n`` states (TorchScript-compatible).
 

@@ -24,6 +24,8 @@ class IllConditionedMassMatrix(RuntimeWarning):
     """M(q) is close to singular (for example the 3dof arm near gimbal lock |q2| = π/2)."""
 
 
+# Long as a class, short per method: the Hamiltonian protocol, the mass matrix and the
+# momentum of one Pinocchio model.
 class PinocchioHamiltonian:
     """Analytic Hamiltonian of ``arm`` (an :class:`Arm` or a name/path for ``arms.load``).
 

@@ -76,6 +76,8 @@ def gaussian_smooth_rows(x: torch.Tensor, sigma: float) -> torch.Tensor:
     return torch.nn.functional.conv1d(padded, kernel, groups=x.shape[2]).transpose(1, 2)
 
 
+# Long as a class, short per method: the loop and the step pieces it hands guidance
+# (clean, update, draw_noise) share one schedule and its settings.
 class DDIMSampler:
     """Configurable DDIM: ``steps`` (default 20) with K-1 in the grid, η, clean-estimate clip,
     and an optional Gaussian smoothing of the clean estimate along time (``smooth`` = σ in

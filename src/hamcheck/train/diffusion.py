@@ -330,6 +330,8 @@ def train_diffusion(
         )  # fmt: skip
 
 
+# Over 100 lines: one loop whose state (model, EMA, optimiser, RNG, loss curve, checkpoint
+# record) every step shares; the loss, the optimiser step and the EMA update are helpers.
 def _train(
     traj: Any,
     preset: DPFPreset | TransformerPreset,

@@ -251,6 +251,8 @@ def residual_std(model: SeparableHNN, targets: StateTargets) -> dict[str, list[f
     return {"q": torch.cat(res_q).std(0).tolist(), "p": torch.cat(res_p).std(0).tolist()}
 
 
+# Over 100 lines: one loop whose state (model, optimiser, RNG, loss curve, checkpoint record)
+# every step shares; the step, the evaluation and the saving are helpers.
 def train_hnn(
     traj: Any,
     preset: HNNPreset,

@@ -28,10 +28,11 @@ its own. Each :class:`GuidanceOption` has
 - ``type``: the value's Python type (``int``, ``float``, ``str``, ``bool``; ``object`` for
   anything, e.g. an energy spec);
 - ``default``: the class default, i.e. the constructor's (:data:`UNSET`: required);
-- ``eval_default``: the value ``hamcheck eval`` passes when the user gives nothing, where it
-  differs from the class default (:data:`UNSET`: use ``default``); ``eval_value`` is
-  whichever applies. The classes keep the paper's values; ``eval_default`` records where the
-  pipeline does not, and the declaration's comment says why;
+- ``eval_default``: the value ``hamcheck eval`` passes (and records) when the user gives
+  nothing (:data:`UNSET`: it passes nothing, so the class default applies); ``eval_value`` is
+  whichever applies. The classes keep the paper's values; an ``eval_default`` says what the
+  pipeline chose, equal to the paper's or not (gradient's η and lag are; SNIS's λ and lag are
+  not), and the declaration's comment says why;
 - ``help``: one line for ``--help`` and docs;
 - ``choices``: the allowed values, where there is a fixed set (``("state", "momentum")``);
 - ``pipeline``: True for an option the pipeline fills in itself rather than the user (the

@@ -104,14 +104,13 @@ def test_figures_leave_the_backend_and_pyplot_alone(tmp_path):
 
 
 def test_the_trajectory_figure_names_its_length(tmp_path, monkeypatch):
-    from matplotlib.figure import Figure
-
     from hamcheck import evaluate
+    from hamcheck.report import figures
 
     titles = {}
-    real = Figure.savefig
-    monkeypatch.setattr(Figure, "savefig", lambda fig, path, **kw: titles.setdefault(
-        Path(path).name, fig.get_suptitle()) and real(fig, path, **kw))  # fmt: skip
+    real = figures.save_figure
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: titles.setdefault(
+        Path(path).name, fig.get_suptitle()) and real(fig, path))  # fmt: skip
     cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20, 30), policies=("zero",),
                               baselines=(), progress=False)  # fmt: skip
     evaluate.run(cfg, tmp_path)

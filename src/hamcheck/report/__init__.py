@@ -1,7 +1,22 @@
-"""Reports of an evaluation run: the stdout table (``table``) and the figures (``figures``).
+"""Reports: the stdout table of an evaluation run (``table``), its figures (``figures``) and
+the training curves (``training_curve``); :func:`save_figure` writes every image atomically.
 
 Both work from the run's files alone (``metrics.csv``, ``results.json`` or ``config.json``,
 ``samples.npz``, an optional ``latency.json``), so ``hamcheck report DIR`` rebuilds them
 without recomputing anything. matplotlib is imported only by ``figures``, on standalone
 ``Figure`` objects: the backend is never changed.
 """
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hamcheck.files import atomic_path
+
+
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """``fig`` written atomically to ``path`` (its format from the name, as savefig's)."""
+    with atomic_path(path, suffix=Path(path).suffix) as tmp:
+        fig.savefig(tmp)
+    return Path(path)

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck.report import save_figure
+
 #: Table columns the figures leave out: the paper's figures show RMSE and HamRes only.
 NOT_PLOTTED = ("nmse_q",)
 COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
@@ -167,7 +169,7 @@ def boxplots(rows, policy, methods, results, path) -> None:
                bbox_to_anchor=(0.5, top))  # fmt: skip
     fig.suptitle(_title(results, f"{policy} torques"))
     fig.tight_layout(rect=(0, 0, 1, top - 0.08 / fig.get_figheight()))
-    fig.savefig(path)
+    save_figure(fig, path)
 
 
 def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool:
@@ -238,7 +240,7 @@ def snis_sweep(rows, results, path) -> None:
     axes[0, 0].legend(frameon=False, title="policy (dashed: unguided)")
     fig.suptitle(_title(results, "SNIS sensitivity to M (median, IQR band, all lengths)"))
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
 
 
 def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:
@@ -300,7 +302,7 @@ def latency(data, path) -> None:
     device = first.get("device_name") or first.get("device") if isinstance(first, dict) else None
     ax.set_title(f"Latency per trajectory vs batch size{f' ({device})' if device else ''}")
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
 
 
 def trajectories(samples, policy, methods, results, path, index: int = 0) -> None:
@@ -330,4 +332,4 @@ def trajectories(samples, policy, methods, results, path, index: int = 0) -> Non
     what = f"{policy} torques, test trajectory {index}, length {ref_q.shape[0]} rows"
     fig.suptitle(_title(results, what))
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.savefig(path)
+    save_figure(fig, path)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hamcheck.files import atomic_path
+from hamcheck.report import save_figure
 
 
 def curve_path(checkpoint: str | Path) -> Path:
@@ -26,13 +26,6 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     sums = np.cumsum(np.insert(values, 0, 0.0))
     counts = np.minimum(np.arange(1, len(values) + 1), window)
     return (sums[1:] - sums[np.maximum(np.arange(1, len(values) + 1) - window, 0)]) / counts
-
-
-def _save(fig, png_path: str | Path) -> Path:
-    """``fig`` written atomically to ``png_path`` (its format from the name, as savefig's)."""
-    with atomic_path(png_path, suffix=Path(png_path).suffix) as tmp:
-        fig.savefig(tmp)
-    return Path(png_path)
 
 
 def _figure(title: str):
@@ -67,7 +60,7 @@ def draw_diffusion_curve(csv_path: str | Path, png_path: str | Path, title: str)
     lines = ax.get_lines() + twin.get_lines()
     ax.legend(lines, [line.get_label() for line in lines], loc="upper right", fontsize=8)
     fig.tight_layout()
-    return _save(fig, png_path)
+    return save_figure(fig, png_path)
 
 
 def draw_epoch_curve(history: list[dict], png_path: str | Path, title: str) -> Path | None:
@@ -82,7 +75,7 @@ def draw_epoch_curve(history: list[dict], png_path: str | Path, title: str) -> P
     ax.set_ylabel("loss")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    return _save(fig, png_path)
+    return save_figure(fig, png_path)
 
 
 def draw_checkpoint_curve(checkpoint: str | Path) -> Path:

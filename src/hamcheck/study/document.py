@@ -831,6 +831,6 @@ def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None
             lines += section(out, arm)
         lines += _figures(out, arm, target)
     lines += stage_times(out, arms)
-    from hamcheck.scoring import atomic_write_text
+    from hamcheck.files import atomic_write_text
 
     atomic_write_text(target, "\n".join(lines) + "\n")

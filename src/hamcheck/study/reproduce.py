@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.files import atomic_write_text
 
 ARMS = ("2dof", "3dof")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
@@ -283,7 +284,6 @@ def done(out: Path, stage: Stage) -> bool:
 
 def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[str, Any]:
     """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
-    from hamcheck.scoring import atomic_write_text  # numpy: not at CLI start-up
 
     exists = stage.output.exists()  # without a marker: a run that did not finish
     command = stage.command(resume=stage.resume, overwrite=stage.overwrite and exists)
@@ -350,4 +350,4 @@ def check_out(out: Path, preset: str) -> None:
     if not os.access(out, os.W_OK):
         raise InputError(f"--out {out} is not writable")
     recipes = {arm: r.to_dict() for arm, r in RECIPES[preset].items()}
-    manifest.write_text(json.dumps({"preset": preset, "recipes": recipes}, indent=2) + "\n")
+    atomic_write_text(manifest, json.dumps({"preset": preset, "recipes": recipes}, indent=2) + "\n")

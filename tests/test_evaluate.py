@@ -427,3 +427,21 @@ def test_authors_columns_follow_their_definitions():
     np.testing.assert_allclose(got["hamres_authors"], by_hand, rtol=1e-12)
     without = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales)
     assert np.isnan(without["hamres_authors"]).all()
+
+
+def test_the_eval_help_states_the_declared_defaults():
+    """hamcheck eval's --help cannot import the guidance classes (torch) to print their
+    defaults, so it writes them out: they must be the declarations' eval values."""
+    from hamcheck import registry
+    from hamcheck.cli.eval import eval_command
+    from hamcheck.sampling.guidance import declared_options
+
+    helps = {o.opts[0]: o.help for o in eval_command.params if getattr(o, "help", None)}
+    snis = declared_options(registry.get("guidance", "snis"))
+    gradient = declared_options(registry.get("guidance", "gradient"))
+    assert float(helps["--lam"].split("[")[1].split(";")[0]) == snis["lam"].eval_value
+    assert (
+        f"[snis {snis['lag'].eval_value}, gradient {gradient['lag'].eval_value};" in helps["--lag"]
+    )
+    assert f"[{gradient['eta'].eval_value:g}]" in helps["--eta"]
+    assert f"[{snis['m'].eval_value}]" in helps["--candidates"]

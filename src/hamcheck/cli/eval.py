@@ -13,7 +13,9 @@ import click
 DEFAULT_BASELINES = ("hold", "constant-velocity")
 
 
-def _options(pairs: tuple[str, ...]) -> dict:
+def _key_values(pairs: tuple[str, ...]) -> dict:
+    """``--option`` / ``--guidance-option`` pairs KEY=VALUE -> {key: value} (JSON values
+    parsed, anything else kept as text)."""
     from hamcheck.errors import InputError
 
     out = {}
@@ -221,7 +223,7 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         energy_form=energy_form, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
-        generator_options=_options(options), guidance_options=_options(guidance_options),
+        generator_options=_key_values(options), guidance_options=_key_values(guidance_options),
     )  # fmt: skip
     if launcher is not None:
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)

@@ -81,6 +81,20 @@ def csv_rows(path: Any, timing: tuple[str, ...] = TIMING) -> list[dict[str, str]
         return [{k: v for k, v in row.items() if k not in timing} for row in csv.DictReader(f)]
 
 
+def drop_column(path: Any, column: str, keep: slice = slice(None)) -> None:
+    """Rewrite a metrics.csv as a run written before ``column`` existed (rows ``keep`` only:
+    an interrupted run of the old layout)."""
+    import csv
+
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    old = [c for c in rows[0] if c != column]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=old, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows[keep])
+
+
 def summary_without_timing(results: dict) -> dict:
     """A results summary without its ``seconds`` rows (wall time differs between runs)."""
     return {

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from conftest import run_hamcheck, run_python
-from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
+from eval_helpers import (
+    Halve,
+    NoisyOracle,
+    csv_rows,
+    drop_column,
+    ensure_registered,
+    summary_without_timing,
+)
 from hamcheck import evaluate
 from hamcheck.errors import InputError
 
@@ -184,18 +191,10 @@ def test_report_names_the_missing_groups_and_pools_only_common_lengths(tmp_path)
 def test_resume_continues_a_run_written_before_the_column_rename(tmp_path, uninterrupted):
     """A metrics.csv with only ``hamres_oracle`` (the robust oracle HamRes's old name) resumes
     into the current layout with the same numbers under both names."""
-    import csv
-
     full, _ = uninterrupted
     _interrupted(tmp_path, 5)
     path = tmp_path / "metrics.csv"
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    old = [c for c in rows[0] if c != "hamres_oracle_robust"]
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=old, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
+    drop_column(path, "hamres_oracle_robust")
     evaluate.run(_config(), tmp_path, resume=True)
     resumed, whole = csv_rows(path), csv_rows(full / "metrics.csv")
     assert list(resumed[0]) == list(whole[0])  # the current header, both names

@@ -3,7 +3,6 @@ launcher, each against the same run made whole in one process."""
 
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 
@@ -11,7 +10,14 @@ import numpy as np
 import pytest
 
 from conftest import run_hamcheck
-from eval_helpers import Halve, NoisyOracle, csv_rows, ensure_registered, summary_without_timing
+from eval_helpers import (
+    Halve,
+    NoisyOracle,
+    csv_rows,
+    drop_column,
+    ensure_registered,
+    summary_without_timing,
+)
 from hamcheck import evaluate
 from hamcheck.errors import InputError
 from hamcheck.evaluate import merge as eval_merge
@@ -144,13 +150,8 @@ def test_a_run_written_before_the_seed_column_still_reads_and_resumes(tmp_path, 
     one = tmp_path / "one"
     results = evaluate.run(_config(seeds=None), one)
     path = one / "metrics.csv"
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    old_columns = [c for c in rows[0] if c != "seed"]
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=old_columns, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows[: len(rows) // 2])  # an interrupted run of the old layout
+    rows = csv_rows(path)
+    drop_column(path, "seed", keep=slice(len(rows) // 2))  # an interrupted old-layout run
     rebuilt = evaluate.rebuild(one, figures=False)
     assert "incomplete" in rebuilt and all(g["seed"] == 0 for g in rebuilt["incomplete"]["missing"])
     resumed = evaluate.run(_config(seeds=None), one, resume=True)

@@ -171,7 +171,7 @@ def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None
         raise InputError(f"{where}: trajectories need at least 2 steps to be scored")
     meta_arm = traj.meta.get("arm")
     if isinstance(meta_arm, str) and meta_arm != arm.name:
-        raise InputError(f"{where}: the file says arm {meta_arm!r}, but --arm is {arm.name!r}")
+        raise InputError(f"{where}: the file says arm {meta_arm!r}, not {arm.name!r}")
     sha = traj.meta.get("arm_sha256")
     if isinstance(sha, str) and sha != arm.sha256:
         raise InputError(

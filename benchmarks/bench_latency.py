@@ -38,6 +38,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from hamcheck.bench.timing import FLOP_COUNTER, count_flops, matmul_reference
+from hamcheck.files import atomic_write_text
 from hamcheck.generators.hnn_rollout import BACKENDS, INTEGRATORS, fused_applies, rollout
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, load_hnn
 from hamcheck.nn.hnn_fused import available_route
@@ -222,7 +223,7 @@ def main() -> None:
     }
     text = json.dumps(result, indent=2)
     if args.out:
-        Path(args.out).write_text(text + "\n")
+        atomic_write_text(args.out, text + "\n")
     print(text)
 
 

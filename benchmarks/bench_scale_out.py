@@ -19,12 +19,13 @@ import argparse
 import csv
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from hamcheck.files import machine
 
 DEFAULT_EVAL = ["--generator", "dpf", "--guidance", "snis"]
 
@@ -67,7 +68,7 @@ def main() -> None:
     slowest = max(json.loads((s / "results.json").read_text())["wall_seconds"] for s in shards)
     same = _rows(out / "cluster" / "metrics.csv") == _rows(out / "one-thread" / "metrics.csv")
     report = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": machine(),
         "eval_options": options,
         "shards": args.shards,
         "workers": args.workers,

@@ -9,8 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hamcheck.errors import InputError
 from hamcheck.evaluate.methods import Method
 from hamcheck.evaluate.seeds import policy_test_seed
@@ -132,30 +130,16 @@ def check_length(name: str, gen: Any, longest: int) -> None:
 # --- the HNN judge --------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Judge:
-    """The HNN that scores ``hamres``/``hamres_robust``, with the scales its checkpoint
-    records (``{"q": [d], "p": [d]}`` or None) and their status."""
-
-    hamiltonian: Any
-    scales: dict[str, Any] | None
-    scales_status: str | None
-
-
-def load_judge(path: Any, arm: Any) -> Judge | None:
-    """The HNN of ``path`` through the one Hamiltonian resolver; None without a path."""
+def load_judge(path: Any, arm: Any) -> Any:
+    """The HNN that scores ``hamres``/``hamres_robust`` (a
+    :class:`~hamcheck.nn.hamiltonians.HamiltonianChoice`: the Hamiltonian, the scales its
+    checkpoint records, their status in ``info``), through the one resolver; None without a
+    path."""
     if path is None:
         return None
     from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
 
-    choice = load_hnn_hamiltonian(path, arm)
-    scales = None
-    if choice.scale_q is not None:
-        scales = {
-            "q": np.asarray(choice.scale_q).tolist(),
-            "p": np.asarray(choice.scale_p).tolist(),
-        }
-    return Judge(choice.hamiltonian, scales, choice.info["checkpoint_scales"])
+    return load_hnn_hamiltonian(path, arm)
 
 
 # --- guidance -------------------------------------------------------------------------------
@@ -193,26 +177,27 @@ def given_flags(config: Any, candidates: int | None = None) -> dict[str, Any]:
     return {flag: value for flag, value in given.items() if value is not None}
 
 
-def _refuse(name: str, flags: list[str]) -> None:
-    if flags:
-        hint = " (--eta is gradient guidance's step size)" if "--eta" in flags else ""
-        raise InputError(f"guidance {name!r} takes no {', '.join(flags)}{hint}")
+def refuse_flags(cls: Any, name: str, given: dict[str, Any]) -> None:
+    """One error naming the given flags guidance ``name`` (class ``cls``) does not take: its
+    declared flags, or for an undeclared plugin the keywords its ``__init__`` accepts."""
+    from hamcheck.sampling.guidance import accepts_option, declared_options, declares_options
+
+    if declares_options(cls):
+        flags = {o.flag for o in declared_options(cls).values() if o.flag}
+        extra = [f for f in given if f not in flags]
+    else:
+        extra = [f for f in given if not accepts_option(cls, UNDECLARED_KEYWORDS[f])]
+    if extra:
+        hint = " (--eta is gradient guidance's step size)" if "--eta" in extra else ""
+        raise InputError(f"guidance {name!r} takes no {', '.join(extra)}{hint}")
 
 
 def check_guidance_flags(config: Any) -> None:
     """The requested guidance refuses the flags it does not take, before anything loads."""
     from hamcheck import registry
-    from hamcheck.sampling.guidance import accepts_option, declared_options, declares_options
 
     cls = registry.get("guidance", config.guidance)
-    given = given_flags(config)
-    if declares_options(cls):
-        flags = {o.flag for o in declared_options(cls).values() if o.flag}
-        _refuse(config.guidance, [f for f in given if f not in flags])
-    else:
-        _refuse(
-            config.guidance, [f for f in given if not accepts_option(cls, UNDECLARED_KEYWORDS[f])]
-        )
+    refuse_flags(cls, config.guidance, given_flags(config))
 
 
 def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
@@ -236,11 +221,10 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     # The user's flags are for the requested guidance; the unguided counterpart takes none.
     asked = method.guidance == config.guidance
     given = given_flags(config, method.candidates) if asked else {}
+    refuse_flags(cls, method.guidance, given)
     kwargs: dict[str, Any] = {}
     if declares_options(cls):
-        declared = declared_options(cls)
-        _refuse(method.guidance, [f for f in given if f not in {o.flag for o in declared.values()}])
-        for option in declared.values():
+        for option in declared_options(cls).values():
             if option.pipeline:
                 kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
             elif option.flag in given:
@@ -249,9 +233,6 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
                 kwargs[option.name] = option.eval_default
     else:
         for flag, value in given.items():
-            _refuse(
-                method.guidance, [] if accepts_option(cls, UNDECLARED_KEYWORDS[flag]) else [flag]
-            )
             kwargs[UNDECLARED_KEYWORDS[flag]] = value
         if accepts_option(cls, "energy"):
             kwargs["energy"] = energy_spec(config, hnn_path, method.guidance)

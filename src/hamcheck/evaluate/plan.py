@@ -100,7 +100,7 @@ class Plan:
 
     @property
     def hnn_scales_status(self) -> str | None:
-        return None if self.judge is None else self.judge.scales_status
+        return None if self.judge is None else self.judge.info["checkpoint_scales"]
 
     def robust_scales(self) -> RobustScales:
         return robust_scales_for(self.judge, self.arm)

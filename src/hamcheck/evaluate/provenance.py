@@ -8,6 +8,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import numpy as np
+
 from hamcheck.evaluate.config import is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
 from hamcheck.files import file_sha256, jsonable, machine, versions
@@ -24,8 +26,9 @@ class RobustScales:
 def robust_scales_for(judge: Any, arm: Any) -> RobustScales:
     """As ``hamcheck score`` does: the HNN checkpoint's scales for both robust columns, else
     the arm's reference scales."""
-    if judge is not None and judge.scales is not None:
-        return RobustScales(judge.scales, "hnn checkpoint residual_scales")
+    if judge is not None and judge.scale_q is not None:
+        scales = {"q": np.asarray(judge.scale_q).tolist(), "p": np.asarray(judge.scale_p).tolist()}
+        return RobustScales(scales, "hnn checkpoint residual_scales")
     from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales
 
     return RobustScales(arm_oracle_scales(arm), ARM_SCALES_FROM)

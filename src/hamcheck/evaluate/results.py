@@ -199,8 +199,8 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
                     row[key] = _parse(key, value)
             except ValueError as exc:
                 raise InputError(f"{path}:{line}: malformed row ({exc})") from None
-            rows.append(catalog.upgrade_row(row))
-    return rows
+            rows.append(row)
+    return catalog.upgrade_rows(rows)
 
 
 def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:

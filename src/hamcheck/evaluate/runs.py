@@ -124,12 +124,13 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
         raise InputError(f"--resume: {path} is not a hamcheck metrics.csv")
     if body and len(body[-1]) != len(header):
         body = body[:-1]
-    groups: dict[Group, list[dict[str, str]]] = {}
     for number, cells in enumerate(body, start=2):
         if len(cells) != len(header):
             raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
-        # A file written before a column was renamed gains its current name here.
-        row = catalog.upgrade_row(dict(zip(header, cells, strict=True)))
+    # A file written before a column was renamed gains its current name here.
+    rows_read = catalog.upgrade_rows(dict(zip(header, cells, strict=True)) for cells in body)
+    groups: dict[Group, list[dict[str, str]]] = {}
+    for number, row in enumerate(rows_read, start=2):
         row["seed"] = row.get("seed") or str(seed)
         try:
             key = (row["method"], row["policy"], int(row["length"]), int(row["seed"]))

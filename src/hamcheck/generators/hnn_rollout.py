@@ -235,7 +235,7 @@ class HNNRollout:
             raise InputError(
                 "hnn-rollout needs a checkpoint of a trained HNN (from `hamcheck train hnn`)"
             )
-        from hamcheck.nn.checkpoint import file_sha256
+        from hamcheck.files import file_sha256
         from hamcheck.nn.hnn import load_hnn
 
         model, _ = load_hnn(checkpoint, arm=arm)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.nn.hamiltonians import resolve_hamiltonian
+from hamcheck.nn.hamiltonians import is_hamiltonian, resolve_hamiltonian
 
 
 class TorchEnergy:
@@ -104,15 +104,13 @@ def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
         )
     if isinstance(spec, str | os.PathLike):
         text = str(spec)
-        if text == "pinocchio" and arm is None:
-            raise InputError("energy='pinocchio' needs the arm (it comes with the request)")
         choice = resolve_hamiltonian(text, arm)
         if choice.model is not None:
             return TorchEnergy(choice.model, label=f"hnn:{Path(text).name}")
         return NumpyEnergy(choice.hamiltonian, label="pinocchio" if choice.is_oracle else text)
     if isinstance(spec, torch.nn.Module) or callable(getattr(spec, "torch_energy", None)):
         return TorchEnergy(spec)
-    if callable(getattr(spec, "grad", None)) and callable(getattr(spec, "energy", None)):
+    if is_hamiltonian(spec):
         return NumpyEnergy(spec)
     if callable(spec):
         return TorchEnergy(spec)

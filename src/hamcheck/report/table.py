@@ -21,7 +21,7 @@ def table_metrics() -> list[tuple[str, str]]:
     return [(c.label, c.name) for c in table_columns()]
 
 
-def _by_metric(rows: list[dict[str, Any]], key: tuple[str, ...]) -> dict[tuple, dict[str, Any]]:
+def by_metric(rows: list[dict[str, Any]], key: tuple[str, ...]) -> dict[tuple, dict[str, Any]]:
     """Rows keyed by ``key`` fields and the metric's current name (the last row of a key
     wins): a row under a deprecated name (an older run) stands for its column, unless the run
     also has the current one."""
@@ -58,8 +58,8 @@ def format_table(results: dict[str, Any]) -> str:
     methods = [m["label"] for m in results.get("methods", [])]
     cfg = results.get("config", {})
     where = ("method", "policy", "length_group")
-    stats = _by_metric(summary.get("by_length_group", []), where)
-    ratios = _by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
+    stats = by_metric(summary.get("by_length_group", []), where)
+    ratios = by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
     columns = table_metrics()
     ratio_methods = list(
         dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))

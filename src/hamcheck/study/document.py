@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.metrics.catalog import column as _column
-from hamcheck.metrics.catalog import renames as _renames
+from hamcheck.report.table import by_metric
 
 #: The paper authors' own runs (reference-setup.md): medians over lengths 50-1000, N = 100;
 #: (NMSE_q, NMSE_p, HamRes) unguided -> guided.
@@ -65,25 +65,12 @@ class Run:
         s = self.data["summary"]
         # Keyed by the metric's current name: a run written before a column was renamed
         # (hamres_oracle) reads the same; where a run has both names, the current one's row.
-        new = _renames()
-        rows = {
-            k: sorted(s[k], key=lambda r: r["metric"] not in new)
-            for k in ("by_length_group", "by_length", "ratios")
-        }
-        self.by_group = {
-            (r["method"], r["policy"], r["length_group"], new.get(r["metric"], r["metric"])): r
-            for r in rows["by_length_group"]
-        }
-        self.by_length = {
-            (r["method"], r["policy"], r["length"], new.get(r["metric"], r["metric"])): r
-            for r in rows["by_length"]
-        }
-        self.ratios = {
-            (r["method"], r["baseline"], r["policy"], r.get("length_group"),
-             new.get(r["metric"], r["metric"])): r
-            for r in rows["ratios"]
-            if "length_group" in r
-        }  # fmt: skip
+        self.by_group = by_metric(s["by_length_group"], ("method", "policy", "length_group"))
+        self.by_length = by_metric(s["by_length"], ("method", "policy", "length"))
+        self.ratios = by_metric(
+            [r for r in s["ratios"] if "length_group" in r],
+            ("method", "baseline", "policy", "length_group"),
+        )
 
     def label(self, role: str, candidates: int | None = None) -> str | None:
         for m in self.data["methods"]:

@@ -6,6 +6,8 @@ import json
 
 import click
 
+from hamcheck.cli.options import flops_option
+
 
 def _emit(results: dict, as_json: bool, rows: list[tuple[str, str]]) -> None:
     if as_json:
@@ -129,12 +131,7 @@ def bench_oracle(n, length, as_json):
 @click.option("--depth", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--dtype", type=click.Choice(["float32", "float64"]), default="float32")
 @click.option("--skip-torch", is_flag=True, help="Only the Pinocchio oracle.")
-@click.option(
-    "--flops/--no-flops",
-    default=True,
-    show_default=True,
-    help="Count the torch MLP call's FLOPs (FlopCounterMode) on one extra untimed call.",
-)
+@flops_option("Count the torch MLP call's FLOPs (FlopCounterMode) on one extra untimed call.")
 @_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_metrics(
@@ -187,12 +184,7 @@ def bench_metrics(
 @click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True)
 @click.option("--device", default="cpu", show_default=True)
 @click.option("--threads", type=click.IntRange(min=1), default=None)
-@click.option(
-    "--flops/--no-flops",
-    default=True,
-    show_default=True,
-    help="Count each cell's FLOPs (FlopCounterMode) on one extra untimed call.",
-)
+@flops_option("Count each cell's FLOPs (FlopCounterMode) on one extra untimed call.")
 @_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_latency(
@@ -246,12 +238,7 @@ def bench_latency(
               help="Rows per synthetic trajectory (the Transformer's at least its preset's).")  # fmt: skip
 @click.option("--dof", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads.")
-@click.option(
-    "--flops/--no-flops",
-    default=True,
-    show_default=True,
-    help="Count the steps' FLOPs (FlopCounterMode) after the timed loop.",
-)
+@flops_option("Count the steps' FLOPs (FlopCounterMode) after the timed loop.")
 @_matmul_n_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmul_n, as_json):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from hamcheck.cli.options import flops_option
 from hamcheck.errors import InputError
 from hamcheck.outfile import check_out_file
 from hamcheck.train.presets import HNN_PRESETS
@@ -40,12 +41,7 @@ def train() -> None:
     "arm needs a quadratic form).",
 )
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
-@click.option(
-    "--flops/--no-flops",
-    default=True,
-    show_default=True,
-    help="Count a step's FLOPs and time a float32 matmul for the throughput report.",
-)
+@flops_option("Count a step's FLOPs and time a float32 matmul for the throughput report.")
 def hnn(
     data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic, progress, flops
 ) -> None:

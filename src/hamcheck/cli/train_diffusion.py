@@ -12,6 +12,7 @@ import sys
 
 import click
 
+from hamcheck.cli.options import flops_option
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
 
 
@@ -39,12 +40,7 @@ def _train_command_options(presets: dict) -> list:
         click.option("--arm", default=None, help="Arm of the data (default: from the data file)."),
         click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads."),
         click.option("--progress/--no-progress", default=True, help="Progress bar on stderr."),
-        click.option(
-            "--flops/--no-flops",
-            default=True,
-            show_default=True,
-            help="Count the steps' FLOPs and time a float32 matmul for the throughput report.",
-        ),
+        flops_option("Count the steps' FLOPs and time a float32 matmul for the throughput report."),
     ]
 
 

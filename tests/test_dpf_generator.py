@@ -179,14 +179,16 @@ def test_network_reads_the_initial_state_clean_as_a_step_zero_token(dpf_path, da
 
 def test_default_clip_keeps_samples_in_the_training_range(dpf_path, data):
     gen = DPF.load("2dof", dpf_path)
-    # The clip bounds average velocities since row 0 (rows at the training spacing here).
-    assert gen.model.representation == "velocity"
+    # The clip bounds average velocities since row 0 (rows at the training spacing here),
+    # measured from the velocity prior's.
+    assert gen.model.representation == "velocity" and gen.model.prior is not None
     traj = gen.sample(request_from(data, n=4, length=30, seed=8), None)
 
     def velocities(q, p):
         s = np.concatenate([q, p], -1)
         t = np.arange(1, s.shape[1])[None, :, None]
-        return ((s[:, 1:] - s[:, :1]) / t).reshape(-1, 4)
+        prior = gen.model.baseline(torch.as_tensor(s[:, 0], dtype=torch.float32)).numpy()
+        return ((s[:, 1:] - s[:, :1]) / t - prior[:, None]).reshape(-1, 4)
 
     moves, train = velocities(traj.q, traj.p), velocities(data.q, data.p)
     assert (moves >= train.min(0) - 1e-4).all() and (moves <= train.max(0) + 1e-4).all()

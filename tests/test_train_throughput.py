@@ -114,9 +114,10 @@ def test_hnn_training_reports_the_flops_of_its_steps(osc):
 @pytest.mark.parametrize("kind", ["dpf", "transformer"])
 def test_diffusion_training_flops_equal_counting_the_whole_run(arm_data, kind):
     """The per-shape accounting (a DPF step's N_q, and N_c linear) against the counter run over
-    every step of a real training call (its setup counts nothing)."""
+    every step of a real training call. Without the velocity prior, whose fit is set-up
+    outside the steps' record, the set-up counts nothing."""
     preset = diffusion_preset(kind, "tiny")
-    kwargs = {"steps": 7, "batch_size": 4, "progress": False, "seed": 3}
+    kwargs = {"steps": 7, "batch_size": 4, "progress": False, "seed": 3, "velocity_prior_steps": 0}
     res = train_diffusion(arm_data, preset, **kwargs)
     whole = count_flops(lambda: train_diffusion(arm_data, preset, flops=False, **kwargs))
     assert len(res.steps.flops) == 7 and sum(res.steps.flops) == whole > 0

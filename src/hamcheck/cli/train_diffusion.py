@@ -33,6 +33,13 @@ def _train_command_options(presets: dict) -> list:
         click.option(
             "--batch-size", type=click.IntRange(min=1), default=None, help="Global batch."
         ),
+        click.option(
+            "--velocity-prior-steps",
+            type=click.IntRange(min=0),
+            default=None,
+            help="Steps of fitting the velocity prior (docs/diffusion.md); 0 trains without "
+            "one. Default: the preset's.",
+        ),
         click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
         click.option("--seed", type=int, default=0, show_default=True),
         click.option("--resume", is_flag=True, help="Continue the run saved in --out."),
@@ -56,8 +63,8 @@ def _with_train_command_options(presets: dict):
 
 
 def _run(
-    kind: str, data, out, preset, steps, batch_size, device, seed, resume, overwrite, arm, threads,
-    progress, flops,
+    kind: str, data, out, preset, steps, batch_size, velocity_prior_steps, device, seed, resume,
+    overwrite, arm, threads, progress, flops,
 ):  # fmt: skip
     from hamcheck.devices import check_rank_device
     from hamcheck.outfile import check_out_file
@@ -74,7 +81,8 @@ def _run(
         torch.set_num_threads(threads)
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     result = train_diffusion_from_file(
-        data, out, kind, preset, steps=steps, batch_size=batch_size, device=device, seed=seed,
+        data, out, kind, preset, steps=steps, batch_size=batch_size,
+        velocity_prior_steps=velocity_prior_steps, device=device, seed=seed,
         resume=resume, arm=arm, progress=progress, command=command, flops=flops,
         matmul_reference=flops,
     )  # fmt: skip

@@ -167,7 +167,9 @@ class SamplingCache:
       Transformer's torques in the network's dtype [B, N, dτ];
     - ``initial``: the initial-conditioning embedding of the clean row-0 token [B, 1, dim]
       (None: the network has none, or row 0 is not clean and changes between steps);
-    - ``steps``: :func:`step_encoding_table` of the network.
+    - ``steps``: :func:`step_encoding_table` of the network;
+    - ``row``: the DPF's row-conditioning embedding of each query's own torque and time
+      [B, N, adaln_dim] (None: the network has none).
 
     ``rows(a, b)`` is the cache of trajectories a..b-1 (views), for a batch run in chunks.
     """
@@ -176,6 +178,7 @@ class SamplingCache:
     tau: torch.Tensor
     initial: torch.Tensor | None
     steps: torch.Tensor
+    row: torch.Tensor | None = None
 
     def rows(self, start: int, stop: int) -> SamplingCache:
         def cut(value: torch.Tensor | None, name: str) -> torch.Tensor | None:

@@ -18,6 +18,11 @@ Three representations of a trajectory in the diffusion latent (``representation`
   so early rows are a ~1 % signal under the same noise as late ones; the average velocity is
   of one size at every row, and near t = 0 it is the instantaneous rate (M⁻¹p0, τ0 - ∂H/∂q),
   a function of the initial state the network reads clean. Row 0 decodes to s_0 exactly.
+  With ``velocity_prior`` the latent is that average velocity minus a baseline b(s_0): the
+  initial velocity A(q_0)p_0 of :class:`hamcheck.nn.velocity_prior.VelocityPrior` on the q
+  rows, 0 on the p rows. The prior is fitted to the training data before the network; the
+  network then models what it leaves (the torques' and forces' effect), and a latent of its
+  mean decodes to constant velocity with the learnt velocity.
 
 Two targets of the network (``prediction``): ``"epsilon"`` (the paper: the noise) and
 ``"v"`` (Salimans & Ho's v = √ᾱ ε - √(1-ᾱ) s_0). The sampler always receives ε̂
@@ -36,6 +41,7 @@ from torch import nn
 from hamcheck.nn.diffusion import CosineSchedule, SamplingCache, StateNormaliser
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
+from hamcheck.nn.velocity_prior import VelocityPrior
 
 REPRESENTATIONS = ("absolute", "offset", "velocity")
 PREDICTIONS = ("epsilon", "v")
@@ -60,11 +66,13 @@ class DiffusionModel(nn.Module):
         clean_observed: bool = True,
         representation: str = "absolute",
         prediction: str = "epsilon",
+        velocity_prior: bool = False,
     ) -> None:
         """``clean_observed``: the network was trained to read the observed rows (the
         initial state) clean, as tokens of diffusion step 0; sampling then feeds them so.
-        ``representation``: "absolute" or "offset"; ``prediction``: "epsilon" or "v" (see
-        the module docstring)."""
+        ``representation``: "absolute", "offset" or "velocity"; ``prediction``: "epsilon"
+        or "v"; ``velocity_prior``: the velocity latent's learnt baseline (see the module
+        docstring)."""
         super().__init__()
         self.clean_observed = bool(clean_observed)
         if representation not in REPRESENTATIONS:
@@ -79,6 +87,8 @@ class DiffusionModel(nn.Module):
         if prediction not in PREDICTIONS:
             raise ValueError(f"unknown prediction {prediction!r}; known: {', '.join(PREDICTIONS)}")
         self.prediction = prediction
+        if velocity_prior and representation != "velocity":
+            raise ValueError("a velocity prior needs the velocity representation")
         if kind not in NETWORKS:
             raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
         config_cls, net_cls = NETWORKS[kind]
@@ -95,6 +105,8 @@ class DiffusionModel(nn.Module):
             self.offsets = StateNormaliser(self.arch.state_dim)
         if representation == "velocity":
             self.velocities = StateNormaliser(self.arch.state_dim)
+        # Only when on: checkpoints without a prior load strictly.
+        self.prior = VelocityPrior(self.dof) if velocity_prior else None
         self.schedule = CosineSchedule(self.arch.diffusion_steps)
 
     def config(self) -> dict[str, Any]:
@@ -106,6 +118,7 @@ class DiffusionModel(nn.Module):
             "clean_observed": self.clean_observed,
             "representation": self.representation,
             "prediction": self.prediction,
+            "velocity_prior": self.prior is not None,
         }
 
     @classmethod
@@ -118,10 +131,12 @@ class DiffusionModel(nn.Module):
             config.get("clean_observed", False),
             config.get("representation", "absolute"),
             config.get("prediction", "epsilon"),
+            config.get("velocity_prior", False),
         )
 
     def fit_normalisation(self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor) -> None:
-        """Statistics of training trajectories q, p [B, T, d] and tau [B, T, dτ]."""
+        """Statistics of training trajectories q, p [B, T, d] and tau [B, T, dτ]; a velocity
+        prior must be fitted first (the latent is what it leaves)."""
         s = torch.cat([q, p], dim=-1)
         self.states.fit(s)
         self.torques.fit(tau)
@@ -129,7 +144,8 @@ class DiffusionModel(nn.Module):
             self.offsets.fit(s - s[:, :1], centred=False)
         if self.representation == "velocity":
             t = self._elapsed(None, s)[1:]
-            self.velocities.fit((s[:, 1:] - s[:, :1]) / t.unsqueeze(-1))
+            average = (s[:, 1:] - s[:, :1]) / t.unsqueeze(-1)
+            self.velocities.fit(average - self.baseline(s[:, 0]).unsqueeze(1))
 
     @property
     def latent(self) -> StateNormaliser:
@@ -137,6 +153,16 @@ class DiffusionModel(nn.Module):
         if self.representation == "velocity":
             return self.velocities
         return self.offsets if self.representation == "offset" else self.states
+
+    def baseline(self, s0: torch.Tensor) -> torch.Tensor:
+        """b(s_0) [B, S]: the average velocity per training step that the latent is measured
+        from (the prior's A(q_0)p_0·Δt_train on the q rows, 0 on the p rows); 0 without a
+        prior."""
+        if self.prior is None:
+            return torch.zeros_like(s0)
+        with torch.no_grad():  # a constant of the latent: guidance differentiates through z only
+            qdot = self.prior(s0[..., : self.dof], s0[..., self.dof :]).to(s0.dtype)
+        return torch.cat([qdot * self.dt_train, torch.zeros_like(qdot)], dim=-1)
 
     @staticmethod
     def _elapsed(pos: torch.Tensor | None, s: torch.Tensor) -> torch.Tensor:
@@ -157,7 +183,8 @@ class DiffusionModel(nn.Module):
         if self.representation == "offset":
             return self.offsets.normalise(delta)
         t = self._elapsed(pos, s).unsqueeze(-1)
-        return self.velocities.normalise(delta / torch.where(t > 0, t, torch.ones_like(t)))
+        average = delta / torch.where(t > 0, t, torch.ones_like(t))
+        return self.velocities.normalise(average - self.baseline(s0).unsqueeze(1).to(s.dtype))
 
     def decode(
         self, z: torch.Tensor, s0: torch.Tensor, pos: torch.Tensor | None = None
@@ -172,7 +199,8 @@ class DiffusionModel(nn.Module):
         if pos is not None and pos.ndim == 2 and pos.shape[0] != z.shape[0]:
             pos = pos.repeat_interleave(z.shape[0] // pos.shape[0], 0)
         t = self._elapsed(pos, z).unsqueeze(-1)
-        return self.velocities.unnormalise(z) * t + s0
+        average = self.velocities.unnormalise(z) + self.baseline(s0[:, 0]).unsqueeze(1)
+        return average * t + s0
 
     def step_scale(self, pos: torch.Tensor | None = None) -> torch.Tensor | None:
         """∂z/∂a: latent z against the absolutely normalised state a, per dimension [S]

@@ -12,6 +12,11 @@ and the noisy s_{t_{i-1}} (h_1 learned) and modulates every decoder block (adaLN
 (the row-0 token) and τ_0 to every h_{t_i}, as DiT conditions every token on its class.
 Without it, a query at row t learns s_0 only through the latents' read of the context set,
 and the shipped cpu-scale DPF trained so ignored it (docs/diffusion.md).
+
+``row_conditioning`` (not in the paper) adds an embedding of each query's own torque τ_{t_i}
+and time encoding to its h_{t_i}: the causal path gives a query the torque of the previous
+query row, which with random query rows lies several rows back, and the average velocity of
+row t depends on the torques up to t and on t itself.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ class PerceiverConfig:
     adaln_dim: int = 256
     diffusion_steps: int = DEFAULT_STEPS
     initial_conditioning: bool = False  # the paper: causal conditioning only
+    row_conditioning: bool = False  # the paper: causal conditioning only
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -96,6 +102,8 @@ class PerceiverDenoiser(nn.Module):
         )
         self.causal = CausalConditioning(c.state_dim, c.tau_dim, c.adaln_dim)
         self.initial = mlp(c.state_dim + c.tau_dim, c.adaln_dim) if c.initial_conditioning else None
+        row_in = c.tau_dim + 2 * c.time_bands
+        self.row = mlp(row_in, c.adaln_dim) if c.row_conditioning else None
         self.decoder_cross = AdaLNBlock(
             c.dim, c.heads, c.head_dim, c.ff_mult, c.adaln_dim, source_dim=c.dim
         )
@@ -124,11 +132,13 @@ class PerceiverDenoiser(nn.Module):
         initial = None
         if self.initial is not None and first is not None:
             initial = self.initial(torch.cat([first, tau[:, :1].to(first.dtype)], dim=-1))
+        time = sinusoidal_time_encoding(pos, c.time_bands).to(dtype)
         return SamplingCache(
-            time=sinusoidal_time_encoding(pos, c.time_bands).to(dtype),
+            time=time,
             tau=self.causal.embed_tau(tau[:, :-1]),
             initial=initial,
             steps=step_encoding_table(c.step_bands, c.diffusion_steps, dtype, pos.device),
+            row=None if self.row is None else self.row(torch.cat([tau.to(dtype), time], -1)),
         )
 
     def forward(
@@ -171,6 +181,12 @@ class PerceiverDenoiser(nn.Module):
                 h = h + cache.initial
             else:
                 h = h + self.initial(torch.cat([x[:, :1], tau[:, :1].to(x.dtype)], dim=-1))
+        if self.row is not None:  # each query's own torque and time
+            if cache is not None and cache.row is not None:
+                h = h + cache.row
+            else:
+                time = sinusoidal_time_encoding(pos, self.config.time_bands).to(x.dtype)
+                h = h + self.row(torch.cat([tau.to(x.dtype), time], dim=-1))
         z = self.embed_query(queries)
         z = self.decoder_cross(z, h, latents)
         for block in self.decoder_self:

@@ -286,6 +286,7 @@ def train_diffusion(
     seed: int = 0,
     steps: int | None = None,
     batch_size: int | None = None,
+    velocity_prior_steps: int | None = None,
     device: str = "cpu",
     resume: bool = False,
     arm: Any = None,
@@ -301,6 +302,8 @@ def train_diffusion(
     each ``--resume``) and the accumulated training wall time. ``on_step(step, ema)``, if
     given, is called after every optimiser step with the EMA model (learning curves).
 
+    ``steps``, ``batch_size`` and ``velocity_prior_steps`` replace the preset's.
+
     ``training.throughput`` in the config is this call's (:mod:`hamcheck.train.throughput`):
     ``flops`` counts the steps' FLOPs after the loop, ``matmul_reference`` times the float32
     matmul they are compared with (rank 0 only); neither changes the training.
@@ -308,6 +311,8 @@ def train_diffusion(
     Under torchrun each rank trains on :func:`hamcheck.devices.rank_device`'s device (``cuda``
     becomes ``cuda:LOCAL_RANK``); rank 0 writes, so the checkpoint records rank 0's device."""
     changes = {k: v for k, v in {"steps": steps, "batch_size": batch_size}.items() if v}
+    if velocity_prior_steps is not None:  # 0 is a choice: no prior
+        changes["velocity_prior_steps"] = velocity_prior_steps
     if changes:
         preset = replace(preset, training=replace(preset.training, **changes))
     cfg_t = preset.training
@@ -367,8 +372,12 @@ def _train(
             clean_observed=preset.training.clean_observed,
             representation=preset.training.representation,
             prediction=preset.training.prediction,
+            velocity_prior=preset.training.velocity_prior_steps > 0,
         )
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
+    prior_fit = None  # what the velocity prior's fit measured (a resumed run loads its prior)
+    if core.prior is not None and not resume:
+        prior_fit = _fit_prior(core, traj, seed, cfg_t.velocity_prior_steps, progress and rank == 0)
     core.fit_normalisation(q, p, tau)
     core = core.to(dev)
     ema = copy.deepcopy(core).requires_grad_(False)
@@ -406,7 +415,8 @@ def _train(
                 "torch_threads": torch.get_num_threads(),
                 "device": str(dev),
             }
-            | ({"throughput": throughput} if throughput is not None else {}),
+            | ({"throughput": throughput} if throughput is not None else {})
+            | ({"velocity_prior": prior_fit} if prior_fit is not None else {}),
             "hamcheck_version": hamcheck_version(),
         }
 
@@ -440,6 +450,7 @@ def _train(
                 f"{out} is at step {start}; {given} would end before it: --steps must be at "
                 f"least {start}"
             )
+        prior_fit = ckpt.config["training"].get("velocity_prior")
         losses = list(ckpt.config["training"].get("losses", []))
         commands = list(ckpt.config["training"].get("commands", [])) + commands
         seconds = float(ckpt.config["training"].get("seconds", 0.0))
@@ -497,6 +508,25 @@ def _train(
     throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
     return DiffusionTrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
+
+
+def _fit_prior(
+    core: DiffusionModel, traj: Any, seed: int, steps: int, progress: bool
+) -> dict[str, Any]:
+    """Fit ``core``'s velocity prior on the float64 trajectories (the finite differences of
+    float32 angles would lose the velocity) and measure it on the training rows."""
+    from hamcheck.train.velocity_prior import fit_velocity_prior, relative_error
+
+    q, p = torch.as_tensor(traj.q), torch.as_tensor(traj.p)
+    clock = time.perf_counter()
+    with torch.random.fork_rng(devices=[]):
+        losses = fit_velocity_prior(core.prior, q, p, traj.dt, steps, seed=seed, progress=progress)
+    return {
+        "steps": steps,
+        "seconds": round(time.perf_counter() - clock, 3),
+        "final_loss": float(np.mean(losses[-50:])),
+        "median_relative_error": relative_error(core.prior, q[:64], p[:64], traj.dt),
+    }
 
 
 @torch.no_grad()

@@ -42,6 +42,10 @@ class DiffusionTraining:
     # The network's target: "v" (v-prediction) or "epsilon" (the paper's noise prediction,
     # whose first DDIM clean estimate is only the clip; hamcheck.nn.diffusion_model).
     prediction: str = "v"
+    # Steps of fitting the velocity prior (hamcheck.nn.velocity_prior) before the network:
+    # the velocity latent is then measured from the learnt initial velocity A(q0)p0.
+    # 0 = no prior (the latent is the average velocity itself).
+    velocity_prior_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,9 @@ class DPFPreset:
     # Algorithm 1) or "random" (row 0 and N_q - 1 other rows drawn at random, in order):
     # a field can be queried anywhere, and short query sets then still cover every time.
     query_rows: str = "prefix"
+    # Every decoder block's AdaLN also reads the query's own torque and time (hamcheck.nn
+    # .perceiver): the causal path carries the previous query row's torque only.
+    row_conditioning: bool = False
 
     kind = "dpf"
 
@@ -88,6 +95,7 @@ class DPFPreset:
             "adaln_dim": self.adaln_dim,
             "diffusion_steps": self.training.diffusion_steps,
             "initial_conditioning": self.initial_conditioning,
+            "row_conditioning": self.row_conditioning,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -131,15 +139,20 @@ class TransformerPreset:
 
 
 _TINY_TRAINING = DiffusionTraining(
-    batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10
-)
+    batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10,
+    velocity_prior_steps=20,
+)  # fmt: skip
+# The velocity prior of the cpu preset: 20000 steps of 4096 rows, ~6 min on the 2-core machine;
+# on 3dof its median error fell from 20 % to 6.5 % between 4000 and 13000 steps.
+CPU_PRIOR_STEPS = 20_000
 # cpu: ~0.16 s (DPF, batch 48 of random query rows) / ~0.17 s (Transformer, batch 8) per
 # step on the idle 2-core machine at 2 threads, so 6000 steps are ~17 min. The first
 # shipped models' lr 5e-4 learnt 2-4x slower (docs/diffusion.md, "Learning the motion at
 # CPU scale"); both take 2e-3.
 _CPU_TRAINING = DiffusionTraining(
-    batch_size=48, steps=6000, lr=2e-3, warmup=300, ema_decay=0.999, checkpoint_every=500
-)
+    batch_size=48, steps=6000, lr=2e-3, warmup=300, ema_decay=0.999, checkpoint_every=500,
+    velocity_prior_steps=CPU_PRIOR_STEPS,
+)  # fmt: skip
 # Table 2: AdamW 1e-4, warmup 1000, batch 128, clip 1.0; the paper's own target and latent
 # (noise prediction of the normalised state), plus the clean row-0 token.
 _PAPER_TRAINING = DiffusionTraining(
@@ -155,12 +168,13 @@ DPF_PRESETS: dict[str, DPFPreset] = {
         name="tiny", training=_TINY_TRAINING, latents=8, dim=32, encoder_self_blocks=1,
         decoder_self_blocks=1, heads=2, head_dim=16, ff_mult=2, adaln_dim=32,
         step_bands=8, time_bands=8, initial_conditioning=True, query_rows="random",
-        query_fractions=CPU_QUERY_FRACTIONS,
+        query_fractions=CPU_QUERY_FRACTIONS, row_conditioning=True,
     ),
     "cpu": DPFPreset(
         name="cpu", training=_CPU_TRAINING, latents=32, dim=64, encoder_self_blocks=2,
         decoder_self_blocks=1, heads=4, head_dim=16, ff_mult=2, adaln_dim=64,
         initial_conditioning=True, query_rows="random", query_fractions=CPU_QUERY_FRACTIONS,
+        row_conditioning=True,
     ),
     "paper": DPFPreset(  # Table 1
         name="paper", training=_PAPER_TRAINING, latents=256, dim=256, encoder_self_blocks=8,

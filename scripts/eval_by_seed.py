@@ -7,6 +7,7 @@ holds on one seed only shows as a wide range. ``--per-seed`` adds one column per
 are rows of the same table.
 
     python scripts/eval_by_seed.py RUN [--metric nmse_q] [--policy sinusoidal] [--per-seed]
+        [--seeds 1,2,3]
 """
 
 from __future__ import annotations
@@ -21,14 +22,20 @@ import numpy as np
 from hamcheck.evaluate.results import read_metrics
 
 
-def seed_medians(rows: list[dict], metric: str, policy: str) -> dict[tuple, dict[int, float]]:
-    """{(method, length): {seed: median of ``metric`` over that seed's trajectories}}."""
+def seed_medians(
+    rows: list[dict], metric: str, policy: str, seeds: set[int] | None = None
+) -> dict[tuple, dict[int, float]]:
+    """{(method, length): {seed: median of ``metric`` over that seed's trajectories}}, for the
+    test seeds in ``seeds`` (None: all)."""
     values: dict[tuple, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for row in rows:
         value = row.get(metric)
+        seed = row.get("seed") or 0
         if row["policy"] != policy or value is None or not math.isfinite(value):
             continue
-        values[(row["method"], row["length"])][row.get("seed") or 0].append(value)
+        if seeds is not None and seed not in seeds:
+            continue
+        values[(row["method"], row["length"])][seed].append(value)
     return {
         key: {seed: float(np.median(v)) for seed, v in sorted(by_seed.items())}
         for key, by_seed in values.items()
@@ -41,11 +48,13 @@ def main() -> None:
     parser.add_argument("--metric", default="nmse_q")
     parser.add_argument("--policy", default="sinusoidal")
     parser.add_argument("--per-seed", action="store_true", help="one column per seed too")
+    parser.add_argument("--seeds", default=None, help="only these test seeds, e.g. 1,2,3")
     args = parser.parse_args()
     path = Path(args.run) / "metrics.csv"
     if not path.is_file():
         raise SystemExit(f"{path}: no such file (is it a hamcheck eval --out folder?)")
-    medians = seed_medians(read_metrics(path), args.metric, args.policy)
+    chosen = None if args.seeds is None else {int(v) for v in args.seeds.split(",")}
+    medians = seed_medians(read_metrics(path), args.metric, args.policy, chosen)
     if not medians:
         raise SystemExit(f"{args.run}: no {args.metric} rows for policy {args.policy}")
     lengths = sorted({length for _, length in medians})

@@ -384,6 +384,8 @@ def _train(
     optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
     start, losses, curve = 0, [], []  # curve: (step, loss, lr) of every step, for the CSV
     commands, seconds, clock = ([command] if command else []), 0.0, time.perf_counter()
+    if prior_fit is not None:  # the training's wall time includes fitting its prior
+        seconds = prior_fit["seconds"]
     log, sizes, throughput = StepLog(), [], None  # this call's steps and their (N_q, N_c)
 
     def config(step: int) -> dict[str, Any]:

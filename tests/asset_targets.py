@@ -57,7 +57,7 @@ TARGETS = {
 TARGETS[("3dof", "transformer")] = TARGETS[("3dof", "dpf")]
 
 
-def test_set(arm: str, seed: int, length: int = max(LENGTHS)) -> Trajectories:
+def sinusoidal_test_set(arm: str, seed: int, length: int = max(LENGTHS)) -> Trajectories:
     """The sinusoidal test set of eval's ``--seeds`` value ``seed`` (test seed 1000 + seed)."""
     from hamcheck.evaluate.seeds import policy_test_seed
 
@@ -77,7 +77,7 @@ def nmse_failures(gen, arm: str, targets: Targets) -> list[str]:
     """What misses the NMSE_q targets: one line per (length) or (seed, length)."""
     failures, medians = [], {n: [] for n in LENGTHS}
     for seed in TARGET_SEEDS:
-        full = test_set(arm, seed)
+        full = sinusoidal_test_set(arm, seed)
         for length in LENGTHS:
             ref = full.window(length)
             request = SampleRequest(None, ref.q[:, 0], ref.p[:, 0], ref.tau, ref.dt, seed=seed)
@@ -98,7 +98,7 @@ def nmse_failures(gen, arm: str, targets: Targets) -> list[str]:
 def torque_response(gen, arm: str, seed: int = TARGET_SEEDS[0]) -> tuple[float, float]:
     """(median cosine, median norm ratio) of the generator's q difference between the test
     torques and another trajectory's torques, against MuJoCo's, over ``RESPONSE_ROWS`` rows."""
-    ref = test_set(arm, seed, RESPONSE_ROWS)
+    ref = sinusoidal_test_set(arm, seed, RESPONSE_ROWS)
     other_tau = np.roll(ref.tau, 1, axis=0)
     q0, p0 = ref.q[:, 0], ref.p[:, 0]
     mujoco_other = MujocoOracle(arm).rollout(q0, p0, other_tau, ref.dt)

@@ -12,7 +12,7 @@ from hamcheck.generators.baselines import ConstantVelocity, Hold
 
 #: Shipped models not yet retrained to the targets: strict, so a model that meets them
 #: turns this red until it is taken off the list.
-NOT_YET = {("2dof", "transformer"), ("3dof", "transformer")}
+NOT_YET = {("2dof", "transformer")}
 
 
 @pytest.mark.slow

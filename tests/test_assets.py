@@ -94,10 +94,9 @@ def test_shipped_diffusion_models_follow_their_initial_state(arm, kind):
 @pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
 def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
     """On 16 fresh trajectories of 250 rows, against holding the first state still (which
-    scores about 4 against near-linear motion): on 2dof median NMSE_q below it; on 3dof
-    median NMSE_p ten times below it. The 3dof models' positions do not beat holding still
-    at every length at this scale (docs/diffusion.md, "The shipped models against the
-    baselines"), so NMSE_q is not asserted there.
+    scores about 4 against near-linear motion): median NMSE_q below it, and on 3dof median
+    NMSE_p ten times below it too (tests/test_asset_targets.py holds the models to their
+    accuracy targets).
     And the motion depends on the initial momentum the way MuJoCo's does: the cosine between
     the displacements q_T - q0 sampled from (q0, p0) and from (q0, -p0) with the same noise
     is closer to MuJoCo's own (-1.00 on 2dof, -0.20 on 3dof) than to the 1.00 of a model
@@ -116,9 +115,8 @@ def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
     held = Trajectories(*(np.repeat(x[:, :1], fresh.length, 1) for x in (fresh.q, fresh.p)),
                         fresh.tau, fresh.dt)  # fmt: skip
     model, hold = nmse(out, fresh), nmse(held, fresh)
-    if arm == "2dof":
-        assert np.median(model["q"]) < np.median(hold["q"]), np.median(model["q"])
-    else:
+    assert np.median(model["q"]) < np.median(hold["q"]), np.median(model["q"])
+    if arm == "3dof":
         assert np.median(model["p"]) < 0.1 * np.median(hold["p"]), np.median(model["p"])
 
     def cosine(a, b):

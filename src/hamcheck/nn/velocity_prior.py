@@ -4,9 +4,10 @@ The exact velocity of a rigid arm is M(q)⁻¹ p: linear in the momentum, with a
 depends on the configuration only. :class:`VelocityPrior` has that form, with A(q) an MLP of
 (q normalised, sin q, cos q) -> d x d, and is fitted by regression on finite differences of the
 training trajectories (:mod:`hamcheck.train.velocity_prior`), never from the arm's own mass
-matrix. Why: a generic network of (q, p) learns M⁻¹p to 35-45 % (3dof) at the cpu scale, and a
-diffusion model has to learn it through the noise; the product form learns it to 0.1 % (2dof)
-in a minute (docs/diffusion.md, "The velocity prior"). The diffusion latent is then what the
+matrix. Why: the diffusion models learnt M⁻¹p through AdaLN modulations and the noise, to
+several percent (2dof) and worse than 100 % (3dof); in 90 s a plain MLP of (q, p) learns it to
+40 % on 3dof and the product form to 13-21 % (0.1 % on 2dof), 2.5 % after the cpu preset's
+20,000 steps (docs/diffusion.md, "The velocity prior"). The diffusion latent is then what the
 prior leaves: the average velocity minus this one, i.e. the effect of the torques and forces.
 """
 

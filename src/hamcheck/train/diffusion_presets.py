@@ -142,8 +142,8 @@ _TINY_TRAINING = DiffusionTraining(
     batch_size=8, steps=20, lr=1e-3, warmup=5, ema_decay=0.9, checkpoint_every=10,
     velocity_prior_steps=20,
 )  # fmt: skip
-# The velocity prior of the cpu preset: 20000 steps of 4096 rows, ~6 min on the 2-core machine;
-# on 3dof its median error fell from 20 % to 6.5 % between 4000 and 13000 steps.
+# The velocity prior of the cpu preset: 20000 steps of 4096 rows, 8 min on the idle 2-core
+# machine; the shipped priors' median errors are 0.01 % (2dof) and 2.5 % (3dof).
 CPU_PRIOR_STEPS = 20_000
 # cpu: ~0.16 s (DPF, batch 48 of random query rows) / ~0.17 s (Transformer, batch 8) per
 # step on the idle 2-core machine at 2 threads, so 6000 steps are ~17 min. The first

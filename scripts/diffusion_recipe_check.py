@@ -35,6 +35,7 @@ import torch
 
 import hamcheck.arms
 import hamcheck.data
+from hamcheck.generators.baselines import Hold
 from hamcheck.metrics import nmse
 from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import PAPER_QUERY_FRACTIONS, diffusion_preset
@@ -120,14 +121,6 @@ def evaluate(kind: str, ema, test: Trajectories, arm, lengths: list[int]) -> dic
     }
 
 
-def hold_still(test: Trajectories) -> Trajectories:
-    """The initial state held over every row."""
-    rows = test.length
-    return Trajectories(
-        *(np.repeat(x[:, :1], rows, axis=1) for x in (test.q, test.p)), test.tau, test.dt
-    )
-
-
 def constant_velocity_of_data(test: Trajectories) -> Trajectories:
     """q_0 + t·(q_1 - q_0)/Δt, p held: the test data's own first velocity (no mass matrix)."""
     t = np.arange(test.length)[None, :, None]
@@ -166,6 +159,11 @@ def main() -> None:
         )  # fmt: skip
     columns = ",".join(f"nmse_q@{n}" for n in lengths)
     print(f"variant,step,seconds,loss,{columns},nmse_p,cos_mujoco,cos_flip_p0", flush=True)
+    hold = Hold(arm)
+
+    def hold_still(ref: Trajectories) -> Trajectories:
+        return hold.sample(SampleRequest(arm, ref.q[:, 0], ref.p[:, 0], ref.tau, ref.dt))
+
     baselines = {"hold": hold_still, "constant-velocity": constant_velocity_of_data}
     for label, baseline in baselines.items():
         cells = []

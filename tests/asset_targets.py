@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import hamcheck.data
+from hamcheck.generators.baselines import Hold
 from hamcheck.metrics import nmse
 from hamcheck.oracles import MujocoOracle
 from hamcheck.types import SampleRequest, Trajectories
@@ -67,12 +68,6 @@ def sinusoidal_test_set(arm: str, seed: int, length: int = max(LENGTHS)) -> Traj
     )  # fmt: skip
 
 
-def _held(ref: Trajectories) -> Trajectories:
-    return Trajectories(
-        *(np.repeat(x[:, :1], ref.length, axis=1) for x in (ref.q, ref.p)), ref.tau, ref.dt
-    )
-
-
 def nmse_failures(gen, arm: str, targets: Targets) -> list[str]:
     """What misses the NMSE_q targets: one line per (length) or (seed, length)."""
     failures, medians = [], {n: [] for n in LENGTHS}
@@ -85,7 +80,8 @@ def nmse_failures(gen, arm: str, targets: Targets) -> list[str]:
             medians[length].append(value)
             ceiling = targets.ceiling[length]
             if ceiling is None:
-                ceiling = float(np.median(nmse(_held(ref), ref)["q"]))
+                held = Hold(arm).sample(request)
+                ceiling = float(np.median(nmse(held, ref)["q"]))
             if not value < ceiling:
                 failures.append(f"seed {seed}, {length} rows: NMSE_q {value:.4g} >= {ceiling:.4g}")
     for length, values in medians.items():

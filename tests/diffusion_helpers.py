@@ -45,3 +45,12 @@ def request_from(traj: Trajectories, n: int = 4, length: int | None = None, seed
     return SampleRequest(
         arm=None, q0=traj.q[:n, 0], p0=traj.p[:n, 0], tau=tau, dt=traj.dt, seed=seed
     )
+
+
+def randomise_modulation(net: torch.nn.Module) -> None:
+    """adaLN-Zero starts every block as the identity; give the modulations weights."""
+    gen = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for name, param in net.named_parameters():
+            if "modulation" in name:
+                param.copy_(0.3 * torch.randn(param.shape, generator=gen))

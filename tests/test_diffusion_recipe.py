@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from diffusion_helpers import randomise_modulation
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 from hamcheck.sampling.ddim import gaussian_smooth_rows
@@ -18,15 +19,6 @@ from hamcheck.train.diffusion_presets import DPF_PRESETS
 S, TAU = 4, 2
 
 
-def _randomise_modulation(net: torch.nn.Module) -> None:
-    """adaLN-Zero starts every block as the identity; give the modulations weights."""
-    gen = torch.Generator().manual_seed(3)
-    with torch.no_grad():
-        for name, param in net.named_parameters():
-            if "modulation" in name:
-                param.copy_(0.3 * torch.randn(param.shape, generator=gen))
-
-
 def _perceiver_outputs(initial: bool, x: torch.Tensor) -> torch.Tensor:
     torch.manual_seed(0)
     config = PerceiverConfig(S, TAU, latents=4, dim=16, encoder_self_blocks=1,
@@ -34,7 +26,7 @@ def _perceiver_outputs(initial: bool, x: torch.Tensor) -> torch.Tensor:
                              step_bands=4, time_bands=4, adaln_dim=16,
                              initial_conditioning=initial)  # fmt: skip
     net = PerceiverDenoiser(config)
-    _randomise_modulation(net)
+    randomise_modulation(net)
     b, n = x.shape[:2]
     pos = torch.arange(n, dtype=torch.float32).expand(b, -1)
     tau = torch.zeros(b, n, TAU)

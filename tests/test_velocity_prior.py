@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import hamcheck.data
+from diffusion_helpers import randomise_modulation
 from hamcheck.nn.diffusion_model import DiffusionModel
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.velocity_prior import VelocityPrior
@@ -112,11 +113,7 @@ def _row_outputs(row: bool, tau: torch.Tensor) -> torch.Tensor:
                              decoder_self_blocks=0, heads=2, head_dim=8, ff_mult=2,
                              step_bands=4, time_bands=4, adaln_dim=16, row_conditioning=row)  # fmt: skip
     net = PerceiverDenoiser(config)
-    gen = torch.Generator().manual_seed(3)
-    with torch.no_grad():  # adaLN-Zero starts every block as the identity
-        for name, param in net.named_parameters():
-            if "modulation" in name:
-                param.copy_(0.3 * torch.randn(param.shape, generator=gen))
+    randomise_modulation(net)
     b, n = tau.shape[:2]
     x = torch.randn(b, n, 4, generator=torch.Generator().manual_seed(1))
     pos = torch.arange(n, dtype=torch.float32).expand(b, -1)

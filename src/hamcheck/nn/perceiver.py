@@ -102,8 +102,7 @@ class PerceiverDenoiser(nn.Module):
         )
         self.causal = CausalConditioning(c.state_dim, c.tau_dim, c.adaln_dim)
         self.initial = mlp(c.state_dim + c.tau_dim, c.adaln_dim) if c.initial_conditioning else None
-        row_in = c.tau_dim + 2 * c.time_bands
-        self.row = mlp(row_in, c.adaln_dim) if c.row_conditioning else None
+        self.row = mlp(c.tau_dim + 2 * c.time_bands, c.adaln_dim) if c.row_conditioning else None
         self.decoder_cross = AdaLNBlock(
             c.dim, c.heads, c.head_dim, c.ff_mult, c.adaln_dim, source_dim=c.dim
         )
@@ -184,8 +183,8 @@ class PerceiverDenoiser(nn.Module):
         if self.row is not None:  # each query's own torque and time
             if cache is not None and cache.row is not None:
                 h = h + cache.row
-            else:
-                time = sinusoidal_time_encoding(pos, self.config.time_bands).to(x.dtype)
+            else:  # the queries' own time encoding, their last columns
+                time = queries[..., -2 * self.config.time_bands :]
                 h = h + self.row(torch.cat([tau.to(x.dtype), time], dim=-1))
         z = self.embed_query(queries)
         z = self.decoder_cross(z, h, latents)

@@ -378,6 +378,8 @@ def _train(
     prior_fit = None  # what the velocity prior's fit measured (a resumed run loads its prior)
     if core.prior is not None and not resume:
         prior_fit = _fit_prior(core, traj, seed, cfg_t.velocity_prior_steps, progress and rank == 0)
+    elif core.prior is not None:  # resumed: the checkpoint's prior, frozen as when it was fitted
+        core.prior.requires_grad_(False)
     core.fit_normalisation(q, p, tau)
     core = core.to(dev)
     ema = copy.deepcopy(core).requires_grad_(False)
@@ -536,7 +538,8 @@ def _ema_update(ema: DiffusionModel, model: DiffusionModel, decay: float, step: 
     # Warm-up of the decay (1+n)/(10+n): early averages do not remember the random init.
     d = min(decay, (1 + step) / (10 + step))
     for e, p in zip(ema.parameters(), model.parameters(), strict=True):
-        e.lerp_(p, 1 - d)
+        if p.requires_grad:  # a frozen part (the velocity prior) is its own average
+            e.lerp_(p, 1 - d)
     for e, b in zip(ema.buffers(), model.buffers(), strict=True):
         e.copy_(b)
 

@@ -10,9 +10,10 @@ from hamcheck.nn.hnn import HNNArchitecture, HNNHamiltonian, SeparableHNN, hamil
 KINETIC = ("mlp", "quadratic", "mass")
 
 
-def _model(dof=2, seed=0, dtype=torch.float64, kinetic="mlp"):
+def _model(dof=2, seed=0, dtype=torch.float64, kinetic="mlp", features="normalised"):
     torch.manual_seed(seed)
-    m = SeparableHNN(HNNArchitecture(dof=dof, width=16, depth=2, kinetic=kinetic)).to(dtype)
+    arch = HNNArchitecture(dof=dof, width=16, depth=2, kinetic=kinetic, features=features)
+    m = SeparableHNN(arch).to(dtype)
     g = torch.Generator().manual_seed(seed)
     q = torch.randn(500, dof, generator=g, dtype=dtype) * 0.7 + 0.3
     p = torch.randn(500, dof, generator=g, dtype=dtype) * 3.0 - 1.0
@@ -29,9 +30,10 @@ def test_normalisation_is_stored_as_buffers():
     assert float(m.energy_scale) != 1.0
 
 
+@pytest.mark.parametrize("features", ["normalised", "trig"])
 @pytest.mark.parametrize("kinetic", KINETIC)
-def test_gradient_is_physical_and_matches_finite_differences(kinetic):
-    m = _model(kinetic=kinetic)
+def test_gradient_is_physical_and_matches_finite_differences(kinetic, features):
+    m = _model(kinetic=kinetic, features=features)
     q = torch.tensor([[0.4, -0.2]], dtype=torch.float64)
     p = torch.tensor([[1.5, -2.0]], dtype=torch.float64)
     dq, dp = hamiltonian_grad(m, q, p)
@@ -46,9 +48,10 @@ def test_gradient_is_physical_and_matches_finite_differences(kinetic):
         assert float(dp[0, j]) == pytest.approx(fd_p.item(), rel=1e-6, abs=1e-9)
 
 
+@pytest.mark.parametrize("features", ["normalised", "trig"])
 @pytest.mark.parametrize("kinetic", KINETIC)
-def test_separable_structure_v_depends_on_q_only(kinetic):
-    m = _model(kinetic=kinetic)
+def test_separable_structure_v_depends_on_q_only(kinetic, features):
+    m = _model(kinetic=kinetic, features=features)
     g = torch.Generator().manual_seed(3)
     q = torch.randn(4, 2, dtype=torch.float64, generator=g)
     p1 = torch.randn(4, 2, dtype=torch.float64, generator=g)
@@ -133,6 +136,38 @@ def test_structured_kinetic_energy_matches_a_hand_built_cholesky_factor(kinetic)
 def test_unknown_kinetic_form_is_an_input_error():
     with pytest.raises(InputError, match="kinetic form 'cubic'"):
         HNNArchitecture(dof=2, width=8, depth=1, kinetic="cubic")
+
+
+def test_trig_features_are_the_normalised_angles_with_their_sines_and_cosines():
+    m = _model(dof=3, features="trig")
+    q = torch.tensor([[0.4, -2.0, 7.0]], dtype=torch.float64)
+    z = (q - m.q_mean) / m.q_std
+    expected = torch.cat([z, torch.sin(q), torch.cos(q)], dim=-1)
+    torch.testing.assert_close(m.position_features(q), expected, rtol=0, atol=0)
+    assert m.potential[0].in_features == 9 and m.kinetic[0].in_features == 3 + 9
+    # With the weights on ẑ_q set to zero, H sees q through sin and cos only: a full turn of
+    # any joint leaves it unchanged (the kinetic MLP's input is [ẑ_p, ẑ_q, sin q, cos q])
+    with torch.no_grad():
+        m.kinetic[0].weight[:, 3:6] = 0.0
+        m.potential[0].weight[:, 0:3] = 0.0
+        turned = q + torch.tensor([[0.0, 2 * torch.pi, -2 * torch.pi]], dtype=torch.float64)
+        p = torch.tensor([[0.3, -0.7, 1.1]], dtype=torch.float64)
+        torch.testing.assert_close(m(turned, p), m(q, p), rtol=1e-12, atol=1e-12)
+        m.potential[0].weight[:, 1] = 1.0  # and the normalised angle itself is seen
+        assert not torch.allclose(m(turned, p), m(q, p))
+
+
+def test_unknown_position_features_are_an_input_error():
+    with pytest.raises(InputError, match="position features 'fourier'"):
+        HNNArchitecture(dof=2, width=8, depth=1, features="fourier")
+
+
+def test_the_cli_offers_every_position_feature():
+    from hamcheck.cli.train import hnn
+    from hamcheck.nn.hnn import POSITION_FEATURES
+
+    (option,) = [p for p in hnn.params if p.name == "features"]
+    assert tuple(option.type.choices) == POSITION_FEATURES
 
 
 def test_the_cli_offers_every_kinetic_form():

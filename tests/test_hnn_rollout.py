@@ -209,10 +209,12 @@ def test_registered_as_a_builtin_generator():
 # -- the fused path (hamcheck.nn.hnn_fused) against the autograd reference ----------------------
 
 
-def _hnn(kinetic="mlp", dof=2, dtype=torch.float32, seed=0, width=16, depth=2):
+def _hnn(
+    kinetic="mlp", dof=2, dtype=torch.float32, seed=0, width=16, depth=2, features="normalised"
+):
     # Non-trivial normalisation and energy scale, so every term of the gradient is exercised.
     torch.manual_seed(seed)
-    arch = HNNArchitecture(dof=dof, width=width, depth=depth, kinetic=kinetic)
+    arch = HNNArchitecture(dof=dof, width=width, depth=depth, kinetic=kinetic, features=features)
     model = SeparableHNN(arch).to(dtype).eval()
     with torch.no_grad():
         model.q_mean.uniform_(-0.2, 0.2)
@@ -301,6 +303,8 @@ def test_backend_choice_and_fallbacks():
     assert fused_applies(_hnn("quadratic"), q0, p0, tau)
     assert fused_applies(HNNHamiltonian(_hnn("mlp")), q0, p0, tau)
     assert not fused_applies(_hnn("mass"), q0, p0, tau)  # no fused solve: autograd
+    trig = _hnn("quadratic", features="trig")  # no fused chain rule through sin, cos
+    assert not fused_applies(trig, q0, p0, tau)
     assert not fused_applies(Oscillator(dof=2), q0, p0, tau)  # any torch H: autograd
     assert not fused_applies(_hnn("mlp"), q0.float(), p0, tau)  # mixed dtypes: autograd
     assert not fused_applies(_hnn("mlp"), q0.requires_grad_(True), p0, tau)
@@ -310,8 +314,13 @@ def test_backend_choice_and_fallbacks():
     a = rollout(mass, q0, p0, tau, 0.05)
     b = rollout(mass, q0, p0, tau, 0.05, backend="autograd")
     assert torch.equal(a[0], b[0])
+    a = rollout(trig.double(), q0, p0, tau, 0.05)
+    b = rollout(trig, q0, p0, tau, 0.05, backend="autograd")
+    assert torch.equal(a[0], b[0]) and (a[0][:, -1] != q0).all()
     with pytest.raises(InputError, match="needs a SeparableHNN"):
         rollout(Oscillator(dof=2), q0, p0, tau, 0.05, backend="fused")
+    with pytest.raises(InputError, match="features 'normalised'"):
+        rollout(trig, q0, p0, tau, 0.05, backend="fused")
     with pytest.raises(InputError, match="unknown rollout backend"):
         rollout(mass, q0, p0, tau, 0.05, backend="jit")
 

@@ -40,10 +40,29 @@ def train() -> None:
     "'quadratic', ½ pᵀ L(q) L(q)ᵀ p; 'mass', ½ pᵀ (L(q) L(q)ᵀ)⁻¹ p (docs/hnn.md; the 3dof "
     "arm needs a quadratic form).",
 )
+@click.option(
+    "--features",
+    type=click.Choice(["normalised", "trig"]),
+    default=None,
+    help="What the networks see of q: 'normalised' (every preset's default) or 'trig', "
+    "the normalised angles with their sines and cosines (docs/hnn.md).",
+)
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 @flops_option("Count a step's FLOPs and time a float32 matmul for the throughput report.")
 def hnn(
-    data, out, preset, seed, epochs, resume, overwrite, arm, oracle, kinetic, progress, flops
+    data,
+    out,
+    preset,
+    seed,
+    epochs,
+    resume,
+    overwrite,
+    arm,
+    oracle,
+    kinetic,
+    features,
+    progress,
+    flops,
 ) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report.
 
@@ -56,7 +75,19 @@ def hnn(
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     report = train_hnn_from_file(
-        data, out, preset, seed, epochs, resume, arm, oracle, progress, command, kinetic, flops
+        data,
+        out,
+        preset,
+        seed,
+        epochs,
+        resume,
+        arm,
+        oracle,
+        progress,
+        command,
+        kinetic,
+        flops,
+        features=features,
     )
     ref = report.get("vs_reference")
     line = f"wrote {out} and {report_path(out)}: vector-field R² {report['vector_field_r2']['mean']:.4f}"

@@ -139,7 +139,8 @@ def rollout(
             return _fused_rollout(model, q0, p0, tau, dt, integrator, hold, route)
         if backend != "auto":
             raise InputError(
-                f"backend={backend!r} needs a SeparableHNN (kinetic 'mlp' or 'quadratic') "
+                f"backend={backend!r} needs a SeparableHNN (kinetic 'mlp' or 'quadratic', "
+                "features 'normalised') "
                 "and q0, p0, tau of one float dtype, not requiring grad; use backend='auto' "
                 "or 'autograd'"
             )

@@ -37,6 +37,7 @@ from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint
 TorchEnergy = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 KIND = "hnn"  # the checkpoint kind
 KINETIC_FORMS = ("mlp", "quadratic", "mass")
+POSITION_FEATURES = ("normalised", "trig")
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,10 @@ class HNNArchitecture:
     activation: str = "celu"
     # "mlp": K([p, q]) (paper); "quadratic": ½ pᵀ L(q) L(q)ᵀ p; "mass": ½ pᵀ (L(q) L(q)ᵀ)⁻¹ p
     kinetic: str = "mlp"
+    # What the networks see of q: "normalised", ẑ_q; "trig", [ẑ_q, sin q, cos q]. A revolute
+    # arm's M(q) and V(q) are sums of sines and cosines of its angles, which a CELU MLP of ẑ_q
+    # has to build and extrapolates poorly to angles the training states rarely reach.
+    features: str = "normalised"
 
     def __post_init__(self) -> None:
         if self.kinetic not in KINETIC_FORMS:
@@ -56,6 +61,16 @@ class HNNArchitecture:
                 f"unknown HNN kinetic form {self.kinetic!r}; choose one of "
                 f"{', '.join(KINETIC_FORMS)}"
             )
+        if self.features not in POSITION_FEATURES:
+            raise InputError(
+                f"unknown HNN position features {self.features!r}; choose one of "
+                f"{', '.join(POSITION_FEATURES)}"
+            )
+
+    @property
+    def position_width(self) -> int:
+        """Width of the networks' position input (:meth:`SeparableHNN.position_features`)."""
+        return self.dof if self.features == "normalised" else 3 * self.dof
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -79,17 +94,20 @@ class CholeskyKinetic(nn.Module):
     K is exactly quadratic in ẑ_p and zero at p = 0, so ẑ_p here is p / p_std, unshifted.
     """
 
-    def __init__(self, dof: int, width: int, depth: int, inverse: bool = False) -> None:
+    def __init__(
+        self, dof: int, width: int, depth: int, inverse: bool = False, n_in: int | None = None
+    ) -> None:
         super().__init__()
         self.dof, self.inverse = dof, inverse
         # The floor keeps L invertible; for "mass" it caps the normalised M⁻¹ at 1/eps².
         self.eps = 1e-4 if inverse else 1e-3
-        self.net = _mlp(dof, width, depth, n_out=dof * (dof + 1) // 2)
+        self.net = _mlp(n_in or dof, width, depth, n_out=dof * (dof + 1) // 2)
         rows, cols = torch.tril_indices(dof, dof, offset=-1)
         self.register_buffer("_below", rows * dof + cols, persistent=False)
 
     def factor(self, zq: torch.Tensor) -> torch.Tensor:
-        """L [..., d, d] at normalised positions ẑ_q [..., d]."""
+        """L [..., d, d] at position features ẑ_q [..., n_in] (normalised positions, or those
+        and their sines and cosines)."""
         d = self.dof
         out = self.net(zq)
         diag = nn.functional.softplus(out[..., :d]) + self.eps
@@ -120,12 +138,14 @@ class SeparableHNN(nn.Module):
         if arch.activation != "celu":
             raise ValueError(f"unsupported activation {arch.activation!r} (only 'celu')")
         self.arch = arch
-        d = arch.dof
+        d, n_q = arch.dof, arch.position_width
         if arch.kinetic == "mlp":
-            self.kinetic = _mlp(2 * d, arch.width, arch.depth)
+            self.kinetic = _mlp(d + n_q, arch.width, arch.depth)
         else:  # "quadratic" or "mass"
-            self.kinetic = CholeskyKinetic(d, arch.width, arch.depth, arch.kinetic == "mass")
-        self.potential = _mlp(d, arch.width, arch.depth)
+            self.kinetic = CholeskyKinetic(
+                d, arch.width, arch.depth, arch.kinetic == "mass", n_in=n_q
+            )
+        self.potential = _mlp(n_q, arch.width, arch.depth)
         self.register_buffer("q_mean", torch.zeros(d))
         self.register_buffer("q_std", torch.ones(d))
         self.register_buffer("p_mean", torch.zeros(d))
@@ -173,9 +193,17 @@ class SeparableHNN(nn.Module):
     def dtype(self) -> torch.dtype:
         return self.q_mean.dtype
 
+    def position_features(self, q: torch.Tensor) -> torch.Tensor:
+        """What both networks see of positions q [..., d] (``arch.features``)."""
+        q = q.to(self.dtype)
+        zq = (q - self.q_mean) / self.q_std
+        if self.arch.features == "normalised":
+            return zq
+        return torch.cat([zq, torch.sin(q), torch.cos(q)], dim=-1)
+
     def forward(self, q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
         """Physical H for states q, p [..., d] -> [...] (computed in the model's dtype)."""
-        zq = (q.to(self.dtype) - self.q_mean) / self.q_std
+        zq = self.position_features(q)
         if self.arch.kinetic == "mlp":
             zp = (p.to(self.dtype) - self.p_mean) / self.p_std
             k = self.kinetic(torch.cat([zp, zq], dim=-1))

@@ -22,7 +22,8 @@ rows of the [N, T, d] output.
 q alone (the potential's gradient; for "quadratic", the factor L(q) and its network's
 activations), so a step that changes only p pays for K alone. Only the kinetic forms "mlp"
 and "quadratic" are fused (:func:`fused_model`); the rollout falls back to autograd for
-anything else ("mass" needs a triangular solve's backward).
+anything else ("mass" needs a triangular solve's backward; "trig" position features, the chain
+rule through sin and cos).
 
 **Two routes, one source.** :func:`_run` and :func:`_grad` (and the class) are written in the
 subset of Python that TorchScript compiles. The "torchscript" route compiles them once per
@@ -72,6 +73,8 @@ def fused_model(hamiltonian: Any) -> SeparableHNN | None:
     :class:`HNNHamiltonian`) when the fused gradient computes its gradient, else None."""
     model = hamiltonian.model if isinstance(hamiltonian, HNNHamiltonian) else hamiltonian
     if type(model) is not SeparableHNN or model.arch.kinetic not in FUSED_KINETIC:
+        return None
+    if model.arch.features != "normalised":  # the backward below starts at ẑ_q
         return None
     net = model.kinetic.net if isinstance(model.kinetic, CholeskyKinetic) else model.kinetic
     if not (_plain_mlp(net) and _plain_mlp(model.potential)):
@@ -490,8 +493,9 @@ def model_args(model: SeparableHNN) -> tuple[Any, ...]:
     """The leading arguments of ``_run`` and ``_grad`` for ``model`` (its tensors, detached)."""
     if fused_model(model) is None:
         raise ValueError(
-            f"no fused gradient for this model (kinetic {model.arch.kinetic!r}; fused: "
-            f"{', '.join(FUSED_KINETIC)})"
+            f"no fused gradient for this model (kinetic {model.arch.kinetic!r}, features "
+            f"{model.arch.features!r}; fused: kinetic {', '.join(FUSED_KINETIC)} with "
+            "features 'normalised')"
         )
 
     def linears(seq: nn.Sequential) -> tuple[list[Tensor], list[Tensor]]:

@@ -290,7 +290,13 @@ def train_hnn(
     q, p, qdot, force = train_t.tensors(dtype)
     val_tensors = val_t.tensors(dtype)
 
-    arch = HNNArchitecture(dof=dof, width=preset.width, depth=preset.depth, kinetic=preset.kinetic)
+    arch = HNNArchitecture(
+        dof=dof,
+        width=preset.width,
+        depth=preset.depth,
+        kinetic=preset.kinetic,
+        features=preset.features,
+    )
     model = _seeded_model(arch, seed, dtype)
     model.set_normalisation(q, p, qdot, force)
     if preset.normalize_targets:  # the loss's weights: targets q̇ and τ − ṗ

@@ -56,15 +56,17 @@ def train_and_report(
     data_info: dict[str, Any] | None = None,
     kinetic: str | None = None,
     flops: bool = True,
+    features: str | None = None,
 ) -> dict[str, Any]:
     """Train, write the checkpoint ``out`` and its accuracy report; return the report.
 
-    ``kinetic`` overrides the preset's kinetic-energy form (None: the preset's). ``flops``:
+    ``kinetic`` and ``features`` override the preset's kinetic-energy form and position
+    features (None: the preset's). ``flops``:
     count the steps' FLOPs for the throughput record (``train_hnn``)."""
     out = Path(out)
     result = train_hnn(
         traj,
-        get_preset("hnn", preset, kinetic=kinetic),
+        get_preset("hnn", preset, kinetic=kinetic, features=features),
         seed=seed,
         arm=arm,
         out=out,
@@ -137,6 +139,7 @@ def train_hnn_from_file(
     command: str | None,
     kinetic: str | None = None,
     flops: bool = True,
+    features: str | None = None,
 ) -> dict[str, Any]:
     """What the CLI runs: read the HDF5 dataset, resolve the arm, train and report."""
     data = Path(data)
@@ -176,6 +179,7 @@ def train_hnn_from_file(
         data_info={"path": str(data), "file_sha256": file_sha256(data)},
         kinetic=kinetic,
         flops=flops,
+        features=features,
     )
 
 

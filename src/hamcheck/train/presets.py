@@ -42,6 +42,7 @@ class HNNPreset:
     scale_floor: float = 0.1
     dtype: str = "float32"
     kinetic: str = "mlp"  # HNNArchitecture.kinetic: "mlp" (paper), "quadratic" or "mass"
+    features: str = "normalised"  # HNNArchitecture.features: "normalised" (paper) or "trig"
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

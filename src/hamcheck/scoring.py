@@ -397,9 +397,13 @@ def score(
     their source (``scales_from``) and definition (``scales_definition``). Without
     ``reference`` the MuJoCo rollout uses ``integrator``/``substeps``/``hold``, defaulting to
     ``traj.meta``, else rk4/1/linear. The values are the metrics catalog's ``"score"`` columns
-    (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included.
+    (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included. On an arm that is not
+    conservative, the arm's own force f_arm is computed by MuJoCo at every judged state
+    (:func:`hamcheck.data.arm_forces.with_arm_forces`; any f_arm the file carries is not
+    used) and enters the residuals and the power balance (``settings["f_arm"]`` says how).
     """
     from hamcheck.arms import load as load_arm
+    from hamcheck.data.arm_forces import with_arm_forces
     from hamcheck.oracles import PinocchioHamiltonian
 
     arm = load_arm(arm)
@@ -412,10 +416,11 @@ def score(
     # Judged by the oracle itself: one object, so its robust HamRes is computed once.
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
+    rs = rollout_settings(traj.meta, integrator, substeps, hold)
+    settings["f_arm"] = _f_arm_setting(arm)
     if reference is None:
         from hamcheck.oracles import MujocoOracle
 
-        rs = rollout_settings(traj.meta, integrator, substeps, hold)
         rollout = MujocoOracle(
             arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
         )
@@ -434,14 +439,24 @@ def score(
     def inputs_of(part: Trajectories, idx: np.ndarray) -> Any:
         from hamcheck.metrics.catalog import MetricInputs
 
+        judged = with_arm_forces(part, arm, integrator=rs["integrator"], substeps=rs["substeps"])
         return MetricInputs(
-            part, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
+            judged, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
             choice.scale_p, dict(ROBUST),
         )  # fmt: skip
 
     out, notes = _score_in_batches(traj, inputs_of, batch_size, progress)
     notes = [*scales["notes"], *notes, *_nan_notes(traj, out)]
     return ScoreResult(out, settings, list(dict.fromkeys(notes)))
+
+
+def _f_arm_setting(arm: Any) -> str:
+    """How the arm's own force f_arm enters the residuals, for the settings record."""
+    from hamcheck.arms.forces import DEFINITION
+
+    if arm.conservative:
+        return "0: a conservative arm (no damping, friction, limits, springs, contacts, servos)"
+    return f"computed at every judged state (q, qdot = M(q)^-1 p): {DEFINITION}"
 
 
 def _settings(arm: Any, traj: Trajectories, choice: Any, scales: dict[str, Any]) -> dict:

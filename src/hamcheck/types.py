@@ -51,6 +51,10 @@ class Trajectories:
     q, p: [N, T, d] positions and momenta p = M(q) q̇; tau: [N, T, d_tau] applied torques;
     dt: seconds between rows. ``qdot`` ([N, T, d]) is optional (simulated data carries it);
     ``meta`` holds provenance (policy, seed, arm, ...) and travels through save/load.
+    ``f_arm`` ([N, T, d], optional) is the generalized force the arm's own model exerts on
+    itself at each row (damping, friction, limits, its actuators:
+    :mod:`hamcheck.arms.forces`), so that ṗ = −∂H/∂q + τ + f_arm; None means 0 (a
+    conservative arm). :attr:`force` is the total τ + f_arm the residuals use.
     """
 
     q: np.ndarray
@@ -59,6 +63,7 @@ class Trajectories:
     dt: float
     qdot: np.ndarray | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+    f_arm: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         q = _as_float_array("q", self.q, 3)
@@ -78,6 +83,11 @@ class Trajectories:
             if qdot.shape != q.shape:
                 raise InputError(f"qdot has shape {qdot.shape} but q has shape {q.shape}")
             arrays["qdot"] = qdot
+        if self.f_arm is not None:
+            f_arm = _as_float_array("f_arm", self.f_arm, 3)
+            if f_arm.shape != q.shape:
+                raise InputError(f"f_arm has shape {f_arm.shape} but q has shape {q.shape}")
+            arrays["f_arm"] = f_arm
         for name, arr in arrays.items():
             _check_finite(name, arr)
             object.__setattr__(self, name, arr)
@@ -96,6 +106,11 @@ class Trajectories:
     def dof(self) -> int:
         return self.q.shape[2]
 
+    @property
+    def force(self) -> np.ndarray:
+        """The total generalized force τ + f_arm [N, T, d] (``tau`` itself when f_arm is None)."""
+        return self.tau if self.f_arm is None else self.tau + self.f_arm
+
     def window(self, length: int) -> Trajectories:
         """The first ``length`` steps of every trajectory."""
         if not 1 <= length <= self.length:
@@ -106,6 +121,7 @@ class Trajectories:
             p=self.p[:, :length],
             tau=self.tau[:, :length],
             qdot=None if self.qdot is None else self.qdot[:, :length],
+            f_arm=None if self.f_arm is None else self.f_arm[:, :length],
         )
 
     def select(self, index: Any) -> Trajectories:
@@ -118,6 +134,7 @@ class Trajectories:
             p=self.p[pick],
             tau=self.tau[pick],
             qdot=None if self.qdot is None else self.qdot[pick],
+            f_arm=None if self.f_arm is None else self.f_arm[pick],
         )
 
     def __repr__(self) -> str:

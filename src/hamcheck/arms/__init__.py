@@ -21,7 +21,8 @@ BUILTIN = ("2dof", "3dof", "2dof-vertical")
 
 
 class NonConservativeArmWarning(UserWarning):
-    """The arm has damping, friction, springs, limits or contacts: H is not its whole story."""
+    """The arm has damping, friction, springs, limits or contacts: H is not its whole story,
+    and its own generalized force f_arm (:mod:`hamcheck.arms.forces`) enters the residuals."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +59,14 @@ class Arm:
         return [
             mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt)
         ]
+
+    @property
+    def conservative(self) -> bool:
+        """No damping, friction, springs, limits, contacts or servos: f_arm ≡ 0
+        (:mod:`hamcheck.arms.forces`)."""
+        from hamcheck.arms.forces import is_conservative
+
+        return is_conservative(self.model)
 
     def __repr__(self) -> str:
         return f"Arm({self.name!r}, dof={self.dof})"
@@ -134,23 +143,13 @@ def _validate(m: Any, where: str) -> None:
     if bad:
         listed = ", ".join(f"{n} ({t.removeprefix('mjJNT_').lower()})" for n, t in bad)
         raise InputError(f"{where} has joints other than hinges/slides: {listed}")
-    issues = []
-    if (m.dof_damping != 0).any():
-        issues.append("joint damping")
-    if (m.dof_frictionloss != 0).any():
-        issues.append("friction loss")
-    if (m.jnt_stiffness != 0).any():
-        issues.append("joint springs")
-    if m.jnt_limited.any():
-        issues.append("joint limits")
-    if m.ngeom and ((m.geom_contype != 0) | (m.geom_conaffinity != 0)).any():
-        issues.append("contacts")
-    if m.nu and (m.actuator_biastype != 0).any():
-        issues.append("actuators with bias forces (position/velocity servos)")
+    from hamcheck.arms.forces import features
+
+    issues = features(m)
     if issues:
         warnings.warn(
-            f"{where} is not dissipation-free ({', '.join(issues)}): Hamilton's equations with "
-            "H = T + V will not describe it exactly",
+            f"{where} is not dissipation-free ({', '.join(issues)}): its own forces f_arm "
+            "enter the residuals (ṗ = −∂H/∂q + τ + f_arm, docs/metrics.md)",
             NonConservativeArmWarning,
             stacklevel=3,
         )

@@ -2,7 +2,8 @@
 
 The schema is documented in ``docs/data-format.md``. In short: root attributes ``format``,
 ``format_version``, ``hamcheck_version``, ``dt`` and ``meta_json``; float64 datasets ``q``,
-``p``, ``tau`` (and optional ``qdot``) shaped [N, T, d]; numpy arrays from ``meta`` under the
+``p``, ``tau`` (and optional ``qdot`` and ``f_arm``, the arm's own force; a file without
+``f_arm`` reads as f_arm = 0) shaped [N, T, d]; numpy arrays from ``meta`` under the
 group ``meta/`` (nested dicts as sub-groups), everything else of ``meta`` in ``meta_json``.
 
 Writing is atomic (:func:`hamcheck.files.atomic_path`: temporary file, fsync, rename); every
@@ -27,7 +28,7 @@ from hamcheck.types import Trajectories
 FORMAT = "hamcheck-trajectories"
 FORMAT_VERSION = 1
 STATE_ARRAYS = ("q", "p", "tau")
-OPTIONAL_ARRAYS = ("qdot",)
+OPTIONAL_ARRAYS = ("qdot", "f_arm")
 META_GROUP = "meta"
 META_JSON_ATTR = "meta_json"
 

@@ -86,7 +86,9 @@ def simulate(
     Initial q and q̇ are uniform in (−π/3, π/3) per joint; torques come from
     :func:`hamcheck.data.policies.sample_policy`; trajectories failing the Appendix B filters
     are redrawn until ``n`` are kept, at most ``max_draws`` in all (default 10·n + 1000).
-    Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``.
+    Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``. On an arm
+    that is not conservative, each row's ``f_arm`` (the arm's own force,
+    :mod:`hamcheck.arms.forces`) is recorded too.
 
     ``momenta``: "batched" (:func:`hamcheck.arms.mechanics.momentum_and_potential`) or
     "mujoco", MuJoCo one state at a time, which the two agree with to 1e-12 but not bit for
@@ -174,7 +176,11 @@ def simulate(
         "n_rejected": int(n_rejected),
         "hamcheck_version": __version__,
     }
-    return Trajectories(
+    if not arm.conservative:
+        from hamcheck.arms.forces import DEFINITION
+
+        meta["f_arm"] = DEFINITION
+    traj = Trajectories(
         q=np.concatenate(kept_q),
         p=np.concatenate(kept_p),
         tau=np.concatenate(kept_tau),
@@ -182,6 +188,11 @@ def simulate(
         qdot=np.concatenate(kept_v),
         meta=meta,
     )
+    if arm.conservative:
+        return traj
+    from hamcheck.data.arm_forces import with_arm_forces
+
+    return with_arm_forces(traj, arm, integrator=integrator, substeps=substeps, from_momenta=False)
 
 
 def _fmt(rejected: dict[str, int]) -> str:

@@ -23,14 +23,23 @@ def batch_metrics(
     The same numbers as ``hamcheck score --reference`` for the columns they share, with the
     MuJoCo reference ``ref`` and ``scales`` for both robust HamRes columns. ``hnn`` is the
     judged Hamiltonian: ``hamres``, ``hamres_robust`` and ``hamres_authors`` are NaN without
-    one; the oracle columns are under the Pinocchio Hamiltonian ``oracle``.
+    one; the oracle columns are under the Pinocchio Hamiltonian ``oracle``. On an arm that is
+    not conservative the arm's own force f_arm is computed by MuJoCo at the generated states
+    (``ref.meta``'s integrator and sub-steps) and enters the residuals.
     """
     from hamcheck.arms import load as load_arm
     from hamcheck.metrics import catalog
     from hamcheck.scoring import BATCH_SIZE, ROBUST, check_arm, check_reference
 
-    check_arm(pred, load_arm(arm))
+    arm = load_arm(arm)
+    check_arm(pred, arm)
     check_reference(pred, ref)
+    if not arm.conservative:  # the arm's own force at the generated states, as score does
+        from hamcheck.data.arm_forces import with_arm_forces
+        from hamcheck.scoring import rollout_settings
+
+        rs = rollout_settings(ref.meta)
+        pred = with_arm_forces(pred, arm, integrator=rs["integrator"], substeps=rs["substeps"])
     inputs = catalog.MetricInputs(pred, ref, oracle, hnn, scales["q"], scales["p"], dict(ROBUST))
     # As hamcheck score does, in batches; its warnings (degenerate references, a forced
     # trajectory's energy drift) are the NaNs the rows carry, not news for stderr.

@@ -23,7 +23,7 @@ def as_trajectories(obj: Any, name: str = "traj") -> Trajectories:
         raise InputError(
             f"{name} must be a hamcheck.Trajectories or have q, p, tau, dt; missing {missing}"
         )
-    return Trajectories(q=obj.q, p=obj.p, tau=obj.tau, dt=obj.dt)
+    return Trajectories(q=obj.q, p=obj.p, tau=obj.tau, dt=obj.dt, f_arm=getattr(obj, "f_arm", None))
 
 
 def as_states(obj: Any, name: str) -> tuple[np.ndarray, np.ndarray]:

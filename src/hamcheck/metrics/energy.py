@@ -1,8 +1,10 @@
 """Energy checks beyond the paper: the work-energy balance and the drift of H when unforced.
 
 Both need only ``hamiltonian.energy``. For the forced Hamilton equations
-dH/dt = ∂H/∂q·q̇ + ∂H/∂p·ṗ = q̇·τ: the power put in by the torques. A trajectory is
-*unforced* when every |τ| <= ``unforced_atol`` (default 0: exactly zero torques).
+dH/dt = ∂H/∂q·q̇ + ∂H/∂p·ṗ = q̇·τ: the power put in by the torques. With the arm's own forces
+(``Trajectories.f_arm``, port-Hamiltonian form) τ is the total ``traj.force`` = τ + f_arm and
+dH/dt = q̇·(τ + f_arm): damping and friction take power out. A trajectory is *unforced* when
+every |τ + f_arm| <= ``unforced_atol`` (default 0: exactly zero forces).
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ def _energy(traj, hamiltonian) -> np.ndarray:
 
 
 def unforced_mask(traj: Any, unforced_atol: float = 0.0) -> np.ndarray:
-    """[N] booleans: True where every torque of the trajectory is within ``unforced_atol``."""
+    """[N] booleans: True where every force of the trajectory (τ + f_arm) is within
+    ``unforced_atol``."""
     traj = as_trajectories(traj)
-    return np.all(np.abs(traj.tau) <= unforced_atol, axis=(1, 2))
+    return np.all(np.abs(traj.force) <= unforced_atol, axis=(1, 2))
 
 
 def _divide_or_nan(num: np.ndarray, den: np.ndarray, what: str) -> np.ndarray:
@@ -47,7 +50,8 @@ def _divide_or_nan(num: np.ndarray, den: np.ndarray, what: str) -> np.ndarray:
 def power_residual(traj: Any, hamiltonian: Any, *, unforced_atol: float = 0.0) -> np.ndarray:
     """Relative violation of the work-energy balance dH/dt = q̇·τ; shape [N]. Needs T >= 2.
 
-    With H_t = H(q_t, p_t), dH/dt and q̇ by numpy.gradient along time, and P_t = q̇_t·τ_t:
+    With H_t = H(q_t, p_t), dH/dt and q̇ by numpy.gradient along time, and P_t = q̇_t·τ_t
+    (τ the total ``traj.force``, the arm's own f_arm included):
       forced:   mean_t |dH/dt - P_t| / mean_t |P_t|                 (power in / power in)
       unforced: mean_t |dH/dt| · (T-1)dt / mean_t |H_t|             (energy / energy)
     Both are dimensionless. The unforced form is the total variation of H over the window
@@ -58,7 +62,7 @@ def power_residual(traj: Any, hamiltonian: Any, *, unforced_atol: float = 0.0) -
     require_derivable(traj)
     h = _energy(traj, hamiltonian)
     h_dot = time_derivative(h[..., None], traj.dt)[..., 0]
-    power = np.sum(time_derivative(traj.q, traj.dt) * traj.tau, axis=2)
+    power = np.sum(time_derivative(traj.q, traj.dt) * traj.force, axis=2)
     mismatch = np.mean(np.abs(h_dot - power), axis=1)
     unforced = unforced_mask(traj, unforced_atol)
     duration = (traj.length - 1) * traj.dt

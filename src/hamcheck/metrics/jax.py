@@ -218,6 +218,9 @@ def _arrays(traj: Any, need_tau: bool = True, need_derivative: bool = True):
         return q, p
     tau = jnp.asarray(traj.tau, q.dtype)
     check_block_shapes(q.shape, p.shape, tau.shape, need_derivative)
+    f_arm = getattr(traj, "f_arm", None)  # the arm's own force (port-Hamiltonian form)
+    if f_arm is not None:
+        tau = tau + jnp.asarray(f_arm, q.dtype)
     dt = float(traj.dt)
     if not (np.isfinite(dt) and dt > 0):
         raise InputError(f"dt must be a positive finite number of seconds, got {dt}")

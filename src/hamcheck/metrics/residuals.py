@@ -4,6 +4,10 @@ With the forced Hamilton equations q̇ = ∂H/∂p and ṗ = -∂H/∂q + τ, th
     r_q = ∂H/∂p - q̇,        r_p = ∂H/∂q - (τ - ṗ),
 where q̇ and ṗ are finite differences of the stored q and p (never a stored qdot): a generated
 trajectory is judged by its states alone.
+
+For an arm with forces of its own (damping, friction, limits, its actuators) the p-equation is
+port-Hamiltonian, ṗ = −∂H/∂q + τ + f_arm, and τ above is the total ``traj.force`` = τ + f_arm
+(``Trajectories.f_arm``; τ alone when it is None, as on a conservative arm).
 """
 
 from __future__ import annotations
@@ -51,7 +55,8 @@ def pseudo_huber(x: np.ndarray, delta: float) -> np.ndarray:
 
 
 def residuals(q, p, tau, dt, hamiltonian) -> tuple[np.ndarray, np.ndarray]:
-    """(r_q, r_p), each [N, T, d], of states q, p [N, T, d] under forces tau."""
+    """(r_q, r_p), each [N, T, d], of states q, p [N, T, d] under the generalized forces
+    tau [N, T, d] (the applied torques plus the arm's own f_arm, if any)."""
     dh_dq, dh_dp = check_grad_output(hamiltonian.grad(q, p), q.shape)
     r_q = dh_dp - time_derivative(q, dt)
     r_p = dh_dq - (tau - time_derivative(p, dt))
@@ -73,7 +78,7 @@ def hamres(traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = N
     traj = as_trajectories(traj)
     require_derivable(traj)
     normalised = normalised_hamres_form(scale_q, scale_p)
-    r_q, r_p = residuals(traj.q, traj.p, traj.tau, traj.dt, hamiltonian)
+    r_q, r_p = residuals(traj.q, traj.p, traj.force, traj.dt, hamiltonian)
     if not normalised:
         return np.mean(np.sum(r_q**2, axis=2) + np.sum(r_p**2, axis=2), axis=1)
     sq = per_dim_scale(scale_q, MIN_SCALE, traj.dof, "scale_q")
@@ -94,7 +99,7 @@ def hamres_robust(
     """Robust HamRes (Appendix C, eqs. 21-25); shape [N]. Needs T >= 2.
 
     1. q and p are Gaussian-smoothed along time (sigma ``smooth_sigma`` steps, mode "nearest",
-       truncate 4; 0 = none); τ is not smoothed.
+       truncate 4; 0 = none); τ (and f_arm) are not smoothed.
     2. r_q, r_p as in :func:`hamres`, with ∂H evaluated at the smoothed states and the time
        derivatives taken of the smoothed states.
     3. r̃_q = r_q / max(scale_q, floor) and r̃_p = r_p / max(scale_p, floor) per dimension;
@@ -110,6 +115,6 @@ def hamres_robust(
     sp = per_dim_scale(scale_p, floor, traj.dof, "scale_p")
     q = smooth(traj.q, smooth_sigma)
     p = smooth(traj.p, smooth_sigma)
-    r_q, r_p = residuals(q, p, traj.tau, traj.dt, hamiltonian)
+    r_q, r_p = residuals(q, p, traj.force, traj.dt, hamiltonian)
     e = pseudo_huber(r_q / sq, delta).mean(axis=2) + pseudo_huber(r_p / sp, delta).mean(axis=2)
     return np.median(e, axis=1)

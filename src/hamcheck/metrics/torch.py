@@ -215,6 +215,10 @@ def _tensors(traj: Any, need_tau: bool = True, need_derivative: bool = True):
     tau = traj.tau if isinstance(traj.tau, torch.Tensor) else torch.as_tensor(np.asarray(traj.tau))
     tau = tau.to(q)
     check_block_shapes(q.shape, p.shape, tau.shape, need_derivative)
+    f_arm = getattr(traj, "f_arm", None)  # the arm's own force (port-Hamiltonian form)
+    if f_arm is not None:
+        f_arm = f_arm if isinstance(f_arm, torch.Tensor) else torch.as_tensor(np.asarray(f_arm))
+        tau = tau + f_arm.to(q)
     dt = float(traj.dt)
     if not (np.isfinite(dt) and dt > 0):
         raise InputError(f"dt must be a positive finite number of seconds, got {dt}")

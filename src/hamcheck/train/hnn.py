@@ -65,7 +65,8 @@ LOSS_SCALE_DEFINITION = (
 
 @dataclass
 class StateTargets:
-    """Training pairs: states (q, p) [n, d], targets q̇ and F = τ − ṗ [n, d], and τ [n, d]."""
+    """Training pairs: states (q, p) [n, d], targets q̇ and F = τ − ṗ [n, d], and τ [n, d]
+    (τ the total generalized force: the arm's own f_arm included when the data carry it)."""
 
     q: np.ndarray
     p: np.ndarray
@@ -89,7 +90,9 @@ def central_difference_targets(traj: Any, stride: int = 1) -> StateTargets:
             f"tau has {traj.tau.shape[2]} components but q has {traj.dof}: the HNN needs "
             "generalized joint forces, one per coordinate"
         )
-    q, p, tau, dt = traj.q, traj.p, traj.tau, traj.dt
+    # τ + f_arm on an arm with forces of its own (port-Hamiltonian: ṗ = −∂H/∂q + τ + f_arm)
+    tau = traj.tau if getattr(traj, "f_arm", None) is None else traj.tau + traj.f_arm
+    q, p, dt = traj.q, traj.p, traj.dt
     qdot = (q[:, 2:] - q[:, :-2]) / (2 * dt)
     pdot = (p[:, 2:] - p[:, :-2]) / (2 * dt)
     idx = slice(None, None, max(1, int(stride)))

@@ -1,0 +1,58 @@
+"""Real third-party arms end to end: dm_control's acrobot and Kinova JACO arm.
+
+The models are read from the installed dm_control package (a test dependency, extra ``dev``);
+nothing of theirs is copied here. Without dm_control every test skips, saying so.
+"""
+
+from __future__ import annotations
+
+import warnings
+from importlib import resources
+
+import numpy as np
+import pytest
+
+dm_control = pytest.importorskip("dm_control", reason="dm_control is not installed (extra dev)")
+
+ACROBOT = "suite/acrobot.xml"
+JACO = "third_party/kinova/jaco_arm.xml"
+#: (robust HamRes(oracle), power residual) that MuJoCo's own data must score at most.
+FLOORS = {ACROBOT: (1e-7, 1e-3), JACO: (1e-4, 1e-2)}
+
+
+def model_path(relative: str) -> str:
+    path = resources.files("dm_control") / relative
+    if not path.is_file():
+        pytest.skip(f"this dm_control has no {relative}")
+    return str(path)
+
+
+def simulated(relative: str, n: int = 4, length: int = 120):
+    from hamcheck.arms import load
+    from hamcheck.data import simulate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        arm = load(model_path(relative))
+        return arm, simulate(arm, "gp", n=n, length=length, seed=0)
+
+
+#: The JACO keeps about 1 in 15 draws under the default filters: its simulation takes seconds.
+ARMS = [ACROBOT, pytest.param(JACO, marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("relative", ARMS, ids=["acrobot", "jaco"])
+def test_mujoco_data_score_at_the_floor(relative):
+    from hamcheck.metrics import residual_scales
+    from hamcheck.scoring import score
+
+    arm, traj = simulated(relative)
+    assert not arm.conservative and traj.f_arm is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scales = residual_scales(traj)
+        result = score(traj, arm, scale_q=scales["q"], scale_p=scales["p"])
+    robust_max, power_max = FLOORS[relative]
+    assert np.median(result.values["hamres_oracle_robust"]) <= robust_max
+    assert np.median(result.values["power_residual"]) <= power_max
+    assert np.median(result.values["rmse_q"]) == 0.0  # the reference is the data itself

@@ -84,34 +84,46 @@ def _indices(mask: np.ndarray) -> str:
     return ", ".join(map(str, rows[:10])) + (" ..." if rows.size > 10 else "")
 
 
-def read_trajectories(path: str | os.PathLike, arm: Any) -> Trajectories:
+def read_trajectories(path: str | os.PathLike, arm: Any = None) -> Trajectories:
     """Read trajectories from an HDF5 dataset (our schema) or an ``.npz`` archive.
 
     The format is told by content, not by suffix. An ``.npz`` holds ``q`` [N, T, d], ``tau``
     [N, T, d], ``dt`` (a scalar, seconds) and ``p`` [N, T, d] or, instead, ``qdot``, which is
     converted to p = M(q) q̇ with the Pinocchio oracle of ``arm`` (the one the trajectories
-    belong to; their dof is checked against it first). Errors name the file.
+    belong to; their dof is checked against it first). ``arm`` None: the arm an HDF5 dataset
+    records (:func:`read_with_arm`). Errors name the file.
     """
+    return read_with_arm(path, arm)[0]
+
+
+def read_with_arm(path: str | os.PathLike, arm: Any = None) -> tuple[Trajectories, Any]:
+    """(trajectories, their arm): ``arm`` checked against the arm the file records by hash,
+    or, when None, that recorded arm itself (an ``.npz`` records none: then pass one)."""
     import h5py
 
     from hamcheck.arms import load as load_arm
+    from hamcheck.arms.record import resolve
 
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
     if path.is_dir():
         raise InputError(f"{path}: is a directory, not a trajectory file")
-    arm = load_arm(arm)
     if h5py.is_hdf5(path):
         from hamcheck.data import load
 
         traj = load(path)
+        # a given arm is checked below (its dof first, then the record's hash)
+        arm = resolve(traj.meta, None, str(path)) if arm is None else load_arm(arm)
     elif zipfile.is_zipfile(path):
+        if arm is None:
+            raise InputError(f"{path}: an .npz archive records no arm: pass --arm")
+        arm = load_arm(arm)
         traj = _read_npz(path, arm)
     else:
         raise InputError(f"{path}: neither an HDF5 dataset nor an .npz archive")
     check_arm(traj, arm, str(path))
-    return traj
+    return traj, arm
 
 
 def _read_npz(path: Path, arm: Any) -> Trajectories:
@@ -157,7 +169,8 @@ def _read_npz(path: Path, arm: Any) -> Trajectories:
 
 
 def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None:
-    """The trajectories must belong to ``arm``: dof, torque count, and the meta's arm if any."""
+    """The trajectories must belong to ``arm``: dof, torque count, and the arm their meta
+    records, if any, by hash (:func:`hamcheck.arms.record.check`)."""
     if traj.dof != arm.dof:
         raise InputError(
             f"{where}: trajectories have {traj.dof} dof but arm {arm.name!r} has {arm.dof}"
@@ -169,15 +182,9 @@ def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None
         )
     if traj.length < 2:
         raise InputError(f"{where}: trajectories need at least 2 steps to be scored")
-    meta_arm = traj.meta.get("arm")
-    if isinstance(meta_arm, str) and meta_arm != arm.name:
-        raise InputError(f"{where}: the file says arm {meta_arm!r}, not {arm.name!r}")
-    sha = traj.meta.get("arm_sha256")
-    if isinstance(sha, str) and sha != arm.sha256:
-        raise InputError(
-            f"{where}: simulated with a different {arm.name!r} model (MJCF sha256 {sha[:12]}..., "
-            f"this arm {arm.sha256[:12]}...)"
-        )
+    from hamcheck.arms.record import check
+
+    check(traj.meta, arm, where)  # the arm the file records, by hash
 
 
 def check_reference(traj: Trajectories, ref: Trajectories, where: str = "reference") -> None:
@@ -535,16 +542,14 @@ def _nan_notes(traj: Trajectories, out: dict[str, np.ndarray]) -> list[str]:
 
 def score_files(
     path: str | os.PathLike,
-    arm: Any,
+    arm: Any = None,
     *,
     reference: str | os.PathLike | None = None,
     **options: Any,
 ) -> ScoreResult:
-    """:func:`score` on files: trajectories (and a reference) read by :func:`read_trajectories`."""
-    from hamcheck.arms import load as load_arm
-
-    arm = load_arm(arm)
-    traj = read_trajectories(path, arm)
+    """:func:`score` on files: trajectories (and a reference) read by :func:`read_trajectories`;
+    ``arm`` None: the arm the trajectory file records."""
+    traj, arm = read_with_arm(path, arm)
     ref = None
     if reference is not None:
         ref = read_trajectories(reference, arm)

@@ -37,6 +37,9 @@ class Arm:
     name: str
     xml_path: Path | None
     xml: str = field(repr=False)
+    #: MuJoCo's binary model (MJB) when the arm was rebuilt from a dataset's record
+    #: (:mod:`hamcheck.arms.record`); then it, not ``xml``, is compiled.
+    mjb: bytes | None = field(default=None, repr=False)
 
     @property
     def sha256(self) -> str:
@@ -45,6 +48,10 @@ class Arm:
     @cached_property
     def model(self) -> Any:
         """The compiled ``mujoco.MjModel`` (shared: copy before changing options)."""
+        if self.mjb is not None:
+            from hamcheck.arms.record import compile_mjb
+
+            return compile_mjb(self.mjb)
         return _compile(self.xml, self.xml_path)
 
     @property

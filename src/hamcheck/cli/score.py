@@ -75,7 +75,8 @@ def _table(result) -> list[str]:
 @click.option(
     "--arm",
     required=True,
-    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical) or an MJCF path.",
+    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical) or an MJCF path, "
+    "checked by hash against the arm an HDF5 dataset records.",
 )
 @click.option(
     "--reference",

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.arms import Arm, load, mechanics
+from hamcheck.arms.record import record
 from hamcheck.data.filters import REASONS, Filters, default_filters, rejections
 from hamcheck.data.policies import sample_policy
 from hamcheck.data.rollout import rollout
@@ -157,9 +158,7 @@ def simulate(
     from hamcheck import __version__
 
     meta = {
-        "arm": arm.name,
-        "arm_xml": arm.xml,
-        "arm_sha256": arm.sha256,
+        **record(arm),  # the compiled arm (MJB) and its hashes: hamcheck.arms.record
         "policy": policy,
         "params": _concat(kept_params),
         "seed": int(seed),

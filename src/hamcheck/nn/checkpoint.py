@@ -128,11 +128,26 @@ def load_checkpoint(
 
 
 def check_arm(ckpt: Checkpoint, arm: Any) -> None:
-    """Refuse a checkpoint trained on another arm (another name or another MJCF)."""
+    """Refuse a checkpoint trained on another arm: by the compiled model's sha256 when the
+    checkpoint records it (same MuJoCo version), else by name and MJCF sha256."""
     saved = ckpt.arm
     name = arm if isinstance(arm, str) else getattr(arm, "name", None)
     sha = None if isinstance(arm, str) else getattr(arm, "sha256", None)
     where = ckpt.path or "checkpoint"
+    if saved.get("model_sha256") and getattr(arm, "model", None) is not None:
+        import mujoco
+
+        from hamcheck.arms.record import model_sha256
+
+        if saved.get("mujoco_version") == mujoco.__version__:  # the compiled model decides
+            mine = model_sha256(arm.model)
+            if mine != saved["model_sha256"]:
+                given = getattr(arm, "xml_path", None) or name
+                raise InputError(
+                    f"{where} was trained on arm {saved.get('name')!r} (sha256 "
+                    f"{saved['model_sha256'][:12]}), not on {given} (sha256 {mine[:12]})"
+                )
+            return
     if name is not None and saved.get("name") != name:
         raise InputError(f"{where} was trained on arm {saved.get('name')!r}, not {name!r}")
     if sha is not None and saved.get("sha256") not in (None, sha):

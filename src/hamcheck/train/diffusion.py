@@ -552,11 +552,11 @@ def train_diffusion_from_file(
     from hamcheck.train.diffusion_presets import diffusion_preset
 
     traj = load(data)
-    arm = kwargs.pop("arm", None) or traj.meta.get("arm")
-    if isinstance(arm, str):
-        from hamcheck.arms import load as load_arm
+    arm = kwargs.pop("arm", None)
+    if arm is None or isinstance(arm, str):  # the recorded arm, or --arm checked by hash
+        from hamcheck.arms.record import resolve
 
-        arm = load_arm(arm)
+        arm = resolve(traj.meta, arm, str(data))
     dof = getattr(arm, "dof", None)
     if dof is not None and dof != traj.dof:
         raise InputError(

@@ -180,7 +180,15 @@ def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
         return {"name": None, "sha256": None, "dof": dof}
     if isinstance(arm, str):
         return {"name": arm, "sha256": None, "dof": dof}
-    return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
+    info = {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
+    if getattr(arm, "model", None) is not None:  # the compiled model's hash (arms.record)
+        import mujoco
+
+        from hamcheck.arms.record import model_sha256
+
+        info["model_sha256"] = model_sha256(arm.model)
+        info["mujoco_version"] = mujoco.__version__
+    return info
 
 
 def _seeded_model(arch: HNNArchitecture, seed: int, dtype: torch.dtype) -> SeparableHNN:

@@ -146,20 +146,12 @@ def train_hnn_from_file(
         from hamcheck.data import load as load_data
     except ImportError as exc:
         raise InputError(f"cannot read {data}: hamcheck.data is not available ({exc})") from None
-    from hamcheck.arms import load as load_arm
+    from hamcheck.arms.record import resolve
 
     traj = load_data(data)
-    meta_arm = traj.meta.get("arm")
-    if isinstance(meta_arm, dict):
-        meta_arm = meta_arm.get("name")
-    name = arm_name or meta_arm
-    if not name:
-        raise InputError(f"{data} does not say which arm it was simulated on: pass --arm")
-    if arm_name and meta_arm and arm_name != meta_arm:
-        raise InputError(f"{data} was simulated on arm {meta_arm!r}, not {arm_name!r}")
-    arm = load_arm(name)
+    arm = resolve(traj.meta, arm_name, str(data))  # the recorded arm, or --arm checked by hash
     if arm.dof != traj.dof:
-        raise InputError(f"{data} has {traj.dof}-dof states but arm {name!r} has {arm.dof} dof")
+        raise InputError(f"{data} has {traj.dof}-dof states but arm {arm.name!r} has {arm.dof} dof")
     reference, note = pinocchio_reference(arm) if use_oracle else (None, "disabled (--no-oracle)")
     return train_and_report(
         traj,

@@ -56,3 +56,41 @@ def test_mujoco_data_score_at_the_floor(relative):
     assert np.median(result.values["hamres_oracle_robust"]) <= robust_max
     assert np.median(result.values["power_residual"]) <= power_max
     assert np.median(result.values["rmse_q"]) == 0.0  # the reference is the data itself
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("relative", [ACROBOT, JACO], ids=["acrobot", "jaco"])
+def test_simulate_score_train_eval_end_to_end(relative, tmp_path, capsys):
+    """The commands a new user runs on an arm of their own, from the MJCF path alone."""
+    import json
+
+    from conftest import run_main
+
+    pytest.importorskip("torch")
+    path = model_path(relative)
+    data, hnn, run = tmp_path / "d.h5", tmp_path / "hnn.pt", tmp_path / "run"
+    code, out, err = run_main(
+        capsys, "simulate", "--arm", path, "--policy", "gp", "--n", "6", "--length", "150",
+        "--out", data, "--quiet",
+    )  # fmt: skip
+    assert code == 0, err
+    code, out, err = run_main(capsys, "score", data, "--arm", path, "--json", "--quiet")
+    assert code == 0, err
+    summary = json.loads(out)["summary"]
+    robust_max, power_max = FLOORS[relative]
+    assert summary["hamres_oracle_robust"]["median"] <= robust_max
+    assert summary["power_residual"]["median"] <= power_max
+    assert json.loads(out)["settings"]["scales_from"].startswith("the scored trajectories")
+    code, out, err = run_main(
+        capsys, "train", "hnn", "--data", data, "--out", hnn, "--preset", "tiny", "--no-progress",
+    )  # fmt: skip
+    assert code == 0, err  # no --arm: the dataset's recorded arm
+    code, out, err = run_main(
+        capsys, "eval", "--generator", "hnn-rollout", "--guidance", "none", "--arm", path,
+        "--checkpoint", hnn, "--hnn", hnn, "--policies", "gp", "--lengths", "40", "--n", "2",
+        "--baselines", "hold,constant-velocity", "--out", run, "--quiet",
+    )  # fmt: skip
+    assert code == 0, err
+    rows = (run / "metrics.csv").read_text().splitlines()
+    methods = {line.split(",")[0] for line in rows[1:]}
+    assert {"hnn-rollout+none", "hold", "constant-velocity"} <= methods, methods

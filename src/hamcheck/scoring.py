@@ -69,6 +69,8 @@ SCALE_REFERENCE_SEED = 20240517
 SCALE_REFERENCE_N = 32
 SCALE_REFERENCE_LENGTH = 1000
 ARM_SCALES_FROM = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
+#: Where a user arm's scales come from without an HNN or given scales.
+DATA_SCALES_FROM = "the scored trajectories (a user arm has no reference scales)"
 #: The arm reference scales' floor, as a fraction of each block's largest std.
 ARM_SCALE_FLOOR = 1e-3
 #: What the robust-HamRes scales σ_q, σ_p are (std of q̇ and of ṗ, floored).
@@ -333,17 +335,24 @@ def _scales(values: Any, dof: int, name: str) -> np.ndarray:
 
 
 def robust_scales(
-    arm: Any, choice: HamiltonianChoice | None = None, scale_q: Any = None, scale_p: Any = None
+    arm: Any,
+    choice: HamiltonianChoice | None = None,
+    scale_q: Any = None,
+    scale_p: Any = None,
+    data: Trajectories | None = None,
 ) -> dict[str, Any]:
     """The robust-HamRes scales of a scoring run and where they come from.
 
     Per block, in order: the caller's (``scale_q``/``scale_p``: one number or one per
     dimension, >= 0; the metric's ``floor`` applies on top), else the HNN checkpoint's
-    training statistics (``choice.scale_q``, ``choice.scale_p``), else the arm's reference
-    scales (:func:`arm_oracle_scales`). Returns ``{"q": [d], "p": [d], "from": str,
-    "definition": str, "notes": [str]}``; ``from`` names each block's source when they
-    differ.
+    training statistics (``choice.scale_q``, ``choice.scale_p``), else, for a shipped arm,
+    the arm's reference scales (:func:`arm_oracle_scales`), and for a user arm the scored
+    ``data``'s own (:func:`residual_scales`: no simulation that the arm's filters could
+    refuse). Returns ``{"q": [d], "p": [d], "from": str, "definition": str, "notes":
+    [str]}``; ``from`` names each block's source when they differ.
     """
+    from hamcheck.arms import is_shipped
+
     dof = arm.dof
     given = {"q": scale_q, "p": scale_p}
     own = {"q": None, "p": None} if choice is None else {"q": choice.scale_q, "p": choice.scale_p}
@@ -355,6 +364,10 @@ def robust_scales(
             out[key], sources[key] = _scales(given[key], dof, f"scale_{key}"), "given"
         elif own[key] is not None:
             out[key], sources[key] = _scales(own[key], dof, f"sigma_{key}"), "checkpoint"
+        elif data is not None and not is_shipped(arm):
+            if arm_scales is None:
+                arm_scales = residual_scales(data)
+            out[key], sources[key] = np.asarray(arm_scales[key], dtype=np.float64), DATA_SCALES_FROM
         else:
             if arm_scales is None:
                 arm_scales = arm_oracle_scales(arm)  # the same as hamcheck eval's without an HNN
@@ -368,6 +381,8 @@ def robust_scales(
         "given": "given by the caller",
         "checkpoint": f"{SCALES_DEFINITION} (HNN training states, floor_fraction {floor})",
         ARM_SCALES_FROM: f"{SCALES_DEFINITION} (arm reference, floor_fraction {ARM_SCALE_FLOOR:g})",
+        DATA_SCALES_FROM: f"{SCALES_DEFINITION} (the scored trajectories, floor_fraction "
+        f"{ARM_SCALE_FLOOR:g})",
     }
     out["definition"] = "; ".join(dict.fromkeys(defined[sources[k]] for k in ("q", "p")))
     out["notes"] = []
@@ -418,7 +433,7 @@ def score(
         raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
     check_arm(traj, arm)
     choice = resolve_hamiltonian(hamiltonian, arm)
-    scales = robust_scales(arm, choice, scale_q, scale_p)
+    scales = robust_scales(arm, choice, scale_q, scale_p, data=traj)
     choice.scale_q, choice.scale_p = scales["q"], scales["p"]
     # Judged by the oracle itself: one object, so its robust HamRes is computed once.
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)

@@ -79,6 +79,14 @@ class Arm:
         return f"Arm({self.name!r}, dof={self.dof})"
 
 
+def is_shipped(arm: Any) -> bool:
+    """Whether ``arm`` is one of the shipped arms, unchanged (its name and its MJCF text)."""
+    name = getattr(arm, "name", None)
+    if name not in BUILTIN:
+        return False
+    return getattr(arm, "sha256", None) == load(name).sha256
+
+
 def available() -> tuple[str, ...]:
     """Names of the shipped arms."""
     return BUILTIN

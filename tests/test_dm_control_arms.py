@@ -37,11 +37,7 @@ def simulated(relative: str, n: int = 4, length: int = 120):
         return arm, simulate(arm, "gp", n=n, length=length, seed=0)
 
 
-#: The JACO keeps about 1 in 15 draws under the default filters: its simulation takes seconds.
-ARMS = [ACROBOT, pytest.param(JACO, marks=pytest.mark.slow)]
-
-
-@pytest.mark.parametrize("relative", ARMS, ids=["acrobot", "jaco"])
+@pytest.mark.parametrize("relative", [ACROBOT, JACO], ids=["acrobot", "jaco"])
 def test_mujoco_data_score_at_the_floor(relative):
     from hamcheck.metrics import residual_scales
     from hamcheck.scoring import score

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
+from typing import Any
 
 import click
 
@@ -69,6 +71,34 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: bad input becomes one line on stderr and exit code 2."""
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
+    with warnings.catch_warnings():  # restores the default printer when the command ends
+        if not debug:
+            warnings.showwarning = _warning_line(warnings.showwarning)
+        _run(args, debug)
+
+
+def _warning_line(default: Any) -> Any:
+    """A printer that gives hamcheck's own warnings about an arm one ``hamcheck: warning:``
+    line each, once per command (not Python's two lines with a source line); every other
+    warning is printed as Python would."""
+    seen: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        # imported on a warning only: start-up stays light
+        from hamcheck.arms import NonConservativeArmWarning
+
+        if not issubclass(category, NonConservativeArmWarning):
+            return default(message, category, filename, lineno, file, line)
+        text = f"hamcheck: warning: {message}"
+        if text not in seen:
+            seen.add(text)
+            click.echo(text, err=True)
+        return None
+
+    return show
+
+
+def _run(args: list[str], debug: bool) -> None:
     try:
         cli.main(args=args, prog_name="hamcheck", standalone_mode=False)
     except click.exceptions.Abort as exc:  # click turns Ctrl-C into Abort, from the original

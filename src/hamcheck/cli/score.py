@@ -191,8 +191,14 @@ def score(
             hold=hold,
             progress=not quiet,
         )
+    from hamcheck.arms import NonConservativeArmWarning
+
     for w in caught:  # loading-time warnings (e.g. a non-conservative user arm): one line each
-        click.echo(f"hamcheck: warning: {w.category.__name__}: {w.message}", err=True)
+        # the arm's warning as every command prints it (cli.main); others with their class
+        kind = (
+            "" if issubclass(w.category, NonConservativeArmWarning) else f"{w.category.__name__}: "
+        )
+        click.echo(f"hamcheck: warning: {kind}{w.message}", err=True)
     if out is not None:
         result.write_csv(out)
         result.settings["out"] = out

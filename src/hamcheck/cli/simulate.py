@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import replace
 
 import click
+
+#: A filter threshold: a positive number (inf turns the filter off).
+_POSITIVE = click.FloatRange(min=0, min_open=True)
 
 
 @click.command()
@@ -57,27 +62,69 @@ import click
     help="gzip the arrays: 0.75x the size, at the cost of a write several times slower "
     "(docs/benchmarks.md).",
 )
+@click.option(
+    "--init-range",
+    type=click.FloatRange(min=0, min_open=True),
+    default=math.pi / 3,
+    show_default="π/3",
+    help="Initial q and q̇ uniform in (−r, r) per joint; a limited joint's q inside its range "
+    "(a window of half-width min(r, half its range) at its middle).",
+)
+@click.option(
+    "--max-qvel", type=_POSITIVE, default=None, help="Filter: reject |q̇| above this (rad/s) [10]."
+)
+@click.option(
+    "--max-qacc",
+    type=_POSITIVE,
+    default=None,
+    help="Filter: reject |q̈| above this (rad/s², differences of q̇) [100].",
+)
+@click.option(
+    "--max-energy", type=_POSITIVE, default=None, help="Filter: reject T + V above this (J) [500]."
+)
+@click.option(
+    "--max-energy-growth",
+    type=_POSITIVE,
+    default=None,
+    help="Filter: reject E_t > this x E_0 where E_0 > 0 [5].",
+)
+@click.option(
+    "--max-draws",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Trajectories drawn at most before giving up [10·n + 1000].",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
     arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, momenta, out,
-    overwrite, compress, quiet,
+    overwrite, compress, init_range, max_qvel, max_qacc, max_energy, max_energy_growth,
+    max_draws, quiet,
 ):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
     from hamcheck.arms import load as load_arm
     from hamcheck.data import save
     from hamcheck.data import simulate as run_simulation
+    from hamcheck.data.filters import default_filters
     from hamcheck.data.policies import check_policy
     from hamcheck.outfile import check_out_file
 
     arm_obj = load_arm(arm)
+    given = {
+        "max_qvel": max_qvel, "max_qacc": max_qacc, "max_energy": max_energy,
+        "max_energy_growth": max_energy_growth,
+    }  # fmt: skip
+    filters = replace(
+        default_filters(arm_obj.name), **{k: v for k, v in given.items() if v is not None}
+    )
     check_policy(policy)
     out = out or f"{arm_obj.name}-{policy}-n{n}-T{length}-s{seed}.h5"
     check_out_file(out, overwrite=overwrite)  # before the simulation, not after it
     start = time.perf_counter()
     traj = run_simulation(
         arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,
-        hold=hold, nthread=threads, progress=not quiet, momenta=momenta,
+        hold=hold, nthread=threads, progress=not quiet, momenta=momenta, filters=filters,
+        max_draws=max_draws, init_range=init_range,
     )  # fmt: skip
     elapsed = time.perf_counter() - start
     written = time.perf_counter()

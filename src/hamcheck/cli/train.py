@@ -20,6 +20,10 @@ def train() -> None:
     """Train a model on a simulated dataset."""
 
 
+#: Below this vector-field R² on the held-out states, ``train hnn`` ends with a warning.
+LOW_R2 = 0.5
+
+
 @train.command("hnn")
 @click.option("--data", required=True, type=click.Path(dir_okay=False), help="Training HDF5.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="Checkpoint path.")
@@ -73,6 +77,14 @@ def hnn(
     history = load_checkpoint(out, kind="hnn").config["training"].get("history", [])
     if draw_epoch_curve(history, curve_path(out), f"hnn training, {data}"):
         click.echo(f"wrote {curve_path(out)}: the training curve")
+    r2 = report["vector_field_r2"]["mean"]
+    if r2 is not None and not r2 >= LOW_R2:
+        click.echo(
+            f"hamcheck: warning: vector-field R² {r2:.4g} on the held-out states is below "
+            f"{LOW_R2:g}: this HNN does not describe the data; train longer (--epochs, or a "
+            "larger --preset such as cpu) or on more trajectories",
+            err=True,
+        )
 
 
 @train.command("hnn-scales")

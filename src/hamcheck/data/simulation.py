@@ -81,10 +81,13 @@ def simulate(
     nthread: int | None = None,
     progress: bool = False,
     momenta: str = "batched",
+    init_range: float = INIT_RANGE,
 ) -> Trajectories:
     """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
 
-    Initial q and q̇ are uniform in (−π/3, π/3) per joint; torques come from
+    Initial q and q̇ are uniform in (−r, r) per joint, r = ``init_range`` (default π/3),
+    except that a limited joint's q is drawn inside its range (:func:`initial_angle_ranges`);
+    torques come from
     :func:`hamcheck.data.policies.sample_policy`; trajectories failing the Appendix B filters
     are redrawn until ``n`` are kept, at most ``max_draws`` in all (default 10·n + 1000).
     Rejections per reason are in ``meta["rejected"]``. Reproducible from ``seed``. On an arm
@@ -101,8 +104,14 @@ def simulate(
     arm = load(arm)
     if n < 1 or length < 2:
         raise InputError(f"need n >= 1 and length >= 2, got n={n}, length={length}")
+    if not (math.isfinite(init_range) and init_range > 0):
+        raise InputError(f"init_range must be a positive number, got {init_range}")
+    if max_draws is not None and int(max_draws) < 1:
+        raise InputError(f"max_draws must be >= 1, got {max_draws}")
     filters = filters or default_filters(arm.name)
     max_draws = max_draws or 10 * n + 1000
+    centre, half = initial_angle_ranges(arm.model, init_range)
+    limited = (half != init_range) | (centre != 0)  # joints whose q0 is mapped into a range
     seeds = np.random.SeedSequence(seed)
     dof = arm.dof
 
@@ -115,15 +124,19 @@ def simulate(
             if drawn >= max_draws:
                 raise InputError(
                     f"kept only {n_kept} of {n} trajectories after {drawn} draws "
-                    f"(rejected: {_fmt(rejected)}); relax the filters or raise max_draws"
+                    f"(rejected: {_fmt(rejected)}); relax the filters (hamcheck simulate "
+                    "--max-qvel, --max-qacc, --max-energy, --max-energy-growth; Filters in "
+                    "Python), start gentler (--init-range) or allow more draws (--max-draws)"
                 )
             # First round: exactly n. Later rounds: what the observed keep rate needs, +10%.
             rate, margin = (n_kept / drawn, 1.1) if drawn else (1.0, 1.0)
             want = math.ceil((n - n_kept) / max(rate, 0.05) * margin)
             batch = int(min(ROUND_SIZE, max_draws - drawn, max(want, MIN_ROUND)))
             rng = np.random.default_rng(seeds.spawn(1)[0])
-            q0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))
-            qdot0 = rng.uniform(-INIT_RANGE, INIT_RANGE, size=(batch, dof))
+            q0 = rng.uniform(-init_range, init_range, size=(batch, dof))
+            if limited.any():  # the same draws, mapped into each limited joint's range
+                q0[:, limited] = centre[limited] + q0[:, limited] * (half[limited] / init_range)
+            qdot0 = rng.uniform(-init_range, init_range, size=(batch, dof))
             tau, params = sample_policy(policy, dof, batch, length, dt, rng, arm_name=arm.name)
             qpos, qvel = rollout(
                 arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
@@ -166,7 +179,9 @@ def simulate(
         "substeps": int(substeps),
         "torque_hold": hold,
         "momenta": momenta,
-        "init_range": INIT_RANGE,
+        "init_range": float(init_range),
+        "init_q_centre": centre,
+        "init_q_halfwidth": half,
         "filters": {
             k: (list(v) if isinstance(v, tuple) else v) for k, v in filters.as_dict().items()
         },
@@ -192,6 +207,25 @@ def simulate(
     from hamcheck.data.arm_forces import with_arm_forces
 
     return with_arm_forces(traj, arm, integrator=integrator, substeps=substeps, from_momenta=False)
+
+
+def initial_angle_ranges(
+    model: Any, init_range: float = INIT_RANGE
+) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, half-width) [nv] of each joint's initial q: (0, ``init_range``) for a joint
+    without limits; for a limited joint with range (lo, hi), the window of half-width
+    min(init_range, (hi − lo)/2) at the middle of its range, so that every draw starts inside
+    the range (a joint started beyond its limit is thrown back by the limit's force)."""
+    centre = np.zeros(model.nv)
+    half = np.full(model.nv, float(init_range))
+    for j in range(model.njnt):
+        if not model.jnt_limited[j]:
+            continue
+        lo, hi = (float(x) for x in model.jnt_range[j])
+        dof = int(model.jnt_dofadr[j])
+        centre[dof] = 0.5 * (lo + hi)
+        half[dof] = min(float(init_range), 0.5 * (hi - lo))
+    return centre, half
 
 
 def _fmt(rejected: dict[str, int]) -> str:

@@ -108,3 +108,31 @@ def test_train_hnn_warns_when_its_r2_is_low(limited_arm, tmp_path, capsys):
     warned = [line for line in err.splitlines() if "is below 0.5" in line]
     assert (len(warned) == 1) == (r2 < 0.5), (r2, err)
     assert r2 >= 0.5 or warned[0].startswith("hamcheck: warning: vector-field R²")
+
+
+def test_eval_scales_of_a_user_arm_come_from_its_test_data_or_the_options(
+    limited_arm, tmp_path, capsys
+):
+    import json
+
+    base = ["eval", "--generator", "hold", "--guidance", "none", "--arm", limited_arm,
+            "--policies", "gp", "--lengths", "30", "--n", "2", "--baselines", "none",
+            "--quiet"]  # fmt: skip
+    code, _, err = run_main(capsys, *base, "--out", tmp_path / "a")
+    assert code == 0, err
+    hamiltonians = json.loads((tmp_path / "a" / "results.json").read_text())["hamiltonians"]
+    assert hamiltonians["robust_scales_from"].startswith("the run's test data (gp, seed")
+    code, _, err = run_main(
+        capsys, *base, "--scale-q", "0.5", "--scale-p", "2,3", "--out", tmp_path / "b"
+    )
+    assert code == 0, err
+    hamiltonians = json.loads((tmp_path / "b" / "results.json").read_text())["hamiltonians"]
+    assert hamiltonians["robust_scales_from"] == "given"
+    assert hamiltonians["robust_scales"] == {"q": [0.5, 0.5], "p": [2.0, 3.0]}
+    for bad, fragment in ((["--scale-q", "1"], "give both"),
+                          (["--scale-q", "1,2,3", "--scale-p", "1"], "2 numbers"),
+                          (["--scale-q", "-1", "--scale-p", "1"], "finite and >= 0")):  # fmt: skip
+        code, _, err = run_main(capsys, *base, *bad, "--out", tmp_path / "c")
+        errors = [line for line in err.splitlines() if not line.startswith("hamcheck: warning:")]
+        assert code == 2 and len(errors) == 1 and fragment in errors[0], err
+        assert not (tmp_path / "c").exists()

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import click
 
+from hamcheck.cli.options import scales_option
+
 # Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
 DEFAULT_BASELINES = ("hold", "constant-velocity")
 
@@ -190,12 +192,26 @@ def _key_values(pairs: tuple[str, ...]) -> dict:
     default=None,
     help="A latency JSON (bench latency) to plot as latency.png.",
 )
+@click.option(
+    "--scale-q",
+    default=None,
+    callback=scales_option,
+    help="Robust-HamRes scales sigma_q (one number or one per joint, comma-separated) "
+    "[default: the --hnn checkpoint's, else the shipped arm's reference, else the run's first "
+    "test set's std of q̇].",
+)
+@click.option(
+    "--scale-p",
+    default=None,
+    callback=scales_option,
+    help="Robust-HamRes scales sigma_p, as --scale-q (std of ṗ).",
+)
 @click.option("--figures/--no-figures", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
                  seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
-                 guidance_options, latency, figures, as_json, quiet):  # fmt: skip
+                 guidance_options, latency, scale_q, scale_p, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
     if device is not None:  # checked first: torch would fail only once generation starts
         from hamcheck.devices import check_device
@@ -224,6 +240,7 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
         generator_options=_key_values(options), guidance_options=_key_values(guidance_options),
+        scale_q=scale_q, scale_p=scale_p,
     )  # fmt: skip
     if launcher is not None:
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)

@@ -7,24 +7,13 @@ import math
 
 import click
 
+from hamcheck.cli.options import scales_option
+
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 
 
 def _fmt(x: float) -> str:
     return "nan" if not math.isfinite(x) else f"{x:.3e}"
-
-
-def _scales_option(ctx, param, value):
-    """'0.5' or '0.5,2.0' -> [floats]; None when not given."""
-    if value is None:
-        return None
-    try:
-        out = [float(x) for x in value.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"{value!r}: one number or comma-separated numbers") from None
-    if not all(math.isfinite(x) and x >= 0 for x in out):
-        raise click.BadParameter(f"{value!r}: scales must be finite and >= 0")
-    return out[0] if len(out) == 1 else out
 
 
 def _scales_line(settings) -> str:
@@ -110,7 +99,7 @@ def _table(result) -> list[str]:
 @click.option(
     "--scale-q",
     default=None,
-    callback=_scales_option,
+    callback=scales_option,
     help="Robust-HamRes scales sigma_q of the q-equation residual: one number or one per "
     "dimension, comma-separated [default: the HNN checkpoint's, else the arm's reference "
     "scales: std of q̇].",
@@ -118,7 +107,7 @@ def _table(result) -> list[str]:
 @click.option(
     "--scale-p",
     default=None,
-    callback=_scales_option,
+    callback=scales_option,
     help="Robust-HamRes scales sigma_p of the p-equation residual, as --scale-q [default: the "
     "HNN checkpoint's, else the arm's reference scales: std of ṗ].",
 )

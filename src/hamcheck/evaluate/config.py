@@ -56,6 +56,10 @@ class EvalConfig:
     progress: bool = True
     generator_options: dict[str, Any] = field(default_factory=dict)
     guidance_options: dict[str, Any] = field(default_factory=dict)  # extra guidance kwargs
+    # robust-HamRes scales σ_q, σ_p given by the caller (a number or one per joint); None:
+    # the HNN checkpoint's, else the shipped arm's reference, else the run's first test set
+    scale_q: float | tuple[float, ...] | None = None
+    scale_p: float | tuple[float, ...] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return jsonable(asdict(self))
@@ -95,6 +99,8 @@ def check_config(config: EvalConfig) -> CheckedConfig:
         raise InputError("--policies is empty")
     for policy in c.policies:
         check_policy(policy)
+    if (c.scale_q is None) != (c.scale_p is None):
+        raise InputError("give both --scale-q and --scale-p, or neither")
     if c.energy not in ("hnn", "pinocchio"):
         raise InputError(f"--energy must be 'hnn' or 'pinocchio', got {c.energy!r}")
     lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))

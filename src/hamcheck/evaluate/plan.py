@@ -34,6 +34,7 @@ class Plan:
         from hamcheck.arms import load as load_arm
 
         self.config = c = config
+        self._scales: RobustScales | None = None
         checked = check_config(c)
         self.lengths, self.seeds = checked.lengths, checked.seeds
         self.shard, self.baselines = checked.shard, checked.baselines
@@ -66,6 +67,8 @@ class Plan:
         # The run's columns: the catalog's now, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
+        if c.scale_q is not None:  # given scales: checked against the arm before any file
+            self.robust_scales()
 
     def _generator(self, name: str) -> Any:
         if name not in self.generators:
@@ -103,7 +106,24 @@ class Plan:
         return None if self.judge is None else self.judge.info["checkpoint_scales"]
 
     def robust_scales(self) -> RobustScales:
-        return robust_scales_for(self.judge, self.arm)
+        """The σ_q, σ_p of both robust columns (computed once per plan)."""
+        if self._scales is None:
+            c = self.config
+            self._scales = robust_scales_for(
+                self.judge, self.arm, c.scale_q, c.scale_p, test_set=self._first_test_set
+            )
+        return self._scales
+
+    def _first_test_set(self) -> tuple[Any, str]:
+        """The run's first test set, as the pipeline simulates it (a user arm's scales)."""
+        from hamcheck.data import simulate
+        from hamcheck.evaluate.seeds import policy_test_seed
+
+        c = self.config
+        seed, policy = self.seeds[0], c.policies[0]
+        test_seed = policy_test_seed(seed, policy)
+        data = simulate(self.arm, policy, c.n, max(self.lengths[-1], 2), test_seed)
+        return data, f"{policy}, seed {test_seed}, n {c.n}, {max(self.lengths[-1], 2)} rows"
 
     def resolved(self, scales: RobustScales | None = None) -> dict[str, Any]:
         """The config as run, with versions, seeds and checkpoint hashes."""

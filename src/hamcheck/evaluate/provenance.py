@@ -5,11 +5,13 @@ merge`` compare these records (:mod:`hamcheck.evaluate.runs`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from hamcheck.errors import InputError
 from hamcheck.evaluate.config import is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
 from hamcheck.files import file_sha256, jsonable, machine, versions
@@ -23,14 +25,36 @@ class RobustScales:
     source: str
 
 
-def robust_scales_for(judge: Any, arm: Any) -> RobustScales:
-    """As ``hamcheck score`` does: the HNN checkpoint's scales for both robust columns, else
-    the arm's reference scales."""
+def robust_scales_for(
+    judge: Any,
+    arm: Any,
+    scale_q: Any = None,
+    scale_p: Any = None,
+    test_set: Callable[[], tuple[Any, str]] | None = None,
+) -> RobustScales:
+    """As ``hamcheck score`` does, for both robust columns: the given ``scale_q`` and
+    ``scale_p`` (both), else the HNN checkpoint's scales, else a shipped arm's reference
+    scales, else, for a user arm, those of the run's own test data (``test_set()`` returns
+    the trajectories and what they are): no simulation of a user arm under settings of its
+    own, which its filters could refuse."""
+    from hamcheck.arms import is_shipped
+
+    if (scale_q is None) != (scale_p is None):
+        raise InputError("give both --scale-q and --scale-p, or neither")
+    if scale_q is not None:
+        from hamcheck.scoring import _scales
+
+        scales = {"q": _scales(scale_q, arm.dof, "--scale-q").tolist(),
+                  "p": _scales(scale_p, arm.dof, "--scale-p").tolist()}  # fmt: skip
+        return RobustScales(scales, "given")
     if judge is not None and judge.scale_q is not None:
         scales = {"q": np.asarray(judge.scale_q).tolist(), "p": np.asarray(judge.scale_p).tolist()}
         return RobustScales(scales, "hnn checkpoint residual_scales")
-    from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales
+    from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales, residual_scales
 
+    if test_set is not None and not is_shipped(arm):
+        data, what = test_set()
+        return RobustScales(residual_scales(data), f"the run's test data ({what})")
     return RobustScales(arm_oracle_scales(arm), ARM_SCALES_FROM)
 
 

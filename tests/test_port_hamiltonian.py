@@ -180,3 +180,25 @@ def test_torch_backend_adds_f_arm_like_numpy():
     np.testing.assert_allclose(
         mt.power_residual(with_f, H).numpy(), power_residual(with_f, H), rtol=1e-10
     )
+
+
+def test_eval_metrics_compute_f_arm_at_the_generated_states(tmp_path):
+    """eval's per-call metrics: a generated trajectory brings only (q, p); f_arm is added by
+    MuJoCo at those states, so MuJoCo's own rows score at the floor there too."""
+    from hamcheck.data import simulate
+    from hamcheck.evaluate import batch_metrics
+
+    path = tmp_path / "damped.xml"
+    path.write_text(DAMPED.format(constraint="enable", friction=0.05, limited="true"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        arm = load(path)
+        ref = simulate(arm, "gp", n=3, length=80, seed=1)
+        generated = Trajectories(ref.q, ref.p, ref.tau, ref.dt)  # states only, no f_arm
+        values = batch_metrics(
+            generated, ref, arm=arm, oracle=load_oracle(arm), scales={"q": 1.0, "p": 1.0}
+        )
+        without = hamres_robust(generated, load_oracle(arm), scale_q=1.0, scale_p=1.0)
+    assert np.median(values["hamres_oracle_robust"]) < 1e-7
+    assert np.median(values["power_residual"]) < 1e-3
+    assert np.median(without) > 100 * np.median(values["hamres_oracle_robust"])

@@ -87,6 +87,10 @@ class Trajectories:
             f_arm = _as_float_array("f_arm", self.f_arm, 3)
             if f_arm.shape != q.shape:
                 raise InputError(f"f_arm has shape {f_arm.shape} but q has shape {q.shape}")
+            if tau.shape != q.shape:
+                raise InputError(
+                    f"f_arm needs one torque per coordinate: tau has shape {tau.shape}, q {q.shape}"
+                )
             arrays["f_arm"] = f_arm
         for name, arr in arrays.items():
             _check_finite(name, arr)

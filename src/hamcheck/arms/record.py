@@ -77,13 +77,15 @@ def _same_version(meta: Mapping[str, Any]) -> bool:
 def recorded_arm(meta: Mapping[str, Any], where: str) -> Any:
     """The arm a record describes, or None when it records none that can be rebuilt.
 
-    In order: the MJB bytes (same MuJoCo version), a shipped arm of the recorded name whose
-    MJCF hash matches (older datasets, which record only the name and the text), the MJCF
-    text itself when it compiles on its own (no includes or meshes)."""
+    In order: a shipped arm of the recorded name whose MJCF hash matches (or that records no
+    hash: older datasets), the MJB bytes (same MuJoCo version), the MJCF text itself when it
+    compiles on its own (no includes or meshes)."""
     from hamcheck.arms import BUILTIN, Arm, from_xml, load
 
     name = meta.get("arm")
     name = name if isinstance(name, str) and name else "arm"
+    if name in BUILTIN and meta.get("arm_sha256") in (None, load(name).sha256):
+        return load(name)  # a shipped arm, unchanged: its own file
     blob = meta.get("arm_mjb")
     if blob is not None and _same_version(meta):
         data = np.asarray(blob, dtype=np.uint8).tobytes()
@@ -91,10 +93,6 @@ def recorded_arm(meta: Mapping[str, Any], where: str) -> Any:
             raise InputError(f"{where}: the recorded arm model does not match its sha256")
         xml = meta.get("arm_xml") if isinstance(meta.get("arm_xml"), str) else ""
         return Arm(name=name, xml_path=None, xml=xml, mjb=data)
-    if name in BUILTIN:
-        arm = load(name)
-        if meta.get("arm_sha256") in (None, arm.sha256):
-            return arm
     xml = meta.get("arm_xml")
     if isinstance(xml, str) and xml:
         try:

@@ -202,3 +202,44 @@ def test_eval_metrics_compute_f_arm_at_the_generated_states(tmp_path):
     assert np.median(values["hamres_oracle_robust"]) < 1e-7
     assert np.median(values["power_residual"]) < 1e-3
     assert np.median(without) > 100 * np.median(values["hamres_oracle_robust"])
+
+
+@pytest.mark.parametrize("actuators", ["zero", "off"])
+def test_servo_arm_actuators_at_zero_control_or_off(tmp_path, actuators):
+    """The policy drives the arm through qfrc_applied either way; its own position servo
+    either pulls towards q = 0 (part of f_arm) or is switched off, as recorded."""
+    from hamcheck.data import load as load_data
+    from hamcheck.data import save, simulate
+    from hamcheck.scoring import score
+
+    path = tmp_path / "servo.xml"
+    path.write_text(DAMPED.format(constraint="disable", friction=0.0, limited="false"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        arm = load(path)
+        traj = simulate(arm, "gp", n=2, length=60, seed=0, actuators=actuators)
+    assert traj.meta["actuators"] == actuators
+    servo = -3.0 * traj.q[..., 1]  # kp (ctrl - q) on j2, ctrl = 0
+    damping = -0.1 * traj.qdot[..., 1]
+    expected = damping + (servo if actuators == "zero" else 0.0)
+    np.testing.assert_allclose(traj.f_arm[..., 1], expected, rtol=1e-10, atol=1e-12)
+    save(traj, tmp_path / "d.h5")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = score(load_data(tmp_path / "d.h5"), arm, scale_q=1.0, scale_p=1.0)
+    assert result.settings["actuators"] == actuators
+    assert np.max(result.values["rmse_q"]) == 0.0  # the oracle rolls out the same way
+    floor = np.median(result.values["hamres_oracle_robust"])
+    stripped = Trajectories(traj.q, traj.p, traj.tau, traj.dt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        old = np.median(hamres_robust(stripped, load_oracle(arm), scale_q=1.0, scale_p=1.0))
+    assert floor < 1e-6 and old > 100 * floor
+
+
+def test_unknown_actuators_setting_is_refused():
+    from hamcheck.data import simulate
+    from hamcheck.errors import InputError
+
+    with pytest.raises(InputError, match="unknown actuators setting 'servo'"):
+        simulate("2dof", "zero", n=1, length=3, actuators="servo")

@@ -426,6 +426,7 @@ def score(
     """
     from hamcheck.arms import load as load_arm
     from hamcheck.data.arm_forces import with_arm_forces
+    from hamcheck.data.rollout import check_actuators
     from hamcheck.oracles import PinocchioHamiltonian
 
     arm = load_arm(arm)
@@ -439,13 +440,16 @@ def score(
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
     rs = rollout_settings(traj.meta, integrator, substeps, hold)
+    actuators = check_actuators(str(traj.meta.get("actuators", "zero")))
     settings["f_arm"] = _f_arm_setting(arm)
+    settings["actuators"] = actuators
     if reference is None:
         from hamcheck.oracles import MujocoOracle
 
         rollout = MujocoOracle(
-            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
-        )
+            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"],
+            actuators=actuators,
+        )  # fmt: skip
         settings["reference"] = {"source": "mujoco-rollout", **rs}
 
         def reference_of(part: Trajectories, idx: np.ndarray) -> Trajectories:
@@ -461,7 +465,9 @@ def score(
     def inputs_of(part: Trajectories, idx: np.ndarray) -> Any:
         from hamcheck.metrics.catalog import MetricInputs
 
-        judged = with_arm_forces(part, arm, integrator=rs["integrator"], substeps=rs["substeps"])
+        judged = with_arm_forces(
+            part, arm, integrator=rs["integrator"], substeps=rs["substeps"], actuators=actuators
+        )
         return MetricInputs(
             judged, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
             choice.scale_p, dict(ROBUST),

@@ -94,11 +94,19 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
     default=None,
     help="Trajectories drawn at most before giving up [10·n + 1000].",
 )
+@click.option(
+    "--actuators",
+    type=click.Choice(["zero", "off"]),
+    default="zero",
+    show_default=True,
+    help="The arm's own MuJoCo actuators while the policy drives it (always through "
+    "qfrc_applied): at zero control (a servo pulls towards q = 0; part of f_arm) or off.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
     arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, momenta, out,
     overwrite, compress, init_range, max_qvel, max_qacc, max_energy, max_energy_growth,
-    max_draws, quiet,
+    max_draws, actuators, quiet,
 ):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
@@ -124,7 +132,7 @@ def simulate(
     traj = run_simulation(
         arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,
         hold=hold, nthread=threads, progress=not quiet, momenta=momenta, filters=filters,
-        max_draws=max_draws, init_range=init_range,
+        max_draws=max_draws, init_range=init_range, actuators=actuators,
     )  # fmt: skip
     elapsed = time.perf_counter() - start
     written = time.perf_counter()

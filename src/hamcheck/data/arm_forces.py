@@ -24,14 +24,16 @@ def with_arm_forces(
     integrator: str = "rk4",
     substeps: int = 1,
     from_momenta: bool = True,
+    actuators: str = "zero",
 ) -> Trajectories:
     """``traj`` with ``f_arm`` [N, T, d] computed at each of its rows (None on a conservative
     arm). ``from_momenta``: the velocity of a row is M(q)⁻¹p (a generated state: q and p only);
-    False uses the recorded ``qdot`` (the simulator's own rows)."""
+    False uses the recorded ``qdot`` (the simulator's own rows). ``actuators``: as the data
+    were simulated (:data:`hamcheck.data.rollout.ACTUATORS`)."""
     arm = load(arm)
     if arm.conservative:
         return replace(traj, f_arm=None)
-    model = configured_model(arm, traj.dt, integrator, substeps)
+    model = configured_model(arm, traj.dt, integrator, substeps, actuators)
     if from_momenta or traj.qdot is None:
         f_arm = forces.arm_forces_of_momenta(model, traj.q, traj.p, traj.tau)
     else:

@@ -27,10 +27,25 @@ from hamcheck.errors import InputError
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 HOLDS = ("linear", "zoh")
+#: What the arm's own MuJoCo actuators do while hamcheck drives it through ``qfrc_applied``:
+#: "zero", they act at ``ctrl`` = 0 (a position servo pulls towards q = 0; their force is part
+#: of f_arm); "off", MuJoCo's actuation is disabled and τ is the only drive.
+ACTUATORS = ("zero", "off")
 
 
-def configured_model(arm: Any, dt: float, integrator: str = "rk4", substeps: int = 1) -> Any:
-    """A private copy of the arm's MjModel with the requested step and integrator."""
+def check_actuators(actuators: str) -> str:
+    if actuators not in ACTUATORS:
+        raise InputError(
+            f"unknown actuators setting {actuators!r}; choose one of {', '.join(ACTUATORS)}"
+        )
+    return actuators
+
+
+def configured_model(
+    arm: Any, dt: float, integrator: str = "rk4", substeps: int = 1, actuators: str = "zero"
+) -> Any:
+    """A private copy of the arm's MjModel with the requested step and integrator, and its
+    own actuators at zero control or switched off (``actuators``, :data:`ACTUATORS`)."""
     import mujoco
 
     key = str(integrator).lower()
@@ -40,9 +55,12 @@ def configured_model(arm: Any, dt: float, integrator: str = "rk4", substeps: int
         )
     if int(substeps) < 1:
         raise InputError(f"substeps must be >= 1, got {substeps}")
+    check_actuators(actuators)
     model = copy.deepcopy(arm.model)
     model.opt.timestep = float(dt) / int(substeps)
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{key.upper()}")
+    if actuators == "off":
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
     return model
 
 
@@ -76,16 +94,18 @@ def rollout(
     nthread: int | None = None,
     chunk: int = 256,
     progress: Any = None,
+    actuators: str = "zero",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Simulate N trajectories of T rows; returns (qpos, qvel), each [N, T, d].
 
     q0, qdot0: [N, d]; tau: [N, T, d]. ``progress``: an optional tqdm bar advanced by N.
     Runs MuJoCo's native multi-threaded ``mujoco.rollout`` over chunks of trajectories.
+    ``actuators``: the arm's own actuators at zero control ("zero") or off (:data:`ACTUATORS`).
     """
     import mujoco
     from mujoco import rollout as mj_rollout
 
-    model = configured_model(arm, dt, integrator, substeps)
+    model = configured_model(arm, dt, integrator, substeps, actuators)
     q0, qdot0, tau = (np.asarray(a, dtype=np.float64) for a in (q0, qdot0, tau))
     n, length, dof = tau.shape
     if q0.shape != (n, dof) or qdot0.shape != (n, dof) or dof != model.nv:

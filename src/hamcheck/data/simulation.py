@@ -11,7 +11,7 @@ from hamcheck.arms import Arm, load, mechanics
 from hamcheck.arms.record import record
 from hamcheck.data.filters import REASONS, Filters, default_filters, rejections
 from hamcheck.data.policies import sample_policy
-from hamcheck.data.rollout import rollout
+from hamcheck.data.rollout import check_actuators, rollout
 from hamcheck.errors import InputError
 from hamcheck.types import Trajectories
 
@@ -82,6 +82,7 @@ def simulate(
     progress: bool = False,
     momenta: str = "batched",
     init_range: float = INIT_RANGE,
+    actuators: str = "zero",
 ) -> Trajectories:
     """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
 
@@ -94,11 +95,17 @@ def simulate(
     that is not conservative, each row's ``f_arm`` (the arm's own force,
     :mod:`hamcheck.arms.forces`) is recorded too.
 
+    ``actuators``: the arm's own MuJoCo actuators at zero control ("zero": a servo's pull
+    towards q = 0 is part of the motion and of f_arm) or switched off ("off"); recorded in
+    ``meta["actuators"]``. The policy's torques are always generalized forces
+    (``qfrc_applied``), whatever the arm's actuators.
+
     ``momenta``: "batched" (:func:`hamcheck.arms.mechanics.momentum_and_potential`) or
     "mujoco", MuJoCo one state at a time, which the two agree with to 1e-12 but not bit for
     bit: the shipped checkpoints' training sets were made with "mujoco", which rebuilds them
     (and their recorded sha256) exactly.
     """
+    check_actuators(actuators)
     if momenta not in MOMENTA:
         raise InputError(f"unknown momenta {momenta!r}; choose one of {', '.join(MOMENTA)}")
     arm = load(arm)
@@ -140,7 +147,7 @@ def simulate(
             tau, params = sample_policy(policy, dof, batch, length, dt, rng, arm_name=arm.name)
             qpos, qvel = rollout(
                 arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
-                nthread=nthread,
+                nthread=nthread, actuators=actuators,
             )  # fmt: skip
             if momenta == "mujoco":  # the per-state loop the shipped data were made with
                 p, potential = mechanics.momentum_and_potential_mujoco(arm.model, qpos, qvel)
@@ -178,6 +185,7 @@ def simulate(
         "integrator": integrator.lower(),
         "substeps": int(substeps),
         "torque_hold": hold,
+        "actuators": actuators,
         "momenta": momenta,
         "init_range": float(init_range),
         "init_q_centre": centre,
@@ -206,7 +214,10 @@ def simulate(
         return traj
     from hamcheck.data.arm_forces import with_arm_forces
 
-    return with_arm_forces(traj, arm, integrator=integrator, substeps=substeps, from_momenta=False)
+    return with_arm_forces(
+        traj, arm, integrator=integrator, substeps=substeps, from_momenta=False,
+        actuators=actuators,
+    )  # fmt: skip
 
 
 def initial_angle_ranges(

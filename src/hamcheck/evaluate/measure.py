@@ -39,7 +39,10 @@ def batch_metrics(
         from hamcheck.scoring import rollout_settings
 
         rs = rollout_settings(ref.meta)
-        pred = with_arm_forces(pred, arm, integrator=rs["integrator"], substeps=rs["substeps"])
+        pred = with_arm_forces(
+            pred, arm, integrator=rs["integrator"], substeps=rs["substeps"],
+            actuators=str(ref.meta.get("actuators", "zero")),
+        )  # fmt: skip
     inputs = catalog.MetricInputs(pred, ref, oracle, hnn, scales["q"], scales["p"], dict(ROBUST))
     # As hamcheck score does, in batches; its warnings (degenerate references, a forced
     # trajectory's energy drift) are the NaNs the rows carry, not news for stderr.

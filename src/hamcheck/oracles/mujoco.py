@@ -8,14 +8,15 @@ from typing import Any
 import numpy as np
 
 from hamcheck.arms import Arm, load, mechanics
-from hamcheck.data.rollout import rollout
+from hamcheck.data.rollout import check_actuators, rollout
 from hamcheck.types import Trajectories
 
 
 class MujocoOracle:
     """Reference trajectories by MuJoCo, with the same integrator settings as the dataset.
 
-    ``integrator``, ``substeps`` and ``hold`` follow :mod:`hamcheck.data.rollout`; build one
+    ``integrator``, ``substeps``, ``hold`` and ``actuators`` (the arm's own actuators at zero
+    control or off) follow :mod:`hamcheck.data.rollout`; build one
     that matches a dataset with :meth:`for_dataset`.
     """
 
@@ -27,12 +28,14 @@ class MujocoOracle:
         substeps: int = 1,
         hold: str = "linear",
         nthread: int | None = None,
+        actuators: str = "zero",
     ):
         self.arm = load(arm)
         self.integrator = integrator
         self.substeps = int(substeps)
         self.hold = hold
         self.nthread = nthread
+        self.actuators = check_actuators(actuators)
 
     @classmethod
     def for_dataset(cls, arm: Arm | str, meta: Mapping[str, Any], **overrides: Any) -> MujocoOracle:
@@ -41,6 +44,7 @@ class MujocoOracle:
             "integrator": meta.get("integrator", "rk4"),
             "substeps": meta.get("substeps", 1),
             "hold": meta.get("torque_hold", "linear"),
+            "actuators": meta.get("actuators", "zero"),
         }
         return cls(arm, **{**settings, **overrides})
 
@@ -74,6 +78,7 @@ class MujocoOracle:
             hold=self.hold,
             nthread=self.nthread,
             progress=progress,
+            actuators=self.actuators,
         )
         p = mechanics.momentum(model, qpos, qvel)
         p[:, 0] = p0  # exactly the given state, not its round trip through M⁻¹ and M
@@ -83,6 +88,7 @@ class MujocoOracle:
             "integrator": self.integrator,
             "substeps": self.substeps,
             "torque_hold": self.hold,
+            "actuators": self.actuators,
             "source": "mujoco-oracle",
         }
         return Trajectories(q=qpos, p=p, tau=tau, dt=dt, qdot=qvel, meta=meta)

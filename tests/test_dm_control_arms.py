@@ -90,3 +90,21 @@ def test_simulate_score_train_eval_end_to_end(relative, tmp_path, capsys):
     rows = (run / "metrics.csv").read_text().splitlines()
     methods = {line.split(",")[0] for line in rows[1:]}
     assert {"hnn-rollout+none", "hold", "constant-velocity"} <= methods, methods
+
+
+def test_oracle_mass_matrix_includes_the_jacos_armature():
+    """M of the Pinocchio oracle against MuJoCo's mj_fullM (armature 2-4 on every joint)."""
+    import mujoco
+
+    from hamcheck.oracles import PinocchioHamiltonian
+
+    arm, traj = simulated(JACO, n=2, length=10)
+    assert (arm.model.dof_armature > 0).all()
+    oracle = PinocchioHamiltonian(arm)
+    data = mujoco.MjData(arm.model)
+    for q in traj.q.reshape(-1, arm.dof)[::3]:
+        data.qpos[:] = q
+        mujoco.mj_forward(arm.model, data)
+        full = np.zeros((arm.dof, arm.dof))
+        mujoco.mj_fullM(arm.model, data, full)
+        np.testing.assert_allclose(oracle.mass_matrix(q), full, rtol=0, atol=1e-10)

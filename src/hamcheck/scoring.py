@@ -69,6 +69,8 @@ SCALE_REFERENCE_SEED = 20240517
 SCALE_REFERENCE_N = 32
 SCALE_REFERENCE_LENGTH = 1000
 ARM_SCALES_FROM = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
+#: Where a user arm's scales come from without an HNN or given scales.
+DATA_SCALES_FROM = "the scored trajectories (a user arm has no reference scales)"
 #: The arm reference scales' floor, as a fraction of each block's largest std.
 ARM_SCALE_FLOOR = 1e-3
 #: What the robust-HamRes scales σ_q, σ_p are (std of q̇ and of ṗ, floored).
@@ -84,34 +86,46 @@ def _indices(mask: np.ndarray) -> str:
     return ", ".join(map(str, rows[:10])) + (" ..." if rows.size > 10 else "")
 
 
-def read_trajectories(path: str | os.PathLike, arm: Any) -> Trajectories:
+def read_trajectories(path: str | os.PathLike, arm: Any = None) -> Trajectories:
     """Read trajectories from an HDF5 dataset (our schema) or an ``.npz`` archive.
 
     The format is told by content, not by suffix. An ``.npz`` holds ``q`` [N, T, d], ``tau``
     [N, T, d], ``dt`` (a scalar, seconds) and ``p`` [N, T, d] or, instead, ``qdot``, which is
     converted to p = M(q) q̇ with the Pinocchio oracle of ``arm`` (the one the trajectories
-    belong to; their dof is checked against it first). Errors name the file.
+    belong to; their dof is checked against it first). ``arm`` None: the arm an HDF5 dataset
+    records (:func:`read_with_arm`). Errors name the file.
     """
+    return read_with_arm(path, arm)[0]
+
+
+def read_with_arm(path: str | os.PathLike, arm: Any = None) -> tuple[Trajectories, Any]:
+    """(trajectories, their arm): ``arm`` checked against the arm the file records by hash,
+    or, when None, that recorded arm itself (an ``.npz`` records none: then pass one)."""
     import h5py
 
     from hamcheck.arms import load as load_arm
+    from hamcheck.arms.record import resolve
 
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
     if path.is_dir():
         raise InputError(f"{path}: is a directory, not a trajectory file")
-    arm = load_arm(arm)
     if h5py.is_hdf5(path):
         from hamcheck.data import load
 
         traj = load(path)
+        # a given arm is checked below (its dof first, then the record's hash)
+        arm = resolve(traj.meta, None, str(path)) if arm is None else load_arm(arm)
     elif zipfile.is_zipfile(path):
+        if arm is None:
+            raise InputError(f"{path}: an .npz archive records no arm: pass --arm")
+        arm = load_arm(arm)
         traj = _read_npz(path, arm)
     else:
         raise InputError(f"{path}: neither an HDF5 dataset nor an .npz archive")
     check_arm(traj, arm, str(path))
-    return traj
+    return traj, arm
 
 
 def _read_npz(path: Path, arm: Any) -> Trajectories:
@@ -157,7 +171,8 @@ def _read_npz(path: Path, arm: Any) -> Trajectories:
 
 
 def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None:
-    """The trajectories must belong to ``arm``: dof, torque count, and the meta's arm if any."""
+    """The trajectories must belong to ``arm``: dof, torque count, and the arm their meta
+    records, if any, by hash (:func:`hamcheck.arms.record.check`)."""
     if traj.dof != arm.dof:
         raise InputError(
             f"{where}: trajectories have {traj.dof} dof but arm {arm.name!r} has {arm.dof}"
@@ -169,15 +184,9 @@ def check_arm(traj: Trajectories, arm: Any, where: str = "trajectories") -> None
         )
     if traj.length < 2:
         raise InputError(f"{where}: trajectories need at least 2 steps to be scored")
-    meta_arm = traj.meta.get("arm")
-    if isinstance(meta_arm, str) and meta_arm != arm.name:
-        raise InputError(f"{where}: the file says arm {meta_arm!r}, not {arm.name!r}")
-    sha = traj.meta.get("arm_sha256")
-    if isinstance(sha, str) and sha != arm.sha256:
-        raise InputError(
-            f"{where}: simulated with a different {arm.name!r} model (MJCF sha256 {sha[:12]}..., "
-            f"this arm {arm.sha256[:12]}...)"
-        )
+    from hamcheck.arms.record import check
+
+    check(traj.meta, arm, where)  # the arm the file records, by hash
 
 
 def check_reference(traj: Trajectories, ref: Trajectories, where: str = "reference") -> None:
@@ -326,17 +335,24 @@ def _scales(values: Any, dof: int, name: str) -> np.ndarray:
 
 
 def robust_scales(
-    arm: Any, choice: HamiltonianChoice | None = None, scale_q: Any = None, scale_p: Any = None
+    arm: Any,
+    choice: HamiltonianChoice | None = None,
+    scale_q: Any = None,
+    scale_p: Any = None,
+    data: Trajectories | None = None,
 ) -> dict[str, Any]:
     """The robust-HamRes scales of a scoring run and where they come from.
 
     Per block, in order: the caller's (``scale_q``/``scale_p``: one number or one per
     dimension, >= 0; the metric's ``floor`` applies on top), else the HNN checkpoint's
-    training statistics (``choice.scale_q``, ``choice.scale_p``), else the arm's reference
-    scales (:func:`arm_oracle_scales`). Returns ``{"q": [d], "p": [d], "from": str,
-    "definition": str, "notes": [str]}``; ``from`` names each block's source when they
-    differ.
+    training statistics (``choice.scale_q``, ``choice.scale_p``), else, for a shipped arm,
+    the arm's reference scales (:func:`arm_oracle_scales`), and for a user arm the scored
+    ``data``'s own (:func:`residual_scales`: no simulation that the arm's filters could
+    refuse). Returns ``{"q": [d], "p": [d], "from": str, "definition": str, "notes":
+    [str]}``; ``from`` names each block's source when they differ.
     """
+    from hamcheck.arms import is_shipped
+
     dof = arm.dof
     given = {"q": scale_q, "p": scale_p}
     own = {"q": None, "p": None} if choice is None else {"q": choice.scale_q, "p": choice.scale_p}
@@ -348,6 +364,10 @@ def robust_scales(
             out[key], sources[key] = _scales(given[key], dof, f"scale_{key}"), "given"
         elif own[key] is not None:
             out[key], sources[key] = _scales(own[key], dof, f"sigma_{key}"), "checkpoint"
+        elif data is not None and not is_shipped(arm):
+            if arm_scales is None:
+                arm_scales = residual_scales(data)
+            out[key], sources[key] = np.asarray(arm_scales[key], dtype=np.float64), DATA_SCALES_FROM
         else:
             if arm_scales is None:
                 arm_scales = arm_oracle_scales(arm)  # the same as hamcheck eval's without an HNN
@@ -361,6 +381,8 @@ def robust_scales(
         "given": "given by the caller",
         "checkpoint": f"{SCALES_DEFINITION} (HNN training states, floor_fraction {floor})",
         ARM_SCALES_FROM: f"{SCALES_DEFINITION} (arm reference, floor_fraction {ARM_SCALE_FLOOR:g})",
+        DATA_SCALES_FROM: f"{SCALES_DEFINITION} (the scored trajectories, floor_fraction "
+        f"{ARM_SCALE_FLOOR:g})",
     }
     out["definition"] = "; ".join(dict.fromkeys(defined[sources[k]] for k in ("q", "p")))
     out["notes"] = []
@@ -397,9 +419,14 @@ def score(
     their source (``scales_from``) and definition (``scales_definition``). Without
     ``reference`` the MuJoCo rollout uses ``integrator``/``substeps``/``hold``, defaulting to
     ``traj.meta``, else rk4/1/linear. The values are the metrics catalog's ``"score"`` columns
-    (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included.
+    (:func:`hamcheck.metrics.catalog.compute`), plugin metrics included. On an arm that is not
+    conservative, the arm's own force f_arm is computed by MuJoCo at every judged state
+    (:func:`hamcheck.data.arm_forces.with_arm_forces`; any f_arm the file carries is not
+    used) and enters the residuals and the power balance (``settings["f_arm"]`` says how).
     """
     from hamcheck.arms import load as load_arm
+    from hamcheck.data.arm_forces import with_arm_forces
+    from hamcheck.data.rollout import check_actuators
     from hamcheck.oracles import PinocchioHamiltonian
 
     arm = load_arm(arm)
@@ -407,18 +434,22 @@ def score(
         raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
     check_arm(traj, arm)
     choice = resolve_hamiltonian(hamiltonian, arm)
-    scales = robust_scales(arm, choice, scale_q, scale_p)
+    scales = robust_scales(arm, choice, scale_q, scale_p, data=traj)
     choice.scale_q, choice.scale_p = scales["q"], scales["p"]
     # Judged by the oracle itself: one object, so its robust HamRes is computed once.
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
+    rs = rollout_settings(traj.meta, integrator, substeps, hold)
+    actuators = check_actuators(str(traj.meta.get("actuators", "zero")))
+    settings["f_arm"] = _f_arm_setting(arm)
+    settings["actuators"] = actuators
     if reference is None:
         from hamcheck.oracles import MujocoOracle
 
-        rs = rollout_settings(traj.meta, integrator, substeps, hold)
         rollout = MujocoOracle(
-            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"]
-        )
+            arm, integrator=rs["integrator"], substeps=rs["substeps"], hold=rs["hold"],
+            actuators=actuators,
+        )  # fmt: skip
         settings["reference"] = {"source": "mujoco-rollout", **rs}
 
         def reference_of(part: Trajectories, idx: np.ndarray) -> Trajectories:
@@ -434,14 +465,26 @@ def score(
     def inputs_of(part: Trajectories, idx: np.ndarray) -> Any:
         from hamcheck.metrics.catalog import MetricInputs
 
+        judged = with_arm_forces(
+            part, arm, integrator=rs["integrator"], substeps=rs["substeps"], actuators=actuators
+        )
         return MetricInputs(
-            part, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
+            judged, reference_of(part, idx), oracle_h, choice.hamiltonian, choice.scale_q,
             choice.scale_p, dict(ROBUST),
         )  # fmt: skip
 
     out, notes = _score_in_batches(traj, inputs_of, batch_size, progress)
     notes = [*scales["notes"], *notes, *_nan_notes(traj, out)]
     return ScoreResult(out, settings, list(dict.fromkeys(notes)))
+
+
+def _f_arm_setting(arm: Any) -> str:
+    """How the arm's own force f_arm enters the residuals, for the settings record."""
+    from hamcheck.arms.forces import DEFINITION
+
+    if arm.conservative:
+        return "0: a conservative arm (no damping, friction, limits, springs, contacts, servos)"
+    return f"computed at every judged state (q, qdot = M(q)^-1 p): {DEFINITION}"
 
 
 def _settings(arm: Any, traj: Trajectories, choice: Any, scales: dict[str, Any]) -> dict:
@@ -520,16 +563,14 @@ def _nan_notes(traj: Trajectories, out: dict[str, np.ndarray]) -> list[str]:
 
 def score_files(
     path: str | os.PathLike,
-    arm: Any,
+    arm: Any = None,
     *,
     reference: str | os.PathLike | None = None,
     **options: Any,
 ) -> ScoreResult:
-    """:func:`score` on files: trajectories (and a reference) read by :func:`read_trajectories`."""
-    from hamcheck.arms import load as load_arm
-
-    arm = load_arm(arm)
-    traj = read_trajectories(path, arm)
+    """:func:`score` on files: trajectories (and a reference) read by :func:`read_trajectories`;
+    ``arm`` None: the arm the trajectory file records."""
+    traj, arm = read_with_arm(path, arm)
     ref = None
     if reference is not None:
         ref = read_trajectories(reference, arm)

@@ -10,18 +10,12 @@ from asset_targets import TARGETS, MujocoStandIn, target_failures
 from hamcheck.evaluate import shipped_checkpoint
 from hamcheck.generators.baselines import ConstantVelocity, Hold
 
-#: Shipped models not yet retrained to the targets: strict, so a model that meets them
-#: turns this red until it is taken off the list.
-NOT_YET = {("2dof", "transformer")}
-
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("arm", "kind"), sorted(TARGETS))
 def test_shipped_model_meets_its_targets(arm, kind):
     from hamcheck import registry
 
-    if (arm, kind) in NOT_YET:
-        pytest.xfail(f"the shipped {arm} {kind} predates the velocity prior")
     gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
     assert target_failures(gen, arm, kind) == []
 

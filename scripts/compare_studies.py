@@ -14,7 +14,7 @@ import numpy as np
 
 from hamcheck.evaluate import read_metrics
 
-COLUMNS = ("rmse_q", "hamres_oracle")
+COLUMNS = ("rmse_q", "hamres_oracle_robust")
 
 
 def medians(study: Path, arm: str) -> dict[tuple[str, str], dict[str, float]]:
@@ -46,7 +46,7 @@ def main() -> None:
     for key in sorted(before.keys() & after.keys()):
         b, a = before[key], after[key]
         print(f"| {key[0]} | {key[1]} | {b['rmse_q']:.3g} → {a['rmse_q']:.3g} "
-              f"| {b['hamres_oracle']:.3g} → {a['hamres_oracle']:.3g} |")  # fmt: skip
+              f"| {b['hamres_oracle_robust']:.3g} → {a['hamres_oracle_robust']:.3g} |")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -119,7 +119,7 @@ def main() -> None:
         rows.append(
             f"| {name} | {run.median(guided, args.policy, 'seen', 'rmse_q'):.3g} "
             f"| {ratio_cell(run, guided, unguided, args.policy, 'rmse_q')} "
-            f"| {ratio_cell(run, guided, unguided, args.policy, 'hamres_oracle')} "
+            f"| {ratio_cell(run, guided, unguided, args.policy, 'hamres_oracle_robust')} "
             f"| {run.data['wall_seconds']:.0f} |"
         )
     print(f"\n{args.arm}, {args.policy}, seen lengths {args.lengths}, n = {args.n} per length")

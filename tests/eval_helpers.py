@@ -82,8 +82,8 @@ def csv_rows(path: Any, timing: tuple[str, ...] = TIMING) -> list[dict[str, str]
 
 
 def drop_column(path: Any, column: str, keep: slice = slice(None)) -> None:
-    """Rewrite a metrics.csv as a run written before ``column`` existed (rows ``keep`` only:
-    an interrupted run of the old layout)."""
+    """Rewrite a metrics.csv without ``column`` (rows ``keep`` only: an interrupted run of
+    format 1 when the column is ``seed``)."""
     import csv
 
     with open(path, newline="") as f:
@@ -93,6 +93,17 @@ def drop_column(path: Any, column: str, keep: slice = slice(None)) -> None:
         writer = csv.DictWriter(f, fieldnames=old, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows[keep])
+
+
+def rename_column(path: Any, column: str, name: str) -> None:
+    """Rewrite a metrics.csv with ``column`` called ``name``, in its place."""
+    import csv
+
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    rows[0] = [name if c == column else c for c in rows[0]]
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows(rows)
 
 
 def summary_without_timing(results: dict) -> dict:

@@ -1,6 +1,6 @@
 """The metrics catalog (hamcheck.metrics.catalog): the same numbers as the metric functions,
-bit for bit; the columns and their metadata; the hamres_oracle rename; metric plugins in
-``hamcheck score`` and the report's table."""
+bit for bit; the columns and their metadata; metric plugins in ``hamcheck score`` and the
+report's table."""
 
 from __future__ import annotations
 
@@ -22,13 +22,13 @@ from hamcheck.metrics.catalog import Column, Metric, MetricInputs
 from hamcheck.oracles import PinocchioHamiltonian
 from hamcheck.scoring import ROBUST, score
 
-#: Before the catalog: hamcheck.scoring.METRICS and hamcheck.evaluate.METRIC_COLUMNS.
-OLD_SCORE = (
-    "rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle",
+#: The score and eval columns, in report order (docs/metrics.md's table).
+SCORE_COLUMNS = (
+    "rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle_robust",
     "power_residual", "energy_drift",
 )  # fmt: skip
-OLD_EVAL = (
-    "rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle",
+EVAL_COLUMNS = (
+    "rmse_q", "rmse_p", "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle_robust",
     "hamres_oracle_raw", "power_residual", "energy_drift", "nmse_q_authors", "nmse_p_authors",
     "hamres_authors",
 )  # fmt: skip
@@ -72,7 +72,7 @@ def direct(pred, ref, oracle, h):
         "rmse_q": e["q"], "rmse_p": e["p"], "nmse_q": n["q"], "nmse_p": n["p"],
         "hamres": nan if h is None else metrics.hamres(pred, h),
         "hamres_robust": nan if h is None else metrics.hamres_robust(pred, h, **robust),
-        "hamres_oracle_robust": oracle_robust, "hamres_oracle": oracle_robust,
+        "hamres_oracle_robust": oracle_robust,
         "hamres_oracle_raw": metrics.hamres(pred, oracle),
         "power_residual": metrics.power_residual(pred, oracle),
         "energy_drift": metrics.energy_drift(pred, oracle),
@@ -117,12 +117,12 @@ def test_score_is_the_catalog_with_its_batches(batch):
         assert list(values) == list(catalog.column_names("score"))
         for name in values:
             assert np.array_equal(values[name], want[name], equal_nan=True), name
-    # Under the oracle, hamres_robust is the oracle's robust HamRes, under both its names.
+    # Under the oracle, hamres_robust is the oracle's robust HamRes.
     v = score(pred, "2dof", **kw).values
     want = direct(pred, ref, oracle, oracle)
     assert np.array_equal(v["hamres"], want["hamres"])
     assert np.array_equal(v["hamres_robust"], v["hamres_oracle_robust"])
-    assert np.array_equal(v["hamres_oracle"], want["hamres_oracle_robust"])
+    assert np.array_equal(v["hamres_oracle_robust"], want["hamres_oracle_robust"])
 
 
 def test_builtin_metrics_keep_their_functional_form(batch):
@@ -154,7 +154,7 @@ def test_registry_lists_the_catalog_builtins():
 
 def test_every_column_has_a_label_units_and_a_kind():
     columns = catalog.all_columns(plugins=False)
-    assert len({c.name for c in columns}) == len(columns) == len(set(OLD_EVAL)) + 1
+    assert len({c.name for c in columns}) == len(columns) == len(EVAL_COLUMNS)
     for c in columns:
         assert c.label.strip() and c.units.strip() and c.description.strip(), c.name
         # HamRes columns say raw or robust; the others are not a HamRes.
@@ -166,17 +166,14 @@ def test_every_column_has_a_label_units_and_a_kind():
     assert catalog.column("hamres").units == catalog.RAW_HAMRES_UNITS
 
 
-def test_scopes_partition_as_before():
-    new = [("hamres_oracle_robust" if n == "hamres_oracle" else n) for n in OLD_SCORE]
+def test_scopes_partition_the_columns():
     score_names = catalog.column_names("score")
-    assert score_names == (*new[:7], "hamres_oracle", *new[7:])  # the alias after the new name
-    assert [n for n in score_names if n != "hamres_oracle_robust"] == list(OLD_SCORE)
+    assert score_names == SCORE_COLUMNS
     eval_names = catalog.column_names("eval")
-    assert [n for n in eval_names if n != "hamres_oracle_robust"] == list(OLD_EVAL)
+    assert eval_names == EVAL_COLUMNS
     only_eval = set(eval_names) - set(score_names)
     assert only_eval == {"hamres_oracle_raw", "nmse_q_authors", "nmse_p_authors", "hamres_authors"}
     assert set(score_names) <= set(eval_names)
-    assert catalog.column_names("score", aliases=False) == tuple(new)
     assert [(c.label, c.name) for c in catalog.table_columns()] == [
         ("NMSE_q", "nmse_q"), ("RMSE_q", "rmse_q"), ("RMSE_p", "rmse_p"),
         ("HamRes(HNN)", "hamres_robust"), ("HamRes(oracle)", "hamres_oracle_robust"),
@@ -206,34 +203,8 @@ def test_columns_and_metrics_are_checked():
         )
 
 
-# -- the rename ----------------------------------------------------------------------------
-
-
-def test_hamres_oracle_is_a_deprecated_alias():
-    new = catalog.column("hamres_oracle_robust")
-    old = catalog.column("hamres_oracle")
-    assert new.aliases == ("hamres_oracle",) and new.label == "HamRes(oracle)" and new.robust
-    assert old.alias_of == "hamres_oracle_robust" and not old.table and old.label == new.label
-    assert catalog.canonical("hamres_oracle") == "hamres_oracle_robust"
-    assert catalog.canonical("rmse_q") == "rmse_q"
-    assert catalog.renames() == {"hamres_oracle": "hamres_oracle_robust"}
-
-
-def test_old_rows_read_with_both_names():
-    old = {"method": "m", "rmse_q": 1.0, "hamres_oracle": 2.0, "hamres_oracle_raw": 3.0}
-    assert list(catalog.upgrade_row(old).items()) == [
-        ("method", "m"), ("rmse_q", 1.0), ("hamres_oracle_robust", 2.0), ("hamres_oracle", 2.0),
-        ("hamres_oracle_raw", 3.0),
-    ]  # fmt: skip
-    new_only = {"hamres_oracle_robust": np.ones(2), "x": 0}
-    upgraded = catalog.with_aliases(new_only)
-    assert list(upgraded) == ["hamres_oracle_robust", "hamres_oracle", "x"]
-    assert upgraded["hamres_oracle"] is new_only["hamres_oracle_robust"]
-    both = {"hamres_oracle_robust": 1.0, "hamres_oracle": 1.0}
-    assert catalog.upgrade_rows([both, old])[0] == both
-    # A header that has a column only under its old name still has it.
-    header = [c for c in OLD_EVAL if not c.endswith("_authors")]
-    assert catalog.missing_columns(header, "eval", optional=catalog.column_names("eval")[-3:]) == []
+def test_missing_columns_of_a_header():
+    assert catalog.missing_columns(EVAL_COLUMNS[:-3], "eval", optional=EVAL_COLUMNS[-3:]) == []
     assert catalog.missing_columns(["rmse_q"], "score")[:2] == ["rmse_p", "nmse_q"]
     assert "hamres_oracle_robust" in catalog.missing_columns(["rmse_q"], "score")
 
@@ -253,13 +224,12 @@ def _results(metric_names, extra=None):
     }  # fmt: skip
 
 
-def test_report_table_reads_old_and_new_runs():
+def test_report_table_columns_come_from_the_catalog():
     from hamcheck.report.table import format_table
 
-    names = ["nmse_q", "rmse_q", "rmse_p", "hamres_robust"]
-    old = format_table(_results([*names, "hamres_oracle"])).splitlines()
-    new = format_table(_results([*names, "hamres_oracle_robust", "hamres_oracle"])).splitlines()
-    header = next(line for line in old if line.strip().startswith("method"))
+    names = ["nmse_q", "rmse_q", "rmse_p", "hamres_robust", "hamres_oracle_robust"]
+    lines = format_table(_results(names)).splitlines()
+    header = next(line for line in lines if line.strip().startswith("method"))
     assert header.split() == [
         "method",
         "NMSE_q",
@@ -268,9 +238,8 @@ def test_report_table_reads_old_and_new_runs():
         "HamRes(HNN)",
         "HamRes(oracle)",
     ]
-    row = next(line for line in old if line.strip().startswith("g+none")).split()
-    assert row[-3:] == ["4.5", "[0.25,", "1]"]  # the old name's row fills HamRes(oracle)
-    assert next(line for line in new if line.strip().startswith("g+none")).split()[-3] == "4.5"
+    row = next(line for line in lines if line.strip().startswith("g+none")).split()
+    assert row[-3:] == ["4.5", "[0.25,", "1]"]  # hamres_oracle_robust, the fifth row
 
 
 def test_the_catalog_imports_nothing_heavy():
@@ -301,7 +270,9 @@ def test_figure_panels_come_from_the_catalog():
     assert panels()[1][1] == "RMSE_p (kg·m²/s)"
 
 
-def test_study_reads_a_run_written_before_the_rename(tmp_path):
+def test_study_reads_a_format_1_results_json(tmp_path):
+    """A results.json whose summary names the robust oracle HamRes ``hamres_oracle`` (format 1,
+    hamcheck.evaluate.upgrade) reads under its format-2 name."""
     from hamcheck.study.document import METRICS, Run
 
     assert METRICS[-1] == ("HamRes(oracle)", "hamres_oracle_robust")
@@ -415,7 +386,7 @@ def test_a_plugin_metric_in_hamcheck_score(metricplug, tmp_path):
     lines = table.stdout.splitlines()
     names = [line.split()[0] for line in lines[3:] if not line.startswith("note:")]
     assert names[-1] == "peak_q" and "hamres_oracle_robust" in names
-    assert "hamres_oracle" not in names  # the deprecated name: CSV and JSON only
+    assert "hamres_oracle" not in names
     assert lines[2].split()[0] == "metric"
 
 

@@ -158,22 +158,6 @@ def test_check_answer_where_generator_and_coerce():
         check_answer(request, bad, coerce=True)
 
 
-def test_the_old_checks_are_deprecated_aliases():
-    from hamcheck.generators.base import check_sample
-    from hamcheck.testing import check_output
-
-    request = make_request("2dof", n=2, length=5)
-    traj = _answer(request)
-    with pytest.warns(DeprecationWarning, match="check_answer"):
-        assert check_sample(request, traj) is traj
-    with pytest.warns(DeprecationWarning, match="check_answer"):
-        with pytest.raises(AssertionError, match="start exactly"):  # what check_sample raised
-            check_sample(request, replace(traj, q=traj.q + 1e-12))
-    with pytest.warns(DeprecationWarning, match="check_answer"):
-        with pytest.raises(ConformanceError, match=r"\(length 7\)"):
-            check_output(request, traj.window(4), 7)
-
-
 def test_generator_causal_and_max_length_defaults():
     from hamcheck.generators.base import generator_causal, generator_max_length
     from hamcheck.generators.baselines import ConstantVelocity, Hold

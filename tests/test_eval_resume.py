@@ -14,8 +14,8 @@ from eval_helpers import (
     Halve,
     NoisyOracle,
     csv_rows,
-    drop_column,
     ensure_registered,
+    rename_column,
     summary_without_timing,
 )
 from hamcheck import evaluate
@@ -188,18 +188,22 @@ def test_report_names_the_missing_groups_and_pools_only_common_lengths(tmp_path)
     assert len(per_length) == 3  # the finished groups are all still reported per length
 
 
-def test_resume_continues_a_run_written_before_the_column_rename(tmp_path, uninterrupted):
-    """A metrics.csv with only ``hamres_oracle`` (the robust oracle HamRes's old name) resumes
-    into the current layout with the same numbers under both names."""
+def test_resume_continues_a_format_1_run(tmp_path, uninterrupted):
+    """A metrics.csv with ``hamres_oracle`` (format 1's name of the robust oracle HamRes)
+    resumes into format 2, the same header and numbers as the uninterrupted run's."""
     full, _ = uninterrupted
     _interrupted(tmp_path, 5)
     path = tmp_path / "metrics.csv"
-    drop_column(path, "hamres_oracle_robust")
+    rename_column(path, "hamres_oracle_robust", "hamres_oracle")
+    assert evaluate.read_metrics(path)[0]["hamres_oracle_robust"] is not None  # read upgraded
     evaluate.run(_config(), tmp_path, resume=True)
     resumed, whole = csv_rows(path), csv_rows(full / "metrics.csv")
-    assert list(resumed[0]) == list(whole[0])  # the current header, both names
+    assert list(resumed[0]) == list(whole[0])
+    assert "hamres_oracle" not in resumed[0]
     key = ("method", "policy", "length", "sample")
     by_key = {tuple(r[k] for k in key): r for r in whole}
     for row in resumed:
-        other = by_key[tuple(row[k] for k in key)]
-        assert row["hamres_oracle_robust"] == row["hamres_oracle"] == other["hamres_oracle"]
+        assert (
+            row["hamres_oracle_robust"]
+            == by_key[tuple(row[k] for k in key)]["hamres_oracle_robust"]
+        )

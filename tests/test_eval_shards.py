@@ -151,7 +151,7 @@ def test_a_run_written_before_the_seed_column_still_reads_and_resumes(tmp_path, 
     results = evaluate.run(_config(seeds=None), one)
     path = one / "metrics.csv"
     rows = csv_rows(path)
-    drop_column(path, "seed", keep=slice(len(rows) // 2))  # an interrupted old-layout run
+    drop_column(path, "seed", keep=slice(len(rows) // 2))  # an interrupted format-1 run
     rebuilt = evaluate.rebuild(one, figures=False)
     assert "incomplete" in rebuilt and all(g["seed"] == 0 for g in rebuilt["incomplete"]["missing"])
     resumed = evaluate.run(_config(seeds=None), one, resume=True)

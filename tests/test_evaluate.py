@@ -41,9 +41,16 @@ def compared(tmp_path_factory):
 
 
 def test_seeds_rule():
-    assert [evaluate.test_seed(0, p) for p in evaluate.POLICY_ORDER] == [1000, 2000, 3000, 4000]
-    assert evaluate.test_seed(7, "gp") == 2007
-    assert all(evaluate.test_seed(s, p) != s for s in (0, 5, 1000) for p in evaluate.POLICY_ORDER)
+    assert [evaluate.policy_test_seed(0, p) for p in evaluate.POLICY_ORDER] == [
+        1000,
+        2000,
+        3000,
+        4000,
+    ]
+    assert evaluate.policy_test_seed(7, "gp") == 2007
+    assert all(
+        evaluate.policy_test_seed(s, p) != s for s in (0, 5, 1000) for p in evaluate.POLICY_ORDER
+    )
     a = evaluate.request_seed(0, "gp", 100)
     assert a == evaluate.request_seed(0, "gp", 100) != evaluate.request_seed(0, "gp", 150)
 
@@ -53,7 +60,7 @@ def test_reference_is_the_mujoco_oracle_rollout():
     from hamcheck.data import simulate
     from hamcheck.oracles import MujocoOracle
 
-    test = simulate("2dof", "gp", 2, 40, evaluate.test_seed(0, "gp"))
+    test = simulate("2dof", "gp", 2, 40, evaluate.policy_test_seed(0, "gp"))
     ref = MujocoOracle.for_dataset("2dof", test.meta).reference(test)
     np.testing.assert_array_equal(ref.q, test.q)
     np.testing.assert_array_equal(ref.p, test.p)
@@ -65,7 +72,7 @@ def test_metrics_csv_streamed_and_complete(compared):
         rows = list(csv.DictReader(f))
     header = rows[0].keys()
     for col in ("generator", "guidance", "arm", "policy", "length", "sample", "rmse_q", "rmse_p",
-                "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle", "seconds"):  # fmt: skip
+                "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle_robust", "seconds"):  # fmt: skip
         assert col in header
     # two methods (guided + unguided) x policies x lengths x n
     assert len(rows) == 2 * len(POLICIES) * len(LENGTHS) * N == results["n_rows"]
@@ -73,7 +80,7 @@ def test_metrics_csv_streamed_and_complete(compared):
     assert len(keys) == len(rows)
     assert {r["method"] for r in rows} == {"noisy-oracle+none", "noisy-oracle+halve"}
     for r in rows:
-        assert float(r["rmse_q"]) > 0 and np.isfinite(float(r["hamres_oracle"]))
+        assert float(r["rmse_q"]) > 0 and np.isfinite(float(r["hamres_oracle_robust"]))
         assert r["hamres"] == "nan"  # no HNN given
         assert float(r["seconds"]) > 0 and int(r["call_n"]) == N
         assert r["arm"] == "2dof" and r["seen"] == "0"  # 20 and 50 are unseen lengths
@@ -302,17 +309,15 @@ def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
     assert default.guidance_objects[default.methods[-1].label].lag == expected[guidance]
 
 
-def test_eval_defaults_come_from_the_declarations_and_the_old_names_still_read():
+def test_eval_defaults_come_from_the_declarations():
     from hamcheck import registry
     from hamcheck.sampling.guidance import declared_options
 
     snis = declared_options(registry.get("guidance", "snis"))
     assert (snis["lam"].default, snis["lam"].eval_value) == (1.0, 1e4)
     assert (snis["lag"].default, snis["lag"].eval_value) == (1, 100)
-    with pytest.deprecated_call():
-        assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_LAM) == (100, 1e4)
-    with pytest.deprecated_call():
-        assert evaluate.DEFAULT_GRADIENT_LAG == 1
+    gradient = declared_options(registry.get("guidance", "gradient"))
+    assert (gradient["lag"].default, gradient["lag"].eval_value) == (1, 1)
 
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
@@ -416,7 +421,7 @@ def test_authors_columns_follow_their_definitions():
     pred = Trajectories(ref.q + rng.normal(0, 1e-3, ref.q.shape), ref.p * 1.1, ref.tau, ref.dt)
     oracle = PinocchioHamiltonian(arm)
     scales = {"q": [0.5, 2.0], "p": [0.3, 0.7]}
-    got = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
+    got = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
     for block, x, xr in (("q", pred.q, ref.q), ("p", pred.p, ref.p)):
         by_hand = np.mean(np.mean((x - xr) ** 2, axis=1) / np.var(x, axis=1), axis=1)
         np.testing.assert_allclose(got[f"nmse_{block}_authors"], by_hand, rtol=1e-12)
@@ -425,7 +430,7 @@ def test_authors_columns_follow_their_definitions():
         (r_p / scales["p"]) ** 2, axis=(1, 2)
     )
     np.testing.assert_allclose(got["hamres_authors"], by_hand, rtol=1e-12)
-    without = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales)
+    without = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales)
     assert np.isnan(without["hamres_authors"]).all()
 
 

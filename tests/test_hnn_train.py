@@ -217,13 +217,3 @@ def test_hnn_learns_the_two_link_arm(kinetic, max_dq, max_dp):
     acc = gradient_accuracy(HNNHamiltonian(res.model), v.q, v.p, v.qdot, v.force, v.tau, arm)
     assert acc["vs_reference"]["rel_err_dH_dq"] < max_dq
     assert acc["vs_reference"]["rel_err_dH_dp"] < max_dp
-
-
-def test_the_old_names_are_deprecated_aliases_of_the_new():
-    from hamcheck.train import diffusion, hnn, hnn_job
-
-    assert hnn.TrainResult is hnn.HNNTrainResult
-    assert diffusion.TrainResult is diffusion.DiffusionTrainResult
-    assert hnn_job.train_from_file is hnn_job.train_hnn_from_file
-    assert diffusion.train_from_file is diffusion.train_diffusion_from_file
-    assert hnn.HNNTrainResult is not diffusion.DiffusionTrainResult

@@ -66,7 +66,7 @@ def test_snis_sweep_figure(tmp_path):
         for i in range(4):
             rows.append({"method": label, "policy": "gp", "length": 50, "seen": 0, "sample": i,
                          "rmse_q": scale * (i + 1), "rmse_p": scale, "hamres_robust": None,
-                         "hamres_oracle": scale * 10})  # fmt: skip
+                         "hamres_oracle_robust": scale * 10})  # fmt: skip
     written = figures.write_all(tmp_path, rows, {"methods": methods, "config": {"arm": "2dof"}})
     assert "snis-sweep.png" in written and "boxplots-gp.png" in written
     assert (tmp_path / "snis-sweep.png").stat().st_size > 5000

@@ -132,7 +132,7 @@ class SquareEnergy(TorchEnergy):
     def __init__(self) -> None:
         super().__init__(None, label="square")
 
-    def energy(self, q, p, tau, dt):
+    def energy(self, q, p, tau, dt, lag=1, form="state"):
         return (q**2).sum((1, 2)) + (p**2).sum((1, 2))
 
 

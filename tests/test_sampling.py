@@ -1,6 +1,5 @@
 """The sampling layer (hamcheck.sampling): the Guidance protocol and its declared options, the
-per-call StepContext (old ``step(step, sampler)`` plugins included), the layering, and the
-deprecated aliases of the old paths."""
+per-call StepContext, and the layering."""
 
 from __future__ import annotations
 
@@ -8,19 +7,16 @@ import ast
 import inspect
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
 from conftest import SRC, run_python
-from diffusion_helpers import oscillator_data, quadratic_h, request_from
+from diffusion_helpers import quadratic_h
 from hamcheck.errors import InputError
-from hamcheck.generators.dpf import DPF
 from hamcheck.guidance.gradient import GradientGuidance
 from hamcheck.guidance.none import NoGuidance
 from hamcheck.guidance.snis import SNISGuidance
 from hamcheck.nn.diffusion import CosineSchedule
-from hamcheck.nn.diffusion_model import DiffusionModel
 from hamcheck.sampling.ddim import DDIMSampler
 from hamcheck.sampling.guidance import (
     UNSET,
@@ -33,8 +29,7 @@ from hamcheck.sampling.guidance import (
 )
 from hamcheck.sampling.observed import Observed
 from hamcheck.sampling.problem import GuidanceProblem
-from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
-from hamcheck.train.diffusion_presets import DPF_PRESETS
+from hamcheck.sampling.steps import DDIMStep, StepContext
 
 torch.set_num_threads(1)
 
@@ -175,69 +170,6 @@ def _run(guidance, eta=0.5, seed=0):
     return sampler, out
 
 
-class _OldPlain:
-    """A plugin written against ``step(step, sampler)`` and ``step.ab_prev``: the DDIM update."""
-
-    name = "old-plain"
-
-    def step(self, step, sampler):
-        noise = sampler.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
-        return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, step.sigma, noise))
-
-
-class _OldSNIS(SNISGuidance):
-    """SNIS's step as it was written against the sampler (``sampler.denoise``, ``.clean``,
-    ``.problem``, ``.select_generator``, ``step.ab``)."""
-
-    def sigma(self, step):
-        from hamcheck.sampling.ddim import ddim_sigma
-
-        return ddim_sigma(self.noise_eta, step.ab, step.ab_prev)
-
-    def step(self, step, sampler):
-        if step.is_last:
-            return StepResult(sampler.update(step.x0, step.eps, step.ab_prev, 0.0, None))
-        b, m = step.x.shape[0], self.m
-        sigma = self.sigma(step)
-        noise = sampler.draw_noise((b, m, *step.x.shape[1:]), step.x).flatten(0, 1)
-        x0, eps = step.x0.repeat_interleave(m, 0), step.eps.repeat_interleave(m, 0)
-        candidates = sampler.update(x0, eps, step.ab_prev, sigma, noise)
-        with torch.no_grad():
-            eps_next = sampler.denoise(candidates, step.k_prev, step.index + 1)
-            x0_next, _ = sampler.clean(candidates, eps_next, step.k_prev)
-            energy = self.energy(sampler.problem, x0_next)
-        assert sampler.noise_generator is not None and sampler.eta == 0.5  # via the sampler
-        weights = torch.softmax(-self.lam * energy.reshape(b, m).double(), dim=1)
-        pick = torch.multinomial(weights, 1, generator=sampler.select_generator).squeeze(1)
-        rows = torch.arange(b) * m + pick
-        return StepResult(candidates[rows], eps_next[rows])
-
-
-def test_an_old_style_plugin_samples_like_none():
-    with pytest.warns(DeprecationWarning, match="ab_prev"):
-        _, old = _run(_OldPlain())
-    _, new = _run(NoGuidance())
-    assert torch.equal(old, new)
-
-
-def test_an_old_style_snis_samples_like_snis():
-    with pytest.warns(DeprecationWarning):
-        _, old = _run(_OldSNIS(quadratic_h, m=3, lam=0.5))
-    _, new = _run(SNISGuidance(quadratic_h, m=3, lam=0.5))
-    assert torch.equal(old, new)
-
-
-def test_an_old_style_plugin_samples_like_none_through_a_generator():
-    torch.manual_seed(0)
-    model = DiffusionModel("dpf", DPF_PRESETS["tiny"].architecture(2, 2), 2, 0.01)
-    gen = DPF(model, steps=5, eta=0.5)
-    request = request_from(oscillator_data(n=3, length=9), n=3, seed=2)
-    with pytest.warns(DeprecationWarning):
-        old = gen.sample(request, _OldPlain())
-    new = gen.sample(request, None)
-    assert np.array_equal(old.q, new.q) and np.array_equal(old.p, new.p)
-
-
 class _Watcher:
     """Records the sampler's attributes and the context at every step."""
 
@@ -288,9 +220,9 @@ def test_the_context_applies_its_own_observed_pairs():
     gen_a, gen_b = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
     drawn = StepContext(sampler, None, noise_generator=gen_a).draw_noise((2, 3), x0)
     assert torch.equal(drawn, torch.randn((2, 3), generator=gen_b))
-    assert context.alpha_bar(-1) == 1.0 and context.timesteps == sampler.timesteps
-    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
-        _ = context.nothing
+    assert context.alpha_bar(-1) == 1.0 and context.sampler.timesteps == sampler.timesteps
+    with pytest.raises(AttributeError):
+        _ = context.timesteps  # the sampler's settings are on context.sampler only
 
 
 # -- layering -----------------------------------------------------------------------------
@@ -326,44 +258,6 @@ def test_the_layers_import_downward_only():
         for path, modules in _hamcheck_imports(package).items():
             tops = {_top(m) for m in modules}
             assert not tops & {other, "train", "evaluate", "report", "cli", "scoring"}, path
-
-
-# -- deprecated aliases of the old paths ---------------------------------------------------
-
-
-def test_the_old_ddim_module_is_a_deprecated_alias():
-    import hamcheck.generators.ddim as old
-    import hamcheck.sampling as new
-
-    for name in old.__all__:
-        with pytest.warns(DeprecationWarning, match=f"generators.ddim.{name} is deprecated"):
-            assert getattr(old, name) is getattr(new, name)
-    with pytest.warns(DeprecationWarning):
-        from hamcheck.generators.ddim import DDIMSampler as OldSampler
-    assert OldSampler is DDIMSampler
-
-
-def test_the_old_guidance_problem_is_a_deprecated_alias():
-    import hamcheck.guidance.base as base
-
-    with pytest.warns(DeprecationWarning, match="hamcheck.sampling.problem"):
-        assert base.GuidanceProblem is GuidanceProblem
-    from hamcheck.generators.diffusion import resolve_guidance as re_exported
-
-    assert re_exported is resolve_guidance
-
-
-def test_ab_names_are_deprecated_aliases():
-    schedule = CosineSchedule(1000)
-    sampler = DDIMSampler(schedule)
-    with pytest.warns(DeprecationWarning, match="alpha_bar"):
-        assert sampler.ab(57) == sampler.alpha_bar(57) == float(schedule.ab(57))
-    x = torch.zeros(1, 2, 3)
-    step = DDIMStep(0, 1, 999, -1, 0.25, 1.0, 0.0, x, x, x)
-    with pytest.warns(DeprecationWarning, match="alpha_bar"):
-        assert (step.ab, step.ab_prev) == (0.25, 1.0)
-    with pytest.raises(AttributeError):
-        step.ab = 0.5  # read-only
 
 
 def test_sampling_package_exports_lazily():

@@ -69,13 +69,12 @@ def test_ground_truth_scores_near_zero(truth, arm):
     assert np.all(unit.values["hamres_robust"] < 1e-6)
     # Default scales: the arm's reference residual scales (as hamcheck eval uses), std of q̇
     # and ṗ (the planar 2dof's cyclic q1 has ∂H/∂q1 = 0 but ṗ1 = τ1: no floor). Measured max
-    # 5.2e-8 (2dof), 3.5e-10 (3dof). With the old σ_p = std(τ − ṗ) the 2dof's σ_p1 sat at
-    # its floor and ground truth scored up to 9.3e-3. Bound with ~20x margin.
+    # 5.2e-8 (2dof), 3.5e-10 (3dof); σ_p = std(τ − ṗ) would put the 2dof's σ_p1 at its
+    # floor (τ1 = ṗ1) and ground truth up to 9.3e-3. Bound with ~20x margin.
     assert res.settings["scales_from"].startswith("arm reference")
     assert res.settings["scales_definition"].startswith("sigma_q[j] = std of qdot[j]")
     assert np.all(v["hamres_robust"] < 1e-6)
     assert np.array_equal(v["hamres_oracle_robust"], v["hamres_robust"])  # H is the oracle here
-    assert np.array_equal(v["hamres_oracle"], v["hamres_oracle_robust"])  # the deprecated name
     assert np.all(v["power_residual"] < 1e-2)  # measured ≤ 3.5e-4
     assert np.all(np.isnan(v["energy_drift"]))  # forced: NaN by design
     assert res.settings["reference"] == {"source": "mujoco-rollout", **rollout_settings()}
@@ -200,7 +199,7 @@ def test_cli_table_json_and_csv(cli, files, tmp_path):
     assert doc["summary"]["rmse_q"]["median"] == 0 and doc["summary"]["rmse_q"]["n"] == N
     assert doc["summary"]["energy_drift"]["n_nan"] == N  # forced: NaN, null in the JSON
     assert doc["summary"]["hamres_oracle_robust"]["median"] < 5e-2  # arm-reference scales
-    assert doc["summary"]["hamres_oracle"] == doc["summary"]["hamres_oracle_robust"]
+    assert "hamres_oracle" not in doc["summary"]
     assert doc["settings"]["scales_from"].startswith("arm reference")
     lines = out.read_text().splitlines()
     assert lines[0].split(",") == ["sample", "arm", "length", *METRICS] and len(lines) == N + 1

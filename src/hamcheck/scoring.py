@@ -15,7 +15,7 @@ Per trajectory (see docs/scoring.md), the ``"score"`` columns of the metrics cat
 (:mod:`hamcheck.metrics.catalog`, plugin metrics included): ``rmse_q, rmse_p, nmse_q,
 nmse_p`` against the reference; ``hamres, hamres_robust`` under the chosen Hamiltonian;
 ``hamres_oracle_robust`` (robust HamRes under the Pinocchio oracle, whatever the chosen
-Hamiltonian; also written as ``hamres_oracle``, its deprecated name); ``power_residual`` and
+Hamiltonian); ``power_residual`` and
 ``energy_drift`` under the Pinocchio oracle (``energy_drift`` is NaN for forced trajectories).
 Every problem with the input is an :class:`~hamcheck.errors.InputError` of one line.
 """
@@ -50,9 +50,8 @@ from hamcheck.nn.hamiltonians import (  # noqa: F401
 )
 from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
 
-#: The built-in per-trajectory columns, in report order, deprecated names included (after
-#: the current one): the metrics catalog's ``"score"`` columns. A result's own columns (plugin
-#: metrics included) are its ``values``' keys.
+#: The built-in per-trajectory columns, in report order: the metrics catalog's ``"score"``
+#: columns. A result's own columns (plugin metrics included) are its ``values``' keys.
 METRICS = column_names("score", plugins=False)
 #: MuJoCo rollout settings when neither the caller nor the dataset's meta gives them.
 DEFAULT_ROLLOUT = {"integrator": "rk4", "substeps": 1, "hold": "linear"}
@@ -256,7 +255,7 @@ class ScoreResult:
 
     @property
     def columns(self) -> list[str]:
-        """The metric columns, in order (the catalog's score columns, aliases included)."""
+        """The metric columns, in order (the catalog's score columns)."""
         return list(self.values)
 
     def rows(self) -> list[dict[str, Any]]:
@@ -511,7 +510,7 @@ def _nan_notes(traj: Trajectories, out: dict[str, np.ndarray]) -> list[str]:
     forced = ~unforced_mask(traj)
     if forced.any():
         notes.append(f"energy_drift is NaN for the {int(forced.sum())} forced trajectories")
-    for m in (c.name for c in columns_for("score", aliases=False)):  # aliases: no second note
+    for m in (c.name for c in columns_for("score")):
         bad = ~np.isfinite(out[m]) & ~(forced if m == "energy_drift" else False)
         if bad.any():
             notes.append(f"{m} is NaN for trajectories [{_indices(bad)}]")

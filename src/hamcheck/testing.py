@@ -22,7 +22,6 @@ and sinusoidal torques, all from ``seed``.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -37,7 +36,6 @@ __all__ = [
     "GeneratorOutputError",
     "check_answer",
     "check_generator",
-    "check_output",
     "make_request",
 ]
 
@@ -64,19 +62,6 @@ def make_request(
 def _fail(what: str, length: int | None = None) -> ConformanceError:
     where = f" (length {length})" if length is not None else ""
     return ConformanceError(f"{what}{where}")
-
-
-def check_output(request: SampleRequest, traj: Any, length: int | None = None) -> Trajectories:
-    """Checks 2 and 3 on one answer; returns it.
-
-    .. deprecated:: use :func:`hamcheck.types.check_answer` (``where=f"length {length}"``);
-       this alias goes in the next release."""
-    warnings.warn(
-        "hamcheck.testing.check_output is deprecated; use hamcheck.types.check_answer",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return check_answer(request, traj, where=None if length is None else f"length {length}")
 
 
 def check_generator(

@@ -39,12 +39,7 @@ def _scales_line(settings) -> str:
 
 
 def _table(result) -> list[str]:
-    from hamcheck.metrics.catalog import columns_for
-
-    # The catalog's score columns (plugins included); a deprecated name (hamres_oracle) is in
-    # the CSV and the JSON, not in this table, where it would repeat the row above it.
-    deprecated = {c.name for c in columns_for("score") if c.alias_of is not None}
-    summary = {m: r for m, r in result.summary().items() if m not in deprecated}
+    summary = result.summary()
     width = max(15, *(len(m) + 1 for m in summary))
     s = result.settings
     ref = s["reference"]
@@ -147,8 +142,8 @@ def score(
     """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
 
     Reports rmse/nmse against the reference, hamres and hamres_robust under the chosen
-    Hamiltonian, hamres_oracle_robust (robust HamRes under the Pinocchio oracle; also written
-    as hamres_oracle, its deprecated name), power_residual, energy_drift and the columns of
+    Hamiltonian, hamres_oracle_robust (robust HamRes under the Pinocchio oracle),
+    power_residual, energy_drift and the columns of
     metric plugins, per trajectory (--out) and summarised (stdout). The robust-HamRes scales
     (--scale-q/--scale-p, else the HNN checkpoint's std of q̇ and ṗ, else the arm's reference
     ones) are printed with their source and recorded in the JSON settings.

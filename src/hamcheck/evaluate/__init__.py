@@ -3,7 +3,7 @@ metrics -> ``metrics.csv`` / ``results.json`` -> figures.
 
 Stages, for each torque policy (and each seed of ``--seeds``):
 
-1. **Test set.** ``hamcheck.data.simulate(arm, policy, n, max(lengths), seed=test_seed(...))``.
+1. **Test set.** ``hamcheck.data.simulate(arm, policy, n, max(lengths), seed=policy_test_seed(...))``.
    The test seed is ``seed + 1000 * (1 + index of the policy in POLICIES)`` (sinusoidal 1000,
    gp 2000, spline 3000, zero 4000 for ``--seed 0``): never the seed itself, so the default
    ``--seed 0`` never draws the training set of ``hamcheck simulate --seed 0``, and a policy's
@@ -42,6 +42,7 @@ The package, one module per job (each imports only the ones before it, and layer
 - ``methods``: the pure expansion of a config into methods;
 - ``loading``: checkpoints, generators, the HNN judge, guidance objects;
 - ``provenance``: what a run records about itself;
+- ``upgrade``: reading run folders of an earlier format;
 - ``results``: the run folder's files (metrics.csv, JSON, samples);
 - ``measure``: one call's metrics;
 - ``summary``: summary rows and paired ratios;
@@ -49,9 +50,6 @@ The package, one module per job (each imports only the ones before it, and layer
 - ``runs``: resuming and completeness; ``merge``: joining shards; ``cluster``: a Dask launcher;
 - ``pipeline``: :func:`run` and :func:`rebuild`.
 """
-
-import warnings
-from typing import Any
 
 from hamcheck.evaluate.config import (
     DEFAULT_BASELINES,
@@ -91,49 +89,10 @@ from hamcheck.evaluate.seeds import (
     SEED_STRIDE,
     policy_test_seed,
     request_seed,
-    test_seed,
 )
 from hamcheck.evaluate.summary import summarize
 from hamcheck.files import file_sha256
 from hamcheck.parsing import parse_int_list, parse_name_list
-
-#: Deprecated alias (one release) of :func:`batch_metrics`; ``hamcheck.scoring.score`` is the
-#: per-file scorer.
-score = batch_metrics
-
-#: Deprecated names (one release) of values the guidance classes now declare
-#: (hamcheck.sampling.guidance): (registry name, option) of each.
-_DECLARED_DEFAULTS = {
-    "DEFAULT_CANDIDATES": ("snis", "m"),
-    "DEFAULT_LAM": ("snis", "lam"),
-    "DEFAULT_LAG": ("snis", "lag"),
-    "DEFAULT_ETA": ("gradient", "eta"),
-    "DEFAULT_GRADIENT_LAG": ("gradient", "lag"),
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _DECLARED_DEFAULTS:
-        from hamcheck import registry
-        from hamcheck.sampling.guidance import declared_options
-
-        guidance, option = _DECLARED_DEFAULTS[name]
-        warnings.warn(
-            f"hamcheck.evaluate.{name} is deprecated: read "
-            f"declared_options(registry.get('guidance', {guidance!r}))[{option!r}].eval_value",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return declared_options(registry.get("guidance", guidance))[option].eval_value
-    if name == "CAUSAL_BUILTINS":  # generators now say it themselves (``causal``)
-        warnings.warn(
-            "hamcheck.evaluate.CAUSAL_BUILTINS is deprecated: read generator.causal",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return frozenset({"hnn-rollout", "hold", "constant-velocity"})
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 __all__ = [
     "AUTHORS_COLUMNS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
@@ -142,6 +101,6 @@ __all__ = [
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
     "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",
     "parse_int_list", "parse_name_list", "policy_test_seed", "prepare_out", "read_json",
-    "read_metrics", "rebuild", "request_seed", "run", "save_samples", "score",
-    "shipped_checkpoint", "summarize", "test_seed", "write_json",
+    "read_metrics", "rebuild", "request_seed", "run", "save_samples",
+    "shipped_checkpoint", "summarize", "write_json",
 ]  # fmt: skip

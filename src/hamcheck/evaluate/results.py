@@ -15,6 +15,7 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.evaluate.methods import Method
+from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_row
 from hamcheck.files import atomic_path, atomic_write_json
 from hamcheck.metrics import catalog
 
@@ -27,12 +28,12 @@ ID_COLUMNS = (
 #: trajectory; HamRes under the HNN as MSE(r)/σ² with its training scales, no robust loss.
 AUTHORS_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
 
-#: The built-in metric columns, from the metric catalog (deprecated names included, after
-#: the current ones); a run's own list adds the metric plugins installed (metric_columns).
+#: The built-in metric columns, from the metric catalog; a run's own list adds the metric
+#: plugins installed (metric_columns).
 METRIC_COLUMNS = catalog.column_names("eval", plugins=False)
 
-#: Columns that runs written before they existed lack: read back as NaN (the seed as None: the
-#: run's one --seed).
+#: Columns a format-1 run folder lacks (:mod:`hamcheck.evaluate.upgrade`): read back as NaN
+#: (the seed as None: the run's one --seed).
 OPTIONAL_COLUMNS = (*AUTHORS_COLUMNS, "seed")
 
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
@@ -175,15 +176,15 @@ def _parse(key: str, value: str) -> Any:
 
 
 def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None). A file written before a
-    column was renamed reads with both names (:func:`hamcheck.metrics.catalog.upgrade_row`)."""
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None), in format 2
+    (:mod:`hamcheck.evaluate.upgrade`)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
     rows = []
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
-        fields = reader.fieldnames or ()
+        fields = upgrade_fields(reader.fieldnames or ())
         missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
         missing |= set(catalog.missing_columns(fields, "eval", optional=OPTIONAL_COLUMNS))
         if missing:
@@ -200,7 +201,7 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
             except ValueError as exc:
                 raise InputError(f"{path}:{line}: malformed row ({exc})") from None
             rows.append(row)
-    return catalog.upgrade_rows(rows)
+    return [upgrade_row(row) for row in rows]
 
 
 def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:

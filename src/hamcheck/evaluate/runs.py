@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.upgrade import upgrade_row
 from hamcheck.files import atomic_path
-from hamcheck.metrics import catalog
 
 #: resolved-config keys that must match for --resume; figures and progress bars change no row.
 COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "checkpoints",
@@ -70,7 +70,7 @@ def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
     for key in COMPARED:
         a, b = before.get(key), resolved.get(key)
         if key == "config" and isinstance(a, dict) and isinstance(b, dict):
-            # Options added since a run was written read as their default, None.
+            # An option a config.json lacks and one set to None mean the same: its default.
             a = {k: v for k, v in a.items() if k not in FREE_CONFIG_KEYS and v is not None}
             b = {k: v for k, v in b.items() if k not in FREE_CONFIG_KEYS and v is not None}
         where = first_difference(a, b, key)
@@ -112,8 +112,9 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
     """Rewrite ``metrics.csv`` with only its finished groups (as written); return their keys.
 
     A last line cut short (a run killed mid-write) is dropped; any other malformed line is an
-    error, since resuming would then build on rows nobody can read. Rows without a seed (a
-    run written before the seed column) are the run's one ``seed``.
+    error, since resuming would then build on rows nobody can read. A format-1 file
+    (:mod:`hamcheck.evaluate.upgrade`) is rewritten in format 2, its rows without a seed
+    given the run's one ``seed``.
     """
     with open(path, newline="", encoding="utf-8") as f:
         lines = list(csv.reader(f))
@@ -127,8 +128,7 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
     for number, cells in enumerate(body, start=2):
         if len(cells) != len(header):
             raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
-    # A file written before a column was renamed gains its current name here.
-    rows_read = catalog.upgrade_rows(dict(zip(header, cells, strict=True)) for cells in body)
+    rows_read = [upgrade_row(dict(zip(header, cells, strict=True))) for cells in body]
     groups: dict[Group, list[dict[str, str]]] = {}
     for number, row in enumerate(rows_read, start=2):
         row["seed"] = row.get("seed") or str(seed)

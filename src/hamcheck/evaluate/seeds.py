@@ -32,8 +32,3 @@ def request_seed(seed: int, policy: str, length: int) -> int:
     """Generator noise seed of one (policy, length) group; the same for every method."""
     state = np.random.SeedSequence([int(seed), policy_test_seed(seed, policy), int(length)])
     return int(state.generate_state(1, np.uint32)[0])
-
-
-# Deprecated alias (one release): pytest collected the old name as a test.
-test_seed = policy_test_seed
-test_seed.__test__ = False

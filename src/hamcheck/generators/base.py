@@ -18,17 +18,16 @@ which supply the defaults for a generator that does not):
   (a fixed-length network).
 
 :func:`hamcheck.types.check_answer` is the part of that contract a generator can check on its
-own output (:func:`check_sample` is its deprecated alias).
+own output.
 
 Importing this module imports neither torch nor the sampling layer: the numpy baselines use it.
 """
 
 from __future__ import annotations
 
-import warnings
 from typing import Any, Protocol, runtime_checkable
 
-from hamcheck.types import SampleRequest, Trajectories, check_answer
+from hamcheck.types import SampleRequest, Trajectories
 
 #: What :func:`generator_causal` and :func:`generator_max_length` assume for a generator that
 #: does not declare ``causal`` / ``max_length``.
@@ -75,15 +74,3 @@ def guidance_name(guidance: Any) -> str:
     if isinstance(guidance, str):
         return guidance
     return str(getattr(guidance, "name", type(guidance).__name__))
-
-
-def check_sample(request: SampleRequest, traj: Trajectories) -> Trajectories:
-    """Deprecated alias of :func:`hamcheck.types.check_answer` (goes in the next release).
-
-    Raises :class:`hamcheck.errors.GeneratorOutputError`, an ``AssertionError`` as before."""
-    warnings.warn(
-        "hamcheck.generators.base.check_sample is deprecated; use hamcheck.types.check_answer",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return check_answer(request, traj)

@@ -39,7 +39,6 @@ __all__ = [
     "DiffusionGenerator",
     "chunk_bounds",
     "load_diffusion_checkpoint",
-    "resolve_guidance",  # moved to hamcheck.sampling.guidance; re-exported here
 ]
 
 SAMPLER_OPTIONS = {"steps", "eta", "clip", "smooth"}

@@ -5,20 +5,15 @@ A strategy implements the :class:`hamcheck.sampling.guidance.Guidance` protocol,
 :class:`~hamcheck.sampling.problem.GuidanceProblem` per run, which reaches guidance as
 ``context.problem``: the request's physical torques and Δt and the map from the network's
 normalised states to physical (q, p), so energies are always physical (eq. 11-12).
-
-``hamcheck.guidance.base.GuidanceProblem`` is a deprecated alias of
-:class:`hamcheck.sampling.problem.GuidanceProblem` (it goes in the next release).
 """
 
 from __future__ import annotations
 
-import warnings
 from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
 from hamcheck.guidance.energy import RESIDUAL_FORMS, check_form
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
-from hamcheck.sampling import problem as _problem
 from hamcheck.sampling.guidance import UNSET, GuidanceOption
 
 if TYPE_CHECKING:
@@ -61,18 +56,6 @@ def lag_option(eval_default: Any = UNSET) -> GuidanceOption:
         help="energy lag in rows: each row against one Euler step of lag·Δt from the row lag "
         "rows earlier (1 is eq. 11; hamcheck.guidance.energy)",
     )
-
-
-def __getattr__(name: str) -> Any:
-    if name == "GuidanceProblem":
-        warnings.warn(
-            "hamcheck.guidance.base.GuidanceProblem is deprecated (it goes in the next "
-            "release); import it from hamcheck.sampling.problem",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return _problem.GuidanceProblem
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class EnergyGuidance:

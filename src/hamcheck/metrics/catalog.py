@@ -16,14 +16,12 @@ registered as a plugin (entry-point group ``hamcheck.metrics``, an object that i
 
 The built-in metrics, in report order: ``rmse``, ``nmse``, ``hamres``, ``hamres-robust``,
 ``hamres-oracle``, ``hamres-oracle-raw``, ``power-residual``, ``energy-drift``, ``authors``
-(docs/metrics.md has the table of their columns). Each is callable with its old functional
-signature (``RMSE(pred, ref)`` is :func:`hamcheck.metrics.rmse`), so
-``registry.get("metrics", "rmse")(pred, ref)`` works as before.
+(docs/metrics.md has the table of their columns). Each is callable as its functional form
+(``RMSE(pred, ref)`` is :func:`hamcheck.metrics.rmse`), so
+``registry.get("metrics", "rmse")(pred, ref)`` is the plain function.
 
-Deprecated column names (``Column.aliases``) are written beside the new name, after it, with
-the same values; :func:`upgrade_row` and :func:`with_aliases` fill one from the other for
-files written before or after a rename. numpy only at import, like the rest of
-:mod:`hamcheck.metrics`; plugin metrics are imported on the first call that lists columns.
+numpy only at import, like the rest of :mod:`hamcheck.metrics`; plugin metrics are imported
+on the first call that lists columns.
 """
 
 from __future__ import annotations
@@ -59,9 +57,7 @@ class Column:
     ``name`` is the CSV column; ``label`` the short label of tables ("RMSE_q"); ``units``
     its units ("1": dimensionless); ``robust`` True for a robust HamRes, False for a raw
     one, None for anything else; ``scopes`` where it is computed ("score", "eval"); ``table``
-    whether ``hamcheck eval``'s stdout table shows it; ``aliases`` deprecated older names of
-    the same column, written after it with the same values. ``alias_of`` is set only on the
-    alias columns the catalog derives (:meth:`alias_columns`).
+    whether ``hamcheck eval``'s stdout table shows it.
     """
 
     name: str
@@ -72,21 +68,18 @@ class Column:
     description: str = ""
     scopes: frozenset[str] = frozenset(SCOPES)
     table: bool = False
-    aliases: tuple[str, ...] = ()
-    alias_of: str | None = None
 
     def __post_init__(self) -> None:
         scopes = frozenset([self.scopes] if isinstance(self.scopes, str) else self.scopes)
-        aliases = (self.aliases,) if isinstance(self.aliases, str) else tuple(self.aliases)
         object.__setattr__(self, "scopes", scopes)
-        object.__setattr__(self, "aliases", aliases)
         for key in ("name", "label", "units"):
             value = getattr(self, key)
             if not isinstance(value, str) or not value.strip():
                 raise InputError(f"metric column {self.name!r}: {key} must be a non-empty string")
-        for name in (self.name, *aliases):
-            if not name.isidentifier():
-                raise InputError(f"metric column name {name!r} must be an identifier (a-z, 0-9, _)")
+        if not self.name.isidentifier():
+            raise InputError(
+                f"metric column name {self.name!r} must be an identifier (a-z, 0-9, _)"
+            )
         if not scopes or not scopes <= set(SCOPES):
             raise InputError(
                 f"metric column {self.name!r}: scopes must be some of {SCOPES}, "
@@ -94,19 +87,6 @@ class Column:
             )
         if self.robust not in (True, False, None):
             raise InputError(f"metric column {self.name!r}: robust must be True, False or None")
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """The column's name, then its deprecated aliases."""
-        return (self.name, *self.aliases)
-
-    def alias_columns(self) -> tuple[Column, ...]:
-        """One column per alias: the same metadata under the old name, not in the table."""
-        return tuple(
-            replace(self, name=alias, aliases=(), alias_of=self.name, table=False,
-                    description=f"deprecated name of {self.name} (same values)")
-            for alias in self.aliases
-        )  # fmt: skip
 
 
 @dataclass
@@ -302,7 +282,6 @@ HAMRES_ORACLE = Metric(
     "hamres-oracle",
     (
         Column("hamres_oracle_robust", "HamRes(oracle)", "1", robust=True, table=True,
-               aliases=("hamres_oracle",),
                description="robust HamRes (Appendix C) under the Pinocchio oracle, with the "
                "same scales as hamres_robust"),
     ),
@@ -405,51 +384,44 @@ def _check_unique(metrics: list[Metric]) -> None:
     seen: dict[str, str] = {}
     for m in metrics:
         for c in m.columns:
-            for name in c.names:
-                if name in seen:
-                    raise RegistryError(
-                        f"metric {m.name!r} declares column {name!r}, which metric "
-                        f"{seen[name]!r} already has; a column name can be used once"
-                    )
-                seen[name] = m.name
+            if c.name in seen:
+                raise RegistryError(
+                    f"metric {m.name!r} declares column {c.name!r}, which metric "
+                    f"{seen[c.name]!r} already has; a column name can be used once"
+                )
+            seen[c.name] = m.name
 
 
-def columns_for(scope: str, *, aliases: bool = True, plugins: bool = True) -> tuple[Column, ...]:
-    """The columns computed in ``scope``, in order; each column's deprecated aliases follow
-    it (``aliases=False``: without them)."""
-    out: list[Column] = []
-    for m in metrics_for(scope, plugins=plugins):
-        for c in m.columns:
-            if scope in c.scopes:
-                out.append(c)
-                if aliases:
-                    out.extend(c.alias_columns())
-    return tuple(out)
+def columns_for(scope: str, *, plugins: bool = True) -> tuple[Column, ...]:
+    """The columns computed in ``scope``, in order."""
+    return tuple(
+        c for m in metrics_for(scope, plugins=plugins) for c in m.columns if scope in c.scopes
+    )
 
 
-def column_names(scope: str, *, aliases: bool = True, plugins: bool = True) -> tuple[str, ...]:
+def column_names(scope: str, *, plugins: bool = True) -> tuple[str, ...]:
     """The names of :func:`columns_for` (what a CSV of that scope holds, in order)."""
-    return tuple(c.name for c in columns_for(scope, aliases=aliases, plugins=plugins))
+    return tuple(c.name for c in columns_for(scope, plugins=plugins))
 
 
 def table_columns(*, plugins: bool = True) -> tuple[Column, ...]:
     """The columns of ``hamcheck eval``'s table: built-ins in :data:`TABLE_ORDER`, then the
     ``table=True`` columns of plugin metrics."""
-    shown = [c for c in columns_for("eval", aliases=False, plugins=plugins) if c.table]
+    shown = [c for c in columns_for("eval", plugins=plugins) if c.table]
     rank = {name: i for i, name in enumerate(TABLE_ORDER)}
     return tuple(sorted(shown, key=lambda c: rank.get(c.name, len(rank))))  # stable for plugins
 
 
 def all_columns(*, plugins: bool = True) -> tuple[Column, ...]:
-    """Every column of every metric, each followed by its aliases, in report order."""
+    """Every column of every metric, in report order."""
     metrics = [*BUILTIN, *(plugin_metrics() if plugins else ())]
     _check_unique(metrics)
-    return tuple(a for m in metrics for c in m.columns for a in (c, *c.alias_columns()))
+    return tuple(c for m in metrics for c in m.columns)
 
 
 def column(name: str, *, plugins: bool = True) -> Column:
-    """The column called ``name`` (an alias gives its alias column, ``alias_of`` set);
-    ``plugins=False`` looks among the built-ins only (imports no plugin)."""
+    """The column called ``name``; ``plugins=False`` looks among the built-ins only (imports
+    no plugin)."""
     known = {c.name: c for c in all_columns(plugins=plugins)}
     if name not in known:
         from hamcheck.registry import unknown_name_error
@@ -458,66 +430,17 @@ def column(name: str, *, plugins: bool = True) -> Column:
     return known[name]
 
 
-def _alias_map(plugins: bool = True) -> dict[str, tuple[str, ...]]:
-    """column name -> its aliases, for the columns that have any."""
-    metrics = [*BUILTIN, *(plugin_metrics() if plugins else ())]
-    return {c.name: c.aliases for m in metrics for c in m.columns if c.aliases}
-
-
-def renames() -> dict[str, str]:
-    """Deprecated column name -> current name: ``{"hamres_oracle": "hamres_oracle_robust"}``."""
-    return {old: new for new, olds in _alias_map().items() for old in olds}
-
-
-def canonical(name: str) -> str:
-    """The current name of a column: an alias's column, else ``name`` itself."""
-    return renames().get(name, name)
-
-
-def with_aliases(values: Mapping[str, Any], *, _aliases: Mapping | None = None) -> dict[str, Any]:
-    """``values`` (a row or {column: array}) with every renamed column under both names.
-
-    A file written before a rename has only the old name: the new one is added (before it);
-    one written by this version has both; values that have only the new name get the old ones
-    (after it). Everything else is kept as it is, in its order.
-    """
-    aliases = _alias_map() if _aliases is None else _aliases
-    old_to_new = {a: new for new, olds in aliases.items() for a in olds}
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        new = old_to_new.get(key)
-        if new is not None and new not in values:
-            out[new] = value  # an old file: the current name, from the alias
-        out[key] = value
-        for alias in aliases.get(key, ()):
-            if alias not in values:
-                out[alias] = value
-    return out
-
-
-def upgrade_row(row: Mapping[str, Any]) -> dict[str, Any]:
-    """A row read from an older (or newer) file with both names of every renamed column."""
-    return with_aliases(row)
-
-
-def upgrade_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """:func:`upgrade_row` of every row (the aliases looked up once)."""
-    aliases = _alias_map()
-    return [with_aliases(row, _aliases=aliases) for row in rows]
-
-
 def missing_columns(
     fieldnames: Iterable[str], scope: str, *, optional: Iterable[str] = (), plugins: bool = False
 ) -> list[str]:
-    """The columns of ``scope`` a file's header lacks under every one of their names (an
-    old file with only a column's deprecated alias has it), ``optional`` ones aside. Plugin
-    columns are left out unless ``plugins``: a file written before a plugin was installed
-    is still whole."""
+    """The columns of ``scope`` a file's header lacks, ``optional`` ones aside. Plugin
+    columns are left out unless ``plugins``: a file made without a plugin installed is still
+    whole."""
     have, skip = set(fieldnames), set(optional)
     return [
         c.name
-        for c in columns_for(scope, aliases=False, plugins=plugins)
-        if c.name not in skip and not have.intersection(c.names)
+        for c in columns_for(scope, plugins=plugins)
+        if c.name not in skip and c.name not in have
     ]
 
 
@@ -527,8 +450,8 @@ def missing_columns(
 def compute(
     inputs: MetricInputs, scope: str, *, batch_size: int | None = None
 ) -> dict[str, np.ndarray]:
-    """Every column of ``scope`` for the batch, in :func:`columns_for` order (aliases
-    included, as copies): {name: [N] float64}.
+    """Every column of ``scope`` for the batch, in :func:`columns_for` order:
+    {name: [N] float64}.
 
     With ``batch_size`` the trajectories are scored ``batch_size`` at a time, each batch a
     ``select`` ed copy, as :func:`hamcheck.scoring.score` does (bounded memory; the numbers
@@ -548,6 +471,4 @@ def compute(
         for c in metric.columns:
             if scope in c.scopes:
                 out[c.name] = values[c.name]
-                for alias in c.aliases:
-                    out[alias] = values[c.name].copy()
     return out

@@ -101,7 +101,7 @@ class DiffusionModel(nn.Module):
         self.net = net_cls(self.arch)
         self.states = StateNormaliser(self.arch.state_dim)
         self.torques = StateNormaliser(self.arch.tau_dim)
-        if representation == "offset":  # only then: old checkpoints load strictly
+        if representation == "offset":  # only then: other representations load strictly
             self.offsets = StateNormaliser(self.arch.state_dim)
         if representation == "velocity":
             self.velocities = StateNormaliser(self.arch.state_dim)

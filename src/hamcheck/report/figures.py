@@ -83,9 +83,6 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
         print("hamcheck: matplotlib is not installed: no figures (pip install matplotlib)",
               file=sys.stderr)  # fmt: skip
         return written
-    from hamcheck.metrics.catalog import upgrade_rows
-
-    rows = upgrade_rows(rows)  # a run written before a column was renamed plots the same
     with matplotlib.rc_context(STYLE):  # the style of these figures only
         methods = _method_labels(results, rows)
         box_methods = [m for m in methods if not _is_sweep(m, results)] or methods

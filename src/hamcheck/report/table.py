@@ -4,8 +4,7 @@ Per policy and length group (seen / unseen lengths): one line per method with th
 interquartile range [p25, p75] of the metrics catalog's table columns (``table=True``: NMSE_q,
 RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins), then one line
 per guided method with the paired guided/unguided ratio of medians and its bootstrap 95% CI
-(below 1: guidance lowered the metric). A results.json written before a column was renamed
-(``hamres_oracle``, now ``hamres_oracle_robust``) reads the same.
+(below 1: guidance lowered the metric).
 """
 
 from __future__ import annotations
@@ -22,16 +21,8 @@ def table_metrics() -> list[tuple[str, str]]:
 
 
 def by_metric(rows: list[dict[str, Any]], key: tuple[str, ...]) -> dict[tuple, dict[str, Any]]:
-    """Rows keyed by ``key`` fields and the metric's current name (the last row of a key
-    wins): a row under a deprecated name (an older run) stands for its column, unless the run
-    also has the current one."""
-    from hamcheck.metrics.catalog import renames
-
-    current = renames()
-    out: dict[tuple, dict[str, Any]] = {}
-    for r in sorted(rows, key=lambda r: r["metric"] not in current):  # deprecated names first
-        out[(*(r[k] for k in key), current.get(r["metric"], r["metric"]))] = r
-    return out
+    """Rows keyed by ``key`` fields and the metric (the last row of a key wins)."""
+    return {(*(r[k] for k in key), r["metric"]): r for r in rows}
 
 
 def _num(x: Any) -> str:

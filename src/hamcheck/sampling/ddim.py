@@ -21,7 +21,6 @@ observed pairs, the problem, the generators) lives in that call's
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
@@ -121,15 +120,6 @@ class DDIMSampler:
     def alpha_bar(self, k: int) -> float:
         """ᾱ_k; k = -1 is the clean target of the last step (ᾱ = 1)."""
         return self._alpha_bar[k] if k >= 0 else 1.0
-
-    def ab(self, k: int) -> float:
-        """Deprecated alias of :meth:`alpha_bar` (goes in the next release)."""
-        warnings.warn(
-            "DDIMSampler.ab is deprecated (it goes in the next release); use DDIMSampler.alpha_bar",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return self.alpha_bar(k)
 
     # -- the pieces of one step, used by the loop and by guidance (through StepContext) ----
 

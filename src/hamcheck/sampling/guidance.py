@@ -11,8 +11,7 @@ A guidance strategy is an object with
   (:class:`~hamcheck.sampling.steps.DDIMStep`); ``context`` what this ``sample`` call gives
   it (:class:`~hamcheck.sampling.steps.StepContext`: ``denoise``, ``observed``, ``problem``,
   ``noise_generator``, ``select_generator``, and ``clean``, ``update``, ``draw_noise`` with
-  this call's observed pairs). A strategy written against the older ``step(step, sampler)``
-  works unchanged: the context has the attribute names the sampler had.
+  this call's observed pairs).
 
 :class:`Guidance` is the matching ``typing.Protocol`` (runtime-checkable: ``isinstance``
 checks that the four members exist).
@@ -58,7 +57,7 @@ Building a strategy from them (what ``hamcheck eval`` does for every method)::
 :func:`declared_options` returns a class's (or an instance's class's) declarations keyed by
 name; for a third-party class that declares none it derives them from ``__init__``'s
 signature (keyword names and defaults, no flags; a keyword named ``energy`` is marked
-``pipeline``), so plugins written before declarations existed still work.
+``pipeline``), so a strategy that is only a class with keyword arguments still works.
 :func:`declares_options` tells the two apart (a caller may keep mapping its own flags onto an
 undeclared plugin's keywords by name), and :func:`accepts_option` says whether a keyword can
 be passed (a declared one, or any keyword for an undeclared class whose ``__init__`` takes

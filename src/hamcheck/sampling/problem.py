@@ -21,7 +21,13 @@ class EnergySource(Protocol):
     [B, T, d] (``hamcheck.guidance.sources``' TorchEnergy and NumpyEnergy are two)."""
 
     def energy(
-        self, q: torch.Tensor, p: torch.Tensor, tau: torch.Tensor, dt: float, **options: Any
+        self,
+        q: torch.Tensor,
+        p: torch.Tensor,
+        tau: torch.Tensor,
+        dt: float,
+        lag: int = 1,
+        form: str = "state",
     ) -> torch.Tensor: ...
 
 
@@ -53,8 +59,4 @@ class GuidanceProblem:
         s = self.unnormalise(x0[:, : self.rows] if self.rows is not None else x0)
         tau = tau[:, : s.shape[1]]
         q, p = s[..., : self.dof], s[..., self.dof :]
-        # A source written before the lag and the form existed still works at their defaults.
-        options = {"lag": lag} if lag != 1 else {}
-        if form != "state":
-            options["form"] = form
-        return source.energy(q, p, tau.to(s.dtype), self.dt, **options)
+        return source.energy(q, p, tau.to(s.dtype), self.dt, lag=lag, form=form)

@@ -13,10 +13,9 @@ Importing this module does not import torch (``none`` guidance imports it).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import torch
@@ -30,20 +29,12 @@ if TYPE_CHECKING:
 Denoise = Callable[["torch.Tensor", int, int], "torch.Tensor"]
 
 
-def _deprecated(old: str, new: str) -> None:
-    warnings.warn(
-        f"{old} is deprecated (it goes in the next release); use {new}",
-        DeprecationWarning,
-        stacklevel=3,
-    )
-
-
 @dataclass
 class DDIMStep:
     """What guidance sees at one step: latent x at level k, ε̂ and the clean estimate x0.
 
     ``alpha_bar`` = ᾱ_k and ``alpha_bar_prev`` = ᾱ_{k_prev} (1 for the last step's clean
-    target); ``ab`` / ``ab_prev`` are their deprecated read-only aliases (one release)."""
+    target)."""
 
     index: int  # position in the grid, 0 = noisiest
     count: int  # number of steps in the grid
@@ -59,18 +50,6 @@ class DDIMStep:
     @property
     def is_last(self) -> bool:
         return self.k_prev < 0
-
-    @property
-    def ab(self) -> float:
-        """Deprecated: :attr:`alpha_bar`."""
-        _deprecated("DDIMStep.ab", "DDIMStep.alpha_bar")
-        return self.alpha_bar
-
-    @property
-    def ab_prev(self) -> float:
-        """Deprecated: :attr:`alpha_bar_prev`."""
-        _deprecated("DDIMStep.ab_prev", "DDIMStep.alpha_bar_prev")
-        return self.alpha_bar_prev
 
 
 @dataclass
@@ -92,10 +71,8 @@ class StepContext:
     ``noise_generator`` (DDIM and SNIS candidate noise), ``select_generator`` (SNIS choices).
 
     Methods :meth:`clean`, :meth:`update`, :meth:`draw_noise` are the sampler's, with this
-    call's observed pairs and noise generator. These names are the attributes the sampler had
-    during ``sample`` before the context existed, so a strategy written against
-    ``step(step, sampler)`` works unchanged; any other public attribute it reads from the
-    sampler (``eta``, ``timesteps``, ``ab``, ...) is looked up on :attr:`sampler`.
+    call's observed pairs and noise generator; the sampler's settings (``eta``, ``timesteps``)
+    are on :attr:`sampler`.
     """
 
     sampler: DDIMSampler
@@ -130,17 +107,3 @@ class StepContext:
         """Standard normal noise of ``shape`` from this call's noise generator, ``like``'s
         dtype and device."""
         return self.sampler.draw_noise(shape, like, self.noise_generator)
-
-    def __getattr__(self, name: str) -> Any:
-        # Only reached for names the context lacks: the old ``step(step, sampler)`` API.
-        if name.startswith("_"):
-            raise AttributeError(name)
-        sampler = self.__dict__.get("sampler")
-        if sampler is None:
-            raise AttributeError(name)
-        try:
-            return getattr(sampler, name)
-        except AttributeError:
-            raise AttributeError(
-                f"{type(self).__name__} (and its sampler) has no attribute {name!r}"
-            ) from None

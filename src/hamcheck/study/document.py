@@ -12,6 +12,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from hamcheck.evaluate.upgrade import upgrade_summary_rows
 from hamcheck.metrics.catalog import column as _column
 from hamcheck.report.table import by_metric
 
@@ -62,9 +63,7 @@ class Run:
     def __init__(self, path: Path):
         self.path = path
         self.data = json.loads(path.read_text())
-        s = self.data["summary"]
-        # Keyed by the metric's current name: a run written before a column was renamed
-        # (hamres_oracle) reads the same; where a run has both names, the current one's row.
+        s = {k: upgrade_summary_rows(v) for k, v in self.data["summary"].items()}
         self.by_group = by_metric(s["by_length_group"], ("method", "policy", "length_group"))
         self.by_length = by_metric(s["by_length"], ("method", "policy", "length"))
         self.ratios = by_metric(

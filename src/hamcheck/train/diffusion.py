@@ -607,9 +607,3 @@ def summary(result: DiffusionTrainResult) -> str:
         f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}; "
         f"{describe(result.config['training'].get('throughput'), 'trajectories')}"
     )
-
-
-# Deprecated aliases, kept for one release: the old names, which train/hnn.py and
-# train/hnn_job.py also used for their own.
-TrainResult = DiffusionTrainResult
-train_from_file = train_diffusion_from_file

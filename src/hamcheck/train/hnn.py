@@ -528,7 +528,3 @@ def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: 
         )
     if cfg["training"]["seed"] != seed:
         raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
-
-
-# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
-TrainResult = HNNTrainResult

@@ -177,7 +177,3 @@ def train_hnn_from_file(
         kinetic=kinetic,
         flops=flops,
     )
-
-
-# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
-train_from_file = train_hnn_from_file

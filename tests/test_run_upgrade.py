@@ -1,0 +1,52 @@
+"""Run folders of format 1 read as format 2 (hamcheck.evaluate.upgrade): the committed study
+runs, a renamed column in rows, headers and summaries."""
+
+from __future__ import annotations
+
+import csv
+import io
+import tarfile
+
+from conftest import SRC
+from hamcheck.evaluate import read_metrics
+from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_row, upgrade_summary_rows
+
+STUDY_RUNS = SRC.parent / "docs" / "study-runs" / "cpu-2026-12-15.tar.gz"
+MEMBER = "reproduce-cpu-2dof/2dof/eval/dpf-snis/metrics.csv"
+
+
+def test_a_format_1_row_gets_the_format_2_name_in_place():
+    row = {"method": "m", "rmse_q": 1.0, "hamres_oracle": 2.0, "hamres_oracle_raw": 3.0}
+    assert list(upgrade_row(row).items()) == [
+        ("method", "m"), ("rmse_q", 1.0), ("hamres_oracle_robust", 2.0),
+        ("hamres_oracle_raw", 3.0),
+    ]  # fmt: skip
+    both = {"hamres_oracle_robust": 1.0, "hamres_oracle": 1.0, "x": 0}
+    assert upgrade_row(both) == {"hamres_oracle_robust": 1.0, "x": 0}
+    current = {"hamres_oracle_robust": 4.0}
+    assert upgrade_row(current) == current
+    assert upgrade_fields(["a", "hamres_oracle", "b"]) == ["a", "hamres_oracle_robust", "b"]
+
+
+def test_format_1_summary_rows_get_the_format_2_metric():
+    old = [{"metric": "hamres_oracle", "median": 1.0}, {"metric": "rmse_q", "median": 2.0}]
+    assert upgrade_summary_rows(old) == [
+        {"metric": "hamres_oracle_robust", "median": 1.0},
+        {"metric": "rmse_q", "median": 2.0},
+    ]
+    both = [{"metric": "hamres_oracle", "median": 1.0}, {"metric": "hamres_oracle_robust"}]
+    assert upgrade_summary_rows(both) == [{"metric": "hamres_oracle_robust"}]
+
+
+def test_the_committed_study_runs_read_in_format_2(tmp_path):
+    with tarfile.open(STUDY_RUNS) as tar:
+        text = tar.extractfile(MEMBER).read().decode()
+    written = list(csv.DictReader(io.StringIO(text)))
+    assert "hamres_oracle" in written[0] and "hamres_oracle_robust" not in written[0]
+    path = tmp_path / "metrics.csv"
+    path.write_text(text)
+    rows = read_metrics(path)
+    assert len(rows) == len(written)
+    for row, raw in zip(rows, written, strict=True):
+        assert "hamres_oracle" not in row
+        assert row["hamres_oracle_robust"] == float(raw["hamres_oracle"])

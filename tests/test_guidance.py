@@ -1,4 +1,5 @@
-"""Guidance strategies: none / gradient / snis on a toy model (both generators)."""
+"""Guidance strategies: none / gradient / snis on a toy model (both generators); one SNIS
+step against a computation of its own is tests/test_guidance_snis.py."""
 
 from __future__ import annotations
 
@@ -130,14 +131,6 @@ def test_an_empty_window_is_no_guidance(generators, data):
     assert parse_window("-5:") == slice(-5, None)
     with pytest.raises(InputError):
         parse_window("1:2:3")
-
-
-def test_snis_weights_favour_low_energy(generators, data):
-    gen = generators["dpf"]()
-    snis = SNISGuidance(NumpyQuadratic(), m=4)
-    gen.sample(request_from(data, n=2, length=10), snis)
-    w = snis.last_weights
-    assert w.shape == (2, 4) and torch.allclose(w.sum(1), torch.ones(2, dtype=w.dtype))
 
 
 @pytest.mark.parametrize("kind", ["dpf", "transformer"])

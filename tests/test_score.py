@@ -198,7 +198,9 @@ def test_cli_table_json_and_csv(cli, files, tmp_path):
     assert doc["settings"]["reference"]["source"] == "mujoco-rollout"
     assert doc["summary"]["rmse_q"]["median"] == 0 and doc["summary"]["rmse_q"]["n"] == N
     assert doc["summary"]["energy_drift"]["n_nan"] == N  # forced: NaN, null in the JSON
-    assert doc["summary"]["hamres_oracle_robust"]["median"] < 5e-2  # arm-reference scales
+    # Ground truth under the arm-reference scales: median 1.8e-8 measured (seeds 0-3 at most
+    # 1.8e-8, the largest trajectory 2.1e-7); bound with >50x margin on the median.
+    assert doc["summary"]["hamres_oracle_robust"]["median"] < 1e-6
     assert "hamres_oracle" not in doc["summary"]
     assert doc["settings"]["scales_from"].startswith("arm reference")
     lines = out.read_text().splitlines()

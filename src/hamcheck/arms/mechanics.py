@@ -1,4 +1,4 @@
-"""Mechanics of an arm at given states: mass matrix, momenta, velocities, energy.
+"""Mechanics of an arm at given states: mass matrix, momenta, velocities, potential energy.
 
 MuJoCo has no batched API for these, so its functions loop over states in Python with one
 reused MjData (about 2-6 µs per state). The inertia is recomputed from ``qpos`` for every state:
@@ -200,9 +200,3 @@ def velocity(model: Any, q: np.ndarray, p: np.ndarray) -> np.ndarray:
         mujoco.mj_factorM(model, data)
         mujoco.mj_solveM(model, data, out[i : i + 1], pf[i : i + 1])
     return out.reshape(*lead, model.nv)
-
-
-def energy(model: Any, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
-    """Total mechanical energy T + V [...] at the given states, in joules."""
-    p, v = momentum_and_potential(model, q, qdot)
-    return 0.5 * np.einsum("...i,...i->...", np.asarray(qdot, dtype=np.float64), p) + v

@@ -11,6 +11,12 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
+# The suite sees hamcheck's built-ins only, in this process and in the commands it starts: a
+# plugin installed in the environment (a metric adds its columns to every table and file)
+# would change what the tests compare. Tests of discovery turn it on for the distributions
+# they make (``plugin_roots``, or HAMCHECK_DISABLE_PLUGINS="" in a command's environment).
+os.environ["HAMCHECK_DISABLE_PLUGINS"] = "1"
+
 
 def run_hamcheck(*args: str, env: dict | None = None, cwd: str | Path | None = None, timeout=600):
     """Run ``python -m hamcheck ARGS`` from this checkout's sources; returns CompletedProcess."""
@@ -47,6 +53,31 @@ def run_main(capsys, *args: str) -> tuple[int, str, str]:
         code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     out, err = capsys.readouterr()
     return code, out, err
+
+
+@pytest.fixture
+def plugin_roots(monkeypatch):
+    """``add(root)``: entry-point discovery in this process on, seeing the distributions under
+    the roots added (put on sys.path) and nothing installed in the environment."""
+    from importlib.metadata import distributions
+
+    import hamcheck.registry
+
+    roots: list[str] = []
+
+    def only_roots(group=None):
+        found = [ep for d in distributions(path=roots) for ep in d.entry_points]
+        return [ep for ep in found if group is None or ep.group == group]
+
+    monkeypatch.delenv("HAMCHECK_DISABLE_PLUGINS", raising=False)
+    monkeypatch.setattr(hamcheck.registry, "entry_points", only_roots)
+
+    def add(root):
+        roots.append(str(root))
+        monkeypatch.syspath_prepend(str(root))
+        return root
+
+    return add
 
 
 @pytest.fixture

@@ -337,20 +337,22 @@ def metricplug(tmp_path):
 
 
 @pytest.fixture
-def fresh_metrics(monkeypatch):
-    """A metrics registry that discovers entry points again, and forgets them afterwards."""
+def fresh_metrics(monkeypatch, plugin_roots):
+    """A metrics registry that discovers entry points again (those of the distributions
+    added with ``plugin_roots`` only), and forgets them afterwards."""
     import sys
 
-    monkeypatch.delenv("HAMCHECK_DISABLE_PLUGINS", raising=False)
     monkeypatch.setattr(registry, "metrics", registry.Registry("metrics", registry.BUILTIN_METRICS))
     yield registry.metrics
     sys.modules.pop("metricplug_mod", None)
 
 
-def test_a_plugin_metric_is_in_every_column_list(metricplug, fresh_metrics, monkeypatch, batch):
+def test_a_plugin_metric_is_in_every_column_list(
+    metricplug, fresh_metrics, plugin_roots, monkeypatch, batch
+):
     from hamcheck.report.table import format_table, table_metrics
 
-    monkeypatch.syspath_prepend(str(metricplug))
+    plugin_roots(metricplug)
     assert "peak-q" in fresh_metrics.names() and "plain" in fresh_metrics.names()
     assert [m.name for m in catalog.plugin_metrics()] == ["peak-q"]  # plain: no columns, skipped
     for scope in ("score", "eval"):

@@ -48,7 +48,7 @@ def plugin_env(tmp_path_factory):
         env={**os.environ, "PIP_NO_INPUT": "1"},
     )
     assert proc.returncode == 0, proc.stderr
-    return {"PYTHONPATH": os.pathsep.join([str(SRC), str(target)])}
+    return {"PYTHONPATH": os.pathsep.join([str(SRC), str(target)]), "HAMCHECK_DISABLE_PLUGINS": ""}
 
 
 @pytest.fixture(scope="module")

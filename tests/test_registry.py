@@ -89,14 +89,13 @@ def plugin_env(*roots, disabled=""):
 
 
 @pytest.fixture
-def in_process_plugins(monkeypatch):
-    """Make fake distributions visible to this process; forget their modules afterwards."""
-    monkeypatch.delenv("HAMCHECK_DISABLE_PLUGINS", raising=False)
+def in_process_plugins(plugin_roots):
+    """Make fake distributions (and no installed one) visible to this process; forget their
+    modules afterwards."""
     roots = []
 
     def add(root):
-        roots.append(str(root))
-        monkeypatch.syspath_prepend(str(root))
+        roots.append(str(plugin_roots(root)))
 
     yield add
     for name, module in list(sys.modules.items()):

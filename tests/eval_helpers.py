@@ -42,6 +42,7 @@ class NoisyOracle:
     """
 
     name = "noisy-oracle"
+    takes_guidance = True  # Halve halves its noise
 
     def __init__(self, arm: Any, scale: float = 1e-3) -> None:
         from hamcheck.oracles import MujocoOracle

@@ -25,6 +25,10 @@ def _registered():
     ensure_registered("guidance", "halve", Halve)
 
 
+#: A generator that takes guidance (the example plugin takes none).
+GUIDED = "noisy-oracle"
+
+
 def _config(**kw):
     # No reference baselines unless a test asks: these tests pin down the pipeline itself.
     base = dict(generator="quadratic-extrapolation", n=N, lengths=LENGTHS, policies=POLICIES,
@@ -301,10 +305,10 @@ def _without_shipped_checkpoints(no_shipped_checkpoints):
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
-    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, lag=7))
+    plan = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance, lag=7))
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].lag == 7 and method.guidance_options["lag"] == 7
-    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    default = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance))
     expected = {"snis": 100, "gradient": 1}  # the declarations' eval defaults
     assert default.guidance_objects[default.methods[-1].label].lag == expected[guidance]
 
@@ -322,11 +326,13 @@ def test_eval_defaults_come_from_the_declarations():
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
-    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, energy_form="momentum"))
+    plan = evaluate.Plan(
+        _config(generator=GUIDED, energy="pinocchio", guidance=guidance, energy_form="momentum")
+    )
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].form == "momentum"
     assert method.guidance_options["form"] == "momentum"
-    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    default = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance))
     assert (
         default.guidance_objects[default.methods[-1].label].form == "state"
     )  # eq. 11 unless asked
@@ -355,7 +361,7 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
     ],
 )
 def test_unguided_comparison_uses_the_same_noise(kw, expected):
-    run = evaluate.Plan(_config(energy="pinocchio", **kw))
+    run = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", **kw))
     assert [(m.role, m.guidance, m.candidates) for m in run.methods] == expected
 
 
@@ -368,10 +374,11 @@ def test_reference_baselines_follow_the_other_rows(tmp_path):
     reads the first baseline row as the HNN rollout)."""
     default = evaluate.EvalConfig(generator="quadratic-extrapolation")
     assert default.baselines == evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity")
-    plan = evaluate.Plan(_config(baselines=evaluate.DEFAULT_BASELINES, energy="pinocchio",
-                                 guidance="halve", hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
+    plan = evaluate.Plan(_config(generator=GUIDED, baselines=evaluate.DEFAULT_BASELINES,
+                                 energy="pinocchio", guidance="halve",
+                                 hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
     assert _labels(plan) == [
-        ("quadratic-extrapolation+none", "unguided"), ("quadratic-extrapolation+halve", "guided"),
+        ("noisy-oracle+none", "unguided"), ("noisy-oracle+halve", "guided"),
         ("hnn-rollout", "baseline"), ("hold", "baseline"), ("constant-velocity", "baseline"),
     ]  # fmt: skip
     assert plan.resolved()["config"]["baselines"] == ["hold", "constant-velocity"]

@@ -12,6 +12,12 @@ class RegistryError(InputError):
     """An unknown name, a name clash, or a plugin that fails to import."""
 
 
+class PluginError(InputError):
+    """A plugin (generator, guidance, metric) failed with an exception of its own: one line
+    naming the plugin and the call, the exception chained (``--debug`` shows its traceback).
+    A plugin that raises :class:`InputError` for bad input speaks for itself instead."""
+
+
 class ConformanceError(AssertionError):
     """A generator breaks the protocol; the message names the check (and the length).
 

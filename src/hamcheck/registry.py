@@ -14,12 +14,13 @@ from __future__ import annotations
 import difflib
 import importlib
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
 
-from hamcheck.errors import RegistryError, missing_extra
+from hamcheck.errors import InputError, PluginError, RegistryError, missing_extra
 
 # Built-in names per kind. Adding a built-in is one line here; nothing is imported until used.
 BUILTIN_GENERATORS: dict[str, str] = {
@@ -156,6 +157,12 @@ class Registry:
         if candidate.loaded is _UNLOADED:
             candidate.loaded = self._load(name, candidate)
         return candidate.loaded
+
+    def origin(self, name: str) -> str:
+        """Where ``name`` comes from: :data:`BUILTIN`, the origin of a runtime registration,
+        or ``distribution==version`` of an entry point."""
+        self.get(name)  # unknown and clashing names fail as in a lookup
+        return self._names[name][0].origin
 
     def register(self, name: str, target: Any, origin: str = RUNTIME) -> None:
         """Add ``name`` at runtime: ``target`` is a ``"module:Object"`` string or the object.
@@ -297,6 +304,34 @@ def registry_for(kind: str) -> Registry:
 def get(kind: str, name: str) -> Any:
     """The object registered as ``name`` in ``kind``, e.g. ``get("oracles", "mujoco")``."""
     return registry_for(kind).get(name)
+
+
+def describe(kind: str, name: str) -> str:
+    """``generator 'mygen' (plugin from my-pkg==0.4.1)``; a built-in says ``(built-in)``."""
+    reg = registry_for(kind)
+    origin = reg.origin(name)
+    who = "built-in" if origin == BUILTIN else f"plugin from {origin}"
+    return f"{reg.noun} {name!r} ({who})"
+
+
+@contextmanager
+def plugin_errors(what: str, *names: tuple[str, str]) -> Iterator[None]:
+    """Run a call into registered objects (``names``: (kind, name) pairs) so that an
+    exception a plugin raises, other than :class:`InputError`, becomes one
+    :class:`PluginError` line naming them: ``generator 'mygen' (plugin from my-pkg==0.4.1)
+    failed in sample(): ValueError: ...``. Where every one is a built-in, the exception passes
+    unchanged: a bug, whose traceback is wanted."""
+    try:
+        yield
+    except InputError:
+        raise
+    except Exception as exc:
+        if all(registry_for(kind).origin(name) == BUILTIN for kind, name in names):
+            raise
+        who = " with ".join(describe(kind, name) for kind, name in names)
+        raise PluginError(
+            f"{who} failed in {what}: {type(exc).__name__}: {_one_line(exc)}"
+        ) from exc
 
 
 def register(kind: str, name: str, target: Any, origin: str = RUNTIME) -> None:

@@ -91,17 +91,31 @@ def load_generator(name: str, arm: Any, checkpoint: Any, options: dict[str, Any]
     load = getattr(cls, "load", None)
     if not callable(load):
         raise InputError(f"generator {name!r} has no load(arm, checkpoint=None, **options)")
-    try:
-        gen = load(arm, checkpoint=None if checkpoint is None else str(checkpoint), **options)
-    except TypeError as exc:
-        raise InputError(
-            f"generator {name!r} cannot be loaded with {sorted(options)}: {exc}"
-        ) from None
+    with registry.plugin_errors("load()", ("generators", name)):
+        try:
+            gen = load(arm, checkpoint=None if checkpoint is None else str(checkpoint), **options)
+        except TypeError as exc:
+            raise InputError(
+                f"generator {name!r} cannot be loaded with {sorted(options)}: {exc}"
+            ) from None
     if not callable(getattr(gen, "sample", None)):
         raise InputError(
             f"generator {name!r}: load() returned {type(gen).__name__} without sample()"
         )
     return gen
+
+
+def check_guidance_fit(method: Method, gen: Any) -> None:
+    """Refuse guidance for a generator that does not declare ``takes_guidance``, before
+    anything is written: it would fail inside ``sample``, or score a guided row the guidance
+    never touched."""
+    from hamcheck.generators.base import generator_takes_guidance
+
+    if method.guidance != "none" and not generator_takes_guidance(gen):
+        raise InputError(
+            f"generator {method.generator!r} takes no guidance (it does not declare "
+            f"takes_guidance = True): use --guidance none, not {method.guidance!r}"
+        )
 
 
 def generator_options(config: Any, name: str) -> dict[str, Any]:
@@ -223,12 +237,13 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     given = given_flags(config, method.candidates) if asked else {}
     refuse_flags(cls, method.guidance, given)
     kwargs: dict[str, Any] = {}
+    declared = declared_options(cls) if declares_options(cls) else {}
     if declares_options(cls):
-        for option in declared_options(cls).values():
+        for option in declared.values():
             if option.pipeline:
                 kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
             elif option.flag in given:
-                kwargs[option.name] = given[option.flag]
+                kwargs[option.name] = option.parse(given[option.flag], method.guidance)
             elif option.eval_default is not UNSET:
                 kwargs[option.name] = option.eval_default
     else:
@@ -239,7 +254,7 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     for key, value in (config.guidance_options if asked else {}).items():
         if not accepts_option(cls, key):
             raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
-        kwargs[key] = value
+        kwargs[key] = declared[key].parse(value, method.guidance) if key in declared else value
     return kwargs
 
 
@@ -250,7 +265,8 @@ def build_guidance(method: Method, config: Any, hnn_path: Any) -> tuple[Any, dic
     cls = registry.get("guidance", method.guidance)
     kwargs = guidance_kwargs(cls, method, config, hnn_path)
     record = {k: (str(v) if k == "energy" else v) for k, v in kwargs.items()}
-    try:
-        return cls(**kwargs), record
-    except TypeError as exc:
-        raise InputError(f"guidance {method.guidance!r}: {exc}") from None
+    with registry.plugin_errors("its constructor", ("guidance", method.guidance)):
+        try:
+            return cls(**kwargs), record
+        except TypeError as exc:
+            raise InputError(f"guidance {method.guidance!r}: {exc}") from None

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck import registry
 from hamcheck.evaluate import runs
 from hamcheck.evaluate.config import EvalConfig, is_seen
 from hamcheck.evaluate.measure import batch_metrics
@@ -109,10 +110,12 @@ class _Scorer:
             arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
             dt=test.dt, seed=request_seed(seed, policy, call.length),
         )  # fmt: skip
+        names = [("generators", method.generator), ("guidance", method.guidance)]
         t0 = time.perf_counter()
-        generated = plan.generators[method.generator].sample(
-            request, plan.guidance_objects[method.label]
-        )
+        with registry.plugin_errors("sample()", *names):
+            generated = plan.generators[method.generator].sample(
+                request, plan.guidance_objects[method.label]
+            )
         call_seconds = time.perf_counter() - t0
         generated = check_answer(request, generated, generator=method.generator, coerce=True)
         max_len = plan.lengths[-1]

@@ -9,6 +9,7 @@ from typing import Any
 from hamcheck.evaluate.config import EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
+    check_guidance_fit,
     check_guidance_flags,
     check_length,
     check_training_seeds,
@@ -60,6 +61,7 @@ class Plan:
         self.methods = []
         for method in methods:
             guidance, options = build_guidance(method, c, self.hnn_path)
+            check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         check_training_seeds(found, self.seeds, c.policies)

@@ -8,9 +8,12 @@ A generator class provides
 - ``sample(request, guidance) -> Trajectories``: ``request.n`` trajectories of
   ``request.length`` steps whose first state is exactly ``(request.q0, request.p0)``;
 
-and may declare (read them with :func:`generator_causal` and :func:`generator_max_length`,
-which supply the defaults for a generator that does not):
+and may declare (read them with :func:`generator_causal`, :func:`generator_max_length` and
+:func:`generator_takes_guidance`, which supply the defaults for a generator that does not):
 
+- ``takes_guidance: bool`` (default False): True when ``sample`` acts on a guidance strategy;
+  ``hamcheck eval`` refuses any guidance but ``none`` for a generator that does not say so,
+  before it writes anything, rather than score a guided row the guidance never touched;
 - ``causal: bool`` (default False): True when the first L rows of an answer never depend on
   the torques after row L (prefix consistency), so one call at the longest length serves
   every shorter length;
@@ -29,10 +32,11 @@ from typing import Any, Protocol, runtime_checkable
 
 from hamcheck.types import SampleRequest, Trajectories
 
-#: What :func:`generator_causal` and :func:`generator_max_length` assume for a generator that
-#: does not declare ``causal`` / ``max_length``.
+#: What :func:`generator_causal`, :func:`generator_max_length` and
+#: :func:`generator_takes_guidance` assume for a generator that does not declare them.
 DEFAULT_CAUSAL = False
 DEFAULT_MAX_LENGTH = None
+DEFAULT_TAKES_GUIDANCE = False
 
 
 @runtime_checkable
@@ -40,12 +44,13 @@ class Generator(Protocol):
     """``name``, ``load`` and ``sample`` (checked by ``isinstance``), plus the optional
     attributes
 
+    - ``takes_guidance: bool = False``: ``sample`` acts on a guidance strategy;
     - ``causal: bool = False``: the first L rows do not depend on torques after L;
     - ``max_length: int | None = None``: the longest request it answers (None: any).
 
     The optional attributes are documented here but not part of the ``isinstance`` check (a
     plugin without them is a generator with the defaults); read them through
-    :func:`generator_causal` / :func:`generator_max_length`.
+    :func:`generator_takes_guidance`, :func:`generator_causal`, :func:`generator_max_length`.
     """
 
     name: str
@@ -54,6 +59,12 @@ class Generator(Protocol):
     def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> Generator: ...
 
     def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories: ...
+
+
+def generator_takes_guidance(gen: Any) -> bool:
+    """``gen.takes_guidance`` as a bool; :data:`DEFAULT_TAKES_GUIDANCE` (False) where it
+    declares none."""
+    return bool(getattr(gen, "takes_guidance", DEFAULT_TAKES_GUIDANCE))
 
 
 def generator_causal(gen: Any) -> bool:

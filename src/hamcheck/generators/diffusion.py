@@ -100,7 +100,9 @@ class DiffusionGenerator:
     # The generator protocol's optional attributes (hamcheck.generators.base). Not causal:
     # every row of a sample depends on the whole request (the noise is drawn for all rows,
     # the network attends across them, the DPF's context subsets depend on the length).
-    # max_length None: any length; the fixed-length Transformer overrides it.
+    # max_length None: any length; the fixed-length Transformer overrides it. Guidance acts
+    # inside the DDIM loop.
+    takes_guidance = True
     causal = False
     max_length: int | None = None
 

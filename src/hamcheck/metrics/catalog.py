@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.errors import InputError, RegistryError
+from hamcheck.errors import InputError, PluginError, RegistryError
 from hamcheck.metrics.accuracy import DegenerateReferenceWarning, nmse, rmse
 from hamcheck.metrics.energy import energy_drift, power_residual
 from hamcheck.metrics.residuals import hamres, hamres_robust
@@ -179,8 +179,20 @@ class Metric:
         return any(scope in c.scopes for c in self.columns)
 
     def compute(self, inputs: MetricInputs) -> dict[str, np.ndarray]:
-        """Every column of this metric for the batch: {name: [N] float64}."""
-        values = self._compute(inputs)
+        """Every column of this metric for the batch: {name: [N] float64}. A plugin metric's
+        own exception (anything but :class:`InputError`) is one :class:`PluginError` line
+        naming it; a built-in's passes unchanged."""
+        try:
+            values = self._compute(inputs)
+        except InputError:
+            raise
+        except Exception as exc:
+            if any(self is m for m in BUILTIN):
+                raise
+            text = " ".join(str(exc).split()) or "(no message)"
+            raise PluginError(
+                f"{_describe_plugin(self)} failed in compute(): {type(exc).__name__}: {text}"
+            ) from exc
         if not isinstance(values, Mapping):
             raise InputError(f"metric {self.name!r} returned {type(values).__name__}, not a dict")
         out = {}
@@ -195,6 +207,19 @@ class Metric:
                 )
             out[c.name] = v
         return out
+
+
+def _describe_plugin(metric: Metric) -> str:
+    """``metric 'peak-q' (plugin from my-pkg==0.1)``: the registry's name and origin of the
+    plugin ``metric``."""
+    from hamcheck import registry
+
+    for entry in registry.metrics.entries():
+        if entry.origin == registry.BUILTIN or entry.problem is not None:
+            continue
+        if registry.metrics.get(entry.name) is metric:
+            return f"metric {entry.name!r} (plugin from {entry.origin})"
+    return f"metric {metric.name!r} (a plugin)"
 
 
 # --- the built-in metrics -------------------------------------------------------------------

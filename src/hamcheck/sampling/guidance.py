@@ -111,6 +111,9 @@ class _Unset:
         return "UNSET"
 
 
+#: How :meth:`GuidanceOption.parse` names a type in its message.
+_TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
 #: "No value": a required option's ``default``, or an ``eval_default`` equal to the class's.
 UNSET: Any = _Unset()
 
@@ -127,6 +130,28 @@ class GuidanceOption:
     help: str = ""
     choices: tuple[Any, ...] | None = None
     pipeline: bool = False
+
+    def parse(self, value: Any, strategy: str) -> Any:
+        """A value the user gave, as this option's ``type``: an int for a float option is
+        that float; a value of another type, or outside ``choices``, is one
+        :class:`InputError` naming ``strategy`` and the option. None passes (the class
+        decides what it means), as does anything for ``type`` ``object``."""
+        if value is None or self.type is object:
+            return value
+        if self.type is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        numeric = self.type in (int, float)
+        if not isinstance(value, self.type) or (numeric and isinstance(value, bool)):
+            kind = _TYPE_NAMES.get(self.type, getattr(self.type, "__name__", str(self.type)))
+            raise InputError(
+                f"guidance {strategy!r} option {self.name!r} takes {kind}, got {value!r}"
+            )
+        if self.choices is not None and value not in self.choices:
+            raise InputError(
+                f"guidance {strategy!r} option {self.name!r} must be one of "
+                f"{', '.join(map(repr, self.choices))}, got {value!r}"
+            )
+        return value
 
     @property
     def required(self) -> bool:

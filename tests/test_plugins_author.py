@@ -1,0 +1,219 @@
+"""What a plugin author meets in ``hamcheck eval`` and ``hamcheck score``: a generator that
+takes no guidance refused before anything is written, declared option types applied, and a
+plugin's own exception as one line naming it (exit 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hamcheck.data
+from conftest import run_main
+from eval_helpers import NoisyOracle, ensure_registered, example_generator
+from hamcheck import evaluate, registry
+from hamcheck.errors import InputError, PluginError
+from hamcheck.metrics.catalog import Column, Metric
+from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.steps import StepResult
+
+
+class Tempered:
+    """A guidance strategy with an option of its own: the plain DDIM update, ``temperature``
+    recorded."""
+
+    name = "tempered"
+    options = (
+        GuidanceOption("temperature", None, float, default=1.0, help="a knob of its own"),
+        GuidanceOption("mode", None, str, default="soft", choices=("soft", "hard")),
+    )
+
+    def __init__(self, temperature: float = 1.0, mode: str = "soft") -> None:
+        self.temperature, self.mode = temperature, mode
+
+    def settings(self):
+        return {"name": self.name, "temperature": self.temperature, "mode": self.mode}
+
+    def step(self, step, context):
+        return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, 0.0, None))
+
+
+class Fussy(Tempered):
+    """A strategy whose constructor raises a plain ValueError."""
+
+    name = "fussy"
+
+    def __init__(self, temperature: float = 1.0, mode: str = "soft") -> None:
+        raise ValueError("temperature must be warm")
+
+
+class LoadFails(NoisyOracle):
+    name = "load-fails"
+
+    @classmethod
+    def load(cls, arm, checkpoint=None, **options):
+        raise ValueError("no weights for this arm")
+
+
+class SampleFails(NoisyOracle):
+    name = "sample-fails"
+
+    def sample(self, request, guidance=None):
+        raise RuntimeError("out of ideas")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _registered(no_shipped_checkpoints):
+    ensure_registered("generators", "quadratic-extrapolation", example_generator())
+    ensure_registered("generators", "noisy-oracle", NoisyOracle)
+    ensure_registered("generators", "load-fails", LoadFails)
+    ensure_registered("generators", "sample-fails", SampleFails)
+    ensure_registered("guidance", "tempered", Tempered)
+    ensure_registered("guidance", "fussy", Fussy)
+
+
+def _config(**kw):
+    base = dict(generator="noisy-oracle", n=2, lengths=(20,), policies=("zero",),
+                baselines=(), figures=False, progress=False)  # fmt: skip
+    return evaluate.EvalConfig(**{**base, **kw})
+
+
+def _eval(capsys, out, *args):
+    return run_main(capsys, "eval", "--n", "2", "--lengths", "20", "--policies", "zero",
+                    "--baselines", "none", "--no-figures", "--quiet", "--out", str(out),
+                    *args)  # fmt: skip
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hamcheck: error: "), err
+    return lines[0]
+
+
+# -- guidance fit -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("guidance", ["snis", "tempered"])
+def test_guidance_for_a_generator_that_takes_none_is_refused_before_writing(
+    capsys, tmp_path, guidance
+):
+    out = tmp_path / "out"
+    args = ["--generator", "quadratic-extrapolation", "--guidance", guidance]
+    code, _, err = _eval(capsys, out, *args, "--energy", "pinocchio")
+    assert code == 2
+    line = _one_line(err)
+    assert "generator 'quadratic-extrapolation' takes no guidance" in line
+    assert "takes_guidance = True" in line and "--guidance none" in line
+    assert not out.exists()  # no config.json, no metrics.csv header: a clean rerun
+
+
+def test_a_generator_that_declares_guidance_gets_it():
+    plan = evaluate.Plan(_config(guidance="tempered"))
+    assert [m.guidance for m in plan.methods] == ["none", "tempered"]  # and its unguided run
+
+
+# -- declared option types ----------------------------------------------------------------
+
+
+def test_declared_option_types_are_applied():
+    plan = evaluate.Plan(_config(guidance="tempered", guidance_options={"temperature": 1}))
+    [method] = [m for m in plan.methods if m.guidance == "tempered"]
+    guidance = plan.guidance_objects[method.label]
+    assert type(guidance.temperature) is float and guidance.temperature == 1.0
+    assert type(method.guidance_options["temperature"]) is float  # recorded as a float
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"temperature": "abc"}, "guidance 'tempered' option 'temperature' takes a number, got 'abc'"),
+        ({"temperature": True}, "option 'temperature' takes a number, got True"),
+        ({"mode": "medium"}, "option 'mode' must be one of 'soft', 'hard', got 'medium'"),
+        ({"mode": 3}, "option 'mode' takes a string, got 3"),
+    ],
+)  # fmt: skip
+def test_a_value_of_the_wrong_type_is_refused(options, message):
+    with pytest.raises(InputError, match=message):
+        evaluate.Plan(_config(guidance="tempered", guidance_options=options))
+
+
+def test_the_cli_applies_the_type_and_refuses_the_rest(capsys, tmp_path):
+    args = ["--generator", "noisy-oracle", "--guidance", "tempered"]
+    code, _, err = _eval(capsys, tmp_path / "a", *args, "--guidance-option", "temperature=abc")
+    assert code == 2 and "takes a number, got 'abc'" in _one_line(err)
+    assert not (tmp_path / "a").exists()
+    code, _, err = _eval(capsys, tmp_path / "b", *args, "--guidance-option", "temperature=1",
+                         "--json")  # fmt: skip
+    assert code == 0, err
+    methods = evaluate.read_json(tmp_path / "b" / "results.json")["methods"]
+    [method] = [m for m in methods if m["guidance"] == "tempered"]
+    assert method["guidance_options"] == {"temperature": 1.0}
+    assert type(method["guidance_options"]["temperature"]) is float
+
+
+# -- a plugin's own exceptions ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--generator", "load-fails"],
+         "generator 'load-fails' (plugin from tests) failed in load(): ValueError: no weights"),
+        (["--generator", "noisy-oracle", "--guidance", "fussy"],
+         "guidance 'fussy' (plugin from tests) failed in its constructor: ValueError: "
+         "temperature must be warm"),
+        (["--generator", "sample-fails"],
+         "generator 'sample-fails' (plugin from tests) with guidance 'none' (built-in) failed "
+         "in sample(): RuntimeError: out of ideas"),
+    ],
+)  # fmt: skip
+def test_a_plugin_exception_is_one_line_naming_it(capsys, tmp_path, args, message):
+    code, _, err = _eval(capsys, tmp_path / "out", *args)
+    assert code == 2
+    assert message in _one_line(err)
+
+
+def test_a_builtins_exception_stays_a_traceback():
+    with pytest.raises(ZeroDivisionError):
+        with registry.plugin_errors("sample()", ("generators", "hold")):
+            raise ZeroDivisionError("a bug")
+    with pytest.raises(PluginError) as info:
+        with registry.plugin_errors("sample()", ("generators", "noisy-oracle")):
+            raise ZeroDivisionError("boom")
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    with pytest.raises(InputError, match=r"^bad input$"):  # a plugin's InputError speaks for itself
+        with registry.plugin_errors("sample()", ("generators", "noisy-oracle")):
+            raise InputError("bad input")
+
+
+@pytest.fixture
+def broken_metric(monkeypatch):
+    """A metric plugin (registered at runtime) whose compute raises."""
+
+    def compute(inputs):
+        raise KeyError("peak")
+
+    monkeypatch.setattr(registry, "metrics", registry.Registry("metrics", registry.BUILTIN_METRICS))
+    broken = Metric("broken", [Column("broken_peak", "peak", "rad")], compute)
+    registry.metrics.register("broken", broken, origin="my-pkg==0.1")
+    return broken
+
+
+def test_a_metric_plugins_exception_is_one_line_in_score(capsys, tmp_path, broken_metric):
+    data = tmp_path / "gt.h5"
+    hamcheck.data.save(hamcheck.data.simulate("2dof", "gp", n=2, length=20, seed=0), data)
+    code, _, err = run_main(capsys, "score", str(data), "--arm", "2dof", "--quiet")
+    assert code == 2
+    line = _one_line(err)
+    assert "metric 'broken' (plugin from my-pkg==0.1) failed in compute(): KeyError" in line
+
+
+def test_a_builtin_metrics_exception_is_not_wrapped(monkeypatch):
+    from hamcheck.metrics import catalog
+
+    def fail(inputs):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(catalog.RMSE, "_compute", fail)
+    pred = hamcheck.Trajectories(*(np.zeros((1, 3, 2)),) * 3, 0.1)
+    with pytest.raises(ZeroDivisionError):
+        catalog.RMSE.compute(catalog.MetricInputs(pred, pred, None))

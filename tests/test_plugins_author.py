@@ -37,6 +37,16 @@ class Tempered:
         return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, 0.0, None))
 
 
+class Heated(Tempered):
+    """A strategy whose new option has a flag of its own, declared once, here."""
+
+    name = "heated"
+    options = (
+        GuidanceOption("temperature", "--temperature", float, default=1.0, help="a knob"),
+        GuidanceOption("mode", "--mode", str, default="soft", choices=("soft", "hard")),
+    )
+
+
 class Fussy(Tempered):
     """A strategy whose constructor raises a plain ValueError."""
 
@@ -69,6 +79,7 @@ def _registered(no_shipped_checkpoints):
     ensure_registered("generators", "sample-fails", SampleFails)
     ensure_registered("guidance", "tempered", Tempered)
     ensure_registered("guidance", "fussy", Fussy)
+    ensure_registered("guidance", "heated", Heated)
 
 
 def _config(**kw):
@@ -148,6 +159,48 @@ def test_the_cli_applies_the_type_and_refuses_the_rest(capsys, tmp_path):
     [method] = [m for m in methods if m["guidance"] == "tempered"]
     assert method["guidance_options"] == {"temperature": 1.0}
     assert type(method["guidance_options"]["temperature"]) is float
+
+
+# -- a strategy's own flags --------------------------------------------------------------
+
+
+def _guided(out):
+    methods = evaluate.read_json(out / "results.json")["methods"]
+    [method] = [m for m in methods if m["role"] == "guided"]
+    return method["guidance_options"]
+
+
+@pytest.mark.parametrize("args", [["--temperature", "2"], ["--temperature=2"]])
+def test_a_plugin_strategys_declared_flag_is_set_from_hamcheck_eval(capsys, tmp_path, args):
+    out = tmp_path / "out"
+    code, _, err = _eval(capsys, out, "--generator", "noisy-oracle", "--guidance", "heated",
+                         *args, "--mode", "hard")  # fmt: skip
+    assert code == 0, err
+    options = _guided(out)
+    assert options == {"temperature": 2.0, "mode": "hard"} and type(options["temperature"]) is float
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--guidance", "heated", "--temperature", "abc"],
+         "guidance 'heated' option 'temperature' takes a number, got 'abc'"),
+        (["--guidance", "heated", "--mode", "medium"], "must be one of 'soft', 'hard'"),
+        (["--guidance", "heated", "--temprature", "2"],
+         "no such option --temprature (nor does guidance 'heated' declare it); did you mean "
+         "--temperature?"),
+        (["--guidance", "none", "--temperature", "2"],
+         "no such option --temperature (nor does guidance 'none' declare it)"),
+        (["--guidance", "heated", "--temperature"], "--temperature needs a value"),
+        (["--lenghts", "20"], "did you mean --lengths?"),
+    ],
+)  # fmt: skip
+def test_a_wrong_strategy_flag_is_one_line(capsys, tmp_path, args, message):
+    out = tmp_path / "out"
+    code, _, err = _eval(capsys, out, "--generator", "noisy-oracle", *args)
+    assert code == 2
+    assert message in _one_line(err)
+    assert not out.exists()
 
 
 # -- a plugin's own exceptions ------------------------------------------------------------

@@ -30,7 +30,52 @@ def _key_values(pairs: tuple[str, ...]) -> dict:
     return out
 
 
-@click.command(name="eval")
+def _value(text: str):
+    """A command-line value: JSON where it parses (1, 0.5, null, true), else the text."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
+    """The arguments click does not know (``--temperature 0.5``, ``--temperature=0.5``) as
+    the keywords of the flags guidance ``guidance`` declares: a strategy's own flag is
+    written once, in its declaration. Anything else is one line, as for a mistyped option."""
+    if not args:
+        return {}
+    import difflib
+
+    from hamcheck import registry
+    from hamcheck.sampling.guidance import declared_options
+
+    declared = {
+        o.flag: o for o in declared_options(registry.get("guidance", guidance)).values() if o.flag
+    }
+    out, rest = {}, list(args)
+    while rest:
+        flag, eq, text = rest.pop(0).partition("=")
+        option = declared.get(flag)
+        if option is None:
+            known = [*declared, *(o for p in ctx.command.params for o in p.opts)]
+            close = difflib.get_close_matches(flag, known, n=1)
+            hint = f"; did you mean {close[0]}?" if close else ""
+            what = f"no such option {flag}" if flag.startswith("-") else f"unexpected {flag!r}"
+            raise click.UsageError(f"{what} (nor does guidance {guidance!r} declare it){hint}", ctx)
+        if not eq and option.type is bool and (not rest or rest[0].startswith("--")):
+            out[option.name] = True
+            continue
+        if not eq:
+            if not rest:
+                raise click.UsageError(f"{flag} needs a value", ctx)
+            text = rest.pop(0)
+        out[option.name] = _value(text)
+    return out
+
+
+@click.command(
+    name="eval", context_settings={"ignore_unknown_options": True, "allow_extra_args": True}
+)
 @click.option("--generator", required=True, help="Generator name (built-in or plugin).")
 @click.option(
     "--guidance",
@@ -193,10 +238,15 @@ def _key_values(pairs: tuple[str, ...]) -> dict:
 @click.option("--figures/--no-figures", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
+@click.pass_context
+def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
                  seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, figures, as_json, quiet):  # fmt: skip
-    """Evaluate a generator: test set, MuJoCo references, generation, metrics, report."""
+    """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
+
+    A guidance strategy's own flags (a plugin's ``--temperature``, say) are the ones its
+    options declare; ``--guidance-option KEY=VALUE`` sets any of its options.
+    """
     if device is not None:  # checked first: torch would fail only once generation starts
         from hamcheck.devices import check_device
 
@@ -223,7 +273,9 @@ def eval_command(generator, guidance, arm, checkpoint, hnn, policies, lengths, s
         energy_form=energy_form, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
-        generator_options=_key_values(options), guidance_options=_key_values(guidance_options),
+        generator_options=_key_values(options),
+        guidance_options={**_declared_flags(guidance, ctx.args, ctx),
+                          **_key_values(guidance_options)},
     )  # fmt: skip
     if launcher is not None:
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)

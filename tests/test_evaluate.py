@@ -150,15 +150,16 @@ def test_the_table_names_the_guided_settings():
 
 
 def test_the_table_says_what_the_unguided_run_is():
-    def table(unguided: str, guidance: str) -> list[str]:
-        methods = [{"label": unguided, "role": "unguided", "guidance": guidance},
-                   {"label": "dpf+snis", "role": "guided", "guidance": "snis"}]  # fmt: skip
+    def table(unguided: str, guidance: str, candidates: int | None) -> list[str]:
+        methods = [{"label": unguided, "role": "unguided", "guidance": guidance,
+                    "candidates": candidates},
+                   {"label": "dpf+snis", "role": "guided", "guidance": "snis", "candidates": 4}]  # fmt: skip
         return format_table({"config": {}, "methods": methods}).splitlines()
 
     snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
-    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis")
+    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis", 1)
     assert "unguided = dpf+none: the same generator and noise without guidance" in table(
-        "dpf+none", "none"
+        "dpf+none", "none", None
     )
 
 
@@ -199,7 +200,7 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(policies=("sinus",)), "unknown torque policy"),
         (dict(n=0), "--n must be a positive"),
         (dict(lengths=(1, 50)), "every length must be >= 2"),
-        (dict(guidance="none", candidates=(1, 2)), "needs --guidance snis"),
+        (dict(guidance="none", candidates=(1, 2)), "needs a guidance that declares one; 'none'"),
         (dict(guidance="halve"), "--energy hnn needs --hnn"),
         (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
         (dict(candidates=(4,)), "guidance 'none' takes no --candidates"),

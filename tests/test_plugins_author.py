@@ -13,7 +13,7 @@ from eval_helpers import NoisyOracle, ensure_registered, example_generator
 from hamcheck import evaluate, registry
 from hamcheck.errors import InputError, PluginError
 from hamcheck.metrics.catalog import Column, Metric
-from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.guidance import GuidanceOption, Sweep
 from hamcheck.sampling.steps import StepResult
 
 
@@ -45,6 +45,20 @@ class Heated(Tempered):
         GuidanceOption("temperature", "--temperature", float, default=1.0, help="a knob"),
         GuidanceOption("mode", "--mode", str, default="soft", choices=("soft", "hard")),
     )
+
+
+class Swept(Tempered):
+    """A strategy that declares a sweep over its own option ``k``, neutral at 0."""
+
+    name = "swept"
+    options = (
+        GuidanceOption("k", "--candidates", int, default=3, help="how hard"),
+        GuidanceOption("jitter", None, float, default=0.1, help="its own noise"),
+    )
+    sweep = Sweep("k", "K", "k", "swept sensitivity to k", neutral=0, noise_option="jitter")
+
+    def __init__(self, k: int = 3, jitter: float | None = 0.1) -> None:
+        self.k, self.jitter = k, jitter
 
 
 class Fussy(Tempered):
@@ -80,6 +94,7 @@ def _registered(no_shipped_checkpoints):
     ensure_registered("guidance", "tempered", Tempered)
     ensure_registered("guidance", "fussy", Fussy)
     ensure_registered("guidance", "heated", Heated)
+    ensure_registered("guidance", "swept", Swept)
 
 
 def _config(**kw):
@@ -201,6 +216,41 @@ def test_a_wrong_strategy_flag_is_one_line(capsys, tmp_path, args, message):
     assert code == 2
     assert message in _one_line(err)
     assert not out.exists()
+
+
+# -- a strategy's own sweep and unguided counterpart ---------------------------------------
+
+
+def _methods(plan):
+    return [(m.label, m.role, m.candidates, m.guidance_options) for m in plan.methods]
+
+
+def test_a_plugin_strategy_declares_its_sweep_and_counterpart():
+    plan = evaluate.Plan(_config(guidance="swept", candidates=(2, 5)))
+    assert _methods(plan) == [
+        ("noisy-oracle+swept(K=0)", "unguided", 0, {"k": 0}),
+        ("noisy-oracle+swept(K=2)", "sweep", 2, {"k": 2}),
+        ("noisy-oracle+swept(K=5)", "sweep", 5, {"k": 5}),
+    ]
+    plan = evaluate.Plan(_config(guidance="swept"))  # the declared default, no sweep
+    assert _methods(plan) == [
+        ("noisy-oracle+swept(K=0)", "unguided", 0, {"k": 0}),
+        ("noisy-oracle+swept", "guided", 3, {"k": 3}),
+    ]
+    # Its own noise off: plain none is the same-noise counterpart.
+    plan = evaluate.Plan(_config(guidance="swept", guidance_options={"jitter": None}))
+    assert [m[:3] for m in _methods(plan)] == [
+        ("noisy-oracle+none", "unguided", None), ("noisy-oracle+swept", "guided", 3),
+    ]  # fmt: skip
+
+
+def test_a_strategy_without_a_sweep_is_compared_with_none_and_not_swept():
+    plan = evaluate.Plan(_config(guidance="tempered"))
+    assert [m[:3] for m in _methods(plan)] == [
+        ("noisy-oracle+none", "unguided", None), ("noisy-oracle+tempered", "guided", None),
+    ]  # fmt: skip
+    with pytest.raises(InputError, match="needs a guidance that declares one; 'heated'"):
+        evaluate.Plan(_config(guidance="heated", candidates=(1, 2)))
 
 
 # -- a plugin's own exceptions ------------------------------------------------------------

@@ -59,9 +59,12 @@ def test_figures_written_and_rebuilt(sweep_run):
 def test_snis_sweep_figure(tmp_path):
     from hamcheck.report import figures
 
-    rows, methods = [], [{"label": "g+none", "role": "unguided", "candidates": None}]
+    rows = []
+    methods = [{"label": "g+none", "role": "unguided", "guidance": "none", "candidates": None}]
     for m in (1, 2, 4):
-        methods.append({"label": f"g+snis(M={m})", "role": "sweep", "candidates": m})
+        methods.append(
+            {"label": f"g+snis(M={m})", "role": "sweep", "guidance": "snis", "candidates": m}
+        )
     for label, scale in [("g+none", 1.0)] + [(f"g+snis(M={m})", 1 / m) for m in (1, 2, 4)]:
         for i in range(4):
             rows.append({"method": label, "policy": "gp", "length": 50, "seen": 0, "sample": i,

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.methods import Method
+from hamcheck.evaluate.methods import Method, SweepPlan
 from hamcheck.evaluate.seeds import policy_test_seed
 
 # --- checkpoints ----------------------------------------------------------------------------
@@ -172,22 +172,34 @@ UNDECLARED_KEYWORDS = {
 }  # fmt: skip
 
 
-def default_candidates() -> int:
-    """SNIS's M when ``--candidates`` is not given (its declaration's eval value)."""
+def sweep_plan(config: Any) -> SweepPlan | None:
+    """The requested strategy's sweep for this run, where its class declares one: the swept
+    option's eval value, and whether the same-noise counterpart is the strategy itself (its
+    noise option not set to None)."""
     from hamcheck import registry
-    from hamcheck.sampling.guidance import declared_options
+    from hamcheck.sampling.guidance import declared_options, declared_sweep
 
-    return int(declared_options(registry.get("guidance", "snis"))["m"].eval_value)
+    cls = registry.get("guidance", config.guidance)
+    sweep = declared_sweep(cls)
+    if sweep is None:
+        return None
+    declared = declared_options(cls)
+    noise = sweep.noise_option
+    same_noise = (
+        noise is None
+        or config.guidance_options.get(
+            noise, declared[noise].eval_value if noise in declared else None
+        )
+        is not None
+    )
+    return SweepPlan(sweep, declared[sweep.option].eval_value, same_noise)
 
 
-def given_flags(config: Any, candidates: int | None = None) -> dict[str, Any]:
-    """The guidance flags the user gave, with their values; ``candidates``: the method's M
-    (a sweep point), which stands for ``--candidates``."""
+def given_flags(config: Any) -> dict[str, Any]:
+    """The guidance flags the user gave, with their values (a list's first value)."""
     given = {flag: getattr(config, field) for flag, field in FLAG_FIELDS.items()}
     if config.candidates:
         given["--candidates"] = config.candidates[0]
-    if candidates is not None:
-        given["--candidates"] = candidates
     return {flag: value for flag, value in given.items() if value is not None}
 
 
@@ -230,18 +242,28 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     pipeline's energy spec, else the user's flag, else hamcheck eval's default; then the
     ``--guidance-option`` pairs. An undeclared plugin gets the flags the user gave, by the
     built-ins' keyword names, and the energy if it takes one."""
-    from hamcheck.sampling.guidance import UNSET, accepts_option, declared_options, declares_options
+    from hamcheck.sampling.guidance import (
+        UNSET,
+        accepts_option,
+        declared_options,
+        declared_sweep,
+        declares_options,
+    )
 
     # The user's flags are for the requested guidance; the unguided counterpart takes none.
     asked = method.guidance == config.guidance
-    given = given_flags(config, method.candidates) if asked else {}
+    given = given_flags(config) if asked else {}
     refuse_flags(cls, method.guidance, given)
+    sweep = declared_sweep(cls)
+    swept = sweep.option if sweep is not None and method.candidates is not None else None
     kwargs: dict[str, Any] = {}
     declared = declared_options(cls) if declares_options(cls) else {}
     if declares_options(cls):
         for option in declared.values():
             if option.pipeline:
                 kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
+            elif option.name == swept:  # a sweep point, or the counterpart's neutral value
+                kwargs[option.name] = option.parse(method.candidates, method.guidance)
             elif option.flag in given:
                 kwargs[option.name] = option.parse(given[option.flag], method.guidance)
             elif option.eval_default is not UNSET:

@@ -3,8 +3,8 @@
 :func:`expand_methods` loads nothing, so the expansion can be tested (and a shard or a merge
 can reason about it) without a checkpoint. Roles: ``guided`` (what was asked for),
 ``unguided`` (the same generator with the same noise and no guidance, for the paired
-ratios), ``sweep`` (SNIS at each M of ``--candidates``) and ``baseline`` (the HNN rollout and
-the reference baselines).
+ratios), ``sweep`` (the strategy at each value of ``--candidates``, where it declares a
+sweep) and ``baseline`` (the HNN rollout and the reference baselines).
 """
 
 from __future__ import annotations
@@ -23,8 +23,19 @@ class Method:
     generator: str
     guidance: str
     role: str  # "guided", "unguided", "baseline" or "sweep"
-    candidates: int | None = None
+    candidates: int | None = None  # the swept option's value, where the strategy has a sweep
     guidance_options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What the requested strategy's :class:`~hamcheck.sampling.guidance.Sweep` means for a
+    run: the declaration, the swept option's value when ``--candidates`` gives none, and
+    whether the unguided counterpart is the strategy at its neutral value (else ``none``)."""
+
+    sweep: Any
+    default: Any
+    same_noise: bool
 
 
 def expand_methods(
@@ -32,47 +43,43 @@ def expand_methods(
     *,
     hnn_known: bool,
     baselines: tuple[str, ...],
-    default_candidates: int | None = None,
+    sweep: SweepPlan | None = None,
 ) -> list[Method]:
     """The methods of a run, in the order they are made and reported.
 
     ``hnn_known``: an HNN checkpoint is at hand (given or shipped), which adds the HNN-rollout
     baseline unless ``config.hnn_rollout`` is False; ``baselines``: the checked
-    ``--baselines``; ``default_candidates``: SNIS's M when ``--candidates`` is not given
-    (needed only then).
+    ``--baselines``; ``sweep``: the requested strategy's sweep, where it declares one
+    (:func:`hamcheck.evaluate.loading.sweep_plan`).
     """
     c = config
     gen, guide = c.generator, c.guidance
-    sweep = tuple(c.candidates) if c.candidates and len(c.candidates) > 1 else None
-    if sweep and guide != "snis":
-        raise InputError(f"a sweep over --candidates needs --guidance snis, not {guide!r}")
+    values = tuple(c.candidates) if c.candidates and len(c.candidates) > 1 else None
+    if values and sweep is None:
+        raise InputError(
+            f"a sweep over --candidates needs a guidance that declares one; {guide!r} does not"
+        )
     if c.candidates and any(m < 1 for m in c.candidates):
         raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
     methods: list[Method] = []
-    # SNIS draws its candidates with its own noise (noise_eta, default 1), so the unguided run
-    # "with the same noise" is SNIS with one candidate: that DDIM sampler at the same noise
-    # level, with nothing to choose. Plain ``none`` (η = 0) would mix the effect of sampling
-    # noise with the effect of guidance.
-    same_noise = (
-        c.compare and guide == "snis" and c.guidance_options.get("noise_eta", 1.0) is not None
-    )
-    if same_noise and sweep:  # M=1 is then both a sweep point and the comparison
-        sweep = sweep if 1 in sweep else (1, *sweep)
+    same_noise = c.compare and sweep is not None and sweep.same_noise
+    neutral = sweep.sweep.neutral if sweep is not None else None
+    if same_noise and values:  # the neutral value is then both a sweep point and the comparison
+        values = values if neutral in values else (neutral, *values)
     elif same_noise:
-        methods.append(Method(f"{gen}+snis(M=1)", gen, "snis", "unguided", 1))
+        label = sweep.sweep.label(gen, guide, neutral)
+        methods.append(Method(label, gen, guide, "unguided", neutral))
     elif c.compare and guide != "none":
         methods.append(Method(f"{gen}+none", gen, "none", "unguided"))
-    if sweep:
-        for m in sweep:
-            role = "unguided" if same_noise and m == 1 else "sweep"
-            methods.append(Method(f"{gen}+snis(M={m})", gen, "snis", role, m))
+    if values:
+        for value in values:
+            role = "unguided" if same_noise and value == neutral else "sweep"
+            methods.append(Method(sweep.sweep.label(gen, guide, value), gen, guide, role, value))
     else:
-        m = None
-        if guide == "snis":
-            m = c.candidates[0] if c.candidates else default_candidates
-            if m is None:
-                raise ValueError("expand_methods needs default_candidates for SNIS")
-        methods.append(Method(f"{gen}+{guide}", gen, guide, "guided", m))
+        value = None
+        if sweep is not None:
+            value = c.candidates[0] if c.candidates else sweep.default
+        methods.append(Method(f"{gen}+{guide}", gen, guide, "guided", value))
     want_rollout = c.hnn_rollout
     if want_rollout is None:
         want_rollout = hnn_known and gen != "hnn-rollout"

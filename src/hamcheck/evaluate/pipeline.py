@@ -35,8 +35,8 @@ from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.files import jsonable
 
 #: Files of an earlier run that a new one removes before it starts (figures by pattern too).
-STALE_OUTPUTS = ("results.json", "snis-sweep.png", "latency.png")
-STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png")
+STALE_OUTPUTS = ("results.json", "latency.png")
+STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png", "*-sweep.png")
 
 
 def _bar(enabled: bool, total: int, desc: str) -> Any:

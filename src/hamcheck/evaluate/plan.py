@@ -13,11 +13,11 @@ from hamcheck.evaluate.loading import (
     check_guidance_flags,
     check_length,
     check_training_seeds,
-    default_candidates,
     generator_options,
     load_generator,
     load_judge,
     locate_checkpoints,
+    sweep_plan,
 )
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
@@ -44,13 +44,7 @@ class Plan:
         found = locate_checkpoints(c, self.arm.name)
         self.checkpoint, self.hnn_path = found.generator, found.hnn
         methods = expand_methods(
-            c,
-            hnn_known=self.hnn_path is not None,
-            baselines=self.baselines,
-            # SNIS's declaration imports torch: read only when it is the one asked for.
-            default_candidates=default_candidates()
-            if c.guidance == "snis" and not c.candidates
-            else None,
+            c, hnn_known=self.hnn_path is not None, baselines=self.baselines, sweep=sweep_plan(c)
         )
         check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)

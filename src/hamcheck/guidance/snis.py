@@ -24,7 +24,7 @@ import torch
 from hamcheck.errors import InputError
 from hamcheck.guidance.base import ENERGY_OPTION, FORM_OPTION, EnergyGuidance, lag_option
 from hamcheck.sampling.ddim import ddim_sigma
-from hamcheck.sampling.guidance import GuidanceOption
+from hamcheck.sampling.guidance import GuidanceOption, Sweep
 from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
 
 
@@ -63,6 +63,14 @@ class SNISGuidance(EnergyGuidance):
             help="η of the candidates' DDIM noise σ_k, apart from the sampler's η (1: DDPM's "
             "posterior; None: the sampler's σ_k, a no-op at η = 0)",
         ),
+    )
+
+    # A sweep over M (the paper's Figure 3). The candidates carry their own noise (noise_eta),
+    # so the unguided run with the same noise is SNIS with one candidate, nothing to choose;
+    # plain none (η = 0) would mix the effect of sampling noise with that of guidance. With
+    # noise_eta None the candidates' noise is the sampler's, and none is that run.
+    sweep = Sweep(
+        "m", "M", "SNIS candidates M", "SNIS sensitivity to M", neutral=1, noise_option="noise_eta"
     )
 
     def __init__(

@@ -4,8 +4,9 @@
   box per method and length (Figures 2, 5-7); unseen lengths are marked with ``*`` and a grey
   background. The panels are the metrics catalog's table columns but NMSE_q (:func:`panels`),
   so a metric plugin's table column gets a panel too.
-- ``snis-sweep.png``: median (and IQR) of each metric against the SNIS candidate number M, one
-  line per policy, the unguided median dashed (Figure 3); only for a ``--candidates`` sweep.
+- ``<guidance>-sweep.png`` (``snis-sweep.png``): median (and IQR) of each metric against the
+  swept option's value (SNIS's candidate number M), one line per policy, the unguided median
+  dashed (Figure 3); only for a ``--candidates`` sweep.
 - ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
   directory (``hamcheck bench latency --json`` or benchmarks/bench_latency.py) (Figure 4).
 - ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
@@ -90,9 +91,11 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
             name = f"boxplots-{policy}.png"
             boxplots(rows, policy, box_methods, results, out / name)
             written.append(name)
-        if any(_is_sweep(m, results) for m in methods):
-            snis_sweep(rows, results, out / "snis-sweep.png")
-            written.append("snis-sweep.png")
+        strategy = _swept_strategy(results)
+        if strategy is not None and any(_is_sweep(m, results) for m in methods):
+            name = f"{strategy}-sweep.png"
+            sweep_figure(rows, results, strategy, out / name)
+            written.append(name)
         latency_file = out / "latency.json"
         if latency_file.is_file():
             latency(json.loads(latency_file.read_text()), out / "latency.png")
@@ -183,15 +186,38 @@ def _sweep_m(label: str, results: dict[str, Any]) -> int | None:
     return None
 
 
-def snis_sweep(rows, results, path) -> None:
-    """Figure 3: metric medians (IQR band) against the number of SNIS candidates M."""
-    # SNIS with M=1 is the sweep's first point even when it is the unguided comparison.
+def _swept_strategy(results: dict[str, Any]) -> str | None:
+    """The guidance a run sweeps (its sweep methods'), or None."""
+    swept = [m.get("guidance") for m in results.get("methods", []) if m["role"] == "sweep"]
+    return swept[0] if swept and swept[0] else None
+
+
+def _axis_and_title(strategy: str) -> tuple[str, str]:
+    """The sweep figure's x label and title: the strategy's declared ``Sweep`` where it can
+    be imported, else its name."""
+    from hamcheck import registry
+    from hamcheck.errors import RegistryError
+    from hamcheck.sampling.guidance import declared_sweep
+
+    try:
+        sweep = declared_sweep(registry.get("guidance", strategy))
+    except RegistryError:  # a plugin's run reported without the plugin
+        sweep = None
+    if sweep is None:
+        return f"{strategy} sweep value", f"{strategy} sweep"
+    return sweep.axis, sweep.title
+
+
+def sweep_figure(rows, results, strategy, path) -> None:
+    """Figure 3: metric medians (IQR band) against the swept value (SNIS's candidates M)."""
+    # The neutral value is the sweep's first point even when it is the unguided comparison.
     sweep = [
         m
         for m in results.get("methods", [])
         if m["role"] == "sweep" or (m["role"] == "unguided" and m.get("candidates"))
     ]
     unguided = [m["label"] for m in results.get("methods", []) if m["role"] == "unguided"]
+    axis, title = _axis_and_title(strategy)
     ms = sorted(m["candidates"] for m in sweep)
     label_of = {m["candidates"]: m["label"] for m in sweep}
     policies = list(dict.fromkeys(r["policy"] for r in rows))
@@ -231,11 +257,11 @@ def snis_sweep(rows, results, path) -> None:
         ax.set_xticklabels([str(m) for m in ms])
         if log:
             ax.set_yscale("log")
-        ax.set_xlabel("SNIS candidates M")
+        ax.set_xlabel(axis)
         ax.set_title(label)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(frameon=False, title="policy (dashed: unguided)")
-    fig.suptitle(_title(results, "SNIS sensitivity to M (median, IQR band, all lengths)"))
+    fig.suptitle(_title(results, f"{title} (median, IQR band, all lengths)"))
     fig.tight_layout()
     save_figure(fig, path)
 

@@ -106,13 +106,15 @@ def format_table(results: dict[str, Any]) -> str:
 
 
 def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:
-    """What the ratios' 'unguided' run is: its label alone (e.g. dpf+snis(M=1)) does not say."""
+    """What the ratios' 'unguided' run is: its label alone (e.g. ``dpf+snis(M=1)``) does not
+    say. One with a sweep value is the strategy itself at its neutral value (its declared
+    :class:`~hamcheck.sampling.guidance.Sweep`)."""
     guided = [m for m in methods if m.get("role") in ("guided", "sweep")]
     out = []
     for m in methods:
         if m.get("role") != "unguided" or not guided:
             continue
-        if m.get("guidance") == "snis":
+        if m.get("candidates") is not None:
             what = "the same sampler and noise with one candidate, so nothing to choose"
         else:
             what = "the same generator and noise without guidance"

@@ -30,6 +30,7 @@ _EXPORTS = {
     "Denoise": "steps",
     "StepContext": "steps",
     "StepResult": "steps",
+    "Sweep": "guidance",
     "GuidanceProblem": "problem",
     "UNSET": "guidance",
     "Guidance": "guidance",
@@ -37,6 +38,7 @@ _EXPORTS = {
     "accepts_option": "guidance",
     "declared_options": "guidance",
     "declares_options": "guidance",
+    "declared_sweep": "guidance",
     "resolve_guidance": "guidance",
 }
 

@@ -84,8 +84,10 @@ __all__ = [
     "UNSET",
     "Guidance",
     "GuidanceOption",
+    "Sweep",
     "accepts_option",
     "declared_options",
+    "declared_sweep",
     "declares_options",
     "resolve_guidance",
 ]
@@ -244,6 +246,38 @@ def accepts_option(cls: Any, name: str) -> bool:
     if params is None:
         return True
     return any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """How ``hamcheck eval`` sweeps a strategy and compares it with no guidance (a class
+    attribute ``sweep``; None: no sweep, and the unguided counterpart is plain ``none``).
+
+    - ``option``: the option whose flag takes a list (``--candidates 1,2,4``): one method per
+      value, labelled ``GEN+NAME(SYMBOL=VALUE)``;
+    - ``symbol``: that option's name in labels (``"M"``); ``axis`` and ``title``: the sweep
+      figure's x label and title;
+    - ``neutral``: the value at which the strategy only adds its own sampling noise (SNIS's
+      one candidate): the same-noise unguided counterpart is the strategy at that value;
+    - ``noise_option``: the option that sets that noise; where the user sets it to None (the
+      sampler's own noise), plain ``none`` is the same-noise counterpart instead.
+    """
+
+    option: str
+    symbol: str
+    axis: str
+    title: str
+    neutral: Any
+    noise_option: str | None = None
+
+    def label(self, generator: str, strategy: str, value: Any) -> str:
+        return f"{generator}+{strategy}({self.symbol}={value})"
+
+
+def declared_sweep(cls: Any) -> Sweep | None:
+    """The :class:`Sweep` a strategy class (or instance) declares, else None."""
+    sweep = getattr(_owner(cls), "sweep", None)
+    return sweep if isinstance(sweep, Sweep) else None
 
 
 def resolve_guidance(guidance: Any) -> Any:

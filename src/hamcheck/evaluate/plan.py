@@ -59,7 +59,7 @@ class Plan:
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         check_training_seeds(found, self.seeds, c.policies)
-        # The run's columns: the catalog's now, metric plugins included (a resumed run
+        # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
 

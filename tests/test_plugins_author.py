@@ -162,6 +162,15 @@ def test_a_value_of_the_wrong_type_is_refused(options, message):
         evaluate.Plan(_config(guidance="tempered", guidance_options=options))
 
 
+def test_a_built_in_option_of_several_types_takes_its_choices():
+    config = _config(guidance="gradient", energy="pinocchio", guidance_options={"normalize": "l2"})
+    [method] = [m for m in evaluate.Plan(config).methods if m.guidance == "gradient"]
+    assert method.guidance_options["normalize"] == "l2"
+    with pytest.raises(InputError, match="option 'normalize' must be one of False, True"):
+        evaluate.Plan(_config(guidance="gradient", energy="pinocchio",
+                              guidance_options={"normalize": "l3"}))  # fmt: skip
+
+
 def test_the_cli_applies_the_type_and_refuses_the_rest(capsys, tmp_path):
     args = ["--generator", "noisy-oracle", "--guidance", "tempered"]
     code, _, err = _eval(capsys, tmp_path / "a", *args, "--guidance-option", "temperature=abc")

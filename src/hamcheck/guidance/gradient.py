@@ -68,10 +68,11 @@ class GradientGuidance(EnergyGuidance):
         GuidanceOption(
             "normalize",
             None,
-            bool,
+            object,  # a bool or its name: True or 'l2', False or 'none'
             default=False,
             help="divide the gradient by its L2 norm per trajectory (True or 'l2'; False or "
             "'none')",
+            choices=(False, True, "none", "l2"),
         ),
         GuidanceOption(
             "inner_steps", None, int, default=1, help="gradient steps per DDIM step (the paper's 1)"

@@ -137,13 +137,14 @@ class GuidanceOption:
         """A value the user gave, as this option's ``type``: an int for a float option is
         that float; a value of another type, or outside ``choices``, is one
         :class:`InputError` naming ``strategy`` and the option. None passes (the class
-        decides what it means), as does anything for ``type`` ``object``."""
-        if value is None or self.type is object:
+        decides what it means); ``type`` ``object`` takes any value its ``choices`` allow."""
+        if value is None:
             return value
         if self.type is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         numeric = self.type in (int, float)
-        if not isinstance(value, self.type) or (numeric and isinstance(value, bool)):
+        wrong = not isinstance(value, self.type) or (numeric and isinstance(value, bool))
+        if self.type is not object and wrong:
             kind = _TYPE_NAMES.get(self.type, getattr(self.type, "__name__", str(self.type)))
             raise InputError(
                 f"guidance {strategy!r} option {self.name!r} takes {kind}, got {value!r}"

@@ -329,3 +329,18 @@ def test_a_builtin_metrics_exception_is_not_wrapped(monkeypatch):
     pred = hamcheck.Trajectories(*(np.zeros((1, 3, 2)),) * 3, 0.1)
     with pytest.raises(ZeroDivisionError):
         catalog.RMSE.compute(catalog.MetricInputs(pred, pred, None))
+
+
+def test_plugins_check_fails_a_metric_that_is_no_metric(capsys, monkeypatch):
+    fresh = registry.Registry("metrics", registry.BUILTIN_METRICS)
+    monkeypatch.setattr(registry, "metrics", fresh)
+    monkeypatch.setitem(registry.registries, "metrics", fresh)
+    fresh.register("plain", lambda pred, ref: 0.0, origin="my-pkg==0.1")
+    peak = Metric("peak", [Column("peak", "peak", "rad")], lambda x: {"peak": x.nan()})
+    fresh.register("peak", peak, origin="my-pkg==0.1")
+    code, out, err = run_main(capsys, "plugins", "--check", "--kind", "metrics")
+    assert code == 2
+    assert ("metric 'plain' (plugin from my-pkg==0.1) is a function, not a "
+            "hamcheck.metrics.catalog.Metric: it declares no columns") in _one_line(err)  # fmt: skip
+    status = {line.split()[1]: line.split()[-1] for line in out.splitlines()[1:] if line.strip()}
+    assert status["plain"] == "failed" and status["peak"] == "ok" and status["rmse"] == "ok"

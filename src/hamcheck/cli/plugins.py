@@ -37,7 +37,7 @@ def plugins(names: tuple[str, ...], kinds: tuple[str, ...], check: bool, as_json
     if check:
         for entry in entries:
             try:
-                registry.get(entry.kind, entry.name)
+                _check(entry)
             except RegistryError as exc:
                 failures[(entry.kind, entry.name)] = str(exc)
 
@@ -54,6 +54,21 @@ def plugins(names: tuple[str, ...], kinds: tuple[str, ...], check: bool, as_json
         first = next(iter(failures.values()))
         more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
         raise RegistryError(f"{first}{more}")
+
+
+def _check(entry: registry.Entry) -> None:
+    """Import ``entry``'s target; a metric must also be a ``Metric``, or no command computes
+    it (a plain function declares no columns)."""
+    obj = registry.get(entry.kind, entry.name)
+    if entry.kind == "metrics":
+        from hamcheck.metrics.catalog import Metric
+
+        if not isinstance(obj, Metric):
+            raise RegistryError(
+                f"{registry.describe('metrics', entry.name)} is a {type(obj).__name__}, not a "
+                "hamcheck.metrics.catalog.Metric: it declares no columns, so no command "
+                "computes it"
+            )
 
 
 def _only(entries: list[registry.Entry], names: tuple[str, ...], kinds: tuple[str, ...]):

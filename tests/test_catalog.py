@@ -427,4 +427,5 @@ def test_a_runtime_metric_in_an_eval_run(fresh_metrics, monkeypatch, tmp_path):
     rows = evaluate.read_metrics(tmp_path / "run" / "metrics.csv")
     assert all(r["peak_p"] > 0 for r in rows) and len(rows) == 2
     assert any(s["metric"] == "peak_p" for s in results["summary"]["by_length"])
+    assert results["plugins"]["metrics:peak-p"] == "runtime"  # its provenance too
     assert "max|p|" in format_table(results)

@@ -67,6 +67,21 @@ def plugin_origin(kind: str, name: str) -> str | None:
     return None
 
 
+def metric_plugins() -> dict[str, str]:
+    """``{"metrics:NAME": origin}`` of the metric plugins whose columns a run computes."""
+    from hamcheck import registry
+    from hamcheck.metrics.catalog import metrics_for, plugin_metrics
+
+    computed = [m for m in plugin_metrics() if any(m is e for e in metrics_for("eval"))]
+    out = {}
+    for entry in registry.metrics.entries():
+        if entry.origin == registry.BUILTIN or entry.problem is not None:
+            continue
+        if any(registry.metrics.get(entry.name) is m for m in computed):
+            out[f"metrics:{entry.name}"] = entry.origin
+    return out
+
+
 def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
     """The config as run, with versions, seeds and checkpoint hashes."""
     from hamcheck.scoring import ROBUST, SCALES_DEFINITION
@@ -77,6 +92,7 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
         ("guidance", m.guidance) for m in plan.methods
     }:
         plugins[f"{kind}:{name}"] = plugin_origin(kind, name) or "fallback"
+    plugins.update(metric_plugins())
     checkpoints = {}
     for role, path in (("generator", plan.checkpoint), ("hnn", plan.hnn_path)):
         if path is not None:

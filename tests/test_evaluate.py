@@ -25,6 +25,10 @@ def _registered():
     ensure_registered("guidance", "halve", Halve)
 
 
+#: A generator that takes guidance (the example plugin takes none).
+GUIDED = "noisy-oracle"
+
+
 def _config(**kw):
     # No reference baselines unless a test asks: these tests pin down the pipeline itself.
     base = dict(generator="quadratic-extrapolation", n=N, lengths=LENGTHS, policies=POLICIES,
@@ -41,9 +45,16 @@ def compared(tmp_path_factory):
 
 
 def test_seeds_rule():
-    assert [evaluate.test_seed(0, p) for p in evaluate.POLICY_ORDER] == [1000, 2000, 3000, 4000]
-    assert evaluate.test_seed(7, "gp") == 2007
-    assert all(evaluate.test_seed(s, p) != s for s in (0, 5, 1000) for p in evaluate.POLICY_ORDER)
+    assert [evaluate.policy_test_seed(0, p) for p in evaluate.POLICY_ORDER] == [
+        1000,
+        2000,
+        3000,
+        4000,
+    ]
+    assert evaluate.policy_test_seed(7, "gp") == 2007
+    assert all(
+        evaluate.policy_test_seed(s, p) != s for s in (0, 5, 1000) for p in evaluate.POLICY_ORDER
+    )
     a = evaluate.request_seed(0, "gp", 100)
     assert a == evaluate.request_seed(0, "gp", 100) != evaluate.request_seed(0, "gp", 150)
 
@@ -53,7 +64,7 @@ def test_reference_is_the_mujoco_oracle_rollout():
     from hamcheck.data import simulate
     from hamcheck.oracles import MujocoOracle
 
-    test = simulate("2dof", "gp", 2, 40, evaluate.test_seed(0, "gp"))
+    test = simulate("2dof", "gp", 2, 40, evaluate.policy_test_seed(0, "gp"))
     ref = MujocoOracle.for_dataset("2dof", test.meta).reference(test)
     np.testing.assert_array_equal(ref.q, test.q)
     np.testing.assert_array_equal(ref.p, test.p)
@@ -65,7 +76,7 @@ def test_metrics_csv_streamed_and_complete(compared):
         rows = list(csv.DictReader(f))
     header = rows[0].keys()
     for col in ("generator", "guidance", "arm", "policy", "length", "sample", "rmse_q", "rmse_p",
-                "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle", "seconds"):  # fmt: skip
+                "nmse_q", "nmse_p", "hamres", "hamres_robust", "hamres_oracle_robust", "seconds"):  # fmt: skip
         assert col in header
     # two methods (guided + unguided) x policies x lengths x n
     assert len(rows) == 2 * len(POLICIES) * len(LENGTHS) * N == results["n_rows"]
@@ -73,7 +84,7 @@ def test_metrics_csv_streamed_and_complete(compared):
     assert len(keys) == len(rows)
     assert {r["method"] for r in rows} == {"noisy-oracle+none", "noisy-oracle+halve"}
     for r in rows:
-        assert float(r["rmse_q"]) > 0 and np.isfinite(float(r["hamres_oracle"]))
+        assert float(r["rmse_q"]) > 0 and np.isfinite(float(r["hamres_oracle_robust"]))
         assert r["hamres"] == "nan"  # no HNN given
         assert float(r["seconds"]) > 0 and int(r["call_n"]) == N
         assert r["arm"] == "2dof" and r["seen"] == "0"  # 20 and 50 are unseen lengths
@@ -139,15 +150,16 @@ def test_the_table_names_the_guided_settings():
 
 
 def test_the_table_says_what_the_unguided_run_is():
-    def table(unguided: str, guidance: str) -> list[str]:
-        methods = [{"label": unguided, "role": "unguided", "guidance": guidance},
-                   {"label": "dpf+snis", "role": "guided", "guidance": "snis"}]  # fmt: skip
+    def table(unguided: str, guidance: str, candidates: int | None) -> list[str]:
+        methods = [{"label": unguided, "role": "unguided", "guidance": guidance,
+                    "candidates": candidates},
+                   {"label": "dpf+snis", "role": "guided", "guidance": "snis", "candidates": 4}]  # fmt: skip
         return format_table({"config": {}, "methods": methods}).splitlines()
 
     snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
-    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis")
+    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis", 1)
     assert "unguided = dpf+none: the same generator and noise without guidance" in table(
-        "dpf+none", "none"
+        "dpf+none", "none", None
     )
 
 
@@ -188,7 +200,7 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(policies=("sinus",)), "unknown torque policy"),
         (dict(n=0), "--n must be a positive"),
         (dict(lengths=(1, 50)), "every length must be >= 2"),
-        (dict(guidance="none", candidates=(1, 2)), "needs --guidance snis"),
+        (dict(guidance="none", candidates=(1, 2)), "needs a guidance that declares one; 'none'"),
         (dict(guidance="halve"), "--energy hnn needs --hnn"),
         (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
         (dict(candidates=(4,)), "guidance 'none' takes no --candidates"),
@@ -294,34 +306,34 @@ def _without_shipped_checkpoints(no_shipped_checkpoints):
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
-    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, lag=7))
+    plan = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance, lag=7))
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].lag == 7 and method.guidance_options["lag"] == 7
-    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    default = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance))
     expected = {"snis": 100, "gradient": 1}  # the declarations' eval defaults
     assert default.guidance_objects[default.methods[-1].label].lag == expected[guidance]
 
 
-def test_eval_defaults_come_from_the_declarations_and_the_old_names_still_read():
+def test_eval_defaults_come_from_the_declarations():
     from hamcheck import registry
     from hamcheck.sampling.guidance import declared_options
 
     snis = declared_options(registry.get("guidance", "snis"))
     assert (snis["lam"].default, snis["lam"].eval_value) == (1.0, 1e4)
     assert (snis["lag"].default, snis["lag"].eval_value) == (1, 100)
-    with pytest.deprecated_call():
-        assert (evaluate.DEFAULT_LAG, evaluate.DEFAULT_LAM) == (100, 1e4)
-    with pytest.deprecated_call():
-        assert evaluate.DEFAULT_GRADIENT_LAG == 1
+    gradient = declared_options(registry.get("guidance", "gradient"))
+    assert (gradient["lag"].default, gradient["lag"].eval_value) == (1, 1)
 
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
-    plan = evaluate.Plan(_config(energy="pinocchio", guidance=guidance, energy_form="momentum"))
+    plan = evaluate.Plan(
+        _config(generator=GUIDED, energy="pinocchio", guidance=guidance, energy_form="momentum")
+    )
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].form == "momentum"
     assert method.guidance_options["form"] == "momentum"
-    default = evaluate.Plan(_config(energy="pinocchio", guidance=guidance))
+    default = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance))
     assert (
         default.guidance_objects[default.methods[-1].label].form == "state"
     )  # eq. 11 unless asked
@@ -350,7 +362,7 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
     ],
 )
 def test_unguided_comparison_uses_the_same_noise(kw, expected):
-    run = evaluate.Plan(_config(energy="pinocchio", **kw))
+    run = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", **kw))
     assert [(m.role, m.guidance, m.candidates) for m in run.methods] == expected
 
 
@@ -363,10 +375,11 @@ def test_reference_baselines_follow_the_other_rows(tmp_path):
     reads the first baseline row as the HNN rollout)."""
     default = evaluate.EvalConfig(generator="quadratic-extrapolation")
     assert default.baselines == evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity")
-    plan = evaluate.Plan(_config(baselines=evaluate.DEFAULT_BASELINES, energy="pinocchio",
-                                 guidance="halve", hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
+    plan = evaluate.Plan(_config(generator=GUIDED, baselines=evaluate.DEFAULT_BASELINES,
+                                 energy="pinocchio", guidance="halve",
+                                 hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
     assert _labels(plan) == [
-        ("quadratic-extrapolation+none", "unguided"), ("quadratic-extrapolation+halve", "guided"),
+        ("noisy-oracle+none", "unguided"), ("noisy-oracle+halve", "guided"),
         ("hnn-rollout", "baseline"), ("hold", "baseline"), ("constant-velocity", "baseline"),
     ]  # fmt: skip
     assert plan.resolved()["config"]["baselines"] == ["hold", "constant-velocity"]
@@ -416,7 +429,7 @@ def test_authors_columns_follow_their_definitions():
     pred = Trajectories(ref.q + rng.normal(0, 1e-3, ref.q.shape), ref.p * 1.1, ref.tau, ref.dt)
     oracle = PinocchioHamiltonian(arm)
     scales = {"q": [0.5, 2.0], "p": [0.3, 0.7]}
-    got = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
+    got = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
     for block, x, xr in (("q", pred.q, ref.q), ("p", pred.p, ref.p)):
         by_hand = np.mean(np.mean((x - xr) ** 2, axis=1) / np.var(x, axis=1), axis=1)
         np.testing.assert_allclose(got[f"nmse_{block}_authors"], by_hand, rtol=1e-12)
@@ -425,7 +438,7 @@ def test_authors_columns_follow_their_definitions():
         (r_p / scales["p"]) ** 2, axis=(1, 2)
     )
     np.testing.assert_allclose(got["hamres_authors"], by_hand, rtol=1e-12)
-    without = evaluate.score(pred, ref, arm=arm, oracle=oracle, scales=scales)
+    without = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales)
     assert np.isnan(without["hamres_authors"]).all()
 
 

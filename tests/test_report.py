@@ -59,14 +59,17 @@ def test_figures_written_and_rebuilt(sweep_run):
 def test_snis_sweep_figure(tmp_path):
     from hamcheck.report import figures
 
-    rows, methods = [], [{"label": "g+none", "role": "unguided", "candidates": None}]
+    rows = []
+    methods = [{"label": "g+none", "role": "unguided", "guidance": "none", "candidates": None}]
     for m in (1, 2, 4):
-        methods.append({"label": f"g+snis(M={m})", "role": "sweep", "candidates": m})
+        methods.append(
+            {"label": f"g+snis(M={m})", "role": "sweep", "guidance": "snis", "candidates": m}
+        )
     for label, scale in [("g+none", 1.0)] + [(f"g+snis(M={m})", 1 / m) for m in (1, 2, 4)]:
         for i in range(4):
             rows.append({"method": label, "policy": "gp", "length": 50, "seen": 0, "sample": i,
                          "rmse_q": scale * (i + 1), "rmse_p": scale, "hamres_robust": None,
-                         "hamres_oracle": scale * 10})  # fmt: skip
+                         "hamres_oracle_robust": scale * 10})  # fmt: skip
     written = figures.write_all(tmp_path, rows, {"methods": methods, "config": {"arm": "2dof"}})
     assert "snis-sweep.png" in written and "boxplots-gp.png" in written
     assert (tmp_path / "snis-sweep.png").stat().st_size > 5000

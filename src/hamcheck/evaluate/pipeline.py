@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck import registry
 from hamcheck.evaluate import runs
 from hamcheck.evaluate.config import EvalConfig, is_seen
 from hamcheck.evaluate.measure import batch_metrics
@@ -34,8 +35,8 @@ from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.files import jsonable
 
 #: Files of an earlier run that a new one removes before it starts (figures by pattern too).
-STALE_OUTPUTS = ("results.json", "snis-sweep.png", "latency.png")
-STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png")
+STALE_OUTPUTS = ("results.json", "latency.png")
+STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png", "*-sweep.png")
 
 
 def _bar(enabled: bool, total: int, desc: str) -> Any:
@@ -109,10 +110,12 @@ class _Scorer:
             arm=plan.arm, q0=test.q[:, 0], p0=test.p[:, 0], tau=ref_full.tau,
             dt=test.dt, seed=request_seed(seed, policy, call.length),
         )  # fmt: skip
+        names = [("generators", method.generator), ("guidance", method.guidance)]
         t0 = time.perf_counter()
-        generated = plan.generators[method.generator].sample(
-            request, plan.guidance_objects[method.label]
-        )
+        with registry.plugin_errors("sample()", *names):
+            generated = plan.generators[method.generator].sample(
+                request, plan.guidance_objects[method.label]
+            )
         call_seconds = time.perf_counter() - t0
         generated = check_answer(request, generated, generator=method.generator, coerce=True)
         max_len = plan.lengths[-1]

@@ -9,14 +9,15 @@ from typing import Any
 from hamcheck.evaluate.config import EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
+    check_guidance_fit,
     check_guidance_flags,
     check_length,
     check_training_seeds,
-    default_candidates,
     generator_options,
     load_generator,
     load_judge,
     locate_checkpoints,
+    sweep_plan,
 )
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
@@ -44,13 +45,7 @@ class Plan:
         found = locate_checkpoints(c, self.arm.name)
         self.checkpoint, self.hnn_path = found.generator, found.hnn
         methods = expand_methods(
-            c,
-            hnn_known=self.hnn_path is not None,
-            baselines=self.baselines,
-            # SNIS's declaration imports torch: read only when it is the one asked for.
-            default_candidates=default_candidates()
-            if c.guidance == "snis" and not c.candidates
-            else None,
+            c, hnn_known=self.hnn_path is not None, baselines=self.baselines, sweep=sweep_plan(c)
         )
         check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)
@@ -61,10 +56,11 @@ class Plan:
         self.methods = []
         for method in methods:
             guidance, options = build_guidance(method, c, self.hnn_path)
+            check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         check_training_seeds(found, self.seeds, c.policies)
-        # The run's columns: the catalog's now, metric plugins included (a resumed run
+        # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
         if c.scale_q is not None:  # given scales: checked against the arm before any file

@@ -11,8 +11,7 @@ A guidance strategy is an object with
   (:class:`~hamcheck.sampling.steps.DDIMStep`); ``context`` what this ``sample`` call gives
   it (:class:`~hamcheck.sampling.steps.StepContext`: ``denoise``, ``observed``, ``problem``,
   ``noise_generator``, ``select_generator``, and ``clean``, ``update``, ``draw_noise`` with
-  this call's observed pairs). A strategy written against the older ``step(step, sampler)``
-  works unchanged: the context has the attribute names the sampler had.
+  this call's observed pairs).
 
 :class:`Guidance` is the matching ``typing.Protocol`` (runtime-checkable: ``isinstance``
 checks that the four members exist).
@@ -58,7 +57,7 @@ Building a strategy from them (what ``hamcheck eval`` does for every method)::
 :func:`declared_options` returns a class's (or an instance's class's) declarations keyed by
 name; for a third-party class that declares none it derives them from ``__init__``'s
 signature (keyword names and defaults, no flags; a keyword named ``energy`` is marked
-``pipeline``), so plugins written before declarations existed still work.
+``pipeline``), so a strategy that is only a class with keyword arguments still works.
 :func:`declares_options` tells the two apart (a caller may keep mapping its own flags onto an
 undeclared plugin's keywords by name), and :func:`accepts_option` says whether a keyword can
 be passed (a declared one, or any keyword for an undeclared class whose ``__init__`` takes
@@ -85,8 +84,10 @@ __all__ = [
     "UNSET",
     "Guidance",
     "GuidanceOption",
+    "Sweep",
     "accepts_option",
     "declared_options",
+    "declared_sweep",
     "declares_options",
     "resolve_guidance",
 ]
@@ -112,6 +113,9 @@ class _Unset:
         return "UNSET"
 
 
+#: How :meth:`GuidanceOption.parse` names a type in its message.
+_TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
 #: "No value": a required option's ``default``, or an ``eval_default`` equal to the class's.
 UNSET: Any = _Unset()
 
@@ -128,6 +132,29 @@ class GuidanceOption:
     help: str = ""
     choices: tuple[Any, ...] | None = None
     pipeline: bool = False
+
+    def parse(self, value: Any, strategy: str) -> Any:
+        """A value the user gave, as this option's ``type``: an int for a float option is
+        that float; a value of another type, or outside ``choices``, is one
+        :class:`InputError` naming ``strategy`` and the option. None passes (the class
+        decides what it means); ``type`` ``object`` takes any value its ``choices`` allow."""
+        if value is None:
+            return value
+        if self.type is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        numeric = self.type in (int, float)
+        wrong = not isinstance(value, self.type) or (numeric and isinstance(value, bool))
+        if self.type is not object and wrong:
+            kind = _TYPE_NAMES.get(self.type, getattr(self.type, "__name__", str(self.type)))
+            raise InputError(
+                f"guidance {strategy!r} option {self.name!r} takes {kind}, got {value!r}"
+            )
+        if self.choices is not None and value not in self.choices:
+            raise InputError(
+                f"guidance {strategy!r} option {self.name!r} must be one of "
+                f"{', '.join(map(repr, self.choices))}, got {value!r}"
+            )
+        return value
 
     @property
     def required(self) -> bool:
@@ -220,6 +247,38 @@ def accepts_option(cls: Any, name: str) -> bool:
     if params is None:
         return True
     return any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """How ``hamcheck eval`` sweeps a strategy and compares it with no guidance (a class
+    attribute ``sweep``; None: no sweep, and the unguided counterpart is plain ``none``).
+
+    - ``option``: the option whose flag takes a list (``--candidates 1,2,4``): one method per
+      value, labelled ``GEN+NAME(SYMBOL=VALUE)``;
+    - ``symbol``: that option's name in labels (``"M"``); ``axis`` and ``title``: the sweep
+      figure's x label and title;
+    - ``neutral``: the value at which the strategy only adds its own sampling noise (SNIS's
+      one candidate): the same-noise unguided counterpart is the strategy at that value;
+    - ``noise_option``: the option that sets that noise; where the user sets it to None (the
+      sampler's own noise), plain ``none`` is the same-noise counterpart instead.
+    """
+
+    option: str
+    symbol: str
+    axis: str
+    title: str
+    neutral: Any
+    noise_option: str | None = None
+
+    def label(self, generator: str, strategy: str, value: Any) -> str:
+        return f"{generator}+{strategy}({self.symbol}={value})"
+
+
+def declared_sweep(cls: Any) -> Sweep | None:
+    """The :class:`Sweep` a strategy class (or instance) declares, else None."""
+    sweep = getattr(_owner(cls), "sweep", None)
+    return sweep if isinstance(sweep, Sweep) else None
 
 
 def resolve_guidance(guidance: Any) -> Any:

@@ -173,7 +173,3 @@ def train_hnn_from_file(
         flops=flops,
         features=features,
     )
-
-
-# Deprecated alias, kept for one release: the old name, which train/diffusion.py also used.
-train_from_file = train_hnn_from_file

@@ -13,7 +13,9 @@ pytestmark = pytest.mark.slow
 
 
 def test_bench_simulate_reports_efficiency_against_the_native_rollout():
-    result = run_hamcheck("bench", "simulate", "--n", "3", "--length", "20", "--pipeline-n", "3",
+    # 100 rows: at 20 the file's fixed part (the compiled arm it carries) hides what gzip
+    # saves on the arrays
+    result = run_hamcheck("bench", "simulate", "--n", "3", "--length", "100", "--pipeline-n", "3",
                           "--process-n", "2", "--json")  # fmt: skip
     assert result.returncode == 0, result.stderr
     res = json.loads(result.stdout)

@@ -53,46 +53,21 @@ LOW_R2 = 0.5
 )
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 @flops_option("Count a step's FLOPs and time a float32 matmul for the throughput report.")
-def hnn(
-    data,
-    out,
-    preset,
-    seed,
-    epochs,
-    resume,
-    overwrite,
-    arm,
-    oracle,
-    kinetic,
-    features,
-    progress,
-    flops,
-) -> None:
+def hnn(data, out, overwrite, arm, oracle, progress, flops, **settings) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report.
 
     An existing OUT is continued with --resume or replaced with --overwrite, never silently.
     The last line gives this run's epochs/s, optimiser steps/s, states/s and FLOP/s."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
-    check_out_file(out, overwrite=overwrite, resume=resume)
+    check_out_file(out, overwrite=overwrite, resume=settings["resume"])
     from hamcheck.train.hnn_job import report_path, train_hnn_from_file
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     report = train_hnn_from_file(
-        data,
-        out,
-        preset,
-        seed,
-        epochs,
-        resume,
-        arm,
-        oracle,
-        progress,
-        command,
-        kinetic,
-        flops,
-        features=features,
-    )
+        data, out, **settings, arm_name=arm, use_oracle=oracle, progress=progress,
+        command=command, flops=flops,
+    )  # fmt: skip
     ref = report.get("vs_reference")
     line = f"wrote {out} and {report_path(out)}: vector-field R² {report['vector_field_r2']['mean']:.4f}"
     if ref:

@@ -1,5 +1,7 @@
 """The JAX backend and JaxHamiltonian agree with the numpy reference and are differentiable."""
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -9,8 +11,9 @@ import jax.numpy as jnp  # noqa: E402
 from scipy.ndimage import gaussian_filter1d  # noqa: E402
 
 import hamcheck.metrics as M  # noqa: E402
-import hamcheck.metrics.jax as MJ  # noqa: E402
+import hamcheck.metrics.jax_backend as MJ  # noqa: E402
 from conftest import run_python  # noqa: E402
+from hamcheck.metrics.residuals import ROBUST  # noqa: E402
 from metrics_hamiltonians import (  # noqa: E402
     NumpyPendulums,
     jax_pendulums,
@@ -67,7 +70,7 @@ def test_jax_hamiltonian_plugs_into_the_numpy_core():
 def test_jax_hamiltonian_is_float64_on_numpy_input_even_with_x64_off():
     code = """
 import numpy as np, jax
-import hamcheck.metrics.jax as MJ
+import hamcheck.metrics.jax_backend as MJ
 assert not jax.config.jax_enable_x64
 H = MJ.JaxHamiltonian(lambda q, p: 0.5 * (p @ p) + 0.5 * (q @ q))
 q = np.full((2, 3), 1 + 1e-12)
@@ -162,3 +165,8 @@ def test_metrics_are_jittable():
         M.hamres_robust(traj, NumpyPendulums()),
         rtol=RTOL,
     )
+
+
+def test_robust_defaults_are_the_numpy_cores():
+    params = inspect.signature(MJ.hamres_robust).parameters
+    assert {k: params[k].default for k in ROBUST} == ROBUST

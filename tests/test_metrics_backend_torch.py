@@ -1,5 +1,7 @@
 """The torch backend agrees with the numpy reference and is differentiable end to end."""
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -8,8 +10,9 @@ torch = pytest.importorskip("torch")
 from scipy.ndimage import gaussian_filter1d  # noqa: E402
 
 import hamcheck.metrics as M  # noqa: E402
-import hamcheck.metrics.torch as MT  # noqa: E402
+import hamcheck.metrics.torch_backend as MT  # noqa: E402
 from hamcheck.errors import InputError  # noqa: E402
+from hamcheck.metrics.residuals import ROBUST  # noqa: E402
 from metrics_hamiltonians import (  # noqa: E402
     NumpyPendulums,
     random_quadratic,
@@ -190,3 +193,8 @@ def test_accepts_numpy_trajectories_and_float32():
     out = MT.hamres_robust(t32, h)
     assert out.dtype == torch.float32
     np.testing.assert_allclose(out.numpy(), M.hamres_robust(traj, h), rtol=1e-3)
+
+
+def test_robust_defaults_are_the_numpy_cores():
+    params = inspect.signature(MT.hamres_robust).parameters
+    assert {k: params[k].default for k in ROBUST} == ROBUST

@@ -59,7 +59,7 @@ def test_torch_mlp_flops_are_exactly_linear_in_the_trajectories():
     torch = pytest.importorskip("torch")
     import numpy as np
 
-    import hamcheck.metrics.torch as mt
+    import hamcheck.metrics.torch_backend as mt
     from hamcheck.bench.metrics import separable_mlp
     from hamcheck.flops import count_flops
 

@@ -1,5 +1,7 @@
 """HamRes and robust HamRes against hand-derived values (harmonic oscillator, free particle)."""
 
+import inspect
+
 import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter1d
@@ -7,6 +9,7 @@ from scipy.ndimage import gaussian_filter1d
 from hamcheck import Trajectories
 from hamcheck.errors import InputError
 from hamcheck.metrics import QuadraticHamiltonian, hamres, hamres_robust, residuals
+from hamcheck.metrics.residuals import ROBUST
 from metrics_cases import constant_force, oscillator
 
 M, K = 2.0, 8.0  # ω = 2 rad/s
@@ -237,3 +240,18 @@ def test_duck_typed_trajectory_is_accepted():
     plain.q, plain.p, plain.tau, plain.dt = q, p, tau, 0.1
     H = QuadraticHamiltonian(1.0, 2.0)
     np.testing.assert_array_equal(hamres(plain, H), hamres(Trajectories(q, p, tau, 0.1), H))
+
+
+def _keyword_defaults(fn):
+    params = inspect.signature(fn).parameters
+    return {name: params[name].default for name in ROBUST}
+
+
+def test_robust_defaults_are_the_papers_and_everyone_takes_them():
+    from hamcheck import scoring
+    from hamcheck.metrics import catalog
+
+    assert ROBUST == {"smooth_sigma": 1.0, "delta": 1.0, "floor": 1e-3}  # Appendix C
+    assert _keyword_defaults(hamres_robust) == ROBUST
+    assert scoring.ROBUST == ROBUST
+    assert catalog.MetricInputs(None, None, None).robust == ROBUST

@@ -61,7 +61,7 @@ print("ok", all(v.shape == (4,) for v in vals))
 
 def test_backends_fail_clearly_without_their_package():
     for backend, extra in (("torch", "torch"), ("jax", "jax")):
-        code = _BLOCKER + f"import hamcheck.metrics.{backend}\n"
+        code = _BLOCKER + f"import hamcheck.metrics.{backend}_backend\n"
         res = run_python(code)
         assert res.returncode != 0
         assert f"pip install 'hamcheck[{extra}]'" in res.stderr, res.stderr

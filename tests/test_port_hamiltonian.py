@@ -170,7 +170,7 @@ def test_f_arm_shape_is_checked():
 
 def test_torch_backend_adds_f_arm_like_numpy():
     torch = pytest.importorskip("torch")
-    import hamcheck.metrics.torch as mt
+    import hamcheck.metrics.torch_backend as mt
 
     _, with_f = damped_oscillator(steps=301)
     H = QuadraticHamiltonian(2.0, 8.0)

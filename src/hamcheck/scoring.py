@@ -37,7 +37,8 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.files import atomic_write_text, jsonable
-from hamcheck.metrics.catalog import ROBUST, column_names
+from hamcheck.metrics.catalog import column_names
+from hamcheck.metrics.residuals import ROBUST
 from hamcheck.metrics.scales import DEFINITION as _SCALES_DEFINITION
 
 # One Hamiltonian resolver for every command; its names stay importable from here.
@@ -57,8 +58,8 @@ METRICS = column_names("score", plugins=False)
 DEFAULT_ROLLOUT = {"integrator": "rk4", "substeps": 1, "hold": "linear"}
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 HOLDS = ("linear", "zoh")
-#: Robust HamRes settings of the paper's evaluation (Appendix C): ``ROBUST``, imported above
-#: from the metrics catalog.
+#: Robust HamRes settings of the paper's evaluation (Appendix C) are ``ROBUST``, imported
+#: above: the defaults of :func:`hamcheck.metrics.hamres_robust`.
 #: Trajectories scored at a time: bounds the memory of the intermediate arrays.
 BATCH_SIZE = 1024
 #: Relative tolerance on the reference's torques and dt agreeing with the trajectories'.

@@ -7,7 +7,7 @@ Two Hamiltonians:
   the numpy core :func:`hamcheck.metrics.hamres_robust`;
 * ``torch_mlp``: a stand-in for the HNN with its shapes, H(q, p) = K([p, q]) + V(q) with two
   CELU MLPs (``depth`` hidden layers of ``width``), ∂H by autograd, through
-  :func:`hamcheck.metrics.torch.hamres_robust` under ``torch.no_grad``.
+  :func:`hamcheck.metrics.torch_backend.hamres_robust` under ``torch.no_grad``.
 
 Three ways to compute the same [N] numbers, each timed in the same run:
 
@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.bench.timing import FLOP_COUNTER, count_flops, machine, matmul_reference
+from hamcheck.metrics.residuals import DELTA, FLOOR, SMOOTH_SIGMA
 
 TARGET_SPEEDUP = 10.0  # the target: vectorised vs loop
 
@@ -58,7 +59,9 @@ def _max_rel(a: Any, b: Any) -> float:
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
 
 
-def naive_per_state(traj: Any, grad_one, *, smooth_sigma=1.0, delta=1.0, floor=1e-3) -> np.ndarray:
+def naive_per_state(
+    traj: Any, grad_one, *, smooth_sigma=SMOOTH_SIGMA, delta=DELTA, floor=FLOOR
+) -> np.ndarray:
     """Robust HamRes (scales 1) the straightforward way: ``grad_one(q_t, p_t)`` per state."""
     from scipy.ndimage import gaussian_filter1d
 
@@ -153,7 +156,7 @@ def bench_torch(
 ) -> dict[str, Any]:
     import torch
 
-    import hamcheck.metrics.torch as mt
+    import hamcheck.metrics.torch_backend as mt
 
     dtype = {"float32": torch.float32, "float64": torch.float64}[dtype_name]
     fn = separable_mlp(traj.dof, width, depth, dtype=dtype)

@@ -2,8 +2,9 @@
 
 Every metric is per trajectory and returns arrays of shape [N]. This package imports only
 numpy (scipy on first use of smoothing): no torch, jax, mujoco or pinocchio. The tensor
-backends live in :mod:`hamcheck.metrics.torch` and :mod:`hamcheck.metrics.jax`, which must be
-imported explicitly; streaming summaries are in :mod:`hamcheck.metrics.aggregate`.
+backends live in :mod:`hamcheck.metrics.torch_backend` and :mod:`hamcheck.metrics.jax_backend`,
+which must be imported explicitly (their names leave ``torch`` and ``jax`` to the packages);
+streaming summaries are in :mod:`hamcheck.metrics.aggregate`.
 See docs/metrics.md for the definitions.
 """
 

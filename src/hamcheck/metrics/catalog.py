@@ -36,13 +36,11 @@ import numpy as np
 from hamcheck.errors import InputError, PluginError, RegistryError
 from hamcheck.metrics.accuracy import DegenerateReferenceWarning, nmse, rmse
 from hamcheck.metrics.energy import energy_drift, power_residual
-from hamcheck.metrics.residuals import hamres, hamres_robust
+from hamcheck.metrics.residuals import ROBUST, hamres, hamres_robust
 
 #: Where a column is computed: ``hamcheck score`` (and :func:`hamcheck.scoring.score`) and
 #: ``hamcheck eval``'s metrics.csv.
 SCOPES = ("score", "eval")
-#: Robust HamRes settings of the paper's evaluation (Appendix C); ``hamcheck.scoring.ROBUST``.
-ROBUST = {"smooth_sigma": 1.0, "delta": 1.0, "floor": 1e-3}
 #: Units of eq. 18's raw HamRes: ‖r_q‖² plus ‖r_p‖², each in its own physical units.
 RAW_HAMRES_UNITS = "rad²/s² + N²·m²"
 

@@ -2,7 +2,8 @@
 
 A Hamiltonian is duck-typed: ``energy(q, p)`` returns H over the leading axes ``[...]`` and
 ``grad(q, p)`` returns ``(dH_dq, dH_dp)``, each ``[..., d]``, for ``q, p`` of shape ``[..., d]``.
-The Pinocchio oracle, the HNN and :class:`hamcheck.metrics.jax.JaxHamiltonian` satisfy it.
+The Pinocchio oracle, the HNN and :class:`hamcheck.metrics.jax_backend.JaxHamiltonian`
+satisfy it.
 """
 
 from __future__ import annotations

@@ -65,6 +65,14 @@ def residuals(q, p, tau, dt, hamiltonian) -> tuple[np.ndarray, np.ndarray]:
 
 #: Smallest scale accepted by the normalised raw HamRes: a zero scale would divide by zero.
 MIN_SCALE = 1e-12
+#: Robust HamRes defaults (Appendix C): Gaussian smoothing sigma in steps, the pseudo-Huber
+#: delta, and the absolute floor of the scales. The torch and JAX backends, the metrics
+#: catalog and ``hamcheck score`` / ``hamcheck eval`` all take them from here.
+SMOOTH_SIGMA = 1.0
+DELTA = 1.0
+FLOOR = 1e-3
+#: The same defaults as keyword arguments of :func:`hamres_robust`.
+ROBUST = {"smooth_sigma": SMOOTH_SIGMA, "delta": DELTA, "floor": FLOOR}
 
 
 def hamres(traj: Any, hamiltonian: Any, *, scale_q: Any = None, scale_p: Any = None) -> np.ndarray:
@@ -92,9 +100,9 @@ def hamres_robust(
     *,
     scale_q: Any = None,
     scale_p: Any = None,
-    smooth_sigma: float = 1.0,
-    delta: float = 1.0,
-    floor: float = 1e-3,
+    smooth_sigma: float = SMOOTH_SIGMA,
+    delta: float = DELTA,
+    floor: float = FLOOR,
 ) -> np.ndarray:
     """Robust HamRes (Appendix C, eqs. 21-25); shape [N]. Needs T >= 2.
 

@@ -26,7 +26,9 @@ try:
     import jax
     import jax.numpy as jnp
 except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
-    raise ImportError("hamcheck.metrics.jax needs JAX: pip install 'hamcheck[jax]'") from exc
+    raise ImportError(
+        "hamcheck.metrics.jax_backend needs JAX: pip install 'hamcheck[jax]'"
+    ) from exc
 
 import numpy as np
 
@@ -45,7 +47,7 @@ from hamcheck.metrics.accuracy import (
 )
 from hamcheck.metrics.energy import UndefinedNormalisationWarning
 from hamcheck.metrics.hamiltonians import QuadraticHamiltonian
-from hamcheck.metrics.residuals import MIN_SCALE
+from hamcheck.metrics.residuals import DELTA, FLOOR, MIN_SCALE, SMOOTH_SIGMA
 
 __all__ = [
     "JaxHamiltonian",
@@ -315,9 +317,9 @@ def hamres_robust(
     *,
     scale_q: Any = None,
     scale_p: Any = None,
-    smooth_sigma: float = 1.0,
-    delta: float = 1.0,
-    floor: float = 1e-3,
+    smooth_sigma: float = SMOOTH_SIGMA,
+    delta: float = DELTA,
+    floor: float = FLOOR,
 ):
     """Robust HamRes (Appendix C), [N]; see :func:`hamcheck.metrics.hamres_robust`."""
     check_sigma_delta(smooth_sigma, delta)

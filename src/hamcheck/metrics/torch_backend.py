@@ -27,7 +27,7 @@ try:
     import torch
 except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
     raise ImportError(
-        "hamcheck.metrics.torch needs PyTorch: pip install 'hamcheck[torch]'"
+        "hamcheck.metrics.torch_backend needs PyTorch: pip install 'hamcheck[torch]'"
     ) from exc
 
 import numpy as np
@@ -47,7 +47,7 @@ from hamcheck.metrics.accuracy import (
 )
 from hamcheck.metrics.energy import UndefinedNormalisationWarning
 from hamcheck.metrics.hamiltonians import QuadraticHamiltonian
-from hamcheck.metrics.residuals import MIN_SCALE
+from hamcheck.metrics.residuals import DELTA, FLOOR, MIN_SCALE, SMOOTH_SIGMA
 
 __all__ = [
     "AutogradHamiltonian",
@@ -314,9 +314,9 @@ def hamres_robust(
     *,
     scale_q: Any = None,
     scale_p: Any = None,
-    smooth_sigma: float = 1.0,
-    delta: float = 1.0,
-    floor: float = 1e-3,
+    smooth_sigma: float = SMOOTH_SIGMA,
+    delta: float = DELTA,
+    floor: float = FLOOR,
 ) -> torch.Tensor:
     """Robust HamRes (Appendix C), [N]; see :func:`hamcheck.metrics.hamres_robust`.
 

@@ -142,11 +142,22 @@ def test_builtin_metrics_keep_their_functional_form(batch):
         no_function(pred)
 
 
-def test_registry_lists_the_catalog_builtins():
-    assert list(registry.BUILTIN_METRICS) == [m.name for m in catalog.BUILTIN]
-    for name, target in registry.BUILTIN_METRICS.items():
-        assert target.startswith("hamcheck.metrics.catalog:")
-        assert registry.get("metrics", name) is getattr(catalog, target.split(":")[1])
+def test_the_catalog_builtins_are_the_registry_table():
+    assert [m.name for m in catalog.BUILTIN] == list(registry.BUILTIN_METRICS)
+    for metric in catalog.BUILTIN:
+        assert registry.get("metrics", metric.name) is metric
+    # No Metric defined in the catalog is left out of the table.
+    defined = [v for v in vars(catalog).values() if isinstance(v, Metric)]
+    assert {id(m) for m in defined} == {id(m) for m in catalog.BUILTIN}
+
+
+@pytest.mark.parametrize(
+    "target", ["hamcheck.metrics.catalog:NMSE", "hamcheck.metrics.accuracy:rmse", "x.y:RMSE"]
+)
+def test_a_table_entry_that_is_not_its_metric_is_refused(monkeypatch, target):
+    monkeypatch.setitem(registry.BUILTIN_METRICS, "rmse", target)
+    with pytest.raises(RegistryError, match="built-in metric 'rmse'"):
+        catalog._builtin_metrics()
 
 
 # -- the columns ---------------------------------------------------------------------------

@@ -39,8 +39,9 @@ BUILTIN_ORACLES: dict[str, str] = {
     "mujoco": "hamcheck.oracles.mujoco:MujocoOracle",
     "pinocchio": "hamcheck.oracles.pinocchio:PinocchioHamiltonian",
 }
-# The metrics are the catalog's Metric objects (columns and metadata; each callable with the
-# old functional signature), in report order; hamcheck.metrics.catalog.BUILTIN is the same list.
+# The metrics are the catalog's Metric objects (columns and metadata; each callable as its
+# functional form), in report order. This is the one list of them: the catalog's BUILTIN is
+# read from it, and checks that each target is its Metric of that name.
 BUILTIN_METRICS: dict[str, str] = {
     "rmse": "hamcheck.metrics.catalog:RMSE",
     "nmse": "hamcheck.metrics.catalog:NMSE",

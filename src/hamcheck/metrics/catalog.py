@@ -14,9 +14,9 @@ registered as a plugin (entry-point group ``hamcheck.metrics``, an object that i
     values = compute(inputs, "eval")  # {column name: [N] float64}, every eval column in order
     [c.name for c in columns_for("score")]
 
-The built-in metrics, in report order: ``rmse``, ``nmse``, ``hamres``, ``hamres-robust``,
-``hamres-oracle``, ``hamres-oracle-raw``, ``power-residual``, ``energy-drift``, ``authors``
-(docs/metrics.md has the table of their columns). Each is callable as its functional form
+The built-in metrics are defined here; ``hamcheck.registry.BUILTIN_METRICS`` names them, in
+report order, and :data:`BUILTIN` is that list (docs/metrics.md has the table of their
+columns, which a test keeps equal to this catalog). Each is callable as its functional form
 (``RMSE(pred, ref)`` is :func:`hamcheck.metrics.rmse`), so
 ``registry.get("metrics", "rmse")(pred, ref)`` is the plain function.
 
@@ -357,11 +357,28 @@ AUTHORS = Metric(
     function=authors,
 )  # fmt: skip
 
-#: The built-in metrics, in report order (registry names in ``hamcheck.registry``).
-BUILTIN: tuple[Metric, ...] = (
-    RMSE, NMSE, HAMRES, HAMRES_ROBUST, HAMRES_ORACLE, HAMRES_ORACLE_RAW, POWER_RESIDUAL,
-    ENERGY_DRIFT, AUTHORS,
-)  # fmt: skip
+
+def _builtin_metrics() -> tuple[Metric, ...]:
+    """The Metrics that ``registry.BUILTIN_METRICS`` names, in its order. That table lives in
+    the registry so that listing names imports no metric; each of its targets must be a Metric
+    of this module registered under its own name."""
+    from hamcheck.registry import BUILTIN_METRICS
+
+    out = []
+    for name, target in BUILTIN_METRICS.items():
+        module, _, attr = target.partition(":")
+        metric = globals().get(attr) if module == __name__ else None
+        if not isinstance(metric, Metric) or metric.name != name:
+            raise RegistryError(
+                f"built-in metric {name!r}: its target {target!r} is not a Metric of "
+                f"{__name__} called {name!r}"
+            )
+        out.append(metric)
+    return tuple(out)
+
+
+#: The built-in metrics, in report order: those of the registry's table.
+BUILTIN: tuple[Metric, ...] = _builtin_metrics()
 #: The order of the built-in columns in ``hamcheck eval``'s table (``table=True``); plugin
 #: table columns follow, in the order of :func:`metrics_for`. NMSE_q first: it is scale-free
 #: (holding still scores ~4 against near-linear motion).

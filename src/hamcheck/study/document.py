@@ -15,6 +15,7 @@ from typing import Any
 from hamcheck.evaluate.upgrade import upgrade_summary_rows
 from hamcheck.metrics.catalog import column as _column
 from hamcheck.report.table import by_metric
+from hamcheck.study import stages as S
 
 #: The paper authors' own runs (reference-setup.md): medians over lengths 50-1000, N = 100;
 #: (NMSE_q, NMSE_p, HamRes) unguided -> guided.
@@ -32,9 +33,9 @@ METRICS = tuple((_column(name, plugins=False).label, name) for name in STUDY_COL
 #: The oracle's robust HamRes: the column the verdicts hold guidance to, besides RMSE_q.
 ORACLE = "hamres_oracle_robust"
 FIGURES = {  # eval run -> the figures results.md shows from it
-    "dpf-snis": ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
+    S.DPF_SNIS: ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
                  "trajectories-sinusoidal.png"),
-    "dpf-snis-sweep": ("snis-sweep.png",),
+    S.DPF_SNIS_SWEEP: ("snis-sweep.png",),
 }  # fmt: skip
 
 
@@ -42,18 +43,18 @@ FIGURES = {  # eval run -> the figures results.md shows from it
 PAPER, LAGGED = "paper's (λ = 1, lag 1)", "lagged (λ = 1e4 for SNIS, lag 100)"
 MOMENTUM = "lagged, momentum form (λ = 1e4, lag 100, --energy-form momentum)"
 GUIDED_RUNS = (
-    ("dpf", "gradient", "dpf-gradient", PAPER),
-    ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical", PAPER),
-    ("dpf", "snis", "dpf-snis", PAPER),
-    ("transformer", "gradient", "transformer-gradient", PAPER),
-    ("transformer", "snis", "transformer-snis", PAPER),
-    ("dpf", "gradient (unit step x 50)", "dpf-gradient-practical-lag", LAGGED),
-    ("dpf", "gradient", "dpf-gradient-lag", LAGGED),
-    ("dpf", "snis", "dpf-snis-lag", LAGGED),
-    ("transformer", "gradient", "transformer-gradient-lag", LAGGED),
-    ("transformer", "snis", "transformer-snis-lag", LAGGED),
-    ("dpf", "snis", "dpf-snis-lag-momentum", MOMENTUM),
-    ("transformer", "snis", "transformer-snis-lag-momentum", MOMENTUM),
+    ("dpf", "gradient", S.DPF_GRADIENT, PAPER),
+    ("dpf", "gradient (unit step x 50)", S.DPF_GRADIENT_PRACTICAL, PAPER),
+    ("dpf", "snis", S.DPF_SNIS, PAPER),
+    ("transformer", "gradient", S.TRANSFORMER_GRADIENT, PAPER),
+    ("transformer", "snis", S.TRANSFORMER_SNIS, PAPER),
+    ("dpf", "gradient (unit step x 50)", S.DPF_GRADIENT_PRACTICAL_LAG, LAGGED),
+    ("dpf", "gradient", S.DPF_GRADIENT_LAG, LAGGED),
+    ("dpf", "snis", S.DPF_SNIS_LAG, LAGGED),
+    ("transformer", "gradient", S.TRANSFORMER_GRADIENT_LAG, LAGGED),
+    ("transformer", "snis", S.TRANSFORMER_SNIS_LAG, LAGGED),
+    ("dpf", "snis", S.DPF_SNIS_LAG_MOMENTUM, MOMENTUM),
+    ("transformer", "snis", S.TRANSFORMER_SNIS_LAG_MOMENTUM, MOMENTUM),
 )
 
 
@@ -111,7 +112,7 @@ _RUNS: dict[Path, Run] = {}
 
 
 def _load(out: Path, arm: str, name: str) -> Run | None:
-    path = out / arm / "eval" / name / "results.json"
+    path = S.eval_dir(out, arm, name) / "results.json"
     if path not in _RUNS and path.is_file():
         _RUNS[path] = Run(path)
     return _RUNS.get(path)
@@ -120,7 +121,7 @@ def _load(out: Path, arm: str, name: str) -> Run | None:
 #: The reference rows of every claim table: doing nothing, first-order physics, learned physics.
 BASELINES = ("hold", "constant-velocity", "hnn-rollout")
 #: The run whose test set every eval of a study shares and which alone adds the HNN rollout.
-BASELINE_RUN = "dpf-snis"
+BASELINE_RUN = S.DPF_SNIS
 
 
 def _baselines(run: Run | None) -> list[str]:
@@ -265,7 +266,7 @@ def _unseen_against_neighbours(run: Run):
 
 def lengths_section(out: Path, arm: str) -> list[str]:
     lines = ["### 2. DPF at lengths it never saw in training", ""]
-    run = _load(out, arm, "dpf-snis")
+    run = _load(out, arm, S.DPF_SNIS)
     if run is None:
         return [*lines, "No DPF run finished.", ""]
     lines += [
@@ -314,10 +315,10 @@ def policies_section(out: Path, arm: str) -> list[str]:
         "",
     ]
     runs = [
-        ("dpf-snis", "unguided"),
-        ("dpf-snis", "guided"),
-        ("transformer-snis", "unguided"),
-        ("transformer-snis", "guided"),
+        (S.DPF_SNIS, "unguided"),
+        (S.DPF_SNIS, "guided"),
+        (S.TRANSFORMER_SNIS, "unguided"),
+        (S.TRANSFORMER_SNIS, "guided"),
         *((BASELINE_RUN, b) for b in BASELINES),
     ]
     rows = []
@@ -339,7 +340,7 @@ def policies_section(out: Path, arm: str) -> list[str]:
 
 
 #: The M sweeps (claim 4): eval run and energy setting.
-SWEEPS = (("dpf-snis-sweep", PAPER), ("dpf-snis-sweep-lag", LAGGED))
+SWEEPS = ((S.DPF_SNIS_SWEEP, PAPER), (S.DPF_SNIS_SWEEP_LAG, LAGGED))
 
 
 def sweep_section(out: Path, arm: str) -> list[str]:
@@ -390,7 +391,7 @@ def _throughput(row: dict[str, Any]) -> str:
 
 def latency_section(out: Path, arm: str) -> list[str]:
     lines = ["### 5. Latency per trajectory: DPF + SNIS against HNN rollout", ""]
-    path = out / arm / "latency.json"
+    path = S.latency_path(out, arm)
     if not path.is_file():
         return [*lines, "No latency benchmark finished.", ""]
     data = json.loads(path.read_text())
@@ -476,7 +477,7 @@ def rollout_section(out: Path, arm: str) -> list[str]:
 
 def extras_section(out: Path, arm: str) -> list[str]:
     lines = ["### Beyond the paper", ""]
-    run, pin = _load(out, arm, "dpf-snis"), _load(out, arm, "dpf-snis-pinocchio")
+    run, pin = _load(out, arm, S.DPF_SNIS), _load(out, arm, S.DPF_SNIS_PINOCCHIO)
     if run is not None:
         lines += [
             "**Energy drift under zero torque** (|H(T) − H(0)| / H(0) under Pinocchio, median "
@@ -505,18 +506,18 @@ def extras_section(out: Path, arm: str) -> list[str]:
 #: (generator, row, eval run, role) of the table next to the paper authors' runs. The energy
 #: of each guided row is read from its run's config.
 PUBLISHED_ROWS = (
-    ("dpf", "unguided (SNIS, M = 1)", "dpf-snis", "unguided"),
-    ("dpf", "SNIS", "dpf-snis", "guided"),
-    ("dpf", "SNIS", "dpf-snis-lag", "guided"),
-    ("dpf", "unguided (DDIM)", "dpf-gradient", "unguided"),
-    ("dpf", "gradient", "dpf-gradient", "guided"),
-    ("dpf", "gradient", "dpf-gradient-lag", "guided"),
-    ("transformer", "unguided (SNIS, M = 1)", "transformer-snis", "unguided"),
-    ("transformer", "SNIS", "transformer-snis", "guided"),
-    ("transformer", "SNIS", "transformer-snis-lag", "guided"),
-    ("transformer", "unguided (DDIM)", "transformer-gradient", "unguided"),
-    ("transformer", "gradient", "transformer-gradient", "guided"),
-    ("transformer", "gradient", "transformer-gradient-lag", "guided"),
+    ("dpf", "unguided (SNIS, M = 1)", S.DPF_SNIS, "unguided"),
+    ("dpf", "SNIS", S.DPF_SNIS, "guided"),
+    ("dpf", "SNIS", S.DPF_SNIS_LAG, "guided"),
+    ("dpf", "unguided (DDIM)", S.DPF_GRADIENT, "unguided"),
+    ("dpf", "gradient", S.DPF_GRADIENT, "guided"),
+    ("dpf", "gradient", S.DPF_GRADIENT_LAG, "guided"),
+    ("transformer", "unguided (SNIS, M = 1)", S.TRANSFORMER_SNIS, "unguided"),
+    ("transformer", "SNIS", S.TRANSFORMER_SNIS, "guided"),
+    ("transformer", "SNIS", S.TRANSFORMER_SNIS_LAG, "guided"),
+    ("transformer", "unguided (DDIM)", S.TRANSFORMER_GRADIENT, "unguided"),
+    ("transformer", "gradient", S.TRANSFORMER_GRADIENT, "guided"),
+    ("transformer", "gradient", S.TRANSFORMER_GRADIENT_LAG, "guided"),
 )
 #: (column, metric): hamcheck's definitions beside the paper authors' (docs/metrics.md).
 PUBLISHED_COLUMNS = (
@@ -690,7 +691,7 @@ def _claim_sweep(out: Path, arm: str) -> str:
 
 
 def _claim_latency(out: Path, arm: str) -> str:
-    path = out / arm / "latency.json"
+    path = S.latency_path(out, arm)
     if not path.is_file():
         return "no latency benchmark finished"
     cells = json.loads(path.read_text())["snis_vs_rollout"]
@@ -750,7 +751,7 @@ def _figures(out: Path, arm: str, target: Path) -> list[str]:
     folder = target.parent / "figures"
     lines = []
     for name, figures in FIGURES.items():
-        src_dir = out / arm / "eval" / name
+        src_dir = S.eval_dir(out, arm, name)
         for fig in figures:
             src = src_dir / fig
             if not src.is_file():

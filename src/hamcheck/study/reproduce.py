@@ -25,6 +25,7 @@ from typing import Any
 
 from hamcheck.errors import InputError
 from hamcheck.files import atomic_write_text
+from hamcheck.study import stages as S
 
 ARMS = ("2dof", "3dof")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
@@ -203,7 +204,7 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
         )  # fmt: skip
     if only_train:
         return plan
-    latency = d / "latency.json"
+    latency = S.latency_path(out, arm)
     plan.append(
         Stage(arm, "latency", _args(f"bench latency --preset {preset} --hnn-preset {preset} "
               f"--dof {arm[0]} --batches {_csv(r.latency_batches)} --lengths "
@@ -222,46 +223,46 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     shorter = r.eval_lengths[: len(r.eval_lengths) // 2]
     short = f"--policies {r.sweep_policies[0]} --lengths {_csv(shorter)}"
     evals = [
-        ("dpf-gradient", f"--generator dpf --guidance gradient {paper} --checkpoint {{dpf}} "
+        (S.DPF_GRADIENT, f"--generator dpf --guidance gradient {paper} --checkpoint {{dpf}} "
                          "--no-hnn-rollout --no-figures"),
         # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times.
-        ("dpf-gradient-practical", f"--generator dpf --guidance gradient {practical} {paper} "
+        (S.DPF_GRADIENT_PRACTICAL, f"--generator dpf --guidance gradient {practical} {paper} "
                                    f"--checkpoint {{dpf}} --no-hnn-rollout --no-figures {short}"),
-        ("dpf-snis", f"--generator dpf --guidance snis {paper} --lam 1 --checkpoint {{dpf}} "
+        (S.DPF_SNIS, f"--generator dpf --guidance snis {paper} --lam 1 --checkpoint {{dpf}} "
                      "--latency {lat}"),
-        ("transformer-gradient", f"--generator transformer --guidance gradient {paper} "
+        (S.TRANSFORMER_GRADIENT, f"--generator transformer --guidance gradient {paper} "
                                  "--checkpoint {tr} --no-hnn-rollout --no-figures"),
-        ("transformer-snis", f"--generator transformer --guidance snis {paper} --lam 1 "
+        (S.TRANSFORMER_SNIS, f"--generator transformer --guidance snis {paper} --lam 1 "
                              "--checkpoint {tr} --no-hnn-rollout --no-figures"),
-        ("dpf-snis-pinocchio", f"--generator dpf --guidance snis {paper} --lam 1 --energy "
+        (S.DPF_SNIS_PINOCCHIO, f"--generator dpf --guidance snis {paper} --lam 1 --energy "
                                "pinocchio --checkpoint {dpf} --no-hnn-rollout --no-figures"),
-        ("dpf-gradient-practical-lag", f"--generator dpf --guidance gradient {practical} "
+        (S.DPF_GRADIENT_PRACTICAL_LAG, f"--generator dpf --guidance gradient {practical} "
                                        f"--lag {LAG} --checkpoint {{dpf}} --no-hnn-rollout "
                                        f"--no-figures {short}"),
-        ("dpf-snis-lag", f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
+        (S.DPF_SNIS_LAG, f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
                          "--no-hnn-rollout --no-figures"),
         # The paper's one-step gradient (η 0.01) with the lagged energy.
-        ("dpf-gradient-lag", f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
+        (S.DPF_GRADIENT_LAG, f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
                              "{dpf} --no-hnn-rollout --no-figures"),
-        ("transformer-gradient-lag", f"--generator transformer --guidance gradient --lag {LAG} "
+        (S.TRANSFORMER_GRADIENT_LAG, f"--generator transformer --guidance gradient --lag {LAG} "
                                      "--checkpoint {tr} --no-hnn-rollout --no-figures"),
-        ("transformer-snis-lag", f"--generator transformer --guidance snis {lag} --checkpoint "
+        (S.TRANSFORMER_SNIS_LAG, f"--generator transformer --guidance snis {lag} --checkpoint "
                                  "{tr} --no-hnn-rollout --no-figures"),
         # The position half in momentum units (docs/diffusion.md, "The energy's form").
-        ("dpf-snis-lag-momentum", f"--generator dpf --guidance snis {lag} --energy-form "
+        (S.DPF_SNIS_LAG_MOMENTUM, f"--generator dpf --guidance snis {lag} --energy-form "
                                   "momentum --checkpoint {dpf} --no-hnn-rollout --no-figures"),
-        ("transformer-snis-lag-momentum", f"--generator transformer --guidance snis {lag} "
+        (S.TRANSFORMER_SNIS_LAG_MOMENTUM, f"--generator transformer --guidance snis {lag} "
                                           "--energy-form momentum --checkpoint {tr} "
                                           "--no-hnn-rollout --no-figures"),
-        ("dpf-snis-sweep-lag", f"--generator dpf --guidance snis {lag} --candidates "
+        (S.DPF_SNIS_SWEEP_LAG, f"--generator dpf --guidance snis {lag} --candidates "
                                f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
                                "{dpf} --no-hnn-rollout --no-figures"),
-        ("dpf-snis-sweep", f"--generator dpf --guidance snis {paper} --lam 1 --candidates "
+        (S.DPF_SNIS_SWEEP, f"--generator dpf --guidance snis {paper} --lam 1 --candidates "
                            f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
                            "{dpf} --no-hnn-rollout"),
     ]  # fmt: skip
     for name, options in evals:
-        where = d / "eval" / name
+        where = S.eval_dir(out, arm, name)
         if "--lengths" not in options:
             options += f" --lengths {_csv(r.eval_lengths)}"
         args = _args(f"{common} {options} --out {{o}}", hnn=hnn, dpf=dpf, tr=transformer,

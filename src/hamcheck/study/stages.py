@@ -1,0 +1,60 @@
+"""The names of the study's evaluation runs and the files they leave, written once.
+
+:mod:`hamcheck.study.reproduce` runs one ``hamcheck eval`` per name of :data:`EVAL_RUNS`
+into ``OUT/ARM/eval/NAME``, and :mod:`hamcheck.study.document` reads those folders back
+through :func:`eval_dir`, which refuses a name the study does not run: a renamed run is an
+error, not a table of "–".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DPF_GRADIENT = "dpf-gradient"
+DPF_GRADIENT_PRACTICAL = "dpf-gradient-practical"
+DPF_SNIS = "dpf-snis"
+TRANSFORMER_GRADIENT = "transformer-gradient"
+TRANSFORMER_SNIS = "transformer-snis"
+DPF_SNIS_PINOCCHIO = "dpf-snis-pinocchio"
+DPF_GRADIENT_PRACTICAL_LAG = "dpf-gradient-practical-lag"
+DPF_SNIS_LAG = "dpf-snis-lag"
+DPF_GRADIENT_LAG = "dpf-gradient-lag"
+TRANSFORMER_GRADIENT_LAG = "transformer-gradient-lag"
+TRANSFORMER_SNIS_LAG = "transformer-snis-lag"
+DPF_SNIS_LAG_MOMENTUM = "dpf-snis-lag-momentum"
+TRANSFORMER_SNIS_LAG_MOMENTUM = "transformer-snis-lag-momentum"
+DPF_SNIS_SWEEP_LAG = "dpf-snis-sweep-lag"
+DPF_SNIS_SWEEP = "dpf-snis-sweep"
+
+#: Every evaluation run of the study, in the order ``hamcheck reproduce`` runs them.
+EVAL_RUNS = (
+    DPF_GRADIENT, DPF_GRADIENT_PRACTICAL, DPF_SNIS, TRANSFORMER_GRADIENT, TRANSFORMER_SNIS,
+    DPF_SNIS_PINOCCHIO, DPF_GRADIENT_PRACTICAL_LAG, DPF_SNIS_LAG, DPF_GRADIENT_LAG,
+    TRANSFORMER_GRADIENT_LAG, TRANSFORMER_SNIS_LAG, DPF_SNIS_LAG_MOMENTUM,
+    TRANSFORMER_SNIS_LAG_MOMENTUM, DPF_SNIS_SWEEP_LAG, DPF_SNIS_SWEEP,
+)  # fmt: skip
+#: What ``hamcheck bench latency --json`` prints, kept in each arm's folder.
+LATENCY_FILE = "latency.json"
+
+
+class UnknownStage(LookupError):
+    """A name that is not one of the study's runs: the study and its write-up disagree."""
+
+
+def check_run(name: str) -> str:
+    """``name``, if the study runs an evaluation of that name; else :class:`UnknownStage`."""
+    if name not in EVAL_RUNS:
+        raise UnknownStage(
+            f"the study runs no evaluation called {name!r}; its runs: {', '.join(EVAL_RUNS)}"
+        )
+    return name
+
+
+def eval_dir(out: Path, arm: str, name: str) -> Path:
+    """The folder of the study's evaluation run ``name`` for ``arm``."""
+    return Path(out) / arm / "eval" / check_run(name)
+
+
+def latency_path(out: Path, arm: str) -> Path:
+    """The latency benchmark's output for ``arm``."""
+    return Path(out) / arm / LATENCY_FILE

@@ -253,6 +253,13 @@ def test_report_table_columns_come_from_the_catalog():
     assert row[-3:] == ["4.5", "[0.25,", "1]"]  # hamres_oracle_robust, the fifth row
 
 
+def test_the_table_order_ranks_exactly_the_builtin_table_columns():
+    # A built-in marked table=True but left out of TABLE_ORDER would sort among the plugins;
+    # one ordered but not marked would silently not be shown.
+    marked = [c.name for c in catalog.table_columns(plugins=False)]
+    assert marked == list(catalog.TABLE_ORDER)
+
+
 def test_the_catalog_imports_nothing_heavy():
     code = (
         "import sys, json\n"

@@ -96,7 +96,7 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
     "--hnn",
     type=click.Path(dir_okay=False),
     default=None,
-    help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline.",
+    help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline; 'none': no HNN.",
 )
 @click.option(
     "--policies",
@@ -298,6 +298,8 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
+    for note in plan.notes:
+        click.echo(f"hamcheck: note: {note}", err=True)
     out_dir = evaluate.prepare_out(out)
     eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
     if latency:

@@ -40,11 +40,17 @@ class Checkpoints:
 
 
 def locate_checkpoints(config: Any, arm_name: str) -> Checkpoints:
-    """The HNN doubles as guidance energy and HamRes judge; ``hnn-rollout`` integrates it."""
-    hnn = config.hnn or shipped_checkpoint("hnn", arm_name)
+    """The HNN doubles as guidance energy and HamRes judge; ``hnn-rollout`` integrates it.
+    ``--hnn none`` asks for no HNN at all, shipped or not."""
+    if config.hnn == "none":
+        hnn = None
+    else:
+        hnn = config.hnn or shipped_checkpoint("hnn", arm_name)
     if config.checkpoint:
         generator = config.checkpoint
     elif config.generator == "hnn-rollout":
+        if hnn is None and config.hnn == "none":
+            raise InputError("--generator hnn-rollout integrates the HNN: --hnn none leaves none")
         generator = hnn
     else:
         generator = shipped_checkpoint(config.generator, arm_name)
@@ -142,6 +148,30 @@ def check_length(name: str, gen: Any, longest: int) -> None:
 
 
 # --- the HNN judge --------------------------------------------------------------------------
+
+
+def torch_missing() -> bool:
+    """True where torch cannot be imported (the HNN judge then needs what is not there)."""
+    import importlib
+
+    try:
+        importlib.import_module("torch")
+    except ImportError:
+        return True
+    return False
+
+
+def optional_hnn(config: Any, found: Checkpoints) -> tuple[Checkpoints, str | None]:
+    """The checkpoints without a shipped HNN that cannot be loaded for want of torch, and the
+    note saying so (None: nothing left out). An HNN given with ``--hnn FILE`` is never left
+    out: loading it says what is missing. Nor is one the generator itself integrates."""
+    if found.hnn is None or config.hnn or found.generator == found.hnn or not torch_missing():
+        return found, None
+    note = (
+        "torch is not installed, so the shipped HNN cannot judge HamRes: its columns are left "
+        "out (pip install 'hamcheck[torch]' adds them; --hnn none leaves them out on purpose)"
+    )
+    return Checkpoints(found.generator, None), note
 
 
 def load_judge(path: Any, arm: Any) -> Any:

@@ -17,6 +17,7 @@ from hamcheck.evaluate.loading import (
     load_generator,
     load_judge,
     locate_checkpoints,
+    optional_hnn,
     sweep_plan,
 )
 from hamcheck.evaluate.methods import expand_methods
@@ -42,7 +43,9 @@ class Plan:
         self.arm = load_arm(c.arm)
         registry.get("generators", c.generator)  # did-you-mean for an unknown name
         registry.get("guidance", c.guidance)
-        found = locate_checkpoints(c, self.arm.name)
+        found, note = optional_hnn(c, locate_checkpoints(c, self.arm.name))
+        #: One line each for the user: what the run leaves out and why.
+        self.notes = [] if note is None else [note]
         self.checkpoint, self.hnn_path = found.generator, found.hnn
         methods = expand_methods(
             c, hnn_known=self.hnn_path is not None, baselines=self.baselines, sweep=sweep_plan(c)

@@ -51,7 +51,7 @@ def format_table(results: dict[str, Any]) -> str:
     where = ("method", "policy", "length_group")
     stats = by_metric(summary.get("by_length_group", []), where)
     ratios = by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
-    columns = table_metrics()
+    columns = _with_values(table_metrics(), stats.values())
     ratio_methods = list(
         dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))
     )
@@ -103,6 +103,13 @@ def format_table(results: dict[str, Any]) -> str:
     if not any(line.startswith("  method") for line in lines):
         lines.append("(no finished groups)")
     return "\n".join(lines)
+
+
+def _with_values(columns: list[tuple[str, str]], stats: Any) -> list[tuple[str, str]]:
+    """The columns some method has a median for: a run without an HNN judge has no HamRes
+    (HNN), so its table leaves that column out rather than show a column of dashes."""
+    valued = {r["metric"] for r in stats if _num(r.get("median")) != "-"}
+    return [(label, name) for label, name in columns if name in valued]
 
 
 def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:

@@ -1,0 +1,87 @@
+"""``hamcheck eval`` with numpy generators and no guidance needs no torch: in a subprocess
+where ``import torch`` fails, the shipped HNN's columns are left out with one note line;
+``--hnn none`` leaves them out on purpose, torch or not."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from conftest import SRC, run_hamcheck
+
+ASSETS = SRC / "hamcheck" / "assets"
+BLOCKER = """
+import sys
+
+
+class _NoTorch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+
+sys.meta_path.insert(0, _NoTorch())
+"""
+TINY = ("--n", "2", "--lengths", "20", "--policies", "sinusoidal", "--quiet", "--no-figures")
+
+
+def _eval(tmp_path, *args, no_torch):
+    env = {"HAMCHECK_ASSETS": str(ASSETS)}
+    if no_torch:
+        blocker = tmp_path / "blocker"
+        blocker.mkdir()
+        (blocker / "sitecustomize.py").write_text(BLOCKER)
+        env["PYTHONPATH"] = f"{blocker}:{SRC}"
+    out = tmp_path / "run"
+    proc = run_hamcheck("eval", *args, *TINY, "--out", str(out), env=env)
+    return proc, out
+
+
+def _rows(out):
+    with open(out / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rows
+
+
+def test_the_blocker_blocks_torch(tmp_path):
+    proc, _ = _eval(tmp_path, "--generator", "dpf", no_torch=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "torch, which is not installed" in proc.stderr
+
+
+def test_hold_without_torch_leaves_the_hnn_columns_out(tmp_path):
+    assert (ASSETS / "2dof" / "hnn.pt").is_file() or (ASSETS / "hnn-2dof.pt").is_file()
+    proc, out = _eval(tmp_path, "--generator", "hold", "--guidance", "none", no_torch=True)
+    assert proc.returncode == 0, proc.stderr
+    notes = [line for line in proc.stderr.splitlines() if line.startswith("hamcheck: note:")]
+    assert len(notes) == 1 and "torch is not installed" in notes[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "HamRes(HNN)" not in proc.stdout
+    assert "HamRes(oracle)" in proc.stdout and "constant-velocity" in proc.stdout
+    results = json.loads((out / "results.json").read_text())
+    assert results["hamiltonians"]["hamres"] is None
+    assert [m["label"] for m in results["methods"]] == ["hold+none", "constant-velocity"]
+    rows = _rows(out)
+    assert len(rows) == 4
+    for row in rows:  # the file keeps its format: the judged columns are there, empty (NaN)
+        assert row["hamres_robust"] == "nan" and row["hamres"] == "nan"
+        assert float(row["hamres_oracle_robust"]) > 0
+
+
+def test_hnn_none_leaves_the_judge_out_on_purpose(tmp_path):
+    proc, out = _eval(tmp_path, "--generator", "constant-velocity", "--hnn", "none", no_torch=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "hamcheck: note:" not in proc.stderr
+    assert "HamRes(HNN)" not in proc.stdout
+    results = json.loads((out / "results.json").read_text())
+    assert results["hamiltonians"]["hamres"] is None
+    assert "hnn-rollout" not in [m["label"] for m in results["methods"]]
+
+
+def test_hnn_none_refuses_the_hnn_rollout_generator(tmp_path):
+    proc, out = _eval(tmp_path, "--generator", "hnn-rollout", "--hnn", "none", no_torch=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0
+    assert "--hnn none" in proc.stderr
+    assert not out.exists()

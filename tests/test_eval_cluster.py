@@ -84,9 +84,24 @@ def test_resume_runs_only_the_unfinished_shards(launched, tmp_path):
 def test_an_unreachable_scheduler_is_one_line_and_leaves_no_folder(tmp_path):
     out = tmp_path / "run"
     result = run_hamcheck(*RUN, "--launcher", "dask", "--shards", "2", "--scheduler",
-                          "not-an-address", "--out", str(out))  # fmt: skip
+                          "tcp://not-an-address", "--out", str(out))  # fmt: skip
     assert result.returncode == 2, result.stderr
     assert result.stderr.count("\n") == 1 and "cannot reach a Dask scheduler" in result.stderr
+    assert not out.exists()
+
+
+def test_a_missing_scheduler_file_is_one_line_and_leaves_no_folder(tmp_path):
+    out = tmp_path / "run"
+    missing = tmp_path / "nosuchfile.json"
+    result = run_hamcheck(*RUN, "--launcher", "dask", "--shards", "2", "--scheduler",
+                          str(missing), "--out", str(out))  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1, result.stderr
+    assert f"--scheduler {missing}: the scheduler file does not exist" in result.stderr
+    assert not out.exists()
+    result = run_hamcheck(*RUN, "--launcher", "dask", "--shards", "2", "--scheduler",
+                          str(tmp_path), "--out", str(out))  # fmt: skip
+    assert result.returncode == 2 and "is a directory, not a scheduler file" in result.stderr
     assert not out.exists()
 
 

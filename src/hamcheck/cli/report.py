@@ -25,6 +25,8 @@ def report(run_dir, figures, as_json):
     if Path(run_dir).is_file():
         from hamcheck.report.training_curve import draw_checkpoint_curve
 
+        _check_checkpoint_like(Path(run_dir))
+
         click.echo(f"wrote {draw_checkpoint_curve(run_dir)}: the training curve")
         return
     from hamcheck import evaluate
@@ -41,3 +43,18 @@ def report(run_dir, figures, as_json):
     click.echo(format_table(results))
     figs = ", ".join(results.get("figures", [])) or "none"
     click.echo(f"\n{results['n_rows']} rows from {Path(run_dir) / 'metrics.csv'}; figures: {figs}")
+
+
+def _check_checkpoint_like(path: Path) -> None:
+    """Refuse a file that is neither a run folder nor a checkpoint in one line: a checkpoint
+    is a zip archive (torch's format); a ``.pt`` file that is not one is a damaged checkpoint,
+    which the loader names as such."""
+    import zipfile
+
+    from hamcheck.errors import InputError
+
+    if path.suffix.lower() not in (".pt", ".pth") and not zipfile.is_zipfile(path):
+        raise InputError(
+            f"{path} is neither a run folder (a directory that `hamcheck eval --out` wrote) nor "
+            "a checkpoint (.pt)"
+        )

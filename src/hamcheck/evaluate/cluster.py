@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -52,6 +53,21 @@ def run_shard(config: Any, threads: int | None = None) -> dict[str, bytes]:
                 if (Path(tmp) / name).is_file()}  # fmt: skip
 
 
+def check_scheduler(scheduler: str | None) -> None:
+    """Refuse a ``--scheduler`` that is neither an address (``tcp://host:8786``,
+    ``host:8786``) nor an existing scheduler file, before anything starts."""
+    if scheduler is None or "://" in scheduler or re.fullmatch(r"[\w.\-]+:\d+", scheduler):
+        return
+    path = Path(scheduler)
+    if path.is_dir():
+        raise InputError(f"--scheduler {scheduler} is a directory, not a scheduler file")
+    if not path.is_file():
+        raise InputError(
+            f"--scheduler {scheduler}: the scheduler file does not exist (an address reads "
+            "tcp://host:8786)"
+        )
+
+
 def connect(scheduler: str | None = None, workers: int | None = None) -> Any:
     """A Dask client: the scheduler at an address (tcp://host:8786) or in a scheduler file
     (a path to the JSON ``dask scheduler --scheduler-file`` writes), else a local cluster of
@@ -71,6 +87,7 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> Any:
         return Client(cluster)
     if workers is not None:
         raise InputError("--workers sizes a local cluster; with --scheduler the cluster is sized")
+    check_scheduler(scheduler)
     try:
         if Path(scheduler).is_file():
             return Client(scheduler_file=scheduler, timeout="30s")
@@ -107,6 +124,7 @@ def run_sharded(
         raise InputError(f"--shards must be at least 1, got {shards}")
     if config.shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
+    check_scheduler(scheduler if client is None else None)
     evaluate.Plan(config)  # every input checked before a worker starts
     out = Path(out)
     if out.exists() and not out.is_dir():

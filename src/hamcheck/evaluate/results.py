@@ -209,12 +209,41 @@ def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, An
     out = Path(out)
     if not out.is_dir():
         raise InputError(f"{out}: no such run directory")
-    meta_path = out / "results.json"
+    config_path, meta_path = out / "config.json", out / "results.json"
+    if config_path.is_file():  # the run's record, which --resume and merge read: checked too
+        config = check_run_record(read_json(config_path), config_path)
     if not meta_path.is_file():
-        meta_path = out / "config.json"
-    if not meta_path.is_file():
-        raise InputError(f"{out} has neither results.json nor config.json: not a hamcheck eval run")
-    return read_metrics(out / "metrics.csv"), read_json(meta_path)
+        if not config_path.is_file():
+            raise InputError(
+                f"{out} has neither results.json nor config.json: not a hamcheck eval run"
+            )
+        return read_metrics(out / "metrics.csv"), config
+    return read_metrics(out / "metrics.csv"), check_run_record(read_json(meta_path), meta_path)
+
+
+def check_run_record(meta: Any, path: Path) -> dict[str, Any]:
+    """``meta`` if it has the shape ``hamcheck eval`` writes to config.json / results.json (an
+    object with a ``config`` object and a ``methods`` list of objects with a ``label``, its
+    lengths lists of integers); one clear error naming the file otherwise."""
+
+    def bad(what: str) -> InputError:
+        return InputError(f"{path} is not a hamcheck eval run record: {what}")
+
+    if not isinstance(meta, dict):
+        kind = {list: "an array", str: "a string", type(None): "null"}.get(type(meta), "a number")
+        raise bad(f"{kind}, not an object")
+    if not isinstance(meta.get("config"), dict):
+        raise bad("no 'config' object")
+    methods = meta.get("methods")
+    if not isinstance(methods, list) or not all(
+        isinstance(m, dict) and isinstance(m.get("label"), str) for m in methods
+    ):
+        raise bad("'methods' is not a list of methods with a label")
+    for key in ("lengths", "seen_lengths"):
+        value = meta.get(key, [])
+        if not isinstance(value, list) or not all(type(x) is int for x in value):
+            raise bad(f"{key!r} is not a list of integers")
+    return meta
 
 
 def read_json(path: Path) -> Any:

@@ -80,6 +80,41 @@ _ARM_STD: dict[Any, dict[str, np.ndarray]] = {}
 # --- reading --------------------------------------------------------------------------------
 
 
+class IntegerArrayWarning(UserWarning):
+    """A trajectory file holds integer arrays: read as float64, but most likely rounded."""
+
+
+#: The arrays whose integer dtype :func:`read_with_arm` notes.
+_STATE_ARRAYS = ("q", "p", "qdot", "tau")
+
+
+def note_integer_arrays(path: Any, dtypes: Mapping[str, Any]) -> None:
+    """One :class:`IntegerArrayWarning` naming the arrays of ``dtypes`` (name -> dtype) that
+    are integers (or booleans): they are scored as float64, so rounded angles or momenta score
+    their rounding."""
+    ints = {k: np.dtype(v) for k, v in dtypes.items() if np.dtype(v).kind in "biu"}
+    if not ints:
+        return
+    listed = ", ".join(f"{k} ({v})" for k, v in ints.items())
+    verb = "is an integer array" if len(ints) == 1 else "are integer arrays"
+    warnings.warn(
+        f"{path}: {listed} {verb}, read as float64; if the values were rounded, the scores "
+        "measure the rounding (save float arrays)",
+        IntegerArrayWarning,
+        stacklevel=3,
+    )
+
+
+def _hdf5_dtypes(path: Path) -> dict[str, Any]:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return {k: f[k].dtype for k in _STATE_ARRAYS if isinstance(f.get(k), h5py.Dataset)}
+    except (OSError, KeyError):
+        return {}
+
+
 def _indices(mask: np.ndarray) -> str:
     rows = np.flatnonzero(mask)
     return ", ".join(map(str, rows[:10])) + (" ..." if rows.size > 10 else "")
@@ -114,6 +149,7 @@ def read_with_arm(path: str | os.PathLike, arm: Any = None) -> tuple[Trajectorie
         from hamcheck.data import load
 
         traj = load(path)
+        note_integer_arrays(path, _hdf5_dtypes(path))
         # a given arm is checked below (its dof first, then the record's hash)
         arm = resolve(traj.meta, None, str(path)) if arm is None else load_arm(arm)
     elif zipfile.is_zipfile(path):
@@ -134,6 +170,7 @@ def _read_npz(path: Path, arm: Any) -> Trajectories:
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"{path}: not a readable .npz archive ({reason})") from None
+    note_integer_arrays(path, {k: arrays[k].dtype for k in _STATE_ARRAYS if k in arrays})
     missing = [k for k in ("q", "tau", "dt") if k not in arrays]
     if "p" not in arrays and "qdot" not in arrays:
         missing.append("p (or qdot)")

@@ -176,12 +176,12 @@ def score(
             progress=not quiet,
         )
     from hamcheck.arms import NonConservativeArmWarning
+    from hamcheck.scoring import IntegerArrayWarning
 
+    own = (NonConservativeArmWarning, IntegerArrayWarning)
     for w in caught:  # loading-time warnings (e.g. a non-conservative user arm): one line each
-        # the arm's warning as every command prints it (cli.main); others with their class
-        kind = (
-            "" if issubclass(w.category, NonConservativeArmWarning) else f"{w.category.__name__}: "
-        )
+        # hamcheck's own warnings as every command prints them (cli.main); others with their class
+        kind = "" if issubclass(w.category, own) else f"{w.category.__name__}: "
         click.echo(f"hamcheck: warning: {kind}{w.message}", err=True)
     if out is not None:
         result.write_csv(out)

@@ -30,6 +30,21 @@ from hamcheck.report import save_figure
 #: Table columns the figures leave out: the paper's figures show RMSE and HamRes only.
 NOT_PLOTTED = ("nmse_q",)
 COLORS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
+#: Dash patterns and markers of the trajectory figures' methods (the reference: solid black).
+LINESTYLES = ("--", "-.", ":")
+MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+
+
+def method_style(i: int) -> dict[str, Any]:
+    """The ``i``-th method's line style: a colour, a dash pattern and a marker of its own.
+    Their periods (8, 3, 7) are coprime, so no two of the first 168 methods look alike, and
+    two methods that share a colour family (the first blue, the fifth purple) differ in dash
+    pattern and marker too."""
+    return {
+        "color": COLORS[i % len(COLORS)],
+        "ls": LINESTYLES[i % len(LINESTYLES)],
+        "marker": MARKERS[i % len(MARKERS)],
+    }
 
 
 STYLE = {"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8, "figure.dpi": 110,
@@ -117,9 +132,18 @@ def _is_sweep(label: str, results: dict[str, Any]) -> bool:
     return any(m["label"] == label and m["role"] == "sweep" for m in results.get("methods", []))
 
 
+def arm_label(arm: Any) -> str:
+    """The arm as a title names it: a shipped arm's name, a user arm's file name without
+    folder or suffix (``/models/ur5e.xml``: ``ur5e``), as hamcheck names an arm it loads."""
+    text = "?" if arm is None else str(arm)
+    if "/" in text or "\\" in text or text.lower().endswith((".xml", ".mjb")):
+        return Path(text).stem or text
+    return text
+
+
 def _title(results: dict[str, Any], what: str) -> str:
     cfg = results.get("config", {})
-    return f"{what} — {cfg.get('arm', '?')}, n={cfg.get('n', '?')} per length"
+    return f"{what} — {arm_label(cfg.get('arm'))}, n={cfg.get('n', '?')} per length"
 
 
 def boxplots(rows, policy, methods, results, path) -> None:
@@ -341,9 +365,10 @@ def trajectories(samples, policy, methods, results, path, index: int = 0) -> Non
         for col, (ref, key, sym) in enumerate(((ref_q, "q", "q"), (ref_p, "p", "p"))):
             ax = axes[j, col]
             ax.plot(t, ref[:, j], color="black", lw=2.2, label="MuJoCo reference")
+            every = max(1, len(t) // 8)  # markers sparse enough to leave the line readable
             for i, m in enumerate(shown):
-                ax.plot(t, samples[f"{m}|{policy}|{key}"][index][:, j], color=COLORS[i % len(COLORS)],
-                        lw=1.3, ls=("--", "-", ":", "-.")[i % 4], label=m)  # fmt: skip
+                ax.plot(t, samples[f"{m}|{policy}|{key}"][index][:, j], lw=1.3, markersize=3.5,
+                        markevery=(i % every, every), label=m, **method_style(i))  # fmt: skip
             ax.set_ylabel(f"${sym}_{j + 1}$")
             ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (ms)")

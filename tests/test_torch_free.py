@@ -85,3 +85,13 @@ def test_hnn_none_refuses_the_hnn_rollout_generator(tmp_path):
     assert proc.stderr.strip().count("\n") == 0
     assert "--hnn none" in proc.stderr
     assert not out.exists()
+
+
+def test_the_dask_launcher_without_torch_says_it_once(tmp_path):
+    launch = ("--launcher", "dask", "--shards", "1", "--workers", "1")
+    proc, out = _eval(tmp_path, "--generator", "hold", *launch, no_torch=True)
+    assert proc.returncode == 0, proc.stderr
+    notes = [line for line in proc.stderr.splitlines() if line.startswith("hamcheck: note:")]
+    assert len(notes) == 1 and "torch is not installed" in notes[0], proc.stderr
+    assert "HamRes(HNN)" not in proc.stdout and "HamRes(oracle)" in proc.stdout
+    assert json.loads((out / "results.json").read_text())["hamiltonians"]["hamres"] is None

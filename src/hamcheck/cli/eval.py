@@ -299,7 +299,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     for note in plan.notes:
-        click.echo(f"hamcheck: note: {note}", err=True)
+        _note(note)
     out_dir = evaluate.prepare_out(out)
     eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
     if latency:
@@ -319,6 +319,10 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         return
     click.echo(format_table(results))
     click.echo("\n" + _written(out_dir, results))
+
+
+def _note(line: str) -> None:
+    click.echo(f"hamcheck: note: {line}", err=True)
 
 
 def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
@@ -358,7 +362,8 @@ def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
 
     try:
         results = cluster.run_sharded(config, out, shards, scheduler=scheduler, workers=workers,
-                                      resume=resume, overwrite=overwrite, on_shard=advance)  # fmt: skip
+                                      resume=resume, overwrite=overwrite, on_shard=advance,
+                                      on_note=_note)  # fmt: skip
     except KeyboardInterrupt:
         click.echo(
             f"hamcheck: interrupted; {Path(out) / 'shards'} keeps every finished shard: rerun "

@@ -108,12 +108,14 @@ def run_sharded(
     resume: bool = False,
     overwrite: bool = False,
     on_shard: Callable[[int, int], None] | None = None,
+    on_note: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` as ``shards`` Dask tasks and merge them into ``out``; the results.
 
     ``client``: a ``distributed.Client`` of the caller's (it stays open); else one from
     :func:`connect`, closed at the end. ``resume`` keeps the shard folders that finished;
-    ``on_shard(done, total)`` is called as shards come back. ``threads``: torch threads per
+    ``on_shard(done, total)`` is called as shards come back, ``on_note(line)`` with each
+    note of the checked plan (what the run leaves out and why). ``threads``: torch threads per
     shard (a local cluster's workers run one thread each already).
     """
     from hamcheck import evaluate
@@ -125,7 +127,9 @@ def run_sharded(
     if config.shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
     check_scheduler(scheduler if client is None else None)
-    evaluate.Plan(config)  # every input checked before a worker starts
+    plan = evaluate.Plan(config)  # every input checked before a worker starts
+    for note in plan.notes if on_note is not None else ():
+        on_note(note)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a directory")

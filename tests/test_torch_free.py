@@ -95,3 +95,29 @@ def test_the_dask_launcher_without_torch_says_it_once(tmp_path):
     assert len(notes) == 1 and "torch is not installed" in notes[0], proc.stderr
     assert "HamRes(HNN)" not in proc.stdout and "HamRes(oracle)" in proc.stdout
     assert json.loads((out / "results.json").read_text())["hamiltonians"]["hamres"] is None
+
+
+def test_the_table_keeps_a_column_any_method_has_a_value_for():
+    from hamcheck.report.table import format_table
+
+    def row(method, metric, median):
+        return {"method": method, "policy": "gp", "length_group": "seen", "metric": metric,
+                "median": median, "p25": median, "p75": median}  # fmt: skip
+
+    rows = [row(m, "rmse_q", 0.5) for m in ("a", "b")]
+    rows += [row("a", "hamres_robust", float("nan")), row("b", "hamres_robust", 0.25)]
+    results = {
+        "config": {"generator": "a", "guidance": "none", "arm": "2dof", "n": 2},
+        "methods": [{"label": "a", "role": "unguided"}, {"label": "b", "role": "baseline"}],
+        "lengths": [20], "seen_lengths": [20],
+        "summary": {"by_length_group": rows, "by_length": [], "ratios": []},
+    }  # fmt: skip
+    header = next(
+        ln for ln in format_table(results).splitlines() if ln.strip().startswith("method")
+    )
+    assert header.split() == ["method", "RMSE_q", "HamRes(HNN)"]
+    rows[-1]["median"] = None  # no method has a value: the column goes
+    header = next(
+        ln for ln in format_table(results).splitlines() if ln.strip().startswith("method")
+    )
+    assert header.split() == ["method", "RMSE_q"]

@@ -49,7 +49,7 @@ def locate_checkpoints(config: Any, arm_name: str) -> Checkpoints:
     if config.checkpoint:
         generator = config.checkpoint
     elif config.generator == "hnn-rollout":
-        if hnn is None and config.hnn == "none":
+        if config.hnn == "none":
             raise InputError("--generator hnn-rollout integrates the HNN: --hnn none leaves none")
         generator = hnn
     else:

@@ -2,7 +2,8 @@
 
 Per policy and length group (seen / unseen lengths): one line per method with the median and
 interquartile range [p25, p75] of the metrics catalog's table columns (``table=True``: NMSE_q,
-RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins), then one line
+RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins; a column that no
+method has a value for, such as HamRes (HNN) in a run without an HNN, is left out), then one line
 per guided method with the paired guided/unguided ratio of medians and its bootstrap 95% CI
 (below 1: guidance lowered the metric).
 """

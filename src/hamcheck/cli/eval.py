@@ -96,7 +96,7 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
     "--hnn",
     type=click.Path(dir_okay=False),
     default=None,
-    help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline.",
+    help="HNN checkpoint: HamRes (HNN), the hnn energy, the hnn-rollout baseline; 'none': no HNN.",
 )
 @click.option(
     "--policies",
@@ -298,6 +298,8 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
+    for note in plan.notes:
+        _note(note)
     out_dir = evaluate.prepare_out(out)
     eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
     if latency:
@@ -317,6 +319,10 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         return
     click.echo(format_table(results))
     click.echo("\n" + _written(out_dir, results))
+
+
+def _note(line: str) -> None:
+    click.echo(f"hamcheck: note: {line}", err=True)
 
 
 def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
@@ -356,7 +362,8 @@ def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
 
     try:
         results = cluster.run_sharded(config, out, shards, scheduler=scheduler, workers=workers,
-                                      resume=resume, overwrite=overwrite, on_shard=advance)  # fmt: skip
+                                      resume=resume, overwrite=overwrite, on_shard=advance,
+                                      on_note=_note)  # fmt: skip
     except KeyboardInterrupt:
         click.echo(
             f"hamcheck: interrupted; {Path(out) / 'shards'} keeps every finished shard: rerun "

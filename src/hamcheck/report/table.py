@@ -2,7 +2,8 @@
 
 Per policy and length group (seen / unseen lengths): one line per method with the median and
 interquartile range [p25, p75] of the metrics catalog's table columns (``table=True``: NMSE_q,
-RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins), then one line
+RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins; a column that no
+method has a value for, such as HamRes (HNN) in a run without an HNN, is left out), then one line
 per guided method with the paired guided/unguided ratio of medians and its bootstrap 95% CI
 (below 1: guidance lowered the metric).
 """
@@ -51,7 +52,7 @@ def format_table(results: dict[str, Any]) -> str:
     where = ("method", "policy", "length_group")
     stats = by_metric(summary.get("by_length_group", []), where)
     ratios = by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
-    columns = table_metrics()
+    columns = _with_values(table_metrics(), stats.values())
     ratio_methods = list(
         dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))
     )
@@ -103,6 +104,13 @@ def format_table(results: dict[str, Any]) -> str:
     if not any(line.startswith("  method") for line in lines):
         lines.append("(no finished groups)")
     return "\n".join(lines)
+
+
+def _with_values(columns: list[tuple[str, str]], stats: Any) -> list[tuple[str, str]]:
+    """The columns some method has a median for: a run without an HNN judge has no HamRes
+    (HNN), so its table leaves that column out rather than show a column of dashes."""
+    valued = {r["metric"] for r in stats if _num(r.get("median")) != "-"}
+    return [(label, name) for label, name in columns if name in valued]
 
 
 def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:

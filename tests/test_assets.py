@@ -141,8 +141,10 @@ def test_shipped_checkpoints_were_trained_on_the_documented_data():
         )
         for kind in DIFFUSION:
             assert load_checkpoint(ASSETS / arm / f"{kind}.pt").config["data"]["sha256"] == big
-        if arm == "3dof":  # its HNN was trained on the same set
-            assert load_checkpoint(ASSETS / arm / "hnn.pt").config["data"]["sha256"] == big
+    hnn3 = data_sha256(
+        hamcheck.data.simulate("3dof", "sinusoidal", 4000, 1000, seed=0, momenta="mujoco")
+    )
+    assert load_checkpoint(ASSETS / "3dof" / "hnn.pt").config["data"]["sha256"] == hnn3
     small = data_sha256(
         hamcheck.data.simulate("2dof", "sinusoidal", 400, 1000, seed=0, momenta="mujoco")
     )
@@ -150,9 +152,10 @@ def test_shipped_checkpoints_were_trained_on_the_documented_data():
 
 
 #: The shipped HNNs and bounds on their relative gradient errors (∂H/∂q, ∂H/∂p) on fresh
-#: trajectories, above what was measured: 2dof 3.1 % / 3.0 % held out; 3dof 2.4 % / 8.1 % held
-#: out and 1.8 % / 4.8 % on these states. The paper's MLP kinetic energy scores 32 % on 3dof.
-SHIPPED_HNN = [("2dof", 0.08, 0.08), ("3dof", 0.06, 0.15)]
+#: trajectories, above what was measured: 2dof 3.1 % / 3.0 % held out; 3dof 1.3 % / 3.7 % held
+#: out and 0.8 % / 1.6 % on these states (the 3dof HNN before it, without the trig features
+#: and on half the data: 1.8 % / 4.8 %). The paper's MLP kinetic energy scores 32 % on 3dof.
+SHIPPED_HNN = [("2dof", 0.08, 0.08), ("3dof", 0.03, 0.04)]
 
 
 @pytest.mark.parametrize(("arm", "max_dq", "max_dp"), SHIPPED_HNN)

@@ -179,9 +179,14 @@ def test_verdicts_follow_the_stated_rule():
     assert _verdict([None], "x").startswith("**No data**")
 
 
-def test_the_recipe_can_choose_the_hnn_kinetic_form(tmp_path):
+def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):
     by_name = {s.name: s for s in rp.stages("cpu", "3dof", tmp_path, only_train=True)}
-    train = by_name["train-hnn"].args
-    assert train[train.index("--kinetic") + 1] == rp.recipe("cpu", "3dof").hnn_kinetic
-    assert train[train.index("--data") + 1] == str(by_name["simulate"].output)  # hnn_n = train_n
-    assert "--kinetic" not in rp.stages("cpu", "2dof", tmp_path, only_train=True)[2].args
+    train, recipe = by_name["train-hnn"].args, rp.recipe("cpu", "3dof")
+    assert train[train.index("--kinetic") + 1] == recipe.hnn_kinetic == "quadratic"
+    assert train[train.index("--features") + 1] == recipe.hnn_features == "trig"
+    # the 3dof HNN trains on a set of its own, twice the diffusion models' trajectories
+    simulate_hnn = by_name["simulate-hnn"]
+    assert train[train.index("--data") + 1] == str(simulate_hnn.output)
+    assert simulate_hnn.args[simulate_hnn.args.index("--n") + 1] == str(recipe.hnn_n) == "4000"
+    two = rp.stages("cpu", "2dof", tmp_path, only_train=True)[2].args
+    assert "--kinetic" not in two and "--features" not in two

@@ -54,6 +54,7 @@ class Recipe:
     latency_batches: tuple[int, ...]
     latency_lengths: tuple[int, ...]
     hnn_kinetic: str | None = None  # hamcheck train hnn --kinetic (None: the preset's)
+    hnn_features: str | None = None  # hamcheck train hnn --features (None: the preset's)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -100,11 +101,14 @@ RECIPES: dict[str, dict[str, Recipe]] = {
         for arm in ARMS
     },
     # A 2-core CPU: each model under an hour. The 3dof HNN needs the quadratic kinetic energy
-    # (docs/hnn.md: an MLP of [p, q] stays at ~30 % error on ∂H/∂p) and the diffusion models'
-    # 2000 long trajectories (short ones leave it inaccurate late in a 1000-step test).
+    # (docs/hnn.md: an MLP of [p, q] stays at ~30 % error on ∂H/∂p), long trajectories (short
+    # ones leave it inaccurate late in a 1000-step test), and the angles' sines and cosines
+    # with twice the diffusion models' trajectories to reach 5 % (3.7 %; 8.1 % without both).
     "cpu": {
         "2dof": _CPU,
-        "3dof": replace(_CPU, hnn_n=2000, hnn_epochs=100, hnn_kinetic="quadratic"),
+        "3dof": replace(
+            _CPU, hnn_n=4000, hnn_epochs=150, hnn_kinetic="quadratic", hnn_features="trig"
+        ),
     },
     # The paper's setting (Tables 1-3, 40k trajectories, N=100 per policy): for a GPU.
     "paper": {
@@ -191,6 +195,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     hnn_options = "" if r.hnn_epochs is None else f" --epochs {r.hnn_epochs}"
     if r.hnn_kinetic is not None:
         hnn_options += f" --kinetic {r.hnn_kinetic}"
+    if r.hnn_features is not None:
+        hnn_options += f" --features {r.hnn_features}"
     plan.append(
         Stage(arm, "train-hnn", _args(f"train hnn --data {{i}} --out {{o}} --preset {preset} "
               f"--seed 0{hnn_options}", i=hnn_data, o=hnn), hnn, resumable=True)

@@ -269,10 +269,12 @@ def test_shipped_hnn_scales_are_current(arm):
     record = load_checkpoint(path).config["residual_scales"]
     assert record["version"] == VERSION
     assert min(record["sigma_p"]) > record["floor_fraction"] * max(record["sigma_p"])
-    # the accuracy report describes the same weights, before the scale entry was rewritten
     report = json.loads(path.with_suffix(".accuracy.json").read_text())
-    assert record["recomputed"]["previous_file_sha256"] == report["checkpoint_sha256"]
-    assert file_sha256(path) != report["checkpoint_sha256"]
+    if "recomputed" in record:  # the same weights, before the scale entry was rewritten
+        assert record["recomputed"]["previous_file_sha256"] == report["checkpoint_sha256"]
+        assert file_sha256(path) != report["checkpoint_sha256"]
+    else:  # trained with the current scales: the file the report was written for
+        assert file_sha256(path) == report["checkpoint_sha256"]
 
 
 def test_the_score_command_prints_records_and_takes_scales(cli, arm2, tmp_path):

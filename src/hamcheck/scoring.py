@@ -463,7 +463,7 @@ def score(
     """
     from hamcheck.arms import load as load_arm
     from hamcheck.data.arm_forces import with_arm_forces
-    from hamcheck.data.rollout import check_actuators
+    from hamcheck.data.rollout import recorded_actuators
     from hamcheck.oracles import PinocchioHamiltonian
 
     arm = load_arm(arm)
@@ -477,7 +477,7 @@ def score(
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
     rs = rollout_settings(traj.meta, integrator, substeps, hold)
-    actuators = check_actuators(str(traj.meta.get("actuators", "zero")))
+    actuators = recorded_actuators(traj.meta)
     settings["f_arm"] = _f_arm_setting(arm)
     settings["actuators"] = actuators
     if reference is None:

@@ -41,6 +41,11 @@ def check_actuators(actuators: str) -> str:
     return actuators
 
 
+def recorded_actuators(meta: Any) -> str:
+    """The actuators setting a dataset's ``meta`` records ("zero" for data that record none)."""
+    return check_actuators(str(meta.get("actuators", "zero")))
+
+
 def configured_model(
     arm: Any, dt: float, integrator: str = "rk4", substeps: int = 1, actuators: str = "zero"
 ) -> Any:

@@ -36,12 +36,13 @@ def batch_metrics(
     check_reference(pred, ref)
     if not arm.conservative:  # the arm's own force at the generated states, as score does
         from hamcheck.data.arm_forces import with_arm_forces
+        from hamcheck.data.rollout import recorded_actuators
         from hamcheck.scoring import rollout_settings
 
         rs = rollout_settings(ref.meta)
         pred = with_arm_forces(
             pred, arm, integrator=rs["integrator"], substeps=rs["substeps"],
-            actuators=str(ref.meta.get("actuators", "zero")),
+            actuators=recorded_actuators(ref.meta),
         )  # fmt: skip
     inputs = catalog.MetricInputs(pred, ref, oracle, hnn, scales["q"], scales["p"], dict(ROBUST))
     # As hamcheck score does, in batches; its warnings (degenerate references, a forced

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.arms import Arm, load, mechanics
-from hamcheck.data.rollout import check_actuators, rollout
+from hamcheck.data.rollout import check_actuators, recorded_actuators, rollout
 from hamcheck.types import Trajectories
 
 
@@ -44,7 +44,7 @@ class MujocoOracle:
             "integrator": meta.get("integrator", "rk4"),
             "substeps": meta.get("substeps", 1),
             "hold": meta.get("torque_hold", "linear"),
-            "actuators": meta.get("actuators", "zero"),
+            "actuators": recorded_actuators(meta),
         }
         return cls(arm, **{**settings, **overrides})
 

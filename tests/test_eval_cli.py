@@ -68,7 +68,7 @@ def test_plugin_eval_end_to_end(plugin_run):
         assert (out / f"boxplots-{policy}.png").stat().st_size > 10_000
         assert (out / f"trajectories-{policy}.png").is_file()
     results = json.loads((out / "results.json").read_text())
-    assert results["n_rows"] == 3 * 4 * 4  # the plugin and the two reference baselines
+    assert results["n_rows"] == 4 * 4 * 4  # the plugin, hold, constant-velocity, reference
     assert results["plugins"][f"generators:{PLUGIN}"] == "hamcheck-plugin-example==0.2.0"
     assert "generate+score" in proc.stderr  # progress bars go to stderr
 
@@ -76,19 +76,25 @@ def test_plugin_eval_end_to_end(plugin_run):
 def test_reference_baselines_are_on_by_default(plugin_run):
     proc, out = plugin_run
     results = json.loads((out / "results.json").read_text())
-    assert results["config"]["baselines"] == ["hold", "constant-velocity"]
+    assert results["config"]["baselines"] == ["hold", "constant-velocity", "reference"]
     roles = {m["label"]: m["role"] for m in results["methods"]}
     assert roles == {f"{PLUGIN}+none": "guided", "hold": "baseline",
-                     "constant-velocity": "baseline"}  # fmt: skip
-    assert results["causal"] == {PLUGIN: True, "hold": True, "constant-velocity": True}
+                     "constant-velocity": "baseline", "reference": "reference"}  # fmt: skip
+    assert results["causal"] == {PLUGIN: True, "hold": True, "constant-velocity": True,
+                                 "reference": True}  # fmt: skip
     table = proc.stdout.splitlines()
-    for label in ("hold", "constant-velocity"):
+    for label in ("hold", "constant-velocity", "reference"):
         assert sum(line.split()[:1] == [label] for line in table) == 4  # one row per policy
     with open(out / "metrics.csv", newline="") as f:
-        methods = [row["method"] for row in csv.DictReader(f)]
+        rows = list(csv.DictReader(f))
+    methods = [row["method"] for row in rows]
     assert methods.count("hold") == methods.count("constant-velocity") == 4 * 4
+    assert methods.count("reference") == 4 * 4
+    assert {row["rmse_q"] for row in rows if row["method"] == "reference"} == {"0.0"}
     with np.load(out / "samples.npz") as samples:  # the trajectory figures draw them too
         assert "hold|zero|q" in samples.files and "constant-velocity|zero|q" in samples.files
+    summary = {r["method"] for r in results["summary"]["by_length_group"]}
+    assert "reference" in summary
 
 
 def test_plugins_lists_the_example_origin(plugin_env):

@@ -372,18 +372,80 @@ def _labels(plan):
 
 def test_reference_baselines_follow_the_other_rows(tmp_path):
     """By default hold and constant-velocity are baseline rows, after hnn-rollout (the study
-    reads the first baseline row as the HNN rollout)."""
+    reads the first baseline row as the HNN rollout), and the reference row comes last."""
     default = evaluate.EvalConfig(generator="quadratic-extrapolation")
-    assert default.baselines == evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity")
+    assert default.baselines == evaluate.DEFAULT_BASELINES
+    assert evaluate.DEFAULT_BASELINES == ("hold", "constant-velocity", "reference")
     plan = evaluate.Plan(_config(generator=GUIDED, baselines=evaluate.DEFAULT_BASELINES,
                                  energy="pinocchio", guidance="halve",
                                  hnn=str(_hnn_checkpoint(tmp_path / "h.pt"))))  # fmt: skip
     assert _labels(plan) == [
         ("noisy-oracle+none", "unguided"), ("noisy-oracle+halve", "guided"),
         ("hnn-rollout", "baseline"), ("hold", "baseline"), ("constant-velocity", "baseline"),
+        ("reference", "reference"),
     ]  # fmt: skip
-    assert plan.resolved()["config"]["baselines"] == ["hold", "constant-velocity"]
-    assert plan.causal("hold") and plan.causal("constant-velocity")
+    resolved = plan.resolved()
+    assert resolved["config"]["baselines"] == ["hold", "constant-velocity", "reference"]
+    assert plan.causal("hold") and plan.causal("constant-velocity") and plan.causal("reference")
+    assert "reference" not in plan.generators  # nothing is loaded for it
+    assert "generators:reference" not in resolved["plugins"]
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """A run of hold with the reference row, on sinusoidal and zero torques."""
+    out = tmp_path_factory.mktemp("reference")
+    cfg = _config(generator="hold", baselines=("reference",))
+    return out, evaluate.run(cfg, out)
+
+
+def _rows_of(out, method):
+    with open(out / "metrics.csv", newline="") as f:
+        return [row for row in csv.DictReader(f) if row["method"] == method]
+
+
+def test_the_reference_baseline_has_no_error(reference_run):
+    out, results = reference_run
+    rows = _rows_of(out, "reference")
+    assert len(rows) == len(POLICIES) * len(LENGTHS) * N
+    assert all(float(r["rmse_q"]) == 0.0 and float(r["rmse_p"]) == 0.0 for r in rows)
+    assert {r["generator"] for r in rows} == {"reference"}
+    assert "reference" in format_table(results).split()
+
+
+def test_the_reference_baseline_is_the_oracle_hamres_floor(reference_run):
+    """Its robust oracle HamRes is hamcheck.metrics' on the test trajectories themselves,
+    simulated here by the documented test-seed rule, not by the pipeline."""
+    from hamcheck.data import simulate
+    from hamcheck.metrics import hamres_robust
+    from hamcheck.oracles import PinocchioHamiltonian
+
+    out, results = reference_run
+    scales = results["hamiltonians"]["robust_scales"]
+    oracle = PinocchioHamiltonian("2dof")
+    rows = _rows_of(out, "reference")
+    for policy, test_seed in (("sinusoidal", 1000), ("zero", 4000)):  # seed 0 + 1000·(1 + i)
+        test = simulate("2dof", policy, N, max(LENGTHS), test_seed)
+        for length in LENGTHS:
+            direct = hamres_robust(test.window(length), oracle, scale_q=scales["q"],
+                                   scale_p=scales["p"], smooth_sigma=1.0, delta=1.0,
+                                   floor=1e-3)  # fmt: skip
+            got = sorted(
+                (int(r["sample"]), float(r["hamres_oracle_robust"]))
+                for r in rows
+                if r["policy"] == policy and int(r["length"]) == length
+            )
+            np.testing.assert_allclose([v for _, v in got], direct, rtol=1e-12, atol=0)
+            assert np.all(direct < 1e-6)  # the conservative 2dof arm: the residual's floor
+
+
+def test_the_reference_baseline_can_be_left_out(tmp_path):
+    plan = evaluate.Plan(_config(generator="hold", baselines="hold,constant-velocity"))
+    assert "reference" not in [m.label for m in plan.methods]
+    results = evaluate.run(plan.config, tmp_path, plan=plan)
+    rows = evaluate.read_metrics(tmp_path / "metrics.csv")
+    assert "reference" not in {row["method"] for row in rows}
+    assert "reference" not in format_table(results).split()
 
 
 def test_a_baseline_as_the_generator_is_not_doubled(tmp_path):
@@ -404,7 +466,7 @@ def test_baseline_names():
     assert evaluate.check_baselines(["constant-velocity"]) == ("constant-velocity",)
     with pytest.raises(InputError, match="unknown baseline 'hodl' in --baselines; did you mean"):
         evaluate.Plan(_config(baselines=("hodl",)))
-    with pytest.raises(InputError, match="Known: hold, constant-velocity, or 'none'"):
+    with pytest.raises(InputError, match="Known: hold, constant-velocity, reference, or 'none'"):
         evaluate.check_baselines("hold,none")
 
 

@@ -50,3 +50,25 @@ def test_the_committed_study_runs_read_in_format_2(tmp_path):
     for row, raw in zip(rows, written, strict=True):
         assert "hamres_oracle" not in row
         assert row["hamres_oracle_robust"] == float(raw["hamres_oracle"])
+
+
+def test_a_committed_run_without_a_reference_row_reports(tmp_path):
+    """A run folder from before the reference row: its table, summary and box plots come out
+    as they did, with no reference row and nothing asking for one."""
+    from hamcheck.evaluate import rebuild
+    from hamcheck.report import figures
+    from hamcheck.report.table import format_table
+
+    folder = MEMBER.rsplit("/", 1)[0]
+    with tarfile.open(STUDY_RUNS) as tar:
+        members = [m for m in tar.getmembers() if m.name.startswith(folder + "/")]
+        tar.extractall(tmp_path, members=members, filter="data")
+    out = tmp_path / folder
+    results = rebuild(out, figures=False)
+    assert "reference" not in [m["label"] for m in results["methods"]]
+    table = format_table(results)
+    assert "hold" in table.split() and "reference" not in table.split()
+    rows = [r for r in read_metrics(out / "metrics.csv") if r["policy"] == "zero"]
+    labels = [m["label"] for m in results["methods"]]
+    figures.boxplots(rows, "zero", labels, results, tmp_path / "boxplots-zero.png")
+    assert (tmp_path / "boxplots-zero.png").stat().st_size > 10_000

@@ -61,12 +61,15 @@ def test_hold_without_torch_leaves_the_hnn_columns_out(tmp_path):
     assert "HamRes(oracle)" in proc.stdout and "constant-velocity" in proc.stdout
     results = json.loads((out / "results.json").read_text())
     assert results["hamiltonians"]["hamres"] is None
-    assert [m["label"] for m in results["methods"]] == ["hold+none", "constant-velocity"]
+    labels = [m["label"] for m in results["methods"]]
+    assert labels == ["hold+none", "constant-velocity", "reference"]
+    assert "reference" in proc.stdout.split()
     rows = _rows(out)
-    assert len(rows) == 4
+    assert len(rows) == 6
     for row in rows:  # the file keeps its format: the judged columns are there, empty (NaN)
         assert row["hamres_robust"] == "nan" and row["hamres"] == "nan"
         assert float(row["hamres_oracle_robust"]) > 0
+    assert {row["rmse_q"] for row in rows if row["method"] == "reference"} == {"0.0"}
 
 
 def test_hnn_none_leaves_the_judge_out_on_purpose(tmp_path):

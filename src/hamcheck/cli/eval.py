@@ -12,7 +12,7 @@ import click
 from hamcheck.cli.options import scales_option
 
 # Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
-DEFAULT_BASELINES = ("hold", "constant-velocity")
+DEFAULT_BASELINES = ("hold", "constant-velocity", "reference")
 
 
 def _key_values(pairs: tuple[str, ...]) -> dict:
@@ -215,7 +215,8 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
     default=",".join(DEFAULT_BASELINES),
     show_default=True,
     help="Reference rows scored alongside (comma list, or 'none'): hold keeps the initial "
-    "state, constant-velocity moves at M(q0)⁻¹p0 from the Pinocchio oracle.",
+    "state, constant-velocity moves at M(q0)⁻¹p0 from the Pinocchio oracle, reference is the "
+    "MuJoCo test trajectory itself (each metric's floor).",
 )
 @click.option(
     "--option",

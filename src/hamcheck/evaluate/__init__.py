@@ -17,7 +17,9 @@ Stages, for each torque policy (and each seed of ``--seeds``):
 3. **Generation.** For every method (the requested generator + guidance, the unguided run of
    the same generator for ``compare``, an SNIS sweep over M, an HNN-rollout baseline, the
    reference baselines ``hold`` and ``constant-velocity``) and every length: one
-   ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories.
+   ``generator.sample(SampleRequest(...), guidance)`` call for all n trajectories. The
+   ``reference`` row calls nothing: its trajectories are the test set's own, so every metric
+   shows its floor there (RMSE 0, HamRes at each judge's).
    A *causal* generator (``generator.causal is True``: its first L rows do not depend on the
    torques after L, e.g. ``hnn-rollout``) is called once at the longest length and windowed,
    so all lengths come from one batched call. The request seed depends on (seed, policy,
@@ -55,6 +57,7 @@ from hamcheck.evaluate.config import (
     DEFAULT_BASELINES,
     DEFAULT_LENGTHS,
     DEFAULT_N,
+    REFERENCE,
     REFERENCE_BASELINES,
     CheckedConfig,
     EvalConfig,
@@ -96,7 +99,7 @@ from hamcheck.parsing import parse_int_list, parse_name_list
 
 __all__ = [
     "AUTHORS_COLUMNS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
-    "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "OPTIONAL_COLUMNS", "POLICY_ORDER",
+    "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "OPTIONAL_COLUMNS", "POLICY_ORDER", "REFERENCE",
     "REFERENCE_BASELINES", "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
     "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",

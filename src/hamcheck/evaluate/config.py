@@ -18,8 +18,13 @@ DEFAULT_LENGTHS = (50, 100, 250, 500)  # sized for the 10-minute CPU default run
 
 DEFAULT_N = 16
 
-#: Untrained reference generators ``--baselines`` may add (hamcheck.generators.baselines).
-REFERENCE_BASELINES = ("hold", "constant-velocity")
+#: The row of the MuJoCo test trajectories themselves, scored like a method: its label,
+#: generator and role. No generator makes it, so each metric shows its floor there.
+REFERENCE = "reference"
+
+#: The rows ``--baselines`` may add: the untrained generators of hamcheck.generators.baselines
+#: and the reference.
+REFERENCE_BASELINES = ("hold", "constant-velocity", REFERENCE)
 
 DEFAULT_BASELINES = REFERENCE_BASELINES
 

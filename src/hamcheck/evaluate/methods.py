@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.config import REFERENCE
 
 
 @dataclass
@@ -22,7 +23,7 @@ class Method:
     label: str
     generator: str
     guidance: str
-    role: str  # "guided", "unguided", "baseline" or "sweep"
+    role: str  # "guided", "unguided", "baseline", "sweep" or "reference"
     candidates: int | None = None  # the swept option's value, where the strategy has a sweep
     guidance_options: dict[str, Any] = field(default_factory=dict)
 
@@ -90,5 +91,6 @@ def expand_methods(
     # After hnn-rollout: readers that take the first baseline row (the study) mean it.
     for name in baselines:
         if name != gen:  # --generator hold already is that row
-            methods.append(Method(name, name, "none", "baseline"))
+            role = REFERENCE if name == REFERENCE else "baseline"
+            methods.append(Method(name, name, "none", role))
     return methods

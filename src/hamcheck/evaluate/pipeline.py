@@ -15,7 +15,7 @@ import numpy as np
 
 from hamcheck import registry
 from hamcheck.evaluate import runs
-from hamcheck.evaluate.config import EvalConfig, is_seen
+from hamcheck.evaluate.config import REFERENCE, EvalConfig, is_seen
 from hamcheck.evaluate.measure import batch_metrics
 from hamcheck.evaluate.plan import Plan
 from hamcheck.evaluate.results import (
@@ -111,11 +111,15 @@ class _Scorer:
             dt=test.dt, seed=request_seed(seed, policy, call.length),
         )  # fmt: skip
         names = [("generators", method.generator), ("guidance", method.guidance)]
+        reference = method.role == REFERENCE
         t0 = time.perf_counter()
-        with registry.plugin_errors("sample()", *names):
-            generated = plan.generators[method.generator].sample(
-                request, plan.guidance_objects[method.label]
-            )
+        if reference:  # the test trajectories themselves: nothing to generate
+            generated = ref_full
+        else:
+            with registry.plugin_errors("sample()", *names):
+                generated = plan.generators[method.generator].sample(
+                    request, plan.guidance_objects[method.label]
+                )
         call_seconds = time.perf_counter() - t0
         generated = check_answer(request, generated, generator=method.generator, coerce=True)
         max_len = plan.lengths[-1]
@@ -127,8 +131,10 @@ class _Scorer:
             rows = group_rows(group, values, call_seconds, c.n, call.call_id)
             # The figures' samples come from the first seed, so every shard of a split run
             # keeps the same ones as the whole run. Saved before the group: a resumed run
-            # finds the samples of every group metrics.csv holds.
-            if length == max_len and c.qualitative > 0 and seed == plan.seeds[0]:
+            # finds the samples of every group metrics.csv holds. The reference row's are the
+            # figures' MuJoCo line, kept with every other method's.
+            keep = c.qualitative > 0 and seed == plan.seeds[0] and not reference
+            if length == max_len and keep:
                 samples = self.folder.samples
                 keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
                 save_samples(self.folder.out, samples)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any
 
-from hamcheck.evaluate.config import EvalConfig, check_config
+from hamcheck.evaluate.config import REFERENCE, EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
     check_guidance_fit,
@@ -52,14 +52,17 @@ class Plan:
         )
         check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)
+        # The reference row is the test set itself: no generator to load for it.
+        made = [m for m in methods if m.role != REFERENCE]
         self.generators: dict[str, Any] = {}
-        for method in methods:
+        for method in made:
             self._generator(method.generator)
         self.guidance_objects: dict[str, Any] = {}
         self.methods = []
         for method in methods:
             guidance, options = build_guidance(method, c, self.hnn_path)
-            check_guidance_fit(method, self.generators[method.generator])
+            if method in made:
+                check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         check_training_seeds(found, self.seeds, c.policies)
@@ -82,10 +85,11 @@ class Plan:
         return self.generators[name]
 
     def causal(self, name: str) -> bool:
-        """The generator's own word (``causal``, default False: the generator protocol)."""
+        """The generator's own word (``causal``, default False: the generator protocol). The
+        reference is causal: its first L rows are the test set's, whatever follows."""
         from hamcheck.generators.base import generator_causal
 
-        return generator_causal(self.generators[name])
+        return name == REFERENCE or generator_causal(self.generators[name])
 
     def calls(self) -> list[Call]:
         """Every generator call of the whole run, in its order (hamcheck.evaluate.units)."""

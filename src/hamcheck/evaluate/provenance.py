@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.config import is_seen
+from hamcheck.evaluate.config import REFERENCE, is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
 from hamcheck.files import file_sha256, jsonable, machine, versions
 
@@ -112,7 +112,8 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
 
     c = plan.config
     plugins = {}
-    for kind, name in {("generators", m.generator) for m in plan.methods} | {
+    made = [m for m in plan.methods if m.role != REFERENCE]  # the reference has no generator
+    for kind, name in {("generators", m.generator) for m in made} | {
         ("guidance", m.guidance) for m in plan.methods
     }:
         plugins[f"{kind}:{name}"] = plugin_origin(kind, name) or "fallback"

@@ -21,10 +21,10 @@ from hamcheck.generators.base import guidance_name
 from hamcheck.types import SampleRequest, Trajectories, check_answer
 
 
-class _Reference:
+class _Untrained:
     """Shared load/sample plumbing; subclasses give the states in ``_states``."""
 
-    name = "reference"
+    name = "untrained"
     # Prefix-consistent: row t depends on (q0, p0), Δt and t only, never on the torques, so
     # one call at the longest length serves every length.
     causal = True
@@ -34,7 +34,7 @@ class _Reference:
         self.arm = arm
 
     @classmethod
-    def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> _Reference:
+    def load(cls, arm: Any, checkpoint: Any = None, **options: Any) -> _Untrained:
         if checkpoint is not None:
             raise InputError(f"{cls.name} needs no checkpoint (got {checkpoint})")
         if options:
@@ -68,7 +68,7 @@ def _repeat(x: np.ndarray, length: int) -> np.ndarray:
     return np.repeat(x[:, None, :], length, axis=1)
 
 
-class Hold(_Reference):
+class Hold(_Untrained):
     """``hold``: the initial state (q0, p0) at every row."""
 
     name = "hold"
@@ -77,7 +77,7 @@ class Hold(_Reference):
         return _repeat(request.q0, request.length), _repeat(request.p0, request.length)
 
 
-class ConstantVelocity(_Reference):
+class ConstantVelocity(_Untrained):
     """``constant-velocity``: q moves at q̇0 = M(q0)⁻¹p0 (Pinocchio's CRBA), p stays p0."""
 
     name = "constant-velocity"

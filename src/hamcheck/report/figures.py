@@ -3,14 +3,16 @@
 - ``boxplots-<policy>.png``: RMSE_q, RMSE_p, HamRes (HNN) and HamRes (oracle) over lengths, one
   box per method and length (Figures 2, 5-7); unseen lengths are marked with ``*`` and a grey
   background. The panels are the metrics catalog's table columns but NMSE_q (:func:`panels`),
-  so a metric plugin's table column gets a panel too.
+  so a metric plugin's table column gets a panel too. The ``reference`` row (the test set
+  itself: each metric's floor) is a hatched box outlined in black, in no method's colour.
 - ``<guidance>-sweep.png`` (``snis-sweep.png``): median (and IQR) of each metric against the
   swept option's value (SNIS's candidate number M), one line per policy, the unguided median
   dashed (Figure 3); only for a ``--candidates`` sweep.
 - ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
   directory (``hamcheck bench latency --json`` or benchmarks/bench_latency.py) (Figure 4).
 - ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
-  the MuJoCo reference (Figures 8-15), from ``samples.npz``, at the longest length.
+  the MuJoCo reference (Figures 8-15), from ``samples.npz``, at the longest length; the
+  ``reference`` row is that black line.
 
 Each is a standalone ``matplotlib.figure.Figure`` (no pyplot, no ``matplotlib.use``), so
 drawing them never changes the backend or the open figures of a notebook.
@@ -46,6 +48,10 @@ def method_style(i: int) -> dict[str, Any]:
         "marker": MARKERS[i % len(MARKERS)],
     }
 
+
+#: The reference row's boxes: the floor every method is read against, in no method's colour.
+REFERENCE_BOX = {"facecolor": "white", "edgecolor": "black", "hatch": "////"}
+REFERENCE_LABEL = "reference (MuJoCo test set)"
 
 STYLE = {"font.size": 9, "axes.titlesize": 10, "legend.fontsize": 8, "figure.dpi": 110,
          "savefig.dpi": 110}  # fmt: skip
@@ -129,7 +135,15 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
 
 
 def _is_sweep(label: str, results: dict[str, Any]) -> bool:
-    return any(m["label"] == label and m["role"] == "sweep" for m in results.get("methods", []))
+    return _has_role(label, "sweep", results)
+
+
+def _is_reference(label: str, results: dict[str, Any]) -> bool:
+    return _has_role(label, "reference", results)
+
+
+def _has_role(label: str, role: str, results: dict[str, Any]) -> bool:
+    return any(m["label"] == label and m["role"] == role for m in results.get("methods", []))
 
 
 def arm_label(arm: Any) -> str:
@@ -154,6 +168,8 @@ def boxplots(rows, policy, methods, results, path) -> None:
     shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
     fig, axes = _subplots(len(shown), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(shown)), squeeze=False)  # fmt: skip
     width = 0.8 / max(1, len(methods))
+    # Colours by method, the reference skipped: a run with it colours the others as without.
+    coloured = [m for m in methods if not _is_reference(m, results)]
     for ax, (metric, label, log) in zip(axes[:, 0], shown, strict=True):
         log = log or _wide(rows, metric)
         for j, x in enumerate(lengths):
@@ -172,13 +188,20 @@ def boxplots(rows, policy, methods, results, path) -> None:
                     pos.append(j - 0.4 + width * (i + 0.5))
             if not data:
                 continue
-            color = COLORS[i % len(COLORS)]
+            if method in coloured:
+                color = COLORS[coloured.index(method) % len(COLORS)]
+                box = {"facecolor": color, "alpha": 0.75, "edgecolor": color}
+            else:
+                color, box = "black", REFERENCE_BOX
             ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
                        showfliers=True, flierprops={"markersize": 2, "markeredgecolor": color},
-                       boxprops={"facecolor": color, "alpha": 0.75, "edgecolor": color},
-                       medianprops={"color": "black"}, whiskerprops={"color": color},
-                       capprops={"color": color})  # fmt: skip
-            ax.plot([], [], color=color, lw=6, alpha=0.75, label=method)
+                       boxprops=box, medianprops={"color": "black"},
+                       whiskerprops={"color": color}, capprops={"color": color})  # fmt: skip
+            name = _legend_label(method, results)
+            if method in coloured:
+                ax.plot([], [], color=color, lw=6, alpha=0.75, label=name)
+            else:
+                ax.fill_between([], [], label=name, **REFERENCE_BOX)
         if log:
             ax.set_yscale("log")
         ax.set_ylabel(label)
@@ -187,13 +210,23 @@ def boxplots(rows, policy, methods, results, path) -> None:
         ax.set_xlim(-0.5, len(lengths) - 0.5)
         ax.grid(axis="y", alpha=0.3)
     axes[-1, 0].set_xlabel("trajectory length (rows; * = unseen in training, grey)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    # From every panel: a log panel has no box for a zero (the reference's RMSE).
+    legend: dict[str, Any] = {}
+    for ax in axes[:, 0]:
+        for handle, name in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(name, handle)
+    labels = [_legend_label(m, results) for m in methods if _legend_label(m, results) in legend]
+    handles = [legend[name] for name in labels]
     top = 1 - 0.55 / fig.get_figheight()
     fig.legend(handles, labels, loc="upper center", ncol=min(5, len(labels)), frameon=False,
                bbox_to_anchor=(0.5, top))  # fmt: skip
     fig.suptitle(_title(results, f"{policy} torques"))
     fig.tight_layout(rect=(0, 0, 1, top - 0.08 / fig.get_figheight()))
     save_figure(fig, path)
+
+
+def _legend_label(method: str, results: dict[str, Any]) -> str:
+    return REFERENCE_LABEL if _is_reference(method, results) else method
 
 
 def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool:
@@ -360,7 +393,13 @@ def trajectories(samples, policy, methods, results, path, index: int = 0) -> Non
     t = np.arange(ref_q.shape[0]) * dt * 1e3
     dof = ref_q.shape[1]
     fig, axes = _subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
-    shown = [m for m in methods if f"{m}|{policy}|q" in samples and not _is_sweep(m, results)]
+    shown = [
+        m
+        for m in methods
+        if f"{m}|{policy}|q" in samples
+        and not _is_sweep(m, results)
+        and not _is_reference(m, results)  # the reference row is the black line
+    ]
     for j in range(dof):
         for col, (ref, key, sym) in enumerate(((ref_q, "q", "q"), (ref_p, "p", "p"))):
             ax = axes[j, col]

@@ -15,14 +15,20 @@ from typing import Any
 FLOP_COUNTER = "torch.utils.flop_counter (matmul, conv, attention; elementwise ops not counted)"
 
 
-def best_of(fn: Callable[[], Any], repeat: int = 3) -> float:
-    """Best wall-clock seconds of ``repeat`` calls (the least disturbed by other load)."""
-    best = float("inf")
-    for _ in range(repeat):
+def timed_calls(fn: Callable[[], Any], repeat: int = 3) -> list[float]:
+    """Wall-clock seconds of each of ``repeat`` calls of ``fn()``, in order (their spread
+    says how much other load disturbed them)."""
+    seconds = []
+    for _ in range(max(1, repeat)):
         start = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+        seconds.append(time.perf_counter() - start)
+    return seconds
+
+
+def best_of(fn: Callable[[], Any], repeat: int = 3) -> float:
+    """Best wall-clock seconds of ``repeat`` calls (the least disturbed by other load)."""
+    return min(timed_calls(fn, repeat))
 
 
 def _cpu_attention_formulas() -> dict[Any, Any]:

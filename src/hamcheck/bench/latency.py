@@ -22,13 +22,18 @@ from __future__ import annotations
 
 import resource
 import sys
-import time
 from functools import partial
 from typing import Any
 
 import numpy as np
 
-from hamcheck.bench.timing import FLOP_COUNTER, count_flops, machine, matmul_reference
+from hamcheck.bench.timing import (
+    FLOP_COUNTER,
+    best_of,
+    count_flops,
+    machine,
+    matmul_reference,
+)
 from hamcheck.flops import add_fractions, combined_reference
 
 METHODS = ("dpf-none", "dpf-gradient", "dpf-snis", "transformer", "hnn-rollout")
@@ -124,11 +129,7 @@ def run(
                 continue
             built["call"](method, 1, length)  # warm-up
             for batch in batches:
-                best = float("inf")
-                for _ in range(repeat):
-                    start = time.perf_counter()
-                    built["call"](method, batch, length)
-                    best = min(best, time.perf_counter() - start)
+                best = best_of(partial(built["call"], method, batch, length), repeat)
                 row = {
                     "method": method, "length": length, "batch": batch, "seconds": best,
                     "ms_per_trajectory": 1e3 * best / batch, "peak_rss_gib": _peak_rss_gib(),

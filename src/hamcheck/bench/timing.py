@@ -17,6 +17,7 @@ from hamcheck.flops import (
     fraction_of_matmul,
     matmul_flops,
     matmul_reference,
+    timed_calls,
 )
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "machine",
     "matmul_flops",
     "matmul_reference",
+    "timed_calls",
 ]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 
@@ -267,3 +268,157 @@ def bench_train(kinds, preset, steps, warmup, length, dof, threads, flops, matmu
         (f"{r['kind']} ({r['preset']}, batch {r['batch_size']})", cell(r)) for r in res["rows"]
     ]
     _emit(res, as_json, rows)
+
+
+@bench.command("frontier")
+@click.option("--arm", default="2dof", show_default=True, help="Shipped arm name or MJCF path.")
+@click.option("--methods", default="dpf,dpf+snis,transformer,hnn-rollout,hold,constant-velocity",
+              show_default=True, help="Method families of the grid, comma list.")  # fmt: skip
+@click.option("--generator", "generators", multiple=True, metavar="NAME",
+              help="Add a registered generator (a plugin's too) by name; repeatable.")  # fmt: skip
+@click.option("--steps", default="5,10,20,50", show_default=True,
+              help="DDIM steps of the DPF (with and without SNIS) and the Transformer.")  # fmt: skip
+@click.option("--candidates", default="1,4,8", show_default=True, help="SNIS candidates M.")
+@click.option("--integrators", default="symplectic-euler,leapfrog,rk4", show_default=True,
+              help="Integrators of the HNN rollout.")  # fmt: skip
+@click.option("--batches", default="1,64", show_default=True,
+              help="Batch sizes timed (trajectories per call).")  # fmt: skip
+@click.option("--policy", default="sinusoidal", show_default=True, help="Torque policy of the test sets.")  # fmt: skip
+@click.option("--seeds", default="0,1,2", show_default=True,
+              help="Base seeds of the test sets, pooled (hamcheck eval's --seeds rule).")  # fmt: skip
+@click.option("--n", type=click.IntRange(min=1), default=16, show_default=True,
+              help="Test trajectories per seed.")  # fmt: skip
+@click.option("--length", type=click.IntRange(min=2), default=100, show_default=True,
+              help="Rows per trajectory.")  # fmt: skip
+@click.option("--checkpoint", "checkpoints", multiple=True, metavar="NAME=PATH",
+              help="Checkpoint of dpf, transformer, hnn or a --generator [default: the shipped "
+              "ones for the arm]; repeatable.")  # fmt: skip
+@click.option("--from-run", "runs", multiple=True, type=click.Path(file_okay=False),
+              metavar="RUN_DIR", help="Add a finished hamcheck eval run's methods as points, "
+              "with the call times it recorded; repeatable.")  # fmt: skip
+@click.option("--match", "factor", type=click.FloatRange(min=1), default=1.5, show_default=True,
+              help="Matched error: RMSE_q within this factor of the lowest.")  # fmt: skip
+@click.option("--repeat", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Timed calls per (method, batch).")  # fmt: skip
+@click.option("--device", default="cpu", show_default=True, help="Device of the DPF and Transformer.")  # fmt: skip
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads.")
+@flops_option("Count each method's FLOPs (FlopCounterMode) on one extra untimed call.")
+@_matmul_n_option
+@click.option("--out", default="frontier", show_default=True, type=click.Path(file_okay=False),
+              help="Output directory: frontier.json, frontier.csv, frontier-ARM.png.")  # fmt: skip
+@click.option("--overwrite", is_flag=True, help="Replace a frontier --out holds already.")
+@click.option("--json", "as_json", is_flag=True, help="Print frontier.json instead of the table.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def bench_frontier(arm, methods, generators, steps, candidates, integrators, batches, policy,
+                   seeds, n, length, checkpoints, runs, factor, repeat, device, threads, flops,
+                   matmul_n, out, overwrite, as_json, quiet):  # fmt: skip
+    """Quality against cost: median RMSE_q and oracle HamRes vs seconds per trajectory."""
+    from hamcheck.parsing import parse_int_list, parse_name_list
+
+    families = parse_name_list(methods, "--methods", "dpf,hold")  # before torch is imported
+    steps = parse_int_list(steps, "--steps", "5,10,20")
+    candidates = parse_int_list(candidates, "--candidates", "1,4,8")
+    integrators = parse_name_list(integrators, "--integrators", "leapfrog,rk4")
+    batches = parse_int_list(batches, "--batches", "1,64")
+    seeds = parse_int_list(seeds, "--seeds", "0,1,2")
+    from hamcheck.arms import load as load_arm
+    from hamcheck.bench import frontier
+    from hamcheck.bench.matched import matched_error
+    from hamcheck.data.policies import check_policy
+    from hamcheck.devices import check_device
+    from hamcheck.evaluate import prepare_out
+    from hamcheck.report.figures import arm_label
+    from hamcheck.report.frontier import format_frontier
+
+    device = check_device(device)
+    check_policy(policy)
+    out = Path(out)
+    loaded = load_arm(arm)
+    frontier.check_out(out, arm_label(loaded.name), overwrite)  # before anything is measured
+    grid = frontier.grid(families, steps, candidates, integrators, generators)
+    paths = _frontier_checkpoints(checkpoints, generators, loaded.name)
+    sets = _frontier_sets(seeds, policy, length, paths)
+    extra = [_run_points(path, policy, length) for path in runs]
+    measured = frontier.Frontier(  # every generator and guidance loaded: the inputs checked
+        loaded, grid, paths, policy, sets, n, length, batches=tuple(batches), repeat=repeat,
+        device=device, flops=flops, matmul_n=matmul_n, progress=not (quiet or as_json),
+        threads=threads,
+    )  # fmt: skip
+    prepare_out(out)
+    results = measured.measure()
+    results["points"] += [p for points, _ in extra for p in points]
+    results["from_runs"] = [str(path) for path in runs]
+    results["notes"] = [
+        f"{path}: its robust-HamRes scales are not this frontier's, so its HamRes(oracle) "
+        "points are not comparable with the others (its RMSE_q points are)"
+        for path, (_, scales) in zip(runs, extra, strict=True)
+        if not frontier.same_scales(scales, results["robust_scales"])
+    ]
+    results["matched"] = matched_error(results["points"], factor)
+    written = frontier.write(out, results)
+    if as_json:
+        click.echo(json.dumps(results, indent=2))
+        return
+    click.echo(format_frontier(results))
+    click.echo(f"\nwrote {out}/: {', '.join(written)}")
+
+
+#: The checkpoints --checkpoint may name besides a --generator's.
+_FRONTIER_KINDS = ("dpf", "transformer", "hnn")
+
+
+def _frontier_checkpoints(pairs, generators, arm_name: str) -> dict:
+    """NAME=PATH pairs over the shipped checkpoints of the arm (hamcheck eval's lookup)."""
+    from hamcheck.errors import InputError
+    from hamcheck.evaluate import shipped_checkpoint
+
+    given = {}
+    for pair in pairs:
+        name, eq, path = pair.partition("=")
+        name = name.strip()
+        if not eq or not name or not path:
+            raise InputError(f"--checkpoint must look like NAME=PATH, got {pair!r}")
+        if name not in (*_FRONTIER_KINDS, *generators):
+            known = ", ".join((*_FRONTIER_KINDS, *generators))
+            raise InputError(f"--checkpoint {name}: not a checkpoint of this frontier ({known})")
+        if not Path(path).is_file():
+            raise InputError(f"--checkpoint {name}={path}: no such file")
+        given[name] = path
+    return {
+        name: given.get(name) or shipped_checkpoint(name, arm_name)
+        for name in dict.fromkeys((*_FRONTIER_KINDS, *generators))
+    }
+
+
+def _frontier_sets(seeds, policy: str, length: int, paths: dict) -> list:
+    """The test sets, by hamcheck eval's seed rules; none may be a checkpoint's training data."""
+    from hamcheck.bench.frontier import SetSeeds
+    from hamcheck.errors import InputError
+    from hamcheck.evaluate import policy_test_seed, request_seed
+    from hamcheck.evaluate.loading import training_data_seed
+
+    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    if twice or any(s < 0 for s in seeds):
+        raise InputError(f"--seeds must be distinct and non-negative, got {list(seeds)}")
+    sets = [
+        SetSeeds(s, policy_test_seed(s, policy), request_seed(s, policy, length)) for s in seeds
+    ]
+    tests = {t.test_seed for t in sets}
+    for path in {p for p in paths.values() if p is not None}:
+        trained = training_data_seed(path)
+        if trained is not None and trained in tests:
+            raise InputError(
+                f"the {policy} test seed {trained} is the seed of {path}'s training data; pick "
+                "other --seeds"
+            )
+    return sets
+
+
+def _run_points(path, policy: str, length: int) -> tuple[list, dict | None]:
+    """A run's points and the robust-HamRes scales its HamRes columns were computed with."""
+    from hamcheck.bench.frontier import run_points
+    from hamcheck.evaluate import load_run
+
+    rows, meta = load_run(path)
+    points = run_points(rows, meta, policy=policy, length=length, name=Path(path).name)
+    return points, meta.get("hamiltonians", {}).get("robust_scales")

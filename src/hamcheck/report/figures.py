@@ -72,7 +72,7 @@ def panels() -> list[tuple[str, str, bool]]:
     return out
 
 
-def _subplots(*shape: int, **kw: Any):
+def subplots(*shape: int, **kw: Any):
     """(figure, axes) like ``pyplot.subplots``, on a Figure that pyplot does not track."""
     from matplotlib.figure import Figure
 
@@ -166,7 +166,7 @@ def boxplots(rows, policy, methods, results, path) -> None:
     lengths = sorted({r["length"] for r in rows})
     seen = {r["length"]: bool(r["seen"]) for r in rows}
     shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = _subplots(len(shown), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(shown)), squeeze=False)  # fmt: skip
+    fig, axes = subplots(len(shown), 1, figsize=(max(6.5, 0.9 * len(lengths) * max(1, len(methods)) ** 0.5 + 3), 2.3 * len(shown)), squeeze=False)  # fmt: skip
     width = 0.8 / max(1, len(methods))
     # Colours by method, the reference skipped: a run with it colours the others as without.
     coloured = [m for m in methods if not _is_reference(m, results)]
@@ -279,7 +279,7 @@ def sweep_figure(rows, results, strategy, path) -> None:
     label_of = {m["candidates"]: m["label"] for m in sweep}
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
-    fig, axes = _subplots(1, len(shown), figsize=(3.2 * len(shown), 3.0), squeeze=False)
+    fig, axes = subplots(1, len(shown), figsize=(3.2 * len(shown), 3.0), squeeze=False)
     for ax, (metric, label, log) in zip(axes[0], shown, strict=True):
         for i, policy in enumerate(policies):
             color = COLORS[i % len(COLORS)]
@@ -362,7 +362,7 @@ def latency(data, path) -> None:
     from matplotlib.ticker import NullLocator
 
     series = _latency_series(data)
-    fig, ax = _subplots(figsize=(6.0, 4.0))
+    fig, ax = subplots(figsize=(6.0, 4.0))
     for i, (label, xs, ys) in enumerate(series):
         ax.plot(xs, ys, marker="o", color=COLORS[i % len(COLORS)], label=label,
                 ls=("-", "--", ":", "-.")[(i // len(COLORS)) % 4])  # fmt: skip
@@ -392,7 +392,7 @@ def trajectories(samples, policy, methods, results, path, index: int = 0) -> Non
     dt = float(samples[f"reference|{policy}|dt"])
     t = np.arange(ref_q.shape[0]) * dt * 1e3
     dof = ref_q.shape[1]
-    fig, axes = _subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
+    fig, axes = subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
     shown = [
         m
         for m in methods

@@ -1,0 +1,615 @@
+"""``hamcheck bench frontier``: quality against cost, one point per (method, settings, batch).
+
+Each point is a method of the grid at one batch size: its median RMSE_q and median robust
+oracle HamRes on a test set, against the seconds per trajectory of one generator call.
+
+- **Grid** (:func:`grid`): the DPF without guidance and with SNIS, the Transformer, each at
+  every DDIM step count (SNIS also at every candidate count M); the HNN rollout with each
+  integrator; ``hold`` and ``constant-velocity``; any registered generator by name, plugins
+  included. SNIS is built from its declared options at hamcheck eval's defaults (λ 1e4, lag
+  100; the energy is the HNN), as ``hamcheck eval --guidance snis --candidates M`` builds it.
+- **Quality**: per test set (one per seed), one call for all its n trajectories, with the
+  request seed hamcheck eval uses for that (seed, policy, length), scored by
+  :func:`hamcheck.scoring.score` against the test set (the MuJoCo rollout) with one set of
+  robust-HamRes scales for every point: the HNN checkpoint's where there is one, else the
+  arm's, as in ``hamcheck eval``. The medians pool every seed. Quality does not depend on the
+  batch, so each batch's point of a method carries the same medians.
+- **Cost**: as ``hamcheck bench latency`` times a cell: one untimed warm-up call at batch 1,
+  then ``repeat`` timed calls at each batch on the first test set's first trajectories (the
+  set repeated where the batch is larger); ``seconds_per_trajectory`` is the best call over
+  the batch, the median and the slowest its spread. FLOPs are counted on one extra untimed
+  batch-1 call and multiplied by the batch, their share of a dense float32 matmul timed in the
+  same run before and after the grid (:mod:`hamcheck.flops`); a method whose call runs no
+  counted torch op (a numpy generator) has no FLOP figure.
+- **Points of an eval run** (:func:`run_points`): a finished ``hamcheck eval`` folder records
+  every call's wall time and batch (``call_seconds``, ``call_n`` in metrics.csv), so its
+  methods become points at its own batch (its ``--n``) and machine.
+
+Which method reaches a matched error at less cost: :mod:`hamcheck.bench.matched`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hamcheck.errors import InputError
+
+#: The method families of the grid, in the order they are measured and drawn.
+FAMILIES = ("dpf", "dpf+snis", "transformer", "hnn-rollout", "hold", "constant-velocity")
+DEFAULT_STEPS = (5, 10, 20, 50)
+DEFAULT_CANDIDATES = (1, 4, 8)
+DEFAULT_BATCHES = (1, 64)
+#: hamcheck.generators.hnn_rollout.INTEGRATORS, named here so the grid imports no torch.
+INTEGRATORS = ("symplectic-euler", "leapfrog", "rk4")
+#: The checkpoint each family needs (SNIS's energy is the HNN).
+NEEDS = {
+    "dpf": ("dpf",),
+    "dpf+snis": ("dpf", "hnn"),
+    "transformer": ("transformer",),
+    "hnn-rollout": ("hnn",),
+}
+
+#: The simulation settings of a test set's meta that say how the arm's own force is computed.
+ROLLOUT_META = ("integrator", "substeps", "actuators")
+
+#: Columns of frontier.csv: one row per point.
+CSV_COLUMNS = (
+    "method",
+    "family",
+    "generator",
+    "guidance",
+    "settings",
+    "batch",
+    "seconds_per_trajectory",
+    "seconds_per_trajectory_median",
+    "seconds_per_trajectory_max",
+    "flops",
+    "flop_per_s",
+    "fraction_of_matmul",
+    "rmse_q",
+    "hamres_oracle_robust",
+    "n",
+    "source",
+)
+OUTPUTS = ("frontier.json", "frontier.csv")
+
+
+def figure_name(arm_label: str) -> str:
+    return f"frontier-{arm_label}.png"
+
+
+@dataclass(frozen=True)
+class GridMethod:
+    """One method of the grid: a generator with its load options, and its guidance."""
+
+    label: str
+    family: str
+    generator: str
+    options: tuple[tuple[str, Any], ...] = ()  # the generator's load() options
+    guidance: str = "none"
+    candidates: int | None = None  # SNIS's M
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        out = dict(self.options)
+        if self.candidates is not None:
+            out["candidates"] = self.candidates
+        return out
+
+
+def grid(
+    families: Sequence[str] = FAMILIES,
+    steps: Sequence[int] = DEFAULT_STEPS,
+    candidates: Sequence[int] = DEFAULT_CANDIDATES,
+    integrators: Sequence[str] = INTEGRATORS,
+    generators: Sequence[str] = (),
+) -> list[GridMethod]:
+    """The methods of a frontier, in order: the ``families`` asked for, then ``generators``
+    (registry names) by themselves. Pure: nothing is loaded."""
+    unknown = [f for f in families if f not in FAMILIES]
+    if unknown:
+        raise InputError(
+            f"unknown --methods {', '.join(unknown)}; choose from {', '.join(FAMILIES)} "
+            "(your own generator: --generator NAME)"
+        )
+    bad = [x for x in integrators if x not in INTEGRATORS]
+    if bad:
+        raise InputError(
+            f"unknown --integrators {', '.join(bad)}; choose from {', '.join(INTEGRATORS)}"
+        )
+    for name, values in (("--steps", steps), ("--candidates", candidates)):
+        if any(int(v) < 1 for v in values):
+            raise InputError(f"{name} must be positive, got {list(values)}")
+    out: list[GridMethod] = []
+    for family in families:
+        if family in ("dpf", "transformer"):
+            out += [
+                GridMethod(f"{family}(steps={s})", family, family, (("steps", int(s)),))
+                for s in steps
+            ]
+        elif family == "dpf+snis":
+            out += [
+                GridMethod(
+                    f"dpf+snis(steps={s},M={m})",
+                    family,
+                    "dpf",
+                    (("steps", int(s)),),
+                    "snis",
+                    int(m),
+                )
+                for s in steps
+                for m in candidates
+            ]
+        elif family == "hnn-rollout":
+            out += [
+                GridMethod(f"hnn-rollout({x})", family, family, (("integrator", x),))
+                for x in integrators
+            ]
+        else:
+            out.append(GridMethod(family, family, family))
+    out += [GridMethod(name, name, name) for name in generators]
+    labels = [m.label for m in out]
+    twice = sorted({x for x in labels if labels.count(x) > 1})
+    if twice:
+        raise InputError(f"the grid lists {', '.join(twice)} twice")
+    return out
+
+
+@dataclass(frozen=True)
+class SetSeeds:
+    """The seeds of one test set of the frontier: its base seed, the seed it is simulated
+    from, and the request seed of the generator calls on it (hamcheck eval's rules)."""
+
+    seed: int
+    test_seed: int
+    request_seed: int
+
+
+@dataclass
+class Frontier:
+    """A validated frontier: every generator and guidance loaded before anything is timed.
+
+    ``checkpoints``: path per checkpoint kind (``dpf``, ``transformer``, ``hnn``) and per
+    ``generators`` name that has one; ``hnn`` also gives the robust-HamRes scales.
+    """
+
+    arm: Any
+    methods: list[GridMethod]
+    checkpoints: dict[str, Any]
+    policy: str
+    sets: list[SetSeeds]
+    n: int
+    length: int
+    batches: tuple[int, ...] = DEFAULT_BATCHES
+    repeat: int = 3
+    device: str = "cpu"
+    flops: bool = True
+    matmul_n: int = 1024
+    progress: bool = True
+    threads: int | None = None  # torch threads of the timed calls; None: the count at start
+    generators: dict[tuple, Any] = field(default_factory=dict, init=False)
+    guidance: dict[str, Any] = field(default_factory=dict, init=False)
+
+    def __post_init__(self) -> None:
+        from hamcheck.arms import load as load_arm
+
+        self.arm = load_arm(self.arm)
+        if self.threads is None:
+            self.threads = _torch_threads()
+        if self.n < 1 or self.length < 2 or self.repeat < 1:
+            raise InputError(
+                f"--n and --repeat must be at least 1 and --length at least 2 (HamRes needs "
+                f"two rows), got {self.n}, {self.repeat}, {self.length}"
+            )
+        if not self.batches or any(b < 1 for b in self.batches):
+            raise InputError(f"--batches must be positive, got {list(self.batches)}")
+        if not self.sets:
+            raise InputError("--seeds is empty")
+        for method in self.methods:
+            for kind in NEEDS.get(method.family, ()):
+                if self.checkpoints.get(kind) is None:
+                    raise InputError(
+                        f"{method.family} needs a {kind} checkpoint for arm {self.arm.name}: "
+                        f"--checkpoint {kind}=PATH, or leave {method.family} out of --methods"
+                    )
+            self._generator(method)
+            self.guidance[method.label] = self._guidance(method)
+
+    # -- loading ---------------------------------------------------------------------------
+
+    def _generator(self, method: GridMethod) -> Any:
+        """The loaded generator of ``method`` (shared by methods with the same options)."""
+        from hamcheck import registry
+        from hamcheck.generators.base import generator_max_length
+
+        key = (method.generator, method.options)
+        if key not in self.generators:
+            options = dict(method.options)
+            if method.generator in ("dpf", "transformer"):
+                options["device"] = self.device
+            kind = "hnn" if method.generator == "hnn-rollout" else method.generator
+            checkpoint = self.checkpoints.get(kind)
+            cls = registry.get("generators", method.generator)
+            with registry.plugin_errors("load()", ("generators", method.generator)):
+                gen = cls.load(
+                    self.arm, checkpoint=None if checkpoint is None else str(checkpoint), **options
+                )
+            limit = generator_max_length(gen)
+            if limit is not None and self.length > limit:
+                raise InputError(
+                    f"generator {method.generator!r} generates at most {limit} rows; --length "
+                    f"asks {self.length}"
+                )
+            self.generators[key] = gen
+        return self.generators[key]
+
+    def _guidance(self, method: GridMethod) -> Any:
+        """The strategy of ``method``, built from its declared options at hamcheck eval's
+        defaults, the swept option (SNIS's M) at the method's value, the energy the HNN."""
+        if method.guidance == "none":
+            return None
+        from hamcheck import registry
+        from hamcheck.sampling.guidance import UNSET, declared_options, declared_sweep
+
+        cls = registry.get("guidance", method.guidance)
+        sweep = declared_sweep(cls)
+        kwargs: dict[str, Any] = {}
+        for option in declared_options(cls).values():
+            if option.pipeline:
+                kwargs[option.name] = str(self.checkpoints["hnn"])
+            elif sweep is not None and option.name == sweep.option:
+                kwargs[option.name] = option.parse(method.candidates, method.guidance)
+            elif option.eval_default is not UNSET:
+                kwargs[option.name] = option.eval_default
+        with registry.plugin_errors("its constructor", ("guidance", method.guidance)):
+            return cls(**kwargs)
+
+    # -- measuring -------------------------------------------------------------------------
+
+    def _request(self, test: Any, rows: np.ndarray, seed: int) -> Any:
+        from hamcheck.types import SampleRequest
+
+        return SampleRequest(
+            arm=self.arm,
+            q0=test.q[rows, 0],
+            p0=test.p[rows, 0],
+            tau=test.tau[rows],
+            dt=test.dt,
+            seed=seed,
+        )
+
+    def _call(self, method: GridMethod, request: Any) -> Any:
+        """The generator call itself: what is timed."""
+        from hamcheck import registry
+
+        gen = self.generators[(method.generator, method.options)]
+        names = [("generators", method.generator), ("guidance", method.guidance)]
+        with registry.plugin_errors("sample()", *names):
+            return gen.sample(request, self.guidance[method.label])
+
+    def _sample(self, method: GridMethod, request: Any) -> Any:
+        """The call's answer, checked against the request (hamcheck.types.check_answer)."""
+        from hamcheck.types import check_answer
+
+        out = self._call(method, request)
+        return check_answer(request, out, generator=method.generator, coerce=True)
+
+    def measure(self) -> dict[str, Any]:
+        """Every point of the grid, with the run's record (test sets, scales, machine)."""
+        from tqdm.auto import tqdm
+
+        from hamcheck.data import simulate
+
+        tests = [
+            simulate(self.arm, self.policy, self.n, self.length, s.test_seed) for s in self.sets
+        ]
+        scales = self._scales(tests[0])
+        reference_before = self._matmul()
+        points: list[dict[str, Any]] = []
+        bar = tqdm(
+            self.methods,
+            desc="frontier",
+            unit="method",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            leave=False,
+            file=sys.stderr,
+        )
+        try:
+            for method in bar:
+                bar.set_postfix_str(method.label)
+                quality = self._quality(method, tests, scales)
+                points += self._timed(method, tests[0], quality)
+        finally:
+            bar.close()
+        reference = None
+        if self.flops:
+            from hamcheck.flops import add_fractions, combined_reference
+
+            reference = combined_reference(reference_before, self._matmul())
+            add_fractions(points, reference)
+        return self._record(points, scales, reference)
+
+    def _matmul(self) -> dict[str, Any] | None:
+        if not self.flops:
+            return None
+        from hamcheck.flops import matmul_reference
+
+        self._pin_threads()
+        return matmul_reference(self.matmul_n, device=self.device)
+
+    def _pin_threads(self) -> None:
+        """torch's thread count back to the frontier's: Pinocchio's parallel routines (the
+        simulation, the oracle's scoring) set the OpenMP count that torch shares."""
+        if self.threads is not None:
+            import torch
+
+            torch.set_num_threads(self.threads)
+
+    def _scales(self, first_test: Any) -> dict[str, Any]:
+        """Robust-HamRes scales as hamcheck eval takes them: the HNN checkpoint's, else the
+        shipped arm's reference, else (a user arm) the first test set's."""
+        from hamcheck.scoring import robust_scales
+
+        choice = None
+        if self.checkpoints.get("hnn") is not None:
+            from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
+
+            choice = load_hnn_hamiltonian(self.checkpoints["hnn"], self.arm)
+        scales = robust_scales(self.arm, choice, data=first_test)
+        return {
+            "q": np.asarray(scales["q"]).tolist(),
+            "p": np.asarray(scales["p"]).tolist(),
+            "from": scales["from"],
+        }
+
+    def _quality(self, method: GridMethod, tests: list[Any], scales: dict) -> dict[str, Any]:
+        """Median RMSE_q and robust oracle HamRes over every test set's n trajectories."""
+        from hamcheck.scoring import score
+
+        rmse, hamres = [], []
+        for test_set, test in zip(self.sets, tests, strict=True):
+            request = self._request(test, np.arange(test.n), test_set.request_seed)
+            generated = self._sample(method, request)
+            # The arm's own force at the generated states is computed as the test set was
+            # simulated (score reads these settings from the scored trajectories' meta).
+            rollout = {k: test.meta[k] for k in ROLLOUT_META if k in test.meta}
+            generated = replace(generated, meta={**generated.meta, **rollout})
+            with warnings.catch_warnings():  # a degenerate row is the NaN it scores, not news
+                warnings.simplefilter("ignore")
+                values = score(
+                    generated,
+                    self.arm,
+                    reference=test,
+                    hamiltonian="pinocchio",
+                    scale_q=scales["q"],
+                    scale_p=scales["p"],
+                ).values
+            rmse.append(values["rmse_q"])
+            hamres.append(values["hamres_oracle_robust"])
+        rmse_all, hamres_all = np.concatenate(rmse), np.concatenate(hamres)
+        return {
+            "rmse_q": _median(rmse_all),
+            "hamres_oracle_robust": _median(hamres_all),
+            "n": int(np.isfinite(rmse_all).sum()),
+        }
+
+    def _timed(self, method: GridMethod, test: Any, quality: dict) -> list[dict[str, Any]]:
+        """One point per batch: bench latency's warm-up, repeats and FLOP count."""
+        from hamcheck.flops import timed_calls
+
+        self._pin_threads()
+        seed = self.sets[0].request_seed
+        requests = {
+            b: self._request(test, np.arange(b) % test.n, seed) for b in sorted({1, *self.batches})
+        }
+        self._sample(method, requests[1])  # warm-up: first-call costs are not the method's
+        per_trajectory_flops = None
+        if self.flops:
+            from hamcheck.flops import count_flops
+
+            counted = count_flops(lambda: self._call(method, requests[1]))
+            per_trajectory_flops = counted or None  # 0: no torch op it could count
+        out = []
+        for batch in self.batches:
+            seconds = timed_calls(lambda b=batch: self._call(method, requests[b]), self.repeat)
+            best = min(seconds)
+            flops = None if per_trajectory_flops is None else per_trajectory_flops * batch
+            out.append(
+                {
+                    "method": method.label,
+                    "family": method.family,
+                    "generator": method.generator,
+                    "guidance": method.guidance,
+                    "settings": method.settings,
+                    "batch": batch,
+                    "seconds_per_trajectory": best / batch,
+                    "seconds_per_trajectory_median": float(np.median(seconds)) / batch,
+                    "seconds_per_trajectory_max": max(seconds) / batch,
+                    "repeat_seconds": seconds,
+                    "flops": flops,
+                    "flop_per_s": None if flops is None else flops / best,
+                    **quality,
+                    "source": "measured",
+                }
+            )
+        return out
+
+    def _record(self, points: list[dict], scales: dict, reference: Any) -> dict[str, Any]:
+        from hamcheck.files import file_sha256, machine, versions
+        from hamcheck.flops import FLOP_COUNTER
+
+        return {
+            "benchmark": "quality-cost frontier",
+            "arm": self.arm.name,
+            "policy": self.policy,
+            "seeds": [s.seed for s in self.sets],
+            "test_seeds": [s.test_seed for s in self.sets],
+            "request_seeds": [s.request_seed for s in self.sets],
+            "n_per_seed": self.n,
+            "length": self.length,
+            "batches": list(self.batches),
+            "repeat": self.repeat,
+            "device": self.device,
+            "torch_threads": self.threads,
+            "robust_scales": scales,
+            "checkpoints": {
+                k: {"path": str(v), "sha256": file_sha256(v)}
+                for k, v in self.checkpoints.items()
+                if v is not None
+            },
+            "flop_counter": FLOP_COUNTER if self.flops else None,
+            "matmul_reference": reference,
+            "machine": machine(),
+            "versions": versions(),
+            "points": points,
+        }
+
+
+def _torch_threads() -> int | None:
+    try:
+        import torch
+    except ImportError:  # a frontier of numpy generators alone, without --flops
+        return None
+    return torch.get_num_threads()
+
+
+def _median(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else None
+
+
+# ---------------------------------------------------------------------------- eval runs
+
+
+def run_points(
+    rows: list[dict[str, Any]], meta: dict[str, Any], *, policy: str, length: int, name: str
+) -> list[dict[str, Any]]:
+    """Points of a finished eval run (its metrics.csv rows and results.json): per method, the
+    medians of its rows at ``policy`` and ``length`` (every seed), and the seconds per
+    trajectory of the calls that made them (best, median, slowest over its calls, one per
+    seed) at the run's batch, its ``--n``. A causal method's call made the run's longest
+    length (``call_length``). The ``reference`` row is no method: it is left out."""
+    lengths = meta.get("lengths", [])
+    if length not in lengths:
+        raise InputError(
+            f"--from-run {name} scored lengths {lengths}; --length {length} is not one of them"
+        )
+    policies = meta.get("config", {}).get("policies", [])
+    if policy not in policies:
+        raise InputError(
+            f"--from-run {name} has policies {', '.join(policies)}; --policy {policy} is not "
+            "one of them"
+        )
+    config, causal = meta.get("config", {}), meta.get("causal", {})
+    points = []
+    for m in meta.get("methods", []):
+        if m.get("role") == "reference":
+            continue
+        mine = [
+            r
+            for r in rows
+            if r["method"] == m["label"] and r["policy"] == policy and r["length"] == length
+        ]
+        if not mine:
+            continue
+        calls = {r.get("call_id"): (r.get("call_seconds"), r.get("call_n")) for r in mine}
+        if any(s is None or not n for s, n in calls.values()):
+            raise InputError(f"--from-run {name}: metrics.csv records no call times")
+        per = sorted(s / n for s, n in calls.values())
+        settings = {}
+        if m.get("candidates") is not None:
+            settings["candidates"] = m["candidates"]
+        if m.get("generator") == config.get("generator") and config.get("steps") is not None:
+            settings["steps"] = config["steps"]
+        label = f"{m['label']} ({name})"
+        points.append(
+            {
+                "method": label,
+                "family": label,
+                "generator": m.get("generator"),
+                "guidance": m.get("guidance"),
+                "settings": settings,
+                "batch": int(max(n for _, n in calls.values())),
+                "seconds_per_trajectory": per[0],
+                "seconds_per_trajectory_median": float(np.median(per)),
+                "seconds_per_trajectory_max": per[-1],
+                "repeat_seconds": None,
+                "call_length": max(lengths) if causal.get(m.get("generator")) else length,
+                "flops": None,
+                "flop_per_s": None,
+                "fraction_of_matmul": None,
+                "rmse_q": _median(np.asarray([_number(r.get("rmse_q")) for r in mine])),
+                "hamres_oracle_robust": _median(
+                    np.asarray([_number(r.get("hamres_oracle_robust")) for r in mine])
+                ),
+                "n": int(sum(math.isfinite(_number(r.get("rmse_q"))) for r in mine)),
+                "source": f"run {name}",
+                "machine": meta.get("machine"),
+            }
+        )
+    return points
+
+
+def same_scales(a: Any, b: Any) -> bool:
+    """Whether two records of robust-HamRes scales (``{"q": [d], "p": [d]}``) agree."""
+    if not isinstance(a, dict) or not isinstance(b, dict):
+        return False
+    try:
+        return all(np.allclose(a[k], b[k], rtol=1e-9, atol=0) for k in ("q", "p"))
+    except (KeyError, TypeError, ValueError):
+        return False
+
+
+def _number(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+# ---------------------------------------------------------------------------- files
+
+
+def check_out(out: Path, arm_label: str, overwrite: bool) -> None:
+    """Refuse an ``--out`` that holds a frontier already, unless ``overwrite``."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory")
+    there = [n for n in (*OUTPUTS, figure_name(arm_label)) if (out / n).exists()]
+    if there and not overwrite:
+        raise InputError(
+            f"--out {out} already holds {', '.join(there)}: pass --overwrite to replace them, "
+            "or choose another --out"
+        )
+
+
+def settings_text(settings: dict[str, Any]) -> str:
+    """``{"steps": 5, "candidates": 4}`` -> ``steps=5 M=4``."""
+    names = {"candidates": "M"}
+    return " ".join(f"{names.get(k, k)}={v}" for k, v in settings.items())
+
+
+def write(out: Path, results: dict[str, Any]) -> list[str]:
+    """frontier.json, frontier.csv and the figure into ``out``; the names written."""
+    from hamcheck.files import atomic_path, atomic_write_json
+    from hamcheck.report.figures import arm_label
+    from hamcheck.report.frontier import frontier_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "frontier.json", results)
+    with atomic_path(out / "frontier.csv", suffix=".csv") as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+            writer.writeheader()
+            for point in results["points"]:
+                row = {**point, "settings": settings_text(point["settings"])}
+                writer.writerow({k: "" if row.get(k) is None else row[k] for k in CSV_COLUMNS})
+    name = figure_name(arm_label(results["arm"]))
+    frontier_figure(results, out / name)
+    return [*OUTPUTS, name]

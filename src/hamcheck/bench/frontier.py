@@ -21,22 +21,18 @@ oracle HamRes on a test set, against the seconds per trajectory of one generator
   batch-1 call and multiplied by the batch, their share of a dense float32 matmul timed in the
   same run before and after the grid (:mod:`hamcheck.flops`); a method whose call runs no
   counted torch op (a numpy generator) has no FLOP figure.
-- **Points of an eval run** (:func:`run_points`): a finished ``hamcheck eval`` folder records
-  every call's wall time and batch (``call_seconds``, ``call_n`` in metrics.csv), so its
-  methods become points at its own batch (its ``--n``) and machine.
 
-Which method reaches a matched error at less cost: :mod:`hamcheck.bench.matched`.
+The points of a finished eval run: :mod:`hamcheck.bench.frontier_runs`; which method reaches a
+matched error at less cost: :mod:`hamcheck.bench.matched`; the files and the check on
+``--out``: :mod:`hamcheck.bench.frontier_files`.
 """
 
 from __future__ import annotations
 
-import csv
-import math
 import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -60,31 +56,6 @@ NEEDS = {
 
 #: The simulation settings of a test set's meta that say how the arm's own force is computed.
 ROLLOUT_META = ("integrator", "substeps", "actuators")
-
-#: Columns of frontier.csv: one row per point.
-CSV_COLUMNS = (
-    "method",
-    "family",
-    "generator",
-    "guidance",
-    "settings",
-    "batch",
-    "seconds_per_trajectory",
-    "seconds_per_trajectory_median",
-    "seconds_per_trajectory_max",
-    "flops",
-    "flop_per_s",
-    "fraction_of_matmul",
-    "rmse_q",
-    "hamres_oracle_robust",
-    "n",
-    "source",
-)
-OUTPUTS = ("frontier.json", "frontier.csv")
-
-
-def figure_name(arm_label: str) -> str:
-    return f"frontier-{arm_label}.png"
 
 
 @dataclass(frozen=True)
@@ -398,8 +369,8 @@ class Frontier:
             hamres.append(values["hamres_oracle_robust"])
         rmse_all, hamres_all = np.concatenate(rmse), np.concatenate(hamres)
         return {
-            "rmse_q": _median(rmse_all),
-            "hamres_oracle_robust": _median(hamres_all),
+            "rmse_q": median(rmse_all),
+            "hamres_oracle_robust": median(hamres_all),
             "n": int(np.isfinite(rmse_all).sum()),
         }
 
@@ -483,133 +454,7 @@ def _torch_threads() -> int | None:
     return torch.get_num_threads()
 
 
-def _median(values: np.ndarray) -> float | None:
+def median(values: np.ndarray) -> float | None:
+    """The median of the finite values, None if there are none."""
     finite = values[np.isfinite(values)]
     return float(np.median(finite)) if finite.size else None
-
-
-# ---------------------------------------------------------------------------- eval runs
-
-
-def run_points(
-    rows: list[dict[str, Any]], meta: dict[str, Any], *, policy: str, length: int, name: str
-) -> list[dict[str, Any]]:
-    """Points of a finished eval run (its metrics.csv rows and results.json): per method, the
-    medians of its rows at ``policy`` and ``length`` (every seed), and the seconds per
-    trajectory of the calls that made them (best, median, slowest over its calls, one per
-    seed) at the run's batch, its ``--n``. A causal method's call made the run's longest
-    length (``call_length``). The ``reference`` row is no method: it is left out."""
-    lengths = meta.get("lengths", [])
-    if length not in lengths:
-        raise InputError(
-            f"--from-run {name} scored lengths {lengths}; --length {length} is not one of them"
-        )
-    policies = meta.get("config", {}).get("policies", [])
-    if policy not in policies:
-        raise InputError(
-            f"--from-run {name} has policies {', '.join(policies)}; --policy {policy} is not "
-            "one of them"
-        )
-    config, causal = meta.get("config", {}), meta.get("causal", {})
-    points = []
-    for m in meta.get("methods", []):
-        if m.get("role") == "reference":
-            continue
-        mine = [
-            r
-            for r in rows
-            if r["method"] == m["label"] and r["policy"] == policy and r["length"] == length
-        ]
-        if not mine:
-            continue
-        calls = {r.get("call_id"): (r.get("call_seconds"), r.get("call_n")) for r in mine}
-        if any(s is None or not n for s, n in calls.values()):
-            raise InputError(f"--from-run {name}: metrics.csv records no call times")
-        per = sorted(s / n for s, n in calls.values())
-        settings = {}
-        if m.get("candidates") is not None:
-            settings["candidates"] = m["candidates"]
-        if m.get("generator") == config.get("generator") and config.get("steps") is not None:
-            settings["steps"] = config["steps"]
-        label = f"{m['label']} ({name})"
-        points.append(
-            {
-                "method": label,
-                "family": label,
-                "generator": m.get("generator"),
-                "guidance": m.get("guidance"),
-                "settings": settings,
-                "batch": int(max(n for _, n in calls.values())),
-                "seconds_per_trajectory": per[0],
-                "seconds_per_trajectory_median": float(np.median(per)),
-                "seconds_per_trajectory_max": per[-1],
-                "repeat_seconds": None,
-                "call_length": max(lengths) if causal.get(m.get("generator")) else length,
-                "flops": None,
-                "flop_per_s": None,
-                "fraction_of_matmul": None,
-                "rmse_q": _median(np.asarray([_number(r.get("rmse_q")) for r in mine])),
-                "hamres_oracle_robust": _median(
-                    np.asarray([_number(r.get("hamres_oracle_robust")) for r in mine])
-                ),
-                "n": int(sum(math.isfinite(_number(r.get("rmse_q"))) for r in mine)),
-                "source": f"run {name}",
-                "machine": meta.get("machine"),
-            }
-        )
-    return points
-
-
-def same_scales(a: Any, b: Any) -> bool:
-    """Whether two records of robust-HamRes scales (``{"q": [d], "p": [d]}``) agree."""
-    if not isinstance(a, dict) or not isinstance(b, dict):
-        return False
-    try:
-        return all(np.allclose(a[k], b[k], rtol=1e-9, atol=0) for k in ("q", "p"))
-    except (KeyError, TypeError, ValueError):
-        return False
-
-
-def _number(x: Any) -> float:
-    return math.nan if x is None else float(x)
-
-
-# ---------------------------------------------------------------------------- files
-
-
-def check_out(out: Path, arm_label: str, overwrite: bool) -> None:
-    """Refuse an ``--out`` that holds a frontier already, unless ``overwrite``."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a directory")
-    there = [n for n in (*OUTPUTS, figure_name(arm_label)) if (out / n).exists()]
-    if there and not overwrite:
-        raise InputError(
-            f"--out {out} already holds {', '.join(there)}: pass --overwrite to replace them, "
-            "or choose another --out"
-        )
-
-
-def settings_text(settings: dict[str, Any]) -> str:
-    """``{"steps": 5, "candidates": 4}`` -> ``steps=5 M=4``."""
-    names = {"candidates": "M"}
-    return " ".join(f"{names.get(k, k)}={v}" for k, v in settings.items())
-
-
-def write(out: Path, results: dict[str, Any]) -> list[str]:
-    """frontier.json, frontier.csv and the figure into ``out``; the names written."""
-    from hamcheck.files import atomic_path, atomic_write_json
-    from hamcheck.report.figures import arm_label
-    from hamcheck.report.frontier import frontier_figure
-
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "frontier.json", results)
-    with atomic_path(out / "frontier.csv", suffix=".csv") as tmp:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
-            writer.writeheader()
-            for point in results["points"]:
-                row = {**point, "settings": settings_text(point["settings"])}
-                writer.writerow({k: "" if row.get(k) is None else row[k] for k in CSV_COLUMNS})
-    name = figure_name(arm_label(results["arm"]))
-    frontier_figure(results, out / name)
-    return [*OUTPUTS, name]

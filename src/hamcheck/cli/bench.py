@@ -322,7 +322,7 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     batches = parse_int_list(batches, "--batches", "1,64")
     seeds = parse_int_list(seeds, "--seeds", "0,1,2")
     from hamcheck.arms import load as load_arm
-    from hamcheck.bench import frontier
+    from hamcheck.bench import frontier, frontier_files, frontier_runs
     from hamcheck.bench.matched import matched_error
     from hamcheck.data.policies import check_policy
     from hamcheck.devices import check_device
@@ -334,7 +334,7 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     check_policy(policy)
     out = Path(out)
     loaded = load_arm(arm)
-    frontier.check_out(out, arm_label(loaded.name), overwrite)  # before anything is measured
+    frontier_files.check_out(out, arm_label(loaded.name), overwrite)  # before anything is measured
     grid = frontier.grid(families, steps, candidates, integrators, generators)
     paths = _frontier_checkpoints(checkpoints, generators, loaded.name)
     sets = _frontier_sets(seeds, policy, length, paths)
@@ -352,10 +352,10 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
         f"{path}: its robust-HamRes scales are not this frontier's, so its HamRes(oracle) "
         "points are not comparable with the others (its RMSE_q points are)"
         for path, (_, scales) in zip(runs, extra, strict=True)
-        if not frontier.same_scales(scales, results["robust_scales"])
+        if not frontier_runs.same_scales(scales, results["robust_scales"])
     ]
     results["matched"] = matched_error(results["points"], factor)
-    written = frontier.write(out, results)
+    written = frontier_files.write(out, results)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return
@@ -416,7 +416,7 @@ def _frontier_sets(seeds, policy: str, length: int, paths: dict) -> list:
 
 def _run_points(path, policy: str, length: int) -> tuple[list, dict | None]:
     """A run's points and the robust-HamRes scales its HamRes columns were computed with."""
-    from hamcheck.bench.frontier import run_points
+    from hamcheck.bench.frontier_runs import run_points
     from hamcheck.evaluate import load_run
 
     rows, meta = load_run(path)

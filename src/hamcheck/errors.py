@@ -34,8 +34,10 @@ class GeneratorOutputError(InputError, ConformanceError):
 
 
 #: Optional dependencies (top-level module) -> the pyproject.toml extra that installs them.
-EXTRAS = {"torch": "torch", "jax": "jax", "jaxlib": "jax", "distributed": "cluster",
-          "dask": "cluster", "dask_jobqueue": "cluster"}  # fmt: skip
+#: ``pip install hamcheck`` alone brings what the numpy metrics and the data files need.
+EXTRAS = {"mujoco": "sim", "pinocchio": "sim", "matplotlib": "figures", "torch": "torch",
+          "jax": "jax", "jaxlib": "jax", "distributed": "cluster", "dask": "cluster",
+          "dask_jobqueue": "cluster"}  # fmt: skip
 
 
 def missing_extra(exc: BaseException) -> str | None:

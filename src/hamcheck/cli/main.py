@@ -124,11 +124,24 @@ def _run(args: list[str], debug: bool) -> None:
         hint = missing_extra(exc)
         if hint is None or debug:
             raise
-        text = str(exc) if "pip install 'hamcheck[" in str(exc) else f"this needs {hint}"
+        text = (
+            str(exc) if "pip install 'hamcheck[" in str(exc) else f"{_command(args)} needs {hint}"
+        )
         click.echo(f"hamcheck: error: {text}", err=True)
         sys.exit(2)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
+
+
+def _command(args: list[str]) -> str:
+    """The command ``args`` run, as its user typed it (``train hnn``, ``score``)."""
+    words = [a for a in args if not a.startswith("-")]
+    if not words or words[0] not in COMMANDS:
+        return "this"
+    group = cli.get_command(click.Context(cli), words[0])  # imported already: it ran
+    if isinstance(group, click.Group) and len(words) > 1 and words[1] in group.commands:
+        return f"{words[0]} {words[1]}"
+    return words[0]
 
 
 def _interrupted(exc: BaseException | None) -> None:

@@ -78,10 +78,14 @@ def hnn(data, out, overwrite, arm, oracle, progress, flops, **settings) -> None:
 
     click.echo(f"{line}; {describe(report['throughput'], 'states')}")
     from hamcheck.nn.checkpoint import load_checkpoint
+    from hamcheck.report import figures_missing
     from hamcheck.report.training_curve import curve_path, draw_epoch_curve
 
     history = load_checkpoint(out, kind="hnn").config["training"].get("history", [])
-    if draw_epoch_curve(history, curve_path(out), f"hnn training, {data}"):
+    missing = figures_missing()
+    if missing is not None:  # the model is trained and saved: only its picture is left out
+        click.echo(f"hamcheck: note: no training curve: it needs {missing}", err=True)
+    elif draw_epoch_curve(history, curve_path(out), f"hnn training, {data}"):
         click.echo(f"wrote {curve_path(out)}: the training curve")
     r2 = report["vector_field_r2"]["mean"]
     if r2 is not None and not r2 >= LOW_R2:

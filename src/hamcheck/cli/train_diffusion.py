@@ -87,13 +87,19 @@ def _run(
         matmul_reference=flops,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
+        from hamcheck.report import figures_missing
         from hamcheck.report.training_curve import curve_path, draw_diffusion_curve
         from hamcheck.train.loss_log import loss_path
 
-        png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
+        missing = figures_missing()
+        png = None
+        if missing is None:
+            png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
         extra = f", {loss_path(out).name}" + (f", {png.name}" if png else "")
         click.echo(f"wrote {out}, {record_path(out).name}{extra}: {summary(result)}")
-        if png is None:
+        if missing is not None:  # the model is trained and saved: only its picture is left out
+            click.echo(f"hamcheck: note: no training curve: it needs {missing}", err=True)
+        elif png is None:
             click.echo(f"no training curve: {loss_path(out).name} holds no steps (a checkpoint "
                        "resumed without its loss CSV keeps only the steps trained from then on)",
                        err=True)  # fmt: skip

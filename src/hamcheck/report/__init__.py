@@ -12,7 +12,22 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from hamcheck.errors import missing_extra
 from hamcheck.files import atomic_path
+
+
+def figures_missing() -> str | None:
+    """None where matplotlib imports; else what is missing and how to add it (``matplotlib,
+    which is not installed: pip install 'hamcheck[figures]'``), for the one line of a
+    command whose figures are a by-product: it leaves them out and does the rest."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        hint = missing_extra(exc)
+        if hint is None:  # matplotlib is there but broken: its own error says why
+            raise
+        return hint
+    return None
 
 
 def save_figure(fig: Any, path: str | Path) -> Path:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.report import save_figure
+from hamcheck.report import figures_missing, save_figure
 
 #: Table columns the figures leave out: the paper's figures show RMSE and HamRes only.
 NOT_PLOTTED = ("nmse_q",)
@@ -86,19 +86,20 @@ def _method_labels(results: dict[str, Any], rows: list[dict[str, Any]]) -> list[
 
 
 def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, Any]) -> list[str]:
-    """Every figure the run has data for; returns the file names written."""
+    """Every figure the run has data for; returns the file names written (none where
+    matplotlib is not installed: one note line names the extra)."""
     out = Path(out)
     written: list[str] = []
     if not rows:
         return written
-    try:
-        import matplotlib
-    except ImportError:
+    missing = figures_missing()
+    if missing is not None:
         import sys
 
-        print("hamcheck: matplotlib is not installed: no figures (pip install matplotlib)",
-              file=sys.stderr)  # fmt: skip
+        print(f"hamcheck: note: no figures: they need {missing}", file=sys.stderr)
         return written
+    import matplotlib
+
     with matplotlib.rc_context(STYLE):  # the style of these figures only
         methods = _method_labels(results, rows)
         box_methods = [m for m in methods if not _is_sweep(m, results)] or methods

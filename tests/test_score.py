@@ -241,7 +241,12 @@ def _bad_inputs(d, gt):
         [gt_h5, "--arm", "2dof", "--reference", str(d / "ref_tau.npz")],
         "torques differ",
     )
-    cases["no arm"] = ([gt_h5], "Missing option '--arm'")
+    np.savez(d / "plain.npz", q=gt.q, p=gt.p, tau=gt.tau, dt=gt.dt)
+    cases["npz without --arm"] = ([str(d / "plain.npz")], "records no arm: pass --arm")
+    cases["another arm of the same dof"] = (
+        [gt_h5, "--arm", "2dof-vertical"],
+        "was made on arm '2dof' (sha256",
+    )
     (d / "hnn.pt").write_bytes(b"not loadable here")
     cases["corrupted hnn checkpoint"] = (
         [gt_h5, "--arm", "2dof", "--hamiltonian", str(d / "hnn.pt")],
@@ -274,8 +279,15 @@ def test_cli_bad_inputs(cli, files, truth, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
-def test_cli_help_marks_arm_required(cli):
+def test_cli_takes_the_arm_the_dataset_records(cli, files):
+    """Without --arm an HDF5 dataset is scored on the arm it records: the same numbers as
+    with that arm given."""
+    args = ("score", str(files / "gt.h5"), "--json", "--quiet")
+    bare, given = cli(*args), cli(*args, "--arm", "2dof")
+    assert bare.returncode == 0 and given.returncode == 0, bare.stderr + given.stderr
+    bare_doc, given_doc = json.loads(bare.stdout), json.loads(given.stdout)
+    assert bare_doc["settings"]["arm"] == "2dof"
+    assert bare_doc["summary"] == given_doc["summary"]
     res = cli("score", "--help")
-    assert res.returncode == 0, res.stderr
-    arm_help = res.stdout.split("--arm TEXT")[1].split("--reference")[0]
-    assert "[required]" in arm_help
+    arm_help = " ".join(res.stdout.split("--arm TEXT")[1].split("--reference")[0].split())
+    assert "[required]" not in arm_help and "default: that recorded arm" in arm_help

@@ -58,9 +58,10 @@ def _table(result) -> list[str]:
 @click.argument("traj", metavar="TRAJ")
 @click.option(
     "--arm",
-    required=True,
+    default=None,
     help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical) or an MJCF path, "
-    "checked by hash against the arm an HDF5 dataset records.",
+    "checked by hash against the arm an HDF5 dataset records [default: that recorded arm; an "
+    ".npz records none, so it needs --arm].",
 )
 @click.option(
     "--reference",

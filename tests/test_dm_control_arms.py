@@ -90,6 +90,28 @@ def test_simulate_score_train_eval_end_to_end(relative, tmp_path, capsys):
     rows = (run / "metrics.csv").read_text().splitlines()
     methods = {line.split(",")[0] for line in rows[1:]}
     assert {"hnn-rollout+none", "hold", "constant-velocity"} <= methods, methods
+    # No --arm anywhere: score takes the dataset's recorded arm, eval the arm of the dataset
+    # the HNN was trained on; the numbers are those of the runs given the MJCF path.
+    code, out, err = run_main(capsys, "score", data, "--json", "--quiet")
+    assert code == 0, err
+    assert json.loads(out)["summary"] == summary
+    again = tmp_path / "again"
+    code, out, err = run_main(
+        capsys, "eval", "--generator", "hnn-rollout", "--guidance", "none", "--checkpoint", hnn,
+        "--hnn", hnn, "--policies", "gp", "--lengths", "40", "--n", "2",
+        "--baselines", "hold,constant-velocity", "--out", again, "--quiet",
+    )  # fmt: skip
+    assert code == 0, err
+    assert json.loads((again / "results.json").read_text())["config"]["arm"] == str(data)
+    assert _column(again, "hamres_oracle_robust") == _column(run, "hamres_oracle_robust")
+    assert _column(again, "rmse_q") == _column(run, "rmse_q")
+
+
+def _column(run, name):
+    import csv
+
+    with open(run / "metrics.csv", newline="") as f:
+        return [row[name] for row in csv.DictReader(f)]
 
 
 def test_oracle_mass_matrix_includes_the_jacos_armature():

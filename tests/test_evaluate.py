@@ -283,7 +283,7 @@ def test_with_an_hnn(tmp_path):
 def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
     other = _hnn_checkpoint(tmp_path / "hnn3.pt", arm_name="3dof")
     with pytest.raises(InputError, match="trained on arm '3dof', not '2dof'"):
-        evaluate.Plan(_config(hnn=str(other)))
+        evaluate.Plan(_config(hnn=str(other), arm="2dof"))  # without --arm: the HNN's arm
     clash = _hnn_checkpoint(tmp_path / "clash.pt", data_seed=1000)
     with pytest.raises(InputError, match="sinusoidal test seed 1000 is the seed of"):
         evaluate.Plan(_config(hnn=str(clash)))

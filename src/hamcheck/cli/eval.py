@@ -85,7 +85,12 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
     show_default=True,
     help="Guidance: none, gradient, snis, or a plugin.",
 )
-@click.option("--arm", default="2dof", show_default=True, help="Shipped arm name or MJCF path.")
+@click.option(
+    "--arm",
+    default=None,
+    help="Shipped arm name, MJCF path, or a dataset (.h5) whose recorded arm to use [default: "
+    "the arm --checkpoint (else --hnn) was trained on, else 2dof].",
+)
 @click.option(
     "--checkpoint",
     type=click.Path(dir_okay=False),

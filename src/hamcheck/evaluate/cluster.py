@@ -121,12 +121,14 @@ def run_sharded(
     from hamcheck import evaluate
     from hamcheck.evaluate import merge as eval_merge
     from hamcheck.evaluate import runs as eval_runs
+    from hamcheck.evaluate.arm import with_default_arm
 
     if shards < 1:
         raise InputError(f"--shards must be at least 1, got {shards}")
     if config.shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
     check_scheduler(scheduler if client is None else None)
+    config = with_default_arm(config)  # the shards, and a resumed run's check, name one arm
     plan = evaluate.Plan(config)  # every input checked before a worker starts
     for note in plan.notes if on_note is not None else ():
         on_note(note)

@@ -30,7 +30,7 @@ class EvalConfig:
 
     generator: str
     guidance: str = "none"
-    arm: str = "2dof"
+    arm: str | None = None  # None: the arm the checkpoint records, else 2dof (evaluate.arm)
     checkpoint: str | None = None
     hnn: str | None = None
     policies: tuple[str, ...] = POLICY_ORDER

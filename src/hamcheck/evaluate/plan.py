@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any
 
+from hamcheck.evaluate.arm import load_arm, with_default_arm
 from hamcheck.evaluate.config import EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
@@ -33,9 +34,8 @@ class Plan:
 
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
-        from hamcheck.arms import load as load_arm
 
-        self.config = c = config
+        self.config = c = with_default_arm(config)
         self._scales: RobustScales | None = None
         checked = check_config(c)
         self.lengths, self.seeds = checked.lengths, checked.seeds

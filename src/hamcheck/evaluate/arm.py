@@ -1,0 +1,103 @@
+"""The arm of a run: ``--arm`` when given, else the arm the run's own checkpoint was trained on,
+else :data:`DEFAULT_ARM`.
+
+A checkpoint records its arm's name and hashes, not the model itself. A shipped arm comes
+back by its name; a user arm through the dataset an HNN checkpoint was trained on (it records
+that file's path and sha256), whose recorded arm (:mod:`hamcheck.arms.record`) is the run's
+arm. ``--arm`` may name such a dataset directly. A given ``--arm`` is checked against every
+checkpoint by hash when the checkpoint is loaded (:func:`hamcheck.nn.checkpoint.check_arm`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from hamcheck.errors import InputError
+
+#: The arm of a run that names none and whose checkpoint records none (or that has none).
+DEFAULT_ARM = "2dof"
+
+
+def with_default_arm(config: Any) -> Any:
+    """``config`` with its ``arm`` filled in (:func:`default_arm`) where it names none."""
+    return config if config.arm is not None else replace(config, arm=default_arm(config))
+
+
+def default_arm(config: Any) -> str:
+    """The arm the run's checkpoint records (``--checkpoint``, else ``--hnn``): a shipped arm's
+    name, or the path of the dataset an HNN checkpoint of a user arm was trained on; else
+    :data:`DEFAULT_ARM`. A checkpoint of a user arm that names no dataset still there, unchanged,
+    is one line asking for ``--arm``."""
+    for path in (config.checkpoint, None if config.hnn == "none" else config.hnn):
+        if path is None or not Path(path).is_file():
+            continue  # a missing file is refused where checkpoints are located
+        recorded = _recorded(Path(path))
+        if recorded is not None:
+            return _arm_of(Path(path), *recorded)
+    return DEFAULT_ARM
+
+
+def _recorded(path: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(arm, data) records of a hamcheck checkpoint; None for a file that is none (a plugin's
+    own format) or where torch, which reads one, is missing: the generator's loader says so."""
+    try:
+        from hamcheck.nn.checkpoint import load_checkpoint
+
+        config = load_checkpoint(path).config
+    except (InputError, ImportError):
+        return None
+    arm, data = config.get("arm"), config.get("data")
+    return (arm if isinstance(arm, dict) else {}), (data if isinstance(data, dict) else {})
+
+
+def _arm_of(path: Path, arm: dict[str, Any], data: dict[str, Any]) -> str:
+    from hamcheck.arms import BUILTIN
+
+    name = arm.get("name")
+    if name in BUILTIN:  # a shipped arm: by its name (a changed model is refused on loading)
+        return str(name)
+    dataset = _training_data(path, data)
+    if dataset is not None:
+        return str(dataset)
+    said = f"arm {name!r}, which is not shipped" if name else "an arm it does not name"
+    raise InputError(
+        f"{path} was trained on {said}, and no dataset it was trained on is at hand to rebuild "
+        "that arm from: pass --arm with the arm's MJCF file or a dataset simulated on it "
+        "(checked against the checkpoint by hash)"
+    )
+
+
+def _training_data(checkpoint: Path, data: dict[str, Any]) -> Path | None:
+    """The dataset the checkpoint records by path and file sha256, looked for as written
+    (relative to the working folder) and beside the checkpoint; None if neither is it."""
+    from hamcheck.files import file_sha256
+
+    where, sha = data.get("path"), data.get("file_sha256")
+    if not isinstance(where, str) or not where or not isinstance(sha, str):
+        return None
+    for candidate in dict.fromkeys((Path(where), checkpoint.parent / where)):
+        if candidate.is_file() and file_sha256(candidate) == sha:
+            return candidate
+    return None
+
+
+def load_arm(spec: Any) -> Any:
+    """The :class:`~hamcheck.arms.Arm` of ``--arm``: a shipped name, an MJCF path, or an HDF5
+    dataset, whose recorded arm it is."""
+    from hamcheck.arms import load
+
+    path = Path(str(spec))
+    if path.is_file() and _is_hdf5(path):
+        from hamcheck.arms.record import resolve
+        from hamcheck.data import load as load_data
+
+        return resolve(load_data(path, length=1).meta, None, str(path))
+    return load(spec)
+
+
+def _is_hdf5(path: Path) -> bool:
+    import h5py
+
+    return bool(h5py.is_hdf5(path))

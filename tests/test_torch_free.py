@@ -1,6 +1,7 @@
 """``hamcheck eval`` with numpy generators and no guidance needs no torch: in a subprocess
-where ``import torch`` fails, the shipped HNN's columns are left out with one note line;
-``--hnn none`` leaves them out on purpose, torch or not."""
+where ``import torch`` fails, the shipped HNN's columns are left out of metrics.csv and
+results.json with one note line, and ``hamcheck report`` rebuilds such a run; ``--hnn none``
+leaves them out on purpose, torch or not."""
 
 from __future__ import annotations
 
@@ -8,6 +9,9 @@ import csv
 import json
 
 from conftest import SRC, run_hamcheck
+
+# The columns the HNN judges, as docs/metrics.md lists them: NaN without an HNN.
+HNN_COLUMNS = ("hamres", "hamres_robust", "hamres_authors")
 
 ASSETS = SRC / "hamcheck" / "assets"
 BLOCKER = """
@@ -64,9 +68,51 @@ def test_hold_without_torch_leaves_the_hnn_columns_out(tmp_path):
     assert [m["label"] for m in results["methods"]] == ["hold+none", "constant-velocity"]
     rows = _rows(out)
     assert len(rows) == 4
-    for row in rows:  # the file keeps its format: the judged columns are there, empty (NaN)
-        assert row["hamres_robust"] == "nan" and row["hamres"] == "nan"
-        assert float(row["hamres_oracle_robust"]) > 0
+    for row in rows:  # the columns the HNN judges are left out, the oracle's are there
+        assert not set(HNN_COLUMNS) & row.keys(), sorted(row)
+        assert float(row["hamres_oracle_robust"]) > 0 and float(row["rmse_q"]) >= 0
+    summarized = {r["metric"] for r in results["summary"]["by_length"]}
+    assert "hamres_oracle_robust" in summarized and not set(HNN_COLUMNS) & summarized
+
+
+def test_report_rebuilds_a_run_without_the_hnn_columns(tmp_path):
+    proc, out = _eval(tmp_path, "--generator", "hold", "--guidance", "none", no_torch=True)
+    assert proc.returncode == 0, proc.stderr
+    before = json.loads((out / "results.json").read_text())["summary"]
+    report = run_hamcheck("report", str(out), "--no-figures")
+    assert report.returncode == 0, report.stderr
+    assert "HamRes(oracle)" in report.stdout and "HamRes(HNN)" not in report.stdout
+    after = json.loads((out / "results.json").read_text())["summary"]
+    assert after["by_length"] == before["by_length"]  # the same rows, nothing made up
+    assert not {r["metric"] for r in after["by_length"]} & set(HNN_COLUMNS)
+    header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
+    (out / "metrics.csv").write_text(",".join([*header, "hamres"]) + "\n")  # one of three
+    broken = run_hamcheck("report", str(out), "--no-figures")
+    assert broken.returncode == 2, broken.stderr
+    assert "missing ['hamres_robust']" in broken.stderr  # hamres_authors: format 1 lacks it
+
+
+def test_the_hnn_columns_are_the_ones_the_judged_hamiltonian_fills():
+    """Computed by the catalog with and without a judged Hamiltonian: exactly these columns
+    are NaN without one, and finite with one."""
+    import numpy as np
+
+    from hamcheck import Trajectories
+    from hamcheck.evaluate import results
+    from hamcheck.metrics import QuadraticHamiltonian
+    from hamcheck.metrics.catalog import MetricInputs, compute
+
+    rng = np.random.default_rng(0)
+    q, p = rng.normal(size=(2, 3, 30, 2))
+    traj = Trajectories(q, p, np.zeros_like(q), 0.01)
+    ref = Trajectories(q + 0.1, p - 0.1, np.zeros_like(q), 0.01)
+    h = QuadraticHamiltonian(np.eye(2), np.diag([2.0, 3.0]))
+    ones = np.ones(2)
+    judged = compute(MetricInputs(traj, ref, h, h, ones, ones), "eval")
+    bare = compute(MetricInputs(traj, ref, h, None, ones, ones), "eval")
+    assert all(np.isfinite(v).all() for v in judged.values())
+    nan_without = {k for k, v in bare.items() if np.isnan(v).all()}
+    assert nan_without == set(HNN_COLUMNS) == set(results.HNN_COLUMNS)
 
 
 def test_hnn_none_leaves_the_judge_out_on_purpose(tmp_path):
@@ -77,6 +123,7 @@ def test_hnn_none_leaves_the_judge_out_on_purpose(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["hamiltonians"]["hamres"] is None
     assert "hnn-rollout" not in [m["label"] for m in results["methods"]]
+    assert not set(HNN_COLUMNS) & _rows(out)[0].keys()
 
 
 def test_hnn_none_refuses_the_hnn_rollout_generator(tmp_path):

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.results import COLUMNS, columns_of
 from hamcheck.evaluate.runs import COMPARED
 from hamcheck.evaluate.runs import FREE_CONFIG_KEYS as RESUME_FREE_KEYS
 
@@ -149,7 +150,7 @@ def merge(
         for path, r, _ in sorted(shards, key=lambda s: shard_label(s[1]))
     ]  # fmt: skip
     evaluate.write_json(target / "config.json", resolved)
-    writer = evaluate.MetricsWriter(target / "metrics.csv")
+    writer = evaluate.MetricsWriter(target / "metrics.csv", columns=columns_of(COLUMNS, rows))
     try:
         writer.write_group(rows)
     finally:

@@ -23,7 +23,7 @@ from hamcheck.evaluate.loading import (
 )
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
-from hamcheck.evaluate.results import metric_columns, run_columns
+from hamcheck.evaluate.results import metric_columns, run_columns, without_hnn
 from hamcheck.evaluate.units import Call
 from hamcheck.evaluate.units import expand as expand_calls
 
@@ -66,6 +66,8 @@ class Plan:
         # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
+        if note is not None or c.hnn == "none":  # the HNN left out: its columns too
+            self.columns = without_hnn(self.columns)
         if c.scale_q is not None:  # given scales: checked against the arm before any file
             self.robust_scales()
 

@@ -32,6 +32,10 @@ AUTHORS_COLUMNS = ("nmse_q_authors", "nmse_p_authors", "hamres_authors")
 #: plugins installed (metric_columns).
 METRIC_COLUMNS = catalog.column_names("eval", plugins=False)
 
+#: The columns the HNN judges (NaN without one). A run that leaves its HNN out (torch is not
+#: installed, or ``--hnn none``) writes none of them: :func:`without_hnn`.
+HNN_COLUMNS = ("hamres", "hamres_robust", "hamres_authors")
+
 #: Columns a format-1 run folder lacks (:mod:`hamcheck.evaluate.upgrade`): read back as NaN
 #: (the seed as None: the run's one --seed).
 OPTIONAL_COLUMNS = (*AUTHORS_COLUMNS, "seed")
@@ -56,6 +60,17 @@ def metric_columns() -> tuple[str, ...]:
 def run_columns(metrics: tuple[str, ...] | None = None) -> tuple[str, ...]:
     """Every column of a metrics.csv with these metric columns (default: the built-ins)."""
     return ID_COLUMNS + (METRIC_COLUMNS if metrics is None else tuple(metrics)) + TIME_COLUMNS
+
+
+def without_hnn(columns: tuple[str, ...]) -> tuple[str, ...]:
+    """``columns`` but the HNN's (:data:`HNN_COLUMNS`)."""
+    return tuple(c for c in columns if c not in HNN_COLUMNS)
+
+
+def columns_of(columns: tuple[str, ...], rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """``columns``, without the HNN's where no row has them (a run that left its HNN out)."""
+    present = set().union(*(row.keys() for row in rows)) if rows else set()
+    return columns if present & set(HNN_COLUMNS) else without_hnn(columns)
 
 
 def prepare_out(out: str | os.PathLike) -> Path:
@@ -186,7 +201,13 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
         reader = csv.DictReader(f)
         fields = upgrade_fields(reader.fieldnames or ())
         missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
-        missing |= set(catalog.missing_columns(fields, "eval", optional=OPTIONAL_COLUMNS))
+        # a run that left its HNN out has none of the HNN's columns; one that has any, all
+        optional = (
+            OPTIONAL_COLUMNS
+            if set(HNN_COLUMNS) & set(fields)
+            else (*OPTIONAL_COLUMNS, *HNN_COLUMNS)
+        )
+        missing |= set(catalog.missing_columns(fields, "eval", optional=optional))
         if missing:
             raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
         for line, raw in enumerate(reader, start=2):

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.results import METRIC_COLUMNS, metric_columns
+from hamcheck.evaluate.results import METRIC_COLUMNS, columns_of, metric_columns
 from hamcheck.files import jsonable
 
 
@@ -77,10 +77,11 @@ def summarize(
 
 
 def summarized_columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
-    """The built-in metric columns, and the metric plugins' columns the rows have."""
+    """The built-in metric columns (the HNN's only where the rows have them: a run that left
+    its HNN out has none), and the metric plugins' columns the rows have."""
     present = set().union(*(row.keys() for row in rows)) if rows else set()
     extra = [c for c in metric_columns() if c not in METRIC_COLUMNS and c in present]
-    return (*METRIC_COLUMNS, *extra)
+    return (*columns_of(METRIC_COLUMNS, rows), *extra)
 
 
 _KEYS = 1_000_003  # more than any sample index or length: packs (seed, length, sample) in one

@@ -142,6 +142,7 @@ def test_the_dask_launcher_without_torch_says_it_once(tmp_path):
     assert len(notes) == 1 and "torch is not installed" in notes[0], proc.stderr
     assert "HamRes(HNN)" not in proc.stdout and "HamRes(oracle)" in proc.stdout
     assert json.loads((out / "results.json").read_text())["hamiltonians"]["hamres"] is None
+    assert not set(HNN_COLUMNS) & _rows(out)[0].keys()  # the merged file as the shards'
 
 
 def test_the_table_keeps_a_column_any_method_has_a_value_for():

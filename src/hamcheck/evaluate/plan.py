@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any
 
+from hamcheck.evaluate.arm import load_arm, with_default_arm
 from hamcheck.evaluate.config import REFERENCE, EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
@@ -22,7 +23,7 @@ from hamcheck.evaluate.loading import (
 )
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
-from hamcheck.evaluate.results import metric_columns, run_columns
+from hamcheck.evaluate.results import metric_columns, run_columns, without_hnn
 from hamcheck.evaluate.units import Call
 from hamcheck.evaluate.units import expand as expand_calls
 
@@ -33,9 +34,8 @@ class Plan:
 
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
-        from hamcheck.arms import load as load_arm
 
-        self.config = c = config
+        self.config = c = with_default_arm(config)
         self._scales: RobustScales | None = None
         checked = check_config(c)
         self.lengths, self.seeds = checked.lengths, checked.seeds
@@ -69,6 +69,8 @@ class Plan:
         # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
+        if note is not None or c.hnn == "none":  # the HNN left out: its columns too
+            self.columns = without_hnn(self.columns)
         if c.scale_q is not None:  # given scales: checked against the arm before any file
             self.robust_scales()
 

@@ -140,7 +140,7 @@ def test_gradient_guidance_with_a_lag_lowers_the_lagged_energy(generators, data,
     plain = gen.sample(request, NoGuidance())
     guidance = GradientGuidance(quadratic_h, eta=0.05, inner_steps=5, lag=5)
     guided = gen.sample(request, guidance)
-    assert guidance.settings()["lag"] == 5
+    assert guidance.lag == 5
     assert np.array_equal(guided.q[:, 0], request.q0)
     assert energy_of(guided, lag=5).mean() < 0.5 * energy_of(plain, lag=5).mean()
 
@@ -151,7 +151,7 @@ def test_snis_with_a_lag_lowers_the_lagged_energy(generators, data):
     plain = gen.sample(request, SNISGuidance(NumpyQuadratic(), m=1, lag=4))
     guidance = SNISGuidance(NumpyQuadratic(), m=8, lam=50.0, lag=4)
     guided = gen.sample(request, guidance)
-    assert guidance.settings()["lag"] == 4
+    assert guidance.lag == 4
     assert energy_of(guided, lag=4).mean() < energy_of(plain, lag=4).mean()
 
 
@@ -168,7 +168,7 @@ def test_snis_with_the_momentum_form_lowers_that_energy(generators, data, source
     plain = gen.sample(request, SNISGuidance(energy, m=1, lag=4, form="momentum"))
     guidance = SNISGuidance(energy, m=8, lam=5.0, lag=4, form="momentum")
     guided = gen.sample(request, guidance)
-    assert guidance.settings()["form"] == "momentum"
+    assert guidance.form == "momentum"
     assert energy_of(guided, 4, "momentum").mean() < energy_of(plain, 4, "momentum").mean()
 
 

@@ -217,7 +217,7 @@ def test_a_bad_form_or_a_source_without_a_mass_matrix_is_refused():
 
 def test_the_cli_offers_every_energy_form():
     from hamcheck.cli.eval import eval_command
-    from hamcheck.guidance.energy import RESIDUAL_FORMS
+    from hamcheck.guidance.forms import RESIDUAL_FORMS
 
     (option,) = [p for p in eval_command.params if p.name == "energy_form"]
     assert tuple(option.type.choices) == RESIDUAL_FORMS

@@ -45,7 +45,6 @@ def test_builtin_strategies_are_guidance(make):
     strategy = make()
     assert isinstance(strategy, Guidance)
     assert declares_options(type(strategy)) and declares_options(strategy)
-    assert strategy.settings()["name"] == strategy.name
 
 
 def _table(cls):
@@ -124,19 +123,25 @@ def test_resolve_guidance():
         resolve_guidance(object())
 
 
-def test_the_protocol_and_none_do_not_import_torch():
+def test_the_protocol_and_the_strategies_import_no_torch():
+    """None takes no torch at all; the energy-based strategies' classes and declarations
+    (which hamcheck eval --help reads) import without it, nor numpy."""
     code = (
         "import sys\n"
         "from hamcheck.sampling import Guidance, GuidanceOption, declared_options\n"
         "from hamcheck.sampling.guidance import resolve_guidance\n"
         "from hamcheck.guidance.none import NoGuidance\n"
+        "from hamcheck.guidance.gradient import GradientGuidance\n"
+        "from hamcheck.guidance.snis import SNISGuidance\n"
         "assert isinstance(resolve_guidance(None), NoGuidance)\n"
         "assert isinstance(NoGuidance(), Guidance)\n"
-        "print('TORCH', 'torch' in sys.modules)\n"
+        "assert declared_options(SNISGuidance)['m'].flag == '--candidates'\n"
+        "assert SNISGuidance('pinocchio', m=2).m == 2 and GradientGuidance(eta=0.5).eta == 0.5\n"
+        "print('HEAVY', sorted({'torch', 'numpy'} & set(sys.modules)))\n"
     )
     proc = run_python(code)
     assert proc.returncode == 0, proc.stderr
-    assert "TORCH False" in proc.stdout
+    assert "HEAVY []" in proc.stdout
 
 
 # -- the loop: one StepContext per call, nothing on the sampler ---------------------------
@@ -178,9 +183,6 @@ class _Watcher:
 
     def __init__(self):
         self.seen = []
-
-    def settings(self):
-        return {"name": self.name}
 
     def step(self, step, context):
         assert isinstance(step, DDIMStep) and isinstance(context, StepContext)

@@ -5,6 +5,9 @@ A strategy implements the :class:`hamcheck.sampling.guidance.Guidance` protocol,
 :class:`~hamcheck.sampling.problem.GuidanceProblem` per run, which reaches guidance as
 ``context.problem``: the request's physical torques and Δt and the map from the network's
 normalised states to physical (q, p), so energies are always physical (eq. 11-12).
+
+The strategy modules import torch (and the energy sources) only where they compute, so their
+classes and declarations import without it: ``hamcheck eval --help`` reads the declarations.
 """
 
 from __future__ import annotations
@@ -12,13 +15,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
-from hamcheck.guidance.energy import RESIDUAL_FORMS, check_form
-from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy, resolve_energy
+from hamcheck.guidance.forms import RESIDUAL_FORMS, check_form
 from hamcheck.sampling.guidance import UNSET, GuidanceOption
 
 if TYPE_CHECKING:
     import torch
 
+    from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy
     from hamcheck.sampling.problem import GuidanceProblem
 
 #: ``energy``: filled in by the pipeline (``--energy pinocchio``, else the ``--hnn`` path).
@@ -86,6 +89,8 @@ class EnergyGuidance:
         self._source_arm: Any = None
 
     def source(self, problem: GuidanceProblem) -> TorchEnergy | NumpyEnergy:
+        from hamcheck.guidance.sources import resolve_energy
+
         if self._source is None or self._source_arm is not problem.arm:
             self._source = resolve_energy(self.energy_spec, problem.arm)
             self._source_arm = problem.arm

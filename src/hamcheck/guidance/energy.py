@@ -35,19 +35,8 @@ from typing import Any
 
 import torch
 
+from hamcheck.guidance.forms import check_form
 from hamcheck.nn.hnn import as_torch_energy, hamiltonian_grad
-
-#: The units the position half of E is compared in (module docstring).
-RESIDUAL_FORMS = ("state", "momentum")
-
-
-def check_form(form: str) -> str:
-    """``form`` if it is one of RESIDUAL_FORMS, else a ValueError."""
-    if form not in RESIDUAL_FORMS:
-        raise ValueError(
-            f"the energy form must be one of {', '.join(RESIDUAL_FORMS)}, got {form!r}"
-        )
-    return form
 
 
 def effective_lag(lag: int, length: int) -> int:

@@ -15,14 +15,15 @@ trajectory), repeat it ``inner_steps`` times, and only on a ``window`` of the DD
 
 from __future__ import annotations
 
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
 from hamcheck.guidance.base import ENERGY_OPTION, FORM_OPTION, EnergyGuidance, lag_option
 from hamcheck.sampling.guidance import GuidanceOption
 from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
+
+if TYPE_CHECKING:
+    import torch
 
 NORMALIZE = ("none", "l2")
 
@@ -62,8 +63,7 @@ class GradientGuidance(EnergyGuidance):
             float,
             default=0.01,
             eval_default=0.01,
-            help="step size on the clean estimate, in absolutely normalised-state units "
-            "(eq. 14; the paper's 0.01)",
+            help="step size on the clean estimate, in absolutely normalised-state units (eq. 14)",
         ),
         GuidanceOption(
             "normalize",
@@ -74,9 +74,7 @@ class GradientGuidance(EnergyGuidance):
             "'none')",
             choices=(False, True, "none", "l2"),
         ),
-        GuidanceOption(
-            "inner_steps", None, int, default=1, help="gradient steps per DDIM step (the paper's 1)"
-        ),
+        GuidanceOption("inner_steps", None, int, default=1, help="gradient steps per DDIM step"),
         GuidanceOption(
             "window",
             None,
@@ -116,23 +114,13 @@ class GradientGuidance(EnergyGuidance):
         self.inner_steps = int(inner_steps)
         self.window = parse_window(window)
 
-    def settings(self) -> dict[str, Any]:
-        w = self.window
-        return {
-            "name": self.name,
-            "eta": self.eta,
-            "normalize": self.normalize,
-            "inner_steps": self.inner_steps,
-            "window": None if w is None else f"{w.start or ''}:{w.stop or ''}",
-            "lag": self.lag,
-            "form": self.form,
-        }
-
     def active(self, step: DDIMStep) -> bool:
         return self.window is None or step.index in range(step.count)[self.window]
 
     def guide(self, x0: torch.Tensor, step: DDIMStep, context: StepContext) -> torch.Tensor:
         """x̃0 after ``inner_steps`` steps of size η√(1-ᾱ_k) along -∇E (or its unit direction)."""
+        import torch
+
         problem = context.problem
         source = self.source(problem)
         if not source.differentiable:

@@ -22,9 +22,6 @@ class NoGuidance:
         if options:
             raise TypeError(f"guidance 'none' takes no options, got {', '.join(options)}")
 
-    def settings(self) -> dict[str, Any]:
-        return {"name": self.name}
-
     def step(self, step: DDIMStep, context: StepContext) -> StepResult:
         noise = context.draw_noise(tuple(step.x.shape), step.x) if step.sigma > 0 else None
         return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, step.sigma, noise))

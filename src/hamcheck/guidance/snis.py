@@ -17,15 +17,15 @@ Pinocchio oracle included.
 
 from __future__ import annotations
 
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
 from hamcheck.guidance.base import ENERGY_OPTION, FORM_OPTION, EnergyGuidance, lag_option
-from hamcheck.sampling.ddim import ddim_sigma
 from hamcheck.sampling.guidance import GuidanceOption, Sweep
 from hamcheck.sampling.steps import DDIMStep, StepContext, StepResult
+
+if TYPE_CHECKING:
+    import torch
 
 
 # Long mostly for its declared options: one GuidanceOption per keyword, each with its why.
@@ -39,7 +39,7 @@ class SNISGuidance(EnergyGuidance):
             "--candidates",
             int,
             default=4,
-            help="candidates M per DDIM step (eq. 16; the paper's 4)",
+            help="candidates M per DDIM step (eq. 16)",
         ),
         # hamcheck eval's λ and lag are not the paper's (λ = 1, lag 1): with E in physical
         # units at Δt = 0.2 ms those give uniform weights (a random pick). λ = 1e4 and lag 100
@@ -51,7 +51,7 @@ class SNISGuidance(EnergyGuidance):
             float,
             default=1.0,
             eval_default=1e4,
-            help="λ of the weights ∝ exp(-λ E) (eq. 17; the paper's 1, hamcheck eval's 1e4)",
+            help="λ of the weights ∝ exp(-λ E) (eq. 17)",
         ),
         lag_option(eval_default=100),
         FORM_OPTION,
@@ -95,22 +95,16 @@ class SNISGuidance(EnergyGuidance):
         self.noise_eta = None if noise_eta is None else float(noise_eta)
         self.last_weights: torch.Tensor | None = None  # [B, M] of the latest step, for study
 
-    def settings(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "m": self.m,
-            "lam": self.lam,
-            "noise_eta": self.noise_eta,
-            "lag": self.lag,
-            "form": self.form,
-        }
-
     def sigma(self, step: DDIMStep) -> float:
+        from hamcheck.sampling.ddim import ddim_sigma
+
         if self.noise_eta is None:
             return step.sigma
         return ddim_sigma(self.noise_eta, step.alpha_bar, step.alpha_bar_prev)
 
     def step(self, step: DDIMStep, context: StepContext) -> StepResult:
+        import torch
+
         if step.is_last:
             return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, 0.0, None))
         b, m = step.x.shape[0], self.m

@@ -68,7 +68,8 @@ class NumpyEnergy:
         lag: int = 1,
         form: str = "state",
     ) -> torch.Tensor:
-        from hamcheck.guidance.energy import check_form, effective_lag
+        from hamcheck.guidance.energy import effective_lag
+        from hamcheck.guidance.forms import check_form
 
         check_form(form)
         if form == "momentum" and not callable(getattr(self.hamiltonian, "mass_matrix", None)):

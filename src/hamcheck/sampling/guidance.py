@@ -4,8 +4,8 @@ A guidance strategy is an object with
 
 - ``name: str``: its registry name (``"none"``, ``"gradient"``, ``"snis"``, a plugin's);
 - ``options``: a class attribute, the tuple of :class:`GuidanceOption` its constructor takes
-  (``()`` for none; see below);
-- ``settings() -> dict``: what it was built with, as JSON-able values (results metadata);
+  (``()`` for none; see below): the one place its options are written, for ``hamcheck
+  eval``'s flags, its help and the run's record alike;
 - ``step(step: DDIMStep, context: StepContext) -> StepResult``: one DDIM step. ``step`` holds
   the latent, ε̂, the clean estimate and ᾱ_k, ᾱ_{k_prev}, σ_k
   (:class:`~hamcheck.sampling.steps.DDIMStep`); ``context`` what this ``sample`` call gives
@@ -14,7 +14,9 @@ A guidance strategy is an object with
   this call's observed pairs).
 
 :class:`Guidance` is the matching ``typing.Protocol`` (runtime-checkable: ``isinstance``
-checks that the four members exist).
+checks that the three members exist). What a strategy was built with is the run's record
+(``methods[].guidance_options`` in results.json): every option not there is at its declared
+class default.
 
 Declared options
 ----------------
@@ -23,7 +25,9 @@ its own. Each :class:`GuidanceOption` has
 
 - ``name``: the constructor keyword (``"m"``);
 - ``flag``: the ``hamcheck eval`` flag that sets it (``"--candidates"``), or None when no flag
-  does (then only ``--guidance-option name=VALUE`` does);
+  does (then only ``--guidance-option name=VALUE`` does). A built-in strategy's flags are
+  options of ``hamcheck eval`` (its ``--help`` shows this ``help`` and the defaults below); a
+  plugin's are read when it is the chosen strategy (:mod:`hamcheck.cli.guidance_flags`);
 - ``type``: the value's Python type (``int``, ``float``, ``str``, ``bool``; ``object`` for
   anything, e.g. an energy spec);
 - ``default``: the class default, i.e. the constructor's (:data:`UNSET`: required);
@@ -44,22 +48,23 @@ Building a strategy from them (what ``hamcheck eval`` does for every method)::
     declared = declared_options(cls)
     kwargs = {}
     for opt in declared.values():
-        if opt.pipeline:                      # today only "energy"
+        if opt.pipeline:                      # the energy spec, the one such option
             kwargs[opt.name] = energy_spec
-        elif opt.flag and user_gave(opt.flag):
-            kwargs[opt.name] = user_value(opt.flag)
         elif opt.eval_default is not UNSET:
             kwargs[opt.name] = opt.eval_default
-    # a flag given that no declared option has: "guidance NAME takes no --FLAG"
-    # each --guidance-option KEY=VALUE: accepts_option(cls, KEY) or an error; then kwargs[KEY]
+    # the user's options by keyword: its flags (the CLI maps each flag to the option that
+    # declares it; "guidance NAME takes no --FLAG" where none does) and --guidance-option
+    # KEY=VALUE, each accepts_option(cls, KEY) or an error, parsed as declared
+    kwargs.update(user_options)
     strategy = cls(**kwargs)
 
 :func:`declared_options` returns a class's (or an instance's class's) declarations keyed by
 name; for a third-party class that declares none it derives them from ``__init__``'s
 signature (keyword names and defaults, no flags; a keyword named ``energy`` is marked
 ``pipeline``), so a strategy that is only a class with keyword arguments still works.
-:func:`declares_options` tells the two apart (a caller may keep mapping its own flags onto an
-undeclared plugin's keywords by name), and :func:`accepts_option` says whether a keyword can
+:func:`declares_options` tells the two apart (``hamcheck eval`` maps a built-in flag onto an
+undeclared plugin's keyword of the built-ins' name for it), and :func:`accepts_option` says
+whether a keyword can
 be passed (a declared one, or any keyword for an undeclared class whose ``__init__`` takes
 ``**kwargs``).
 
@@ -175,8 +180,6 @@ class Guidance(Protocol):
     name: str
     options: tuple[GuidanceOption, ...]
 
-    def settings(self) -> dict[str, Any]: ...
-
     def step(self, step: DDIMStep, context: StepContext) -> StepResult: ...
 
 
@@ -254,8 +257,8 @@ class Sweep:
     """How ``hamcheck eval`` sweeps a strategy and compares it with no guidance (a class
     attribute ``sweep``; None: no sweep, and the unguided counterpart is plain ``none``).
 
-    - ``option``: the option whose flag takes a list (``--candidates 1,2,4``): one method per
-      value, labelled ``GEN+NAME(SYMBOL=VALUE)``;
+    - ``option``: the option whose flag takes a list (``--candidates 1,2,4``, the run's
+      ``sweep``): one method per value, labelled ``GEN+NAME(SYMBOL=VALUE)``;
     - ``symbol``: that option's name in labels (``"M"``); ``axis`` and ``title``: the sweep
       figure's x label and title;
     - ``neutral``: the value at which the strategy only adds its own sampling noise (SNIS's

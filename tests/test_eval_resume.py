@@ -207,3 +207,41 @@ def test_resume_continues_a_format_1_run(tmp_path, uninterrupted):
             row["hamres_oracle_robust"]
             == by_key[tuple(row[k] for k in key)]["hamres_oracle_robust"]
         )
+
+
+def _as_format_2(path, **config_fields):
+    """Rewrite a config.json as format 2 wrote it: one config field per guidance flag (the
+    options those flags set taken out of guidance_options), no format."""
+    record = json.loads(path.read_text())
+    config = record["config"]
+    options = config.pop("guidance_options")
+    for field, keyword in (("eta", "eta"), ("lam", "lam"), ("lag", "lag"),
+                           ("energy_form", "form")):  # fmt: skip
+        config[field] = options.pop(keyword, None)
+    config["candidates"] = config.pop("sweep")
+    config["guidance_options"] = options
+    config.update(config_fields)
+    del record["format"]
+    path.write_text(json.dumps(record))
+
+
+SNIS = dict(guidance="snis", guidance_options={"lam": 50.0, "lag": 5, "noise_eta": 0.5},
+            sweep=(1, 3), baselines=())  # fmt: skip
+
+
+def test_resume_continues_a_run_whose_record_is_format_2(tmp_path):
+    _interrupted(tmp_path, 4, **SNIS)
+    _as_format_2(tmp_path / "config.json")
+    assert json.loads((tmp_path / "config.json").read_text())["config"]["lam"] == 50.0
+    results = evaluate.run(_config(**SNIS), tmp_path, resume=True)
+    assert results["resumed_groups"] == 4 and results["format"] == 3
+    assert results["n_rows"] == 2 * 2 * 2 * N  # M = 1, 3 x policies x lengths x n
+
+
+def test_resume_refuses_a_format_2_run_with_another_flag(tmp_path):
+    _interrupted(tmp_path, 4, **SNIS)
+    _as_format_2(tmp_path / "config.json", lag=6)
+    before = _files(tmp_path)
+    with pytest.raises(InputError, match=r"config\.guidance_options\.lag is 6 there, 5 here"):
+        evaluate.run(_config(**SNIS), tmp_path, resume=True)
+    assert _files(tmp_path) == before

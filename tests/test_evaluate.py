@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -200,27 +201,34 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
         (dict(policies=("sinus",)), "unknown torque policy"),
         (dict(n=0), "--n must be a positive"),
         (dict(lengths=(1, 50)), "every length must be >= 2"),
-        (dict(guidance="none", candidates=(1, 2)), "needs a guidance that declares one; 'none'"),
+        (
+            dict(guidance="none", sweep=(1, 2)),
+            "needs a guidance that declares one (a Sweep); 'none'",
+        ),
+        (dict(guidance="halve", energy="pinocchio", sweep=(4,)), "declares one (a Sweep); 'halve'"),
+        (dict(guidance="snis", energy="pinocchio", sweep=()), "the sweep is empty"),
         (dict(guidance="halve"), "--energy hnn needs --hnn"),
         (dict(hnn="/nonexistent/hnn.pt"), "no such file"),
-        (dict(candidates=(4,)), "guidance 'none' takes no --candidates"),
-        (dict(guidance="halve", energy="pinocchio", eta=0.1), "guidance 'halve' takes no --eta"),
-        (dict(guidance="halve", energy="pinocchio", lag=3), "guidance 'halve' takes no --lag"),
-        (dict(guidance="none", lag=3), "guidance 'none' takes no --lag"),
-        (dict(guidance="none", energy_form="momentum"), "guidance 'none' takes no --energy-form"),
+        (dict(guidance_options={"m": 4}), "guidance 'none' has no option 'm'"),
+        (dict(guidance="none", guidance_options={"lag": 3}), "guidance 'none' has no option 'lag'"),
         (
-            dict(guidance="halve", energy="pinocchio", energy_form="momentum"),
-            "guidance 'halve' takes no --energy-form",
+            dict(guidance="halve", energy="pinocchio", guidance_options={"lag": 3}),
+            "guidance 'halve' has no option 'lag'",
         ),
         (
             dict(guidance="halve", energy="pinocchio", guidance_options={"colour": 1}),
             "guidance 'halve' has no option 'colour'",
         ),
+        (
+            dict(guidance="snis", energy="pinocchio", guidance_options={"form": "speed"}),
+            "option 'form' must be one of 'state', 'momentum'",
+        ),
+        (dict(generator=GUIDED, guidance="snis", energy="pinocchio", sweep=(0, 2)), "m=0"),
     ],
 )
 def test_bad_input_is_one_error_before_any_file(tmp_path, kw, message):
     out = tmp_path / "out"
-    with pytest.raises(InputError, match=message.replace("(", r"\(")):
+    with pytest.raises(InputError, match=re.escape(message)):
         evaluate.run(_config(**kw), out)
     assert not out.exists()
 
@@ -306,7 +314,11 @@ def _without_shipped_checkpoints(no_shipped_checkpoints):
 
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_lag_reaches_the_guidance_and_the_record(guidance):
-    plan = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance, lag=7))
+    plan = evaluate.Plan(
+        _config(
+            generator=GUIDED, energy="pinocchio", guidance=guidance, guidance_options={"lag": 7}
+        )
+    )
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].lag == 7 and method.guidance_options["lag"] == 7
     default = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance=guidance))
@@ -328,8 +340,9 @@ def test_eval_defaults_come_from_the_declarations():
 @pytest.mark.parametrize("guidance", ["snis", "gradient"])
 def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
     plan = evaluate.Plan(
-        _config(generator=GUIDED, energy="pinocchio", guidance=guidance, energy_form="momentum")
-    )
+        _config(generator=GUIDED, energy="pinocchio", guidance=guidance,
+                guidance_options={"form": "momentum"})
+    )  # fmt: skip
     method = plan.methods[-1]
     assert plan.guidance_objects[method.label].form == "momentum"
     assert method.guidance_options["form"] == "momentum"
@@ -345,17 +358,23 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
         # SNIS's candidates carry their own noise: the same-noise unguided run is M=1.
         (dict(guidance="snis"), [("unguided", "snis", 1), ("guided", "snis", 4)]),
         (
-            dict(guidance="snis", candidates=(1, 2, 4)),
+            dict(guidance="snis", sweep=(1, 2, 4)),
             [("unguided", "snis", 1), ("sweep", "snis", 2), ("sweep", "snis", 4)],
         ),
         (
-            dict(guidance="snis", candidates=(2, 4)),
+            dict(guidance="snis", sweep=(2, 4)),
             [("unguided", "snis", 1), ("sweep", "snis", 2), ("sweep", "snis", 4)],
         ),
         # Paper-literal SNIS (the sampler's σ, 0 at η=0): M=1 is plain DDIM, i.e. 'none'.
         (
             dict(guidance="snis", guidance_options={"noise_eta": None}),
             [("unguided", "none", None), ("guided", "snis", 4)],
+        ),
+        # One value is the guided run's, as the option itself gives it.
+        (dict(guidance="snis", sweep=(8,)), [("unguided", "snis", 1), ("guided", "snis", 8)]),
+        (
+            dict(guidance="snis", guidance_options={"m": 8}),
+            [("unguided", "snis", 1), ("guided", "snis", 8)],
         ),
         (dict(guidance="gradient"), [("unguided", "none", None), ("guided", "gradient", None)]),
         (dict(guidance="snis", compare=False), [("guided", "snis", 4)]),
@@ -442,19 +461,9 @@ def test_authors_columns_follow_their_definitions():
     assert np.isnan(without["hamres_authors"]).all()
 
 
-def test_the_eval_help_states_the_declared_defaults():
-    """hamcheck eval's --help cannot import the guidance classes (torch) to print their
-    defaults, so it writes them out: they must be the declarations' eval values."""
-    from hamcheck import registry
-    from hamcheck.cli.eval import eval_command
-    from hamcheck.sampling.guidance import declared_options
-
-    helps = {o.opts[0]: o.help for o in eval_command.params if getattr(o, "help", None)}
-    snis = declared_options(registry.get("guidance", "snis"))
-    gradient = declared_options(registry.get("guidance", "gradient"))
-    assert float(helps["--lam"].split("[")[1].split(";")[0]) == snis["lam"].eval_value
-    assert (
-        f"[snis {snis['lag'].eval_value}, gradient {gradient['lag'].eval_value};" in helps["--lag"]
-    )
-    assert f"[{gradient['eta'].eval_value:g}]" in helps["--eta"]
-    assert f"[{snis['m'].eval_value}]" in helps["--candidates"]
+@pytest.mark.parametrize("kw", [dict(sweep=(8,)), dict(guidance_options={"m": 8})])
+def test_the_users_value_of_the_swept_option_leaves_the_counterpart_neutral(kw):
+    plan = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", guidance="snis", **kw))
+    built = {m.role: plan.guidance_objects[m.label].m for m in plan.methods}
+    assert built == {"unguided": 1, "guided": 8}
+    assert [m.guidance_options["m"] for m in plan.methods] == [1, 8]

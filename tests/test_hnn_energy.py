@@ -216,8 +216,11 @@ def test_a_bad_form_or_a_source_without_a_mass_matrix_is_refused():
 
 
 def test_the_cli_offers_every_energy_form():
+    import click
+
     from hamcheck.cli.eval import eval_command
     from hamcheck.guidance.forms import RESIDUAL_FORMS
 
-    (option,) = [p for p in eval_command.params if p.name == "energy_form"]
+    with click.Context(eval_command) as ctx:
+        (option,) = [p for p in eval_command.get_params(ctx) if "--energy-form" in p.opts]
     assert tuple(option.type.choices) == RESIDUAL_FORMS

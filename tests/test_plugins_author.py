@@ -30,9 +30,6 @@ class Tempered:
     def __init__(self, temperature: float = 1.0, mode: str = "soft") -> None:
         self.temperature, self.mode = temperature, mode
 
-    def settings(self):
-        return {"name": self.name, "temperature": self.temperature, "mode": self.mode}
-
     def step(self, step, context):
         return StepResult(context.update(step.x0, step.eps, step.alpha_bar_prev, 0.0, None))
 
@@ -235,7 +232,7 @@ def _methods(plan):
 
 
 def test_a_plugin_strategy_declares_its_sweep_and_counterpart():
-    plan = evaluate.Plan(_config(guidance="swept", candidates=(2, 5)))
+    plan = evaluate.Plan(_config(guidance="swept", sweep=(2, 5)))
     assert _methods(plan) == [
         ("noisy-oracle+swept(K=0)", "unguided", 0, {"k": 0}),
         ("noisy-oracle+swept(K=2)", "sweep", 2, {"k": 2}),
@@ -258,8 +255,10 @@ def test_a_strategy_without_a_sweep_is_compared_with_none_and_not_swept():
     assert [m[:3] for m in _methods(plan)] == [
         ("noisy-oracle+none", "unguided", None), ("noisy-oracle+tempered", "guided", None),
     ]  # fmt: skip
-    with pytest.raises(InputError, match="needs a guidance that declares one; 'heated'"):
-        evaluate.Plan(_config(guidance="heated", candidates=(1, 2)))
+    with pytest.raises(
+        InputError, match=r"needs a guidance that declares one \(a Sweep\); 'heated'"
+    ):
+        evaluate.Plan(_config(guidance="heated", sweep=(1, 2)))
 
 
 # -- a plugin's own exceptions ------------------------------------------------------------

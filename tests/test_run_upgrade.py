@@ -1,15 +1,22 @@
-"""Run folders of format 1 read as format 2 (hamcheck.evaluate.upgrade): the committed study
-runs, a renamed column in rows, headers and summaries."""
+"""Run folders of an earlier format read as the current one (hamcheck.evaluate.upgrade): the
+committed study runs, a renamed column in rows, headers and summaries, the guidance flags'
+config fields as the options they set."""
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import tarfile
 
 from conftest import SRC
-from hamcheck.evaluate import read_metrics
-from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_row, upgrade_summary_rows
+from hamcheck.evaluate import read_metrics, read_run_record
+from hamcheck.evaluate.upgrade import (
+    upgrade_fields,
+    upgrade_record,
+    upgrade_row,
+    upgrade_summary_rows,
+)
 
 STUDY_RUNS = SRC.parent / "docs" / "study-runs" / "cpu-2026-12-15.tar.gz"
 MEMBER = "reproduce-cpu-2dof/2dof/eval/dpf-snis/metrics.csv"
@@ -50,3 +57,43 @@ def test_the_committed_study_runs_read_in_format_2(tmp_path):
     for row, raw in zip(rows, written, strict=True):
         assert "hamres_oracle" not in row
         assert row["hamres_oracle_robust"] == float(raw["hamres_oracle"])
+
+
+FORMAT_2 = {
+    "config": {"generator": "dpf", "guidance": "snis", "eta": None, "candidates": [1, 2, 4],
+               "lam": 10000.0, "lag": 100, "energy_form": "momentum",
+               "guidance_options": {"noise_eta": None, "lag": 7}, "n": 4},
+    "methods": [{"label": "dpf+snis(M=1)"}],
+}  # fmt: skip
+
+
+def test_a_format_2_record_holds_the_options_its_flags_set():
+    record = upgrade_record(FORMAT_2)
+    assert record["format"] == 3 and record["methods"] == FORMAT_2["methods"]
+    config = record["config"]
+    assert {"eta", "candidates", "lam", "lag", "energy_form"}.isdisjoint(config)
+    # --guidance-option came after the flags, so its lag is the one the run used
+    assert config["guidance_options"] == {"lam": 10000.0, "lag": 7, "form": "momentum",
+                                          "noise_eta": None}  # fmt: skip
+    assert config["sweep"] == [1, 2, 4] and config["n"] == 4
+    assert FORMAT_2["config"]["lam"] == 10000.0  # the record read is left as it was
+    assert upgrade_record(record) == record  # format 3 as it is
+
+
+def _study_record(tmp_path, run):
+    with tarfile.open(STUDY_RUNS) as tar:
+        text = tar.extractfile(f"reproduce-cpu-2dof/2dof/eval/{run}/config.json").read()
+    path = tmp_path / "config.json"
+    path.write_bytes(text)
+    return json.loads(text), read_run_record(path)
+
+
+def test_the_committed_study_runs_records_read_in_format_3(tmp_path):
+    written, record = _study_record(tmp_path, "dpf-snis-sweep-lag")
+    assert written["config"]["candidates"] == [1, 2, 4, 8, 16] and "format" not in written
+    assert record["format"] == 3
+    assert record["config"]["sweep"] == [1, 2, 4, 8, 16]
+    assert record["config"]["guidance_options"] == {"lam": 10000.0, "lag": 100}
+    _, record = _study_record(tmp_path, "dpf-gradient-practical")
+    assert record["config"]["guidance_options"] == {"lag": 1, "normalize": "l2", "inner_steps": 50}
+    assert record["config"]["sweep"] is None

@@ -159,6 +159,20 @@ class Registry:
             candidate.loaded = self._load(name, candidate)
         return candidate.loaded
 
+    def builtins(self) -> dict[str, Any]:
+        """The built-in objects of this kind by name, in the table's order, imported now.
+
+        Unlike :meth:`get` this runs no discovery: a plugin that registers a built-in's name
+        changes nothing here (its clash is reported when the name is looked up)."""
+        out = {}
+        for name, candidates in self._names.items():
+            for candidate in candidates:
+                if candidate.origin == BUILTIN:
+                    if candidate.loaded is _UNLOADED:
+                        candidate.loaded = self._load(name, candidate)
+                    out[name] = candidate.loaded
+        return out
+
     def origin(self, name: str) -> str:
         """Where ``name`` comes from: :data:`BUILTIN`, the origin of a runtime registration,
         or ``distribution==version`` of an entry point."""

@@ -18,6 +18,7 @@ DEFAULT_BASELINES = ("hold", "constant-velocity")
 def _key_values(pairs: tuple[str, ...]) -> dict:
     """``--option`` / ``--guidance-option`` pairs KEY=VALUE -> {key: value} (JSON values
     parsed, anything else kept as text)."""
+    from hamcheck.cli.guidance_flags import json_value
     from hamcheck.errors import InputError
 
     out = {}
@@ -25,58 +26,46 @@ def _key_values(pairs: tuple[str, ...]) -> dict:
         key, eq, value = pair.partition("=")
         if not eq or not key.strip():
             raise InputError(f"options must look like KEY=VALUE, got {pair!r}")
-        try:
-            out[key.strip().replace("-", "_")] = json.loads(value)
-        except ValueError:
-            out[key.strip().replace("-", "_")] = value
+        out[key.strip().replace("-", "_")] = json_value(value)
     return out
 
 
-def _value(text: str):
-    """A command-line value: JSON where it parses (1, 0.5, null, true), else the text."""
-    try:
-        return json.loads(text)
-    except ValueError:
-        return text
+def _guidance_choices(
+    ctx: click.Context, guidance: str, pairs: tuple[str, ...]
+) -> tuple[dict, tuple | None]:
+    """(the user's options of strategy ``guidance`` by keyword, its sweep values or None):
+    its flags, built-in and its own, as its declarations map them, then the
+    ``--guidance-option`` pairs."""
+    from hamcheck.cli import guidance_flags
 
-
-def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
-    """The arguments click does not know (``--temperature 0.5``, ``--temperature=0.5``) as
-    the keywords of the flags guidance ``guidance`` declares: a strategy's own flag is
-    written once, in its declaration. Anything else is one line, as for a mistyped option."""
-    if not args:
-        return {}
-    import difflib
-
+    given = guidance_flags.given_flags(ctx)
+    if not given and not ctx.args:
+        return _key_values(pairs), None
     from hamcheck import registry
-    from hamcheck.sampling.guidance import declared_options
 
-    declared = {
-        o.flag: o for o in declared_options(registry.get("guidance", guidance)).values() if o.flag
-    }
-    out, rest = {}, list(args)
-    while rest:
-        flag, eq, text = rest.pop(0).partition("=")
-        option = declared.get(flag)
-        if option is None:
-            known = [*declared, *(o for p in ctx.command.params for o in p.opts)]
-            close = difflib.get_close_matches(flag, known, n=1)
-            hint = f"; did you mean {close[0]}?" if close else ""
-            what = f"no such option {flag}" if flag.startswith("-") else f"unexpected {flag!r}"
-            raise click.UsageError(f"{what} (nor does guidance {guidance!r} declare it){hint}", ctx)
-        if not eq and option.type is bool and (not rest or rest[0].startswith("--")):
-            out[option.name] = True
-            continue
-        if not eq:
-            if not rest:
-                raise click.UsageError(f"{flag} needs a value", ctx)
-            text = rest.pop(0)
-        out[option.name] = _value(text)
-    return out
+    cls = registry.get("guidance", guidance)
+    given.update(guidance_flags.extra_flags(cls, guidance, ctx.args, ctx))
+    options, sweep = guidance_flags.resolve(cls, guidance, given, guidance_flags.flags_of(ctx))
+    return {**options, **_key_values(pairs)}, sweep
+
+
+class _EvalCommand(click.Command):
+    """``hamcheck eval`` with one option per flag the built-in guidance strategies declare
+    (before ``--energy``): their help and defaults are the declarations'."""
+
+    def get_params(self, ctx: click.Context) -> list[click.Parameter]:
+        from hamcheck.cli import guidance_flags
+
+        own = super().get_params(ctx)
+        taken = {o for p in own for o in (*p.opts, *p.secondary_opts)}
+        at = next(i for i, p in enumerate(own) if p.name == "energy")
+        return [*own[:at], *guidance_flags.click_params(ctx, taken), *own[at:]]
 
 
 @click.command(
-    name="eval", context_settings={"ignore_unknown_options": True, "allow_extra_args": True}
+    name="eval",
+    cls=_EvalCommand,
+    context_settings={"ignore_unknown_options": True, "allow_extra_args": True},
 )
 @click.option("--generator", required=True, help="Generator name (built-in or plugin).")
 @click.option(
@@ -168,30 +157,6 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
 @click.option("--device", default=None, help="Generator device (e.g. cpu, cuda).")
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="DDIM steps.")
 @click.option(
-    "--eta",
-    type=float,
-    default=None,
-    help="Gradient guidance step size, in normalised-state units [0.01].",
-)
-@click.option(
-    "--candidates", default=None, help="SNIS candidates M [4]; a list (1,2,4,8,16) runs a sweep."
-)
-@click.option("--lam", type=float, default=None, help="SNIS lambda [1e4; the paper's is 1].")
-@click.option(
-    "--lag",
-    type=int,
-    default=None,
-    help="Energy lag in rows: each row against one Euler step of lag·Δt (gradient, snis) "
-    "[snis 100, gradient 1; the paper's is 1].",
-)
-@click.option(
-    "--energy-form",
-    type=click.Choice(["state", "momentum"]),
-    default=None,
-    help="Units of the energy's position half (gradient, snis): 'state' compares radians "
-    "(eq. 11), 'momentum' compares M(q)·Δq/(lag·Δt) with p (docs/diffusion.md) [state].",
-)
-@click.option(
     "--energy",
     type=click.Choice(["hnn", "pinocchio"]),
     default="hnn",
@@ -229,7 +194,8 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
     "guidance_options",
     multiple=True,
     metavar="KEY=VALUE",
-    help="Extra guidance constructor option (repeatable), e.g. eta=null for SNIS's candidate noise.",
+    help="Extra guidance constructor option (repeatable), e.g. noise_eta=null for SNIS's "
+    "candidates' noise.",
 )
 @click.option(
     "--latency",
@@ -256,12 +222,14 @@ def _declared_flags(guidance: str, args: list[str], ctx: click.Context) -> dict:
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @click.pass_context
 def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, eta, candidates, lam, lag, energy_form, energy, compare, hnn_rollout, baselines, options,
+                 seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
                  guidance_options, latency, scale_q, scale_p, figures, as_json, quiet):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
 
-    A guidance strategy's own flags (a plugin's ``--temperature``, say) are the ones its
-    options declare; ``--guidance-option KEY=VALUE`` sets any of its options.
+    A guidance strategy's flags are the ones its options declare: the built-in strategies'
+    are listed here, with the strategies that take them and their defaults; a plugin's own
+    (its ``--temperature``, say) are read when it is the --guidance. ``--guidance-option
+    KEY=VALUE`` sets any of its options.
     """
     if device is not None:  # checked first: torch would fail only once generation starts
         from hamcheck.devices import check_device
@@ -277,6 +245,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         raise InputError("--seed and --seeds exclude each other: give one")
     _check_launch(shard, launcher, shards, scheduler, workers, latency)
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
+    chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
         policies=evaluate.parse_name_list(policies, "--policies", "sinusoidal,gp"),
@@ -284,14 +253,10 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=0 if seed is None else seed,
         seeds=evaluate.parse_int_list(seeds, "--seeds", "0,1,2 or 0:9:1"),
-        shard=parse_shard(shard), device=device, steps=steps, eta=eta,
-        candidates=evaluate.parse_int_list(candidates, "--candidates", "4 or 1,2,4,8"), lam=lam, lag=lag,
-        energy_form=energy_form, energy=energy,
+        shard=parse_shard(shard), device=device, steps=steps, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
-        generator_options=_key_values(options),
-        guidance_options={**_declared_flags(guidance, ctx.args, ctx),
-                          **_key_values(guidance_options)},
+        generator_options=_key_values(options), guidance_options=chosen, sweep=sweep,
         scale_q=scale_q, scale_p=scale_p,
     )  # fmt: skip
     if launcher is not None:

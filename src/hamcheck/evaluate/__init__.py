@@ -41,8 +41,8 @@ The package, one module per job (each imports only the ones before it, and layer
 - ``config``: :class:`EvalConfig` and the checks that need nothing loaded;
 - ``methods``: the pure expansion of a config into methods;
 - ``loading``: checkpoints, generators, the HNN judge, guidance objects;
+- ``upgrade``: reading run folders of an earlier format (and the record's format);
 - ``provenance``: what a run records about itself;
-- ``upgrade``: reading run folders of an earlier format;
 - ``results``: the run folder's files (metrics.csv, JSON, samples);
 - ``measure``: one call's metrics;
 - ``summary``: summary rows and paired ratios;
@@ -81,6 +81,7 @@ from hamcheck.evaluate.results import (
     prepare_out,
     read_json,
     read_metrics,
+    read_run_record,
     save_samples,
     write_json,
 )
@@ -101,6 +102,6 @@ __all__ = [
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
     "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",
     "parse_int_list", "parse_name_list", "policy_test_seed", "prepare_out", "read_json",
-    "read_metrics", "rebuild", "request_seed", "run", "save_samples",
+    "read_metrics", "read_run_record", "rebuild", "request_seed", "run", "save_samples",
     "shipped_checkpoint", "summarize", "write_json",
 ]  # fmt: skip

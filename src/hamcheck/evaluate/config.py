@@ -26,7 +26,9 @@ DEFAULT_BASELINES = REFERENCE_BASELINES
 
 @dataclass
 class EvalConfig:
-    """Everything ``hamcheck eval`` was asked to do (CLI options map one to one)."""
+    """Everything ``hamcheck eval`` was asked to do: CLI options map one to one, but for the
+    guidance strategy's flags, which are its options by keyword in ``guidance_options`` (with
+    ``--guidance-option``), and the list its sweep option's flag takes, ``sweep``."""
 
     generator: str
     guidance: str = "none"
@@ -41,11 +43,6 @@ class EvalConfig:
     shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.evaluate.units)
     device: str | None = None
     steps: int | None = None
-    eta: float | None = None
-    candidates: tuple[int, ...] | None = None
-    lam: float | None = None
-    lag: int | None = None  # energy lag in rows (hamcheck.guidance.energy)
-    energy_form: str | None = None  # None: the class's ("state", eq. 11); or "momentum"
     energy: str = "hnn"
     compare: bool = True
     hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
@@ -55,7 +52,10 @@ class EvalConfig:
     figures: bool = True
     progress: bool = True
     generator_options: dict[str, Any] = field(default_factory=dict)
-    guidance_options: dict[str, Any] = field(default_factory=dict)  # extra guidance kwargs
+    # the user's options of the guidance strategy by keyword; the others are its eval defaults
+    guidance_options: dict[str, Any] = field(default_factory=dict)
+    # values of the strategy's swept option (its declared Sweep), one method each; None: none
+    sweep: tuple[Any, ...] | None = None
     # robust-HamRes scales σ_q, σ_p given by the caller (a number or one per joint); None:
     # the HNN checkpoint's, else the shipped arm's reference, else the run's first test set
     scale_q: float | tuple[float, ...] | None = None

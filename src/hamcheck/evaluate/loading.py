@@ -188,24 +188,15 @@ def load_judge(path: Any, arm: Any) -> Any:
 
 # --- guidance -------------------------------------------------------------------------------
 # Each strategy declares its options (hamcheck.sampling.guidance): the keyword, the flag that
-# sets it, and hamcheck eval's default where the pipeline does not keep the class's. Only the
-# flags themselves live here: which EvalConfig field each one reads.
-
-#: hamcheck eval's guidance flags and the EvalConfig field each reads.
-FLAG_FIELDS = {
-    "--candidates": "candidates", "--lam": "lam", "--eta": "eta", "--lag": "lag",
-    "--energy-form": "energy_form",
-}  # fmt: skip
-#: For a plugin that declares no options: the keyword each flag sets (the built-ins' names).
-UNDECLARED_KEYWORDS = {
-    "--candidates": "m", "--lam": "lam", "--eta": "eta", "--lag": "lag", "--energy-form": "form",
-}  # fmt: skip
+# sets it, and hamcheck eval's default where the pipeline does not keep the class's. The
+# config holds the user's options by keyword (the CLI maps each flag to its option), so
+# nothing here names a flag or a strategy.
 
 
 def sweep_plan(config: Any) -> SweepPlan | None:
     """The requested strategy's sweep for this run, where its class declares one: the swept
-    option's eval value, and whether the same-noise counterpart is the strategy itself (its
-    noise option not set to None)."""
+    option's value where the run sweeps nothing, and whether the same-noise counterpart is
+    the strategy itself (its noise option not set to None)."""
     from hamcheck import registry
     from hamcheck.sampling.guidance import declared_options, declared_sweep
 
@@ -214,46 +205,14 @@ def sweep_plan(config: Any) -> SweepPlan | None:
     if sweep is None:
         return None
     declared = declared_options(cls)
-    noise = sweep.noise_option
-    same_noise = (
-        noise is None
-        or config.guidance_options.get(
-            noise, declared[noise].eval_value if noise in declared else None
-        )
-        is not None
-    )
-    return SweepPlan(sweep, declared[sweep.option].eval_value, same_noise)
+    given = config.guidance_options
 
+    def value(name: str | None) -> Any:
+        default = declared[name].eval_value if name in declared else None
+        return given.get(name, default)
 
-def given_flags(config: Any) -> dict[str, Any]:
-    """The guidance flags the user gave, with their values (a list's first value)."""
-    given = {flag: getattr(config, field) for flag, field in FLAG_FIELDS.items()}
-    if config.candidates:
-        given["--candidates"] = config.candidates[0]
-    return {flag: value for flag, value in given.items() if value is not None}
-
-
-def refuse_flags(cls: Any, name: str, given: dict[str, Any]) -> None:
-    """One error naming the given flags guidance ``name`` (class ``cls``) does not take: its
-    declared flags, or for an undeclared plugin the keywords its ``__init__`` accepts."""
-    from hamcheck.sampling.guidance import accepts_option, declared_options, declares_options
-
-    if declares_options(cls):
-        flags = {o.flag for o in declared_options(cls).values() if o.flag}
-        extra = [f for f in given if f not in flags]
-    else:
-        extra = [f for f in given if not accepts_option(cls, UNDECLARED_KEYWORDS[f])]
-    if extra:
-        hint = " (--eta is gradient guidance's step size)" if "--eta" in extra else ""
-        raise InputError(f"guidance {name!r} takes no {', '.join(extra)}{hint}")
-
-
-def check_guidance_flags(config: Any) -> None:
-    """The requested guidance refuses the flags it does not take, before anything loads."""
-    from hamcheck import registry
-
-    cls = registry.get("guidance", config.guidance)
-    refuse_flags(cls, config.guidance, given_flags(config))
+    same_noise = sweep.noise_option is None or value(sweep.noise_option) is not None
+    return SweepPlan(sweep, value(sweep.option), same_noise)
 
 
 def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
@@ -269,9 +228,9 @@ def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
 
 def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dict[str, Any]:
     """The keywords ``method``'s guidance class is built with: per declared option, the
-    pipeline's energy spec, else the user's flag, else hamcheck eval's default; then the
-    ``--guidance-option`` pairs. An undeclared plugin gets the flags the user gave, by the
-    built-ins' keyword names, and the energy if it takes one."""
+    pipeline's energy spec, else the method's sweep value, else hamcheck eval's default; then
+    the user's options (``config.guidance_options``, parsed as declared). An undeclared plugin
+    gets the energy if it takes one, and the user's options."""
     from hamcheck.sampling.guidance import (
         UNSET,
         accepts_option,
@@ -280,10 +239,6 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
         declares_options,
     )
 
-    # The user's flags are for the requested guidance; the unguided counterpart takes none.
-    asked = method.guidance == config.guidance
-    given = given_flags(config) if asked else {}
-    refuse_flags(cls, method.guidance, given)
     sweep = declared_sweep(cls)
     swept = sweep.option if sweep is not None and method.candidates is not None else None
     kwargs: dict[str, Any] = {}
@@ -294,18 +249,18 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
                 kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
             elif option.name == swept:  # a sweep point, or the counterpart's neutral value
                 kwargs[option.name] = option.parse(method.candidates, method.guidance)
-            elif option.flag in given:
-                kwargs[option.name] = option.parse(given[option.flag], method.guidance)
             elif option.eval_default is not UNSET:
                 kwargs[option.name] = option.eval_default
-    else:
-        for flag, value in given.items():
-            kwargs[UNDECLARED_KEYWORDS[flag]] = value
-        if accepts_option(cls, "energy"):
-            kwargs["energy"] = energy_spec(config, hnn_path, method.guidance)
-    for key, value in (config.guidance_options if asked else {}).items():
+    elif accepts_option(cls, "energy"):
+        kwargs["energy"] = energy_spec(config, hnn_path, method.guidance)
+    # The user's options are for the requested guidance; the unguided counterpart takes none.
+    # The swept option's value is the method's own (the user's, where they gave one).
+    given = config.guidance_options if method.guidance == config.guidance else {}
+    for key, value in given.items():
         if not accepts_option(cls, key):
             raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
+        if key == swept:
+            continue
         kwargs[key] = declared[key].parse(value, method.guidance) if key in declared else value
     return kwargs
 

@@ -38,7 +38,7 @@ def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str
     config_path = folder / "config.json"
     if not config_path.is_file():
         raise InputError(f"{folder} has no config.json: not a hamcheck eval run or shard")
-    resolved = evaluate.read_json(config_path)
+    resolved = evaluate.read_run_record(config_path)
     rows = evaluate.read_metrics(folder / "metrics.csv")
     incomplete = eval_runs.completeness(rows, resolved)
     if incomplete is not None or not (folder / "results.json").is_file():

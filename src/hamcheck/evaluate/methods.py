@@ -3,8 +3,9 @@
 :func:`expand_methods` loads nothing, so the expansion can be tested (and a shard or a merge
 can reason about it) without a checkpoint. Roles: ``guided`` (what was asked for),
 ``unguided`` (the same generator with the same noise and no guidance, for the paired
-ratios), ``sweep`` (the strategy at each value of ``--candidates``, where it declares a
-sweep) and ``baseline`` (the HNN rollout and the reference baselines).
+ratios), ``sweep`` (the strategy at each value of the config's ``sweep``, where it declares
+one: ``--candidates 1,2,4`` for SNIS) and ``baseline`` (the HNN rollout and the reference
+baselines).
 """
 
 from __future__ import annotations
@@ -30,11 +31,12 @@ class Method:
 @dataclass(frozen=True)
 class SweepPlan:
     """What the requested strategy's :class:`~hamcheck.sampling.guidance.Sweep` means for a
-    run: the declaration, the swept option's value when ``--candidates`` gives none, and
-    whether the unguided counterpart is the strategy at its neutral value (else ``none``)."""
+    run: the declaration, the swept option's value where the run sweeps nothing (the user's,
+    else its eval default), and whether the unguided counterpart is the strategy at its
+    neutral value (else ``none``)."""
 
     sweep: Any
-    default: Any
+    value: Any
     same_noise: bool
 
 
@@ -54,13 +56,13 @@ def expand_methods(
     """
     c = config
     gen, guide = c.generator, c.guidance
-    values = tuple(c.candidates) if c.candidates and len(c.candidates) > 1 else None
-    if values and sweep is None:
+    if c.sweep is not None and not c.sweep:
+        raise InputError("the sweep is empty: give the values of the swept option")
+    values = tuple(c.sweep) if c.sweep and len(c.sweep) > 1 else None
+    if c.sweep and sweep is None:
         raise InputError(
-            f"a sweep over --candidates needs a guidance that declares one; {guide!r} does not"
+            f"a sweep needs a guidance that declares one (a Sweep); {guide!r} does not"
         )
-    if c.candidates and any(m < 1 for m in c.candidates):
-        raise InputError(f"--candidates must be positive, got {list(c.candidates)}")
     methods: list[Method] = []
     same_noise = c.compare and sweep is not None and sweep.same_noise
     neutral = sweep.sweep.neutral if sweep is not None else None
@@ -78,7 +80,7 @@ def expand_methods(
     else:
         value = None
         if sweep is not None:
-            value = c.candidates[0] if c.candidates else sweep.default
+            value = c.sweep[0] if c.sweep else sweep.value
         methods.append(Method(f"{gen}+{guide}", gen, guide, "guided", value))
     want_rollout = c.hnn_rollout
     if want_rollout is None:

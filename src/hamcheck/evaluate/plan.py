@@ -10,7 +10,6 @@ from hamcheck.evaluate.config import EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
     check_guidance_fit,
-    check_guidance_flags,
     check_length,
     check_training_seeds,
     generator_options,
@@ -50,7 +49,6 @@ class Plan:
         methods = expand_methods(
             c, hnn_known=self.hnn_path is not None, baselines=self.baselines, sweep=sweep_plan(c)
         )
-        check_guidance_flags(c)
         self.judge = load_judge(self.hnn_path, self.arm)
         self.generators: dict[str, Any] = {}
         for method in methods:

@@ -14,6 +14,7 @@ import numpy as np
 from hamcheck.errors import InputError
 from hamcheck.evaluate.config import is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
+from hamcheck.evaluate.upgrade import RECORD_FORMAT
 from hamcheck.files import file_sha256, jsonable, machine, versions
 
 
@@ -122,6 +123,7 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
         if path is not None:
             checkpoints[role] = {"path": str(path), "sha256": file_sha256(path)}
     return {
+        "format": RECORD_FORMAT,
         "config": {**c.as_dict(), "baselines": list(plan.baselines)},
         "lengths": list(plan.lengths),
         "seen_lengths": [x for x in plan.lengths if is_seen(x, c.seen_lengths)],

@@ -15,7 +15,7 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.evaluate.methods import Method
-from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_row
+from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_record, upgrade_row
 from hamcheck.files import atomic_path, atomic_write_json
 from hamcheck.metrics import catalog
 
@@ -205,20 +205,27 @@ def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
 
 
 def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """(rows of metrics.csv, results or config JSON) of a run directory."""
+    """(rows of metrics.csv, results or config JSON) of a run directory, in the current
+    format (:mod:`hamcheck.evaluate.upgrade`)."""
     out = Path(out)
     if not out.is_dir():
         raise InputError(f"{out}: no such run directory")
     config_path, meta_path = out / "config.json", out / "results.json"
     if config_path.is_file():  # the run's record, which --resume and merge read: checked too
-        config = check_run_record(read_json(config_path), config_path)
+        config = read_run_record(config_path)
     if not meta_path.is_file():
         if not config_path.is_file():
             raise InputError(
                 f"{out} has neither results.json nor config.json: not a hamcheck eval run"
             )
         return read_metrics(out / "metrics.csv"), config
-    return read_metrics(out / "metrics.csv"), check_run_record(read_json(meta_path), meta_path)
+    return read_metrics(out / "metrics.csv"), read_run_record(meta_path)
+
+
+def read_run_record(path: Path) -> dict[str, Any]:
+    """A config.json or results.json, checked (:func:`check_run_record`) and upgraded to
+    the current format."""
+    return upgrade_record(check_run_record(read_json(path), path))
 
 
 def check_run_record(meta: Any, path: Path) -> dict[str, Any]:

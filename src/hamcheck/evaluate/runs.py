@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.upgrade import upgrade_row
+from hamcheck.evaluate.upgrade import upgrade_record, upgrade_row
 from hamcheck.files import atomic_path
 
 #: resolved-config keys that must match for --resume; figures and progress bars change no row.
@@ -67,6 +67,8 @@ def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
         before = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise InputError(f"--resume: {path} is not valid JSON: {exc}") from None
+    if isinstance(before, dict) and isinstance(before.get("config"), dict):
+        before = upgrade_record(before)  # a run of an earlier format resumes as this one
     for key in COMPARED:
         a, b = before.get(key), resolved.get(key)
         if key == "config" and isinstance(a, dict) and isinstance(b, dict):

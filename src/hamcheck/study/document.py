@@ -12,7 +12,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from hamcheck.evaluate.upgrade import upgrade_summary_rows
+from hamcheck.evaluate.upgrade import upgrade_record, upgrade_summary_rows
 from hamcheck.metrics.catalog import column as _column
 from hamcheck.report.table import by_metric
 from hamcheck.study import stages as S
@@ -63,7 +63,7 @@ class Run:
 
     def __init__(self, path: Path):
         self.path = path
-        self.data = json.loads(path.read_text())
+        self.data = upgrade_record(json.loads(path.read_text()))
         s = {k: upgrade_summary_rows(v) for k, v in self.data["summary"].items()}
         self.by_group = by_metric(s["by_length_group"], ("method", "policy", "length_group"))
         self.by_length = by_metric(s["by_length"], ("method", "policy", "length"))
@@ -548,11 +548,12 @@ def _median_ci(run: Run, method: str, policy: str, metric: str) -> str:
     return f"{st['median']:.3g} [{st['median_ci_low']:.3g}, {st['median_ci_high']:.3g}]"
 
 
-def _energy(run: Run) -> str:
-    c = run.data["config"]
-    if c.get("guidance") == "gradient":
-        return f"lag {c.get('lag')}"
-    return f"λ {c.get('lam'):g}, lag {c.get('lag')}"
+def _energy(run: Run, label: str) -> str:
+    """Method ``label``'s energy settings, as it was built (its recorded options)."""
+    [built] = [m["guidance_options"] for m in run.data["methods"] if m["label"] == label]
+    if run.data["config"].get("guidance") == "gradient":
+        return f"lag {built.get('lag')}"
+    return f"λ {built.get('lam'):g}, lag {built.get('lag')}"
 
 
 def published_section(out: Path, arm: str) -> list[str]:
@@ -589,7 +590,7 @@ def published_section(out: Path, arm: str) -> list[str]:
             label = run.label(role) if run else None
             if label is None:
                 continue
-            energy = _energy(run) if role == "guided" else "–"
+            energy = _energy(run, label) if role == "guided" else "–"
             cells = [_median_ci(run, label, policy, m) for _, m in PUBLISHED_METRICS]
             rows.append([f"{kind}, {what}", energy, *cells])
         for label in _baselines(base):

@@ -343,3 +343,84 @@ def test_plugins_check_fails_a_metric_that_is_no_metric(capsys, monkeypatch):
             "hamcheck.metrics.catalog.Metric: it declares no columns") in _one_line(err)  # fmt: skip
     status = {line.split()[1]: line.split()[-1] for line in out.splitlines()[1:] if line.strip()}
     assert status["plain"] == "failed" and status["peak"] == "ok" and status["rmse"] == "ok"
+
+
+# -- a metric plugin no longer installed ------------------------------------------------------
+
+PEAK = Metric(
+    "peak-q",
+    [Column("peak_q", "max|q|", "rad", description="largest |q| of the trajectory")],
+    lambda inputs: {"peak_q": np.max(np.abs(inputs.pred.q), axis=(1, 2))},
+)
+
+
+def _metrics_registry(monkeypatch, *plugins):
+    """A metrics registry of the built-ins and ``plugins`` (name, Metric) only."""
+    fresh = registry.Registry("metrics", registry.BUILTIN_METRICS)
+    monkeypatch.setattr(registry, "metrics", fresh)
+    monkeypatch.setitem(registry.registries, "metrics", fresh)
+    for name, metric in plugins:
+        fresh.register(name, metric, origin="my-pkg==0.1")
+
+
+def _peak_medians(path):
+    """Median of the peak_q column per (method, policy, length), from the csv as written."""
+    import csv
+
+    groups: dict = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            key = (row["method"], row["policy"], int(row["length"]))
+            groups.setdefault(key, []).append(float(row["peak_q"]))
+    return {key: float(np.median(values)) for key, values in groups.items()}
+
+
+def _summary_medians(results, metric):
+    return {(r["method"], r["policy"], r["length"]): r["median"]
+            for r in results["summary"]["by_length"] if r["metric"] == metric}  # fmt: skip
+
+
+def test_report_keeps_the_summary_of_a_metric_plugin_not_installed(capsys, tmp_path, monkeypatch):
+    _metrics_registry(monkeypatch, ("peak-q", PEAK))
+    out = tmp_path / "run"
+    made = evaluate.run(_config(lengths=(20, 30)), out)
+    medians = _peak_medians(out / "metrics.csv")
+    assert _summary_medians(made, "peak_q") == pytest.approx(medians)
+    _metrics_registry(monkeypatch)  # the plugin uninstalled
+    csv_before = (out / "metrics.csv").read_bytes()
+    code, _, err = run_main(capsys, "report", str(out), "--no-figures")
+    assert code == 0, err
+    note = "hamcheck: note: metrics.csv column 'peak_q': unknown metric (the run's metric plugins"
+    assert f"{note} not installed here: peak-q (my-pkg==0.1))" in err
+    rebuilt = evaluate.read_json(out / "results.json")
+    assert _summary_medians(rebuilt, "peak_q") == pytest.approx(medians)
+    assert set(rebuilt["unknown_metrics"]) == {"peak_q"}
+    # --resume would rewrite metrics.csv to the columns installed here: refused instead
+    code, _, err = _eval(capsys, out, "--generator", "noisy-oracle", "--lengths", "20,30",
+                         "--resume")  # fmt: skip
+    assert code == 2
+    assert "has column peak_q of a metric not installed here" in _one_line(err)
+    assert (out / "metrics.csv").read_bytes() == csv_before
+
+
+@pytest.mark.parametrize("installed", [True, False])
+def test_merge_keeps_a_metric_plugins_column(capsys, tmp_path, monkeypatch, installed):
+    import csv
+
+    _metrics_registry(monkeypatch, ("peak-q", PEAK))
+    shards = [tmp_path / f"shard{k}" for k in (1, 2)]
+    for k, folder in enumerate(shards, start=1):
+        evaluate.run(_config(lengths=(20, 30), shard=(k, 2)), folder)
+    if not installed:
+        _metrics_registry(monkeypatch)
+    code, _, err = run_main(capsys, "merge", str(tmp_path / "whole"), *map(str, shards),
+                            "--no-figures")  # fmt: skip
+    assert code == 0, err
+    with open(tmp_path / "whole" / "metrics.csv", newline="") as f:
+        header = next(csv.reader(f))
+    assert header.index("hamres_authors") + 1 == header.index("peak_q") < header.index("seconds")
+    merged = evaluate.read_json(tmp_path / "whole" / "results.json")
+    medians = _peak_medians(tmp_path / "whole" / "metrics.csv")
+    assert len(medians) == 2 and _summary_medians(merged, "peak_q") == pytest.approx(medians)
+    assert ("unknown_metrics" in merged) is not installed
+    assert ("column 'peak_q': unknown metric" in err) is not installed

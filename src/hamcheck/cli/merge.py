@@ -24,6 +24,8 @@ def merge(out, shards, overwrite, figures, as_json):
     from hamcheck.report.table import format_table
 
     results = eval_merge.merge(out, list(shards), overwrite=overwrite, figures=figures)
+    for column, what in results.get("unknown_metrics", {}).items():
+        click.echo(f"hamcheck: note: metrics.csv column {column!r}: {what}", err=True)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return

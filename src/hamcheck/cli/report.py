@@ -37,6 +37,8 @@ def report(run_dir, figures, as_json):
     evaluate.write_json(Path(run_dir) / "results.json", results)
     if "incomplete" in results:
         click.echo(f"hamcheck: warning: {eval_runs.describe(results['incomplete'])}", err=True)
+    for column, what in results.get("unknown_metrics", {}).items():
+        click.echo(f"hamcheck: note: metrics.csv column {column!r}: {what}", err=True)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return

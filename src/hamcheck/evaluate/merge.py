@@ -19,6 +19,7 @@ import numpy as np
 from hamcheck.errors import InputError
 from hamcheck.evaluate.runs import COMPARED
 from hamcheck.evaluate.runs import FREE_CONFIG_KEYS as RESUME_FREE_KEYS
+from hamcheck.evaluate.summary import unknown_metrics
 
 #: Keys of config.json that every shard of one run shares, as --resume compares them (the
 #: machine and versions may differ); the config and the checkpoints are compared on their own.
@@ -149,7 +150,7 @@ def merge(
         for path, r, _ in sorted(shards, key=lambda s: shard_label(s[1]))
     ]  # fmt: skip
     evaluate.write_json(target / "config.json", resolved)
-    writer = evaluate.MetricsWriter(target / "metrics.csv")
+    writer = evaluate.MetricsWriter(target / "metrics.csv", columns=_columns(rows))
     try:
         writer.write_group(rows)
     finally:
@@ -162,6 +163,9 @@ def merge(
         "n_rows": len(rows),
         "summary": evaluate.summarize(rows, resolved["methods"]),
     }
+    unknown = unknown_metrics(rows, resolved)
+    if unknown:  # a metric plugin's column, the plugin not installed here: said so
+        results["unknown_metrics"] = unknown
     evaluate.write_json(target / "results.json", results)
     if figures:
         from hamcheck.report import figures as fig
@@ -169,6 +173,15 @@ def merge(
         results["figures"] = fig.write_all(target, rows, results)
         evaluate.write_json(target / "results.json", results)
     return results
+
+
+def _columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The merged metrics.csv's columns: the built-ins', and the shards' other metric
+    columns (a metric plugin's) after them, as the run writes them."""
+    from hamcheck.evaluate.results import COLUMNS, METRIC_COLUMNS, run_columns
+
+    extra = [name for name in (rows[0] if rows else ()) if name not in COLUMNS]
+    return run_columns((*METRIC_COLUMNS, *extra))
 
 
 def _group(row: dict[str, Any], resolved: dict[str, Any]) -> tuple[str, str, int, int]:

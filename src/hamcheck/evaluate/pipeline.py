@@ -30,7 +30,7 @@ from hamcheck.evaluate.results import (
     write_json,
 )
 from hamcheck.evaluate.seeds import policy_test_seed, request_seed
-from hamcheck.evaluate.summary import summarize
+from hamcheck.evaluate.summary import summarize, unknown_metrics
 from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.files import jsonable
 
@@ -204,8 +204,12 @@ def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
     """Summary (and figures) of a run directory from its files, without recomputing anything."""
     out = Path(out)
     rows, meta = load_run(out)
-    results = {k: v for k, v in meta.items() if k not in ("summary", "figures", "incomplete")}
+    remade = ("summary", "figures", "incomplete", "unknown_metrics")
+    results = {k: v for k, v in meta.items() if k not in remade}
     results["n_rows"] = len(rows)
+    unknown = unknown_metrics(rows, meta)
+    if unknown:  # a metric plugin's column, the plugin gone: summarised, and said so
+        results["unknown_metrics"] = unknown
     incomplete = runs.completeness(rows, meta)
     pooled = None
     if incomplete is not None:

@@ -125,6 +125,13 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
     header, body = lines[0], lines[1:]
     if not {"method", "policy", "length", "sample"} <= set(header):
         raise InputError(f"--resume: {path} is not a hamcheck metrics.csv")
+    lost = [name for name in upgrade_row(dict.fromkeys(header)) if name not in columns]
+    if lost:  # the rewrite below would drop them
+        raise InputError(
+            f"--resume: {path} has column{'s' * (len(lost) > 1)} {', '.join(lost)} of a metric "
+            "not installed here (a metric plugin of the run: its config.json names them under "
+            "'plugins'); install it again to resume, or use --overwrite"
+        )
     if body and len(body[-1]) != len(header):
         body = body[:-1]
     for number, cells in enumerate(body, start=2):

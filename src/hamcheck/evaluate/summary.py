@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.results import METRIC_COLUMNS, metric_columns
+from hamcheck.evaluate.results import ID_COLUMNS, METRIC_COLUMNS, TIME_COLUMNS, metric_columns
 from hamcheck.files import jsonable
 
 
@@ -77,10 +77,50 @@ def summarize(
 
 
 def summarized_columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
-    """The built-in metric columns, and the metric plugins' columns the rows have."""
+    """The built-in metric columns, the metric plugins' columns the rows have, then the
+    rows' :func:`unknown_columns`."""
     present = set().union(*(row.keys() for row in rows)) if rows else set()
     extra = [c for c in metric_columns() if c not in METRIC_COLUMNS and c in present]
-    return (*METRIC_COLUMNS, *extra)
+    return (*METRIC_COLUMNS, *extra, *unknown_columns(rows))
+
+
+def unknown_columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The rows' numeric columns the metric catalog does not know, in the file's order: a
+    metric plugin's that is not installed here. Their values are in the rows, so they are
+    summarised like any metric, with nothing said of their units or direction."""
+    if not rows:
+        return ()
+    known = {*ID_COLUMNS, *TIME_COLUMNS, *metric_columns()}
+    return tuple(
+        name
+        for name in rows[0]
+        if name not in known and all(isinstance(r.get(name), float | None) for r in rows)
+    )
+
+
+def unknown_metrics(rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, str]:
+    """What a run folder's :func:`unknown_columns` are, as results.json records it: a
+    metric plugin's column that this installation lacks, naming the run's metric plugins
+    that are not installed (the run's ``plugins``)."""
+    from hamcheck import registry
+
+    columns = unknown_columns(rows)
+    if not columns:
+        return {}
+    recorded = meta.get("plugins") or {}
+    gone = [
+        f"{key.removeprefix('metrics:')} ({origin})"
+        for key, origin in recorded.items()
+        if key.startswith("metrics:") and key.removeprefix("metrics:") not in registry.metrics
+    ]
+    source = "no installed metric declares it"
+    if gone:
+        source = f"the run's metric plugins not installed here: {', '.join(gone)}"
+    what = (
+        f"unknown metric ({source}); its summary is computed from metrics.csv, without its "
+        "label, units or direction, and it is in no table or figure"
+    )
+    return dict.fromkeys(columns, what)
 
 
 _KEYS = 1_000_003  # more than any sample index or length: packs (seed, length, sample) in one

@@ -35,9 +35,9 @@ RECORD_FORMAT = 3
 #: Format-2 config field -> the keyword its flag set: the keyword the built-in strategies
 #: declare for that flag, which format 2 also gave an undeclared plugin. (A plugin that
 #: declared such a flag for a keyword of another name reads as a different run on --resume.)
-FLAG_FIELDS = {"eta": "eta", "lam": "lam", "lag": "lag", "energy_form": "form"}
+FORMAT_2_FLAG_FIELDS = {"eta": "eta", "lam": "lam", "lag": "lag", "energy_form": "form"}
 #: Format-2 config field holding the values of the swept option (``--candidates``).
-SWEEP_FIELD = "candidates"
+FORMAT_2_SWEEP_FIELD = "candidates"
 
 
 def upgrade_row(row: Mapping[str, Any]) -> dict[str, Any]:
@@ -78,11 +78,11 @@ def upgrade_record(record: Mapping[str, Any]) -> dict[str, Any]:
     config = dict(out["config"])
     options = {
         keyword: config[field]
-        for field, keyword in FLAG_FIELDS.items()
+        for field, keyword in FORMAT_2_FLAG_FIELDS.items()
         if config.get(field) is not None
     }
-    for field in FLAG_FIELDS:
+    for field in FORMAT_2_FLAG_FIELDS:
         config.pop(field, None)
     config["guidance_options"] = {**options, **(config.get("guidance_options") or {})}
-    config["sweep"] = config.pop(SWEEP_FIELD, None)
+    config["sweep"] = config.pop(FORMAT_2_SWEEP_FIELD, None)
     return {"format": RECORD_FORMAT, **out, "config": config}

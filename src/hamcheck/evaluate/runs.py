@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.upgrade import upgrade_row
+from hamcheck.evaluate.upgrade import upgrade_record, upgrade_row
 from hamcheck.files import atomic_path
 
 #: resolved-config keys that must match for --resume; figures and progress bars change no row.
@@ -67,6 +67,8 @@ def check_same_run(out: Path, resolved: dict[str, Any]) -> None:
         before = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise InputError(f"--resume: {path} is not valid JSON: {exc}") from None
+    if isinstance(before, dict) and isinstance(before.get("config"), dict):
+        before = upgrade_record(before)  # a run of an earlier format resumes as this one
     for key in COMPARED:
         a, b = before.get(key), resolved.get(key)
         if key == "config" and isinstance(a, dict) and isinstance(b, dict):
@@ -123,6 +125,13 @@ def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[
     header, body = lines[0], lines[1:]
     if not {"method", "policy", "length", "sample"} <= set(header):
         raise InputError(f"--resume: {path} is not a hamcheck metrics.csv")
+    lost = [name for name in upgrade_row(dict.fromkeys(header)) if name not in columns]
+    if lost:  # the rewrite below would drop them
+        raise InputError(
+            f"--resume: {path} has column{'s' * (len(lost) > 1)} {', '.join(lost)} of a metric "
+            "not installed here (a metric plugin of the run: its config.json names them under "
+            "'plugins'); install it again to resume, or use --overwrite"
+        )
     if body and len(body[-1]) != len(header):
         body = body[:-1]
     for number, cells in enumerate(body, start=2):

@@ -68,12 +68,12 @@ def ddim(model, schedule, cond, generator) -> torch.Tensor:
     x = torch.randn(cond.shape[0], model.net[-1].out_features, generator=generator)
     ks = torch.linspace(schedule.steps - 1, 0, DDIM_STEPS).round().long()
     for i, k in enumerate(ks.tolist()):
-        ab = schedule.ab(k).float()
-        ab_next = schedule.ab(ks[i + 1] if i + 1 < len(ks) else -1).float()
+        alpha_bar = schedule.alpha_bar(k).float()
+        alpha_bar_next = schedule.alpha_bar(ks[i + 1] if i + 1 < len(ks) else -1).float()
         v = model(x, torch.full((x.shape[0],), k), cond)
-        x0 = ab.sqrt() * x - (1 - ab).sqrt() * v
-        eps = (1 - ab).sqrt() * x + ab.sqrt() * v
-        x = ab_next.sqrt() * x0 + (1 - ab_next).sqrt() * eps
+        x0 = alpha_bar.sqrt() * x - (1 - alpha_bar).sqrt() * v
+        eps = (1 - alpha_bar).sqrt() * x + alpha_bar.sqrt() * v
+        x = alpha_bar_next.sqrt() * x0 + (1 - alpha_bar_next).sqrt() * eps
     return x
 
 
@@ -120,8 +120,8 @@ def main() -> None:
         x0 = x0_all[n, t - 1]
         k = torch.randint(schedule.steps, (args.batch,))
         noise = torch.randn_like(x0)
-        ab = schedule.ab(k, like=x0).unsqueeze(-1)
-        target = ab.sqrt() * noise - (1 - ab).sqrt() * x0
+        alpha_bar = schedule.alpha_bar(k, like=x0).unsqueeze(-1)
+        target = alpha_bar.sqrt() * noise - (1 - alpha_bar).sqrt() * x0
         cond = conditions(s0[n], tau[n, 0], tau[n, t], t, horizon, norms)
         loss = (model(schedule.add_noise(x0, noise, k), k, cond) - target).pow(2).mean()
         opt.zero_grad(set_to_none=True)

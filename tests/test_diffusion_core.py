@@ -26,11 +26,11 @@ def test_cosine_schedule_matches_closed_form():
     k = torch.arange(900)  # before β is clipped at 0.999
     f = lambda u: math.cos((u / 1000 + 0.008) / 1.008 * math.pi / 2) ** 2  # noqa: E731
     expected = torch.tensor([f(i + 1) / f(0) for i in k.tolist()], dtype=torch.float64)
-    assert torch.allclose(sched.alpha_bar[:900], expected, rtol=1e-10)
-    ab = sched.alpha_bar
-    assert torch.all(ab[1:] < ab[:-1]) and ab[0] > 0.9999 and ab[-1] < 1e-6
+    assert torch.allclose(sched.alphas_cumprod[:900], expected, rtol=1e-10)
+    table = sched.alphas_cumprod
+    assert torch.all(table[1:] < table[:-1]) and table[0] > 0.9999 and table[-1] < 1e-6
     assert sched.betas.max() <= 0.999 + 1e-12
-    assert float(sched.ab(-1)) == 1.0
+    assert torch.equal(sched.alpha_bar(k), table[:900]) and float(sched.alpha_bar(-1)) == 1.0
 
 
 def test_clean_estimate_inverts_add_noise():
@@ -52,10 +52,10 @@ def test_ddim_grid_includes_last_step_and_ends_clean():
 
 
 def test_ddim_sigma_eta_one_is_ddpm_posterior():
-    ab, ab_prev = 0.3, 0.6
-    beta_tilde = (1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)
-    assert ddim_sigma(1.0, ab, ab_prev) == pytest.approx(math.sqrt(beta_tilde))
-    assert ddim_sigma(0.0, ab, ab_prev) == 0.0
+    alpha_bar, alpha_bar_prev = 0.3, 0.6
+    beta_tilde = (1 - alpha_bar_prev) / (1 - alpha_bar) * (1 - alpha_bar / alpha_bar_prev)
+    assert ddim_sigma(1.0, alpha_bar, alpha_bar_prev) == pytest.approx(math.sqrt(beta_tilde))
+    assert ddim_sigma(0.0, alpha_bar, alpha_bar_prev) == 0.0
 
 
 def test_normaliser_round_trip_and_constant_dimension():
@@ -85,8 +85,8 @@ class _OracleDenoiser:
 
     def __call__(self, x, k, step):
         self.calls += 1
-        ab = float(self.sched.ab(k))
-        return (x - ab**0.5 * self.target) / (1 - ab) ** 0.5
+        alpha_bar = float(self.sched.alpha_bar(k))
+        return (x - alpha_bar**0.5 * self.target) / (1 - alpha_bar) ** 0.5
 
 
 @pytest.mark.parametrize("eta", [0.0, 1.0])

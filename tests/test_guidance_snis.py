@@ -45,7 +45,10 @@ class Harness:
         self.sampler = DDIMSampler(CosineSchedule(1000), steps=10, eta=0.0, clip=None)
         ks = self.sampler.timesteps
         self.k, self.k_prev = int(ks[index]), int(ks[index + 1])
-        self.ab, self.ab_prev = self.sampler.alpha_bar(self.k), self.sampler.alpha_bar(self.k_prev)
+        self.alpha_bar, self.alpha_bar_prev = (
+            self.sampler.alpha_bar(self.k),
+            self.sampler.alpha_bar(self.k_prev),
+        )
         gen = torch.Generator().manual_seed(seed)
         shape = (b, ROWS, 2 * DOF)
         offsets = spread * torch.arange(b, dtype=torch.float64).reshape(b, 1, 1)
@@ -61,7 +64,7 @@ class Harness:
         return A * x
 
     def run(self, snis: SNISGuidance):
-        step = DDIMStep(4, 10, self.k, self.k_prev, self.ab, self.ab_prev, 0.0,
+        step = DDIMStep(4, 10, self.k, self.k_prev, self.alpha_bar, self.alpha_bar_prev, 0.0,
                         self.x, self.eps, self.x0)  # fmt: skip
         problem = GuidanceProblem(
             unnormalise=lambda z: z, tau=torch.zeros(self.x.shape[0], ROWS, DOF), dt=0.01, dof=DOF
@@ -77,17 +80,19 @@ class Harness:
 
     def sigma(self) -> float:
         """DDPM's posterior σ (η = 1) from ᾱ_k to ᾱ_{k_prev}."""
-        ab, ab_prev = self.ab, self.ab_prev
-        return float(np.sqrt((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)))
+        alpha_bar, alpha_bar_prev = self.alpha_bar, self.alpha_bar_prev
+        return float(
+            np.sqrt((1 - alpha_bar_prev) / (1 - alpha_bar) * (1 - alpha_bar / alpha_bar_prev))
+        )
 
     def mean(self) -> np.ndarray:
         """The DDIM update of each trajectory without noise, [B, rows, S]."""
-        coef = np.sqrt(1 - self.ab_prev - self.sigma() ** 2)
-        return np.sqrt(self.ab_prev) * self.x0.numpy() + coef * self.eps.numpy()
+        coef = np.sqrt(1 - self.alpha_bar_prev - self.sigma() ** 2)
+        return np.sqrt(self.alpha_bar_prev) * self.x0.numpy() + coef * self.eps.numpy()
 
     def energies(self, candidates: np.ndarray) -> np.ndarray:
         """E of each candidate's clean estimate under the linear denoiser, [rows of input]."""
-        x0 = candidates * (1 - np.sqrt(1 - self.ab_prev) * A) / np.sqrt(self.ab_prev)
+        x0 = candidates * (1 - np.sqrt(1 - self.alpha_bar_prev) * A) / np.sqrt(self.alpha_bar_prev)
         return (x0**2).sum((1, 2))
 
 

@@ -180,7 +180,7 @@ class CleanIsZero(torch.nn.Module):
         self.unused = torch.nn.Parameter(torch.zeros(1))  # the generator reads its dtype
 
     def forward(self, x, k, pos, tau, context=None):
-        return x / (1 - self.schedule.ab(k, like=x)).sqrt().unsqueeze(-1)
+        return x / (1 - self.schedule.alpha_bar(k, like=x)).sqrt().unsqueeze(-1)
 
 
 @pytest.mark.parametrize("guidance", [None, "snis"])
@@ -217,8 +217,10 @@ def test_the_exact_target_gives_back_the_noise_and_the_clean_latent(prediction):
     x = m.schedule.add_noise(s0, eps, k)
     target = m.target(s0, eps, k)
     if prediction == "v":  # Salimans & Ho: v = √ᾱ ε - √(1-ᾱ) s0
-        ab = m.schedule.ab(k).float().reshape(-1, 1, 1)
-        assert torch.allclose(target, ab.sqrt() * eps - (1 - ab).sqrt() * s0, atol=1e-6)
+        alpha_bar = m.schedule.alpha_bar(k).float().reshape(-1, 1, 1)
+        assert torch.allclose(
+            target, alpha_bar.sqrt() * eps - (1 - alpha_bar).sqrt() * s0, atol=1e-6
+        )
     else:
         assert torch.equal(target, eps)
     eps_hat = m.eps(x, target, k.unsqueeze(1).expand(-1, 6))

@@ -199,7 +199,7 @@ def test_sampler_alpha_bar_is_the_schedule_s():
     schedule = CosineSchedule(1000)
     sampler = DDIMSampler(schedule)
     for k in [-1, 0, 1, 57, 500, 998, 999]:
-        assert sampler.alpha_bar(k) == float(schedule.ab(k))
+        assert sampler.alpha_bar(k) == float(schedule.alpha_bar(k))
 
 
 def test_imposing_a_prefix_is_the_indexed_assignment():
@@ -207,12 +207,12 @@ def test_imposing_a_prefix_is_the_indexed_assignment():
     values, noise = torch.randn(2, 3, 4, generator=gen), torch.randn(2, 3, 4, generator=gen)
     x = torch.randn(6, 10, 4, generator=gen)  # 3 copies of each trajectory
     prefix = Observed(torch.arange(3), values, noise)
-    for ab in (1.0, 0.37, 1e-9):
+    for alpha_bar in (1.0, 0.37, 1e-9):
         want = x.clone()
-        want[:, torch.arange(3)] = (ab**0.5) * values.repeat_interleave(3, 0) + (
-            (1 - ab) ** 0.5
+        want[:, torch.arange(3)] = (alpha_bar**0.5) * values.repeat_interleave(3, 0) + (
+            (1 - alpha_bar) ** 0.5
         ) * noise.repeat_interleave(3, 0)
-        assert torch.equal(prefix.impose(x, ab), want)
+        assert torch.equal(prefix.impose(x, alpha_bar), want)
     assert prefix.repeated(3)[0] is prefix.repeated(3)[0]  # made once per r
     scattered = Observed(torch.tensor([0, 4, 7]), values, noise)  # not a prefix: indexed
     out = scattered.impose(x, 1.0)

@@ -149,9 +149,11 @@ class _OracleDenoiser:
         self.sampler, self.target = sampler, target
 
     def __call__(self, x, k, step):
-        ab = self.sampler.alpha_bar(k)
+        alpha_bar = self.sampler.alpha_bar(k)
         reps = x.shape[0] // self.target.shape[0]
-        return (x - ab**0.5 * self.target.repeat_interleave(reps, 0)) / (1 - ab) ** 0.5
+        return (x - alpha_bar**0.5 * self.target.repeat_interleave(reps, 0)) / (
+            1 - alpha_bar
+        ) ** 0.5
 
 
 def _run(guidance, eta=0.5, seed=0):

@@ -9,7 +9,9 @@
 - :class:`SamplingCache` / :func:`step_encoding_table`: what a denoiser reads at every step
   of one sampling run that does not change between steps, computed once (sampling only).
 
-Indices are 0-based: k ∈ {0, ..., K-1}, ᾱ[k] = Π_{s<=k} (1 - β_s) (the paper's k = 1..K).
+Indices are 0-based: k ∈ {0, ..., K-1}, ᾱ_k = Π_{s<=k} (1 - β_s) (the paper's k = 1..K).
+Names: ``alpha_bar(k)`` is ᾱ_k at step k (here a tensor, on the DDIM sampler a float) and
+``alpha_bar`` a value of it; ``alphas_cumprod`` is the table [K] of every step's ᾱ.
 """
 
 from __future__ import annotations
@@ -40,32 +42,32 @@ class CosineSchedule(nn.Module):
         f = torch.cos((u + COSINE_OFFSET) / (1 + COSINE_OFFSET) * math.pi / 2) ** 2
         betas = (1 - f[1:] / f[:-1]).clamp(max=MAX_BETA)
         self.register_buffer("betas", betas, persistent=False)
-        self.register_buffer("alpha_bar", torch.cumprod(1 - betas, 0), persistent=False)
+        # ᾱ of every step [K]; read it through alpha_bar(k), which also knows k = -1
+        self.register_buffer("alphas_cumprod", torch.cumprod(1 - betas, 0), persistent=False)
 
-    def ab(self, k: torch.Tensor | int, like: torch.Tensor | None = None) -> torch.Tensor:
-        """ᾱ_k; k = -1 means "clean" (ᾱ = 1), the target of the last DDIM step."""
-        k = torch.as_tensor(k, device=self.alpha_bar.device)
-        out = torch.where(
-            k >= 0, self.alpha_bar[k.clamp(min=0)], torch.ones_like(self.alpha_bar[0])
-        )
+    def alpha_bar(self, k: torch.Tensor | int, like: torch.Tensor | None = None) -> torch.Tensor:
+        """ᾱ_k at step(s) k; k = -1 means "clean" (ᾱ = 1), the target of the last DDIM step."""
+        table = self.alphas_cumprod
+        k = torch.as_tensor(k, device=table.device)
+        out = torch.where(k >= 0, table[k.clamp(min=0)], torch.ones_like(table[0]))
         if like is not None:
             out = out.to(device=like.device, dtype=like.dtype)
         return out
 
     def add_noise(self, s0: torch.Tensor, noise: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """s_k = √ᾱ_k s_0 + √(1-ᾱ_k) ε with k [B] broadcast over the trailing axes of s0."""
-        ab = _expand(self.ab(k, like=s0), s0)
-        return ab.sqrt() * s0 + (1 - ab).sqrt() * noise
+        alpha_bar = _expand(self.alpha_bar(k, like=s0), s0)
+        return alpha_bar.sqrt() * s0 + (1 - alpha_bar).sqrt() * noise
 
     def clean_estimate(self, s_k: torch.Tensor, eps: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """Eq. 13: ŝ_0 = (s_k - √(1-ᾱ_k) ε̂) / √ᾱ_k."""
-        ab = _expand(self.ab(k, like=s_k), s_k)
-        return (s_k - (1 - ab).sqrt() * eps) / ab.sqrt()
+        alpha_bar = _expand(self.alpha_bar(k, like=s_k), s_k)
+        return (s_k - (1 - alpha_bar).sqrt() * eps) / alpha_bar.sqrt()
 
     def implied_noise(self, s_k: torch.Tensor, s0: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """The ε that maps s_0 to s_k (used after clipping the clean estimate)."""
-        ab = _expand(self.ab(k, like=s_k), s_k)
-        return (s_k - ab.sqrt() * s0) / (1 - ab).sqrt()
+        alpha_bar = _expand(self.alpha_bar(k, like=s_k), s_k)
+        return (s_k - alpha_bar.sqrt() * s0) / (1 - alpha_bar).sqrt()
 
 
 def _expand(values: torch.Tensor, like: torch.Tensor) -> torch.Tensor:

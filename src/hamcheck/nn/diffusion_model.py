@@ -245,16 +245,16 @@ class DiffusionModel(nn.Module):
         eps at steps k [B]."""
         if self.prediction == "epsilon":
             return eps
-        ab = self.schedule.ab(k, like=s0).reshape(-1, *([1] * (s0.ndim - 1)))
-        return ab.sqrt() * eps - (1 - ab).sqrt() * s0
+        alpha_bar = self.schedule.alpha_bar(k, like=s0).reshape(-1, *([1] * (s0.ndim - 1)))
+        return alpha_bar.sqrt() * eps - (1 - alpha_bar).sqrt() * s0
 
     def eps(self, x: torch.Tensor, out: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """ε̂ from the network's output ``out`` on tokens x [B, N, S] at per-token steps
         k [B, N] (ε = √ᾱ v + √(1-ᾱ) x for v-prediction)."""
         if self.prediction == "epsilon":
             return out
-        ab = self.schedule.ab(k, like=x).unsqueeze(-1)
-        return ab.sqrt() * out + (1 - ab).sqrt() * x
+        alpha_bar = self.schedule.alpha_bar(k, like=x).unsqueeze(-1)
+        return alpha_bar.sqrt() * out + (1 - alpha_bar).sqrt() * x
 
 
 def parameter_count(module: nn.Module) -> int:

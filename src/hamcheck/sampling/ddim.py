@@ -110,8 +110,9 @@ class DDIMSampler:
         self.eta = float(eta)
         self.clip = clip
         self.timesteps = ddim_timesteps(schedule.steps, self.steps)
-        # ᾱ_k as Python floats (exactly float(schedule.ab(k))), read several times a step.
-        self._alpha_bar = [float(a) for a in schedule.alpha_bar.tolist()]
+        # ᾱ of every step as Python floats (exactly float(schedule.alpha_bar(k))), read
+        # several times a step.
+        self._alphas_cumprod = [float(a) for a in schedule.alphas_cumprod.tolist()]
 
     def settings(self) -> dict[str, Any]:
         clip = self.clip if self.clip is None or isinstance(self.clip, float | int) else "data"
@@ -119,7 +120,7 @@ class DDIMSampler:
 
     def alpha_bar(self, k: int) -> float:
         """ᾱ_k; k = -1 is the clean target of the last step (ᾱ = 1)."""
-        return self._alpha_bar[k] if k >= 0 else 1.0
+        return self._alphas_cumprod[k] if k >= 0 else 1.0
 
     # -- the pieces of one step, used by the loop and by guidance (through StepContext) ----
 

@@ -63,8 +63,6 @@ def _pad_concat(arrays: list[np.ndarray]) -> np.ndarray:
 MOMENTA = ("batched", "mujoco")
 
 
-# Over 100 lines with its argument list and docstring: the one documented entry point, whose
-# seeded draws run in a fixed order and whose meta record rebuilds a dataset bit for bit.
 def simulate(
     arm: Arm | str,
     policy: str,
@@ -109,68 +107,39 @@ def simulate(
     if momenta not in MOMENTA:
         raise InputError(f"unknown momenta {momenta!r}; choose one of {', '.join(MOMENTA)}")
     arm = load(arm)
-    if n < 1 or length < 2:
-        raise InputError(f"need n >= 1 and length >= 2, got n={n}, length={length}")
-    if not (math.isfinite(init_range) and init_range > 0):
-        raise InputError(f"init_range must be a positive number, got {init_range}")
-    if max_draws is not None and int(max_draws) < 1:
-        raise InputError(f"max_draws must be >= 1, got {max_draws}")
+    _check_counts(n, length, init_range, max_draws)
     filters = filters or default_filters(arm.name)
     max_draws = max_draws or 10 * n + 1000
     centre, half = initial_angle_ranges(arm.model, init_range)
-    limited = (half != init_range) | (centre != 0)  # joints whose q0 is mapped into a range
     seeds = np.random.SeedSequence(seed)
-    dof = arm.dof
-
-    kept_q, kept_v, kept_p, kept_tau, kept_params = [], [], [], [], []
-    rejected = dict.fromkeys(REASONS, 0)
-    n_kept = drawn = n_rejected = 0
+    kept = _Kept()
     bar = _bar(progress, n, f"simulate {arm.name}/{policy}")
     try:
-        while n_kept < n:
-            if drawn >= max_draws:
+        while kept.count < n:
+            if kept.drawn >= max_draws:
                 raise InputError(
-                    f"kept only {n_kept} of {n} trajectories after {drawn} draws "
-                    f"(rejected: {_fmt(rejected)}); relax the filters (hamcheck simulate "
+                    f"kept only {kept.count} of {n} trajectories after {kept.drawn} draws "
+                    f"(rejected: {_fmt(kept.rejected)}); relax the filters (hamcheck simulate "
                     "--max-qvel, --max-qacc, --max-energy, --max-energy-growth; Filters in "
                     "Python), start gentler (--init-range) or allow more draws (--max-draws)"
                 )
-            # First round: exactly n. Later rounds: what the observed keep rate needs, +10%.
-            rate, margin = (n_kept / drawn, 1.1) if drawn else (1.0, 1.0)
-            want = math.ceil((n - n_kept) / max(rate, 0.05) * margin)
-            batch = int(min(ROUND_SIZE, max_draws - drawn, max(want, MIN_ROUND)))
+            batch = kept.next_batch(n, max_draws)
+            # One generator per round, spawned in order: a round's draws depend on the seed
+            # and the round alone.
             rng = np.random.default_rng(seeds.spawn(1)[0])
-            q0 = rng.uniform(-init_range, init_range, size=(batch, dof))
-            if limited.any():  # the same draws, mapped into each limited joint's range
-                q0[:, limited] = centre[limited] + q0[:, limited] * (half[limited] / init_range)
-            qdot0 = rng.uniform(-init_range, init_range, size=(batch, dof))
-            tau, params = sample_policy(policy, dof, batch, length, dt, rng, arm_name=arm.name)
+            q0, qdot0 = _initial_states(rng, batch, init_range, centre, half)
+            tau, params = sample_policy(policy, arm.dof, batch, length, dt, rng, arm_name=arm.name)
             qpos, qvel = rollout(
                 arm, q0, qdot0, tau, dt, integrator=integrator, substeps=substeps, hold=hold,
                 nthread=nthread, actuators=actuators,
             )  # fmt: skip
-            if momenta == "mujoco":  # the per-state loop the shipped data were made with
-                p, potential = mechanics.momentum_and_potential_mujoco(arm.model, qpos, qvel)
-            else:
-                p, potential = mechanics.momentum_and_potential(arm.model, qpos, qvel, nthread)
+            p, potential = _momenta(arm, qpos, qvel, momenta, nthread)
             energy = 0.5 * np.einsum("ntd,ntd->nt", qvel, p) + potential
             fails = rejections(qpos, qvel, energy, dt, filters)
-            bad = np.zeros(batch, dtype=bool)
-            for reason, mask in fails.items():
-                rejected[reason] += int(mask.sum())
-                bad |= mask
-            good = np.flatnonzero(~bad)[: n - n_kept]
-            drawn += batch
-            n_rejected += int(bad.sum())
-            kept_q.append(qpos[good])
-            kept_v.append(qvel[good])
-            kept_p.append(p[good])
-            kept_tau.append(tau[good])
-            kept_params.append(_take(params, good, batch))
-            n_kept += good.size
+            added = kept.add(fails, n, qpos, qvel, p, tau, params)
             if bar is not None:
-                bar.update(good.size)
-                bar.set_postfix(drawn=drawn, rejected=n_rejected)
+                bar.update(added)
+                bar.set_postfix(drawn=kept.drawn, rejected=kept.n_rejected)
     finally:
         if bar is not None:
             bar.close()
@@ -180,7 +149,7 @@ def simulate(
     meta = {
         **record(arm),  # the compiled arm (MJB) and its hashes: hamcheck.arms.record
         "policy": policy,
-        "params": _concat(kept_params),
+        "params": _concat(kept.params),
         "seed": int(seed),
         "integrator": integrator.lower(),
         "substeps": int(substeps),
@@ -193,31 +162,115 @@ def simulate(
         "filters": {
             k: (list(v) if isinstance(v, tuple) else v) for k, v in filters.as_dict().items()
         },
-        "drawn": int(drawn),
-        "rejected": rejected,
-        "n_rejected": int(n_rejected),
+        "drawn": int(kept.drawn),
+        "rejected": kept.rejected,
+        "n_rejected": int(kept.n_rejected),
         "hamcheck_version": __version__,
     }
-    if not arm.conservative:
-        from hamcheck.arms.forces import DEFINITION
-
-        meta["f_arm"] = DEFINITION
-    traj = Trajectories(
-        q=np.concatenate(kept_q),
-        p=np.concatenate(kept_p),
-        tau=np.concatenate(kept_tau),
-        dt=dt,
-        qdot=np.concatenate(kept_v),
-        meta=meta,
-    )
     if arm.conservative:
-        return traj
+        return kept.trajectories(dt, meta)
+    from hamcheck.arms.forces import DEFINITION
     from hamcheck.data.arm_forces import with_arm_forces
 
+    meta["f_arm"] = DEFINITION
     return with_arm_forces(
-        traj, arm, integrator=integrator, substeps=substeps, from_momenta=False,
-        actuators=actuators,
+        kept.trajectories(dt, meta), arm, integrator=integrator, substeps=substeps,
+        from_momenta=False, actuators=actuators,
     )  # fmt: skip
+
+
+def _check_counts(n: int, length: int, init_range: float, max_draws: int | None) -> None:
+    if n < 1 or length < 2:
+        raise InputError(f"need n >= 1 and length >= 2, got n={n}, length={length}")
+    if not (math.isfinite(init_range) and init_range > 0):
+        raise InputError(f"init_range must be a positive number, got {init_range}")
+    if max_draws is not None and int(max_draws) < 1:
+        raise InputError(f"max_draws must be >= 1, got {max_draws}")
+
+
+def _initial_states(
+    rng: np.random.Generator,
+    batch: int,
+    init_range: float,
+    centre: np.ndarray,
+    half: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """q0, q̇0 [batch, dof]: q0 then q̇0 drawn from ``rng`` (the order the seed fixes)."""
+    dof = centre.shape[0]
+    limited = (half != init_range) | (centre != 0)  # joints whose q0 is mapped into a range
+    q0 = rng.uniform(-init_range, init_range, size=(batch, dof))
+    if limited.any():  # the same draws, mapped into each limited joint's range
+        q0[:, limited] = centre[limited] + q0[:, limited] * (half[limited] / init_range)
+    qdot0 = rng.uniform(-init_range, init_range, size=(batch, dof))
+    return q0, qdot0
+
+
+def _momenta(
+    arm: Arm, qpos: np.ndarray, qvel: np.ndarray, momenta: str, nthread: int | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(p, V) of every recorded state, by the route ``momenta`` names."""
+    if momenta == "mujoco":  # the per-state loop the shipped data were made with
+        return mechanics.momentum_and_potential_mujoco(arm.model, qpos, qvel)
+    return mechanics.momentum_and_potential(arm.model, qpos, qvel, nthread)
+
+
+class _Kept:
+    """The trajectories kept so far and the count of draws and of rejections per reason:
+    what decides the next round's size and what the dataset records."""
+
+    def __init__(self) -> None:
+        self.q: list[np.ndarray] = []
+        self.qdot: list[np.ndarray] = []
+        self.p: list[np.ndarray] = []
+        self.tau: list[np.ndarray] = []
+        self.params: list[dict] = []
+        self.rejected = dict.fromkeys(REASONS, 0)
+        self.count = self.drawn = self.n_rejected = 0
+
+    def next_batch(self, n: int, max_draws: int) -> int:
+        """Trajectories to draw next: exactly n at first, then what the observed keep rate
+        needs for the rest, +10 %, within the round size and the draws left."""
+        rate, margin = (self.count / self.drawn, 1.1) if self.drawn else (1.0, 1.0)
+        want = math.ceil((n - self.count) / max(rate, 0.05) * margin)
+        return int(min(ROUND_SIZE, max_draws - self.drawn, max(want, MIN_ROUND)))
+
+    def add(
+        self,
+        fails: dict[str, np.ndarray],
+        n: int,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        p: np.ndarray,
+        tau: np.ndarray,
+        params: dict,
+    ) -> int:
+        """Keep a round's trajectories that no filter rejected (``fails``: reason -> mask),
+        up to ``n`` in all; returns how many it kept."""
+        batch = qpos.shape[0]
+        bad = np.zeros(batch, dtype=bool)
+        for reason, mask in fails.items():
+            self.rejected[reason] += int(mask.sum())
+            bad |= mask
+        good = np.flatnonzero(~bad)[: n - self.count]
+        self.drawn += batch
+        self.n_rejected += int(bad.sum())
+        self.q.append(qpos[good])
+        self.qdot.append(qvel[good])
+        self.p.append(p[good])
+        self.tau.append(tau[good])
+        self.params.append(_take(params, good, batch))
+        self.count += good.size
+        return int(good.size)
+
+    def trajectories(self, dt: float, meta: dict) -> Trajectories:
+        return Trajectories(
+            q=np.concatenate(self.q),
+            p=np.concatenate(self.p),
+            tau=np.concatenate(self.tau),
+            dt=dt,
+            qdot=np.concatenate(self.qdot),
+            meta=meta,
+        )
 
 
 def initial_angle_ranges(

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from diffusion_helpers import oscillator_data, quadratic_h, request_from
-from hamcheck.generators.diffusion import chunk_bounds
+from hamcheck.generators.diffusion_denoise import chunk_bounds
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
 from hamcheck.guidance.gradient import GradientGuidance

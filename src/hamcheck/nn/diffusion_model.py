@@ -5,24 +5,8 @@ torque statistics) or in :meth:`DiffusionModel.config` (kind, architecture, Δt 
 training data), so ``DiffusionModel.from_config(config)`` + ``load_state_dict`` rebuilds it.
 
 Three representations of a trajectory in the diffusion latent (``representation``):
-
-- ``"absolute"``: each row's state normalised by the training states' mean and std.
-- ``"offset"``: each row's deviation s_t - s_0 from the initial state, scaled per dimension
-  by the deviations' RMS (zero mean, so row 0 is exactly 0). The network still reads the
-  absolute initial state: the clean row-0 token carries s_0 normalised as in "absolute".
-  Within a trajectory the arm moves little compared with the spread of initial states, so
-  in "absolute" the dynamics are a small signal on a large offset that the network must
-  copy exactly; in "offset" holding still is the zero latent and the scale is the motion's.
-- ``"velocity"``: each row's average velocity (s_t - s_0) / t since the initial state (t in
-  training steps), normalised by its mean and std. In "offset" the deviation grows with t,
-  so early rows are a ~1 % signal under the same noise as late ones; the average velocity is
-  of one size at every row, and near t = 0 it is the instantaneous rate (M⁻¹p0, τ0 - ∂H/∂q),
-  a function of the initial state the network reads clean. Row 0 decodes to s_0 exactly.
-  With ``velocity_prior`` the latent is that average velocity minus a baseline b(s_0): the
-  initial velocity A(q_0)p_0 of :class:`hamcheck.nn.velocity_prior.VelocityPrior` on the q
-  rows, 0 on the p rows. The prior is fitted to the training data before the network; the
-  network then models what it leaves (the torques' and forces' effect), and a latent of its
-  mean decodes to constant velocity with the learnt velocity.
+"absolute", "offset" and "velocity", the last optionally measured from a learnt velocity
+prior; :mod:`hamcheck.nn.diffusion_latent` defines them and says why each exists.
 
 Two targets of the network (``prediction``): ``"epsilon"`` (the paper: the noise) and
 ``"v"`` (Salimans & Ho's v = √ᾱ ε - √(1-ᾱ) s_0). The sampler always receives ε̂
@@ -39,11 +23,11 @@ import torch
 from torch import nn
 
 from hamcheck.nn.diffusion import CosineSchedule, SamplingCache, StateNormaliser
+from hamcheck.nn.diffusion_latent import LATENTS, REPRESENTATIONS
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 from hamcheck.nn.velocity_prior import VelocityPrior
 
-REPRESENTATIONS = ("absolute", "offset", "velocity")
 PREDICTIONS = ("epsilon", "v")
 
 NETWORKS = {
@@ -52,8 +36,6 @@ NETWORKS = {
 }
 
 
-# Long as a class, short per method: the normalisation, the latent representation, the
-# prediction target and the sampling cache are one model, saved and loaded together.
 class DiffusionModel(nn.Module):
     """ε_θ over normalised states s = [q, p]; time positions are t / Δt_train."""
 
@@ -71,26 +53,16 @@ class DiffusionModel(nn.Module):
         """``clean_observed``: the network was trained to read the observed rows (the
         initial state) clean, as tokens of diffusion step 0; sampling then feeds them so.
         ``representation``: "absolute", "offset" or "velocity"; ``prediction``: "epsilon"
-        or "v"; ``velocity_prior``: the velocity latent's learnt baseline (see the module
-        docstring)."""
+        or "v"; ``velocity_prior``: the velocity latent's learnt baseline
+        (:mod:`hamcheck.nn.diffusion_latent`)."""
         super().__init__()
+        _check_options(kind, clean_observed, representation, prediction, velocity_prior)
         self.clean_observed = bool(clean_observed)
-        if representation not in REPRESENTATIONS:
-            raise ValueError(
-                f"unknown representation {representation!r}; known: {', '.join(REPRESENTATIONS)}"
-            )
-        if representation != "absolute" and not self.clean_observed:
-            raise ValueError(
-                f"the {representation} representation needs clean_observed (row 0 is s_0)"
-            )
         self.representation = representation
-        if prediction not in PREDICTIONS:
-            raise ValueError(f"unknown prediction {prediction!r}; known: {', '.join(PREDICTIONS)}")
         self.prediction = prediction
-        if velocity_prior and representation != "velocity":
-            raise ValueError("a velocity prior needs the velocity representation")
-        if kind not in NETWORKS:
-            raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
+        # The representation's maps, stateless: the latent's statistics stay this module's
+        # buffers, under the checkpoint keys they always had.
+        self._latent_codec = LATENTS[representation]
         config_cls, net_cls = NETWORKS[kind]
         self.kind = kind
         self.dof = int(dof)
@@ -101,10 +73,9 @@ class DiffusionModel(nn.Module):
         self.net = net_cls(self.arch)
         self.states = StateNormaliser(self.arch.state_dim)
         self.torques = StateNormaliser(self.arch.tau_dim)
-        if representation == "offset":  # only then: other representations load strictly
-            self.offsets = StateNormaliser(self.arch.state_dim)
-        if representation == "velocity":
-            self.velocities = StateNormaliser(self.arch.state_dim)
+        # "offsets" / "velocities" only for their representation: the others load strictly.
+        if self._latent_codec.normaliser != "states":
+            setattr(self, self._latent_codec.normaliser, StateNormaliser(self.arch.state_dim))
         # Only when on: checkpoints without a prior load strictly.
         self.prior = VelocityPrior(self.dof) if velocity_prior else None
         self.schedule = CosineSchedule(self.arch.diffusion_steps)
@@ -140,19 +111,12 @@ class DiffusionModel(nn.Module):
         s = torch.cat([q, p], dim=-1)
         self.states.fit(s)
         self.torques.fit(tau)
-        if self.representation == "offset":
-            self.offsets.fit(s - s[:, :1], centred=False)
-        if self.representation == "velocity":
-            t = self._elapsed(None, s)[1:]
-            average = (s[:, 1:] - s[:, :1]) / t.unsqueeze(-1)
-            self.velocities.fit(average - self.baseline(s[:, 0]).unsqueeze(1))
+        self._latent_codec.fit(self.latent, s, self.baseline)
 
     @property
     def latent(self) -> StateNormaliser:
         """The normaliser of the diffusion latent (its low/high are the sampler's clip)."""
-        if self.representation == "velocity":
-            return self.velocities
-        return self.offsets if self.representation == "offset" else self.states
+        return getattr(self, self._latent_codec.normaliser)
 
     def baseline(self, s0: torch.Tensor) -> torch.Tensor:
         """b(s_0) [B, S]: the average velocity per training step that the latent is measured
@@ -164,57 +128,24 @@ class DiffusionModel(nn.Module):
             qdot = self.prior(s0[..., : self.dof], s0[..., self.dof :]).to(s0.dtype)
         return torch.cat([qdot * self.dt_train, torch.zeros_like(qdot)], dim=-1)
 
-    @staticmethod
-    def _elapsed(pos: torch.Tensor | None, s: torch.Tensor) -> torch.Tensor:
-        """Time since row 0 in training steps, [N] or [B, N], for rows of s [B, N, S];
-        ``pos`` None means the training spacing (row i at i)."""
-        if pos is None:
-            return torch.arange(s.shape[1], device=s.device, dtype=s.dtype)
-        return pos[..., : s.shape[1]].to(device=s.device, dtype=s.dtype)
-
     def encode(
         self, s: torch.Tensor, s0: torch.Tensor, pos: torch.Tensor | None = None
     ) -> torch.Tensor:
         """Physical states s [B, N, S] of trajectories starting at s0 [B, S] -> latent.
         ``pos``: the rows' time positions (``positions``); None = the training spacing."""
-        if self.representation == "absolute":
-            return self.states.normalise(s)
-        delta = s - s0.unsqueeze(1).to(s.dtype)
-        if self.representation == "offset":
-            return self.offsets.normalise(delta)
-        t = self._elapsed(pos, s).unsqueeze(-1)
-        average = delta / torch.where(t > 0, t, torch.ones_like(t))
-        return self.velocities.normalise(average - self.baseline(s0).unsqueeze(1).to(s.dtype))
+        return self._latent_codec.encode(self.latent, s, s0, pos, self.baseline)
 
     def decode(
         self, z: torch.Tensor, s0: torch.Tensor, pos: torch.Tensor | None = None
     ) -> torch.Tensor:
         """Latent z [r·B, N, S] (r copies of each of the B trajectories) -> physical states."""
-        if self.representation == "absolute":
-            return self.states.unnormalise(z)
-        reps = z.shape[0] // s0.shape[0]
-        s0 = (s0.repeat_interleave(reps, 0) if reps > 1 else s0).unsqueeze(1).to(z.dtype)
-        if self.representation == "offset":
-            return self.offsets.unnormalise(z) + s0
-        if pos is not None and pos.ndim == 2 and pos.shape[0] != z.shape[0]:
-            pos = pos.repeat_interleave(z.shape[0] // pos.shape[0], 0)
-        t = self._elapsed(pos, z).unsqueeze(-1)
-        average = self.velocities.unnormalise(z) + self.baseline(s0[:, 0]).unsqueeze(1)
-        return average * t + s0
+        return self._latent_codec.decode(self.latent, z, s0, pos, self.baseline)
 
     def step_scale(self, pos: torch.Tensor | None = None) -> torch.Tensor | None:
         """∂z/∂a: latent z against the absolutely normalised state a, per dimension [S]
         (per row [N, S] for "velocity", 0 on row 0, at positions ``pos`` [N]); None when
         they are the same."""
-        if self.representation == "offset":
-            return self.states.std / self.offsets.std
-        if self.representation == "velocity":
-            if pos is None:
-                raise ValueError("the velocity latent's step scale depends on the rows' positions")
-            t = pos.to(self.states.std).unsqueeze(-1)
-            ratio = self.states.std / self.velocities.std
-            return torch.where(t > 0, ratio / torch.where(t > 0, t, 1), torch.zeros_like(t))
-        return None
+        return self._latent_codec.step_scale(self.states, self.latent, pos)
 
     def condition(self, s0: torch.Tensor) -> torch.Tensor:
         """The clean row-0 token [B, S] the network reads: the normalised absolute s0, in
@@ -255,6 +186,24 @@ class DiffusionModel(nn.Module):
             return out
         alpha_bar = self.schedule.alpha_bar(k, like=x).unsqueeze(-1)
         return alpha_bar.sqrt() * out + (1 - alpha_bar).sqrt() * x
+
+
+def _check_options(
+    kind: str, clean_observed: bool, representation: str, prediction: str, velocity_prior: bool
+) -> None:
+    """A ValueError for a combination :class:`DiffusionModel` cannot build."""
+    if representation not in REPRESENTATIONS:
+        raise ValueError(
+            f"unknown representation {representation!r}; known: {', '.join(REPRESENTATIONS)}"
+        )
+    if representation != "absolute" and not clean_observed:
+        raise ValueError(f"the {representation} representation needs clean_observed (row 0 is s_0)")
+    if prediction not in PREDICTIONS:
+        raise ValueError(f"unknown prediction {prediction!r}; known: {', '.join(PREDICTIONS)}")
+    if velocity_prior and representation != "velocity":
+        raise ValueError("a velocity prior needs the velocity representation")
+    if kind not in NETWORKS:
+        raise ValueError(f"unknown diffusion network {kind!r}; known: {', '.join(NETWORKS)}")
 
 
 def parameter_count(module: nn.Module) -> int:

@@ -81,11 +81,11 @@ def test_no_unit_or_module_over_the_limits():
 
 
 def test_allowed_are_still_over():
-    """An entry of the allow-lists whose unit is now within the limits (or gone) is removed
-    from it, so the lists only ever shrink."""
+    """An allow-list entry whose unit is within the limits (or gone) fails here until it is
+    removed, so the lists only ever shrink."""
     modules, units = oversized()
     stale = sorted((ALLOWED_MODULES - set(modules)) | (ALLOWED_UNITS - set(units)))
-    assert not stale, "within the limits now; remove from the allow-lists: " + ", ".join(stale)
+    assert not stale, "within the limits; remove from the allow-lists: " + ", ".join(stale)
 
 
 def _class_source(body_lines: int) -> str:

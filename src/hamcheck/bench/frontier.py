@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck.bench.frontier_files import frontier_record
+from hamcheck.bench.frontier_methods import LoadedMethods
 from hamcheck.errors import InputError
 
 #: The method families of the grid, in the order they are measured and drawn.
@@ -167,8 +169,7 @@ class Frontier:
     matmul_n: int = 1024
     progress: bool = True
     threads: int | None = None  # torch threads of the timed calls; None: the count at start
-    generators: dict[tuple, Any] = field(default_factory=dict, init=False)
-    guidance: dict[str, Any] = field(default_factory=dict, init=False)
+    loaded: LoadedMethods = field(init=False)
 
     def __post_init__(self) -> None:
         from hamcheck.arms import load as load_arm
@@ -192,87 +193,9 @@ class Frontier:
                         f"{method.family} needs a {kind} checkpoint for arm {self.arm.name}: "
                         f"--checkpoint {kind}=PATH, or leave {method.family} out of --methods"
                     )
-            self._generator(method)
-            self.guidance[method.label] = self._guidance(method)
-
-    # -- loading ---------------------------------------------------------------------------
-
-    def _generator(self, method: GridMethod) -> Any:
-        """The loaded generator of ``method`` (shared by methods with the same options)."""
-        from hamcheck import registry
-        from hamcheck.generators.base import generator_max_length
-
-        key = (method.generator, method.options)
-        if key not in self.generators:
-            options = dict(method.options)
-            if method.generator in ("dpf", "transformer"):
-                options["device"] = self.device
-            kind = "hnn" if method.generator == "hnn-rollout" else method.generator
-            checkpoint = self.checkpoints.get(kind)
-            cls = registry.get("generators", method.generator)
-            with registry.plugin_errors("load()", ("generators", method.generator)):
-                gen = cls.load(
-                    self.arm, checkpoint=None if checkpoint is None else str(checkpoint), **options
-                )
-            limit = generator_max_length(gen)
-            if limit is not None and self.length > limit:
-                raise InputError(
-                    f"generator {method.generator!r} generates at most {limit} rows; --length "
-                    f"asks {self.length}"
-                )
-            self.generators[key] = gen
-        return self.generators[key]
-
-    def _guidance(self, method: GridMethod) -> Any:
-        """The strategy of ``method``, built from its declared options at hamcheck eval's
-        defaults, the swept option (SNIS's M) at the method's value, the energy the HNN."""
-        if method.guidance == "none":
-            return None
-        from hamcheck import registry
-        from hamcheck.sampling.guidance import UNSET, declared_options, declared_sweep
-
-        cls = registry.get("guidance", method.guidance)
-        sweep = declared_sweep(cls)
-        kwargs: dict[str, Any] = {}
-        for option in declared_options(cls).values():
-            if option.pipeline:
-                kwargs[option.name] = str(self.checkpoints["hnn"])
-            elif sweep is not None and option.name == sweep.option:
-                kwargs[option.name] = option.parse(method.candidates, method.guidance)
-            elif option.eval_default is not UNSET:
-                kwargs[option.name] = option.eval_default
-        with registry.plugin_errors("its constructor", ("guidance", method.guidance)):
-            return cls(**kwargs)
-
-    # -- measuring -------------------------------------------------------------------------
-
-    def _request(self, test: Any, rows: np.ndarray, seed: int) -> Any:
-        from hamcheck.types import SampleRequest
-
-        return SampleRequest(
-            arm=self.arm,
-            q0=test.q[rows, 0],
-            p0=test.p[rows, 0],
-            tau=test.tau[rows],
-            dt=test.dt,
-            seed=seed,
-        )
-
-    def _call(self, method: GridMethod, request: Any) -> Any:
-        """The generator call itself: what is timed."""
-        from hamcheck import registry
-
-        gen = self.generators[(method.generator, method.options)]
-        names = [("generators", method.generator), ("guidance", method.guidance)]
-        with registry.plugin_errors("sample()", *names):
-            return gen.sample(request, self.guidance[method.label])
-
-    def _sample(self, method: GridMethod, request: Any) -> Any:
-        """The call's answer, checked against the request (hamcheck.types.check_answer)."""
-        from hamcheck.types import check_answer
-
-        out = self._call(method, request)
-        return check_answer(request, out, generator=method.generator, coerce=True)
+        self.loaded = LoadedMethods(self.arm, self.checkpoints, self.device, self.length)
+        for method in self.methods:
+            self.loaded.add(method)
 
     def measure(self) -> dict[str, Any]:
         """Every point of the grid, with the run's record (test sets, scales, machine)."""
@@ -283,7 +206,7 @@ class Frontier:
         tests = [
             simulate(self.arm, self.policy, self.n, self.length, s.test_seed) for s in self.sets
         ]
-        scales = self._scales(tests[0])
+        scales = _scales(self.arm, self.checkpoints, tests[0])
         reference_before = self._matmul()
         points: list[dict[str, Any]] = []
         bar = tqdm(
@@ -298,7 +221,7 @@ class Frontier:
         try:
             for method in bar:
                 bar.set_postfix_str(method.label)
-                quality = self._quality(method, tests, scales)
+                quality = _quality(self, method, tests, scales)
                 points += self._timed(method, tests[0], quality)
         finally:
             bar.close()
@@ -308,7 +231,7 @@ class Frontier:
 
             reference = combined_reference(reference_before, self._matmul())
             add_fractions(points, reference)
-        return self._record(points, scales, reference)
+        return frontier_record(self, points, scales, reference)
 
     def _matmul(self) -> dict[str, Any] | None:
         if not self.flops:
@@ -326,54 +249,6 @@ class Frontier:
 
             torch.set_num_threads(self.threads)
 
-    def _scales(self, first_test: Any) -> dict[str, Any]:
-        """Robust-HamRes scales as hamcheck eval takes them: the HNN checkpoint's, else the
-        shipped arm's reference, else (a user arm) the first test set's."""
-        from hamcheck.scoring import robust_scales
-
-        choice = None
-        if self.checkpoints.get("hnn") is not None:
-            from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
-
-            choice = load_hnn_hamiltonian(self.checkpoints["hnn"], self.arm)
-        scales = robust_scales(self.arm, choice, data=first_test)
-        return {
-            "q": np.asarray(scales["q"]).tolist(),
-            "p": np.asarray(scales["p"]).tolist(),
-            "from": scales["from"],
-        }
-
-    def _quality(self, method: GridMethod, tests: list[Any], scales: dict) -> dict[str, Any]:
-        """Median RMSE_q and robust oracle HamRes over every test set's n trajectories."""
-        from hamcheck.scoring import score
-
-        rmse, hamres = [], []
-        for test_set, test in zip(self.sets, tests, strict=True):
-            request = self._request(test, np.arange(test.n), test_set.request_seed)
-            generated = self._sample(method, request)
-            # The arm's own force at the generated states is computed as the test set was
-            # simulated (score reads these settings from the scored trajectories' meta).
-            rollout = {k: test.meta[k] for k in ROLLOUT_META if k in test.meta}
-            generated = replace(generated, meta={**generated.meta, **rollout})
-            with warnings.catch_warnings():  # a degenerate row is the NaN it scores, not news
-                warnings.simplefilter("ignore")
-                values = score(
-                    generated,
-                    self.arm,
-                    reference=test,
-                    hamiltonian="pinocchio",
-                    scale_q=scales["q"],
-                    scale_p=scales["p"],
-                ).values
-            rmse.append(values["rmse_q"])
-            hamres.append(values["hamres_oracle_robust"])
-        rmse_all, hamres_all = np.concatenate(rmse), np.concatenate(hamres)
-        return {
-            "rmse_q": median(rmse_all),
-            "hamres_oracle_robust": median(hamres_all),
-            "n": int(np.isfinite(rmse_all).sum()),
-        }
-
     def _timed(self, method: GridMethod, test: Any, quality: dict) -> list[dict[str, Any]]:
         """One point per batch: bench latency's warm-up, repeats and FLOP count."""
         from hamcheck.flops import timed_calls
@@ -381,18 +256,21 @@ class Frontier:
         self._pin_threads()
         seed = self.sets[0].request_seed
         requests = {
-            b: self._request(test, np.arange(b) % test.n, seed) for b in sorted({1, *self.batches})
+            b: self.loaded.request(test, np.arange(b) % test.n, seed)
+            for b in sorted({1, *self.batches})
         }
-        self._sample(method, requests[1])  # warm-up: first-call costs are not the method's
+        self.loaded.sample(method, requests[1])  # warm-up: first-call costs are not the method's
         per_trajectory_flops = None
         if self.flops:
             from hamcheck.flops import count_flops
 
-            counted = count_flops(lambda: self._call(method, requests[1]))
+            counted = count_flops(lambda: self.loaded.call(method, requests[1]))
             per_trajectory_flops = counted or None  # 0: no torch op it could count
         out = []
         for batch in self.batches:
-            seconds = timed_calls(lambda b=batch: self._call(method, requests[b]), self.repeat)
+            seconds = timed_calls(
+                lambda b=batch: self.loaded.call(method, requests[b]), self.repeat
+            )
             best = min(seconds)
             flops = None if per_trajectory_flops is None else per_trajectory_flops * batch
             out.append(
@@ -415,35 +293,57 @@ class Frontier:
             )
         return out
 
-    def _record(self, points: list[dict], scales: dict, reference: Any) -> dict[str, Any]:
-        from hamcheck.files import file_sha256, machine, versions
-        from hamcheck.flops import FLOP_COUNTER
 
-        return {
-            "benchmark": "quality-cost frontier",
-            "arm": self.arm.name,
-            "policy": self.policy,
-            "seeds": [s.seed for s in self.sets],
-            "test_seeds": [s.test_seed for s in self.sets],
-            "request_seeds": [s.request_seed for s in self.sets],
-            "n_per_seed": self.n,
-            "length": self.length,
-            "batches": list(self.batches),
-            "repeat": self.repeat,
-            "device": self.device,
-            "torch_threads": self.threads,
-            "robust_scales": scales,
-            "checkpoints": {
-                k: {"path": str(v), "sha256": file_sha256(v)}
-                for k, v in self.checkpoints.items()
-                if v is not None
-            },
-            "flop_counter": FLOP_COUNTER if self.flops else None,
-            "matmul_reference": reference,
-            "machine": machine(),
-            "versions": versions(),
-            "points": points,
-        }
+def _scales(arm: Any, checkpoints: dict[str, Any], first_test: Any) -> dict[str, Any]:
+    """Robust-HamRes scales as hamcheck eval takes them: the HNN checkpoint's, else the
+    shipped arm's reference, else (a user arm) the first test set's."""
+    from hamcheck.scoring import robust_scales
+
+    choice = None
+    if checkpoints.get("hnn") is not None:
+        from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
+
+        choice = load_hnn_hamiltonian(checkpoints["hnn"], arm)
+    scales = robust_scales(arm, choice, data=first_test)
+    return {
+        "q": np.asarray(scales["q"]).tolist(),
+        "p": np.asarray(scales["p"]).tolist(),
+        "from": scales["from"],
+    }
+
+
+def _quality(
+    frontier: Frontier, method: GridMethod, tests: list[Any], scales: dict
+) -> dict[str, Any]:
+    """Median RMSE_q and robust oracle HamRes over every test set's n trajectories."""
+    from hamcheck.scoring import score
+
+    rmse, hamres = [], []
+    for test_set, test in zip(frontier.sets, tests, strict=True):
+        request = frontier.loaded.request(test, np.arange(test.n), test_set.request_seed)
+        generated = frontier.loaded.sample(method, request)
+        # The arm's own force at the generated states is computed as the test set was
+        # simulated (score reads these settings from the scored trajectories' meta).
+        rollout = {k: test.meta[k] for k in ROLLOUT_META if k in test.meta}
+        generated = replace(generated, meta={**generated.meta, **rollout})
+        with warnings.catch_warnings():  # a degenerate row is the NaN it scores, not news
+            warnings.simplefilter("ignore")
+            values = score(
+                generated,
+                frontier.arm,
+                reference=test,
+                hamiltonian="pinocchio",
+                scale_q=scales["q"],
+                scale_p=scales["p"],
+            ).values
+        rmse.append(values["rmse_q"])
+        hamres.append(values["hamres_oracle_robust"])
+    rmse_all, hamres_all = np.concatenate(rmse), np.concatenate(hamres)
+    return {
+        "rmse_q": median(rmse_all),
+        "hamres_oracle_robust": median(hamres_all),
+        "n": int(np.isfinite(rmse_all).sum()),
+    }
 
 
 def _torch_threads() -> int | None:

@@ -31,6 +31,41 @@ CSV_COLUMNS = (
 OUTPUTS = ("frontier.json", "frontier.csv")
 
 
+def frontier_record(
+    frontier: Any, points: list[dict], scales: dict, reference: Any
+) -> dict[str, Any]:
+    """frontier.json: the points with what they were measured on (test sets, scales,
+    checkpoints, the matmul reference of the FLOP shares, machine and versions)."""
+    from hamcheck.files import file_sha256, machine, versions
+    from hamcheck.flops import FLOP_COUNTER
+
+    return {
+        "benchmark": "quality-cost frontier",
+        "arm": frontier.arm.name,
+        "policy": frontier.policy,
+        "seeds": [s.seed for s in frontier.sets],
+        "test_seeds": [s.test_seed for s in frontier.sets],
+        "request_seeds": [s.request_seed for s in frontier.sets],
+        "n_per_seed": frontier.n,
+        "length": frontier.length,
+        "batches": list(frontier.batches),
+        "repeat": frontier.repeat,
+        "device": frontier.device,
+        "torch_threads": frontier.threads,
+        "robust_scales": scales,
+        "checkpoints": {
+            k: {"path": str(v), "sha256": file_sha256(v)}
+            for k, v in frontier.checkpoints.items()
+            if v is not None
+        },
+        "flop_counter": FLOP_COUNTER if frontier.flops else None,
+        "matmul_reference": reference,
+        "machine": machine(),
+        "versions": versions(),
+        "points": points,
+    }
+
+
 def figure_name(arm_label: str) -> str:
     return f"frontier-{arm_label}.png"
 

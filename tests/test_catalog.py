@@ -21,6 +21,7 @@ from hamcheck.metrics import catalog
 from hamcheck.metrics.catalog import Column, Metric, MetricInputs
 from hamcheck.oracles import PinocchioHamiltonian
 from hamcheck.scoring import ROBUST, score
+from hamcheck.scoring.batches import metrics_in_batches
 
 #: The score and eval columns, in report order (docs/metrics.md's table).
 SCORE_COLUMNS = (
@@ -96,8 +97,13 @@ def test_catalog_equals_the_metric_functions_bit_for_bit(batch, scope, judged):
     oracle = PinocchioHamiltonian("2dof")
     h = {"perturbed": Perturbed(), "oracle": oracle, None: None}[judged]
     want = direct(pred, ref, oracle, h)
+    inputs = inputs_for(pred, ref, oracle, h)
     for batch_size in (None, 2):
-        got = catalog.compute(inputs_for(pred, ref, oracle, h), scope, batch_size=batch_size)
+        if batch_size is None:
+            got = catalog.compute(inputs, scope)
+        else:  # the one batched path of score and eval
+            got, notes = metrics_in_batches(pred.n, inputs.select, scope, batch_size=batch_size)
+            assert notes == []
         assert list(got) == list(catalog.column_names(scope))
         for name, values in got.items():
             assert values.dtype == np.float64 and values.shape == (pred.n,), name

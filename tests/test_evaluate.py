@@ -429,7 +429,7 @@ def test_authors_columns_follow_their_definitions():
     pred = Trajectories(ref.q + rng.normal(0, 1e-3, ref.q.shape), ref.p * 1.1, ref.tau, ref.dt)
     oracle = PinocchioHamiltonian(arm)
     scales = {"q": [0.5, 2.0], "p": [0.3, 0.7]}
-    got = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
+    got, _ = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales, hnn=oracle)
     for block, x, xr in (("q", pred.q, ref.q), ("p", pred.p, ref.p)):
         by_hand = np.mean(np.mean((x - xr) ** 2, axis=1) / np.var(x, axis=1), axis=1)
         np.testing.assert_allclose(got[f"nmse_{block}_authors"], by_hand, rtol=1e-12)
@@ -438,7 +438,7 @@ def test_authors_columns_follow_their_definitions():
         (r_p / scales["p"]) ** 2, axis=(1, 2)
     )
     np.testing.assert_allclose(got["hamres_authors"], by_hand, rtol=1e-12)
-    without = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales)
+    without, _ = evaluate.batch_metrics(pred, ref, arm=arm, oracle=oracle, scales=scales)
     assert np.isnan(without["hamres_authors"]).all()
 
 

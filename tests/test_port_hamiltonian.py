@@ -195,7 +195,7 @@ def test_eval_metrics_compute_f_arm_at_the_generated_states(tmp_path):
         arm = load(path)
         ref = simulate(arm, "gp", n=3, length=80, seed=1)
         generated = Trajectories(ref.q, ref.p, ref.tau, ref.dt)  # states only, no f_arm
-        values = batch_metrics(
+        values, _ = batch_metrics(
             generated, ref, arm=arm, oracle=load_oracle(arm), scales={"q": 1.0, "p": 1.0}
         )
         without = hamres_robust(generated, load_oracle(arm), scale_q=1.0, scale_p=1.0)

@@ -314,6 +314,8 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
             err=True,
         )
         sys.exit(130)
+    for note in results.get("notes", []):
+        _note(note)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return
@@ -373,6 +375,8 @@ def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         sys.exit(130)
     finally:
         bar.close()
+    for note in results.get("notes", []):
+        _note(note)
     if as_json:
         click.echo(json.dumps(results, indent=2))
         return

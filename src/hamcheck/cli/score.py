@@ -159,7 +159,7 @@ def score(
 
     import warnings
 
-    from hamcheck.scoring import score_files
+    from hamcheck.scoring.scorer import score_files
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -176,7 +176,7 @@ def score(
             progress=not quiet,
         )
     from hamcheck.arms import NonConservativeArmWarning
-    from hamcheck.scoring import IntegerArrayWarning
+    from hamcheck.scoring.inputs import IntegerArrayWarning
 
     own = (NonConservativeArmWarning, IntegerArrayWarning)
     for w in caught:  # loading-time warnings (e.g. a non-conservative user arm): one line each

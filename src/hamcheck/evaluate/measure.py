@@ -3,7 +3,6 @@ catalog (:mod:`hamcheck.metrics.catalog`), third-party metrics included."""
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
@@ -17,19 +16,23 @@ def batch_metrics(
     oracle: Any,
     scales: dict[str, Any],
     hnn: Any = None,
-) -> dict[str, np.ndarray]:
-    """Every ``eval`` column of the catalog for a batch: {name: [N]}.
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """(values, notes): every ``eval`` column of the catalog for a batch ({name: [N]}) and a
+    note for each warning the metrics raised.
 
     The same numbers as ``hamcheck score --reference`` for the columns they share, with the
-    MuJoCo reference ``ref`` and ``scales`` for both robust HamRes columns. ``hnn`` is the
-    judged Hamiltonian: ``hamres``, ``hamres_robust`` and ``hamres_authors`` are NaN without
-    one; the oracle columns are under the Pinocchio Hamiltonian ``oracle``. On an arm that is
-    not conservative the arm's own force f_arm is computed by MuJoCo at the generated states
-    (``ref.meta``'s integrator and sub-steps) and enters the residuals.
+    MuJoCo reference ``ref`` and ``scales`` for both robust HamRes columns, and the same
+    notes: both go through :func:`hamcheck.scoring.batches.metrics_in_batches`. ``hnn`` is
+    the judged Hamiltonian: ``hamres``, ``hamres_robust`` and ``hamres_authors`` are NaN
+    without one; the oracle columns are under the Pinocchio Hamiltonian ``oracle``. On an arm
+    that is not conservative the arm's own force f_arm is computed by MuJoCo at the generated
+    states (``ref.meta``'s integrator and sub-steps) and enters the residuals.
     """
     from hamcheck.arms import load as load_arm
-    from hamcheck.metrics import catalog
-    from hamcheck.scoring import BATCH_SIZE, ROBUST, check_arm, check_reference
+    from hamcheck.metrics.catalog import MetricInputs
+    from hamcheck.metrics.residuals import ROBUST
+    from hamcheck.scoring.batches import metrics_in_batches
+    from hamcheck.scoring.inputs import check_arm, check_reference
 
     arm = load_arm(arm)
     check_arm(pred, arm)
@@ -37,17 +40,12 @@ def batch_metrics(
     if not arm.conservative:  # the arm's own force at the generated states, as score does
         from hamcheck.data.arm_forces import with_arm_forces
         from hamcheck.data.rollout import recorded_actuators
-        from hamcheck.scoring import rollout_settings
+        from hamcheck.scoring.scorer import rollout_settings
 
         rs = rollout_settings(ref.meta)
         pred = with_arm_forces(
             pred, arm, integrator=rs["integrator"], substeps=rs["substeps"],
             actuators=recorded_actuators(ref.meta),
         )  # fmt: skip
-    inputs = catalog.MetricInputs(pred, ref, oracle, hnn, scales["q"], scales["p"], dict(ROBUST))
-    # As hamcheck score does, in batches; its warnings (degenerate references, a forced
-    # trajectory's energy drift) are the NaNs the rows carry, not news for stderr.
-    with warnings.catch_warnings(record=True):
-        warnings.simplefilter("always")
-        values = catalog.compute(inputs, "eval", batch_size=BATCH_SIZE)
-    return {k: np.asarray(v, dtype=np.float64) for k, v in values.items()}
+    inputs = MetricInputs(pred, ref, oracle, hnn, scales["q"], scales["p"], dict(ROBUST))
+    return metrics_in_batches(pred.n, inputs.select, "eval")

@@ -143,10 +143,11 @@ def merge(
     target = evaluate.prepare_out(out)  # every check passed: now write
     for stale in ("results.json", "samples.npz", "metrics.csv"):
         (target / stale).unlink(missing_ok=True)
+    ordered = sorted(shards, key=lambda s: shard_label(s[1]))
     resolved["merged_from"] = [
         {"folder": str(path), "shard": list(shard_label(r)), "machine": r.get("machine"),
          "versions": r.get("versions")}
-        for path, r, _ in sorted(shards, key=lambda s: shard_label(s[1]))
+        for path, r, _ in ordered
     ]  # fmt: skip
     evaluate.write_json(target / "config.json", resolved)
     writer = evaluate.MetricsWriter(target / "metrics.csv")
@@ -162,6 +163,9 @@ def merge(
         "n_rows": len(rows),
         "summary": evaluate.summarize(rows, resolved["methods"]),
     }
+    notes = [note for path, _, _ in ordered for note in _notes(path)]
+    if notes:
+        results["notes"] = list(dict.fromkeys(notes))
     evaluate.write_json(target / "results.json", results)
     if figures:
         from hamcheck.report import figures as fig
@@ -189,9 +193,24 @@ def _merged_samples(folders: list[Path]) -> dict[str, np.ndarray]:
     return merged
 
 
+def _shard_results(folder: Path) -> dict[str, Any]:
+    """A shard's results.json, or {} where it cannot be read."""
+    try:
+        results = json.loads((folder / "results.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return results if isinstance(results, dict) else {}
+
+
+def _notes(folder: Path) -> list[str]:
+    """A shard's notes (the warnings its metrics raised), in its order."""
+    notes = _shard_results(folder).get("notes") or []
+    return [str(note) for note in notes] if isinstance(notes, list) else []
+
+
 def _wall(folder: Path) -> float:
     """A shard's wall time: the merged run's is their sum, the work a single process did."""
     try:
-        return float(json.loads((folder / "results.json").read_text()).get("wall_seconds", 0))
-    except (OSError, ValueError, TypeError):
+        return float(_shard_results(folder).get("wall_seconds", 0))
+    except (TypeError, ValueError):
         return 0.0

@@ -99,6 +99,8 @@ class _Scorer:
         self.oracle = PinocchioHamiltonian(plan.arm)
         self.methods = {m.label: m for m in plan.methods}
         self.groups_done = 0
+        #: One line per warning a metric raised, naming its group: results.json's ``notes``.
+        self.notes: list[str] = []
 
     def call(self, test: Any, seed: int, policy: str, call: Call, windows: list[int]) -> None:
         from hamcheck.types import SampleRequest, check_answer
@@ -121,9 +123,11 @@ class _Scorer:
         max_len = plan.lengths[-1]
         for length in windows:
             pred, ref = generated.window(length), ref_full.window(length)
-            values = batch_metrics(pred, ref, arm=plan.arm, oracle=self.oracle,
-                                   scales=self.scales, hnn=plan.hnn)  # fmt: skip
+            values, notes = batch_metrics(pred, ref, arm=plan.arm, oracle=self.oracle,
+                                          scales=self.scales, hnn=plan.hnn)  # fmt: skip
             group = Group(method, c.arm, policy, length, is_seen(length, c.seen_lengths), seed)
+            where = f"{method.label}, {policy}, length {length}, seed {seed}"
+            self.notes += [f"{where}: {note}" for note in notes]
             rows = group_rows(group, values, call_seconds, c.n, call.call_id)
             # The figures' samples come from the first seed, so every shard of a split run
             # keeps the same ones as the whole run. Saved before the group: a resumed run
@@ -152,7 +156,8 @@ def run(
     An ``out`` that holds a run already is refused unless ``resume`` (keep its finished groups,
     compute the rest; the same config only) or ``overwrite`` (start again) says otherwise.
     ``on_group(k)`` is called after the k-th (method, policy, length) group this call writes
-    to metrics.csv (tests use it to interrupt a run).
+    to metrics.csv (tests use it to interrupt a run). A warning a metric raised is a line of
+    the results' ``notes`` (present when there is one), naming its group and trajectories.
     """
     from hamcheck.data import simulate
 
@@ -191,6 +196,8 @@ def run(
     }
     if folder.resuming:
         results["resumed_groups"] = len(folder.done)
+    if scorer.notes:
+        results["notes"] = list(dict.fromkeys(scorer.notes))
     write_json(out / "results.json", results)
     if c.figures:
         from hamcheck.report import figures

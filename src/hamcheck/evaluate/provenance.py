@@ -42,15 +42,15 @@ def robust_scales_for(
     if (scale_q is None) != (scale_p is None):
         raise InputError("give both --scale-q and --scale-p, or neither")
     if scale_q is not None:
-        from hamcheck.scoring import _scales
+        from hamcheck.scoring.scales import checked_scales
 
-        scales = {"q": _scales(scale_q, arm.dof, "--scale-q").tolist(),
-                  "p": _scales(scale_p, arm.dof, "--scale-p").tolist()}  # fmt: skip
+        scales = {"q": checked_scales(scale_q, arm.dof, "--scale-q").tolist(),
+                  "p": checked_scales(scale_p, arm.dof, "--scale-p").tolist()}  # fmt: skip
         return RobustScales(scales, "given")
     if judge is not None and judge.scale_q is not None:
         scales = {"q": np.asarray(judge.scale_q).tolist(), "p": np.asarray(judge.scale_p).tolist()}
         return RobustScales(scales, "hnn checkpoint residual_scales")
-    from hamcheck.scoring import ARM_SCALES_FROM, arm_oracle_scales, residual_scales
+    from hamcheck.scoring.scales import ARM_SCALES_FROM, arm_oracle_scales, residual_scales
 
     if test_set is not None and not is_shipped(arm):
         data, what = test_set()
@@ -108,7 +108,8 @@ def metric_plugins() -> dict[str, str]:
 
 def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
     """The config as run, with versions, seeds and checkpoint hashes."""
-    from hamcheck.scoring import ROBUST, SCALES_DEFINITION
+    from hamcheck.metrics.residuals import ROBUST
+    from hamcheck.metrics.scales import DEFINITION as SCALES_DEFINITION
 
     c = plan.config
     plugins = {}

@@ -26,7 +26,6 @@ on the first call that lists columns.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -34,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError, PluginError, RegistryError
-from hamcheck.metrics.accuracy import DegenerateReferenceWarning, nmse, rmse
+from hamcheck.metrics.accuracy import nmse, rmse
+from hamcheck.metrics.authors import authors
 from hamcheck.metrics.energy import energy_drift, power_residual
 from hamcheck.metrics.residuals import ROBUST, hamres, hamres_robust
 
@@ -235,22 +235,6 @@ def _nmse(x: MetricInputs) -> dict[str, np.ndarray]:
 
 def _judged(x: MetricInputs, how: Callable[[Any], np.ndarray]) -> np.ndarray:
     return x.nan() if x.hamiltonian is None else how(x.hamiltonian)
-
-
-def authors(
-    pred: Any, ref: Any, hamiltonian: Any = None, *, scale_q: Any, scale_p: Any
-) -> dict[str, np.ndarray]:
-    """The paper authors' definitions (docs/metrics.md): NMSE over the *generated*
-    trajectory's variance (a constant prediction's NaN is expected: no warning), and HamRes
-    under ``hamiltonian`` as MSE(r)/σ² with the scales σ (NaN without a Hamiltonian)."""
-    with warnings.catch_warnings():  # holding still has no variance of its own: NaN, expected
-        warnings.simplefilter("ignore", DegenerateReferenceWarning)
-        e = nmse(pred, ref, normalise="generated")
-    if hamiltonian is None:
-        h = np.full(e["q"].shape, np.nan)
-    else:
-        h = hamres(pred, hamiltonian, scale_q=scale_q, scale_p=scale_p)
-    return {"nmse_q_authors": e["q"], "nmse_p_authors": e["p"], "hamres_authors": h}
 
 
 def _authors(x: MetricInputs) -> dict[str, np.ndarray]:
@@ -487,24 +471,11 @@ def missing_columns(
 # --- computing ------------------------------------------------------------------------------
 
 
-def compute(
-    inputs: MetricInputs, scope: str, *, batch_size: int | None = None
-) -> dict[str, np.ndarray]:
+def compute(inputs: MetricInputs, scope: str) -> dict[str, np.ndarray]:
     """Every column of ``scope`` for the batch, in :func:`columns_for` order:
-    {name: [N] float64}.
-
-    With ``batch_size`` the trajectories are scored ``batch_size`` at a time, each batch a
-    ``select`` ed copy, as :func:`hamcheck.scoring.score` does (bounded memory; the numbers
-    do not depend on it).
-    """
+    {name: [N] float64}. Trajectories in batches, with the warnings as notes:
+    :func:`hamcheck.scoring.batches.metrics_in_batches`."""
     _check_scope(scope)
-    if batch_size is not None:
-        n, size = inputs.n, max(1, int(batch_size))
-        parts = [
-            compute(inputs.select(np.arange(lo, min(n, lo + size))), scope)
-            for lo in range(0, max(n, 1), size)
-        ]
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     out: dict[str, np.ndarray] = {}
     for metric in metrics_for(scope):
         values = metric.compute(inputs)

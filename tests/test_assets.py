@@ -133,7 +133,7 @@ def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
 @pytest.mark.slow
 def test_shipped_checkpoints_were_trained_on_the_documented_data():
     """Re-simulate each documented training set: its hash is the one the checkpoint records."""
-    from hamcheck.train.hnn import data_sha256
+    from hamcheck.files import data_sha256
 
     for arm in DIFFUSION_ARMS:
         big = data_sha256(

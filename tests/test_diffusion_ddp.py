@@ -15,8 +15,9 @@ import torch.distributed as dist
 
 from diffusion_helpers import oscillator_data
 from hamcheck.errors import InputError
-from hamcheck.train.diffusion import _process_group, train_diffusion
+from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS
+from hamcheck.train.distributed import process_group
 
 TESTS = Path(__file__).resolve().parent
 SRC = TESTS.parent / "src"
@@ -91,11 +92,11 @@ def stand_ins(monkeypatch):
 
 def test_a_cuda_rank_pins_its_gpu_and_takes_its_group_down(stand_ins):
     calls, up = stand_ins
-    with _process_group("cuda:1") as (rank, world):
+    with process_group("cuda:1") as (rank, world):
         assert (rank, world) == (1, 2) and calls == ["set_device cuda:1", "init nccl"]
     assert calls[-1] == "destroy"
     up.clear()
-    with pytest.raises(KeyboardInterrupt), _process_group("cpu"):
+    with pytest.raises(KeyboardInterrupt), process_group("cpu"):
         raise KeyboardInterrupt  # other ranks may be inside a collective: abort, not destroy
     assert calls[-2:] == ["init gloo", "abort"]
 
@@ -103,9 +104,9 @@ def test_a_cuda_rank_pins_its_gpu_and_takes_its_group_down(stand_ins):
 def test_a_group_the_caller_initialised_stays_up(stand_ins):
     calls, up = stand_ins
     up.append(1)
-    with _process_group("cpu"):
+    with process_group("cpu"):
         pass
-    with pytest.raises(RuntimeError), _process_group("cpu"):
+    with pytest.raises(RuntimeError), process_group("cpu"):
         raise RuntimeError
     assert calls == []
 

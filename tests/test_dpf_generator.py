@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+import hamcheck
 from diffusion_helpers import oscillator_data, request_from
 from hamcheck.errors import InputError
 from hamcheck.generators.base import generator_causal, generator_max_length
@@ -91,7 +92,9 @@ def test_checkpoint_carries_config_stats_hash_version(dpf_path):
     cfg = ckpt.config
     assert cfg["arm"]["name"] == "2dof" and cfg["model"]["network"] == "dpf"
     assert len(cfg["normalisation"]["state_mean"]) == 4 and len(cfg["data"]["sha256"]) == 64
-    assert cfg["hamcheck_version"] and cfg["training"]["step"] == DPF_PRESETS["tiny"].training.steps
+    assert cfg["versions"]["hamcheck"] == hamcheck.__version__
+    assert cfg["versions"]["torch"] == torch.__version__
+    assert cfg["training"]["step"] == DPF_PRESETS["tiny"].training.steps
     assert any(k.startswith("ema.") for k in ckpt.tensors)
 
 

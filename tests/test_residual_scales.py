@@ -227,7 +227,8 @@ def test_scoring_with_an_old_checkpoint_falls_back_to_the_arm_scales(arm2, tmp_p
 def test_recomputing_an_old_checkpoints_scales_keeps_its_weights(arm2, tmp_path):
     torch = pytest.importorskip("torch")
     from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
-    from hamcheck.train.hnn import recompute_residual_scales, train_hnn
+    from hamcheck.train.hnn import train_hnn
+    from hamcheck.train.hnn_scales import recompute_residual_scales
     from hamcheck.train.presets import get_preset
 
     arm = hamcheck.arms.load("2dof")

@@ -1,4 +1,5 @@
-"""Files and provenance on the ground floor: atomic writes, hashes, versions, strict JSON.
+"""Files and provenance on the ground floor: atomic writes, hashes (of files and of training
+data), versions, strict JSON.
 
 Every file hamcheck writes for a user goes through :func:`atomic_path` (or the text / bytes /
 JSON helpers built on it), so every writer gives the same guarantee: the data is written to a
@@ -7,7 +8,8 @@ renamed over the target in one step. An interrupted write (KeyboardInterrupt inc
 the temporary file and leaves an existing target untouched, and two writers never share a
 temporary name.
 
-This module imports nothing from hamcheck but the errors, so every layer may use it.
+This module imports nothing from hamcheck but the errors, so every layer may use it (numpy
+only inside the function that hashes arrays).
 """
 
 from __future__ import annotations
@@ -110,6 +112,18 @@ def file_sha256(path: str | os.PathLike) -> str:
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
+    return h.hexdigest()
+
+
+def data_sha256(traj: Any) -> str:
+    """Hex sha256 of the arrays a model is trained on (q, p, τ as float64, then dt): the
+    data's identity, whatever file held it."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for x in (traj.q, traj.p, traj.tau):
+        h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    h.update(repr(float(traj.dt)).encode())
     return h.hexdigest()
 
 

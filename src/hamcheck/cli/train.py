@@ -108,7 +108,7 @@ def hnn_scales(checkpoint, data) -> None:
         if not Path(path).exists():
             raise InputError(f"{what} {path} does not exist")
     from hamcheck.data import load as load_data
-    from hamcheck.train.hnn import recompute_residual_scales
+    from hamcheck.train.hnn_scales import recompute_residual_scales
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     record = recompute_residual_scales(checkpoint, load_data(data), command=command)

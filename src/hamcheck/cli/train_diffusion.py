@@ -75,7 +75,7 @@ def _run(
     check_out_file(out, overwrite=overwrite, resume=resume)
     import torch
 
-    from hamcheck.train.diffusion import record_path, summary, train_diffusion_from_file
+    from hamcheck.train.diffusion_job import record_path, summary, train_diffusion_from_file
 
     if threads:
         torch.set_num_threads(threads)

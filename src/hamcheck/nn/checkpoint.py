@@ -12,7 +12,11 @@ primitive containers: loading a checkpoint never executes code from the file. Th
 JSON text rather than a nested dict so it can be read, diffed and hashed on its own.
 
 Every config carries at least ``kind`` (e.g. "hnn", "dpf") and ``arm`` ({"name", "sha256"});
-:func:`load_checkpoint` checks both when the caller says what it expects.
+:func:`load_checkpoint` checks both when the caller says what it expects. A trained model's
+config also has the record every training loop writes (:mod:`hamcheck.train.loop`):
+``versions`` and, in ``training``, ``seed``, ``step``, ``seconds`` and ``commands``. Configs
+of an earlier record name two of these fields otherwise; :func:`upgrade_config`, the one
+read-time upgrade of checkpoint configs, reads them under the current names.
 """
 
 from __future__ import annotations
@@ -115,7 +119,7 @@ def load_checkpoint(
         raise InputError(f"{path} has non-tensor entries among its tensors")
     ckpt = Checkpoint(
         kind=str(config.get("kind")),
-        config=config,
+        config=upgrade_config(config),
         tensors=tensors,
         optimizer=payload.get("optimizer") or {},
         path=path,
@@ -125,6 +129,24 @@ def load_checkpoint(
     if arm is not None:
         check_arm(ckpt, arm)
     return ckpt
+
+
+def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with the training record's current field names. An earlier record names two
+    of them otherwise, and reads as the current one: an HNN's ``training.command`` (the one
+    command, a string) as ``training.commands`` ([command]), a diffusion model's
+    ``hamcheck_version`` as ``versions`` ({"hamcheck": version}). Nothing is written back."""
+    config = dict(config)
+    if "hamcheck_version" in config:
+        version = config.pop("hamcheck_version")
+        config.setdefault("versions", {"hamcheck": version})
+    training = config.get("training")
+    if isinstance(training, dict) and "command" in training:
+        training = dict(training)
+        command = training.pop("command")
+        training.setdefault("commands", [command] if command else [])
+        config["training"] = training
+    return config
 
 
 def check_arm(ckpt: Checkpoint, arm: Any) -> None:

@@ -6,12 +6,14 @@ v-prediction loss on the query states (``DiffusionTraining.prediction``), in the
 queries, N_c ~ U{1..N_q-1} first pairs as context, both noised at the same k. Transformer: the first L rows, whole.
 AdamW, linear warmup then cosine decay, gradient clipping, EMA weights (what sampling uses),
 a tqdm bar on stderr, and atomic checkpoints every ``checkpoint_every`` steps (and on
-Ctrl-C) that resume exactly: the batch of step i is a function of (seed, i, rank) only.
+Ctrl-C) that resume exactly: the batch of step i is a function of (seed, i, rank) only. The
+loop, its checkpoints, Ctrl-C and the resume rules are :mod:`hamcheck.train.loop`'s, shared
+with the HNN; ``hamcheck train dpf|transformer``'s job is :mod:`hamcheck.train.diffusion_job`.
 
 Under ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel (gloo on
 CPU, nccl on CUDA, each rank on its own GPU: ``hamcheck.devices.rank_device``); each rank draws
-its own share of the global batch and rank 0 writes. A process group initialised here is taken
-down when training returns or fails.
+its own share of the global batch and rank 0 writes. A process group initialised for the run
+is taken down when training returns or fails (:mod:`hamcheck.train.distributed`).
 
 Each call records its throughput (``config["training"]["throughput"]``,
 :mod:`hamcheck.train.throughput`): optimiser steps/s, trajectories/s, and the FLOP/s of the
@@ -21,31 +23,38 @@ after the loop on copies, once per N_q and once more for the cost of a context p
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import json
 import os
-import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from hamcheck.devices import check_rank_device, world_size
 from hamcheck.errors import InputError
-from hamcheck.files import atomic_write_text, hamcheck_version, machine
-from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
+from hamcheck.files import data_sha256
+from hamcheck.nn.checkpoint import save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
-from hamcheck.train.interrupt import TrainingInterrupted
+from hamcheck.train.distributed import process_group
+from hamcheck.train.loop import (
+    Units,
+    arm_record,
+    check_total,
+    resume_from,
+    resumed_commands,
+    run_units,
+    run_versions,
+    training_record,
+)
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
 from hamcheck.train.schedule import warmup_cosine_lr
-from hamcheck.train.throughput import StepLog, describe, reference, summarise
+from hamcheck.train.throughput import StepLog, reference, summarise
 
 
 @dataclass
@@ -226,50 +235,6 @@ def steps_flops(
     return [by_q[n_q] + per_pair * (n_c - 1) for n_q, n_c in sizes]
 
 
-@contextlib.contextmanager
-def _process_group(device: str) -> Iterator[tuple[int, int]]:
-    """(rank, world size) of this process, for the duration of the ``with``.
-
-    Under torchrun (WORLD_SIZE > 1) this pins a CUDA ``device`` (``cuda:LOCAL_RANK``) as the
-    process's current GPU and initialises the default process group (nccl on CUDA, gloo
-    otherwise) unless the caller already has. A group initialised here is taken down at the
-    end: ``destroy_process_group`` when the body returns; on an error or Ctrl-C an abort
-    instead, which does not wait on ranks that may still sit in a collective (NCCL's destroy
-    flushes pending collectives first, and would hang there)."""
-    if world_size(os.environ) == 1:
-        yield 0, 1
-        return
-    import torch.distributed as dist
-
-    dev = torch.device(device)
-    if dev.type == "cuda":
-        torch.cuda.set_device(dev)
-    owned = not dist.is_initialized()
-    if owned:
-        dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
-    try:
-        yield dist.get_rank(), dist.get_world_size()
-    except BaseException:
-        if owned:
-            _abort_process_group(dist)
-        raise
-    if owned:
-        dist.destroy_process_group()
-
-
-def _abort_process_group(dist: Any) -> None:
-    """Take down the default process group after a failure, without raising over it."""
-    abort = getattr(dist.distributed_c10d, "_abort_process_group", None)  # not in older torch
-    with contextlib.suppress(Exception):  # the error that got us here is the one to report
-        (abort or dist.destroy_process_group)()
-
-
-def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
-    if arm is None or isinstance(arm, str):
-        return {"name": arm, "sha256": None, "dof": dof}
-    return {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
-
-
 def _comparable(preset_dict: dict[str, Any]) -> dict[str, Any]:
     """A preset without the knobs a resumed run may change (its length, checkpointing)."""
     out = json.loads(json.dumps(preset_dict))  # tuples -> lists, as read back from a file
@@ -327,7 +292,7 @@ def train_diffusion(
             f"the {preset.name} transformer trains on {preset.length} rows; the data has "
             f"only {traj.length} (simulate longer trajectories or pick another preset)"
         )
-    with _process_group(device) as (rank, world):
+    with process_group(device) as (rank, world):
         return _train(
             traj, preset, out, rank, world, torch.device(device), seed=seed, steps=steps,
             resume=resume, arm=arm, progress=progress, command=command, on_step=on_step,
@@ -335,8 +300,6 @@ def train_diffusion(
         )  # fmt: skip
 
 
-# Over 100 lines: one loop whose state (model, EMA, optimiser, RNG, loss curve, checkpoint
-# record) every step shares; the loss, the optimiser step and the EMA update are helpers.
 def _train(
     traj: Any,
     preset: DPFPreset | TransformerPreset,
@@ -355,25 +318,12 @@ def _train(
     flops: bool,
     matmul_reference: bool,
 ) -> DiffusionTrainResult:
-    """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``."""
-    from hamcheck.train.hnn import data_sha256
-
+    """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``: the
+    steps through :func:`hamcheck.train.loop.run_units` (its checkpoints, Ctrl-C and resume
+    rules)."""
     cfg_t = preset.training
-    dof, tau_dim = traj.dof, traj.tau.shape[2]
     data_hash = data_sha256(traj)
-
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)  # same initial weights on every rank
-        core = DiffusionModel(
-            preset.kind,
-            preset.architecture(dof, tau_dim),
-            dof,
-            traj.dt,
-            clean_observed=preset.training.clean_observed,
-            representation=preset.training.representation,
-            prediction=preset.training.prediction,
-            velocity_prior=preset.training.velocity_prior_steps > 0,
-        )
+    core = _new_model(preset, traj, seed)
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
     prior_fit = None  # what the velocity prior's fit measured (a resumed run loads its prior)
     if core.prior is not None and not resume:
@@ -385,43 +335,50 @@ def _train(
     ema = copy.deepcopy(core).requires_grad_(False)
     optimizer = torch.optim.AdamW(core.parameters(), lr=cfg_t.lr, weight_decay=cfg_t.weight_decay)
     start, losses, curve = 0, [], []  # curve: (step, loss, lr) of every step, for the CSV
-    commands, seconds, clock = ([command] if command else []), 0.0, time.perf_counter()
+    seconds, clock = 0.0, time.perf_counter()
     if prior_fit is not None:  # the training's wall time includes fitting its prior
         seconds = prior_fit["seconds"]
     log, sizes, throughput = StepLog(), [], None  # this call's steps and their (N_q, N_c)
+    ckpt = None
+    if resume:
+        ckpt = resume_from(
+            out, preset.kind, arm, data_hash=data_hash, preset=_comparable(preset.to_dict()),
+            saved_preset=_comparable, seed=seed,
+        )  # fmt: skip
+        core.load_state_dict({k[6:]: v for k, v in ckpt.tensors.items() if k.startswith("model.")})
+        ema.load_state_dict({k[4:]: v for k, v in ckpt.tensors.items() if k.startswith("ema.")})
+        optimizer.load_state_dict(ckpt.optimizer)
+        tr = ckpt.config["training"]
+        start = int(tr["step"])
+        given = f"--steps {steps}" if steps else f"the {preset.name} preset's {cfg_t.steps} steps"
+        check_total(out, "step", start, cfg_t.steps, given)
+        prior_fit = tr.get("velocity_prior")
+        losses = list(tr.get("losses", []))
+        seconds = float(tr.get("seconds", 0.0))
+        curve = [row for row in read_loss_csv(loss_path(out)) if row[0] <= start]
+    commands = resumed_commands(ckpt, command)
 
     def config(step: int) -> dict[str, Any]:
-        elapsed = seconds + time.perf_counter() - clock
+        training = training_record(
+            seed=seed, step=step, seconds=seconds + time.perf_counter() - clock,
+            commands=commands,
+        ) | {
+            "world_size": world, "losses": losses[-100:], "torch_threads": torch.get_num_threads(),
+            "device": str(dev),
+        }  # fmt: skip
+        if throughput is not None:
+            training["throughput"] = throughput
+        if prior_fit is not None:
+            training["velocity_prior"] = prior_fit
         return {
-            "arm": _arm_info(arm, dof),
+            "arm": arm_record(arm, traj.dof),
             "model": core.config(),
             "preset": preset.to_dict(),
             "parameters": parameter_count(core.net),
-            "normalisation": {
-                "state_mean": core.states.mean.tolist(),
-                "state_std": core.states.std.tolist(),
-                "tau_mean": core.torques.mean.tolist(),
-                "tau_std": core.torques.std.tolist(),
-            }
-            | (
-                {"offset_scale": core.offsets.std.tolist()}
-                if core.representation == "offset"
-                else {}
-            ),
+            "normalisation": _normalisation(core),
             "data": {"sha256": data_hash, "n": traj.n, "length": traj.length, "dt": traj.dt},
-            "training": {
-                "seed": seed,
-                "step": step,
-                "world_size": world,
-                "losses": losses[-100:],
-                "commands": commands,
-                "seconds": round(elapsed, 3),
-                "torch_threads": torch.get_num_threads(),
-                "device": str(dev),
-            }
-            | ({"throughput": throughput} if throughput is not None else {})
-            | ({"velocity_prior": prior_fit} if prior_fit is not None else {}),
-            "hamcheck_version": hamcheck_version(),
+            "training": training,
+            "versions": run_versions(),
         }
 
     def save(step: int) -> None:
@@ -432,34 +389,6 @@ def _train(
         save_checkpoint(out, preset.kind, config(step), tensors, optimizer.state_dict())
         write_loss_csv(loss_path(out), curve)
 
-    if resume:
-        if out is None or not Path(out).exists():
-            raise InputError(f"--resume: there is no checkpoint at {out} to continue")
-        ckpt = load_checkpoint(out, kind=preset.kind, arm=arm)
-        if ckpt.config.get("data", {}).get("sha256") != data_hash:
-            raise InputError(f"{out} was trained on other data (data hash differs): no resume")
-        if _comparable(ckpt.config.get("preset", {})) != _comparable(preset.to_dict()):
-            raise InputError(f"{out} was trained with other preset settings: no resume")
-        if ckpt.config["training"]["seed"] != seed:
-            raise InputError(f"{out} was trained with seed {ckpt.config['training']['seed']}")
-        core.load_state_dict({k[6:]: v for k, v in ckpt.tensors.items() if k.startswith("model.")})
-        ema.load_state_dict({k[4:]: v for k, v in ckpt.tensors.items() if k.startswith("ema.")})
-        optimizer.load_state_dict(ckpt.optimizer)
-        start = int(ckpt.config["training"]["step"])
-        if cfg_t.steps < start:  # equal is fine: a finished run resumes to itself
-            given = (
-                f"--steps {steps}" if steps else f"the {preset.name} preset's {cfg_t.steps} steps"
-            )
-            raise InputError(
-                f"{out} is at step {start}; {given} would end before it: --steps must be at "
-                f"least {start}"
-            )
-        prior_fit = ckpt.config["training"].get("velocity_prior")
-        losses = list(ckpt.config["training"].get("losses", []))
-        commands = list(ckpt.config["training"].get("commands", [])) + commands
-        seconds = float(ckpt.config["training"].get("seconds", 0.0))
-        curve = [row for row in read_loss_csv(loss_path(out)) if row[0] <= start]
-
     model: Any = core
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
@@ -467,44 +396,31 @@ def _train(
         model = DistributedDataParallel(
             core, device_ids=[dev.index] if dev.type == "cuda" else None
         )
-
     physical = torch.cat([q, p], -1)
     states = core.encode(physical, physical[:, 0]).to(dev)
     firsts = core.condition(physical[:, 0]).to(dev)
     tau_n = core.torques.normalise(tau).to(dev)
     local_batch = cfg_t.batch_size // world
-    bar = tqdm(
-        total=cfg_t.steps, initial=start, desc=f"train {preset.kind}", unit="step",
-        disable=not progress or rank != 0, file=sys.stderr,
+
+    def run(step: int) -> dict[str, str]:
+        t_step = time.perf_counter()
+        gen = _step_generator(seed, step, rank)
+        idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
+        lr = warmup_cosine_lr(step, cfg_t.steps, cfg_t.lr, cfg_t.min_lr, cfg_t.warmup)
+        batch = (states[idx], tau_n[idx], firsts[idx])
+        loss = _optimiser_step(model, core, ema, optimizer, preset, batch, gen, lr, step, sizes)
+        losses.append(float(loss.detach()))  # waits for the step (on a GPU too)
+        log.add(time.perf_counter() - t_step, local_batch)
+        curve.append((step + 1, losses[-1], lr))
+        return {"loss": f"{losses[-1]:.4f}", "lr": f"{lr:.1e}"}
+
+    core.train()
+    done = run_units(
+        Units("step", start, cfg_t.steps, cfg_t.steps, cfg_t.checkpoint_every), run, save,
+        out=out, resumed=resume, desc=f"train {preset.kind}", progress=progress,
+        after=None if on_step is None else (lambda done: on_step(done, ema)),
+        rank=rank, world=world,
     )  # fmt: skip
-    done = start  # optimiser steps whose weights and EMA are both in place
-    try:
-        core.train()
-        for step in range(start, cfg_t.steps):
-            t_step = time.perf_counter()
-            gen = _step_generator(seed, step, rank)
-            idx = torch.randint(traj.n, (local_batch,), generator=gen).to(dev)
-            lr = warmup_cosine_lr(step, cfg_t.steps, cfg_t.lr, cfg_t.min_lr, cfg_t.warmup)
-            batch = (states[idx], tau_n[idx], firsts[idx])
-            loss = _optimiser_step(model, core, ema, optimizer, preset, batch, gen, lr, step, sizes)
-            done = step + 1
-            losses.append(float(loss.detach()))  # waits for the step (on a GPU too)
-            log.add(time.perf_counter() - t_step, local_batch)
-            curve.append((done, losses[-1], lr))
-            if on_step is not None:
-                on_step(done, ema)
-            bar.update(1)
-            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{lr:.1e}")
-            if done % cfg_t.checkpoint_every == 0 and done < cfg_t.steps:
-                save(done)
-    except KeyboardInterrupt:
-        if rank != 0:  # rank 0 saves and says where; this rank saved nothing
-            said = f"rank {rank} of {world}; rank 0 saves the checkpoint"
-            raise KeyboardInterrupt(said) from None
-        save(done)  # resumable from the last completed step
-        raise TrainingInterrupted(out, "step", done, cfg_t.steps) from None
-    finally:
-        bar.close()
     if flops and rank == 0:
         rows = torch.arange(local_batch, device=dev) % traj.n
         log.flops = steps_flops(core, preset, (states[rows], tau_n[rows], firsts[rows]), sizes)
@@ -512,6 +428,37 @@ def _train(
     throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
     return DiffusionTrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
+
+
+def _new_model(preset: DPFPreset | TransformerPreset, traj: Any, seed: int) -> DiffusionModel:
+    """The untrained model of ``preset`` for ``traj``'s arm and time step: the same initial
+    weights on every rank (a function of ``seed``), the caller's RNG left as it was."""
+    cfg_t = preset.training
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return DiffusionModel(
+            preset.kind,
+            preset.architecture(traj.dof, traj.tau.shape[2]),
+            traj.dof,
+            traj.dt,
+            clean_observed=cfg_t.clean_observed,
+            representation=cfg_t.representation,
+            prediction=cfg_t.prediction,
+            velocity_prior=cfg_t.velocity_prior_steps > 0,
+        )
+
+
+def _normalisation(core: DiffusionModel) -> dict[str, Any]:
+    """The normalisation statistics a checkpoint records (also kept as buffers)."""
+    stats = {
+        "state_mean": core.states.mean.tolist(),
+        "state_std": core.states.std.tolist(),
+        "tau_mean": core.torques.mean.tolist(),
+        "tau_std": core.torques.std.tolist(),
+    }
+    if core.representation == "offset":
+        stats["offset_scale"] = core.offsets.std.tolist()
+    return stats
 
 
 def _fit_prior(
@@ -542,68 +489,3 @@ def _ema_update(ema: DiffusionModel, model: DiffusionModel, decay: float, step: 
             e.lerp_(p, 1 - d)
     for e, b in zip(ema.buffers(), model.buffers(), strict=True):
         e.copy_(b)
-
-
-def train_diffusion_from_file(
-    data: str | Path, out: str | Path, kind: str, preset_name: str, **kwargs: Any
-) -> DiffusionTrainResult:
-    """``hamcheck train dpf|transformer``: load the HDF5 dataset, train, write ``out``."""
-    from hamcheck.data import load
-    from hamcheck.train.diffusion_presets import diffusion_preset
-
-    traj = load(data)
-    arm = kwargs.pop("arm", None)
-    if arm is None or isinstance(arm, str):  # the recorded arm, or --arm checked by hash
-        from hamcheck.arms.record import resolve
-
-        arm = resolve(traj.meta, arm, str(data))
-    dof = getattr(arm, "dof", None)
-    if dof is not None and dof != traj.dof:
-        raise InputError(
-            f"{data} holds {traj.dof}-dof trajectories; arm {arm.name!r} has {dof} dof"
-        )
-    result = train_diffusion(traj, diffusion_preset(kind, preset_name), out, arm=arm, **kwargs)
-    if int(os.environ.get("RANK", "0")) == 0:
-        write_record(result, out, traj.meta)
-    return result
-
-
-def record_path(checkpoint: str | Path) -> Path:
-    """``<checkpoint stem>.train.json``: how a diffusion checkpoint was trained."""
-    checkpoint = Path(checkpoint)
-    return checkpoint.with_name(f"{checkpoint.stem}.train.json")
-
-
-def write_record(
-    result: DiffusionTrainResult, checkpoint: str | Path, data_meta: dict[str, Any]
-) -> Path:
-    """The training record beside the checkpoint: commands, wall time, data identity, losses.
-    The checkpoint holds the same facts; this file is for people and for the assets test."""
-    cfg, training = result.config, result.config["training"]
-    losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
-    record = {
-        "kind": cfg["model"]["network"],
-        "train_command": (training["commands"] or [None])[0],
-        "commands": training["commands"],
-        "train_seconds": training["seconds"],
-        "steps": training["step"],
-        "final_loss_mean50": float(losses.mean()),
-        "parameters": cfg["parameters"],
-        "preset": cfg["preset"]["name"],
-        "data_sha256": cfg["data"]["sha256"],
-        "data": {k: data_meta.get(k) for k in ("arm", "policy", "seed", "integrator")}
-        | {"n": cfg["data"]["n"], "length": cfg["data"]["length"]},
-        "torch_threads": training["torch_threads"],
-        "throughput": training.get("throughput"),
-        "machine": machine(),
-    }
-    return atomic_write_text(record_path(checkpoint), json.dumps(record, indent=2) + "\n")
-
-
-def summary(result: DiffusionTrainResult) -> str:
-    losses = np.asarray(result.losses[-50:]) if result.losses else np.asarray([np.nan])
-    return (
-        f"{result.config['model']['network']} ({result.config['parameters']:,} parameters), "
-        f"{result.config['training']['step']} steps, final loss {losses.mean():.4f}; "
-        f"{describe(result.config['training'].get('throughput'), 'trajectories')}"
-    )

@@ -4,9 +4,11 @@ Targets come from 3-point central differences along each trajectory (interior st
 AdamW with a per-step cosine schedule down to ``min_lr``, gradient-norm clipping, a held-out
 split by *trajectory* (neighbouring states of one trajectory are near-duplicates, so a split
 by state would leak), a tqdm bar on stderr, and checkpoints written atomically every
-``checkpoint_every`` epochs that resume bit-identically: the shuffling order of epoch e is a
-function of (seed, e) and the learning rate a function of the step, so nothing but the
-weights, the optimizer state and the step counter needs saving.
+``checkpoint_every`` epochs (and on Ctrl-C) that resume bit-identically: the shuffling order
+of epoch e is a function of (seed, e) and the learning rate a function of the step, so nothing
+but the weights, the optimizer state and the step counter needs saving. The loop, its
+checkpoints, Ctrl-C and the resume rules are :mod:`hamcheck.train.loop`'s, shared with the
+diffusion models.
 
 Each call also records its throughput (``config["training"]["throughput"]``,
 :mod:`hamcheck.train.throughput`): epochs/s, optimiser steps/s, states/s, and the FLOP/s of
@@ -16,9 +18,7 @@ the steps, counted after the loop on a copy of the model, against a float32 matm
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
-import sys
 import time
 from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
@@ -26,12 +26,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from hamcheck.errors import InputError
-from hamcheck.files import file_sha256, hamcheck_version
+from hamcheck.files import data_sha256
 from hamcheck.metrics.scales import derivative_std, floor_scales, scales_record
-from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from hamcheck.nn.checkpoint import Checkpoint, save_checkpoint
 from hamcheck.nn.hnn import (
     KIND,
     HNNArchitecture,
@@ -40,13 +39,22 @@ from hamcheck.nn.hnn import (
     load_hnn,
     load_state_checked,
 )
-from hamcheck.train.interrupt import TrainingInterrupted
+from hamcheck.train.loop import (
+    Units,
+    arm_record,
+    check_total,
+    resume_from,
+    resumed_commands,
+    run_units,
+    run_versions,
+    training_record,
+)
 from hamcheck.train.presets import HNNPreset
 from hamcheck.train.schedule import warmup_cosine_lr
 from hamcheck.train.throughput import StepLog, reference, summarise
 
 # load_hnn lives in hamcheck.nn.hnn (re-exported)
-__all__ = ["load_hnn", "recompute_residual_scales", "train_hnn"]
+__all__ = ["load_hnn", "train_hnn"]
 
 #: What the checkpoint's ``residual_scales`` (robust HamRes σ_q, σ_p) are.
 SIGMA_DEFINITION = (
@@ -119,15 +127,6 @@ def split_trajectories(n: int, val_fraction: float, seed: int) -> tuple[np.ndarr
     return np.sort(order[n_val:]), np.sort(order[:n_val])
 
 
-def data_sha256(traj: Any) -> str:
-    """Hash of the arrays a model is trained on (independent of the file format)."""
-    h = hashlib.sha256()
-    for x in (traj.q, traj.p, traj.tau):
-        h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
-    h.update(repr(float(traj.dt)).encode())
-    return h.hexdigest()
-
-
 def hnn_loss(
     model: SeparableHNN,
     q: torch.Tensor,
@@ -173,22 +172,6 @@ class HNNTrainResult:
     val_targets: StateTargets
     val_indices: np.ndarray
     steps: StepLog | None = None  # this call's optimiser steps: seconds, states, FLOPs
-
-
-def _arm_info(arm: Any, dof: int) -> dict[str, Any]:
-    if arm is None:
-        return {"name": None, "sha256": None, "dof": dof}
-    if isinstance(arm, str):
-        return {"name": arm, "sha256": None, "dof": dof}
-    info = {"name": getattr(arm, "name", None), "sha256": getattr(arm, "sha256", None), "dof": dof}
-    if getattr(arm, "model", None) is not None:  # the compiled model's hash (arms.record)
-        import mujoco
-
-        from hamcheck.arms.record import model_sha256
-
-        info["model_sha256"] = model_sha256(arm.model)
-        info["mujoco_version"] = mujoco.__version__
-    return info
 
 
 def _seeded_model(arch: HNNArchitecture, seed: int, dtype: torch.dtype) -> SeparableHNN:
@@ -262,8 +245,134 @@ def residual_std(model: SeparableHNN, targets: StateTargets) -> dict[str, list[f
     return {"q": torch.cat(res_q).std(0).tolist(), "p": torch.cat(res_p).std(0).tolist()}
 
 
-# Over 100 lines: one loop whose state (model, optimiser, RNG, loss curve, checkpoint record)
-# every step shares; the step, the evaluation and the saving are helpers.
+class _Run:
+    """One :func:`train_hnn` call: its data, model, optimiser and scales, and what the run has
+    done (``epochs_done``, ``step``, ``seconds``, ``history``: updated together at the end of
+    each epoch, so after Ctrl-C they describe the last finished one)."""
+
+    def __init__(self, traj: Any, preset: HNNPreset, seed: int, arm: Any, data_info: Any):
+        self.traj, self.preset, self.seed, self.arm = traj, preset, seed, arm
+        self.dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
+        train_idx, self.val_idx = split_trajectories(traj.n, preset.val_fraction, seed)
+        self.train_t = central_difference_targets(traj.select(train_idx), preset.time_stride)
+        self.val_t = central_difference_targets(traj.select(self.val_idx), preset.time_stride)
+        self.tensors = self.train_t.tensors(self.dtype)
+        self.val_tensors = self.val_t.tensors(self.dtype)
+        self.arch = HNNArchitecture(
+            dof=traj.dof, width=preset.width, depth=preset.depth, kinetic=preset.kinetic,
+            features=preset.features,
+        )  # fmt: skip
+        self.model = _seeded_model(self.arch, seed, self.dtype)
+        q, p, qdot, force = self.tensors
+        self.model.set_normalisation(q, p, qdot, force)
+        if preset.normalize_targets:  # the loss's weights: targets q̇ and τ − ṗ
+            self.scale_q = target_scales(qdot, preset.scale_floor)
+            self.scale_p = target_scales(force, preset.scale_floor)
+        else:
+            self.scale_q = self.scale_p = torch.ones(traj.dof, dtype=self.dtype)
+        # robust HamRes σ_q, σ_p: std of q̇ and ṗ over the same training states
+        self.scales = hamres_scales(self.train_t, preset.scale_floor)
+        self.optimizer = torch.optim.AdamW(
+            self.model.parameters(), lr=preset.lr, weight_decay=preset.weight_decay
+        )
+        self.steps_per_epoch = math.ceil(len(self.train_t) / preset.batch_size)
+        self.data_hash, self.data_info = data_sha256(traj), data_info or {}
+        self.epochs_done, self.step, self.seconds, self.history = 0, 0, 0.0, []
+        self.total_epochs, self.commands = preset.epochs, []
+        self.log, self.epoch_seconds, self.throughput = StepLog(), 0.0, None  # this call's
+        self.kept: tuple[int, dict, dict] | None = None  # (epochs, weights, optimiser) copied
+
+    def resume(self, ckpt: Checkpoint) -> None:
+        load_state_checked(self.model, ckpt)
+        self.optimizer.load_state_dict(ckpt.optimizer)
+        tr = ckpt.config["training"]
+        self.epochs_done, self.step, self.history = tr["epochs_done"], tr["step"], tr["history"]
+        self.seconds = tr["seconds"]
+
+    def epoch(self, epoch: int) -> dict[str, str]:
+        """Train epoch ``epoch``: its shuffle is a function of (seed, epoch), the learning
+        rate of the step, so a resumed run repeats an uninterrupted one bit for bit."""
+        preset, model = self.preset, self.model
+        q, p, qdot, force = self.tensors
+        t0 = time.perf_counter()
+        model.train()
+        order = torch.randperm(len(self.train_t), generator=_epoch_generator(self.seed, epoch))
+        running, step = 0.0, self.step
+        total_steps = self.total_epochs * self.steps_per_epoch
+        for b in range(self.steps_per_epoch):
+            t_step = time.perf_counter()
+            idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
+            lr = warmup_cosine_lr(step, total_steps, preset.lr, preset.min_lr)
+            batch = (q[idx], p[idx], qdot[idx], force[idx])
+            loss = _optimiser_step(
+                model, self.optimizer, batch, self.scale_q, self.scale_p, lr, preset.grad_clip
+            )
+            running += loss.item() * idx.numel()
+            step += 1
+            self.log.add(time.perf_counter() - t_step, idx.numel())
+        model.eval()
+        val_loss = _evaluate(model, self.val_tensors, self.scale_q, self.scale_p)
+        elapsed = time.perf_counter() - t0
+        train_loss = running / len(self.train_t)
+        self.history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss})
+        self.epochs_done, self.step, self.seconds = epoch + 1, step, self.seconds + elapsed
+        self.epoch_seconds += elapsed
+        return {"train": f"{train_loss:.3g}", "val": f"{val_loss:.3g}"}
+
+    def keep(self, epochs: int) -> None:
+        """A copy of the weights and the optimiser after ``epochs`` epochs, for a checkpoint
+        written after Ctrl-C half-way through the next one."""
+        weights = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+        self.kept = (epochs, weights, copy.deepcopy(self.optimizer.state_dict()))
+
+    def save(self, out: str | Path, epochs: int) -> None:
+        """The checkpoint after ``epochs`` epochs: the live state, or the copy :meth:`keep`
+        made of it."""
+        if self.kept is not None and self.kept[0] == epochs:
+            weights, optimiser = self.kept[1], self.kept[2]
+        else:
+            weights, optimiser = self.model.state_dict(), self.optimizer.state_dict()
+        save_checkpoint(out, KIND, self.config(), weights, optimiser)
+
+    def config(self) -> dict[str, Any]:
+        traj, model = self.traj, self.model
+        training = training_record(
+            seed=self.seed, step=self.step, seconds=self.seconds, commands=self.commands
+        ) | {
+            "epochs_done": self.epochs_done,
+            "epochs_total": self.total_epochs,
+            "steps_per_epoch": self.steps_per_epoch,
+            "history": self.history,
+        }
+        if self.throughput is not None:
+            training["throughput"] = self.throughput
+        return {
+            "kind": KIND,
+            "arm": arm_record(self.arm, traj.dof),
+            "preset": self.preset.to_dict(),
+            "architecture": self.arch.to_dict(),
+            "normalisation": model.normalisation(),
+            "residual_scales": {**self.scales, "definition": SIGMA_DEFINITION},
+            "loss_scales": {
+                "q": self.scale_q.tolist(),
+                "p": self.scale_p.tolist(),
+                "definition": LOSS_SCALE_DEFINITION,
+            },
+            "data": {
+                "sha256": self.data_hash,
+                "n_trajectories": traj.n,
+                "length": traj.length,
+                "dt": traj.dt,
+                "n_train_states": len(self.train_t),
+                "n_val_states": len(self.val_t),
+                "val_indices": self.val_idx.tolist(),
+                **self.data_info,
+            },
+            "training": training,
+            "versions": run_versions(),
+        }
+
+
 def train_hnn(
     traj: Any,
     preset: HNNPreset,
@@ -284,164 +393,51 @@ def train_hnn(
 
     ``epochs`` overrides the preset's total; on resume it may extend a finished run (the
     cosine schedule is then laid over the new total). With ``out`` the checkpoint is written
-    every ``checkpoint_every`` epochs and at the end. ``stop_after`` ends this call after
-    that many epochs (the schedule still spans the full total), for time-boxed jobs that
-    ``resume`` later; it gives the same result as an uninterrupted run.
+    every ``checkpoint_every`` epochs, at the end and on Ctrl-C (the last finished epoch:
+    :func:`hamcheck.train.loop.run_units`). ``stop_after`` ends this call after that many
+    epochs (the schedule still spans the full total), for time-boxed jobs that ``resume``
+    later; it gives the same result as an uninterrupted run.
 
     The config's ``training.throughput`` is this call's (:mod:`hamcheck.train.throughput`):
     ``flops`` counts the FLOPs of a step (once per batch size, after the loop) and
     ``matmul_reference`` times the float32 matmul it is compared with; neither changes the
     training.
     """
-    dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
-    dof = traj.dof
-    train_idx, val_idx = split_trajectories(traj.n, preset.val_fraction, seed)
-    train_t = central_difference_targets(traj.select(train_idx), preset.time_stride)
-    val_t = central_difference_targets(traj.select(val_idx), preset.time_stride)
-    q, p, qdot, force = train_t.tensors(dtype)
-    val_tensors = val_t.tensors(dtype)
-
-    arch = HNNArchitecture(
-        dof=dof,
-        width=preset.width,
-        depth=preset.depth,
-        kinetic=preset.kinetic,
-        features=preset.features,
-    )
-    model = _seeded_model(arch, seed, dtype)
-    model.set_normalisation(q, p, qdot, force)
-    if preset.normalize_targets:  # the loss's weights: targets q̇ and τ − ṗ
-        scale_q = target_scales(qdot, preset.scale_floor)
-        scale_p = target_scales(force, preset.scale_floor)
-    else:
-        scale_q = scale_p = torch.ones(dof, dtype=dtype)
-    # robust HamRes σ_q, σ_p: std of q̇ and ṗ over the same training states
-    scales = hamres_scales(train_t, preset.scale_floor)
-
-    optimizer = torch.optim.AdamW(
-        model.parameters(), lr=preset.lr, weight_decay=preset.weight_decay
-    )
-    steps_per_epoch = math.ceil(len(train_t) / preset.batch_size)
-    total_epochs = int(epochs if epochs is not None else preset.epochs)
-    data_hash = data_sha256(traj)
-    start_epoch, step, history, seconds = 0, 0, [], 0.0
-    log, epoch_seconds, throughput = StepLog(), 0.0, None  # this call's
-
+    run = _Run(traj, preset, seed, arm, data_info)
+    run.total_epochs = int(epochs if epochs is not None else preset.epochs)
+    ckpt = None
     if resume:
-        if out is None or not Path(out).exists():
-            raise InputError(f"--resume needs an existing checkpoint at {out}")
-        ckpt = load_checkpoint(out, kind=KIND, arm=arm)
-        _check_resumable(ckpt, preset, data_hash, seed)
-        load_state_checked(model, ckpt)
-        optimizer.load_state_dict(ckpt.optimizer)
-        tr = ckpt.config["training"]
-        start_epoch, step, history = tr["epochs_done"], tr["step"], tr["history"]
-        seconds = tr["seconds"]
+        ckpt = resume_from(
+            out, KIND, arm, data_hash=run.data_hash, preset=preset.to_dict(),
+            saved_preset=_with_defaults, seed=seed,
+        )  # fmt: skip
+        run.resume(ckpt)
         if epochs is None:
-            total_epochs = tr["epochs_total"]
-        elif total_epochs < start_epoch:  # equal is fine: a finished run resumes to itself
-            raise InputError(
-                f"{out} is at epoch {start_epoch}; --epochs {total_epochs} would end before "
-                f"it: --epochs must be at least {start_epoch}"
-            )
-
-    def config() -> dict[str, Any]:
-        return {
-            "kind": KIND,
-            "arm": _arm_info(arm, dof),
-            "preset": preset.to_dict(),
-            "architecture": arch.to_dict(),
-            "normalisation": model.normalisation(),
-            "residual_scales": {**scales, "definition": SIGMA_DEFINITION},
-            "loss_scales": {
-                "q": scale_q.tolist(),
-                "p": scale_p.tolist(),
-                "definition": LOSS_SCALE_DEFINITION,
-            },
-            "data": {
-                "sha256": data_hash,
-                "n_trajectories": traj.n,
-                "length": traj.length,
-                "dt": traj.dt,
-                "n_train_states": len(train_t),
-                "n_val_states": len(val_t),
-                "val_indices": val_idx.tolist(),
-                **(data_info or {}),
-            },
-            "training": {
-                "seed": seed,
-                "epochs_done": epoch_done,
-                "epochs_total": total_epochs,
-                "step": step,
-                "steps_per_epoch": steps_per_epoch,
-                "seconds": round(seconds, 3),
-                "command": command,
-                "history": history,
-            }
-            | ({"throughput": throughput} if throughput is not None else {}),
-            "versions": {"hamcheck": hamcheck_version(), "torch": torch.__version__},
-        }
-
-    total_steps = total_epochs * steps_per_epoch
-    epoch_done = start_epoch
-    end_epoch = total_epochs if stop_after is None else min(total_epochs, start_epoch + stop_after)
-    bar = tqdm(
-        range(start_epoch, end_epoch),
-        desc=f"train hnn ({preset.name})",
-        file=sys.stderr,
-        disable=not progress,
-        initial=start_epoch,
-        total=total_epochs,
-    )
-    saved = start_epoch if resume else None  # the epoch the checkpoint at ``out`` holds
-    try:
-        for epoch in bar:
-            t0 = time.perf_counter()
-            model.train()
-            order = torch.randperm(len(train_t), generator=_epoch_generator(seed, epoch))
-            running = 0.0
-            for b in range(steps_per_epoch):
-                t_step = time.perf_counter()
-                idx = order[b * preset.batch_size : (b + 1) * preset.batch_size]
-                lr = warmup_cosine_lr(step, total_steps, preset.lr, preset.min_lr)
-                batch = (q[idx], p[idx], qdot[idx], force[idx])
-                loss = _optimiser_step(
-                    model, optimizer, batch, scale_q, scale_p, lr, preset.grad_clip
-                )
-                running += loss.item() * idx.numel()
-                step += 1
-                log.add(time.perf_counter() - t_step, idx.numel())
-            model.eval()
-            val_loss = _evaluate(model, val_tensors, scale_q, scale_p)
-            seconds += time.perf_counter() - t0
-            epoch_seconds += time.perf_counter() - t0
-            epoch_done = epoch + 1
-            history.append(
-                {"epoch": epoch_done, "train_loss": running / len(train_t), "val_loss": val_loss}
-            )
-            bar.set_postfix(train=f"{running / len(train_t):.3g}", val=f"{val_loss:.3g}")
-            periodic = epoch_done % max(1, checkpoint_every) == 0 and epoch_done < end_epoch
-            if out is not None and periodic:  # the final one is written below
-                _save(out, model, optimizer, config())
-                saved = epoch_done
-    except KeyboardInterrupt:
-        raise TrainingInterrupted(out, "epoch", saved, total_epochs) from None
-    finally:
-        bar.close()
+            run.total_epochs = ckpt.config["training"]["epochs_total"]
+        check_total(out, "epoch", run.epochs_done, run.total_epochs, f"--epochs {run.total_epochs}")
+    run.commands = resumed_commands(ckpt, command)
+    start = run.epochs_done
+    end = run.total_epochs if stop_after is None else min(run.total_epochs, start + stop_after)
+    run_units(
+        Units("epoch", start, end, run.total_epochs, checkpoint_every),
+        run.epoch, lambda done: run.save(out, done), out=out, resumed=resume,
+        desc=f"train hnn ({preset.name})", progress=progress, keep=run.keep,
+    )  # fmt: skip
+    model, log = run.model, run.log
     model.eval()
     if flops:
         counted = {
-            n: step_flops(model, preset, (q, p, qdot, force), scale_q, scale_p, n)
+            n: step_flops(model, preset, run.tensors, run.scale_q, run.scale_p, n)
             for n in sorted(set(log.samples))
         }
         log.flops = [counted[n] for n in log.samples]
-    throughput = _throughput(log, end_epoch - start_epoch, epoch_seconds, matmul_reference)
-    cfg = config()
-    cfg["residual_std_val"] = residual_std(model, val_t)
+    run.throughput = _throughput(log, end - start, run.epoch_seconds, matmul_reference)
+    cfg = run.config()
+    cfg["residual_std_val"] = residual_std(model, run.val_t)
     if out is not None:
-        _save(out, model, optimizer, cfg)
+        save_checkpoint(out, KIND, cfg, model.state_dict(), run.optimizer.state_dict())
     return HNNTrainResult(
-        model=model, config=cfg, val_targets=val_t, val_indices=val_idx, steps=log
+        model=model, config=cfg, val_targets=run.val_t, val_indices=run.val_idx, steps=log
     )
 
 
@@ -460,88 +456,11 @@ def _throughput(
     }
 
 
-def recompute_residual_scales(
-    path: str | Path, traj: Any, command: str | None = None, arm: Any = None
-) -> dict[str, Any]:
-    """Rewrite the ``residual_scales`` of HNN checkpoint ``path`` from its training data.
-
-    For checkpoints written before the scales had a ``version`` (σ_p from τ − ṗ). ``traj``
-    must be the data the checkpoint was trained on (its recorded hash is checked); the
-    training states are rebuilt from the recorded held-out indices and the preset's stride,
-    and an old record must be reproduced from them exactly before it is replaced. Only the
-    config's ``residual_scales`` (and a ``loss_scales`` entry, the old values, which were the
-    loss's weights) change: the tensors and the optimizer state are written back untouched.
-    The new record keeps the old one and the previous file's sha256 under ``recomputed``.
-    Returns the new record.
-    """
-    from hamcheck.metrics.scales import is_current
-
-    ckpt = load_checkpoint(path, kind=KIND, arm=arm)
-    cfg = ckpt.config
-    if cfg["data"]["sha256"] != data_sha256(traj):
-        raise InputError(f"{ckpt.path} was not trained on this data (data hash differs)")
-    defaults = {f.name: f.default for f in fields(HNNPreset) if f.default is not MISSING}
-    preset = HNNPreset(**{**defaults, **cfg["preset"]})
-    val = np.asarray(cfg["data"]["val_indices"], dtype=int)
-    train_idx = np.setdiff1d(np.arange(traj.n), val)
-    targets = central_difference_targets(traj.select(train_idx), preset.time_stride)
-    if len(targets) != cfg["data"]["n_train_states"]:
-        raise InputError(f"{ckpt.path}: the rebuilt training set has {len(targets)} states, "
-                         f"the checkpoint records {cfg['data']['n_train_states']}")  # fmt: skip
-    old = cfg.get("residual_scales") or {}
-    has_old = isinstance(old, dict) and {"sigma_q", "sigma_p"} <= old.keys()
-    if has_old and not is_current(old):  # the old definition, the loss's weights: reproduce
-        dtype = {"float32": torch.float32, "float64": torch.float64}[preset.dtype]
-        qdot, force = (torch.from_numpy(x).to(dtype) for x in (targets.qdot, targets.force))
-        again = {"sigma_q": target_scales(qdot, preset.scale_floor).tolist(),
-                 "sigma_p": target_scales(force, preset.scale_floor).tolist()}  # fmt: skip
-        for key, values in again.items():
-            if not np.allclose(values, old[key], rtol=1e-6, atol=0):
-                raise InputError(
-                    f"{ckpt.path}: its recorded {key} {old[key]} is not reproduced from this "
-                    f"data ({values}); not rewritten"
-                )
-        if "loss_scales" not in cfg:
-            ones = [1.0] * traj.dof
-            cfg["loss_scales"] = {
-                "q": old["sigma_q"] if preset.normalize_targets else ones,
-                "p": old["sigma_p"] if preset.normalize_targets else ones,
-                "definition": LOSS_SCALE_DEFINITION,
-            }
-    record = {**hamres_scales(targets, preset.scale_floor), "definition": SIGMA_DEFINITION}
-    record["recomputed"] = {
-        "previous": old,
-        "previous_file_sha256": file_sha256(ckpt.path),
-        "command": command,
-        "hamcheck": hamcheck_version(),
-    }
-    cfg["residual_scales"] = record
-    save_checkpoint(ckpt.path, KIND, cfg, ckpt.tensors, ckpt.optimizer)
-    return record
-
-
 def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed * 1_000_003 + epoch)
 
 
-def _save(out, model, optimizer, cfg) -> None:
-    save_checkpoint(out, KIND, cfg, model.state_dict(), optimizer.state_dict())
-
-
-def _check_resumable(ckpt: Checkpoint, preset: HNNPreset, data_hash: str, seed: int) -> None:
-    cfg = ckpt.config
-    if cfg["data"]["sha256"] != data_hash:
-        raise InputError(f"{ckpt.path} was trained on other data (data hash differs): no resume")
-    # A checkpoint written before a preset field existed had that field's default.
+def _with_defaults(saved: dict[str, Any]) -> dict[str, Any]:
+    """A recorded preset with the defaults of the fields added after it was written."""
     defaults = {f.name: f.default for f in fields(HNNPreset) if f.default is not MISSING}
-    saved = {**defaults, **cfg["preset"]}
-    if saved != preset.to_dict():
-        ours = preset.to_dict()
-        differ = ", ".join(f"{k} {saved.get(k)!r} (now {v!r})" for k, v in ours.items()
-                           if saved.get(k) != v)  # fmt: skip
-        raise InputError(
-            f"{ckpt.path} was trained with preset {cfg['preset']['name']!r} and other "
-            f"settings: {differ}; no resume"
-        )
-    if cfg["training"]["seed"] != seed:
-        raise InputError(f"{ckpt.path} was trained with seed {cfg['training']['seed']}, not {seed}")
+    return {**defaults, **saved}

@@ -68,8 +68,9 @@ def run_units(
     unit ``done - 1`` is complete. ``save(done)`` writes the checkpoint of the state after
     ``done`` units: every ``units.every`` units but the last, and on Ctrl-C when the file does
     not hold the last finished unit yet. A loop whose unit, stopped half-way, leaves no state
-    to resume (an epoch) copies that state in ``keep(done)``, called after each unit that no
-    checkpoint wrote, for its ``save`` after Ctrl-C. Ctrl-C ends in
+    to resume (an epoch) copies that state in ``keep(done)``, called after each unit but the
+    last that no checkpoint wrote, for its ``save`` after Ctrl-C. Without ``out`` nothing is
+    saved or kept. Ctrl-C ends in
     :class:`TrainingInterrupted`; on a rank other than 0 (which saves) in a KeyboardInterrupt
     saying so.
     """
@@ -87,7 +88,9 @@ def run_units(
                 after(done)
             bar.update(1)
             bar.set_postfix(postfix)
-            if out is not None and done % max(1, units.every) == 0 and done < units.end:
+            if out is None or done == units.end:
+                continue  # the caller writes the last checkpoint, with what it measures after
+            if done % max(1, units.every) == 0:
                 save(done)
                 saved = done
             elif keep is not None:

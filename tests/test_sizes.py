@@ -21,17 +21,8 @@ MAX_MODULE_LINES = 500
 
 #: Still over the limits and being split. An entry goes once its unit is within them
 #: (test_allowed_are_still_over names it), until both sets are empty.
-ALLOWED_MODULES = {
-    "train/diffusion.py",
-    "train/hnn.py",
-    "scoring.py",
-    "metrics/catalog.py",
-    "study/document.py",
-}
-ALLOWED_UNITS = {
-    "train/diffusion.py:_train",
-    "train/hnn.py:train_hnn",
-}
+ALLOWED_MODULES = {"study/document.py"}
+ALLOWED_UNITS: set[str] = set()
 
 
 def unit_lengths(source: str) -> dict[str, int]:

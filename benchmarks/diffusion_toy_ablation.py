@@ -27,8 +27,8 @@ def main() -> None:
     from hamcheck.generators.dpf import DPF
     from hamcheck.guidance.gradient import GradientGuidance
     from hamcheck.guidance.snis import SNISGuidance
-    from hamcheck.train.diffusion import train_diffusion
     from hamcheck.train.diffusion_presets import DPF_PRESETS
+    from hamcheck.train.diffusion_training import train_diffusion
 
     torch.set_num_threads(1)
     train, test = oscillator_data(n=512, seed=0), oscillator_data(n=32, seed=1)

@@ -37,8 +37,8 @@ import hamcheck.arms
 import hamcheck.data
 from hamcheck.generators.baselines import Hold
 from hamcheck.metrics import nmse
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import PAPER_QUERY_FRACTIONS, diffusion_preset
+from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.types import SampleRequest, Trajectories
 
 # The recipe of the first shipped cpu models (offset latent, causal conditioning only, the

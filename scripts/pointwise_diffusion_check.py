@@ -26,7 +26,7 @@ from torch import nn
 
 import hamcheck.data
 from hamcheck.metrics import nmse
-from hamcheck.nn.diffusion import CosineSchedule, StateNormaliser, fourier_step_encoding
+from hamcheck.nn.diffusion_core import CosineSchedule, StateNormaliser, fourier_step_encoding
 from hamcheck.types import Trajectories
 
 LENGTHS = (50, 100, 250, 500, 1000)

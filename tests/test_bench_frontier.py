@@ -118,8 +118,8 @@ def checkpoints(tmp_path_factory):
 
     from hamcheck.arms import load as load_arm
     from hamcheck.data import simulate
-    from hamcheck.train.diffusion import train_diffusion
     from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+    from hamcheck.train.diffusion_training import train_diffusion
     from hamcheck.train.hnn import train_hnn
     from hamcheck.train.presets import get_preset
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from hamcheck.guidance.none import NoGuidance
-from hamcheck.nn.diffusion import (
+from hamcheck.nn.diffusion_core import (
     CosineSchedule,
     StateNormaliser,
     fourier_step_encoding,

@@ -15,8 +15,8 @@ import torch.distributed as dist
 
 from diffusion_helpers import oscillator_data
 from hamcheck.errors import InputError
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS
+from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.train.distributed import process_group
 
 TESTS = Path(__file__).resolve().parent
@@ -29,7 +29,7 @@ SCRIPT = textwrap.dedent(
     import torch.distributed as dist
     torch.set_num_threads(1)
     from diffusion_helpers import oscillator_data
-    from hamcheck.train.diffusion import train_diffusion
+    from hamcheck.train.diffusion_training import train_diffusion
     from hamcheck.train.diffusion_presets import DPF_PRESETS
     out = sys.argv[1]
     result = train_diffusion(oscillator_data(), DPF_PRESETS["tiny"], os.path.join(out, "ddp.pt"),

@@ -13,8 +13,8 @@ from diffusion_helpers import randomise_modulation
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser
 from hamcheck.sampling.ddim import gaussian_smooth_rows
-from hamcheck.train.diffusion import loss_path, read_loss_csv, train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS
+from hamcheck.train.diffusion_training import loss_path, read_loss_csv, train_diffusion
 
 S, TAU = 4, 2
 
@@ -69,7 +69,7 @@ def test_transformer_initial_conditioning_reaches_every_token_and_loads_without_
 
 
 def _encodings(net, k, pos):
-    from hamcheck.nn.diffusion import fourier_step_encoding, sinusoidal_time_encoding
+    from hamcheck.nn.diffusion_core import fourier_step_encoding, sinusoidal_time_encoding
 
     c = net.config
     return (

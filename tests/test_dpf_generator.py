@@ -13,8 +13,8 @@ from hamcheck.generators.base import generator_causal, generator_max_length
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
 from hamcheck.nn.checkpoint import load_checkpoint
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.types import check_answer
 
 torch.set_num_threads(1)

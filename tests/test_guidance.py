@@ -16,8 +16,8 @@ from hamcheck.guidance.gradient import GradientGuidance, parse_window
 from hamcheck.guidance.none import NoGuidance
 from hamcheck.guidance.snis import SNISGuidance
 from hamcheck.guidance.sources import NumpyEnergy, TorchEnergy
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
+from hamcheck.train.diffusion_training import train_diffusion
 
 torch.set_num_threads(1)
 

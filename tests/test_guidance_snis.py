@@ -16,7 +16,7 @@ import torch
 
 from hamcheck.guidance.snis import SNISGuidance
 from hamcheck.guidance.sources import TorchEnergy
-from hamcheck.nn.diffusion import CosineSchedule
+from hamcheck.nn.diffusion_core import CosineSchedule
 from hamcheck.sampling.ddim import DDIMSampler
 from hamcheck.sampling.problem import GuidanceProblem
 from hamcheck.sampling.steps import DDIMStep, StepContext

@@ -27,7 +27,7 @@ from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
 from hamcheck.guidance.gradient import GradientGuidance
 from hamcheck.guidance.snis import SNISGuidance
-from hamcheck.nn.diffusion import CosineSchedule, fourier_step_encoding, step_encoding_table
+from hamcheck.nn.diffusion_core import CosineSchedule, fourier_step_encoding, step_encoding_table
 from hamcheck.nn.diffusion_model import DiffusionModel
 from hamcheck.sampling.ddim import DDIMSampler
 from hamcheck.sampling.observed import Observed

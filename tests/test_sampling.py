@@ -16,7 +16,7 @@ from hamcheck.errors import InputError
 from hamcheck.guidance.gradient import GradientGuidance
 from hamcheck.guidance.none import NoGuidance
 from hamcheck.guidance.snis import SNISGuidance
-from hamcheck.nn.diffusion import CosineSchedule
+from hamcheck.nn.diffusion_core import CosineSchedule
 from hamcheck.sampling.ddim import DDIMSampler
 from hamcheck.sampling.guidance import (
     UNSET,

@@ -14,8 +14,8 @@ import hamcheck
 import hamcheck.train.hnn as hnn_train
 from diffusion_helpers import oscillator_data
 from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import DPF_PRESETS
+from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.train.hnn import train_hnn
 from hamcheck.train.interrupt import TrainingInterrupted
 from hamcheck.train.loop import TRAINING_FIELDS
@@ -96,7 +96,7 @@ def test_ctrl_c_in_a_diffusion_step_callback_saves_that_step(tmp_path):
 
 
 def test_ctrl_c_in_the_first_step_saves_nothing(tmp_path, monkeypatch):
-    import hamcheck.train.diffusion as diffusion_train
+    import hamcheck.train.diffusion_training as diffusion_train
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

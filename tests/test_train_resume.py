@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-import hamcheck.train.diffusion as diffusion_train
+import hamcheck.train.diffusion_training as diffusion_train
 import hamcheck.train.hnn as hnn_train
 from conftest import run_main
 from hamcheck.nn.checkpoint import load_checkpoint

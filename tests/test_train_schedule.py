@@ -16,7 +16,7 @@ def old_hnn_cosine_lr(step, total, lr, min_lr):
 
 
 def old_diffusion_lr_at(step, total, lr, warmup, min_lr):
-    """train/diffusion.py::lr_at as it was."""
+    """train/diffusion_training.py::lr_at as it was."""
     if warmup > 0 and step < warmup:
         return lr * (step + 1) / warmup
     frac = (step - warmup) / max(total - warmup, 1)

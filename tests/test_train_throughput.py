@@ -16,8 +16,8 @@ from hamcheck.bench.train import run as bench_run
 from hamcheck.flops import FLOP_COUNTER, count_flops
 from hamcheck.nn.checkpoint import load_checkpoint
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
-from hamcheck.train.diffusion import train_diffusion
 from hamcheck.train.diffusion_presets import diffusion_preset
+from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.train.hnn import step_flops, train_hnn
 from hamcheck.train.presets import get_preset
 from hamcheck.train.throughput import StepLog, describe, summarise

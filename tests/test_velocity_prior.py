@@ -141,7 +141,7 @@ def test_row_conditioning_gives_a_query_its_own_torque(row):
 
 def test_tiny_training_with_the_prior_and_row_conditioning_samples(tmp_path):
     from hamcheck.generators.dpf import DPF
-    from hamcheck.train.diffusion import train_diffusion
+    from hamcheck.train.diffusion_training import train_diffusion
     from hamcheck.types import SampleRequest
 
     data = hamcheck.data.simulate("2dof", "sinusoidal", n=8, length=40, seed=0, progress=False)

@@ -301,7 +301,7 @@ def _scales(arm: Any, checkpoints: dict[str, Any], first_test: Any) -> dict[str,
 
     choice = None
     if checkpoints.get("hnn") is not None:
-        from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
+        from hamcheck.nn.hamiltonian_choice import load_hnn_hamiltonian
 
         choice = load_hnn_hamiltonian(checkpoints["hnn"], arm)
     scales = robust_scales(arm, choice, data=first_test)

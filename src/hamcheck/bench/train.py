@@ -2,7 +2,7 @@
 
 Each model kind trains with a preset's recipe (``cpu`` by default: architecture, batch size,
 optimiser) on a small synthetic dataset, through the training code itself
-(:func:`~hamcheck.train.hnn.train_hnn`, :func:`~hamcheck.train.diffusion.train_diffusion`;
+(:func:`~hamcheck.train.hnn.train_hnn`, :func:`~hamcheck.train.diffusion_training.train_diffusion`;
 no checkpoint is written). The first ``warmup`` optimiser steps are not timed; the next
 ``steps`` are, each by the training loop's own per-step clock (batch draw, forward, backward,
 clipping, AdamW and, for the diffusion models, the EMA update; not the HNN's per-epoch
@@ -76,7 +76,7 @@ def _train(kind: str, preset_name: str, steps: int, warmup: int, length: int, do
         batch, samples = preset.batch_size, "states"
         parameters = sum(p.numel() for p in result.model.parameters())
     else:
-        from hamcheck.train.diffusion import train_diffusion
+        from hamcheck.train.diffusion_training import train_diffusion
 
         length = max(length, getattr(preset, "length", 0))
         traj = synthetic(16, length, dof)

@@ -176,12 +176,12 @@ def optional_hnn(config: Any, found: Checkpoints) -> tuple[Checkpoints, str | No
 
 def load_judge(path: Any, arm: Any) -> Any:
     """The HNN that scores ``hamres``/``hamres_robust`` (a
-    :class:`~hamcheck.nn.hamiltonians.HamiltonianChoice`: the Hamiltonian, the scales its
+    :class:`~hamcheck.nn.hamiltonian_choice.HamiltonianChoice`: the Hamiltonian, the scales its
     checkpoint records, their status in ``info``), through the one resolver; None without a
     path."""
     if path is None:
         return None
-    from hamcheck.nn.hamiltonians import load_hnn_hamiltonian
+    from hamcheck.nn.hamiltonian_choice import load_hnn_hamiltonian
 
     return load_hnn_hamiltonian(path, arm)
 

@@ -3,7 +3,7 @@
 :func:`fast_denoiser` (the generators' default) calls the network under
 ``torch.inference_mode``, with what does not change between DDIM steps computed once per run
 (time encodings, the torque embedding, the initial conditioning, the step encodings as a
-table; :class:`hamcheck.nn.diffusion.SamplingCache`), the DPF's context tokens gathered from
+table; :class:`hamcheck.nn.diffusion_core.SamplingCache`), the DPF's context tokens gathered from
 the query tokens, and the batch split into chunks of about ``chunk_tokens`` query tokens (the
 per-trajectory cost of these small networks rises once a batch's activations outgrow the
 CPU's caches: docs/benchmarks.md). It returns the same ε̂, bit for bit, as

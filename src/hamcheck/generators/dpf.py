@@ -13,7 +13,7 @@ from typing import Any
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.diffusion import DiffusionGenerator
+from hamcheck.generators.diffusion_generator import DiffusionGenerator
 
 
 class DPF(DiffusionGenerator):

@@ -9,7 +9,7 @@ error (this baseline cannot extrapolate in length, which is the DPF's point).
 from __future__ import annotations
 
 from hamcheck.errors import InputError
-from hamcheck.generators.diffusion import DiffusionGenerator
+from hamcheck.generators.diffusion_generator import DiffusionGenerator
 
 
 class TransformerDiffusion(DiffusionGenerator):

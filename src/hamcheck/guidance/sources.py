@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.nn.hamiltonians import is_hamiltonian, resolve_hamiltonian
+from hamcheck.nn.hamiltonian_choice import is_hamiltonian, resolve_hamiltonian
 
 
 class TorchEnergy:
@@ -94,7 +94,7 @@ def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
     an HNN checkpoint, a torch module / callable H(q, p), or a numpy Hamiltonian object.
 
     ``"pinocchio"`` and paths go through the project's one Hamiltonian resolver,
-    :func:`hamcheck.nn.hamiltonians.resolve_hamiltonian`: an HNN checkpoint gives its torch
+    :func:`hamcheck.nn.hamiltonian_choice.resolve_hamiltonian`: an HNN checkpoint gives its torch
     model (differentiable), the oracle its numpy Hamiltonian."""
     if isinstance(spec, TorchEnergy | NumpyEnergy):
         return spec

@@ -15,7 +15,7 @@ from hamcheck.metrics.energy import (
     power_residual,
     unforced_mask,
 )
-from hamcheck.metrics.hamiltonians import Hamiltonian, QuadraticHamiltonian
+from hamcheck.metrics.hamiltonian_protocol import Hamiltonian, QuadraticHamiltonian
 from hamcheck.metrics.residuals import hamres, hamres_robust, pseudo_huber, residuals
 from hamcheck.metrics.scales import OldScalesWarning, ScaleFloorWarning, residual_scales
 

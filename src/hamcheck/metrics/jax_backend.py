@@ -46,7 +46,7 @@ from hamcheck.metrics.accuracy import (
     check_normalise,
 )
 from hamcheck.metrics.energy import UndefinedNormalisationWarning
-from hamcheck.metrics.hamiltonians import QuadraticHamiltonian
+from hamcheck.metrics.hamiltonian_protocol import QuadraticHamiltonian
 from hamcheck.metrics.residuals import DELTA, FLOOR, MIN_SCALE, SMOOTH_SIGMA
 
 __all__ = [

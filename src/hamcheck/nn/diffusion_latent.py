@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 import torch
 
-from hamcheck.nn.diffusion import StateNormaliser
+from hamcheck.nn.diffusion_core import StateNormaliser
 
 #: b(s_0) [B, S] of initial states s_0 [B, S] (:meth:`DiffusionModel.baseline`).
 Baseline = Callable[[torch.Tensor], torch.Tensor]

@@ -22,7 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from hamcheck.nn.diffusion import CosineSchedule, SamplingCache, StateNormaliser
+from hamcheck.nn.diffusion_core import CosineSchedule, SamplingCache, StateNormaliser
 from hamcheck.nn.diffusion_latent import LATENTS, REPRESENTATIONS
 from hamcheck.nn.perceiver import PerceiverConfig, PerceiverDenoiser
 from hamcheck.nn.transformer import TransformerConfig, TransformerDenoiser

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from hamcheck.nn.blocks import AdaLNBlock, Block, mlp
-from hamcheck.nn.diffusion import (
+from hamcheck.nn.diffusion_core import (
     DEFAULT_STEPS,
     SamplingCache,
     fourier_step_encoding,

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from hamcheck.nn.blocks import Block, mlp
-from hamcheck.nn.diffusion import (
+from hamcheck.nn.diffusion_core import (
     DEFAULT_STEPS,
     SamplingCache,
     fourier_step_encoding,

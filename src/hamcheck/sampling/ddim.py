@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hamcheck.nn.diffusion import CosineSchedule
+from hamcheck.nn.diffusion_core import CosineSchedule
 from hamcheck.sampling.observed import Observed
 from hamcheck.sampling.steps import DDIMStep, Denoise, StepContext, StepResult
 

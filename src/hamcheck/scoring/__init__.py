@@ -29,7 +29,7 @@ per-call metrics use too), :mod:`~hamcheck.scoring.result` and
 from __future__ import annotations
 
 from hamcheck.metrics.residuals import ROBUST
-from hamcheck.nn.hamiltonians import (
+from hamcheck.nn.hamiltonian_choice import (
     HamiltonianChoice,
     checkpoint_residual_scales,
     checkpoint_scales_status,

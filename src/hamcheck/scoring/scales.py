@@ -13,7 +13,7 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.metrics.scales import DEFINITION as SCALES_DEFINITION
-from hamcheck.nn.hamiltonians import HamiltonianChoice
+from hamcheck.nn.hamiltonian_choice import HamiltonianChoice
 from hamcheck.types import Trajectories
 
 # Robust-HamRes scales when the Hamiltonian brings none: a property of the arm, not of a run.

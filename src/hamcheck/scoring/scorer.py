@@ -16,7 +16,7 @@ import numpy as np
 from hamcheck.errors import InputError
 from hamcheck.metrics.catalog import MetricInputs, column_names
 from hamcheck.metrics.residuals import ROBUST
-from hamcheck.nn.hamiltonians import resolve_hamiltonian
+from hamcheck.nn.hamiltonian_choice import resolve_hamiltonian
 from hamcheck.scoring.batches import BATCH_SIZE, metrics_in_batches
 from hamcheck.scoring.inputs import (
     check_arm,

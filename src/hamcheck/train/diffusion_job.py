@@ -12,7 +12,7 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.files import atomic_write_text, machine
-from hamcheck.train.diffusion import DiffusionTrainResult, train_diffusion
+from hamcheck.train.diffusion_training import DiffusionTrainResult, train_diffusion
 from hamcheck.train.throughput import describe
 
 

@@ -2,7 +2,7 @@
 a cosine decay from ``lr`` to ``min_lr``.
 
 The HNN (:mod:`hamcheck.train.hnn`) uses no warmup; the diffusion models
-(:mod:`hamcheck.train.diffusion`) warm up over ``training.warmup`` steps. The rate is a
+(:mod:`hamcheck.train.diffusion_training`) warm up over ``training.warmup`` steps. The rate is a
 function of the step alone, which is what lets a resumed run continue bit for bit.
 """
 

@@ -25,7 +25,7 @@ import itertools
 import subprocess
 from pathlib import Path
 
-from hamcheck.study.document import Run
+from hamcheck.study.runs import Run
 
 PRACTICAL = "--guidance-option normalize=l2 --guidance-option inner_steps=50"
 

@@ -291,7 +291,8 @@ def test_figure_panels_come_from_the_catalog():
 def test_study_reads_a_format_1_results_json(tmp_path):
     """A results.json whose summary names the robust oracle HamRes ``hamres_oracle`` (format 1,
     hamcheck.evaluate.upgrade) reads under its format-2 name."""
-    from hamcheck.study.document import METRICS, Run
+    from hamcheck.study.runs import Run
+    from hamcheck.study.terms import METRICS
 
     assert METRICS[-1] == ("HamRes(oracle)", "hamres_oracle_robust")
     path = tmp_path / "results.json"

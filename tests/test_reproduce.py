@@ -169,14 +169,14 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
 
 
 def test_verdicts_follow_the_stated_rule():
-    from hamcheck.study.document import _holds, _verdict
+    from hamcheck.study.rules import holds, verdict_sentence
 
     below, across = {"ratio": 0.5, "ci_low": 0.4, "ci_high": 0.9}, {"ratio": 0.9, "ci_high": 1.2}
-    assert _holds(below) is True and _holds(across) is False and _holds(None) is None
-    assert _verdict([True, True], "x").startswith("**Holds**: x in 2 of 2")
-    assert _verdict([True, False, None], "x").startswith("**Holds partly**: x in 1 of 2")
-    assert _verdict([False], "x").startswith("**Does not hold**")
-    assert _verdict([None], "x").startswith("**No data**")
+    assert holds(below) is True and holds(across) is False and holds(None) is None
+    assert verdict_sentence([True, True], "x").startswith("**Holds**: x in 2 of 2")
+    assert verdict_sentence([True, False, None], "x").startswith("**Holds partly**: x in 1 of 2")
+    assert verdict_sentence([False], "x").startswith("**Does not hold**")
+    assert verdict_sentence([None], "x").startswith("**No data**")
 
 
 def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):

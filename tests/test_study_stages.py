@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from hamcheck.study import document, reproduce
+from hamcheck.study import authors_runs, page, reproduce, runs
 from hamcheck.study import stages as S
+from hamcheck.study.claims import guidance, policies, sweep
 
 
 @pytest.mark.parametrize("preset", sorted(reproduce.RECIPES))
@@ -23,15 +24,16 @@ def test_reproduce_runs_every_named_evaluation_in_order(tmp_path, preset, arm):
 
 def test_a_run_the_study_does_not_make_is_an_error(tmp_path):
     with pytest.raises(S.UnknownStage, match="no evaluation called 'dpf-snis-renamed'"):
-        document._load(tmp_path, "2dof", "dpf-snis-renamed")
+        runs.StudyRuns(tmp_path, "2dof").load("dpf-snis-renamed")
     with pytest.raises(S.UnknownStage):
         S.eval_dir(tmp_path, "2dof", "eval-dpf-snis")  # the stage's key is not the run's name
-    assert document._load(tmp_path, "2dof", S.DPF_SNIS) is None  # named, not run yet: "–"
+    assert runs.StudyRuns(tmp_path, "2dof").load(S.DPF_SNIS) is None  # named, not run yet: "–"
 
 
 def test_every_run_results_md_reads_is_one_the_study_makes():
-    named = {row[2] for row in document.GUIDED_RUNS} | {row[2] for row in document.PUBLISHED_ROWS}
-    named |= {name for name, _ in document.SWEEPS} | set(document.FIGURES)
-    named.add(document.BASELINE_RUN)
+    named = {row[2] for row in guidance.GUIDED_RUNS} | {row[2] for row in authors_runs.ROWS}
+    named |= {name for name, _ in sweep.SWEEPS} | set(page.FIGURES)
+    named |= {name for name, _ in policies.ROWS}
+    named.add(runs.BASELINE_RUN)
     assert named <= set(S.EVAL_RUNS)
     assert len(set(S.EVAL_RUNS)) == len(S.EVAL_RUNS)

@@ -61,7 +61,7 @@ def reproduce(preset, arm_choice, out, only_train, results, threads, dry_run) ->
     if only_train:
         click.echo(f"trained every model of {', '.join(arms)} in {out_dir}")
         return
-    from hamcheck.study.document import write_results
+    from hamcheck.study.page import write_results
 
     target = Path(results) if results else out_dir / "results.md"
     try:

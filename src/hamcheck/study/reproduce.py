@@ -5,7 +5,7 @@ subprocess so that what the study did is exactly what a user can type. A stage t
 leaves a marker (``OUT/.done/ARM-STAGE.json``: its command, exit code and wall time); rerunning
 the same ``hamcheck reproduce`` skips finished stages and resumes an interrupted training run
 from its last checkpoint and an interrupted eval from its finished groups (``--resume``). The
-last stage writes ``results.md`` (:mod:`hamcheck.study.document`).
+last stage writes ``results.md`` (:mod:`hamcheck.study.page`).
 
 The recipes (how much data, how long to train, what to evaluate) are the table ``RECIPES``;
 ``docs/results.md`` records the machine and the time each stage took.

@@ -1,7 +1,7 @@
 """The names of the study's evaluation runs and the files they leave, written once.
 
 :mod:`hamcheck.study.reproduce` runs one ``hamcheck eval`` per name of :data:`EVAL_RUNS`
-into ``OUT/ARM/eval/NAME``, and :mod:`hamcheck.study.document` reads those folders back
+into ``OUT/ARM/eval/NAME``, and :mod:`hamcheck.study.runs` reads those folders back
 through :func:`eval_dir`, which refuses a name the study does not run: a renamed run is an
 error, not a table of "–".
 """

@@ -1,0 +1,18 @@
+"""The claims of the paper that ``results.md`` answers, one module each: its verdict rule,
+its table and its verdict line (:class:`~hamcheck.study.claims.claim.Claim`). The page lists
+the verdicts and then the sections in :data:`CLAIMS` order, so adding or dropping a claim is
+its module and its line here."""
+
+from __future__ import annotations
+
+from hamcheck.study.claims import guidance, latency, lengths, policies, rollout, sweep
+from hamcheck.study.claims.claim import Claim
+
+CLAIMS: tuple[Claim, ...] = (
+    guidance.CLAIM,
+    lengths.CLAIM,
+    policies.CLAIM,
+    sweep.CLAIM,
+    latency.CLAIM,
+    rollout.CLAIM,
+)

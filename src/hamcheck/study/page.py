@@ -1,0 +1,110 @@
+"""``results.md`` of a ``hamcheck reproduce`` study: per arm, one verdict line per claim of
+the paper, then one section per claim (:mod:`hamcheck.study.claims`), the sections beyond
+the claims, the key figures; the stage table ends it. Every number is read from the study's
+run folders (:mod:`hamcheck.study.runs`) or, for the paper authors' own figures, from
+``published.toml`` (:mod:`hamcheck.study.published`)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from hamcheck.study import authors_runs, beyond_paper
+from hamcheck.study import stages as S
+from hamcheck.study.cells import table
+from hamcheck.study.claims import CLAIMS
+from hamcheck.study.runs import StudyRuns
+
+#: The sections after the claims', in page order.
+SECTIONS = (beyond_paper.section, authors_runs.section)
+FIGURES = {  # eval run -> the figures results.md shows from it
+    S.DPF_SNIS: ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
+                 "trajectories-sinusoidal.png"),
+    S.DPF_SNIS_SWEEP: ("snis-sweep.png",),
+}  # fmt: skip
+
+
+def verdicts_section(runs: StudyRuns) -> list[str]:
+    """One line per claim, by the rules of the sections below: a ratio with a CI holds when
+    its whole 95 % CI lies below 1; ratios without one are held to the stated thresholds."""
+    lines = ["### Verdicts, one line per claim", ""]
+    lines += [f"- **{claim.title}**: {claim.verdict(runs)}." for claim in CLAIMS]
+    return [*lines, ""]
+
+
+def _figures(runs: StudyRuns, target: Path) -> list[str]:
+    """Copy the key figures next to ``target``; their Markdown lines."""
+    folder = target.parent / "figures"
+    lines = []
+    for name, figures in FIGURES.items():
+        src_dir = S.eval_dir(runs.out, runs.arm, name)
+        for fig in figures:
+            src = src_dir / fig
+            if not src.is_file():
+                continue
+            folder.mkdir(parents=True, exist_ok=True)
+            dst = folder / f"{runs.arm}-{name}-{fig}"
+            shutil.copyfile(src, dst)
+            lines.append(f"![{runs.arm} {name} {fig}](figures/{dst.name})")
+    return [*lines, ""] if lines else []
+
+
+def arm_part(out: Path, arm: str, target: Path) -> list[str]:
+    """One arm's verdicts, sections and figures."""
+    runs = StudyRuns(out, arm)
+    lines = [f"## {arm}", "", *verdicts_section(runs)]
+    for claim in CLAIMS:
+        lines += claim.section(runs)
+    for section in SECTIONS:
+        lines += section(runs)
+    return lines + _figures(runs, target)
+
+
+def stage_times(out: Path, arms: list[str]) -> list[str]:
+    from hamcheck.study.reproduce import records
+
+    recs = {k: v for k, v in records(out).items() if k.split("-", 1)[0] in arms}
+    if not recs:
+        return []
+    ordered = sorted(recs.values(), key=lambda v: v["finished"])  # the order they ran in
+    rows = [[v["stage"], f"{v['seconds'] / 60:.1f}", f"`{v['command']}`"] for v in ordered]
+    total = sum(v["seconds"] for v in ordered) / 60
+    return [
+        "## Stages, commands and times",
+        "",
+        *table(["stage", "minutes", "command"], rows),
+        "",
+        f"Total {total:.0f} min of stage time.",
+        "",
+    ]
+
+
+def _header(out: Path, preset: str) -> list[str]:
+    from hamcheck.bench.timing import machine
+
+    m = machine()
+    lines = [
+        f"# Reproduction study ({preset} preset)",
+        "",
+        f"Written by `hamcheck reproduce --preset {preset}` from the runs in `{out}`. "
+        f"Machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}; "
+        "no GPU unless the eval configs say so. Every number is a median over test trajectories; "
+        "ratios are paired guided / unguided medians with 95 % bootstrap CIs. A claim that "
+        "does not hold at this scale is reported as not holding.",
+        "",
+    ]
+    notes = out / "NOTES.md"  # what the person running the study wants on record, verbatim
+    if notes.is_file():
+        lines += ["## Notes on this run", "", notes.read_text().strip(), ""]
+    return lines
+
+
+def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None:
+    """Write ``target`` from the study folder ``out`` (and copy its figures next to it)."""
+    from hamcheck.files import atomic_write_text
+
+    lines = _header(out, preset)
+    for arm in arms:
+        lines += arm_part(out, arm, target)
+    lines += stage_times(out, arms)
+    atomic_write_text(target, "\n".join(lines) + "\n")

@@ -1,0 +1,129 @@
+"""results.md of a study (hamcheck.study.page): the committed write-ups are exactly what the
+committed study runs give, claim by claim; the page lists its claims from one place; the paper
+authors' figures come from a data file that names each one's source and ships with the
+package."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import tarfile
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from conftest import SRC
+from hamcheck.study import published as P
+from hamcheck.study.claims import CLAIMS
+from hamcheck.study.page import write_results
+
+ROOT = SRC.parent
+STUDY_RUNS = ROOT / "docs" / "study-runs" / "cpu-2026-12-15.tar.gz"
+PAGES = {"2dof": ROOT / "docs" / "results.md", "3dof": ROOT / "docs" / "results-3dof.md"}
+#: What the page says of the machine that wrote it: the one line not read from the runs.
+MACHINE = re.compile(
+    r"Machine: (?P<processor>[^,]+), (?P<cpus>\d+) CPUs, Python (?P<python>[^;]+);"
+)
+FIGURE = re.compile(r"^!\[(?P<arm>\S+) (?P<run>\S+) (?P<fig>\S+)\]\(figures/(?P<file>[^)]+)\)$")
+
+
+@pytest.fixture(scope="module")
+def study_runs(tmp_path_factory):
+    """The committed study runs, extracted, each eval's results.json rebuilt from its
+    metrics.csv as `hamcheck report DIR --no-figures` does (docs/reproduce.md)."""
+    from hamcheck import evaluate
+
+    root = tmp_path_factory.mktemp("study")
+    with tarfile.open(STUDY_RUNS) as tar:
+        tar.extractall(root / "runs", filter="data")
+    for run in sorted((root / "runs").glob("reproduce-cpu-*/*/eval/*/")):
+        evaluate.write_json(run / "results.json", evaluate.rebuild(run, figures=False))
+    return root
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", sorted(PAGES))
+def test_the_committed_page_is_what_the_committed_runs_write(study_runs, arm, monkeypatch):
+    committed = PAGES[arm].read_text(encoding="utf-8")
+    # The archive leaves out the figures (docs/figures holds them): stand-ins where the page
+    # shows one, so that the page's figure lines are written from the run folders too.
+    figures = [m for line in committed.splitlines() if (m := FIGURE.match(line))]
+    assert figures
+    for m in figures:
+        (study_runs / f"runs/reproduce-cpu-{arm}/{arm}/eval" / m["run"] / m["fig"]).write_bytes(b"")
+    machine = MACHINE.search(committed).groupdict()
+    monkeypatch.setattr("hamcheck.bench.timing.machine", lambda: machine)
+    monkeypatch.chdir(study_runs)  # the page names its study folder as the command was given
+    target = study_runs / f"pages-{arm}" / PAGES[arm].name
+    target.parent.mkdir()
+    write_results(Path(f"runs/reproduce-cpu-{arm}"), "cpu", [arm], target)
+    written = target.read_text(encoding="utf-8")
+    assert _sections(written) == _sections(committed)  # names the claim that differs
+    assert written == committed
+    assert sorted(p.name for p in (target.parent / "figures").iterdir()) == sorted(
+        m["file"] for m in figures
+    )
+
+
+def _sections(page: str) -> dict[str, str]:
+    """Heading -> text of each ``###`` section of a page."""
+    parts = re.split(r"^(### .*)$", page, flags=re.MULTILINE)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def test_the_page_lists_every_claim_from_one_list(tmp_path):
+    """A study with nothing run yet: one verdict line per claim, in the list's order, and one
+    numbered section per claim, each saying that nothing finished."""
+    target = tmp_path / "results.md"
+    write_results(tmp_path / "study", "cpu", ["2dof"], target)
+    text = target.read_text(encoding="utf-8")
+    verdicts = text.split("### Verdicts, one line per claim\n\n")[1].split("\n\n")[0]
+    titles = [re.match(r"- \*\*(.+?)\*\*: ", line)[1] for line in verdicts.splitlines()]
+    assert titles == [claim.title for claim in CLAIMS]
+    assert all("finished" in line for line in verdicts.splitlines())
+    numbered = re.findall(r"^### (\d)\. ", text, flags=re.MULTILINE)
+    assert numbered == [str(i) for i in range(1, len(CLAIMS) + 1)]
+    assert "published runs" not in text  # nothing of ours to set beside theirs
+
+
+def test_every_published_figure_names_its_source():
+    theirs = P.published()
+    assert theirs.gpu_hours > 0 and theirs.n > 0 and theirs.lengths[0] < theirs.lengths[1]
+    assert {m.arm for m in theirs.medians} == {"2dof", "3dof"}
+    raw = tomllib.loads(P.PATH.read_text(encoding="utf-8"))
+    for entry in (raw["training"], raw["evaluation"], *_rows(raw)):
+        assert entry["source"].strip() and entry["note"].strip()
+    for m in theirs.medians:
+        assert set(m.unguided) == set(m.guided) == set(P.METRICS)
+
+
+def _rows(raw: dict) -> list[dict]:
+    return [row for policies in raw["medians"].values() for row in policies.values()]
+
+
+def test_a_published_figure_without_its_source_is_refused(tmp_path, monkeypatch):
+    text = P.PATH.read_text(encoding="utf-8")
+    head, tail = text.split("[medians.3dof.gp]")
+    cut = head + "[medians.3dof.gp]" + re.sub(r"^source = .*\n", "", tail, count=1, flags=re.M)
+    assert len(cut) < len(text)
+    (tmp_path / "published.toml").write_text(cut, encoding="utf-8")
+    monkeypatch.setattr(P, "PATH", tmp_path / "published.toml")
+    P.published.cache_clear()
+    try:
+        with pytest.raises(ValueError, match=r"\[medians\.3dof\.gp\] lacks source"):
+            P.published()
+    finally:
+        P.published.cache_clear()
+
+
+def test_the_published_figures_ship_with_the_package():
+    """The wheel takes every file under its package folder that git does not ignore."""
+    wheel = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["hatch"]["build"]
+    folders = [ROOT / p for p in wheel["targets"]["wheel"]["packages"]]
+    assert any(P.PATH.is_relative_to(folder) for folder in folders)
+    try:
+        ignored = subprocess.run(["git", "check-ignore", "-q", str(P.PATH)], cwd=ROOT).returncode
+    except FileNotFoundError:
+        pytest.skip("no git")
+    assert ignored == 1  # 1: not ignored (128: not a git checkout)

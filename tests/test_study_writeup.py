@@ -60,7 +60,7 @@ def test_the_committed_page_is_what_the_committed_runs_write(study_runs, arm, mo
     write_results(Path(f"runs/reproduce-cpu-{arm}"), "cpu", [arm], target)
     written = target.read_text(encoding="utf-8")
     assert _sections(written) == _sections(committed)  # names the claim that differs
-    assert written == committed
+    assert target.read_bytes() == PAGES[arm].read_bytes()
     assert sorted(p.name for p in (target.parent / "figures").iterdir()) == sorted(
         m["file"] for m in figures
     )

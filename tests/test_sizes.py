@@ -21,7 +21,7 @@ MAX_MODULE_LINES = 500
 
 #: Still over the limits and being split. An entry goes once its unit is within them
 #: (test_allowed_are_still_over names it), until both sets are empty.
-ALLOWED_MODULES = {"study/document.py"}
+ALLOWED_MODULES: set[str] = set()
 ALLOWED_UNITS: set[str] = set()
 
 

@@ -112,3 +112,38 @@ def test_an_arm_that_disagrees_with_the_checkpoint_is_one_line_naming_both(tmp_p
     assert len(lines) == 1 and lines[0].startswith("hamcheck: error: "), res.stderr
     assert "was trained on arm '3dof', not '2dof'" in lines[0]
     assert not out.exists()
+
+
+def test_a_checkpoint_holds_its_compiled_arm_and_eval_runs_on_it_alone(tmp_path):
+    """train hnn on a user arm, then take away the MJCF file and the dataset: eval without
+    --arm rebuilds the arm from the checkpoint (the same compiled model) and runs on it; the
+    shipped 2dof is refused as --arm, naming both."""
+    import hamcheck.data
+    from hamcheck.arms import load
+    from hamcheck.arms.record import model_sha256
+
+    xml = (SRC / "hamcheck" / "arms" / "models" / "2dof.xml").read_text()
+    (tmp_path / "mine.xml").write_text(xml.replace('density="4000"', 'density="6000"', 1))
+    own = model_sha256(load(tmp_path / "mine.xml").model)
+    traj = hamcheck.data.simulate(str(tmp_path / "mine.xml"), "sinusoidal", n=8, length=40,
+                                  seed=0)  # fmt: skip
+    hamcheck.data.save(traj, tmp_path / "data.h5")
+    res = run_hamcheck("train", "hnn", "--data", str(tmp_path / "data.h5"), "--out",
+                       str(tmp_path / "hnn.pt"), "--preset", "tiny", "--seed", "0",
+                       "--epochs", "1")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "mine.xml").unlink()
+    (tmp_path / "data.h5").unlink()
+    checkpoint = tmp_path / "hnn.pt"
+    spec = default_arm(EvalConfig(generator="hnn-rollout", hnn=str(checkpoint)))
+    assert spec == str(checkpoint)
+    assert model_sha256(load_arm(spec).model) == own != model_sha256(load("2dof").model)
+    out = tmp_path / "run"
+    res = run_hamcheck("eval", "--generator", "hnn-rollout", "--guidance", "none", "--hnn",
+                       str(checkpoint), *TINY, "--out", str(out))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert {r["arm"] for r in _rows(out)} == {str(checkpoint)}  # --arm as the run took it
+    res = run_hamcheck("eval", "--generator", "hnn-rollout", "--guidance", "none", "--hnn",
+                       str(checkpoint), "--arm", "2dof", *TINY, "--out", str(tmp_path / "x"))  # fmt: skip
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "mine" in res.stderr and "2dof" in res.stderr

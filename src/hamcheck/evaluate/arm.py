@@ -1,10 +1,12 @@
 """The arm of a run: ``--arm`` when given, else the arm the run's own checkpoint was trained on,
 else :data:`DEFAULT_ARM`.
 
-A checkpoint records its arm's name and hashes, not the model itself. A shipped arm comes
-back by its name; a user arm through the dataset an HNN checkpoint was trained on (it records
-that file's path and sha256), whose recorded arm (:mod:`hamcheck.arms.record`) is the run's
-arm. ``--arm`` may name such a dataset directly. A given ``--arm`` is checked against every
+A checkpoint records its arm's name, hashes and compiled model (MJB bytes). A shipped arm
+comes back by its name; a user arm from the compiled model the checkpoint holds (the
+checkpoint's path is then the run's ``--arm``), or, for a checkpoint written before it held
+one, through the dataset an HNN checkpoint was trained on (it records that file's path and
+sha256), whose recorded arm (:mod:`hamcheck.arms.record`) is the run's arm. ``--arm`` may
+name such a dataset or checkpoint directly. A given ``--arm`` is checked against every
 checkpoint by hash when the checkpoint is loaded (:func:`hamcheck.nn.checkpoint.check_arm`).
 """
 
@@ -58,6 +60,8 @@ def _arm_of(path: Path, arm: dict[str, Any], data: dict[str, Any]) -> str:
     name = arm.get("name")
     if name in BUILTIN:  # a shipped arm: by its name (a changed model is refused on loading)
         return str(name)
+    if _compiled_arm(arm, str(path)) is not None:  # the checkpoint holds the arm itself
+        return str(path)
     dataset = _training_data(path, data)
     if dataset is not None:
         return str(dataset)
@@ -94,7 +98,37 @@ def load_arm(spec: Any) -> Any:
         from hamcheck.data import load as load_data
 
         return resolve(load_data(path, length=1).meta, None, str(path))
+    recorded = _recorded(path) if path.is_file() and path.suffix == ".pt" else None
+    if recorded is not None:
+        arm = _compiled_arm(recorded[0], str(path))
+        if arm is not None:
+            return arm
     return load(spec)
+
+
+def _compiled_arm(arm: dict[str, Any], where: str) -> Any:
+    """The arm a checkpoint records as its compiled model (MJB bytes, same MuJoCo version,
+    checked against its sha256), else None."""
+    from hamcheck.arms.record import recorded_arm
+
+    if not isinstance(arm.get("model_mjb_base64"), str) or arm.get("name") is None:
+        return None
+    import base64
+
+    import numpy as np
+
+    blob = np.frombuffer(base64.b64decode(arm["model_mjb_base64"]), dtype=np.uint8)
+    meta = {
+        "arm": arm["name"],
+        "arm_mjb": blob,
+        "arm_model_sha256": arm.get("model_sha256"),
+        "arm_mujoco_version": arm.get("mujoco_version"),
+    }
+    import mujoco
+
+    if meta["arm_mujoco_version"] != mujoco.__version__:
+        return None  # MJB bytes are specific to the MuJoCo that wrote them
+    return recorded_arm(meta, where)
 
 
 def _is_hdf5(path: Path) -> bool:

@@ -17,6 +17,8 @@ diffusion models' (optimiser steps).
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -169,7 +171,7 @@ def _flat(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def arm_record(arm: Any, dof: int) -> dict[str, Any]:
     """The arm a checkpoint was trained on: name and MJCF sha256, and for an arm with a
-    compiled model that model's hash and the MuJoCo version (what
+    compiled model that model (MJB bytes), its hash and the MuJoCo version (what
     :func:`hamcheck.nn.checkpoint.check_arm` compares first)."""
     if arm is None or isinstance(arm, str):
         return {"name": arm, "sha256": None, "dof": dof}
@@ -177,10 +179,14 @@ def arm_record(arm: Any, dof: int) -> dict[str, Any]:
     if getattr(arm, "model", None) is not None:
         import mujoco
 
-        from hamcheck.arms.record import model_sha256
+        from hamcheck.arms.record import model_bytes
 
-        info["model_sha256"] = model_sha256(arm.model)
+        blob = model_bytes(arm.model)
+        info["model_sha256"] = hashlib.sha256(blob).hexdigest()
         info["mujoco_version"] = mujoco.__version__
+        # The compiled arm itself (a few kB, base64 in the JSON config): a checkpoint of a
+        # user arm rebuilds it without the MJCF file or the dataset it was trained on.
+        info["model_mjb_base64"] = base64.b64encode(blob).decode("ascii")
     return info
 
 

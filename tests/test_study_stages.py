@@ -20,6 +20,8 @@ def test_reproduce_runs_every_named_evaluation_in_order(tmp_path, preset, arm):
         assert stage.output == S.eval_dir(tmp_path, arm, name) / "results.json"
     latency = next(s for s in plan if s.name == "latency")
     assert latency.output == S.latency_path(tmp_path, arm)
+    frontier = next(s for s in plan if s.name == "frontier")
+    assert frontier.output == S.frontier_dir(tmp_path, arm) / S.FRONTIER_FILE
 
 
 def test_a_run_the_study_does_not_make_is_an_error(tmp_path):

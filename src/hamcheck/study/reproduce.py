@@ -30,10 +30,22 @@ from hamcheck.study import stages as S
 ARMS = ("2dof", "3dof")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
 GUIDED = ("gradient", "snis")
-SWEEP = (1, 2, 4, 8, 16)  # SNIS candidates M (paper Figure 3)
 # The *-lag stages: the lagged energy (hamcheck eval's SNIS default), written out so the study
 # does not follow the defaults.
 LAG, LAG_LAMBDA = 100, 1e4
+
+
+@dataclass(frozen=True)
+class FrontierRecipe:
+    """What ``hamcheck bench frontier`` measures for claim 5, written out so that the study
+    does not follow the command's defaults."""
+
+    steps: tuple[int, ...]  # DDIM steps of the DPF (with and without SNIS) and the Transformer
+    candidates: tuple[int, ...]  # SNIS M
+    batches: tuple[int, ...]
+    n: int  # test trajectories per seed
+    length: int
+    repeat: int  # timed calls per (method, batch)
 
 
 @dataclass(frozen=True)
@@ -47,12 +59,18 @@ class Recipe:
     hnn_epochs: int | None  # None: the preset's
     dpf_steps: int | None
     transformer_steps: int | None
-    eval_n: int  # test trajectories per policy
-    eval_lengths: tuple[int, ...]
+    eval_seeds: tuple[int, ...]  # base test seeds every eval pools (hamcheck eval --seeds)
+    eval_n: int  # test trajectories per policy and seed
+    eval_lengths: tuple[int, ...]  # dpf-snis's, which claims 2, 3 and 6 read at every length
     seen_lengths: tuple[int, ...] | None  # None: multiples of 100 (the paper's rule)
+    power_n: int  # per policy and seed in the stages claims 1 and 4 decide on
+    power_lengths: tuple[int, ...]  # those stages' lengths (dpf-snis: eval_lengths)
+    other_lengths: tuple[int, ...]  # the remaining stages' lengths
+    sweep_candidates: tuple[int, ...]  # SNIS candidates M of the sweeps (paper Figure 3)
     sweep_policies: tuple[str, ...]  # the SNIS M sweep is costly: fewer policies
     latency_batches: tuple[int, ...]
     latency_lengths: tuple[int, ...]
+    frontier: FrontierRecipe
     hnn_kinetic: str | None = None  # hamcheck train hnn --kinetic (None: the preset's)
     hnn_features: str | None = None  # hamcheck train hnn --features (None: the preset's)
 
@@ -65,6 +83,9 @@ class Recipe:
 #: on 2 cores.
 _CPU_LENGTHS = (50, 100, 150, 200, 250, 300, 500, 1000)
 _PAPER_LENGTHS = tuple(range(50, 1001, 50))
+#: The stages with fewer lengths keep short and long ones, an unseen length (50) among them;
+#: the 1000-row groups cost the DPF most (docs/reproduce.md, "Budget").
+_CPU_FEWER_LENGTHS = (50, 100, 200, 500)
 _CPU = Recipe(
     preset="cpu",
     train_n=2000,
@@ -73,12 +94,23 @@ _CPU = Recipe(
     hnn_epochs=100,
     dpf_steps=None,
     transformer_steps=None,
+    # Base seed 0 is the one the recipes were chosen on, and the DPF's easiest test set (2-20x
+    # lower error than seeds 1-3): the study measures on the others.
+    eval_seeds=(1, 2, 3),
     eval_n=8,
     eval_lengths=_CPU_LENGTHS,
     seen_lengths=None,
+    # 16 per seed, 48 per (policy, length) cell over the three seeds.
+    power_n=16,
+    power_lengths=_CPU_FEWER_LENGTHS,
+    other_lengths=_CPU_FEWER_LENGTHS,
+    sweep_candidates=(1, 2, 4, 8),
     sweep_policies=("sinusoidal",),
     latency_batches=(1, 4, 16, 64),
     latency_lengths=(100, 1000),
+    frontier=FrontierRecipe(
+        steps=(5, 10, 20, 50), candidates=(1, 4, 8), batches=(1, 64), n=16, length=100, repeat=3
+    ),
 )
 RECIPES: dict[str, dict[str, Recipe]] = {
     # Seconds: a smoke test of every stage (tests/test_reproduce.py).
@@ -91,12 +123,20 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             hnn_epochs=2,
             dpf_steps=4,
             transformer_steps=4,
+            eval_seeds=(1, 2),
             eval_n=2,
             eval_lengths=(10, 20, 30),
             seen_lengths=(20, 30),
+            power_n=3,
+            power_lengths=(10, 20),
+            other_lengths=(10, 20),
+            sweep_candidates=(1, 2),
             sweep_policies=("sinusoidal",),
             latency_batches=(1, 2),
             latency_lengths=(20,),
+            frontier=FrontierRecipe(
+                steps=(2,), candidates=(1, 2), batches=(1, 2), n=2, length=10, repeat=1
+            ),
         )
         for arm in ARMS
     },
@@ -120,6 +160,10 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             hnn_epochs=None,
             eval_n=100,
             eval_lengths=_PAPER_LENGTHS,
+            power_n=100,
+            power_lengths=_PAPER_LENGTHS,
+            other_lengths=_PAPER_LENGTHS,
+            sweep_candidates=(1, 2, 4, 8, 16),
             sweep_policies=("sinusoidal", "gp", "spline", "zero"),
             latency_batches=(1, 4, 16, 64, 256),
         )
@@ -216,11 +260,44 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
               f"--dof {arm[0]} --batches {_csv(r.latency_batches)} --lengths "
               f"{_csv(r.latency_lengths)} --json"), latency, stdout_to=latency)
     )  # fmt: skip
-    common = f"eval --arm {arm} --hnn {{hnn}} --n {r.eval_n} --quiet"
+    plan.append(_frontier_stage(r, arm, out, hnn=hnn, dpf=dpf, tr=transformer))
+    common = f"eval --arm {arm} --hnn {{hnn}} --seeds {_csv(r.eval_seeds)} --quiet"
     if r.seen_lengths is not None:
         common += f" --seen-lengths {_csv(r.seen_lengths)}"
-    # Figures only where results.md shows them (``hamcheck report DIR`` draws the others).
-    # The HNN-rollout baseline and the latency figure live in dpf-snis.
+    for name, options, n, lengths in _evals(r):
+        where = S.eval_dir(out, arm, name)
+        if "--lengths" not in options:
+            options += f" --lengths {_csv(lengths)}"
+        args = _args(f"{common} --n {n} {options} --out {{o}}", hnn=hnn, dpf=dpf,
+                     tr=transformer, lat=latency, o=where)  # fmt: skip
+        plan.append(Stage(arm, f"eval-{name}", args, where / "results.json", resumable=True,
+                          partial=where / "metrics.csv"))  # fmt: skip
+    return plan
+
+
+def _frontier_stage(r: Recipe, arm: str, out: Path, **checkpoints: Path) -> Stage:
+    """Claim 5's quality-cost frontier on the study's own checkpoints. ``bench frontier``
+    writes its files at the end, so a folder without a marker is one whose run stopped after
+    writing: rerun with --overwrite."""
+    f, where = r.frontier, S.frontier_dir(out, arm)
+    text = (
+        f"bench frontier --arm {arm} --seeds {_csv(r.eval_seeds)} --n {f.n} --length "
+        f"{f.length} --steps {_csv(f.steps)} --candidates {_csv(f.candidates)} --batches "
+        f"{_csv(f.batches)} --repeat {f.repeat} --checkpoint dpf={{dpf}} --checkpoint "
+        "transformer={tr} --checkpoint hnn={hnn} --quiet --out {o}"
+    )
+    args = _args(text, o=where, **checkpoints)
+    return Stage(arm, "frontier", args, where / S.FRONTIER_FILE, overwrite=True)
+
+
+def _evals(r: Recipe) -> list[tuple[str, str, int, tuple[int, ...]]]:
+    """(eval run, its options, n per policy and seed, lengths) of every evaluation stage.
+
+    Claims 1 and 4 decide on the paired ratios of the DPF and the Transformer under SNIS and
+    gradient guidance at hamcheck eval's defaults (for gradient guidance those are the
+    paper's η 0.01, lag 1) and at the paper's λ = 1, lag 1, and on both M sweeps: those run
+    at ``power_n`` per seed. dpf-snis keeps every length (claims 2, 3 and 6 read each one).
+    """
     # The paper's guidance settings (λ = 1, energy lag 1) are pinned: hamcheck eval's own
     # defaults differ (docs/diffusion.md, "The energy lag"); those run as the *-lag stages.
     paper, lag = "--lag 1", f"--lag {LAG} --lam {LAG_LAMBDA:g}"
@@ -228,54 +305,45 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     # The practical variant costs 50x the energy gradients: sinusoidal, shorter lengths only.
     shorter = r.eval_lengths[: len(r.eval_lengths) // 2]
     short = f"--policies {r.sweep_policies[0]} --lengths {_csv(shorter)}"
-    evals = [
+    sweep = f"--candidates {_csv(r.sweep_candidates)} --policies {_csv(r.sweep_policies)}"
+    quiet = "--no-hnn-rollout --no-figures"
+    power, other = (r.power_n, r.power_lengths), (r.eval_n, r.other_lengths)
+    return [
         (S.DPF_GRADIENT, f"--generator dpf --guidance gradient {paper} --checkpoint {{dpf}} "
-                         "--no-hnn-rollout --no-figures"),
+                         f"{quiet}", *power),
         # The paper authors' practical variant (reference-setup.md): a unit-norm step, 50 times.
         (S.DPF_GRADIENT_PRACTICAL, f"--generator dpf --guidance gradient {practical} {paper} "
-                                   f"--checkpoint {{dpf}} --no-hnn-rollout --no-figures {short}"),
+                                   f"--checkpoint {{dpf}} {quiet} {short}", *other),
+        # The HNN-rollout baseline and the latency figure live here.
         (S.DPF_SNIS, f"--generator dpf --guidance snis {paper} --lam 1 --checkpoint {{dpf}} "
-                     "--latency {lat}"),
+                     "--latency {lat}", r.power_n, r.eval_lengths),
         (S.TRANSFORMER_GRADIENT, f"--generator transformer --guidance gradient {paper} "
-                                 "--checkpoint {tr} --no-hnn-rollout --no-figures"),
+                                 f"--checkpoint {{tr}} {quiet}", *power),
         (S.TRANSFORMER_SNIS, f"--generator transformer --guidance snis {paper} --lam 1 "
-                             "--checkpoint {tr} --no-hnn-rollout --no-figures"),
-        (S.DPF_SNIS_PINOCCHIO, f"--generator dpf --guidance snis {paper} --lam 1 --energy "
-                               "pinocchio --checkpoint {dpf} --no-hnn-rollout --no-figures"),
+                             f"--checkpoint {{tr}} {quiet}", *power),
         (S.DPF_GRADIENT_PRACTICAL_LAG, f"--generator dpf --guidance gradient {practical} "
-                                       f"--lag {LAG} --checkpoint {{dpf}} --no-hnn-rollout "
-                                       f"--no-figures {short}"),
-        (S.DPF_SNIS_LAG, f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} "
-                         "--no-hnn-rollout --no-figures"),
+                                       f"--lag {LAG} --checkpoint {{dpf}} {quiet} {short}",
+         *other),
+        (S.DPF_SNIS_LAG, f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} {quiet}",
+         *power),
         # The paper's one-step gradient (η 0.01) with the lagged energy.
         (S.DPF_GRADIENT_LAG, f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
-                             "{dpf} --no-hnn-rollout --no-figures"),
+                             f"{{dpf}} {quiet}", *other),
         (S.TRANSFORMER_GRADIENT_LAG, f"--generator transformer --guidance gradient --lag {LAG} "
-                                     "--checkpoint {tr} --no-hnn-rollout --no-figures"),
+                                     f"--checkpoint {{tr}} {quiet}", *other),
         (S.TRANSFORMER_SNIS_LAG, f"--generator transformer --guidance snis {lag} --checkpoint "
-                                 "{tr} --no-hnn-rollout --no-figures"),
+                                 f"{{tr}} {quiet}", *power),
         # The position half in momentum units (docs/diffusion.md, "The energy's form").
         (S.DPF_SNIS_LAG_MOMENTUM, f"--generator dpf --guidance snis {lag} --energy-form "
-                                  "momentum --checkpoint {dpf} --no-hnn-rollout --no-figures"),
+                                  f"momentum --checkpoint {{dpf}} {quiet}", *other),
         (S.TRANSFORMER_SNIS_LAG_MOMENTUM, f"--generator transformer --guidance snis {lag} "
-                                          "--energy-form momentum --checkpoint {tr} "
-                                          "--no-hnn-rollout --no-figures"),
-        (S.DPF_SNIS_SWEEP_LAG, f"--generator dpf --guidance snis {lag} --candidates "
-                               f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
-                               "{dpf} --no-hnn-rollout --no-figures"),
-        (S.DPF_SNIS_SWEEP, f"--generator dpf --guidance snis {paper} --lam 1 --candidates "
-                           f"{_csv(SWEEP)} --policies {_csv(r.sweep_policies)} --checkpoint "
-                           "{dpf} --no-hnn-rollout"),
+                                          f"--energy-form momentum --checkpoint {{tr}} {quiet}",
+         *other),
+        (S.DPF_SNIS_SWEEP_LAG, f"--generator dpf --guidance snis {lag} {sweep} --checkpoint "
+                               f"{{dpf}} {quiet}", *power),
+        (S.DPF_SNIS_SWEEP, f"--generator dpf --guidance snis {paper} --lam 1 {sweep} "
+                           "--checkpoint {dpf} --no-hnn-rollout", *power),
     ]  # fmt: skip
-    for name, options in evals:
-        where = S.eval_dir(out, arm, name)
-        if "--lengths" not in options:
-            options += f" --lengths {_csv(r.eval_lengths)}"
-        args = _args(f"{common} {options} --out {{o}}", hnn=hnn, dpf=dpf, tr=transformer,
-                     lat=latency, o=where)  # fmt: skip
-        plan.append(Stage(arm, f"eval-{name}", args, where / "results.json", resumable=True,
-                          partial=where / "metrics.csv"))  # fmt: skip
-    return plan
 
 
 # ---------------------------------------------------------------------------- running

@@ -15,7 +15,6 @@ DPF_GRADIENT_PRACTICAL = "dpf-gradient-practical"
 DPF_SNIS = "dpf-snis"
 TRANSFORMER_GRADIENT = "transformer-gradient"
 TRANSFORMER_SNIS = "transformer-snis"
-DPF_SNIS_PINOCCHIO = "dpf-snis-pinocchio"
 DPF_GRADIENT_PRACTICAL_LAG = "dpf-gradient-practical-lag"
 DPF_SNIS_LAG = "dpf-snis-lag"
 DPF_GRADIENT_LAG = "dpf-gradient-lag"
@@ -29,12 +28,15 @@ DPF_SNIS_SWEEP = "dpf-snis-sweep"
 #: Every evaluation run of the study, in the order ``hamcheck reproduce`` runs them.
 EVAL_RUNS = (
     DPF_GRADIENT, DPF_GRADIENT_PRACTICAL, DPF_SNIS, TRANSFORMER_GRADIENT, TRANSFORMER_SNIS,
-    DPF_SNIS_PINOCCHIO, DPF_GRADIENT_PRACTICAL_LAG, DPF_SNIS_LAG, DPF_GRADIENT_LAG,
+    DPF_GRADIENT_PRACTICAL_LAG, DPF_SNIS_LAG, DPF_GRADIENT_LAG,
     TRANSFORMER_GRADIENT_LAG, TRANSFORMER_SNIS_LAG, DPF_SNIS_LAG_MOMENTUM,
     TRANSFORMER_SNIS_LAG_MOMENTUM, DPF_SNIS_SWEEP_LAG, DPF_SNIS_SWEEP,
 )  # fmt: skip
 #: What ``hamcheck bench latency --json`` prints, kept in each arm's folder.
 LATENCY_FILE = "latency.json"
+#: The folder of ``hamcheck bench frontier --out`` in each arm's folder, and its record.
+FRONTIER_DIR = "frontier"
+FRONTIER_FILE = "frontier.json"
 
 
 class UnknownStage(LookupError):
@@ -58,3 +60,8 @@ def eval_dir(out: Path, arm: str, name: str) -> Path:
 def latency_path(out: Path, arm: str) -> Path:
     """The latency benchmark's output for ``arm``."""
     return Path(out) / arm / LATENCY_FILE
+
+
+def frontier_dir(out: Path, arm: str) -> Path:
+    """The quality-cost frontier's folder for ``arm``."""
+    return Path(out) / arm / FRONTIER_DIR

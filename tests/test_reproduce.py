@@ -130,13 +130,19 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
         "### 5. Latency",
         "### 6. HNN rollout",
         "Energy drift under zero torque",
-        "analytic (Pinocchio) energy",
         "published runs",
         "## Stages, commands and times",
         "### Verdicts, one line per claim",
-        "hold (reference)",  # every claim table carries the baselines
-        "constant-velocity (reference)",
-        "hnn-rollout (reference)",
+        "### What each table pools",
+        "| dpf-snis | 1, 2 | 3 x 2 = 6 |",  # the seeds and trajectories per cell it pools
+        "; per seed ",  # the spread over the seeds beside a pooled value
+        "MDR (RMSE_q)",
+        "hold (baseline)",  # every claim table carries the baselines and the floor
+        "constant-velocity (baseline)",
+        "hnn-rollout (baseline)",
+        "reference (floor: MuJoCo itself)",
+        "#### Quality against cost at matched error",
+        "figures/2dof-frontier-frontier-2dof.png",
         "NMSE_q, authors'",  # the paper authors' definitions beside hamcheck's
         "HamRes, authors'",
         "GFLOP/s",  # latency read against the machine's matmul
@@ -144,8 +150,8 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
         assert heading in text, heading
     verdicts = text.split("### Verdicts, one line per claim")[1].split("###")[0]
     assert verdicts.count("\n- **") == 6
-    assert all(any(w in line for w in ("holds", "does not hold", "no ")) for line in
-               verdicts.strip().splitlines())  # fmt: skip
+    words = ("holds", "does not hold", "cannot tell at this n", "no ")
+    assert all(any(w in line for w in words) for line in verdicts.strip().splitlines())
     for stage in plan:  # every command is written down with its time
         assert stage.command()[1] in text
     figures = list((results.parent / "figures").glob("2dof-*.png"))
@@ -171,12 +177,44 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
 def test_verdicts_follow_the_stated_rule():
     from hamcheck.study.rules import holds, verdict_sentence
 
-    below, across = {"ratio": 0.5, "ci_low": 0.4, "ci_high": 0.9}, {"ratio": 0.9, "ci_high": 1.2}
+    below, across = {"ratio": 0.5, "ci_low": 0.4, "ci_high": 0.9}, {"ratio": 0.9, "ci_high": 1.0}
     assert holds(below) is True and holds(across) is False and holds(None) is None
-    assert verdict_sentence([True, True], "x").startswith("**Holds**: x in 2 of 2")
-    assert verdict_sentence([True, False, None], "x").startswith("**Holds partly**: x in 1 of 2")
-    assert verdict_sentence([False], "x").startswith("**Does not hold**")
+    assert verdict_sentence([below, below], "x").startswith("**Holds**: x in 2 of 2")
+    assert verdict_sentence([below, across, None], "x").startswith("**Holds partly**: x in 1 of 2")
+    assert verdict_sentence([across], "x").startswith("**Does not hold**")
     assert verdict_sentence([None], "x").startswith("**No data**")
+
+
+def _option(stage: rp.Stage, name: str) -> str:
+    return stage.args[stage.args.index(name) + 1]
+
+
+@pytest.mark.parametrize("arm", rp.ARMS)
+def test_claims_1_and_4_get_48_trajectories_per_cell_over_three_test_seeds(tmp_path, arm):
+    from hamcheck.study import stages as S
+
+    power = {S.DPF_SNIS, S.DPF_SNIS_LAG, S.TRANSFORMER_SNIS, S.TRANSFORMER_SNIS_LAG,
+             S.DPF_GRADIENT, S.TRANSFORMER_GRADIENT, S.DPF_SNIS_SWEEP, S.DPF_SNIS_SWEEP_LAG}  # fmt: skip
+    plan = {s.name: s for s in rp.stages("cpu", arm, tmp_path)}
+    for name in S.EVAL_RUNS:
+        stage = plan[f"eval-{name}"]
+        seeds = _option(stage, "--seeds").split(",")
+        assert seeds == ["1", "2", "3"]  # seed 0 chose the recipes
+        cell = int(_option(stage, "--n")) * len(seeds)
+        assert cell >= 48 if name in power else cell == 24, name
+    # claims 2, 3 and 6 read dpf-snis at every length
+    assert _option(plan["eval-dpf-snis"], "--lengths") == "50,100,150,200,250,300,500,1000"
+    assert _option(plan["eval-dpf-snis-sweep"], "--candidates") == "1,2,4,8"
+    frontier = plan["frontier"]
+    assert frontier.output == S.frontier_dir(tmp_path, arm) / S.FRONTIER_FILE
+    assert frontier.overwrite  # its files written but no marker: rerun over them
+    for option, value in (("--seeds", "1,2,3"), ("--n", "16"), ("--length", "100"),
+                          ("--out", str(S.frontier_dir(tmp_path, arm)))):  # fmt: skip
+        assert _option(frontier, option) == value
+    checkpoints = [frontier.args[i + 1] for i, a in enumerate(frontier.args) if a == "--checkpoint"]
+    assert checkpoints == [f"{k}={tmp_path / arm / k}.pt" for k in ("dpf", "transformer", "hnn")]
+    names = list(plan)
+    assert names.index("latency") < names.index("frontier") < names.index("eval-dpf-gradient")
 
 
 def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):

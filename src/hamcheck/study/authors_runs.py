@@ -10,7 +10,7 @@ from hamcheck.metrics.catalog import column
 from hamcheck.study import stages as S
 from hamcheck.study.cells import table
 from hamcheck.study.published import Published, PublishedMedians, published
-from hamcheck.study.runs import Run, StudyRuns, baselines
+from hamcheck.study.runs import Run, StudyRuns, baselines, row_name
 
 #: (generator, row, eval run, role) of the table next to the paper authors' runs. The energy
 #: of each guided row is read from its run's config.
@@ -64,7 +64,8 @@ def _intro(theirs: Published) -> str:
         f"{theirs.n}, medians over lengths {shortest}-{longest}, with their definitions "
         "(reference-setup.md): NMSE over the variance of the *generated* trajectory, HamRes as "
         "MSE(r_q)/Var(q̇) + MSE(r_p)/Var(ṗ) under their HNN with its training data's variances. "
-        "Ours: medians over this study's lengths with 95 % bootstrap CIs, in both definitions: "
+        "Ours: medians over each run's lengths and test seeds, pooled, with 95 % bootstrap CIs, "
+        "in both definitions: "
         "hamcheck's NMSE divides by the MuJoCo reference's variance (which noise in a sample "
         "cannot lower) and its HamRes (HNN) is the robust Appendix C form; the `authors'` "
         "columns recompute the paper authors' definitions on the same samples, with our HNN "
@@ -98,7 +99,7 @@ def _policy_table(runs: StudyRuns, base: Run, theirs: PublishedMedians) -> list[
         )
     for label in baselines(base):
         cells = [_median_ci(base, label, policy, m) for m in COLUMNS]
-        rows.append([f"{label} (reference)", "–", *cells])
+        rows.append([row_name(label), "–", *cells])
     return [f"**{policy}**", "", *table(["method", "energy", *LABELS], rows), ""]
 
 

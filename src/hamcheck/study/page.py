@@ -32,27 +32,66 @@ def verdicts_section(runs: StudyRuns) -> list[str]:
     return [*lines, ""]
 
 
+def _figure_sources(runs: StudyRuns) -> list[tuple[str, Path]]:
+    """(source name, file) of every key figure: the eval runs' and the frontier's."""
+    from hamcheck.bench.frontier_files import figure_name
+    from hamcheck.report.figures import arm_label
+
+    sources = [
+        (name, S.eval_dir(runs.out, runs.arm, name) / fig)
+        for name, figures in FIGURES.items()
+        for fig in figures
+    ]
+    frontier = S.frontier_dir(runs.out, runs.arm) / figure_name(arm_label(runs.arm))
+    return [*sources, (S.FRONTIER_DIR, frontier)]
+
+
 def _figures(runs: StudyRuns, target: Path) -> list[str]:
     """Copy the key figures next to ``target``; their Markdown lines."""
     folder = target.parent / "figures"
     lines = []
-    for name, figures in FIGURES.items():
-        src_dir = S.eval_dir(runs.out, runs.arm, name)
-        for fig in figures:
-            src = src_dir / fig
-            if not src.is_file():
-                continue
-            folder.mkdir(parents=True, exist_ok=True)
-            dst = folder / f"{runs.arm}-{name}-{fig}"
-            shutil.copyfile(src, dst)
-            lines.append(f"![{runs.arm} {name} {fig}](figures/{dst.name})")
+    for name, src in _figure_sources(runs):
+        if not src.is_file():
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        dst = folder / f"{runs.arm}-{name}-{src.name}"
+        shutil.copyfile(src, dst)
+        lines.append(f"![{runs.arm} {name} {src.name}](figures/{dst.name})")
     return [*lines, ""] if lines else []
+
+
+def pooling_section(runs: StudyRuns) -> list[str]:
+    """What each table pools: per finished eval run, its test seeds, its trajectories per
+    (policy, length) cell, its lengths and policies."""
+    rows = []
+    for name, run in runs.finished():
+        seeds = run.seeds
+        cell = f"{run.n} x {len(seeds)} = {run.n * len(seeds)}"
+        rows.append(
+            [name, ", ".join(map(str, seeds)), cell, ", ".join(map(str, run.data["lengths"])),
+             ", ".join(run.data["config"]["policies"])]
+        )  # fmt: skip
+    if not rows:
+        return []
+    header = ["eval run", "test seeds", "trajectories per (policy, length) cell", "lengths",
+              "policies"]  # fmt: skip
+    one = [name for name, run in runs.finished() if len(run.seeds) == 1]
+    note = (
+        "Every table pools its run's test seeds; beside each pooled value, its range over the "
+        "seeds one by one."
+    )
+    if one:
+        note += (
+            f" {len(one)} of these runs have a single test seed: their values are one test "
+            "set's, marked \"1 seed\", not the model's."
+        )
+    return ["### What each table pools", "", *table(header, rows), "", note, ""]
 
 
 def arm_part(out: Path, arm: str, target: Path) -> list[str]:
     """One arm's verdicts, sections and figures."""
     runs = StudyRuns(out, arm)
-    lines = [f"## {arm}", "", *verdicts_section(runs)]
+    lines = [f"## {arm}", "", *pooling_section(runs), *verdicts_section(runs)]
     for claim in CLAIMS:
         lines += claim.section(runs)
     for section in SECTIONS:
@@ -88,9 +127,13 @@ def _header(out: Path, preset: str) -> list[str]:
         "",
         f"Written by `hamcheck reproduce --preset {preset}` from the runs in `{out}`. "
         f"Machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}; "
-        "no GPU unless the eval configs say so. Every number is a median over test trajectories; "
-        "ratios are paired guided / unguided medians with 95 % bootstrap CIs. A claim that "
-        "does not hold at this scale is reported as not holding.",
+        "no GPU unless the eval configs say so. Every number is a median over test trajectories, "
+        'pooled over each run\'s test seeds (per arm, "What each table pools" gives the seeds '
+        "and trajectories per cell of every run), with its range over the seeds beside it; "
+        "ratios are paired guided / unguided medians with 95 % bootstrap CIs and their minimum "
+        "detectable ratio (MDR). A claim that does not hold at this scale is reported as not "
+        'holding, and one whose n could not have resolved a 20 % effect as "cannot tell at '
+        'this n".',
         "",
     ]
     notes = out / "NOTES.md"  # what the person running the study wants on record, verbatim

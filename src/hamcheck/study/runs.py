@@ -1,5 +1,6 @@
 """The runs one arm's part of ``results.md`` reads: each evaluation run's ``results.json``
-with lookups by method / policy / length, and the latency benchmark, each read once."""
+with lookups by method / policy / length, pooled over its test seeds and per seed, the latency
+benchmark and the quality-cost frontier, each read once."""
 
 from __future__ import annotations
 
@@ -14,24 +15,64 @@ from hamcheck.study import stages as S
 
 #: The reference rows of every claim table: doing nothing, first-order physics, learned physics.
 BASELINES = ("hold", "constant-velocity", "hnn-rollout")
+#: The MuJoCo test trajectory scored as if generated: each metric's floor (role "reference").
+FLOOR = "reference"
 #: The run whose test set every eval of a study shares and which alone adds the HNN rollout.
 BASELINE_RUN = S.DPF_SNIS
 
 
-class Run:
-    """One evaluation run's results.json, with lookups by method / policy / length."""
+class Summary:
+    """Lookups by method / policy / length into one summary: results.json's, pooled over the
+    run's test seeds, or one seed's."""
 
-    def __init__(self, path: Path):
-        self.path = path
-        self.data = upgrade_record(json.loads(path.read_text()))
-        s = {k: upgrade_summary_rows(v) for k, v in self.data["summary"].items()}
+    def __init__(self, summary: dict[str, list[dict[str, Any]]]):
+        s = {k: upgrade_summary_rows(v) for k, v in summary.items()}
         self.by_group = by_metric(s["by_length_group"], ("method", "policy", "length_group"))
         self.by_length = by_metric(s["by_length"], ("method", "policy", "length"))
         self.ratios = by_metric(
             [r for r in s["ratios"] if "length_group" in r],
             ("method", "baseline", "policy", "length_group"),
         )
+
+    def median(self, method: str, policy: str, group: str, metric: str) -> float:
+        row = self.by_group.get((method, policy, group, metric))
+        return math.nan if row is None or row["median"] is None else row["median"]
+
+    def at(self, method: str, policy: str, length: int, metric: str) -> float:
+        row = self.by_length.get((method, policy, length, metric))
+        return math.nan if row is None or row["median"] is None else row["median"]
+
+    def ratio(self, method: str, baseline: str, policy: str, group: str, metric: str):
+        return self.ratios.get((method, baseline, policy, group, metric))
+
+    def ratio_value(self, method: str, baseline: str, policy: str, group: str, metric: str):
+        """The ratio alone; NaN where there is none."""
+        r = self.ratio(method, baseline, policy, group, metric)
+        value = None if r is None else r.get("ratio")
+        return math.nan if value is None else value
+
+
+class Run(Summary):
+    """One evaluation run's results.json (its lookups pooled over the test seeds), with the
+    same lookups per seed from its metrics.csv."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.data = upgrade_record(json.loads(path.read_text()))
+        super().__init__(self.data["summary"])
         self._median_cis: dict[tuple[str, ...], dict[tuple[str, str, str], dict[str, Any]]] = {}
+        self._by_seed: list[Summary] | None = None
+
+    @property
+    def seeds(self) -> list[int]:
+        """The base test seeds the run pools."""
+        config = self.data["config"]
+        return list(config.get("seeds") or [config.get("seed", 0)])
+
+    @property
+    def n(self) -> int:
+        """Test trajectories per (policy, length) and seed."""
+        return int(self.data["config"]["n"])
 
     def label(self, role: str, candidates: int | None = None) -> str | None:
         for m in self.data["methods"]:
@@ -39,16 +80,38 @@ class Run:
                 return m["label"]
         return None
 
-    def median(self, method: str, policy: str, group: str, metric: str) -> float:
-        row = self.by_group.get((method, policy, group, metric))
-        return math.nan if row is None else row["median"]
+    def by_seed(self) -> list[Summary]:
+        """One summary per test seed, by :func:`hamcheck.evaluate.summarize` (the pooled
+        summary's definitions) on that seed's rows of metrics.csv; a one-seed run's is its
+        pooled summary. Only the point values are read: one bootstrap resample."""
+        if len(self.seeds) == 1:
+            return [self]
+        if self._by_seed is None:
+            from hamcheck.evaluate import read_metrics, summarize
 
-    def at(self, method: str, policy: str, length: int, metric: str) -> float:
-        row = self.by_length.get((method, policy, length, metric))
-        return math.nan if row is None else row["median"]
+            rows = read_metrics(self.path.parent / "metrics.csv")
+            self._by_seed = [
+                Summary(summarize([r for r in rows if r.get("seed") == s], self.data["methods"],
+                                  n_boot=1))
+                for s in self.seeds
+            ]  # fmt: skip
+        return self._by_seed
 
-    def ratio(self, method: str, baseline: str, policy: str, group: str, metric: str):
-        return self.ratios.get((method, baseline, policy, group, metric))
+    def across_seeds(self, value) -> list[float]:
+        """``value(summary)`` of each seed's summary (:meth:`by_seed`)."""
+        return [value(s) for s in self.by_seed()]
+
+    def seed_medians(self, method: str, policy: str, group: str, metric: str) -> list[float]:
+        """:meth:`median` of each test seed."""
+        return [s.median(method, policy, group, metric) for s in self.by_seed()]
+
+    def seed_at(self, method: str, policy: str, length: int, metric: str) -> list[float]:
+        """:meth:`at` of each test seed."""
+        return [s.at(method, policy, length, metric) for s in self.by_seed()]
+
+    def seed_ratios(self, method: str, baseline: str, policy: str, group: str, metric: str):
+        """The paired ratio's value of each test seed."""
+        return [s.ratio_value(method, baseline, policy, group, metric) for s in self.by_seed()]
 
     def median_cis(self, metrics: tuple[str, ...]) -> dict[tuple[str, str, str], dict[str, Any]]:
         """(method, policy, metric) -> median over all lengths with its 95 % bootstrap CI,
@@ -69,11 +132,18 @@ class Run:
 
 
 def baselines(run: Run | None) -> list[str]:
-    """The reference methods a run scored, in :data:`BASELINES` order."""
+    """The reference methods a run scored, in :data:`BASELINES` order, then the floor
+    (:data:`FLOOR`) where the run has it."""
     if run is None:
         return []
     have = {m["label"] for m in run.data["methods"] if m["role"] == "baseline"}
-    return [b for b in BASELINES if b in have]
+    floor = [m["label"] for m in run.data["methods"] if m["role"] == FLOOR]
+    return [b for b in BASELINES if b in have] + floor
+
+
+def row_name(label: str) -> str:
+    """A reference method as a claim table names it: the floor says what it is."""
+    return f"{label} (floor: MuJoCo itself)" if label == FLOOR else f"{label} (baseline)"
 
 
 class StudyRuns:
@@ -92,6 +162,10 @@ class StudyRuns:
             self._runs[name] = Run(path)
         return self._runs.get(name)
 
+    def finished(self) -> list[tuple[str, Run]]:
+        """(name, run) of every evaluation run that finished, in the study's order."""
+        return [(name, run) for name in S.EVAL_RUNS if (run := self.load(name)) is not None]
+
     def baseline(self) -> Run | None:
         """The run that scored the reference methods (:data:`BASELINE_RUN`)."""
         return self.load(BASELINE_RUN)
@@ -99,4 +173,9 @@ class StudyRuns:
     def latency(self) -> dict[str, Any] | None:
         """What ``hamcheck bench latency --json`` printed; None before it ran."""
         path = S.latency_path(self.out, self.arm)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def frontier(self) -> dict[str, Any] | None:
+        """``hamcheck bench frontier``'s frontier.json; None before it ran."""
+        path = S.frontier_dir(self.out, self.arm) / S.FRONTIER_FILE
         return json.loads(path.read_text()) if path.is_file() else None

@@ -7,10 +7,11 @@ import math
 from collections.abc import Iterator
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, ratio_cell, span, table
+from hamcheck.study.cells import number, ratio_cell, span, table, two, with_seeds
 from hamcheck.study.claims.claim import Claim
-from hamcheck.study.rules import holds, verdict_sentence
-from hamcheck.study.runs import Run, StudyRuns, baselines
+from hamcheck.study.power import EFFECT, mdr, median_mdr
+from hamcheck.study.rules import holds, resolved_note, unresolved, verdict_sentence, word
+from hamcheck.study.runs import Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import LAGGED, METRICS, MOMENTUM, ORACLE, PAPER, POLICIES
 
 #: (generator, guidance, eval run, energy setting) of the guided runs in the claim's table.
@@ -31,7 +32,8 @@ GUIDED_RUNS = (
 
 INTRO = (
     "Paired ratio guided / unguided of medians over the same test trajectories and "
-    "noise, all lengths, with 95 % bootstrap CIs. The unguided run is the same sampler "
+    "noise, all lengths of the run, pooled over its test seeds, with 95 % bootstrap CIs and, "
+    "beside each, the range of the same ratio over the seeds one by one. The unguided run is the same sampler "
     "with the same noise: DDIM (η = 0) for gradient guidance, SNIS with M = 1 for SNIS "
     "(docs/evaluation.md). Three energies: the paper's settings (λ = 1, eq. 11 as "
     "written); the lagged energy, hamcheck eval's default for SNIS (each row against one "
@@ -55,45 +57,73 @@ def _guided_cases(runs: StudyRuns) -> Iterator[tuple[str, str, str, str, Run, st
                 yield kind, guidance, setting, policy, run, g, u
 
 
+def _ratio_with_seeds(run: Run, g: str, u: str, policy: str, group: str, metric: str) -> str:
+    """The pooled ratio with its CI and, beside it, its spread over the test seeds."""
+    per_seed = run.seed_ratios(g, u, policy, group, metric)
+    return with_seeds(ratio_cell(run.ratio(g, u, policy, group, metric)), per_seed, two)
+
+
+def _median_with_seeds(run: Run, label: str, policy: str, group: str) -> str:
+    per_seed = run.seed_medians(label, policy, group, "rmse_q")
+    return with_seeds(number(run.median(label, policy, group, "rmse_q")), per_seed)
+
+
 def _reference_rows(base: Run | None) -> list[list[str]]:
     rows = []
     for policy in POLICIES:
         for label in baselines(base):
-            median = base.median(label, policy, "all", "rmse_q")
-            if math.isfinite(median):
-                rows.append([label, "–", "reference", policy, number(median), *("–",) * 4])
+            if math.isfinite(base.median(label, policy, "all", "rmse_q")):
+                median = _median_with_seeds(base, label, policy, "all")
+                rows.append([row_name(label), "–", "–", policy, median, *("–",) * 5])
     return rows
+
+
+def _mdr_cell(r: dict | None) -> str:
+    m = mdr(r)
+    return "–" if not math.isfinite(m) else f"{m:.2f}"
 
 
 def _ratios_table(runs: StudyRuns) -> list[str]:
     """The claim's table and one verdict sentence per energy; [] without a guided run."""
     rows: list[list[str]] = []
-    flags: dict[str, tuple[list[bool | None], list[bool | None]]] = {}
+    cases: dict[str, tuple[list, list]] = {}
     for kind, guidance, setting, policy, run, g, u in _guided_cases(runs):
         ratio = {m: run.ratio(g, u, policy, "all", m) for _, m in METRICS}
-        flags_rmse, flags_hr = flags.setdefault(setting, ([], []))
-        flags_rmse.append(holds(ratio["rmse_q"]))
-        flags_hr.append(holds(ratio[ORACLE]))
+        rmse, hamres = cases.setdefault(setting, ([], []))
+        rmse.append(ratio["rmse_q"])
+        hamres.append(ratio[ORACLE])
         medians = (number(run.median(x, policy, "all", "rmse_q")) for x in (u, g))
         rows.append(
             [kind, guidance, setting, policy, " → ".join(medians),
-             *(ratio_cell(ratio[m]) for _, m in METRICS)]
+             *(_ratio_with_seeds(run, g, u, policy, "all", m) for _, m in METRICS),
+             _mdr_cell(ratio["rmse_q"])]
         )  # fmt: skip
     if not rows:
         return []
     rows += _reference_rows(runs.baseline())
     header = ["generator", "guidance", "energy", "policy", "median RMSE_q unguided → guided",
-              *(f"{name} ratio" for name, _ in METRICS)]  # fmt: skip
-    lines = [*table(header, rows), ""]
-    for setting, (flags_rmse, flags_hr) in flags.items():
+              *(f"{name} ratio" for name, _ in METRICS), "MDR (RMSE_q)"]  # fmt: skip
+    every = [r for rmse, _ in cases.values() for r in rmse]
+    lines = [*table(header, rows), "", _mdr_line(every), ""]
+    for setting, (rmse, hamres) in cases.items():
         lines += [
             f"With the {setting} energy: "
-            + verdict_sentence(flags_rmse, "guidance lowers RMSE_q")
+            + verdict_sentence(rmse, "guidance lowers RMSE_q")
             + " "
-            + verdict_sentence(flags_hr, "guidance lowers HamRes under the analytic oracle"),
+            + verdict_sentence(hamres, "guidance lowers HamRes under the analytic oracle"),
             "",
         ]
     return lines
+
+
+def _mdr_line(ratios: list[dict | None]) -> str:
+    m = median_mdr(ratios)
+    return (
+        f"MDR: the minimum detectable ratio of RMSE_q at this n, ratio / CI upper end: a true "
+        f'ratio below it would have put the CI below 1 (docs/reproduce.md, "Power"). Median '
+        f"MDR over the {len(ratios)} cases: {number(m)}; a {EFFECT * 100:.0f} % effect is resolvable "
+        f"where MDR ≥ {1 - EFFECT:g}."
+    )
 
 
 def _seen_check(runs: StudyRuns) -> list[str]:
@@ -105,16 +135,16 @@ def _seen_check(runs: StudyRuns) -> list[str]:
             continue
         g, u = run.label("guided"), run.label("unguided")
         cells = [f"dpf + {guidance}, {setting} energy"]
-        cells.append(number(run.median(g, "sinusoidal", "seen", "rmse_q")))
+        cells.append(_median_with_seeds(run, g, "sinusoidal", "seen"))
         for _, metric in METRICS:
-            cells.append(ratio_cell(run.ratio(g, u, "sinusoidal", "seen", metric)))
+            cells.append(_ratio_with_seeds(run, g, u, "sinusoidal", "seen", metric))
         rows.append(cells)
     if not rows:
         return []
     base = runs.baseline()
     for label in baselines(base):
-        median = base.median(label, "sinusoidal", "seen", "rmse_q")
-        rows.append([f"{label} (reference)", number(median), *("–",) * len(METRICS)])
+        median = _median_with_seeds(base, label, "sinusoidal", "seen")
+        rows.append([row_name(label), median, *("–",) * len(METRICS)])
     header = ["method", "median RMSE_q", *(f"{name} ratio" for name, _ in METRICS)]
     heading = "#### Sinusoidal torques at seen lengths (the shipped-checkpoint check)"
     return [heading, "", *table(header, rows), ""]
@@ -130,7 +160,7 @@ def section(runs: StudyRuns) -> list[str]:
 
 def verdict(runs: StudyRuns) -> str:
     """Per energy: holds when RMSE_q and oracle HamRes both hold in every case, not when
-    neither does in any."""
+    neither does in any (and every case resolves a 20 % effect in both; else cannot tell)."""
     parts = []
     by_setting: dict[str, list[tuple[dict | None, dict | None]]] = {}
     for _, _, setting, policy, run, g, u in _guided_cases(runs):
@@ -141,11 +171,17 @@ def verdict(runs: StudyRuns) -> str:
         q_yes = sum(bool(holds(q)) for q, _ in pairs)
         h_yes = sum(bool(holds(h)) for _, h in pairs)
         both = sum(bool(holds(q)) and bool(holds(h)) for q, h in pairs)
-        word = "holds" if both == n else ("does not hold" if q_yes + h_yes == 0 else "holds partly")
+        blind = sum(bool(unresolved([q, h])) for q, h in pairs)
+        if both == n:
+            verdict = "holds"
+        else:
+            verdict = "holds partly" if q_yes + h_yes else word(0, n, blind)
+        rmse, hamres = [q for q, _ in pairs], [h for _, h in pairs]
         parts.append(
-            f"{setting} energy: **{word}**; RMSE_q ratio {span([q['ratio'] for q, _ in pairs])}"
-            f" with its CI below 1 in {q_yes} of {n} (generator, guidance, policy) cases, "
-            f"oracle HamRes in {h_yes} of {n}"
+            f"{setting} energy: **{verdict}**; RMSE_q ratio {span([q['ratio'] for q in rmse])}"
+            f" with its CI below 1 in {q_yes} of {n} (generator, guidance, policy) cases "
+            f"({resolved_note(rmse)}), oracle HamRes in {h_yes} of {n} "
+            f"({resolved_note(hamres)})"
         )
     return "; ".join(parts) if parts else "no guided run finished"
 

@@ -1,5 +1,7 @@
 """Claim 5: DPF + SNIS is faster than the HNN rollout at small batch, from ``hamcheck bench
-latency`` (ms per trajectory, with the throughput against a same-run matmul)."""
+latency`` (ms per trajectory, with the throughput against a same-run matmul) and, where the
+study ran it, where each method sits at matched error on ``hamcheck bench frontier``'s
+quality-cost frontier (:mod:`hamcheck.study.claims.frontier`)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from typing import Any
 
 from hamcheck.study.cells import number, table
 from hamcheck.study.claims.claim import Claim
+from hamcheck.study.claims.frontier import frontier_lines, frontier_verdict
 from hamcheck.study.rules import word
 from hamcheck.study.runs import StudyRuns
 
@@ -49,7 +52,7 @@ def section(runs: StudyRuns) -> list[str]:
     lines = ["### 5. Latency per trajectory: DPF + SNIS against HNN rollout", ""]
     data = runs.latency()
     if data is None:
-        return [*lines, "No latency benchmark finished.", ""]
+        return [*lines, "No latency benchmark finished.", "", *frontier_lines(runs.frontier())]
     index = {(r["method"], r["length"], r["batch"]): r for r in data["rows"]}
     lines += _setting(data)
     rows, faster = [], []
@@ -66,7 +69,7 @@ def section(runs: StudyRuns) -> list[str]:
               "DPF + SNIS throughput", "HNN rollout throughput"]  # fmt: skip
     lines += table(header, rows)
     lines += ["", f"DPF + SNIS faster in {sum(faster)} of {len(faster)} (length, batch) cells.", ""]
-    return lines
+    return lines + frontier_lines(runs.frontier())
 
 
 def verdict(runs: StudyRuns) -> str:
@@ -79,10 +82,12 @@ def verdict(runs: StudyRuns) -> str:
     small = [c for c in cells if c["batch"] == smallest]
     yes = sum(bool(c["faster"]) for c in small)
     ratios = ", ".join(f"{c['ratio']:.2f} at {c['length']} rows" for c in small)
-    return (
+    line = (
         f"**{word(yes, len(small))}** on this CPU: DPF + SNIS / HNN rollout time at batch "
         f"{smallest}: {ratios} (the paper measured a GPU)"
     )
+    at_matched = frontier_verdict(runs.frontier())
+    return f"{line}; {at_matched}" if at_matched else line
 
 
 CLAIM = Claim(

@@ -8,10 +8,10 @@ import math
 from collections.abc import Iterator
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, span, table
+from hamcheck.study.cells import number, span, table, two, with_seeds
 from hamcheck.study.claims.claim import Claim
 from hamcheck.study.rules import word
-from hamcheck.study.runs import Run, StudyRuns, baselines
+from hamcheck.study.runs import Run, StudyRuns, Summary, baselines, row_name
 
 #: The largest unseen / seen-neighbour ratio that counts as no penalty.
 LENGTH_PENALTY = 1.5
@@ -19,19 +19,40 @@ LENGTH_PENALTY = 1.5
 NEIGHBOURHOOD = 50
 
 
-def _unseen_against_neighbours(run: Run) -> Iterator[tuple[int, list[int], tuple]]:
-    """(unseen length, its seen neighbours within :data:`NEIGHBOURHOOD`, ((median, neighbours' mean) of
-    the unguided run, the same of the guided run)), sinusoidal RMSE_q."""
+def _neighbours(run: Run) -> Iterator[tuple[int, list[int]]]:
+    """(unseen length, its seen neighbours within :data:`NEIGHBOURHOOD`) of the run."""
     seen, lengths = set(run.data["seen_lengths"]), run.data["lengths"]
     for length in (x for x in lengths if x not in seen):
         near = [x for x in lengths if x in seen and abs(x - length) <= NEIGHBOURHOOD]
-        if not near:
-            continue
-        pairs = []
+        if near:
+            yield length, near
+
+
+def _against(s: Summary, label: str, length: int, near: list[int]) -> tuple[float, float]:
+    """(median RMSE_q at ``length``, the mean of the medians at ``near``), sinusoidal."""
+    nb = sum(s.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
+    return s.at(label, "sinusoidal", length, "rmse_q"), nb
+
+
+def _cases(run: Run) -> Iterator[tuple[int, list[int], str, float, float]]:
+    """(unseen length, neighbours, label, median, neighbours' mean) of the unguided run, then
+    the guided one, at each unseen length."""
+    for length, near in _neighbours(run):
         for label in (run.label("unguided"), run.label("guided")):
-            nb = sum(run.at(label, "sinusoidal", x, "rmse_q") for x in near) / len(near)
-            pairs.append((run.at(label, "sinusoidal", length, "rmse_q"), nb))
-        yield length, near, tuple(pairs)
+            yield length, near, label, *_against(run, label, length, near)
+
+
+def _seed_ratios(run: Run, label: str, length: int, near: list[int]) -> list[float]:
+    def ratio(s: Summary) -> float:
+        at, nb = _against(s, label, length, near)
+        return at / nb
+
+    return run.across_seeds(ratio)
+
+
+def _at(run: Run, label: str, length: int) -> str:
+    per_seed = run.seed_at(label, "sinusoidal", length, "rmse_q")
+    return with_seeds(number(run.at(label, "sinusoidal", length, "rmse_q")), per_seed)
 
 
 def section(runs: StudyRuns) -> list[str]:
@@ -40,22 +61,24 @@ def section(runs: StudyRuns) -> list[str]:
     if run is None:
         return [*lines, "No DPF run finished.", ""]
     lines += [
-        "Median RMSE_q (sinusoidal) at each unseen length against the mean of the medians "
-        f"at its seen neighbours (±{NEIGHBOURHOOD} steps). Ratio near 1: no penalty for an unseen "
-        "length.",
+        "Median RMSE_q (sinusoidal, pooled over the run's test seeds) at each unseen length "
+        f"against the mean of the medians at its seen neighbours (±{NEIGHBOURHOOD} steps), "
+        "each with its range over the seeds one by one. Ratio near 1: no penalty for an "
+        "unseen length.",
         "",
     ]
-    rows, ratios = [], {"u": [], "g": []}
-    for length, near, (u, g) in _unseen_against_neighbours(run):
-        cells = [str(length), ",".join(map(str, near))]
-        for key, (at, nb) in (("u", u), ("g", g)):
-            ratios[key].append(at / nb)
-            cells += [number(at), number(nb), f"{at / nb:.2f}"]
-        cells += [number(run.at(b, "sinusoidal", length, "rmse_q")) for b in baselines(run)]
-        rows.append(cells)
+    rows, ratios = {}, {"u": [], "g": []}
+    for length, near, label, at, nb in _cases(run):
+        key = "u" if label == run.label("unguided") else "g"
+        ratios[key].append(at / nb)
+        cells = rows.setdefault(length, [str(length), ",".join(map(str, near))])
+        per_seed = _seed_ratios(run, label, length, near)
+        cells += [_at(run, label, length), number(nb), with_seeds(two(at / nb), per_seed, two)]
+    for length, cells in rows.items():
+        cells += [_at(run, b, length) for b in baselines(run)]
     header = ["unseen length", "seen neighbours", "unguided", "neighbours", "ratio", "SNIS",
-              "neighbours", "ratio", *(f"{b} (reference)" for b in baselines(run))]  # fmt: skip
-    lines += table(header, rows)
+              "neighbours", "ratio", *(row_name(b) for b in baselines(run))]  # fmt: skip
+    lines += table(header, list(rows.values()))
     for key, name in (("u", "unguided"), ("g", "SNIS")):
         vals = [v for v in ratios[key] if math.isfinite(v)]
         if vals:
@@ -71,7 +94,7 @@ def verdict(runs: StudyRuns) -> str:
     run = runs.load(S.DPF_SNIS)
     if run is None:
         return "no DPF run finished"
-    ratios = [at / nb for _, _, pairs in _unseen_against_neighbours(run) for at, nb in pairs]
+    ratios = [at / nb for _, _, _, at, nb in _cases(run)]
     ok = sum(r <= LENGTH_PENALTY for r in ratios if math.isfinite(r))
     return (
         f"**{word(ok, len(ratios))}**: unseen / seen-neighbour RMSE_q ratio {span(ratios)}, "

@@ -6,21 +6,23 @@ from __future__ import annotations
 import math
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, span, table
+from hamcheck.study.cells import number, span, table, with_seeds
 from hamcheck.study.claims.claim import Claim
 from hamcheck.study.rules import word
-from hamcheck.study.runs import BASELINE_RUN, BASELINES, StudyRuns, baselines
+from hamcheck.study.runs import BASELINE_RUN, BASELINES, FLOOR, StudyRuns, baselines, row_name
 from hamcheck.study.terms import METRICS, POLICIES
 
 #: The largest unseen-policy / sinusoidal RMSE_q ratio that counts as as good.
 POLICY_PENALTY = 2.0
+#: The reference methods of the table: the baselines and the floor, scored in one run.
+REFERENCES = (*BASELINES, FLOOR)
 #: (eval run, role or reference method) of the table's rows.
 ROWS = (
     (S.DPF_SNIS, "unguided"),
     (S.DPF_SNIS, "guided"),
     (S.TRANSFORMER_SNIS, "unguided"),
     (S.TRANSFORMER_SNIS, "guided"),
-    *((BASELINE_RUN, b) for b in BASELINES),
+    *((BASELINE_RUN, b) for b in REFERENCES),
 )
 
 
@@ -28,21 +30,25 @@ def section(runs: StudyRuns) -> list[str]:
     lines = [
         "### 3. Unseen torque policies (gp, spline, zero)",
         "",
-        "Median over all lengths; training used sinusoidal torques only.",
+        "Median over all lengths, pooled over the run's test seeds, with its range over the "
+        "seeds one by one; training used sinusoidal torques only.",
         "",
     ]
     rows = []
     for name, role in ROWS:
         run = runs.load(name)
-        if role in BASELINES:
+        if role in REFERENCES:
             label = role if role in baselines(run) else None
         else:
             label = run.label(role) if run else None
         if label is None:
             continue
+        name = row_name(label) if role in REFERENCES else label
         for _, metric in METRICS:
-            cells = [label, metric]
-            cells += [number(run.median(label, p, "all", metric)) for p in POLICIES]
+            cells = [name, metric]
+            for p in POLICIES:
+                per_seed = run.seed_medians(label, p, "all", metric)
+                cells.append(with_seeds(number(run.median(label, p, "all", metric)), per_seed))
             rows.append(cells)
     if not rows:
         return [*lines, "No runs finished.", ""]

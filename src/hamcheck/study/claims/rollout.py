@@ -3,12 +3,17 @@ length, next to DPF + SNIS's."""
 
 from __future__ import annotations
 
-from hamcheck.study.cells import number, table
+from hamcheck.study.cells import number, table, with_seeds
 from hamcheck.study.claims.claim import Claim
-from hamcheck.study.runs import StudyRuns, baselines
+from hamcheck.study.runs import FLOOR, Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import ORACLE, ORACLE_LABEL
 
 ROLLOUT = "hnn-rollout"
+
+
+def _at(run: Run, label: str, length: int, metric: str) -> str:
+    per_seed = run.seed_at(label, "sinusoidal", length, metric)
+    return with_seeds(number(run.at(label, "sinusoidal", length, metric)), per_seed)
 
 
 def section(runs: StudyRuns) -> list[str]:
@@ -18,15 +23,20 @@ def section(runs: StudyRuns) -> list[str]:
         return [*lines, "No HNN-rollout baseline finished.", ""]
     guided = run.label("guided")
     others = [b for b in baselines(run) if b != ROLLOUT]
+    floor = [FLOOR] if FLOOR in others else []
     rows = []
     for length in run.data["lengths"]:
-        rmse = [run.at(x, "sinusoidal", length, "rmse_q") for x in (ROLLOUT, guided, *others)]
-        oracle = [run.at(x, "sinusoidal", length, ORACLE) for x in (ROLLOUT, guided)]
-        rows.append([str(length), *(number(x) for x in (*rmse, *oracle))])
-    lines += ["Sinusoidal torques, median per length.", ""]
+        rmse = [_at(run, x, length, "rmse_q") for x in (ROLLOUT, guided, *others)]
+        oracle = [_at(run, x, length, ORACLE) for x in (ROLLOUT, guided, *floor)]
+        rows.append([str(length), *rmse, *oracle])
+    lines += [
+        "Sinusoidal torques, median per length, pooled over the run's test seeds, with its "
+        "range over the seeds one by one.",
+        "",
+    ]
     header = ["length", "RMSE_q HNN rollout", "RMSE_q DPF + SNIS",
-              *(f"RMSE_q {b} (reference)" for b in others), f"{ORACLE_LABEL} HNN rollout",
-              f"{ORACLE_LABEL} DPF + SNIS"]  # fmt: skip
+              *(f"RMSE_q {row_name(b)}" for b in others), f"{ORACLE_LABEL} HNN rollout",
+              f"{ORACLE_LABEL} DPF + SNIS", *(f"{ORACLE_LABEL} {row_name(b)}" for b in floor)]  # fmt: skip
     lines += table(header, rows)
     return [*lines, ""]
 

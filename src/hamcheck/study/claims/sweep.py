@@ -3,36 +3,66 @@ noise with nothing to choose, under each energy the study sweeps."""
 
 from __future__ import annotations
 
+import math
+
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, ratio_cell, table
+from hamcheck.study.cells import number, ratio_cell, table, two, with_seeds
 from hamcheck.study.claims.claim import Claim
-from hamcheck.study.rules import holds, word
-from hamcheck.study.runs import Run, StudyRuns, baselines
+from hamcheck.study.power import EFFECT, mdr, median_mdr
+from hamcheck.study.rules import holds, resolved_note, unresolved, word
+from hamcheck.study.runs import Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import LAGGED, METRICS, PAPER
 
 #: The M sweeps: eval run and energy setting.
 SWEEPS = ((S.DPF_SNIS_SWEEP, PAPER), (S.DPF_SNIS_SWEEP_LAG, LAGGED))
 
 
+def _swept(run: Run) -> list[tuple[int, str]]:
+    """(M, method label) of every point of the sweep, M = 1 first."""
+    points = [(m["candidates"], m["label"]) for m in run.data["methods"] if m.get("candidates")]
+    return sorted(points)
+
+
+def _ratios(run: Run) -> dict[int, dict | None]:
+    """M -> the RMSE_q ratio to M = 1, for every M > 1."""
+    policy, base = run.data["config"]["policies"][0], run.label("unguided")
+    return {m: run.ratio(label, base, policy, "all", "rmse_q") for m, label in _swept(run) if m > 1}
+
+
+def _median(run: Run, label: str, policy: str, metric: str) -> str:
+    per_seed = run.seed_medians(label, policy, "all", metric)
+    return with_seeds(number(run.median(label, policy, "all", metric)), per_seed)
+
+
 def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
     base = run.label("unguided")
     policy = run.data["config"]["policies"][0]
     rows = []
-    for m in sorted(x["candidates"] for x in run.data["methods"] if x.get("candidates")):
-        label = next(x["label"] for x in run.data["methods"] if x.get("candidates") == m)
+    for m, label in _swept(run):
         cells = [str(m)]
         for _, metric in METRICS:
-            med = run.median(label, policy, "all", metric)
             r = run.ratio(label, base, policy, "all", metric) if label != base else None
-            cells.append(number(med) + (f" ({ratio_cell(r)})" if r else ""))
-        cells.append(number(run.median(label, policy, "all", "seconds")))
+            per_seed = run.seed_ratios(label, base, policy, "all", metric)
+            ratio = with_seeds(ratio_cell(r), per_seed, two) if r else "–"
+            cells += [_median(run, label, policy, metric), ratio]
+        mdr_q = mdr(run.ratio(label, base, policy, "all", "rmse_q")) if label != base else math.nan
+        cells += [number(mdr_q), number(run.median(label, policy, "all", "seconds"))]
         rows.append(cells)
     for label in baselines(reference):  # the same test set: every eval of a study shares it
-        cells = [f"{label} (reference)"]
-        cells += [number(reference.median(label, policy, "all", metric)) for _, metric in METRICS]
-        rows.append([*cells, "–"])
-    header = ["M", *(f"{name} (ratio)" for name, _ in METRICS), "s / trajectory"]
-    return [*table(header, rows), ""]
+        cells = [row_name(label)]
+        for _, metric in METRICS:
+            cells += [_median(reference, label, policy, metric), "–"]
+        rows.append([*cells, "–", "–"])
+    header = ["M"]
+    for name, _ in METRICS:
+        header += [f"{name} median", f"{name} ratio"]
+    header += ["MDR (RMSE_q)", "s / trajectory"]
+    ratios = list(_ratios(run).values())
+    note = (
+        f"Median MDR of the RMSE_q ratios (M > 1): {number(median_mdr(ratios))}; a "
+        f"{EFFECT * 100:.0f} % effect is resolvable where MDR ≥ {1 - EFFECT:g}."
+    )
+    return [*table(header, rows), "", note, ""]
 
 
 def section(runs: StudyRuns) -> list[str]:
@@ -42,8 +72,10 @@ def section(runs: StudyRuns) -> list[str]:
         return [*lines, "No sweep finished.", ""]
     policy = finished[0][0].data["config"]["policies"][0]
     lines += [
-        f"DPF, {policy} torques, all lengths; ratios against M = 1 (the same sampler and "
-        "noise with nothing to choose); seconds per trajectory from the timed calls.",
+        f"DPF, {policy} torques, all lengths of the run, pooled over its test seeds; ratios "
+        "against M = 1 (the same sampler and noise with nothing to choose) with 95 % bootstrap "
+        "CIs, each median and ratio with its range over the seeds one by one; MDR as in "
+        "claim 1; seconds per trajectory from the timed calls.",
         "",
     ]
     base = runs.baseline()
@@ -59,19 +91,16 @@ def verdict(runs: StudyRuns) -> str:
         run = runs.load(name)
         if run is None:
             continue
-        policy, base = run.data["config"]["policies"][0], run.label("unguided")
-        ratios = {}
-        for m in run.data["methods"]:
-            if (m.get("candidates") or 1) > 1:
-                ratios[m["candidates"]] = run.ratio(m["label"], base, policy, "all", "rmse_q")
-        known = {m: r for m, r in ratios.items() if r is not None}
+        known = {m: r for m, r in _ratios(run).items() if r is not None}
         if not known:
             continue
         yes = sum(bool(holds(r)) for r in known.values())
+        blind = unresolved(list(known.values()))
         cells = ", ".join(f"M = {m}: {r['ratio']:.2f}" for m, r in sorted(known.items()))
         parts.append(
-            f"{setting} energy: **{word(yes, len(known))}**; RMSE_q ratio to M = 1 {cells} "
-            f"(CI below 1 for {yes} of {len(known)})"
+            f"{setting} energy: **{word(yes, len(known), blind)}**; RMSE_q ratio to M = 1 "
+            f"{cells} (CI below 1 for {yes} of {len(known)}; "
+            f"{resolved_note(list(known.values()))})"
         )
     return "; ".join(parts) if parts else "no sweep finished"
 

@@ -162,10 +162,19 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu")
     args = parser.parse_args()
     rows = estimates(args.archive, args.preset)
-    print("| stage | estimated minutes |")
-    print("|---|---|")
+    minutes: dict[str, dict[str, float]] = defaultdict(dict)
     for key, seconds in rows:
-        print(f"| `{key}` | {seconds / 60:.1f} |")
+        arm, stage = key.split("-", 1)
+        minutes[stage][arm] = seconds / 60
+    print(f"| stage | {' | '.join(f'{arm} (min)' for arm in rp.ARMS)} |")
+    print("|---" * (len(rp.ARMS) + 1) + "|")
+    for stage, by_arm in minutes.items():
+        cells = " | ".join(f"{by_arm.get(arm, 0):.1f}" for arm in rp.ARMS)
+        print(f"| `{stage}` | {cells} |")
+    totals = " | ".join(
+        f"**{sum(m.get(arm, 0) for m in minutes.values()):.0f}**" for arm in rp.ARMS
+    )
+    print(f"| total | {totals} |")
     total = sum(s for _, s in rows) / 60
     print(f"\nEstimated total: {total:.0f} min ({total / 60:.1f} h).")
 

@@ -89,7 +89,7 @@ def pooling_section(runs: StudyRuns) -> list[str]:
 
 
 def arm_part(out: Path, arm: str, target: Path) -> list[str]:
-    """One arm's verdicts, sections and figures."""
+    """One arm's part: what its tables pool, its verdicts, sections and figures."""
     runs = StudyRuns(out, arm)
     lines = [f"## {arm}", "", *pooling_section(runs), *verdicts_section(runs)]
     for claim in CLAIMS:
@@ -129,7 +129,8 @@ def _header(out: Path, preset: str) -> list[str]:
         f"Machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}; "
         "no GPU unless the eval configs say so. Every number is a median over test trajectories, "
         'pooled over each run\'s test seeds (per arm, "What each table pools" gives the seeds '
-        "and trajectories per cell of every run), with its range over the seeds beside it; "
+        "and trajectories per cell of every run), with its range over the seeds beside it in the "
+        "claim tables; "
         "ratios are paired guided / unguided medians with 95 % bootstrap CIs and their minimum "
         "detectable ratio (MDR). A claim that does not hold at this scale is reported as not "
         'holding, and one whose n could not have resolved a 20 % effect as "cannot tell at '

@@ -94,8 +94,8 @@ _CPU = Recipe(
     hnn_epochs=100,
     dpf_steps=None,
     transformer_steps=None,
-    # Base seed 0 is the one the recipes were chosen on, and the DPF's easiest test set (2-20x
-    # lower error than seeds 1-3): the study measures on the others.
+    # Base seed 0 is the test set the earlier studies, and eval's guidance defaults, were read
+    # on, and the DPF's easiest of seeds 0-3: the study measures on the others.
     eval_seeds=(1, 2, 3),
     eval_n=8,
     eval_lengths=_CPU_LENGTHS,

@@ -15,11 +15,16 @@ import pytest
 
 from conftest import SRC
 from hamcheck.study import published as P
+from hamcheck.study import stages as S
 from hamcheck.study.claims import CLAIMS
 from hamcheck.study.page import write_results
 
 ROOT = SRC.parent
-STUDY_RUNS = ROOT / "docs" / "study-runs" / "cpu-2026-12-15.tar.gz"
+#: Each arm's committed study runs: the archive its page was last written from.
+STUDY_RUNS = {
+    "2dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22.tar.gz",
+    "3dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-15.tar.gz",
+}
 PAGES = {"2dof": ROOT / "docs" / "results.md", "3dof": ROOT / "docs" / "results-3dof.md"}
 #: What the page says of the machine that wrote it: the one line not read from the runs.
 MACHINE = re.compile(
@@ -35,8 +40,11 @@ def study_runs(tmp_path_factory):
     from hamcheck import evaluate
 
     root = tmp_path_factory.mktemp("study")
-    with tarfile.open(STUDY_RUNS) as tar:
-        tar.extractall(root / "runs", filter="data")
+    for arm, archive in STUDY_RUNS.items():
+        with tarfile.open(archive) as tar:
+            folder = [m for m in tar.getmembers() if m.name.startswith(f"reproduce-cpu-{arm}/")]
+            assert folder, f"{archive.name} holds no {arm} study"
+            tar.extractall(root / "runs", members=folder, filter="data")
     for run in sorted((root / "runs").glob("reproduce-cpu-*/*/eval/*/")):
         evaluate.write_json(run / "results.json", evaluate.rebuild(run, figures=False))
     return root
@@ -50,8 +58,11 @@ def test_the_committed_page_is_what_the_committed_runs_write(study_runs, arm, mo
     # shows one, so that the page's figure lines are written from the run folders too.
     figures = [m for line in committed.splitlines() if (m := FIGURE.match(line))]
     assert figures
+    out = Path(f"runs/reproduce-cpu-{arm}")
     for m in figures:
-        (study_runs / f"runs/reproduce-cpu-{arm}/{arm}/eval" / m["run"] / m["fig"]).write_bytes(b"")
+        run = m["run"]
+        folder = S.frontier_dir(out, arm) if run == S.FRONTIER_DIR else S.eval_dir(out, arm, run)
+        (study_runs / folder / m["fig"]).write_bytes(b"")
     machine = MACHINE.search(committed).groupdict()
     monkeypatch.setattr("hamcheck.bench.timing.machine", lambda: machine)
     monkeypatch.chdir(study_runs)  # the page names its study folder as the command was given

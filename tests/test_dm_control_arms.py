@@ -90,8 +90,8 @@ def test_simulate_score_train_eval_end_to_end(relative, tmp_path, capsys):
     rows = (run / "metrics.csv").read_text().splitlines()
     methods = {line.split(",")[0] for line in rows[1:]}
     assert {"hnn-rollout+none", "hold", "constant-velocity"} <= methods, methods
-    # No --arm anywhere: score takes the dataset's recorded arm, eval the arm of the dataset
-    # the HNN was trained on; the numbers are those of the runs given the MJCF path.
+    # No --arm anywhere: score takes the dataset's recorded arm, eval the compiled arm its
+    # checkpoint holds; the numbers are those of the runs given the MJCF path.
     code, out, err = run_main(capsys, "score", data, "--json", "--quiet")
     assert code == 0, err
     assert json.loads(out)["summary"] == summary
@@ -102,7 +102,7 @@ def test_simulate_score_train_eval_end_to_end(relative, tmp_path, capsys):
         "--baselines", "hold,constant-velocity", "--out", again, "--quiet",
     )  # fmt: skip
     assert code == 0, err
-    assert json.loads((again / "results.json").read_text())["config"]["arm"] == str(data)
+    assert json.loads((again / "results.json").read_text())["config"]["arm"] == str(hnn)
     assert _column(again, "hamres_oracle_robust") == _column(run, "hamres_oracle_robust")
     assert _column(again, "rmse_q") == _column(run, "rmse_q")
 

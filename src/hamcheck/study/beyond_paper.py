@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, table, with_seeds
+from hamcheck.study.cells import table
 from hamcheck.study.runs import StudyRuns, baselines, row_name
 
 
@@ -21,9 +21,8 @@ def section(runs: StudyRuns) -> list[str]:
         references = baselines(run)
         for label in (run.label("unguided"), run.label("guided"), *references):
             if label:
-                drift = number(run.median(label, "zero", "all", "energy_drift"))
-                per_seed = run.seed_medians(label, "zero", "all", "energy_drift")
+                drift = run.pooled_median(label, "zero", "all", "energy_drift")
                 name = row_name(label) if label in references else label
-                rows.append([name, with_seeds(drift, per_seed)])
+                rows.append([name, drift])
         lines += [*table(["method", "energy drift (zero torque)"], rows), ""]
     return lines

@@ -15,7 +15,10 @@ study cannot tell at this n (:mod:`hamcheck.study.rules`).
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Any
+
+from hamcheck.study.cells import finite
 
 #: The effect the study is sized to resolve: a true ratio of 1 − EFFECT.
 EFFECT = 0.2
@@ -26,13 +29,9 @@ def mdr(r: dict[str, Any] | None) -> float:
     if r is None:
         return math.nan
     ratio, high = r.get("ratio"), r.get("ci_high")
-    if not (_finite(ratio) and _finite(high)) or ratio <= 0 or high <= 0:
+    if not (finite(ratio) and finite(high)) or ratio <= 0 or high <= 0:
         return math.nan
     return ratio / high
-
-
-def _finite(x: float | None) -> bool:
-    return x is not None and math.isfinite(x)
 
 
 def resolves(r: dict[str, Any] | None, effect: float = EFFECT) -> bool | None:
@@ -44,8 +43,9 @@ def resolves(r: dict[str, Any] | None, effect: float = EFFECT) -> bool | None:
 
 def median_mdr(rows: list[dict[str, Any] | None]) -> float:
     """The median MDR over the rows with one; NaN if none has."""
-    values = sorted(m for r in rows if math.isfinite(m := mdr(r)))
-    if not values:
-        return math.nan
-    mid = len(values) // 2
-    return values[mid] if len(values) % 2 else (values[mid - 1] + values[mid]) / 2
+    values = [m for r in rows if math.isfinite(m := mdr(r))]
+    return statistics.median(values) if values else math.nan
+
+
+#: What a page says after a median MDR.
+RESOLVABLE_WHERE = f"a {EFFECT * 100:.0f} % effect is resolvable where MDR ≥ {1 - EFFECT:g}"

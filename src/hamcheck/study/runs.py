@@ -12,6 +12,7 @@ from typing import Any
 from hamcheck.evaluate.upgrade import upgrade_record, upgrade_summary_rows
 from hamcheck.report.table import by_metric
 from hamcheck.study import stages as S
+from hamcheck.study.cells import number, ratio_cell, two, with_seeds
 
 #: The reference rows of every claim table: doing nothing, first-order physics, learned physics.
 BASELINES = ("hold", "constant-velocity", "hnn-rollout")
@@ -113,6 +114,29 @@ class Run(Summary):
         """The paired ratio's value of each test seed."""
         return [s.ratio_value(method, baseline, policy, group, metric) for s in self.by_seed()]
 
+    def pooled_median(self, method: str, policy: str, group: str, metric: str) -> str:
+        """:meth:`median` as a claim table writes it, with its spread over the test seeds."""
+        return with_seeds(
+            number(self.median(method, policy, group, metric)),
+            self.seed_medians(method, policy, group, metric),
+        )
+
+    def pooled_at(self, method: str, policy: str, length: int, metric: str) -> str:
+        """:meth:`at` as a claim table writes it, with its spread over the test seeds."""
+        return with_seeds(
+            number(self.at(method, policy, length, metric)),
+            self.seed_at(method, policy, length, metric),
+        )
+
+    def pooled_ratio(self, method: str, baseline: str, policy: str, group: str, metric: str):
+        """The paired ratio with its CI, as a claim table writes it, with its spread over the
+        test seeds."""
+        return with_seeds(
+            ratio_cell(self.ratio(method, baseline, policy, group, metric)),
+            self.seed_ratios(method, baseline, policy, group, metric),
+            two,
+        )
+
     def median_cis(self, metrics: tuple[str, ...]) -> dict[tuple[str, str, str], dict[str, Any]]:
         """(method, policy, metric) -> median over all lengths with its 95 % bootstrap CI,
         from the run's metrics.csv (results.json holds quartiles, not the median's CI);
@@ -153,6 +177,7 @@ class StudyRuns:
     def __init__(self, out: Path, arm: str):
         self.out, self.arm = Path(out), arm
         self._runs: dict[str, Run] = {}
+        self._records: dict[Path, dict[str, Any]] = {}
 
     def load(self, name: str) -> Run | None:
         """The evaluation run ``name``; None while it has not finished. A name the study does
@@ -172,10 +197,14 @@ class StudyRuns:
 
     def latency(self) -> dict[str, Any] | None:
         """What ``hamcheck bench latency --json`` printed; None before it ran."""
-        path = S.latency_path(self.out, self.arm)
-        return json.loads(path.read_text()) if path.is_file() else None
+        return self._record(S.latency_path(self.out, self.arm))
 
     def frontier(self) -> dict[str, Any] | None:
         """``hamcheck bench frontier``'s frontier.json; None before it ran."""
-        path = S.frontier_dir(self.out, self.arm) / S.FRONTIER_FILE
-        return json.loads(path.read_text()) if path.is_file() else None
+        return self._record(S.frontier_dir(self.out, self.arm) / S.FRONTIER_FILE)
+
+    def _record(self, path: Path) -> dict[str, Any] | None:
+        """A benchmark's JSON record, read on first use; None while it is not there."""
+        if path not in self._records and path.is_file():
+            self._records[path] = json.loads(path.read_text())
+        return self._records.get(path)

@@ -7,9 +7,9 @@ import math
 from collections.abc import Iterator
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, ratio_cell, span, table, two, with_seeds
+from hamcheck.study.cells import number, span, table
 from hamcheck.study.claims.claim import Claim
-from hamcheck.study.power import EFFECT, mdr, median_mdr
+from hamcheck.study.power import RESOLVABLE_WHERE, mdr, median_mdr
 from hamcheck.study.rules import holds, resolved_note, unresolved, verdict_sentence, word
 from hamcheck.study.runs import Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import LAGGED, METRICS, MOMENTUM, ORACLE, PAPER, POLICIES
@@ -57,23 +57,12 @@ def _guided_cases(runs: StudyRuns) -> Iterator[tuple[str, str, str, str, Run, st
                 yield kind, guidance, setting, policy, run, g, u
 
 
-def _ratio_with_seeds(run: Run, g: str, u: str, policy: str, group: str, metric: str) -> str:
-    """The pooled ratio with its CI and, beside it, its spread over the test seeds."""
-    per_seed = run.seed_ratios(g, u, policy, group, metric)
-    return with_seeds(ratio_cell(run.ratio(g, u, policy, group, metric)), per_seed, two)
-
-
-def _median_with_seeds(run: Run, label: str, policy: str, group: str) -> str:
-    per_seed = run.seed_medians(label, policy, group, "rmse_q")
-    return with_seeds(number(run.median(label, policy, group, "rmse_q")), per_seed)
-
-
 def _reference_rows(base: Run | None) -> list[list[str]]:
     rows = []
     for policy in POLICIES:
         for label in baselines(base):
             if math.isfinite(base.median(label, policy, "all", "rmse_q")):
-                median = _median_with_seeds(base, label, policy, "all")
+                median = base.pooled_median(label, policy, "all", "rmse_q")
                 rows.append([row_name(label), "–", "–", policy, median, *("–",) * 5])
     return rows
 
@@ -95,7 +84,7 @@ def _ratios_table(runs: StudyRuns) -> list[str]:
         medians = (number(run.median(x, policy, "all", "rmse_q")) for x in (u, g))
         rows.append(
             [kind, guidance, setting, policy, " → ".join(medians),
-             *(_ratio_with_seeds(run, g, u, policy, "all", m) for _, m in METRICS),
+             *(run.pooled_ratio(g, u, policy, "all", m) for _, m in METRICS),
              _mdr_cell(ratio["rmse_q"])]
         )  # fmt: skip
     if not rows:
@@ -121,8 +110,7 @@ def _mdr_line(ratios: list[dict | None]) -> str:
     return (
         f"MDR: the minimum detectable ratio of RMSE_q at this n, ratio / CI upper end: a true "
         f'ratio below it would have put the CI below 1 (docs/reproduce.md, "Power"). Median '
-        f"MDR over the {len(ratios)} cases: {number(m)}; a {EFFECT * 100:.0f} % effect is resolvable "
-        f"where MDR ≥ {1 - EFFECT:g}."
+        f"MDR over the {len(ratios)} cases: {number(m)}; {RESOLVABLE_WHERE}."
     )
 
 
@@ -135,15 +123,15 @@ def _seen_check(runs: StudyRuns) -> list[str]:
             continue
         g, u = run.label("guided"), run.label("unguided")
         cells = [f"dpf + {guidance}, {setting} energy"]
-        cells.append(_median_with_seeds(run, g, "sinusoidal", "seen"))
+        cells.append(run.pooled_median(g, "sinusoidal", "seen", "rmse_q"))
         for _, metric in METRICS:
-            cells.append(_ratio_with_seeds(run, g, u, "sinusoidal", "seen", metric))
+            cells.append(run.pooled_ratio(g, u, "sinusoidal", "seen", metric))
         rows.append(cells)
     if not rows:
         return []
     base = runs.baseline()
     for label in baselines(base):
-        median = _median_with_seeds(base, label, "sinusoidal", "seen")
+        median = base.pooled_median(label, "sinusoidal", "seen", "rmse_q")
         rows.append([row_name(label), median, *("–",) * len(METRICS)])
     header = ["method", "median RMSE_q", *(f"{name} ratio" for name, _ in METRICS)]
     heading = "#### Sinusoidal torques at seen lengths (the shipped-checkpoint check)"

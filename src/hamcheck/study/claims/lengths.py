@@ -51,8 +51,7 @@ def _seed_ratios(run: Run, label: str, length: int, near: list[int]) -> list[flo
 
 
 def _at(run: Run, label: str, length: int) -> str:
-    per_seed = run.seed_at(label, "sinusoidal", length, "rmse_q")
-    return with_seeds(number(run.at(label, "sinusoidal", length, "rmse_q")), per_seed)
+    return run.pooled_at(label, "sinusoidal", length, "rmse_q")
 
 
 def section(runs: StudyRuns) -> list[str]:

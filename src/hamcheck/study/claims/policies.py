@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, span, table, with_seeds
+from hamcheck.study.cells import span, table
 from hamcheck.study.claims.claim import Claim
 from hamcheck.study.rules import word
 from hamcheck.study.runs import BASELINE_RUN, BASELINES, FLOOR, StudyRuns, baselines, row_name
@@ -47,8 +47,7 @@ def section(runs: StudyRuns) -> list[str]:
         for _, metric in METRICS:
             cells = [name, metric]
             for p in POLICIES:
-                per_seed = run.seed_medians(label, p, "all", metric)
-                cells.append(with_seeds(number(run.median(label, p, "all", metric)), per_seed))
+                cells.append(run.pooled_median(label, p, "all", metric))
             rows.append(cells)
     if not rows:
         return [*lines, "No runs finished.", ""]

@@ -3,7 +3,7 @@ length, next to DPF + SNIS's."""
 
 from __future__ import annotations
 
-from hamcheck.study.cells import number, table, with_seeds
+from hamcheck.study.cells import table
 from hamcheck.study.claims.claim import Claim
 from hamcheck.study.runs import FLOOR, Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import ORACLE, ORACLE_LABEL
@@ -12,8 +12,7 @@ ROLLOUT = "hnn-rollout"
 
 
 def _at(run: Run, label: str, length: int, metric: str) -> str:
-    per_seed = run.seed_at(label, "sinusoidal", length, metric)
-    return with_seeds(number(run.at(label, "sinusoidal", length, metric)), per_seed)
+    return run.pooled_at(label, "sinusoidal", length, metric)
 
 
 def section(runs: StudyRuns) -> list[str]:

@@ -6,9 +6,9 @@ from __future__ import annotations
 import math
 
 from hamcheck.study import stages as S
-from hamcheck.study.cells import number, ratio_cell, table, two, with_seeds
+from hamcheck.study.cells import number, table
 from hamcheck.study.claims.claim import Claim
-from hamcheck.study.power import EFFECT, mdr, median_mdr
+from hamcheck.study.power import RESOLVABLE_WHERE, mdr, median_mdr
 from hamcheck.study.rules import holds, resolved_note, unresolved, word
 from hamcheck.study.runs import Run, StudyRuns, baselines, row_name
 from hamcheck.study.terms import LAGGED, METRICS, PAPER
@@ -29,11 +29,6 @@ def _ratios(run: Run) -> dict[int, dict | None]:
     return {m: run.ratio(label, base, policy, "all", "rmse_q") for m, label in _swept(run) if m > 1}
 
 
-def _median(run: Run, label: str, policy: str, metric: str) -> str:
-    per_seed = run.seed_medians(label, policy, "all", metric)
-    return with_seeds(number(run.median(label, policy, "all", metric)), per_seed)
-
-
 def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
     base = run.label("unguided")
     policy = run.data["config"]["policies"][0]
@@ -42,16 +37,15 @@ def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
         cells = [str(m)]
         for _, metric in METRICS:
             r = run.ratio(label, base, policy, "all", metric) if label != base else None
-            per_seed = run.seed_ratios(label, base, policy, "all", metric)
-            ratio = with_seeds(ratio_cell(r), per_seed, two) if r else "–"
-            cells += [_median(run, label, policy, metric), ratio]
+            ratio = run.pooled_ratio(label, base, policy, "all", metric) if r else "–"
+            cells += [run.pooled_median(label, policy, "all", metric), ratio]
         mdr_q = mdr(run.ratio(label, base, policy, "all", "rmse_q")) if label != base else math.nan
         cells += [number(mdr_q), number(run.median(label, policy, "all", "seconds"))]
         rows.append(cells)
     for label in baselines(reference):  # the same test set: every eval of a study shares it
         cells = [row_name(label)]
         for _, metric in METRICS:
-            cells += [_median(reference, label, policy, metric), "–"]
+            cells += [reference.pooled_median(label, policy, "all", metric), "–"]
         rows.append([*cells, "–", "–"])
     header = ["M"]
     for name, _ in METRICS:
@@ -59,8 +53,8 @@ def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
     header += ["MDR (RMSE_q)", "s / trajectory"]
     ratios = list(_ratios(run).values())
     note = (
-        f"Median MDR of the RMSE_q ratios (M > 1): {number(median_mdr(ratios))}; a "
-        f"{EFFECT * 100:.0f} % effect is resolvable where MDR ≥ {1 - EFFECT:g}."
+        f"Median MDR of the RMSE_q ratios (M > 1): {number(median_mdr(ratios))}; "
+        f"{RESOLVABLE_WHERE}."
     )
     return [*table(header, rows), "", note, ""]
 

@@ -12,6 +12,7 @@ checkpoint by hash when the checkpoint is loaded (:func:`hamcheck.nn.checkpoint.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -43,11 +44,20 @@ def default_arm(config: Any) -> str:
 
 def _recorded(path: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
     """(arm, data) records of a hamcheck checkpoint; None for a file that is none (a plugin's
-    own format) or where torch, which reads one, is missing: the generator's loader says so."""
+    own format) or where torch, which reads one, is missing: the generator's loader says so.
+    Read once per file version: choosing the run's arm and loading it both ask."""
+    stat = path.stat()
+    return _read_records(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_records(
+    path: str, mtime_ns: int, size: int
+) -> tuple[dict[str, Any], dict[str, Any]] | None:
     try:
         from hamcheck.nn.checkpoint import load_checkpoint
 
-        config = load_checkpoint(path).config
+        config = load_checkpoint(Path(path)).config
     except (InputError, ImportError):
         return None
     arm, data = config.get("arm"), config.get("data")
@@ -109,14 +119,14 @@ def load_arm(spec: Any) -> Any:
 def _compiled_arm(arm: dict[str, Any], where: str) -> Any:
     """The arm a checkpoint records as its compiled model (MJB bytes, same MuJoCo version,
     checked against its sha256), else None."""
-    from hamcheck.arms.record import recorded_arm
-
-    if not isinstance(arm.get("model_mjb_base64"), str) or arm.get("name") is None:
-        return None
     import base64
 
     import numpy as np
 
+    from hamcheck.arms.record import recorded_arm
+
+    if not isinstance(arm.get("model_mjb_base64"), str) or arm.get("name") is None:
+        return None
     blob = np.frombuffer(base64.b64decode(arm["model_mjb_base64"]), dtype=np.uint8)
     meta = {
         "arm": arm["name"],
@@ -124,11 +134,7 @@ def _compiled_arm(arm: dict[str, Any], where: str) -> Any:
         "arm_model_sha256": arm.get("model_sha256"),
         "arm_mujoco_version": arm.get("mujoco_version"),
     }
-    import mujoco
-
-    if meta["arm_mujoco_version"] != mujoco.__version__:
-        return None  # MJB bytes are specific to the MuJoCo that wrote them
-    return recorded_arm(meta, where)
+    return recorded_arm(meta, where)  # None where another MuJoCo wrote the MJB bytes
 
 
 def _is_hdf5(path: Path) -> bool:

@@ -12,8 +12,9 @@ the archive (its marker's seconds, its command, its metrics.csv):
   scaled by trajectories x rows.
 
 Calls of more trajectories cost less per trajectory, which should make the estimate err
-high; against the 2dof study of 2026-12-22 it erred low by 9 % in all, most on the latency
-and frontier stages (docs/reproduce.md, "Budget").
+high; against the studies of 2026-12-22 it erred low, by 9 % on 2dof (most on the latency
+and frontier stages) and 27 % on 3dof (most on the Transformer SNIS and momentum-form
+stages; docs/reproduce.md, "Budget").
 The latency stage is taken as it ran; the frontier, which the archive has no stage of, from
 the archive's latency.json: per grid point the seconds of its calls (the quality calls at
 ``--n`` per seed, the warm-up and FLOP-count calls at batch 1, ``--repeat`` timed calls per

@@ -128,7 +128,7 @@ class Run(Summary):
             self.seed_at(method, policy, length, metric),
         )
 
-    def pooled_ratio(self, method: str, baseline: str, policy: str, group: str, metric: str):
+    def pooled_ratio(self, method: str, baseline: str, policy: str, group: str, metric: str) -> str:
         """The paired ratio with its CI, as a claim table writes it, with its spread over the
         test seeds."""
         return with_seeds(

@@ -81,9 +81,13 @@ def test_not_mjcf(tmp_path):
     junk.write_text("this is not xml <")
     with pytest.raises(InputError, match="not MJCF: XML parse error"):
         arms.load(junk)
-    urdf = tmp_path / "robot.xml"
+    sdf = tmp_path / "world.xml"
+    sdf.write_text("<sdf version='1.6'/>")
+    with pytest.raises(InputError, match="neither MJCF nor URDF: root element is <sdf>"):
+        arms.load(sdf)
+    urdf = tmp_path / "robot.xml"  # URDF by its root element, whatever the file's suffix
     urdf.write_text("<robot name='r'/>")
-    with pytest.raises(InputError, match="root element is <robot>"):
+    with pytest.raises(InputError, match="has no joints"):
         arms.load(urdf)
     broken = tmp_path / "broken.xml"
     broken.write_text(

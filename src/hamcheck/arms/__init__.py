@@ -1,7 +1,9 @@
-"""Arms: the shipped MJCF models and loading of user MJCF files of hinge/slide chains.
+"""Arms: the shipped MJCF models and loading of user MJCF or URDF files of hinge/slide chains.
 
->>> arm = load("2dof")          # or load("path/to/my_arm.xml")
->>> arm.dof, arm.xml_path
+>>> arm = load("2dof")          # or load("path/to/my_arm.xml"), load("robot.urdf")
+>>> arm = load("example-robot-data:panda")      # a robot of Pinocchio's companion package
+>>> arm = load("robot.urdf?lock=finger1=0.02")  # a joint locked at a value
+>>> arm.dof, arm.xml_path, arm.format
 """
 
 from __future__ import annotations
@@ -36,10 +38,14 @@ class Arm:
 
     name: str
     xml_path: Path | None
+    #: The arm's text: MJCF, or for a URDF arm the URDF as hamcheck compiles it
+    #: (:func:`hamcheck.arms.urdf.prepare`: geometry dropped, locked joints welded).
     xml: str = field(repr=False)
     #: MuJoCo's binary model (MJB) when the arm was rebuilt from a dataset's record
     #: (:mod:`hamcheck.arms.record`); then it, not ``xml``, is compiled.
     mjb: bytes | None = field(default=None, repr=False)
+    #: "mjcf" or "urdf": a URDF arm's Pinocchio oracle is Pinocchio's own parse of ``xml``.
+    format: str = "mjcf"
 
     @property
     def sha256(self) -> str:
@@ -52,7 +58,8 @@ class Arm:
             from hamcheck.arms.record import compile_mjb
 
             return compile_mjb(self.mjb)
-        return _compile(self.xml, self.xml_path)
+        # A URDF arm compiles from its prepared text (no mesh paths left to resolve).
+        return _compile(self.xml, None if self.format == "urdf" else self.xml_path)
 
     @property
     def dof(self) -> int:
@@ -87,20 +94,36 @@ def is_shipped(arm: Any) -> bool:
     return getattr(arm, "sha256", None) == load(name).sha256
 
 
+def pinocchio_parser(arm: Any) -> str:
+    """What builds the Pinocchio oracle of ``arm``: Pinocchio's own URDF parser
+    ("pinocchio-urdf") or a model built from MuJoCo's compile ("mujoco-compile",
+    :mod:`hamcheck.arms.pinocchio_model`)."""
+    return "pinocchio-urdf" if getattr(arm, "format", "mjcf") == "urdf" else "mujoco-compile"
+
+
 def available() -> tuple[str, ...]:
     """Names of the shipped arms."""
     return BUILTIN
 
 
 def load(name_or_path: str | Path) -> Arm:
-    """Load a shipped arm by name (``2dof``, ``3dof``, ``2dof-vertical``) or a user MJCF file.
+    """Load a shipped arm by name (``2dof``, ``3dof``, ``2dof-vertical``), a user MJCF or
+    URDF file, or ``example-robot-data:NAME`` (:mod:`hamcheck.arms.robots`). A URDF arm may
+    lock joints: ``PATH?lock=JOINT=VALUE,…`` (a named robot's default locks are replaced).
 
-    Raises :class:`InputError` (one clear line) for a missing file, a file that is not MJCF,
-    or a model whose joints are not all hinges or slides.
+    Raises :class:`InputError` (one clear line) for a missing file, a file that is neither
+    MJCF nor URDF, or a model whose joints are not all hinges or slides.
     """
     if isinstance(name_or_path, Arm):
         return name_or_path
-    key = str(name_or_path)
+    key, lock = _split_lock(str(name_or_path))
+    from hamcheck.arms import robots
+
+    if robots.is_robot_spec(key):
+        name, path, default_lock = robots.find(key)
+        text = path.read_text(encoding="utf-8", errors="replace")
+        locks = default_lock if lock is None else lock
+        return from_urdf(text, name=name, path=path, lock=locks, where=key)
     if key in BUILTIN:
         path = MODELS_DIR / f"{key}.xml"
         name = key
@@ -114,20 +137,70 @@ def load(name_or_path: str | Path) -> Arm:
             raise InputError(f"arm path {key!r} is a directory, not an MJCF file")
         name = path.stem
     xml = path.read_text(encoding="utf-8", errors="replace")
+    if lock is not None or path.suffix.lower() == ".urdf" or _root_tag(xml) == "robot":
+        return from_urdf(xml, name=name, path=path.resolve(), lock=lock)
     return from_xml(xml, name=name, path=path.resolve())
 
 
+def _split_lock(key: str) -> tuple[str, dict[str, float] | None]:
+    """``"PATH?lock=j1=0.1,j2=0"`` -> (PATH, {j1: 0.1, j2: 0}); (key, None) without one."""
+    base, sep, query = key.partition("?")
+    if not sep:
+        return key, None
+    from hamcheck.arms.urdf import parse_lock
+
+    if not query.startswith("lock="):
+        raise InputError(f"arm {key!r}: after '?' only lock=JOINT=VALUE,... is understood")
+    return base, parse_lock(query.removeprefix("lock="), base)
+
+
+def _root_tag(xml: str) -> str | None:
+    try:
+        return ET.fromstring(xml).tag
+    except ET.ParseError:
+        return None
+
+
 def from_xml(xml: str, name: str = "custom", path: Path | None = None) -> Arm:
-    """Build an :class:`Arm` from MJCF text (validated and compiled at once)."""
+    """Build an :class:`Arm` from MJCF (or URDF) text, validated and compiled at once."""
     where = str(path) if path else name
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
         raise InputError(f"{where} is not MJCF: XML parse error ({exc})") from None
+    if root.tag == "robot":
+        return from_urdf(xml, name=name, path=path)
     if root.tag != "mujoco":
-        raise InputError(f"{where} is not MJCF: root element is <{root.tag}>, expected <mujoco>")
+        raise InputError(
+            f"{where} is neither MJCF nor URDF: root element is <{root.tag}>, expected "
+            "<mujoco> or <robot>"
+        )
     arm = Arm(name=name, xml_path=path, xml=xml)
     _validate(arm.model, where)
+    return arm
+
+
+def from_urdf(
+    text: str,
+    name: str = "custom",
+    path: Path | None = None,
+    lock: dict[str, float] | None = None,
+    mjb: bytes | None = None,
+    where: str | None = None,
+) -> Arm:
+    """Build a URDF :class:`Arm` (:mod:`hamcheck.arms.urdf`): compiled by MuJoCo, parsed by
+    Pinocchio, and the two checked against each other (:mod:`hamcheck.arms.pinocchio_urdf`)."""
+    from hamcheck.arms.pinocchio_urdf import captured_stderr, check_parsers
+    from hamcheck.arms.urdf import prepare
+
+    where = where or (str(path) if path else name)
+    arm = Arm(name=name, xml_path=path, xml=prepare(text, where, lock), mjb=mjb, format="urdf")
+    with captured_stderr() as printed:  # MuJoCo's URDF compiler warns on stderr
+        arm.model  # noqa: B018 (compiled here, once: the property caches it)
+    for line in printed:
+        warnings.warn(f"{where}: MuJoCo: {line.removeprefix('WARNING: ')}", stacklevel=2)
+    _validate(arm.model, where)
+    check_parsers(arm)
     return arm
 
 

@@ -61,6 +61,7 @@ def record(arm: Any) -> dict[str, Any]:
     return {
         "arm": arm.name,
         "arm_xml": arm.xml,
+        "arm_format": getattr(arm, "format", "mjcf"),
         "arm_sha256": arm.sha256,
         "arm_mjb": np.frombuffer(blob, dtype=np.uint8).copy(),
         "arm_model_sha256": hashlib.sha256(blob).hexdigest(),
@@ -87,19 +88,33 @@ def recorded_arm(meta: Mapping[str, Any], where: str) -> Any:
     if name in BUILTIN and meta.get("arm_sha256") in (None, load(name).sha256):
         return load(name)  # a shipped arm, unchanged: its own file
     blob = meta.get("arm_mjb")
+    xml = meta.get("arm_xml") if isinstance(meta.get("arm_xml"), str) else ""
     if blob is not None and _same_version(meta):
         data = np.asarray(blob, dtype=np.uint8).tobytes()
         if hashlib.sha256(data).hexdigest() != meta.get("arm_model_sha256"):
             raise InputError(f"{where}: the recorded arm model does not match its sha256")
-        xml = meta.get("arm_xml") if isinstance(meta.get("arm_xml"), str) else ""
+        if meta.get("arm_format") == "urdf":
+            return _urdf_arm(name, xml, data, where)
         return Arm(name=name, xml_path=None, xml=xml, mjb=data)
-    xml = meta.get("arm_xml")
-    if isinstance(xml, str) and xml:
+    if xml:
         try:
             return from_xml(xml, name=name)
         except InputError:
             return None
     return None
+
+
+def _urdf_arm(name: str, text: str, mjb: bytes, where: str) -> Any:
+    """A recorded URDF arm: MuJoCo's recorded model, and the recorded (prepared) URDF text for
+    Pinocchio's parser, the two checked against each other again."""
+    from hamcheck.arms import Arm
+    from hamcheck.arms.pinocchio_urdf import check_parsers
+
+    if not text:
+        raise InputError(f"{where} records a URDF arm without its URDF text")
+    arm = Arm(name=name, xml_path=None, xml=text, mjb=mjb, format="urdf")
+    check_parsers(arm)
+    return arm
 
 
 def resolve(meta: Mapping[str, Any], given: Any, where: str) -> Any:

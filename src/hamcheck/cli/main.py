@@ -23,6 +23,7 @@ COMMANDS = {
         "Score trajectories: accuracy vs MuJoCo, Hamiltonian residuals.",
     ),
     "plugins": ("hamcheck.cli.plugins:plugins", "List every registered name, kind and origin."),
+    "arms": ("hamcheck.cli.arms:arms_command", "List the arms --arm takes by name."),
     "bench": ("hamcheck.cli.bench:bench", "Speed benchmarks against baselines in the same run."),
     "train": (
         "hamcheck.cli.train:train",

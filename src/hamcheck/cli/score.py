@@ -41,7 +41,7 @@ def _table(result) -> list[str]:
         against = ref["source"]
     lines = [
         f"{s['n']} trajectories x {s['length']} steps of {s['arm']} (dt={s['dt']:g} s) "
-        f"vs {against}; H = {s['hamiltonian']}",
+        f"vs {against}; H = {s['hamiltonian']}{_parser_note(s)}",
         _scales_line(s),
         f"{'metric':<{width}} {'n':>6} {'nan':>5} {'median':>10} {'p25':>10} {'p75':>10} "
         f"{'mean':>10}",
@@ -196,3 +196,9 @@ def score(
             click.echo(f"note: {note}")
         if out is not None:
             click.echo(f"wrote {out}")
+
+
+def _parser_note(settings: dict) -> str:
+    """Which parser built the Pinocchio oracle (a URDF arm's is Pinocchio's own)."""
+    parser = settings.get("oracle_parsers", {}).get("pinocchio")
+    return f" (Pinocchio oracle from {parser})" if parser else ""

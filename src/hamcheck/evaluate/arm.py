@@ -133,6 +133,8 @@ def _compiled_arm(arm: dict[str, Any], where: str) -> Any:
         "arm_mjb": blob,
         "arm_model_sha256": arm.get("model_sha256"),
         "arm_mujoco_version": arm.get("mujoco_version"),
+        "arm_format": arm.get("format", "mjcf"),
+        "arm_xml": arm.get("urdf", ""),
     }
     return recorded_arm(meta, where)  # None where another MuJoCo wrote the MJB bytes
 

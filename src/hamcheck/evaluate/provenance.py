@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck.arms import pinocchio_parser
 from hamcheck.errors import InputError
 from hamcheck.evaluate.config import REFERENCE, is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
@@ -141,6 +142,8 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
             "hamres": "hnn" if plan.hnn is not None else None,
             "hamres_oracle": "pinocchio",
             "energy_checks": "pinocchio",
+            # MuJoCo compiles every arm; Pinocchio parses a URDF arm itself.
+            "oracle_parsers": {"mujoco": "mujoco", "pinocchio": pinocchio_parser(plan.arm)},
             "robust_scales": scales.scales,
             "robust_scales_from": scales.source,
             "robust_scales_definition": SCALES_DEFINITION,

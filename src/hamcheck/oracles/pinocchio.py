@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.arms import Arm, load
+from hamcheck.arms import Arm, load, pinocchio_parser
 from hamcheck.arms.pinocchio_model import build_pinocchio_model
 
 
@@ -36,10 +36,24 @@ class PinocchioHamiltonian:
 
     def __init__(self, arm: Arm | str, cond_limit: float = 1e8):
         self.arm = load(arm)
-        self.model = build_pinocchio_model(self.arm.model)
+        self._urdf = None
+        if getattr(self.arm, "format", "mjcf") == "urdf":  # a second, independent parse
+            from hamcheck.arms.pinocchio_urdf import UrdfModel
+
+            self._urdf = UrdfModel(self.arm.xml, self.arm.model, self.arm.name)
+            self.model = self._urdf.model
+            self._qpos0 = np.zeros(self.arm.model.nv)  # URDF angles are MuJoCo's q
+        else:
+            self.model = build_pinocchio_model(self.arm.model)
+            self._qpos0 = np.asarray(self.arm.model.qpos0, dtype=np.float64).copy()
         self.data = self.model.createData()
         self.cond_limit = float(cond_limit)
-        self._qpos0 = np.asarray(self.arm.model.qpos0, dtype=np.float64).copy()
+
+    @property
+    def parser(self) -> str:
+        """Where the model came from: Pinocchio's own URDF parser ("pinocchio-urdf") or
+        MuJoCo's compile of the arm ("mujoco-compile", :mod:`hamcheck.arms.pinocchio_model`)."""
+        return pinocchio_parser(self.arm)
 
     @property
     def dof(self) -> int:
@@ -60,7 +74,15 @@ class PinocchioHamiltonian:
             )
         flat = [np.asarray(a, dtype=np.float64).reshape(-1, self.dof) for a in arrays]
         flat[0] = flat[0] - self._qpos0  # Pinocchio's zero is MuJoCo's qpos0
+        if self._urdf is not None:  # Pinocchio's configurations and joint order
+            flat = [self._urdf.configuration(flat[0])] + [
+                self._urdf.to_pinocchio(a) for a in flat[1:]
+            ]
         return shape[:-1], flat
+
+    def _vector_out(self, x: np.ndarray) -> np.ndarray:
+        """A vector [S, d] from Pinocchio's joint order back to the arm's."""
+        return x if self._urdf is None else self._urdf.to_mujoco(x)
 
     def _mass(self, qf: np.ndarray) -> np.ndarray:
         import pinocchio as pin
@@ -95,17 +117,20 @@ class PinocchioHamiltonian:
     def mass_matrix(self, q: Any) -> np.ndarray:
         """M(q) [..., d, d]."""
         lead, (qf,) = self._flat(q)
-        return self._mass(qf).reshape(*lead, self.dof, self.dof)
+        mass = self._mass(qf)
+        mass = mass if self._urdf is None else self._urdf.matrix_to_mujoco(mass)
+        return mass.reshape(*lead, self.dof, self.dof)
 
     def momentum(self, q: Any, qdot: Any) -> np.ndarray:
         """p = M(q) q̇ [..., d]."""
         lead, (qf, vf) = self._flat(q, qdot)
-        return np.einsum("nij,nj->ni", self._mass(qf), vf).reshape(*lead, self.dof)
+        p = np.einsum("nij,nj->ni", self._mass(qf), vf)
+        return self._vector_out(p).reshape(*lead, self.dof)
 
     def velocity(self, q: Any, p: Any) -> np.ndarray:
         """q̇ = M(q)⁻¹ p = ∂H/∂p [..., d]."""
         lead, (qf, pf) = self._flat(q, p)
-        return self._solve(self._mass(qf), pf).reshape(*lead, self.dof)
+        return self._vector_out(self._solve(self._mass(qf), pf)).reshape(*lead, self.dof)
 
     def potential(self, q: Any) -> np.ndarray:
         """V(q) [...], gravity only (the shipped arms have no springs)."""
@@ -119,7 +144,8 @@ class PinocchioHamiltonian:
 
     def energy(self, q: Any, p: Any) -> np.ndarray:
         """H(q, p) [...]."""
-        lead, (_, pf) = self._flat(q, p)
+        lead, _ = self._flat(q, p)
+        pf = np.asarray(p, dtype=np.float64).reshape(-1, self.dof)  # the arm's order, as qdot
         qdot = self.velocity(q, p).reshape(-1, self.dof)
         kinetic = 0.5 * np.einsum("ni,ni->n", pf, qdot)
         return kinetic.reshape(lead) + self.potential(q)
@@ -138,4 +164,4 @@ class PinocchioHamiltonian:
             gravity[i] = pin.computeGeneralizedGravity(model, data, qf[i])
         dh_dq = gravity - np.einsum("nji,nj->ni", coriolis, qdot)
         shape = (*lead, self.dof)
-        return dh_dq.reshape(shape), qdot.reshape(shape)
+        return self._vector_out(dh_dq).reshape(shape), self._vector_out(qdot).reshape(shape)

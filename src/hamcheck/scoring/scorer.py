@@ -106,6 +106,9 @@ def score(
     # Judged by the oracle itself: one object, so its robust HamRes is computed once.
     oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
+    # Which parser built each judge: MuJoCo compiles every arm; the analytic oracle of a URDF
+    # arm is Pinocchio's own parse of it, of an MJCF arm a model built from MuJoCo's compile.
+    settings["oracle_parsers"] = {"mujoco": "mujoco", "pinocchio": oracle_h.parser}
     rs = rollout_settings(traj.meta, integrator, substeps, hold)
     actuators = recorded_actuators(traj.meta)
     settings["f_arm"] = _f_arm_setting(arm)

@@ -187,6 +187,8 @@ def arm_record(arm: Any, dof: int) -> dict[str, Any]:
         # The compiled arm itself (a few kB, base64 in the JSON config): a checkpoint of a
         # user arm rebuilds it without the MJCF file or the dataset it was trained on.
         info["model_mjb_base64"] = base64.b64encode(blob).decode("ascii")
+    if getattr(arm, "format", "mjcf") == "urdf":  # Pinocchio's oracle parses the URDF itself
+        info["format"], info["urdf"] = "urdf", arm.xml
     return info
 
 

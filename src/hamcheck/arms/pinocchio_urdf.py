@@ -28,6 +28,7 @@ from hamcheck.errors import InputError
 #: Relative agreement required of the two parsers (each quantity, scaled by its largest entry).
 TOLERANCE = 1e-10
 STATES = 100  # states the check draws
+ZERO = 1e-3  # a quantity below this fraction of the arm's M and g is compared as a zero
 ON_DISAGREEMENT = ("error", "warn")
 _checked: dict[str, dict[str, float]] = {}  # arm text sha256 -> worst relative errors
 
@@ -131,7 +132,9 @@ def check_parsers(
     mode = on_disagreement or os.environ.get("HAMCHECK_PARSERS", "error")
     if mode not in ON_DISAGREEMENT:
         raise InputError(f"HAMCHECK_PARSERS must be one of {', '.join(ON_DISAGREEMENT)}")
-    key = hashlib.sha256(arm.xml.encode()).hexdigest()
+    from hamcheck.arms.record import model_sha256
+
+    key = hashlib.sha256(arm.xml.encode()).hexdigest() + model_sha256(arm.model)
     if key not in _checked:
         _checked[key] = _compare(arm, states, seed)
     worst = _checked[key]
@@ -183,9 +186,12 @@ def _compare(arm: Any, states: int, seed: int) -> dict[str, Any]:
         got["g"].append(ours.to_mujoco(g))
         got["C"].append(ours.to_mujoco(c))
     out: dict[str, Any] = {}
+    # Each quantity relative to its own largest entry; one that vanishes (no Coriolis force on
+    # a single joint) relative to the arm's scale of force instead, so round-off stays small.
+    force = max(float(np.abs(want["M"]).max()), float(np.abs(want["g"]).max()), 1e-300)
     for quantity in ("M", "g", "C"):
         a, b = np.asarray(got[quantity]), np.asarray(want[quantity])
-        scale = max(float(np.abs(b).max()), 1e-300)
+        scale = max(float(np.abs(b).max()), ZERO * force)
         diff = np.abs(a - b)
         worst = np.unravel_index(int(np.argmax(diff)), diff.shape)
         out[quantity] = float(diff.max()) / scale

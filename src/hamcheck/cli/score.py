@@ -75,6 +75,13 @@ def _table(result) -> list[str]:
     help="H of hamres/hamres_robust: 'pinocchio' or an HNN checkpoint (.pt).",
 )
 @click.option(
+    "--oracle-parser",
+    type=click.Choice(["pinocchio-urdf", "mujoco-compile"]),
+    default=None,
+    help="What builds the Pinocchio oracle [default: Pinocchio's own URDF parser for a URDF "
+    "arm, MuJoCo's compile for an MJCF arm].",
+)
+@click.option(
     "--integrator",
     type=click.Choice(INTEGRATORS),
     default=None,
@@ -120,6 +127,7 @@ def score(
     arm,
     reference,
     hamiltonian,
+    oracle_parser,
     integrator,
     substeps,
     hold,
@@ -175,6 +183,7 @@ def score(
             substeps=substeps,
             hold=hold,
             progress=not quiet,
+            oracle_parser=oracle_parser,
         )
     from hamcheck.arms import NonConservativeArmWarning
     from hamcheck.scoring.inputs import IntegerArrayWarning

@@ -18,6 +18,11 @@ import numpy as np
 
 from hamcheck.arms import Arm, load, pinocchio_parser
 from hamcheck.arms.pinocchio_model import build_pinocchio_model
+from hamcheck.errors import InputError
+
+
+#: What can build the oracle's model (``parser=``): see :attr:`PinocchioHamiltonian.parser`.
+PARSERS = ("pinocchio-urdf", "mujoco-compile")
 
 
 class IllConditionedMassMatrix(RuntimeWarning):
@@ -34,10 +39,16 @@ class PinocchioHamiltonian:
     :class:`IllConditionedMassMatrix` warning naming how many states are affected.
     """
 
-    def __init__(self, arm: Arm | str, cond_limit: float = 1e8):
+    def __init__(self, arm: Arm | str, cond_limit: float = 1e8, parser: str | None = None):
         self.arm = load(arm)
         self._urdf = None
-        if getattr(self.arm, "format", "mjcf") == "urdf":  # a second, independent parse
+        parser = parser or pinocchio_parser(self.arm)
+        if parser not in PARSERS or (parser == "pinocchio-urdf" and self.arm.format != "urdf"):
+            raise InputError(
+                f"{self.arm.name}: the Pinocchio oracle cannot be built by {parser!r} "
+                f"(an MJCF arm's is 'mujoco-compile'; a URDF arm's either of {', '.join(PARSERS)})"
+            )
+        if parser == "pinocchio-urdf":  # a second, independent parse of the arm's file
             from hamcheck.arms.pinocchio_urdf import UrdfModel
 
             self._urdf = UrdfModel(self.arm.xml, self.arm.model, self.arm.name)
@@ -53,7 +64,7 @@ class PinocchioHamiltonian:
     def parser(self) -> str:
         """Where the model came from: Pinocchio's own URDF parser ("pinocchio-urdf") or
         MuJoCo's compile of the arm ("mujoco-compile", :mod:`hamcheck.arms.pinocchio_model`)."""
-        return pinocchio_parser(self.arm)
+        return "pinocchio-urdf" if self._urdf is not None else "mujoco-compile"
 
     @property
     def dof(self) -> int:
@@ -157,7 +168,7 @@ class PinocchioHamiltonian:
         lead, (qf, pf) = self._flat(q, p)
         qdot = self._solve(self._mass(qf), pf)
         coriolis = np.empty((qf.shape[0], self.dof, self.dof))
-        gravity = np.empty_like(qf)
+        gravity = np.empty((qf.shape[0], self.dof))  # qf: configurations, nq ≥ nv
         model, data = self.model, self.data
         for i in range(qf.shape[0]):
             coriolis[i] = pin.computeCoriolisMatrix(model, data, qf[i], qdot[i])

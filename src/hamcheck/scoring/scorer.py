@@ -73,6 +73,7 @@ def score(
     hold: str | None = None,
     batch_size: int = BATCH_SIZE,
     progress: bool = False,
+    oracle_parser: str | None = None,
 ) -> ScoreResult:
     """Score ``traj`` (of ``arm``) against ``reference`` or a MuJoCo rollout from its start.
 
@@ -90,6 +91,8 @@ def score(
     conservative, the arm's own force f_arm is computed by MuJoCo at every judged state
     (:func:`hamcheck.data.arm_forces.with_arm_forces`; any f_arm the file carries is not
     used) and enters the residuals and the power balance (``settings["f_arm"]`` says how).
+    ``oracle_parser``: what builds the Pinocchio oracle (``PinocchioHamiltonian(parser=)``;
+    default: Pinocchio's own parser for a URDF arm, MuJoCo's compile otherwise).
     """
     from hamcheck.arms import load as load_arm
     from hamcheck.data.arm_forces import with_arm_forces
@@ -101,10 +104,11 @@ def score(
         raise InputError(f"score() needs Trajectories, got {type(traj).__name__}")
     check_arm(traj, arm)
     choice = resolve_hamiltonian(hamiltonian, arm)
+    oracle_h = PinocchioHamiltonian(arm, parser=oracle_parser)
+    if choice.is_oracle:  # one object, so its robust HamRes is computed once
+        choice.hamiltonian = oracle_h
     scales = robust_scales(arm, choice, scale_q, scale_p, data=traj)
     choice.scale_q, choice.scale_p = scales["q"], scales["p"]
-    # Judged by the oracle itself: one object, so its robust HamRes is computed once.
-    oracle_h = choice.hamiltonian if choice.is_oracle else PinocchioHamiltonian(arm)
     settings = _settings(arm, traj, choice, scales)
     # Which parser built each judge: MuJoCo compiles every arm; the analytic oracle of a URDF
     # arm is Pinocchio's own parse of it, of an MJCF arm a model built from MuJoCo's compile.

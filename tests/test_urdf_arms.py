@@ -236,9 +236,7 @@ def test_a_checkpoint_arm_record_keeps_the_urdf_for_the_oracle(tmp_path):
 def test_the_cli_names_a_missing_robot_and_lists_the_arms(tmp_path, capsys):
     from click.testing import CliRunner
 
-    from hamcheck.cli.main import cli
-
-    from hamcheck.cli.main import main
+    from hamcheck.cli.main import cli, main
 
     with pytest.raises(SystemExit) as exit_:
         main(["simulate", "--arm", "example-robot-data:pandaa", "--out", str(tmp_path / "x.h5")])

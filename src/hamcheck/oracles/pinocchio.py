@@ -20,7 +20,6 @@ from hamcheck.arms import Arm, load, pinocchio_parser
 from hamcheck.arms.pinocchio_model import build_pinocchio_model
 from hamcheck.errors import InputError
 
-
 #: What can build the oracle's model (``parser=``): see :attr:`PinocchioHamiltonian.parser`.
 PARSERS = ("pinocchio-urdf", "mujoco-compile")
 

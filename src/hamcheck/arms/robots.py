@@ -25,6 +25,8 @@ PACKAGE = "example-robot-data"
 ROBOTS_SUBDIR = Path("cmeel.prefix") / "share" / "example-robot-data" / "robots"
 #: The Panda's fingers are locked half open (each finger 0–0.04 m).
 PANDA_FINGERS = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}
+#: Baxter's second finger of each gripper mimics the first: locked at its closed end.
+BAXTER_MIMICS = {"l_gripper_r_finger_joint": 0.0, "r_gripper_r_finger_joint": 0.0}
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,8 @@ ROBOTS = {
         Robot("kinova", "kinova_description/robots/kinova.urdf", "Kinova Gen2 arm, 6 joints (3 continuous)"),
         Robot("xarm7", "xarm_description/urdf/xarm7.urdf", "UFactory xArm 7, 7 joints"),
         Robot("z1", "z1_description/urdf/z1.urdf", "Unitree Z1 arm, 6 joints and the gripper"),
+        Robot("talos_left_arm", "talos_data/robots/talos_left_arm.urdf", "PAL Talos's left arm: 6 joints and the gripper"),
+        Robot("baxter", "baxter_description/urdf/baxter.urdf", "Rethink Baxter: head, two 7-joint arms, one finger per gripper (the mimicking fingers locked shut)", BAXTER_MIMICS),
         Robot("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", "double pendulum, 2 joints"),
         Robot("double_pendulum_continuous", "double_pendulum_description/urdf/double_pendulum_continuous.urdf", "double pendulum, 2 continuous joints"),
         Robot("double_pendulum_simple", "double_pendulum_description/urdf/double_pendulum_simple.urdf", "double pendulum with box links, 2 joints"),

@@ -77,6 +77,14 @@ def test_a_urdf_loads_without_its_meshes_and_keeps_limits_damping_and_effort(tmp
     assert arms.pinocchio_parser(arm) == "pinocchio-urdf"
 
 
+def test_mujocos_compile_notes_are_python_warnings_and_no_log_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler would write MUJOCO_LOG.TXT here
+    text = URDF_TWO_LINKS.replace('lower="-2" upper="2"', 'lower="0" upper="0"')
+    with pytest.warns(UserWarning, match="joint 'shoulder' has equal lower and upper limits"):
+        arms.load(_write(tmp_path, text))
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
 def test_locking_a_joint_welds_it_where_the_free_joint_would_be(tmp_path):
     path = _write(tmp_path, URDF_TWO_LINKS)
     import mujoco

@@ -43,7 +43,7 @@ def test_a_named_robot_through_every_command(tmp_path, capsys, name):
 
     model = tmp_path / "hnn.pt"
     code, out, err = run_main(
-        capsys, "train", "hnn", "--data", data, "--out", model, "--preset", "tiny", "--quiet"
+        capsys, "train", "hnn", "--data", data, "--out", model, "--preset", "tiny", "--no-progress"
     )
     assert code == 0, err
 

@@ -190,12 +190,13 @@ def from_urdf(
 ) -> Arm:
     """Build a URDF :class:`Arm` (:mod:`hamcheck.arms.urdf`): compiled by MuJoCo, parsed by
     Pinocchio, and the two checked against each other (:mod:`hamcheck.arms.pinocchio_urdf`)."""
-    from hamcheck.arms.pinocchio_urdf import captured_stderr, check_parsers
+    from hamcheck.arms.pinocchio_urdf import check_parsers
     from hamcheck.arms.urdf import prepare
+    from hamcheck.mujoco_warnings import messages
 
     where = where or (str(path) if path else name)
     arm = Arm(name=name, xml_path=path, xml=prepare(text, where, lock), mjb=mjb, format="urdf")
-    with captured_stderr() as printed:  # MuJoCo's URDF compiler warns on stderr
+    with messages() as printed:  # MuJoCo's URDF compiler warns: no console, no log file
         arm.model  # noqa: B018 (compiled here, once: the property caches it)
     for line in printed:
         warnings.warn(f"{where}: MuJoCo: {line.removeprefix('WARNING: ')}", stacklevel=2)

@@ -422,3 +422,39 @@ def _run_points(path, policy: str, length: int) -> tuple[list, dict | None]:
     rows, meta = load_run(path)
     points = run_points(rows, meta, policy=policy, length=length, name=Path(path).name)
     return points, meta.get("hamiltonians", {}).get("robust_scales")
+
+
+@bench.command("arms")
+@click.option("--arms", "arm_list", default=None, metavar="SPEC,...",
+              help="Arms, comma list of specs (a lock list's JOINT=VALUE entries stay with their "
+              "spec) [default: 2dof, 3dof, example-robot-data:so101, example-robot-data:panda "
+              "and Baxter's head and right arm, d = 2, 3, 6, 7, 9].")  # fmt: skip
+@click.option("--n", type=click.IntRange(min=1), default=8, show_default=True,
+              help="Trajectories per arm.")  # fmt: skip
+@click.option("--length", type=click.IntRange(min=3), default=1000, show_default=True,
+              help="Rows per trajectory.")  # fmt: skip
+@click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Timed calls per operation (the median counts), after warm-up calls.")  # fmt: skip
+@click.option("--hnn-preset", default="cpu", show_default=True, help="HNN widths and batch.")
+@click.option("--dpf-preset", default="tiny", show_default=True, help="DPF architecture.")
+@click.option("--ddim-steps", type=click.IntRange(min=1), default=5, show_default=True)
+@click.option("--candidates", type=click.IntRange(min=1), default=4, show_default=True,
+              help="SNIS candidates M per trajectory.")  # fmt: skip
+@click.option("--threads", type=click.IntRange(min=0), default=1, show_default=True,
+              help="torch threads (0: torch's default).")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def bench_arms(arm_list, n, length, repeats, hnn_preset, dpf_preset, ddim_steps, candidates,
+               threads, as_json):  # fmt: skip
+    """How the cost per state of simulate, score, an HNN step, DPF sampling and the SNIS
+    energy grows with the arm's joints d: a table and the fitted exponent k of d^k."""
+    from hamcheck.bench.arms import DEFAULT_ARMS, format_table, run, split_arm_specs
+
+    arms = DEFAULT_ARMS if arm_list is None else split_arm_specs(arm_list)
+    res = run(
+        arms, n=n, length=length, repeats=repeats, hnn_preset=hnn_preset, dpf_preset=dpf_preset,
+        ddim_steps=ddim_steps, candidates=candidates, threads=threads, progress=not as_json,
+    )  # fmt: skip
+    if as_json:
+        click.echo(json.dumps(res, indent=2))
+        return
+    click.echo(format_table(res))

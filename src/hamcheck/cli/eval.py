@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from hamcheck.cli.options import scales_option
+from hamcheck.cli.options import given_simulation, scales_option, simulation_options
 
 # Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
 DEFAULT_BASELINES = ("hold", "constant-velocity", "reference")
@@ -94,20 +94,25 @@ class _EvalCommand(click.Command):
 )
 @click.option(
     "--policies",
-    default="sinusoidal,gp,spline,zero",
-    show_default=True,
-    help="Torque policies of the test sets, comma list (sinusoidal, gp, spline, zero).",
+    default=None,
+    help="Torque policies of the test sets, comma list [default: sinusoidal,gp,spline,zero; "
+    "with --test-set, the file's].",
 )
 @click.option(
     "--lengths",
     default=None,
-    help="Comma list or start:stop:step [default: 50,100,250,500, seen and unseen].",
+    help="Comma list or start:stop:step [default: 50,100,250,500, seen and unseen; with "
+    "--test-set, those of them it has rows for, prefixes of its trajectories].",
 )
 @click.option(
     "--seen-lengths", default=None, help="Lengths seen in training [default: multiples of 100]."
 )
 @click.option(
-    "--n", "n", type=int, default=16, show_default=True, help="Test trajectories per policy."
+    "--n",
+    "n",
+    type=int,
+    default=None,
+    help="Test trajectories per policy [16; with --test-set, all of the file's, or its first n].",
 )
 @click.option(
     "--seed",
@@ -120,6 +125,14 @@ class _EvalCommand(click.Command):
     default=None,
     help="Several base seeds in one run, comma list or start:stop:step (e.g. 0,1,2 or 0:9:1).",
 )
+@click.option(
+    "--test-set",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="A dataset file (hamcheck simulate's) whose trajectories are the test set: its arm, "
+    "policy, initial states, torques and reference [default: simulated test sets].",
+)
+@simulation_options  # hamcheck simulate's, for the simulated test sets
 @click.option(
     "--shard",
     default=None,
@@ -228,20 +241,24 @@ class _EvalCommand(click.Command):
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @click.pass_context
 def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 seeds, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
-                 guidance_options, latency, scale_q, scale_p, figures, as_json, quiet):  # fmt: skip
+                 seeds, test_set, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
+                 guidance_options, latency, scale_q, scale_p, figures, as_json, quiet,
+                 **simulation):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
 
     A guidance strategy's flags are the ones its options declare: the built-in strategies'
     are listed here, with the strategies that take them and their defaults; a plugin's own
     (its ``--temperature``, say) are read when it is the --guidance. ``--guidance-option
-    KEY=VALUE`` sets any of its options.
+    KEY=VALUE`` sets any of its options. The test sets are simulated as ``hamcheck simulate``
+    makes data, under its options given here (the filters, --init-range, ...), or read from
+    a dataset of one's own (--test-set).
     """
     if device is not None:  # checked first: torch would fail only once generation starts
         from hamcheck.devices import check_device
 
         device = check_device(device)
     from hamcheck import evaluate
+    from hamcheck.cli.guidance_flags import check_lag
     from hamcheck.errors import InputError
     from hamcheck.evaluate import runs as eval_runs
     from hamcheck.evaluate.units import parse_shard
@@ -251,11 +268,14 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         raise InputError("--seed and --seeds exclude each other: give one")
     _check_launch(shard, launcher, shards, scheduler, workers, latency)
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
+    simulated = given_simulation(simulation)  # those set to other than simulate's defaults
     chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
+    check_lag(chosen, lengths)  # against --lengths given: before anything loads
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
-        policies=evaluate.parse_name_list(policies, "--policies", "sinusoidal,gp"),
-        lengths=evaluate.DEFAULT_LENGTHS if lengths is None else lengths,
+        policies=None if policies is None else evaluate.parse_name_list(
+            policies, "--policies", "sinusoidal,gp"),
+        lengths=lengths,  # None: the defaults, or what the --test-set has (evaluate.testsets)
         seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=0 if seed is None else seed,
         seeds=evaluate.parse_int_list(seeds, "--seeds", "0,1,2 or 0:9:1"),
@@ -263,14 +283,17 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,
         generator_options=_key_values(options), guidance_options=chosen, sweep=sweep,
-        scale_q=scale_q, scale_p=scale_p,
+        scale_q=scale_q, scale_p=scale_p, simulation=simulated or None, test_set=test_set,
     )  # fmt: skip
     if launcher is not None:
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
+    check_lag(chosen, plan.lengths)  # against the run's lengths, given or not
     for note in plan.notes:
         _note(note)
+    _check_out_first(out, resume, overwrite)
+    plan.prepare()  # the test sets too: filters that refuse the arm leave no --out behind
     out_dir = evaluate.prepare_out(out)
     eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
     if latency:
@@ -292,6 +315,15 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         return
     click.echo(format_table(results))
     click.echo("\n" + _written(out_dir, results))
+
+
+def _check_out_first(out: str, resume: bool, overwrite: bool) -> None:
+    """What can be told of --out without creating it, before the test sets are made."""
+    from hamcheck.evaluate import runs as eval_runs
+    from hamcheck.outfile import check_writable_folder
+
+    check_writable_folder(out)
+    eval_runs.check_out(Path(out), resume, overwrite)
 
 
 def _note(line: str) -> None:

@@ -14,7 +14,8 @@ Reading the declarations imports the built-in strategy modules, which import no 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -104,13 +105,26 @@ def help_text(flag: Flag) -> str:
     return f"{', '.join(flag.declared)}: {option.help or option.name} [{defaults}]{listed}."
 
 
+class _Number(click.ParamType):
+    """A float flag's value: any number but nan, which is no setting (and passes every
+    ``x < 0`` check); each strategy says which numbers it takes."""
+
+    name = "float"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float:
+        number = click.FLOAT.convert(value, param, ctx)
+        if math.isnan(number):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        return number
+
+
 def _click_type(flag: Flag) -> Any:
     option = flag.option
     if flag.listed or option.type is object:
         return click.STRING  # parsed by its callback: a list, or JSON
     if option.choices is not None and all(isinstance(c, str) for c in option.choices):
         return click.Choice(option.choices)
-    return {int: click.INT, float: click.FLOAT}.get(option.type, click.STRING)
+    return {int: click.INT, float: _Number()}.get(option.type, click.STRING)
 
 
 def click_options(flags: dict[str, Flag], taken: set[str]) -> list[click.Option]:
@@ -261,3 +275,19 @@ def _refused(flags: list[str], builtins: dict[str, Flag]) -> str:
         verb = "takes" if len(takers) == 1 else "take"
         parts.append(f"{flag} ({', '.join(takers)} {verb} it)" if takers else flag)
     return ", ".join(parts)
+
+
+def check_lag(options: Mapping[str, Any], lengths: Sequence[int] | None) -> None:
+    """Refuse a ``lag`` the user gave (``--lag``, ``--guidance-option lag=``) that is not
+    shorter than the run's shortest length: there it would be cut to T − 1
+    (:func:`hamcheck.guidance.energy.effective_lag`), which is not the lag asked for. hamcheck
+    eval's own default (SNIS's 100) keeps that documented cut on shorter lengths."""
+    lag = options.get("lag")
+    if isinstance(lag, bool) or not isinstance(lag, int) or not lengths:
+        return
+    shortest = min(int(length) for length in lengths)
+    if lag >= shortest:
+        raise InputError(
+            f"--lag {lag} is not shorter than the shortest of --lengths, {shortest}: the energy "
+            f"compares rows lag apart, so give --lag below {shortest} or longer --lengths"
+        )

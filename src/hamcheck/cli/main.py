@@ -6,6 +6,8 @@ from __future__ import annotations
 import importlib
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import click
@@ -99,9 +101,24 @@ def _warning_line(default: Any) -> Any:
     return show
 
 
+@contextmanager
+def _mujoco_summary() -> Iterator[None]:
+    """MuJoCo's warnings during the command, counted instead of printed: one line when it
+    ends, before any error (hamcheck.mujoco_warnings; imports no MuJoCo)."""
+    from hamcheck.mujoco_warnings import collected
+
+    with collected() as tally:
+        try:
+            yield
+        finally:
+            if tally.count or tally.stopped:
+                click.echo(f"hamcheck: warning: {tally.summary()}", err=True)
+
+
 def _run(args: list[str], debug: bool) -> None:
     try:
-        cli.main(args=args, prog_name="hamcheck", standalone_mode=False)
+        with _mujoco_summary():
+            cli.main(args=args, prog_name="hamcheck", standalone_mode=False)
     except click.exceptions.Abort as exc:  # click turns Ctrl-C into Abort, from the original
         _interrupted(exc.__cause__)
     except click.UsageError as exc:  # a bad option or value: one line too, not click's three

@@ -2,23 +2,26 @@
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import replace
 
 import click
 
-#: A filter threshold: a positive number (inf turns the filter off).
-_POSITIVE = click.FloatRange(min=0, min_open=True)
+from hamcheck.cli.options import simulation_options
 
 
 @click.command()
-@click.option("--arm", default="2dof", show_default=True, help="Shipped arm name or MJCF path.")
+@click.option(
+    "--arm",
+    default="2dof",
+    show_default=True,
+    help="Shipped arm name, MJCF or URDF path, or example-robot-data:NAME (hamcheck arms).",
+)
 @click.option(
     "--policy",
     default="sinusoidal",
     show_default=True,
-    help="Torque policy: sinusoidal, gp, spline or zero.",
+    help="Torque policy: the paper's sinusoidal, gp, spline or zero, or tracking (PD "
+    "tracking of a random reference with gravity compensation: fits any arm).",
 )
 @click.option("--n", "n", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
@@ -32,13 +35,6 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
     help="MuJoCo integrator (the paper used implicit with --substeps 2).",
 )
 @click.option("--substeps", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option(
-    "--hold",
-    type=click.Choice(["linear", "zoh"]),
-    default="linear",
-    show_default=True,
-    help="Torque between recorded rows: linear interpolation or zero-order hold.",
-)
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="Rollout threads.")
 @click.option(
     "--momenta",
@@ -62,58 +58,19 @@ _POSITIVE = click.FloatRange(min=0, min_open=True)
     help="gzip the arrays: 0.75x the size, at the cost of a write several times slower "
     "(docs/benchmarks.md).",
 )
-@click.option(
-    "--init-range",
-    type=click.FloatRange(min=0, min_open=True),
-    default=math.pi / 3,
-    show_default="π/3",
-    help="Initial q and q̇ uniform in (−r, r) per joint; a limited joint's q inside its range "
-    "(a window of half-width min(r, half its range) at its middle).",
-)
-@click.option(
-    "--max-qvel", type=_POSITIVE, default=None, help="Filter: reject |q̇| above this (rad/s) [10]."
-)
-@click.option(
-    "--max-qacc",
-    type=_POSITIVE,
-    default=None,
-    help="Filter: reject |q̈| above this (rad/s², differences of q̇) [100].",
-)
-@click.option(
-    "--max-energy", type=_POSITIVE, default=None, help="Filter: reject T + V above this (J) [500]."
-)
-@click.option(
-    "--max-energy-growth",
-    type=_POSITIVE,
-    default=None,
-    help="Filter: reject E_t > this x E_0 where E_0 > 0 [5].",
-)
-@click.option(
-    "--max-draws",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Trajectories drawn at most before giving up [10·n + 1000].",
-)
-@click.option(
-    "--actuators",
-    type=click.Choice(["zero", "off"]),
-    default="zero",
-    show_default=True,
-    help="The arm's own MuJoCo actuators while the policy drives it (always through "
-    "qfrc_applied): at zero control (a servo pulls towards q = 0; part of f_arm) or off.",
-)
+@simulation_options  # --init-range, the filters, --max-draws, --hold, --actuators
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
     arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, momenta, out,
     overwrite, compress, init_range, max_qvel, max_qacc, max_energy, max_energy_growth,
-    max_draws, actuators, quiet,
+    max_draws, torque_scale, actuators, quiet,
 ):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
     from hamcheck.arms import load as load_arm
     from hamcheck.data import save
     from hamcheck.data import simulate as run_simulation
-    from hamcheck.data.filters import default_filters
+    from hamcheck.data.filters import filters_with
     from hamcheck.data.policies import check_policy
     from hamcheck.outfile import check_out_file
 
@@ -122,9 +79,7 @@ def simulate(
         "max_qvel": max_qvel, "max_qacc": max_qacc, "max_energy": max_energy,
         "max_energy_growth": max_energy_growth,
     }  # fmt: skip
-    filters = replace(
-        default_filters(arm_obj.name), **{k: v for k, v in given.items() if v is not None}
-    )
+    filters = filters_with(arm_obj.name, given)
     check_policy(policy)
     out = out or f"{arm_obj.name}-{policy}-n{n}-T{length}-s{seed}.h5"
     check_out_file(out, overwrite=overwrite)  # before the simulation, not after it
@@ -133,6 +88,7 @@ def simulate(
         arm_obj, policy, n, length, seed, dt=dt, integrator=integrator, substeps=substeps,
         hold=hold, nthread=threads, progress=not quiet, momenta=momenta, filters=filters,
         max_draws=max_draws, init_range=init_range, actuators=actuators,
+        torque_scale=torque_scale,
     )  # fmt: skip
     elapsed = time.perf_counter() - start
     written = time.perf_counter()

@@ -14,6 +14,7 @@ from typing import Any
 
 from hamcheck.arms import forces, load
 from hamcheck.data.rollout import configured_model
+from hamcheck.mujoco_warnings import captured
 from hamcheck.types import Trajectories
 
 
@@ -34,8 +35,9 @@ def with_arm_forces(
     if arm.conservative:
         return replace(traj, f_arm=None)
     model = configured_model(arm, traj.dt, integrator, substeps, actuators)
-    if from_momenta or traj.qdot is None:
-        f_arm = forces.arm_forces_of_momenta(model, traj.q, traj.p, traj.tau)
-    else:
-        f_arm = forces.arm_forces(model, traj.q, traj.qdot, traj.tau)
+    with captured():  # mj_forward at wild states warns too: counted, not printed
+        if from_momenta or traj.qdot is None:
+            f_arm = forces.arm_forces_of_momenta(model, traj.q, traj.p, traj.tau)
+        else:
+            f_arm = forces.arm_forces(model, traj.q, traj.qdot, traj.tau)
     return replace(traj, f_arm=f_arm)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+
+from hamcheck.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,49 @@ ARM_FILTERS = {"3dof": {"max_abs_q": (np.inf, np.pi / 2, np.inf)}}
 
 def default_filters(arm_name: str) -> Filters:
     return Filters(**ARM_FILTERS.get(arm_name, {}))
+
+
+#: The thresholds a user may set (``--max-qvel`` ...): Filters fields, by keyword.
+THRESHOLDS = ("max_qvel", "max_qacc", "max_energy", "max_energy_growth")
+
+
+def filters_with(arm_name: str, thresholds: Mapping[str, float | None]) -> Filters:
+    """The arm's default filters with the ``thresholds`` given (None: the default) in place;
+    each a positive number, inf turning its filter off."""
+    given = {k: v for k, v in thresholds.items() if v is not None}
+    for key, value in given.items():
+        if key not in THRESHOLDS:
+            raise InputError(f"unknown filter {key!r}; the filters are {', '.join(THRESHOLDS)}")
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise InputError(f"filter {key} must be a positive number (inf: off), got {value!r}")
+    return replace(default_filters(arm_name), **{k: float(v) for k, v in given.items()})
+
+
+class TooFewKept(InputError):
+    """The filters rejected so many draws that ``n`` trajectories could not be kept. The
+    message names what to relax in the words of the command at hand (:meth:`reworded`):
+    ``hamcheck simulate``'s by default."""
+
+    def __init__(self, kept: int, n: int, drawn: int, rejected: Mapping[str, int], *,
+                 command: str = "hamcheck simulate", python: str = "Filters in Python",
+                 where: str = "", more: str = "") -> None:  # fmt: skip
+        self.counts = (kept, n, drawn, dict(rejected))
+        reasons = ", ".join(f"{k} {v}" for k, v in rejected.items() if v) or "none"
+        ways = [
+            f"relax the filters ({command} --max-qvel, --max-qacc, --max-energy, "
+            f"--max-energy-growth; {python})",
+            "start gentler (--init-range)",
+            "allow more draws (--max-draws)",
+            *([more] if more else []),
+        ]
+        super().__init__(
+            f"kept only {kept} of {n} trajectories{where} after {drawn} draws (rejected: "
+            f"{reasons}); {', '.join(ways[:-1])} or {ways[-1]}"
+        )
+
+    def reworded(self, command: str, python: str, where: str = "", more: str = "") -> TooFewKept:
+        """The same refusal, naming ``command``'s options (and ``more`` it offers)."""
+        return TooFewKept(*self.counts, command=command, python=python, where=where, more=more)
 
 
 REASONS = ("non_finite", "qvel", "qacc", "energy", "energy_growth", "joint_range")

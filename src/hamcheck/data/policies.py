@@ -33,7 +33,9 @@ import numpy as np
 
 from hamcheck.errors import InputError
 
-POLICIES = ("sinusoidal", "gp", "spline", "zero")
+OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")  # the paper's four: torques drawn ahead
+TRACKING = "tracking"  # closed loop, for any arm: hamcheck.data.tracking
+POLICIES = (*OPEN_LOOP, TRACKING)
 
 N_SINES = 5
 AMPLITUDE_MAX = 0.5  # A ~ U(0, AMPLITUDE_MAX)
@@ -123,6 +125,11 @@ def sample_policy(
     - zero: nothing.
     """
     policy = check_policy(policy)
+    if policy == TRACKING:
+        raise InputError(
+            "the tracking policy's torques depend on the state: simulate it "
+            "(hamcheck.data.simulate, hamcheck simulate --policy tracking)"
+        )
     dof, n, length, dt = _check_sizes(dof, n, length, dt)
     settings = settings_for(arm_name)
     sigma = settings.gp_sigma if gp_sigma is None else gp_sigma

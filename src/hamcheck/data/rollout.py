@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.errors import InputError
+from hamcheck.mujoco_warnings import captured, stopped_steps
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 HOLDS = ("linear", "zoh")
@@ -106,6 +107,8 @@ def rollout(
     q0, qdot0: [N, d]; tau: [N, T, d]. ``progress``: an optional tqdm bar advanced by N.
     Runs MuJoCo's native multi-threaded ``mujoco.rollout`` over chunks of trajectories.
     ``actuators``: the arm's own actuators at zero control ("zero") or off (:data:`ACTUATORS`).
+    A trajectory MuJoCo stopped as unstable is NaN from there on; MuJoCo's warnings are
+    counted, not printed (:mod:`hamcheck.mujoco_warnings`).
     """
     import mujoco
     from mujoco import rollout as mj_rollout
@@ -132,7 +135,7 @@ def rollout(
     scratch = datas[0]
     state_size = mujoco.mj_stateSize(model, spec)
     # One thread pool for all chunks; nthread=1 runs on the calling thread.
-    with mj_rollout.Rollout(nthread=0 if nthread == 1 else nthread) as pool:
+    with mj_rollout.Rollout(nthread=0 if nthread == 1 else nthread) as pool, captured() as tally:
         for part in _chunks(n, chunk):
             m_part = part.stop - part.start
             init = np.empty((m_part, state_size))
@@ -151,6 +154,10 @@ def rollout(
             recorded = state[:, substeps - 1 :: substeps]
             qpos[part, 1:] = recorded[:, :, off_q : off_q + model.nq]
             qvel[part, 1:] = recorded[:, :, off_v : off_v + model.nv]
+            # MuJoCo's reset state is no motion of the arm: NaN, which the filters reject.
+            stopped = stopped_steps(state, model.opt.timestep)[:, substeps - 1 :: substeps]
+            qpos[part, 1:][stopped] = qvel[part, 1:][stopped] = np.nan
+            tally.stopped += int(stopped.any(axis=1).sum())
             if progress is not None:
                 progress.update(m_part)
     return qpos, qvel

@@ -121,15 +121,18 @@ def run_sharded(
     from hamcheck import evaluate
     from hamcheck.evaluate import merge as eval_merge
     from hamcheck.evaluate import runs as eval_runs
-    from hamcheck.evaluate.arm import with_default_arm
+    from hamcheck.evaluate.testsets import with_defaults
 
     if shards < 1:
         raise InputError(f"--shards must be at least 1, got {shards}")
     if config.shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
     check_scheduler(scheduler if client is None else None)
-    config = with_default_arm(config)  # the shards, and a resumed run's check, name one arm
+    config = with_defaults(config)  # the shards, and a resumed run's check, name one arm
     plan = evaluate.Plan(config)  # every input checked before a worker starts
+    # The first test set made here too: filters that refuse the arm are one line before any
+    # worker starts.
+    plan.test_set(plan.seeds[0], plan.config.policies[0])
     for note in plan.notes if on_note is not None else ():
         on_note(note)
     out = Path(out)

@@ -33,16 +33,20 @@ DEFAULT_BASELINES = REFERENCE_BASELINES
 class EvalConfig:
     """Everything ``hamcheck eval`` was asked to do: CLI options map one to one, but for the
     guidance strategy's flags, which are its options by keyword in ``guidance_options`` (with
-    ``--guidance-option``), and the list its sweep option's flag takes, ``sweep``."""
+    ``--guidance-option``), the list its sweep option's flag takes, ``sweep``, and the
+    simulation options of the test sets, by keyword in ``simulation``.
+
+    ``policies``, ``n`` and ``lengths`` set to None take their defaults, or with a
+    ``test_set`` the file's (:func:`hamcheck.evaluate.testsets.with_defaults`)."""
 
     generator: str
     guidance: str = "none"
     arm: str | None = None  # None: the arm the checkpoint records, else 2dof (evaluate.arm)
     checkpoint: str | None = None
     hnn: str | None = None
-    policies: tuple[str, ...] = POLICY_ORDER
-    lengths: tuple[int, ...] = DEFAULT_LENGTHS
-    n: int = DEFAULT_N
+    policies: tuple[str, ...] | None = POLICY_ORDER
+    lengths: tuple[int, ...] | None = DEFAULT_LENGTHS
+    n: int | None = DEFAULT_N
     seed: int = 0
     seeds: tuple[int, ...] | None = None  # several test seeds in one run; None: (seed,)
     shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.evaluate.units)
@@ -65,6 +69,12 @@ class EvalConfig:
     # the HNN checkpoint's, else the shipped arm's reference, else the run's first test set
     scale_q: float | tuple[float, ...] | None = None
     scale_p: float | tuple[float, ...] | None = None
+    # keywords of hamcheck.data.simulate (and the filter thresholds) for the simulated test
+    # sets, as `hamcheck simulate` takes them; None: its defaults, the test sets as always
+    simulation: dict[str, Any] | None = None
+    # a dataset file whose trajectories are the test set (its arm, policy, q0, p0, tau and
+    # reference); None: simulated test sets
+    test_set: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return jsonable(asdict(self))
@@ -102,7 +112,7 @@ def check_config(config: EvalConfig) -> CheckedConfig:
         raise InputError(f"every length must be >= 2 (HamRes needs two rows), got {bad}")
     if not c.policies:
         raise InputError("--policies is empty")
-    for policy in c.policies:
+    for policy in c.policies if c.test_set is None else ():  # a test set's is its own label
         check_policy(policy)
     if (c.scale_q is None) != (c.scale_p is None):
         raise InputError("give both --scale-q and --scale-p, or neither")

@@ -29,7 +29,7 @@ from hamcheck.evaluate.results import (
     save_samples,
     write_json,
 )
-from hamcheck.evaluate.seeds import policy_test_seed, request_seed
+from hamcheck.evaluate.seeds import request_seed
 from hamcheck.evaluate.summary import summarize, unknown_metrics
 from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.files import jsonable
@@ -165,11 +165,10 @@ def run(
     to metrics.csv (tests use it to interrupt a run). A warning a metric raised is a line of
     the results' ``notes`` (present when there is one), naming its group and trajectories.
     """
-    from hamcheck.data import simulate
-
     plan = plan or Plan(config)  # validates everything before any file is written
+    runs.check_out(Path(out), resume, overwrite)  # reads only: before the test sets are made
+    plan.prepare()  # the test sets and scales: a refusal there writes nothing either
     out = prepare_out(out)
-    runs.check_out(out, resume, overwrite)
     c = plan.config
     scales = plan.robust_scales()
     resolved = plan.resolved(scales)
@@ -179,10 +178,7 @@ def run(
     started = time.perf_counter()
     try:
         for (seed, policy), calls in _pending(plan, folder.done).items():
-            test = simulate(
-                plan.arm, policy, c.n, max(plan.lengths[-1], 2), policy_test_seed(seed, policy),
-                progress=c.progress,
-            )  # fmt: skip
+            test = plan.test_set(seed, policy)
             where = policy if len(plan.seeds) == 1 else f"{policy} seed {seed}"
             bar = _bar(c.progress, len(calls), f"generate+score {where}")
             try:

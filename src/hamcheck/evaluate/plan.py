@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any
 
-from hamcheck.evaluate.arm import load_arm, with_default_arm
+from hamcheck.evaluate import testsets
+from hamcheck.evaluate.arm import load_arm
 from hamcheck.evaluate.config import REFERENCE, EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     build_guidance,
@@ -23,7 +24,7 @@ from hamcheck.evaluate.loading import (
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
 from hamcheck.evaluate.results import metric_columns, run_columns, without_hnn
-from hamcheck.evaluate.units import Call
+from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.evaluate.units import expand as expand_calls
 
 
@@ -34,12 +35,18 @@ class Plan:
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
 
-        self.config = c = with_default_arm(config)
+        self.config = c = testsets.with_defaults(config)
         self._scales: RobustScales | None = None
+        self._test_sets: dict[tuple[int, str], Any] = {}
         checked = check_config(c)
         self.lengths, self.seeds = checked.lengths, checked.seeds
         self.shard, self.baselines = checked.shard, checked.baselines
+        self.simulation = testsets.check_simulation(c.simulation)
+        #: The --test-set file, or None: the test sets are simulated.
+        self.test_file = None if c.test_set is None else testsets.describe(c.test_set)
         self.arm = load_arm(c.arm)
+        if self.test_file is not None:
+            testsets.check_arm(self.test_file, self.arm)
         registry.get("generators", c.generator)  # did-you-mean for an unknown name
         registry.get("guidance", c.guidance)
         found, note = optional_hnn(c, locate_checkpoints(c, self.arm.name))
@@ -63,7 +70,10 @@ class Plan:
                 check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
-        check_training_seeds(found, self.seeds, c.policies)
+        if self.test_file is None:
+            check_training_seeds(found, self.seeds, c.policies)
+        else:
+            testsets.check_not_training_data(self.test_file, found)
         # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
@@ -118,16 +128,47 @@ class Plan:
         return self._scales
 
     def _first_test_set(self) -> tuple[Any, str]:
-        """The run's first test set, as the pipeline simulates it (a user arm's scales)."""
-        from hamcheck.data import simulate
+        """The run's first test set, as the pipeline uses it (a user arm's scales)."""
         from hamcheck.evaluate.seeds import policy_test_seed
 
         c = self.config
         seed, policy = self.seeds[0], c.policies[0]
-        test_seed = policy_test_seed(seed, policy)
-        data = simulate(self.arm, policy, c.n, max(self.lengths[-1], 2), test_seed)
-        return data, f"{policy}, seed {test_seed}, n {c.n}, {max(self.lengths[-1], 2)} rows"
+        data = self.test_set(seed, policy)
+        rows = f"n {c.n}, {self.lengths[-1]} rows"
+        if self.test_file is not None:
+            return data, f"--test-set {self.test_file.path}, {rows}"
+        return data, f"{policy}, seed {policy_test_seed(seed, policy)}, {rows}"
+
+    def test_set(self, seed: int, policy: str) -> Any:
+        """The test set of (seed, policy), ``n`` trajectories of the longest length: the
+        --test-set file's, else simulated under the run's options (made once per plan)."""
+        from hamcheck.evaluate.seeds import policy_test_seed
+
+        key = (seed, policy)
+        if key not in self._test_sets:
+            c, longest = self.config, self.lengths[-1]
+            if self.test_file is not None:
+                made = testsets.read_test_set(self.test_file.path, c.n, longest)
+            else:
+                made = testsets.simulate_test_set(
+                    self.arm, policy, c.n, longest, policy_test_seed(seed, policy),
+                    self.simulation, c.progress,
+                )  # fmt: skip
+            self._test_sets[key] = made
+        return self._test_sets[key]
+
+    def prepare(self) -> None:
+        """Make what can still refuse the run before a file is written: every test set of
+        this shard's calls (a filter that rejects the arm is one line, with nothing written)
+        and the robust-HamRes scales."""
+        for call in shard_calls(self.calls(), self.shard):
+            self.test_set(call.seed, call.policy)
+        self.robust_scales()
 
     def resolved(self, scales: RobustScales | None = None) -> dict[str, Any]:
-        """The config as run, with versions, seeds and checkpoint hashes."""
-        return resolved_record(self, scales or self.robust_scales())
+        """The config as run, with versions, seeds and checkpoint hashes (and the test set's
+        file and sha256, where it is the user's)."""
+        record = resolved_record(self, scales or self.robust_scales())
+        if self.test_file is not None:
+            testsets.into_record(record, self.test_file)
+        return record

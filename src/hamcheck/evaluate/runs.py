@@ -20,9 +20,10 @@ from hamcheck.errors import InputError
 from hamcheck.evaluate.upgrade import upgrade_record, upgrade_row
 from hamcheck.files import atomic_path
 
-#: resolved-config keys that must match for --resume; figures and progress bars change no row.
+#: resolved-config keys that must match for --resume (``test_set``: a --test-set file's path
+#: and sha256); figures and progress bars change no row.
 COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "checkpoints",
-            "hamiltonians")  # fmt: skip
+            "hamiltonians", "test_set")  # fmt: skip
 FREE_CONFIG_KEYS = ("figures", "progress")
 
 Group = tuple[str, str, int, int | None]  # (method, policy, length, seed)

@@ -15,6 +15,7 @@ trajectory), repeat it ``inner_steps`` times, and only on a ``window`` of the DD
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
@@ -102,8 +103,8 @@ class GradientGuidance(EnergyGuidance):
         form: str = "state",
     ) -> None:
         super().__init__(energy, lag, form)
-        if eta < 0:
-            raise InputError(f"gradient guidance eta must be >= 0, got {eta}")
+        if not (math.isfinite(eta) and eta >= 0):  # nan or inf would wreck every sample
+            raise InputError(f"gradient guidance eta must be a finite number >= 0, got {eta}")
         if inner_steps < 1:
             raise InputError(f"inner_steps must be >= 1, got {inner_steps}")
         normalize = {True: "l2", False: "none"}.get(normalize, normalize)

@@ -17,6 +17,7 @@ Pinocchio oracle included.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
@@ -85,11 +86,13 @@ class SNISGuidance(EnergyGuidance):
         super().__init__(energy, lag, form)
         if int(m) < 1:
             raise InputError(f"SNIS needs at least one candidate, got m={m}")
-        if lam < 0:
-            raise InputError(f"SNIS lambda must be >= 0, got {lam}")
+        if not (math.isfinite(lam) and lam >= 0):  # inf or nan: NaN weights, a random pick
+            raise InputError(f"SNIS lambda must be a finite number >= 0, got {lam}")
         # Not called ``eta``: that is gradient guidance's step size (``--eta`` in hamcheck eval).
-        if noise_eta is not None and noise_eta < 0:
-            raise InputError(f"SNIS noise_eta must be >= 0 or None, got {noise_eta}")
+        if noise_eta is not None and not (math.isfinite(noise_eta) and noise_eta >= 0):
+            raise InputError(
+                f"SNIS noise_eta must be a finite number >= 0 or None, got {noise_eta}"
+            )
         self.m = int(m)
         self.lam = float(lam)
         self.noise_eta = None if noise_eta is None else float(noise_eta)

@@ -9,6 +9,7 @@ import numpy as np
 
 from hamcheck.arms import Arm, load, mechanics
 from hamcheck.data.rollout import check_actuators, recorded_actuators, rollout
+from hamcheck.errors import InputError
 from hamcheck.types import Trajectories
 
 
@@ -61,6 +62,7 @@ class MujocoOracle:
 
         ``qdot0``: the initial velocities when they are known (a dataset records them), which
         skips the round trip through M⁻¹ and makes the rollout bit-identical to the data's.
+        A trajectory MuJoCo goes unstable on has no reference: one :class:`InputError`.
         """
         q0 = np.asarray(q0, dtype=np.float64)
         p0 = np.asarray(p0, dtype=np.float64)
@@ -80,6 +82,14 @@ class MujocoOracle:
             progress=progress,
             actuators=self.actuators,
         )
+        unstable = np.flatnonzero(np.isnan(qpos).any(axis=(1, 2)))  # rollout's mark
+        if unstable.size:
+            shown = ", ".join(map(str, unstable[:10])) + (" ..." if unstable.size > 10 else "")
+            raise InputError(
+                f"MuJoCo went unstable on trajectories [{shown}] of the reference rollout (it "
+                "warned and reset them): their first states or torques are beyond the "
+                "simulator, so they have no MuJoCo reference"
+            )
         p = mechanics.momentum(model, qpos, qvel)
         p[:, 0] = p0  # exactly the given state, not its round trip through M⁻¹ and M
         meta = {

@@ -154,6 +154,8 @@ class GuidanceOption:
             raise InputError(
                 f"guidance {strategy!r} option {self.name!r} takes {kind}, got {value!r}"
             )
+        if numeric and value != value:  # nan: never a setting, and every comparison passes it
+            raise InputError(f"guidance {strategy!r} option {self.name!r} takes a number, got nan")
         if self.choices is not None and value not in self.choices:
             raise InputError(
                 f"guidance {strategy!r} option {self.name!r} must be one of "

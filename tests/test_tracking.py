@@ -121,3 +121,16 @@ def test_the_cli_takes_tracking_and_torque_scale(tmp_path, capsys):
     code, _, err = run_main(capsys, "simulate", "--policy", "gp", "--torque-scale", "0",
                             "--out", tmp_path / "e.h5", "--quiet")  # fmt: skip
     assert code == 2 and "--torque-scale" in err and not (tmp_path / "e.h5").exists()
+
+
+def test_simulating_leaves_torchs_thread_count_alone():
+    """Pinocchio's threaded RNEA sets OpenMP's thread count, which torch shares."""
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        simulate("2dof", "zero", 4, 20)
+        simulate("2dof", "tracking", 4, 20)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -8,11 +8,28 @@ checks that it exists here."""
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+import sys
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 
 from hamcheck.errors import InputError
 
 NAMES = "cpu, cuda, cuda:N or mps"
+
+
+@contextmanager
+def torch_threads_kept() -> Iterator[None]:
+    """Put torch's thread count back after the block, where torch is loaded: Pinocchio's
+    ``*InParallel`` functions set OpenMP's thread count, which torch shares, so a simulation
+    would otherwise change the speed of the training or sampling that follows it. Imports no
+    torch."""
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    try:
+        yield
+    finally:
+        if before is not None and torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 def available_devices() -> list[str]:

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck.devices import torch_threads_kept
+
 
 def _states(model: Any, *arrays: np.ndarray) -> tuple[tuple[int, ...], list[np.ndarray]]:
     lead = np.shape(arrays[0])[:-1]
@@ -74,7 +76,8 @@ def _batched_momentum(model: Any, qf: np.ndarray, vf: np.ndarray, nthread: int) 
     pool = pin.ModelPool(pin_model, nthread)
     q_pin = np.asfortranarray((qf - np.asarray(model.qpos0)).T)  # Pinocchio's zero is qpos0
     zero = np.zeros_like(q_pin)
-    tau = pin.rneaInParallel(nthread, pool, q_pin, zero, np.asfortranarray(vf.T))
+    with torch_threads_kept():
+        tau = pin.rneaInParallel(nthread, pool, q_pin, zero, np.asfortranarray(vf.T))
     return np.ascontiguousarray(tau.T)
 
 

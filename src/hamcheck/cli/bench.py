@@ -324,6 +324,7 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     from hamcheck.arms import load as load_arm
     from hamcheck.bench import frontier, frontier_files, frontier_runs
     from hamcheck.bench.matched import matched_error
+    from hamcheck.cli.output_lock import hold_output
     from hamcheck.data.policies import check_policy
     from hamcheck.devices import check_device
     from hamcheck.evaluate import prepare_out
@@ -334,6 +335,7 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     check_policy(policy)
     out = Path(out)
     loaded = load_arm(arm)
+    hold_output(out, folder=True)  # one writer: held until the command ends
     frontier_files.check_out(out, arm_label(loaded.name), overwrite)  # before anything is measured
     grid = frontier.grid(families, steps, candidates, integrators, generators)
     paths = _frontier_checkpoints(checkpoints, generators, loaded.name)

@@ -77,8 +77,8 @@ class _EvalCommand(click.Command):
 @click.option(
     "--arm",
     default=None,
-    help="Shipped arm name, MJCF path, or a dataset (.h5) whose recorded arm to use [default: "
-    "the arm --checkpoint (else --hnn) was trained on, else 2dof].",
+    help="Shipped arm name, MJCF or URDF path, example-robot-data:NAME, or a dataset (.h5) "
+    "whose recorded arm to use [default: the arm --checkpoint (else --hnn) was trained on, else 2dof].",
 )
 @click.option(
     "--checkpoint",
@@ -285,6 +285,9 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         generator_options=_key_values(options), guidance_options=chosen, sweep=sweep,
         scale_q=scale_q, scale_p=scale_p, simulation=simulated or None, test_set=test_set,
     )  # fmt: skip
+    from hamcheck.cli.output_lock import hold_output
+
+    hold_output(out, folder=True)  # one writer: held until the command ends
     if launcher is not None:
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         return

@@ -59,9 +59,9 @@ def _table(result) -> list[str]:
 @click.option(
     "--arm",
     default=None,
-    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical) or an MJCF path, "
-    "checked by hash against the arm an HDF5 dataset records [default: that recorded arm; an "
-    ".npz records none, so it needs --arm].",
+    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical), an MJCF or URDF "
+    "path or example-robot-data:NAME, checked by hash against the arm an HDF5 dataset records "
+    "[default: that recorded arm; an .npz records none, so it needs --arm].",
 )
 @click.option(
     "--reference",
@@ -162,8 +162,10 @@ def score(
             raise InputError(f"--out {out} is a directory; give a file name such as metrics.csv")
         if not target.parent.exists():
             raise InputError(f"--out {out}: directory {target.parent} does not exist")
+        from hamcheck.cli.output_lock import hold_output
         from hamcheck.outfile import check_out_file
 
+        hold_output(out)  # one writer: held until the command ends
         check_out_file(out, overwrite=overwrite)
 
     import warnings

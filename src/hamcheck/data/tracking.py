@@ -37,6 +37,7 @@ import numpy as np
 from hamcheck.data import reference as ref
 from hamcheck.data.policies import record_times
 from hamcheck.data.rollout import configured_model, step_torques
+from hamcheck.devices import torch_threads_kept
 from hamcheck.errors import InputError
 from hamcheck.mujoco_warnings import captured
 
@@ -76,7 +77,8 @@ class InverseDynamics:
     def __call__(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray) -> np.ndarray:
         q_pin = np.asfortranarray((q - self._qpos0).T)  # Pinocchio's zero is qpos0
         v, a = (np.asfortranarray(x.T) for x in (qdot, qddot))
-        tau = self._pin.rneaInParallel(self._nthread, self._pool, q_pin, v, a)
+        with torch_threads_kept():
+            tau = self._pin.rneaInParallel(self._nthread, self._pool, q_pin, v, a)
         return np.ascontiguousarray(np.reshape(tau, q_pin.shape).T)  # one state comes back 1-D
 
 

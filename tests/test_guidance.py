@@ -221,3 +221,75 @@ def test_gradient_guidance_with_an_hnn_energy(generators, data):
     plain = hnn_energy(gen.sample(request, None))
     guided = hnn_energy(gen.sample(request, GradientGuidance(hnn, eta=0.05, inner_steps=5)))
     assert guided.mean() < 0.5 * plain.mean()
+
+
+def _euler_energy_and_gradient(s, tau, dt):
+    """E of eq. 11-12 under the toy H = ½|p|² + ½|q|² (∂H/∂p = p, ∂H/∂q = q) and its gradient
+    with respect to the physical states s = [q, p] [B, N, 4], by hand (numpy):
+    r_q,t = q_{t+1} − q_t − Δt p_t,  r_p,t = p_{t+1} − p_t − Δt (τ_t − q_t),  E = Σ_t |r_t|²;
+    ∂E/∂q_j = 2 r_q,j−1 − 2 r_q,j + 2Δt r_p,j,  ∂E/∂p_j = 2 r_p,j−1 − 2Δt r_q,j − 2 r_p,j
+    (terms with j−1 < 0 or j > N−2 absent)."""
+    q, p = s[..., :2], s[..., 2:]
+    r_q = q[:, 1:] - q[:, :-1] - dt * p[:, :-1]
+    r_p = p[:, 1:] - p[:, :-1] - dt * (tau[:, :-1] - q[:, :-1])
+    energy = (r_q**2).sum((1, 2)) + (r_p**2).sum((1, 2))
+    g_q, g_p = np.zeros_like(q), np.zeros_like(p)
+    g_q[:, 1:] += 2 * r_q
+    g_p[:, 1:] += 2 * r_p
+    g_q[:, :-1] += -2 * r_q + 2 * dt * r_p
+    g_p[:, :-1] += -2 * dt * r_q - 2 * r_p
+    return energy, np.concatenate([g_q, g_p], axis=-1)
+
+
+@pytest.mark.parametrize("latent_scale", [False, True])
+@pytest.mark.parametrize("inner_steps", [1, 2])
+def test_gradient_step_is_eq_14_with_the_latent_scale(latent_scale, inner_steps):
+    """One gradient-guided DDIM step on the toy's quadratic energy equals, to 1e-6,
+    z̃ = z − η √(1−ᾱ_k) c² ∇_z E (eq. 14: η in absolutely normalised units a, ∇_a E = c ∇_z E
+    and a step Δa is c Δa in the latent z, c = ∂z/∂a), repeated ``inner_steps`` times, then
+    x_prev = √ᾱ_prev z̃ + √(1−ᾱ_prev) ε̂ (η_DDIM = 0). States are s = μ + σ ⊙ z, so
+    ∇_z E = σ ⊙ ∇_s E."""
+    from hamcheck.nn.diffusion_core import CosineSchedule
+    from hamcheck.sampling.ddim import DDIMSampler
+    from hamcheck.sampling.problem import GuidanceProblem
+    from hamcheck.sampling.steps import DDIMStep, StepContext
+
+    rng = np.random.default_rng(11)
+    B, N, dt, eta, alpha_bar, alpha_bar_prev = 2, 6, 0.1, 0.05, 0.4, 0.7
+    mu, sd = rng.normal(size=4), rng.uniform(0.5, 2.0, size=4)
+    tau = rng.normal(size=(B, N, 2))
+    z, eps = rng.normal(size=(2, B, N, 4))
+    c = rng.uniform(0.3, 3.0, size=(N, 4)) if latent_scale else np.ones((N, 4))  # per row, dim
+    t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
+    problem = GuidanceProblem(
+        lambda x: t(mu) + t(sd) * x, t(tau), dt, 2, step_scale=t(c) if latent_scale else None
+    )
+    # the hand gradient against a central difference of the hand energy
+    s = mu + sd * z
+    direction = rng.normal(size=s.shape)
+    h = 1e-6
+    fd = (
+        _euler_energy_and_gradient(s + h * direction, tau, dt)[0]
+        - _euler_energy_and_gradient(s - h * direction, tau, dt)[0]
+    ) / (2 * h)
+    grad_s = _euler_energy_and_gradient(s, tau, dt)[1]
+    np.testing.assert_allclose((grad_s * direction).sum((1, 2)), fd, rtol=1e-6)
+
+    want = z.copy()
+    for _ in range(inner_steps):
+        grad_z = sd * _euler_energy_and_gradient(mu + sd * want, tau, dt)[1]
+        want = want - eta * np.sqrt(1 - alpha_bar) * c**2 * grad_z
+    sampler = DDIMSampler(CosineSchedule(1000), steps=3, clip=None)
+    context = StepContext(sampler, None, problem=problem)
+    step = DDIMStep(0, 3, 500, 250, alpha_bar, alpha_bar_prev, 0.0, t(z), t(eps), t(z))
+    guidance = GradientGuidance(quadratic_h, eta=eta, inner_steps=inner_steps)
+    got = guidance.guide(t(z), step, context).numpy()
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6, err_msg="x̃0 of eq. 14")
+    assert np.abs(want - z).max() > 1e-2  # the step itself is far larger than the tolerance
+    if latent_scale and inner_steps == 1:  # and c² is far from c on it
+        unscaled = z - eta * np.sqrt(1 - alpha_bar) * c * sd * grad_s
+        assert np.abs(unscaled - want).max() > 1e-3
+    x_prev = guidance.step(step, context).x_prev.numpy()
+    np.testing.assert_allclose(
+        x_prev, np.sqrt(alpha_bar_prev) * want + np.sqrt(1 - alpha_bar_prev) * eps, atol=1e-6
+    )

@@ -1,6 +1,7 @@
 """The JAX backend and JaxHamiltonian agree with the numpy reference and are differentiable."""
 
 import inspect
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from scipy.ndimage import gaussian_filter1d  # noqa: E402
 import hamcheck.metrics as M  # noqa: E402
 import hamcheck.metrics.jax_backend as MJ  # noqa: E402
 from conftest import run_python  # noqa: E402
+from hamcheck import Trajectories  # noqa: E402
 from hamcheck.metrics.residuals import ROBUST  # noqa: E402
 from metrics_hamiltonians import (  # noqa: E402
     NumpyPendulums,
@@ -170,3 +172,98 @@ def test_metrics_are_jittable():
 def test_robust_defaults_are_the_numpy_cores():
     params = inspect.signature(MJ.hamres_robust).parameters
     assert {k: params[k].default for k in ROBUST} == ROBUST
+
+
+class _DampedJaxTrajectories(NamedTuple):
+    """JaxTrajectories plus the arm's own force f_arm (a damped arm)."""
+
+    q: Any
+    p: Any
+    tau: Any
+    dt: float
+    f_arm: Any
+
+
+def _numpy_raw_hamres_and_power(q, p, force, dt, H):
+    """Raw HamRes and the power-balance residual written out with numpy.gradient, τ + f_arm
+    as the generalised force (docs/metrics.md, the port-Hamiltonian form)."""
+    dh_dq, dh_dp = H.grad(q, p)
+    qdot, pdot = np.gradient(q, dt, axis=1), np.gradient(p, dt, axis=1)
+    r_q, r_p = dh_dp - qdot, dh_dq - (force - pdot)
+    raw = np.mean((r_q**2).sum(axis=2) + (r_p**2).sum(axis=2), axis=1)
+    h = H.energy(q, p)
+    power = (qdot * force).sum(axis=2)
+    mismatch = np.mean(np.abs(np.gradient(h, dt, axis=1) - power), axis=1)
+    unforced = np.all(force == 0, axis=(1, 2))
+    duration = (q.shape[1] - 1) * dt
+    den = np.where(unforced, np.mean(np.abs(h), axis=1) / duration, np.mean(np.abs(power), axis=1))
+    return raw, mismatch / den
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_damped_arm_residuals_and_power_follow_tau_plus_f_arm(seed):
+    """With the arm's own force f_arm, ṗ = −∂H/∂q + τ + f_arm: the JAX metrics equal numpy
+    written out with τ + f_arm, and differ from the same states scored without f_arm."""
+    rng = np.random.default_rng(seed)
+    traj = random_trajectories(rng, length=41)
+    f_arm = -0.8 * np.gradient(traj.q, traj.dt, axis=1) + rng.normal(scale=0.5, size=traj.q.shape)
+    damped = _DampedJaxTrajectories(
+        jnp.asarray(traj.q), jnp.asarray(traj.p), jnp.asarray(traj.tau), traj.dt,
+        jnp.asarray(f_arm),
+    )  # fmt: skip
+    quad = random_quadratic(rng, 3)
+    for h_np, h_jax in ((quad, quad), (NumpyPendulums(), jax_pendulums)):
+        raw, power = _numpy_raw_hamres_and_power(traj.q, traj.p, traj.tau + f_arm, traj.dt, h_np)
+        got_raw, got_power = MJ.hamres(damped, h_jax), MJ.power_residual(damped, h_jax)
+        np.testing.assert_allclose(got_raw, raw, rtol=1e-10, err_msg="hamres with f_arm")
+        np.testing.assert_allclose(got_power, power, rtol=1e-10, err_msg="power with f_arm")
+        plain_raw, plain_power = _numpy_raw_hamres_and_power(
+            traj.q, traj.p, traj.tau, traj.dt, h_np
+        )
+        assert np.all(np.abs(np.asarray(got_raw) / plain_raw - 1) > 1e-3)  # f_arm counts
+        assert np.all(np.abs(np.asarray(got_power) / plain_power - 1) > 1e-3)
+        numpy_damped = Trajectories(traj.q, traj.p, traj.tau, traj.dt, f_arm=f_arm)
+        for kw in ({}, dict(smooth_sigma=0.0, scale_q=[0.5, 2.0, 1.0], scale_p=0.3)):
+            np.testing.assert_allclose(
+                MJ.hamres_robust(damped, h_jax, **kw),
+                M.hamres_robust(numpy_damped, h_np, **kw),
+                rtol=RTOL,
+                err_msg=f"hamres_robust with f_arm {kw}",
+            )
+        # a hamcheck.Trajectories carrying f_arm goes through the JAX backend the same way
+        np.testing.assert_allclose(MJ.hamres(numpy_damped, h_jax), raw, rtol=1e-10)
+
+
+def _damped_oscillators(n=5, steps=41, dt=5e-3):
+    """Exact solutions x_j = e^{−γ_j t} cos(ω_j t + φ) of m_j ẍ + c_j ẋ + k_j x = 0 (three
+    uncoupled coordinates, n phases φ), unforced (τ = 0), with the damping as the arm's own
+    force f_arm = −c ẋ. [5, 41, 3] like the other tests here, so JAX compiles nothing new."""
+    m, k, c = np.array([2.0, 1.0, 0.5]), np.array([8.0, 3.0, 2.0]), np.array([0.4, 0.3, 0.2])
+    t = np.arange(steps)[None, :, None] * dt
+    gamma = c / (2 * m)
+    omega = np.sqrt(k / m - gamma**2)
+    theta = omega * t + np.linspace(0, 2.5, n)[:, None, None]
+    x = np.exp(-gamma * t) * np.cos(theta)
+    v = -np.exp(-gamma * t) * (gamma * np.cos(theta) + omega * np.sin(theta))
+    return x, m * v, -c * v, dt, M.QuadraticHamiltonian(m, k)
+
+
+def test_damped_oscillator_scores_at_the_floor_only_with_f_arm():
+    """The exact damped solution: HamRes at the stencil's floor and dH/dt = q̇·f_arm only
+    with f_arm; without it r_p is the damping force c ẋ itself. τ = 0 but f_arm ≠ 0, so the
+    trajectory is forced (power normaliser mean|P|, energy drift NaN)."""
+    q, p, f_arm, dt, H = _damped_oscillators()
+    zero = jnp.zeros(q.shape)
+    damped = _DampedJaxTrajectories(jnp.asarray(q), jnp.asarray(p), zero, dt, jnp.asarray(f_arm))
+    plain = _DampedJaxTrajectories(damped.q, damped.p, zero, dt, None)
+    raw, without = np.asarray(MJ.hamres(damped, H)), np.asarray(MJ.hamres(plain, H))
+    assert np.all(raw < 1e-3 * without), (raw, without)
+    # without f_arm, r_p = c ẋ + (stencil error): HamRes ≈ mean_t Σ_j (c_j ẋ_j)² = mean Σ f_arm²
+    np.testing.assert_allclose(without, np.mean((f_arm**2).sum(axis=2), axis=1), rtol=1e-2)
+    robust = np.asarray(MJ.hamres_robust(damped, H))
+    assert np.all(robust < 1e-8) and np.all(np.asarray(MJ.hamres_robust(plain, H)) > 1e-2)
+    power = np.asarray(MJ.power_residual(damped, H))
+    assert np.all(power < 2e-3), power
+    _, expected_power = _numpy_raw_hamres_and_power(q, p, f_arm, dt, H)
+    np.testing.assert_allclose(power, expected_power, rtol=1e-8)
+    assert np.isnan(np.asarray(MJ.energy_drift(damped, H))).all()  # τ + f_arm ≠ 0: forced

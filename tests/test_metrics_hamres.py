@@ -255,3 +255,69 @@ def test_robust_defaults_are_the_papers_and_everyone_takes_them():
     assert _keyword_defaults(hamres_robust) == ROBUST
     assert scoring.ROBUST == ROBUST
     assert catalog.MetricInputs(None, None, None).robust == ROBUST
+
+
+def _robust_by_backend(backend):
+    """hamres_robust of the numpy reference, or of a tensor backend, returning numpy."""
+    if backend == "numpy":
+        return hamres_robust
+    if backend == "torch":
+        mt = pytest.importorskip("hamcheck.metrics.torch_backend")
+        return lambda *a, **kw: mt.hamres_robust(*a, **kw).numpy()
+    jax = pytest.importorskip("jax")
+    mj = pytest.importorskip("hamcheck.metrics.jax_backend")
+
+    def robust(*a, **kw):
+        with jax.enable_x64(True):
+            return np.asarray(mj.hamres_robust(*a, **kw))
+
+    return robust
+
+
+def _phi(x):
+    """The pseudo-Huber loss at δ = 1, written as δ²(√(1+(x/δ)²) − 1)."""
+    return np.sqrt(1 + x**2) - 1
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch", "jax"])
+def test_robust_is_the_median_row_one_outlier_does_not_move_it(backend):
+    # T = 9, d = 1, Δt = 0.5, H = p²/2m + kq²/2 (m = 2, k = 3), no smoothing, scales 1.
+    # q ≡ 0 and p_t = b·t (linear, so every difference of p is exactly b, ends included):
+    # r_q,t = p_t/m − 0 and r_p,t = k·0 − (τ_t − b) = b − τ_t, so e_t = φ(p_t/m) + φ(b − τ_t).
+    # τ enters its own row only (no derivative, never smoothed): an outlier in τ_j moves e_j.
+    robust = _robust_by_backend(backend)
+    m, k, b, dt, steps = 2.0, 3.0, 0.4, 0.5, 9
+    t = np.arange(steps) * dt
+    p = b * t
+    tau = b + np.array([0.3, -0.1, 0.25, 0.05, -0.4, 0.15, -0.2, 0.35, 0.0])
+    H = QuadraticHamiltonian(m, k)
+
+    def traj(tau_rows):
+        zero = np.zeros((1, steps, 1))
+        return Trajectories(zero, p.reshape(1, -1, 1), tau_rows.reshape(1, -1, 1), dt)
+
+    def by_hand(tau_rows):
+        e = _phi(p / m) + _phi(b - tau_rows)
+        return e, float(np.median(e))  # the middle one of nine per-row values
+
+    e, want = by_hand(tau)
+    assert robust(traj(tau), H, smooth_sigma=0)[0] == pytest.approx(want, rel=1e-12)
+    outlier = tau.copy()
+    j = int(np.argmax(e))  # a row above the median: making it huge keeps the middle row
+    outlier[j] += 1e3
+    e_out, want_out = by_hand(outlier)
+    assert want_out == want and e_out.mean() > 100 * e.mean()  # a mean would jump
+    assert robust(traj(outlier), H, smooth_sigma=0)[0] == pytest.approx(want, rel=1e-12)
+    # a change of every row (all forces off by 0.3) moves the median as it moves the rows
+    shifted = tau + 0.3
+    _, want_shifted = by_hand(shifted)
+    got_shifted = robust(traj(shifted), H, smooth_sigma=0)[0]
+    assert got_shifted == pytest.approx(want_shifted, rel=1e-12)
+    assert abs(want_shifted - want) > 0.01
+    # the paper's defaults (σ = 1 smoothing, δ = 1, floor 1e-3) on constant states, which
+    # smoothing keeps: p ≡ c gives e_t = φ(c/m) + φ(τ_t), and one outlier row still does not count
+    c = 0.6
+    flat = Trajectories(
+        np.zeros((1, steps, 1)), np.full((1, steps, 1), c), outlier.reshape(1, -1, 1), dt
+    )
+    assert robust(flat, H)[0] == pytest.approx(np.median(_phi(c / m) + _phi(outlier)), rel=1e-12)

@@ -1,5 +1,5 @@
 """The sampling layer (hamcheck.sampling): the Guidance protocol and its declared options, the
-per-call StepContext, and the layering."""
+per-call StepContext, the DDIM step against its closed form, and the layering."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import ast
 import inspect
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -227,6 +228,91 @@ def test_the_context_applies_its_own_observed_pairs():
     assert context.alpha_bar(-1) == 1.0 and context.sampler.timesteps == sampler.timesteps
     with pytest.raises(AttributeError):
         _ = context.timesteps  # the sampler's settings are on context.sampler only
+
+
+# -- the DDIM step against its closed form ------------------------------------------------
+
+
+def _cosine_alpha_bar(diffusion_steps: int, s: float = 0.008, max_beta: float = 0.999):
+    """ᾱ_k of Nichol & Dhariwal's cosine schedule in numpy: f(u) = cos²((u/K + s)/(1 + s)·π/2),
+    β_k = min(1 − f(k+1)/f(k), 0.999), ᾱ_k = Π_{j<=k} (1 − β_j)."""
+    u = np.arange(diffusion_steps + 1) / diffusion_steps
+    f = np.cos((u + s) / (1 + s) * np.pi / 2) ** 2
+    return np.cumprod(1 - np.minimum(1 - f[1:] / f[:-1], max_beta))
+
+
+def _ddim_closed_form(x, eps, alpha_bar, alpha_bar_prev, eta, z):
+    """Song et al.'s DDIM step from x at ᾱ to ᾱ_prev with ε̂ = eps and noise z (numpy):
+    x̂0 = (x − √(1−ᾱ) ε̂)/√ᾱ, σ = η √((1−ᾱ_prev)/(1−ᾱ)) √(1 − ᾱ/ᾱ_prev),
+    x_prev = √ᾱ_prev x̂0 + √(1−ᾱ_prev−σ²) ε̂ + σ z."""
+    x0 = (x - np.sqrt(1 - alpha_bar) * eps) / np.sqrt(alpha_bar)
+    sigma = (
+        eta
+        * np.sqrt((1 - alpha_bar_prev) / (1 - alpha_bar))
+        * np.sqrt(1 - alpha_bar / alpha_bar_prev)
+    )
+    return np.sqrt(alpha_bar_prev) * x0 + np.sqrt(1 - alpha_bar_prev - sigma**2) * eps + sigma * z
+
+
+class _Recorder:
+    """Plain DDIM (NoGuidance) that keeps every DDIMStep it is shown."""
+
+    name = "recorder"
+    options = ()
+
+    def __init__(self):
+        self.steps = []
+
+    def step(self, step, context):
+        self.steps.append(step)
+        return NoGuidance().step(step, context)
+
+
+@pytest.mark.parametrize("eta", [0.0, 0.6, 1.0])
+def test_every_ddim_step_is_the_closed_form_with_a_linear_denoiser(eta):
+    """ε̂ = W x + b, not the oracle of any data set, so x̂0 and the update depend on ᾱ_k,
+    ᾱ_{k_prev} and σ(η) separately; each step of the sampler must equal the closed form with
+    ᾱ from the cosine formula at the grid's own k and k_prev (ᾱ = 1 after k = 0), and the
+    noise z of the same generator stream drawn where σ > 0."""
+    K, grid = 1000, [999, 749, 500, 250, 0]
+    abar = _cosine_alpha_bar(K)
+    gen = torch.Generator().manual_seed(4)
+    W = 0.8 * torch.eye(3, dtype=torch.float64) + 0.1 * torch.randn(
+        3, 3, generator=gen, dtype=torch.float64
+    )
+    b = 0.2 * torch.randn(3, generator=gen, dtype=torch.float64)
+    x_init = torch.randn(2, 5, 3, generator=gen, dtype=torch.float64)
+    recorder = _Recorder()
+    sampler = DDIMSampler(CosineSchedule(K), steps=len(grid), eta=eta, clip=None)
+    assert sampler.timesteps == grid
+    out = sampler.sample(
+        lambda x, k, i: x @ W.T + b, x_init, recorder, torch.Generator().manual_seed(9)
+    )
+    assert [s.k for s in recorder.steps] == grid
+    noise = torch.Generator().manual_seed(9)  # the sampler's stream, drawn as it draws it
+    latents = [s.x.numpy() for s in recorder.steps] + [out.numpy()]
+    Wn, bn = W.numpy(), b.numpy()
+    for i, k in enumerate(grid):
+        ab, abp = abar[k], (abar[grid[i + 1]] if i + 1 < len(grid) else 1.0)
+        x = latents[i]
+        step_eta = eta if i + 1 < len(grid) else 0.0  # the last step lands on x̂0
+        sigma = step_eta * np.sqrt((1 - abp) / (1 - ab)) * np.sqrt(1 - ab / abp)
+        step = recorder.steps[i]
+        assert step.alpha_bar == pytest.approx(ab, rel=1e-12), f"ᾱ_k at k={k}"
+        assert step.alpha_bar_prev == pytest.approx(abp, rel=1e-12), f"ᾱ_prev after k={k}"
+        assert step.sigma == pytest.approx(sigma, rel=1e-12, abs=1e-15), f"σ at k={k}"
+        z = torch.randn(x.shape, generator=noise, dtype=torch.float64).numpy() if sigma > 0 else 0
+        eps = x @ Wn.T + bn
+        want = _ddim_closed_form(x, eps, ab, abp, step_eta, z)
+        np.testing.assert_allclose(latents[i + 1], want, rtol=1e-9, atol=1e-12,
+                                   err_msg=f"DDIM step {i} (k={k}, eta={eta})")  # fmt: skip
+        if i == 2:  # ᾱ_k, ᾱ_prev and η each move this step far past the tolerance above
+            zz = np.random.default_rng(0).normal(size=x.shape)
+            base = _ddim_closed_form(x, eps, ab, abp, 0.5, zz)
+            for a, ap, e in ((abar[k - 1], abp, 0.5), (ab, abar[grid[i + 1] - 1], 0.5),
+                             (ab, abp, 0.0)):  # fmt: skip
+                moved = _ddim_closed_form(x, eps, a, ap, e, zz)
+                assert np.abs(moved - base).max() > 1e-6 * np.abs(base).max()
 
 
 # -- layering -----------------------------------------------------------------------------

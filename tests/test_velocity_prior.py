@@ -34,6 +34,33 @@ def test_finite_differences_are_the_velocities_the_mass_matrix_gives(data):
     assert q.shape == p.shape == qdot.shape == (data.n * (data.length - 2), DOF)
 
 
+def test_each_pair_is_its_rows_state_and_central_difference():
+    """On q = a sin(ωt + φ) the pair of row i is (q_i, p_i, (q_{i+1} − q_{i−1})/2Δt), for
+    i = 1..T−2 of each trajectory in turn: the central difference is a ω cos(ωt_i + φ) ·
+    sin(ωΔt)/(ωΔt) exactly, so a row taken one step early or late is off by ~aωΔt."""
+    dt, omega, steps = 0.01, 3.0, 40
+    amp = np.array([0.7, -1.3])  # per coordinate
+    phase = np.array([[0.0], [0.4], [1.1]])  # per trajectory
+    t = np.arange(steps) * dt
+    theta = omega * t[None, :, None] + phase[:, :, None]  # [N, T, 1]
+    q = amp * np.sin(theta)
+    p = 2.0 * amp * np.cos(theta) + 10.0 * t[None, :, None]  # any signal unique to the row
+    got_q, got_p, got_qdot = finite_difference_pairs(torch.as_tensor(q), torch.as_tensor(p), dt)
+    rows = theta[:, 1:-1]  # rows 1..T-2, trajectory-major
+    want_q = (amp * np.sin(rows)).reshape(-1, DOF)
+    want_p = (2.0 * amp * np.cos(rows) + 10.0 * t[None, 1:-1, None]).reshape(-1, DOF)
+    want_qdot = (amp * np.cos(rows) * np.sin(omega * dt) / dt).reshape(-1, DOF)
+    assert got_q.shape == got_p.shape == got_qdot.shape == (3 * (steps - 2), DOF)
+    np.testing.assert_allclose(got_q.numpy(), want_q, atol=1e-6, err_msg="q of row i")
+    np.testing.assert_allclose(got_p.numpy(), want_p, atol=1e-5, err_msg="p of row i")
+    np.testing.assert_allclose(got_qdot.numpy(), want_qdot, atol=1e-5, err_msg="q̇ at row i")
+    # and the pairs are consistent with each other: q̇ = a ω cos(ωt + φ) to O((ωΔt)²)
+    velocity = (amp * omega * np.cos(rows)).reshape(-1, DOF)
+    assert np.abs(got_qdot.numpy() - velocity).max() < np.abs(velocity).max() * (omega * dt) ** 2
+    with pytest.raises(ValueError, match="at least 3 rows"):
+        finite_difference_pairs(torch.zeros(1, 2, DOF), torch.zeros(1, 2, DOF), dt)
+
+
 def test_fitted_prior_learns_the_inverse_mass_matrix_times_p():
     """A few hundred steps on 400 short trajectories: the prior's q̇ of fresh states is within
     a few percent of the exact M(q)⁻¹p, where an untrained one is off by its whole size."""

@@ -73,12 +73,18 @@ def _glide(rate: np.ndarray, t: Any) -> np.ndarray:
 
 def joint_bounds(model: Any) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) [nv] of each dof's range: ±inf where its joint is not limited."""
+    return per_dof_bounds(model, model.jnt_limited, model.jnt_range)
+
+
+def per_dof_bounds(model: Any, limited: Any, ranges: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) [nv]: ``ranges[j]`` at the dof of each joint j with ``limited[j]`` (a
+    model's joints are hinges and slides, one dof each), ±inf elsewhere."""
     low = np.full(model.nv, -np.inf)
     high = np.full(model.nv, np.inf)
     for j in range(model.njnt):
-        if model.jnt_limited[j]:
+        if limited[j]:
             dof = int(model.jnt_dofadr[j])
-            low[dof], high[dof] = (float(x) for x in model.jnt_range[j])
+            low[dof], high[dof] = (float(x) for x in ranges[j])
     return low, high
 
 

@@ -51,13 +51,7 @@ DAMPING_RATIO = 1.0
 def effort_bounds(model: Any) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) [nv] generalized-force bounds: the joint's force range where MuJoCo limits
     it (``jnt_actfrclimited``), ±inf elsewhere."""
-    low = np.full(model.nv, -np.inf)
-    high = np.full(model.nv, np.inf)
-    for j in range(model.njnt):
-        if model.jnt_actfrclimited[j]:
-            dof = int(model.jnt_dofadr[j])
-            low[dof], high[dof] = (float(x) for x in model.jnt_actfrcrange[j])
-    return low, high
+    return ref.per_dof_bounds(model, model.jnt_actfrclimited, model.jnt_actfrcrange)
 
 
 class InverseDynamics:

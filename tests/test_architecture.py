@@ -26,6 +26,7 @@ LAYERS: list[tuple[str, ...]] = [
         "hamcheck.devices",
         "hamcheck.flops",
         "hamcheck.outfile",
+        "hamcheck.outlock",
         "hamcheck.mujoco_warnings",
     ),
     ("hamcheck.arms",),

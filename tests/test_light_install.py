@@ -163,4 +163,5 @@ def test_the_extras_the_messages_name_install_those_packages():
     assert not heavy & names(project["dependencies"])  # the base install is the light one
     bundled = extras["all"][0]
     assert all(extra in bundled for extra in set(EXTRAS.values()))
-    assert "hamcheck[all]" in extras["dev"]
+    dev = next(r for r in extras["dev"] if r.startswith("hamcheck["))  # the tests use every extra
+    assert set(dev[len("hamcheck[") : -1].split(",")) == {"all", "robots"}

@@ -12,6 +12,7 @@ from typing import Any
 
 import click
 
+from hamcheck.cli.terminate import terminate_as_interrupt
 from hamcheck.errors import InputError, missing_extra
 
 # name -> "module:attribute"; each module imports its heavy dependencies inside the command.
@@ -74,10 +75,16 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: bad input becomes one line on stderr and exit code 2."""
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
-    with warnings.catch_warnings():  # restores the default printer when the command ends
+    # SIGTERM (Slurm, Docker, systemd) ends the command as Ctrl-C does (hamcheck.cli.terminate).
+    with warnings.catch_warnings(), terminate_as_interrupt() as terminated:  # both undone after
         if not debug:
             warnings.showwarning = _warning_line(warnings.showwarning)
-        _run(args, debug)
+        try:
+            _run(args, debug)
+        except Exception:
+            if debug or not terminated():
+                raise
+            _interrupted(None)  # a library turned the interrupt into an error of its own
 
 
 def _warning_line(default: Any) -> Any:

@@ -20,9 +20,11 @@ def merge(out, shards, overwrite, figures, as_json):
     results.json with the summary of all rows, samples.npz and the figures. Shards of different
     configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard are
     refused before anything is written."""
+    from hamcheck.cli.output_lock import hold_output
     from hamcheck.evaluate import merge as eval_merge
     from hamcheck.report.table import format_table
 
+    hold_output(out, option="OUT", folder=True)  # one writer: held until the command ends
     results = eval_merge.merge(out, list(shards), overwrite=overwrite, figures=figures)
     for column, what in results.get("unknown_metrics", {}).items():
         click.echo(f"hamcheck: note: metrics.csv column {column!r}: {what}", err=True)

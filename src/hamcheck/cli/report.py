@@ -22,10 +22,13 @@ def report(run_dir, figures, as_json):
     the lengths every method finished.
 
     Given a checkpoint (a .pt file) instead, draw its training curve to <stem>.loss.png."""
+    from hamcheck.cli.output_lock import hold_output
+
     if Path(run_dir).is_file():
-        from hamcheck.report.training_curve import draw_checkpoint_curve
+        from hamcheck.report.training_curve import curve_path, draw_checkpoint_curve
 
         _check_checkpoint_like(Path(run_dir))
+        hold_output(curve_path(run_dir), option=None)  # one writer of the picture
 
         click.echo(f"wrote {draw_checkpoint_curve(run_dir)}: the training curve")
         return
@@ -33,6 +36,8 @@ def report(run_dir, figures, as_json):
     from hamcheck.evaluate import runs as eval_runs
     from hamcheck.report.table import format_table
 
+    if Path(run_dir).is_dir():  # else rebuild says what is wrong with it
+        hold_output(run_dir, option=None, folder=True)  # not while an eval writes it
     results = evaluate.rebuild(run_dir, figures=figures)
     evaluate.write_json(Path(run_dir) / "results.json", results)
     if "incomplete" in results:

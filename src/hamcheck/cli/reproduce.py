@@ -45,6 +45,9 @@ def reproduce(preset, arm_choice, out, only_train, results, threads, dry_run) ->
             state = "done" if rp.done(out_dir, stage) else "todo"
             click.echo(f"{state}  {stage.key}: {' '.join(stage.command())}")
         return
+    from hamcheck.cli.output_lock import hold_output
+
+    hold_output(out_dir, folder=True)  # one study per folder at a time; its stages lock their own
     rp.check_out(out_dir, preset)
     start = time.perf_counter()
     for i, stage in enumerate(plan, 1):

@@ -68,6 +68,7 @@ def simulate(
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
     replaced only with --overwrite)."""
     from hamcheck.arms import load as load_arm
+    from hamcheck.cli.output_lock import hold_output
     from hamcheck.data import save
     from hamcheck.data import simulate as run_simulation
     from hamcheck.data.filters import filters_with
@@ -82,6 +83,7 @@ def simulate(
     filters = filters_with(arm_obj.name, given)
     check_policy(policy)
     out = out or f"{arm_obj.name}-{policy}-n{n}-T{length}-s{seed}.h5"
+    hold_output(out)  # one writer: held until the command ends
     check_out_file(out, overwrite=overwrite)  # before the simulation, not after it
     start = time.perf_counter()
     traj = run_simulation(

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from hamcheck.cli.options import flops_option
+from hamcheck.cli.output_lock import hold_output
 from hamcheck.errors import InputError
 from hamcheck.outfile import check_out_file
 from hamcheck.train.presets import HNN_PRESETS
@@ -60,6 +61,7 @@ def hnn(data, out, overwrite, arm, oracle, progress, flops, **settings) -> None:
     The last line gives this run's epochs/s, optimiser steps/s, states/s and FLOP/s."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
+    hold_output(out)  # one writer: held until the command ends
     check_out_file(out, overwrite=overwrite, resume=settings["resume"])
     from hamcheck.train.hnn_job import report_path, train_hnn_from_file
 
@@ -113,6 +115,8 @@ def hnn_scales(checkpoint, data) -> None:
             raise InputError(f"{what} {path} does not exist")
     from hamcheck.data import load as load_data
     from hamcheck.train.hnn_scales import recompute_residual_scales
+
+    hold_output(checkpoint, option=None)  # it rewrites the checkpoint: not while another run does
 
     command = shlex.join(["hamcheck", *sys.argv[1:]])
     record = recompute_residual_scales(checkpoint, load_data(data), command=command)

@@ -72,6 +72,10 @@ def _run(
     # Before any work: a missing GPU is not a traceback mid-run; under torchrun, neither is a
     # rank without a GPU of its own. The training picks the same cuda:LOCAL_RANK from --device.
     check_rank_device(device)
+    if _rank() == 0:  # the one rank that writes (under torchrun every rank runs this)
+        from hamcheck.cli.output_lock import hold_output
+
+        hold_output(out)  # one writer: held until the command ends
     check_out_file(out, overwrite=overwrite, resume=resume)
     import torch
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import hamcheck
 from conftest import run_hamcheck, run_main
 from hamcheck.errors import InputError
 from hamcheck.mujoco_warnings import MujocoWarning, Tally, captured, collected, kind_of
@@ -80,6 +81,17 @@ def test_eval_refuses_guidance_numbers_that_mean_nothing(capsys, tmp_path, args,
     code, _, err = run_main(capsys, *EVAL, *args, "--out", out)
     assert message in _one_error(code, err)
     assert not out.exists()
+
+
+def test_eval_lag_cut_lets_a_long_lag_be_cut_on_short_lengths(capsys, tmp_path):
+    out = tmp_path / "o"
+    args = [a if a != "hold" else "dpf" for a in EVAL]  # hold takes no guidance
+    shipped = Path(hamcheck.__file__).parent / "assets" / "2dof" / "dpf.pt"
+    code, _, err = run_main(capsys, *args, "--checkpoint", shipped, "--steps", "2",
+                            "--no-compare", "--lag", "5",
+                            "--lengths", "5,10", "--lag-cut", "--out", out)  # fmt: skip
+    assert code == 0, err
+    assert (out / "metrics.csv").exists()
 
 
 def test_the_strategies_refuse_non_finite_numbers():

@@ -78,7 +78,8 @@ class _EvalCommand(click.Command):
     "--arm",
     default=None,
     help="Shipped arm name, MJCF or URDF path, example-robot-data:NAME, or a dataset (.h5) "
-    "whose recorded arm to use [default: the arm --checkpoint (else --hnn) was trained on, else 2dof].",
+    "whose recorded arm to use [default: the arm --checkpoint (else --hnn) was trained on, "
+    "else 2dof].",
 )
 @click.option(
     "--checkpoint",
@@ -238,11 +239,16 @@ class _EvalCommand(click.Command):
 )
 @click.option("--figures/--no-figures", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
+@click.option(
+    "--lag-cut",
+    is_flag=True,
+    help="Let a --lag not shorter than a length be cut to T - 1 on that length (else refused).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @click.pass_context
 def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
                  seeds, test_set, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
-                 guidance_options, latency, scale_q, scale_p, figures, as_json, quiet,
+                 guidance_options, latency, scale_q, scale_p, figures, as_json, lag_cut, quiet,
                  **simulation):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
 
@@ -270,7 +276,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
     simulated = given_simulation(simulation)  # those set to other than simulate's defaults
     chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
-    check_lag(chosen, lengths)  # against --lengths given: before anything loads
+    check_lag(chosen, lengths, lag_cut)  # against --lengths given: before anything loads
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
         policies=None if policies is None else evaluate.parse_name_list(
@@ -292,7 +298,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
         return
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
-    check_lag(chosen, plan.lengths)  # against the run's lengths, given or not
+    check_lag(chosen, plan.lengths, lag_cut)  # against the run's lengths, given or not
     for note in plan.notes:
         _note(note)
     _check_out_first(out, resume, overwrite)

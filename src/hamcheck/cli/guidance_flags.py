@@ -277,17 +277,19 @@ def _refused(flags: list[str], builtins: dict[str, Flag]) -> str:
     return ", ".join(parts)
 
 
-def check_lag(options: Mapping[str, Any], lengths: Sequence[int] | None) -> None:
+def check_lag(options: Mapping[str, Any], lengths: Sequence[int] | None, cut: bool = False) -> None:
     """Refuse a ``lag`` the user gave (``--lag``, ``--guidance-option lag=``) that is not
     shorter than the run's shortest length: there it would be cut to T − 1
-    (:func:`hamcheck.guidance.energy.effective_lag`), which is not the lag asked for. hamcheck
-    eval's own default (SNIS's 100) keeps that documented cut on shorter lengths."""
+    (:func:`hamcheck.guidance.energy.effective_lag`), which is not the lag asked for, unless
+    ``cut`` (``--lag-cut``) says that cut is meant. hamcheck eval's own default (SNIS's 100)
+    keeps the documented cut on shorter lengths."""
     lag = options.get("lag")
-    if isinstance(lag, bool) or not isinstance(lag, int) or not lengths:
+    if cut or isinstance(lag, bool) or not isinstance(lag, int) or not lengths:
         return
     shortest = min(int(length) for length in lengths)
     if lag >= shortest:
         raise InputError(
             f"--lag {lag} is not shorter than the shortest of --lengths, {shortest}: the energy "
-            f"compares rows lag apart, so give --lag below {shortest} or longer --lengths"
+            f"compares rows lag apart, so give --lag below {shortest}, longer --lengths, or "
+            "--lag-cut to cut it to T - 1 on the shorter ones"
         )

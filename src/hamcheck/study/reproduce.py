@@ -300,7 +300,9 @@ def _evals(r: Recipe) -> list[tuple[str, str, int, tuple[int, ...]]]:
     """
     # The paper's guidance settings (λ = 1, energy lag 1) are pinned: hamcheck eval's own
     # defaults differ (docs/diffusion.md, "The energy lag"); those run as the *-lag stages.
-    paper, lag = "--lag 1", f"--lag {LAG} --lam {LAG_LAMBDA:g}"
+    # The lagged stages keep lag 100 at every length, cut to T - 1 on the shorter ones, as
+    # their energy is documented (docs/diffusion.md, "The energy lag"): --lag-cut says so.
+    paper, lag = "--lag 1", f"--lag {LAG} --lag-cut --lam {LAG_LAMBDA:g}"
     practical = "--guidance-option normalize=l2 --guidance-option inner_steps=50"
     # The practical variant costs 50x the energy gradients: sinusoidal, shorter lengths only.
     shorter = r.eval_lengths[: len(r.eval_lengths) // 2]
@@ -322,15 +324,15 @@ def _evals(r: Recipe) -> list[tuple[str, str, int, tuple[int, ...]]]:
         (S.TRANSFORMER_SNIS, f"--generator transformer --guidance snis {paper} --lam 1 "
                              f"--checkpoint {{tr}} {quiet}", *power),
         (S.DPF_GRADIENT_PRACTICAL_LAG, f"--generator dpf --guidance gradient {practical} "
-                                       f"--lag {LAG} --checkpoint {{dpf}} {quiet} {short}",
-         *other),
+                                       f"--lag {LAG} --lag-cut --checkpoint {{dpf}} {quiet} "
+                                       f"{short}", *other),
         (S.DPF_SNIS_LAG, f"--generator dpf --guidance snis {lag} --checkpoint {{dpf}} {quiet}",
          *power),
         # The paper's one-step gradient (η 0.01) with the lagged energy.
-        (S.DPF_GRADIENT_LAG, f"--generator dpf --guidance gradient --lag {LAG} --checkpoint "
-                             f"{{dpf}} {quiet}", *other),
+        (S.DPF_GRADIENT_LAG, f"--generator dpf --guidance gradient --lag {LAG} --lag-cut "
+                             f"--checkpoint {{dpf}} {quiet}", *other),
         (S.TRANSFORMER_GRADIENT_LAG, f"--generator transformer --guidance gradient --lag {LAG} "
-                                     f"--checkpoint {{tr}} {quiet}", *other),
+                                     f"--lag-cut --checkpoint {{tr}} {quiet}", *other),
         (S.TRANSFORMER_SNIS_LAG, f"--generator transformer --guidance snis {lag} --checkpoint "
                                  f"{{tr}} {quiet}", *power),
         # The position half in momentum units (docs/diffusion.md, "The energy's form").

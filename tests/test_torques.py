@@ -8,7 +8,9 @@ import pytest
 import hamcheck.data
 from conftest import run_python
 from hamcheck.data.policies import (
+    OPEN_LOOP,
     POLICIES,
+    TRACKING,
     REFERENCE_COUNT,
     REFERENCE_SEED,
     amplitude_reference,
@@ -178,7 +180,7 @@ def test_zero_policy_is_zero():
     assert tau.shape == (4, T, 3) and not tau.any() and params == {}
 
 
-@pytest.mark.parametrize("policy", POLICIES)
+@pytest.mark.parametrize("policy", OPEN_LOOP)
 @pytest.mark.parametrize(("arm", "dof"), [("2dof", 2), ("3dof", 3)])
 def test_torques_shapes_and_determinism(policy, arm, dof):
     tau = torques(policy, arm, 6, 200, DT, 42)
@@ -188,6 +190,12 @@ def test_torques_shapes_and_determinism(policy, arm, dof):
     if policy != "zero":
         assert not np.array_equal(tau, torques(policy, arm, 6, 200, DT, 43))
         assert np.isfinite(tau).all()
+
+
+def test_every_policy_is_open_loop_or_the_tracking_one():
+    """torques() draws the open-loop policies ahead of time; the tracking one, whose torques
+    depend on the state, is simulated instead (tests/test_tracking.py)."""
+    assert set(POLICIES) == {*OPEN_LOOP, TRACKING}
 
 
 def test_generator_accepted_and_params_reproducible():

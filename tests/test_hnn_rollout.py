@@ -303,8 +303,8 @@ def test_backend_choice_and_fallbacks():
     assert fused_applies(_hnn("quadratic"), q0, p0, tau)
     assert fused_applies(HNNHamiltonian(_hnn("mlp")), q0, p0, tau)
     assert not fused_applies(_hnn("mass"), q0, p0, tau)  # no fused solve: autograd
-    trig = _hnn("quadratic", features="trig")  # no fused chain rule through sin, cos
-    assert not fused_applies(trig, q0, p0, tau)
+    assert fused_applies(_hnn("quadratic", features="trig"), q0, p0, tau)
+    assert not fused_applies(_hnn("mass", features="trig"), q0, p0, tau)
     assert not fused_applies(Oscillator(dof=2), q0, p0, tau)  # any torch H: autograd
     assert not fused_applies(_hnn("mlp"), q0.float(), p0, tau)  # mixed dtypes: autograd
     assert not fused_applies(_hnn("mlp"), q0.requires_grad_(True), p0, tau)
@@ -314,13 +314,10 @@ def test_backend_choice_and_fallbacks():
     a = rollout(mass, q0, p0, tau, 0.05)
     b = rollout(mass, q0, p0, tau, 0.05, backend="autograd")
     assert torch.equal(a[0], b[0])
-    a = rollout(trig.double(), q0, p0, tau, 0.05)
-    b = rollout(trig, q0, p0, tau, 0.05, backend="autograd")
-    assert torch.equal(a[0], b[0]) and (a[0][:, -1] != q0).all()
     with pytest.raises(InputError, match="needs a SeparableHNN"):
         rollout(Oscillator(dof=2), q0, p0, tau, 0.05, backend="fused")
-    with pytest.raises(InputError, match="features 'normalised'"):
-        rollout(trig, q0, p0, tau, 0.05, backend="fused")
+    with pytest.raises(InputError, match="kinetic 'mlp' or 'quadratic'"):
+        rollout(mass, q0, p0, tau, 0.05, backend="fused")
     with pytest.raises(InputError, match="unknown rollout backend"):
         rollout(mass, q0, p0, tau, 0.05, backend="jit")
 
@@ -367,8 +364,11 @@ def test_fused_rollout_allocates_nothing_per_step():
     # Every tensor is allocated before the loop: rollouts 5 steps longer allocate no more.
     from torch.profiler import ProfilerActivity, profile
 
-    for kinetic, backend in itertools.product(("mlp", "quadratic"), ("fused", "fused-eager")):
-        model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2)
+    cases = itertools.product(
+        ("mlp", "quadratic"), ("normalised", "trig"), ("fused", "fused-eager")
+    )
+    for kinetic, features, backend in cases:
+        model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2, features=features)
         counts = []
         for length in (3, 8):
             q0, p0, tau = _states(1, model.arch.dof, length=length)
@@ -377,4 +377,4 @@ def test_fused_rollout_allocates_nothing_per_step():
                 for integrator in INTEGRATORS:
                     rollout(model, q0, p0, tau, 0.05, integrator, backend=backend)
             counts.append(sum(e.cpu_memory_usage > 0 for e in prof.events()))
-        assert counts[0] == counts[1], (kinetic, backend, counts)
+        assert counts[0] == counts[1], (kinetic, features, backend, counts)

@@ -19,14 +19,14 @@ States are accumulated in float64 whatever the model's dtype (the model sees its
 so the first state is exactly (q0, p0) and round-off does not build up in the sum.
 
 Gradients (``backend``): for a :class:`~hamcheck.nn.hnn.SeparableHNN` (or an
-:class:`~hamcheck.nn.hnn.HNNHamiltonian` over one) with the "mlp" or "quadratic" kinetic form,
-``"auto"`` runs the fused loops of :mod:`hamcheck.nn.hnn_fused`: ∂H/∂q, ∂H/∂p by the
-networks' analytic backward, every buffer allocated before the loop, the states written in
-place into the [N, T, d] output, under ``torch.inference_mode()``, compiled by TorchScript
-where available. They do the step functions' arithmetic in the same order, so the
-trajectories are bit-for-bit those of ``backend="autograd"`` (the reference:
-:func:`hamiltonian_grad` and the step functions below, for any torch H). docs/hnn.md,
-"hnn-rollout", has the per-step times.
+:class:`~hamcheck.nn.hnn.HNNHamiltonian` over one) with the "mlp" or "quadratic" kinetic form
+and either position features (ẑ_q or "trig"), ``"auto"`` runs the fused loops of
+:mod:`hamcheck.nn.hnn_fused`: ∂H/∂q, ∂H/∂p by the networks' analytic backward, every buffer
+allocated before the loop, the states written in place into the [N, T, d] output, under
+``torch.inference_mode()``, compiled by TorchScript where available. They do the step
+functions' arithmetic in the same order, so the trajectories are bit-for-bit those of
+``backend="autograd"`` (the reference: :func:`hamiltonian_grad` and the step functions
+below, for any torch H). docs/hnn.md, "hnn-rollout", has the per-step times.
 """
 
 from __future__ import annotations
@@ -139,8 +139,7 @@ def rollout(
             return _fused_rollout(model, q0, p0, tau, dt, integrator, hold, route)
         if backend != "auto":
             raise InputError(
-                f"backend={backend!r} needs a SeparableHNN (kinetic 'mlp' or 'quadratic', "
-                "features 'normalised') "
+                f"backend={backend!r} needs a SeparableHNN (kinetic 'mlp' or 'quadratic') "
                 "and q0, p0, tau of one float dtype, not requiring grad; use backend='auto' "
                 "or 'autograd'"
             )

@@ -9,14 +9,18 @@ y = W_L celu(W_{L-1} ... celu(W_1 x + b_1) ...) + b_L:
     g_L = s W_L,   g_{k-1} = W_kᵀ (celu'(z_k) ⊙ g_k),   ∂y/∂x = g_0
 
 (s the energy scale, z_k the pre-activations), with the "quadratic" kinetic energy's
-K = ½ |Lᵀ ẑ_p|² differentiated by hand in front of its MLP. Every step calls the ATen kernel
-that autograd's backward of that step calls (``addmm``/``mm``, ``elu_backward``,
-``softplus_backward``, the same products and sums in the same order), so the gradients, and
-the trajectories of :func:`hamcheck.generators.hnn_rollout.rollout`, are bit-for-bit those of
-:func:`~hamcheck.nn.hnn.hamiltonian_grad` (tests/test_hnn_rollout.py checks it in float32 and
-float64). All intermediate tensors are buffers allocated once per rollout and written with
-``out=`` and in-place ops, under ``torch.inference_mode()``; the states go straight into the
-rows of the [N, T, d] output.
+K = ½ |Lᵀ ẑ_p|² differentiated by hand in front of its MLP and, for "trig" position features
+[ẑ_q, sin q, cos q], the chain rule through them by hand behind both networks: from the parts
+g_z, g_s, g_c of the features' gradient, ∂H/∂q = (g_c ⊙ (−sin q) + g_s ⊙ cos q) + g_z / σ_q,
+summed in the order autograd's engine sums them. Every step calls the ATen kernel that
+autograd's backward of that step calls (``addmm``/``mm``, ``elu_backward``,
+``softplus_backward``, ``sin``/``cos``, the same products and sums in the same order), so the
+gradients, and the trajectories of :func:`hamcheck.generators.hnn_rollout.rollout`, are
+bit-for-bit those of :func:`~hamcheck.nn.hnn.hamiltonian_grad` (tests/test_hnn_rollout.py
+and tests/test_hnn_fused_trig.py check it in float32 and float64). All intermediate
+tensors are buffers allocated once per rollout and written with ``out=`` and in-place ops,
+under ``torch.inference_mode()``; the states go straight into the rows of the [N, T, d]
+output.
 
 Three modules, one job each. :mod:`hamcheck.nn.hnn_fused_gradient` holds the buffers and
 computes the gradients: its :class:`~hamcheck.nn.hnn_fused_gradient.FusedGradient` keeps the
@@ -24,9 +28,9 @@ normalised state it was last given and caches what depends on q alone (the poten
 gradient; for "quadratic", the factor L(q) and its network's activations), so a step that
 changes only p pays for K alone. :mod:`hamcheck.nn.hnn_fused_loops` runs the integrators on
 it. This module decides which models are fused, packs a model's tensors and picks the route.
-Only the kinetic forms "mlp" and "quadratic" are fused (:func:`fused_model`); the rollout
-falls back to autograd for anything else ("mass" needs a triangular solve's backward; "trig"
-position features, the chain rule through sin and cos).
+The kinetic forms "mlp" and "quadratic" are fused, with either position features (ẑ_q or
+"trig"; :func:`fused_model`); the rollout falls back to autograd for anything else ("mass"
+needs a triangular solve's backward).
 
 **Two routes, one source.** :func:`~hamcheck.nn.hnn_fused_loops.run` and
 :func:`~hamcheck.nn.hnn_fused_loops.grad` (and all they call) are written in the subset of
@@ -53,6 +57,7 @@ from hamcheck.nn import hnn_fused_loops
 from hamcheck.nn.hnn import CholeskyKinetic, HNNHamiltonian, SeparableHNN
 
 FUSED_KINETIC = ("mlp", "quadratic")
+FUSED_FEATURES = ("normalised", "trig")
 ROUTES = ("torchscript", "eager")
 
 
@@ -74,7 +79,7 @@ def fused_model(hamiltonian: Any) -> SeparableHNN | None:
     model = hamiltonian.model if isinstance(hamiltonian, HNNHamiltonian) else hamiltonian
     if type(model) is not SeparableHNN or model.arch.kinetic not in FUSED_KINETIC:
         return None
-    if model.arch.features != "normalised":  # the backward below starts at ẑ_q
+    if model.arch.features not in FUSED_FEATURES:
         return None
     net = model.kinetic.net if isinstance(model.kinetic, CholeskyKinetic) else model.kinetic
     if not (_plain_mlp(net) and _plain_mlp(model.potential)):
@@ -106,7 +111,7 @@ def model_args(model: SeparableHNN) -> tuple[Any, ...]:
         raise ValueError(
             f"no fused gradient for this model (kinetic {model.arch.kinetic!r}, features "
             f"{model.arch.features!r}; fused: kinetic {', '.join(FUSED_KINETIC)} with "
-            "features 'normalised')"
+            f"features {', '.join(FUSED_FEATURES)})"
         )
 
     def linears(seq: nn.Sequential) -> tuple[list[Tensor], list[Tensor]]:
@@ -123,7 +128,8 @@ def model_args(model: SeparableHNN) -> tuple[Any, ...]:
     ]
     below = kin._below if quadratic else torch.zeros(0, dtype=torch.long, device=norm[0].device)
     eps = float(kin.eps) if quadratic else 0.0
-    return k_w, k_b, v_w, v_b, norm, below, quadratic, eps
+    trig = model.arch.features == "trig"
+    return k_w, k_b, v_w, v_b, norm, below, quadratic, trig, eps
 
 
 def available_route() -> str:

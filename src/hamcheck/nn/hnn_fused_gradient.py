@@ -2,12 +2,14 @@
 backward, on buffers allocated once (TorchScript-compatible; :mod:`hamcheck.nn.hnn_fused`
 says why and how it is bit for bit autograd's).
 
-Three classes, one per piece of the Hamiltonian's gradient:
+Four classes, one per piece of the Hamiltonian's gradient:
 
 - :class:`FusedMlp`: one CELU MLP's hidden layers, its forward pass and its backward to the
   input, each step the ATen kernel autograd's backward of that step calls;
 - :class:`FusedCholesky`: the "quadratic" kinetic energy's head, L(q) from the last hidden
   layer and K = ½ |Lᵀ ẑ_p|² differentiated by hand;
+- :class:`FusedTrig`: the "trig" position features [ẑ_q, sin q, cos q] and the chain rule
+  back through sin and cos;
 - :class:`FusedGradient`: the normalisation and both networks, with what depends on q alone
   cached until q changes.
 """
@@ -140,13 +142,58 @@ class FusedCholesky:
         return torch.mm(self.gout, self.out_w, out=self.gh_top)
 
 
+class FusedTrig:
+    """The "trig" position features [ẑ_q, sin q, cos q], written into ``zq`` [n, 3d], and the
+    chain rule from their gradient back to q (buffers of no rows where ``trig`` is false)."""
+
+    def __init__(self, zq: Tensor, d: int, trig: bool) -> None:
+        if not trig:
+            zq = zq.new_empty([0, 3 * d])
+        n = zq.shape[0]
+        new = zq.new_empty
+        self.z = zq.narrow(1, 0, d)
+        self.sin = zq.narrow(1, d, d)
+        self.cos = zq.narrow(1, 2 * d, d)
+        self.qm = new([n, d])  # q in the model's dtype, as the model's sin and cos see it
+        self.deriv = new([n, 2 * d])  # [cos q, −sin q], d/dq of the features [sin q, cos q]
+        self.deriv_cos = self.deriv.narrow(1, 0, d)
+        self.deriv_nsin = self.deriv.narrow(1, d, d)
+        self.grad = new([n, 3 * d])  # d(sK + sV)/d[ẑ_q, sin q, cos q], set by the caller
+        self.grad_z = self.grad.narrow(1, 0, d)
+        self.grad_trig = self.grad.narrow(1, d, 2 * d)
+        self.chain = new([n, 2 * d])  # the sin and cos features' parts of ∂H/∂q
+        self.chain_sin = self.chain.narrow(1, 0, d)
+        self.chain_cos = self.chain.narrow(1, d, d)
+
+    def set_q(self, q: Tensor, q_mean: Tensor, q_std: Tensor) -> None:
+        """The features of positions q [n, d] (any float dtype), and their derivatives."""
+        self.qm.copy_(q)
+        torch.sub(self.qm, q_mean, out=self.z)
+        self.z.div_(q_std)
+        torch.sin(self.qm, out=self.sin)
+        torch.cos(self.qm, out=self.cos)
+        self.deriv_cos.copy_(self.cos)
+        torch.neg(self.sin, out=self.deriv_nsin)
+
+    def grad_q(self, q_std: Tensor, out: Tensor) -> Tensor:
+        """∂H/∂q into ``out`` from ``grad`` = [g_z, g_s, g_c]: (g_c (−sin q) + g_s cos q)
+        + g_z / std. Autograd's engine runs the backward of cos, of sin, then of the
+        normalisation (the reverse of the forward's order) and adds each result to the sum so
+        far; another order rounds differently."""
+        torch.mul(self.grad_trig, self.deriv, out=self.chain)
+        self.chain_cos.add_(self.chain_sin)
+        torch.div(self.grad_z, q_std, out=out)
+        return out.add_(self.chain_cos)
+
+
 class FusedGradient:
     """∂H/∂q, ∂H/∂p (model dtype) at the state last set, for ``n`` states.
 
     ``k_w``, ``k_b`` / ``v_w``, ``v_b``: weights and biases of the kinetic (for "quadratic",
     its Cholesky network) and potential MLPs, output layer last; ``norm``: q_mean, q_std,
-    p_mean, p_std, energy_scale; ``below``, ``eps``: the Cholesky factor's (``quadratic``).
-    The gradients are internal buffers, overwritten by the next call.
+    p_mean, p_std, energy_scale; ``below``, ``eps``: the Cholesky factor's (``quadratic``);
+    ``trig``: the networks see [ẑ_q, sin q, cos q], not ẑ_q. The gradients are internal
+    buffers, overwritten by the next call.
     """
 
     def __init__(
@@ -159,11 +206,14 @@ class FusedGradient:
         below: Tensor,
         n: int,
         quadratic: bool,
+        trig: bool,
         eps: float,
     ) -> None:
         q_mean = norm[0]
         d = q_mean.shape[0]
+        n_q = 3 * d if trig else d  # the width of the position features
         self.quadratic = quadratic
+        self.trig = trig
         self.q_mean = q_mean
         self.q_std = norm[1]
         self.p_mean = norm[2]
@@ -179,26 +229,33 @@ class FusedGradient:
         # "quadratic": the head after the Cholesky network (built small for "mlp", unused)
         self.cholesky = FusedCholesky(k_w[-1], k_b[-1], below, eps, n, d)
         new = q_mean.new_empty
-        self.zq = new([n, d])
+        # The position features the networks see, ẑ_q or [ẑ_q, sin q, cos q], in a buffer of
+        # their own: a network input of wider row stride can change addmm's rounding.
+        self.zq = new([n, n_q])
+        self.trig_features = FusedTrig(self.zq, d, trig)
         self.gq = new([n, d])
         self.gp = new([n, d])
         self.gv = self.potential.gin[0]  # d(sV)/dẑ_q, written by the potential's backward
         self.v_ok = False  # self.gv is that of the current q
         self.l_ok = False  # L (and its network's activations) are those of the current q
-        # "mlp": the kinetic network's input [ẑ_p, ẑ_q] and d(sK)/d[ẑ_p, ẑ_q]
-        self.x = new([n, 2 * d])
+        # "mlp": the kinetic network's input [ẑ_p, features] and d(sK)/d[ẑ_p, features]
+        self.x = new([n, d + n_q])
         self.x_p = self.x.narrow(1, 0, d)
-        self.x_q = self.x.narrow(1, d, d)
+        self.x_q = self.x.narrow(1, d, n_q)
         gin = self.kinetic.gin[0]
         self.gx_p = gin.narrow(1, 0, d)
-        self.gx_q = gin.narrow(1, d, d) if not quadratic else self.gx_p
+        self.gx_q = gin.narrow(1, d, n_q) if not quadratic else self.gx_p
 
     # -- state ------------------------------------------------------------------------------
     def set_q(self, q: Tensor) -> None:
-        """Positions q [n, d] (physical, any float dtype): ẑ_q = (q - mean) / std."""
-        self.zq.copy_(q)
-        self.zq.sub_(self.q_mean)
-        self.zq.div_(self.q_std)
+        """Positions q [n, d] (physical, any float dtype): ẑ_q = (q - mean) / std, and for
+        "trig" sin q, cos q (of q in the model's dtype, as the model casts it first)."""
+        if self.trig:
+            self.trig_features.set_q(q, self.q_mean, self.q_std)
+        else:
+            self.zq.copy_(q)
+            self.zq.sub_(self.q_mean)
+            self.zq.div_(self.q_std)
         if not self.quadratic:
             self.x_q.copy_(self.zq)
         self.v_ok = False
@@ -246,6 +303,14 @@ class FusedGradient:
     def _quadratic_grad_zq(self) -> Tensor:
         return self.kinetic.backward(self.cholesky.grad_hidden())
 
+    def _grad_q_from(self, gk: Tensor) -> Tensor:
+        """∂H/∂q into self.gq from d(sK)/d(position features) ``gk`` and the potential's."""
+        if self.trig:
+            torch.add(gk, self._grad_v(), out=self.trig_features.grad)
+            return self.trig_features.grad_q(self.q_std, self.gq)
+        torch.add(gk, self._grad_v(), out=self.gq)
+        return self.gq.div_(self.q_std)
+
     def grad_q(self) -> Tensor:
         """∂H/∂q [n, d] at the current state."""
         if self.quadratic:
@@ -254,8 +319,7 @@ class FusedGradient:
         else:
             self._kinetic_mlp()
             gk = self.gx_q
-        torch.add(gk, self._grad_v(), out=self.gq)
-        return self.gq.div_(self.q_std)
+        return self._grad_q_from(gk)
 
     def grad_p(self) -> Tensor:
         """∂H/∂p [n, d] at the current state."""
@@ -275,6 +339,5 @@ class FusedGradient:
             self._kinetic_mlp()
             torch.div(self.gx_p, self.p_std, out=self.gp)
             gk = self.gx_q
-        torch.add(gk, self._grad_v(), out=self.gq)
-        self.gq.div_(self.q_std)
+        self._grad_q_from(gk)
         return self.gq, self.gp

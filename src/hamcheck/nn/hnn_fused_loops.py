@@ -152,6 +152,7 @@ def run(
     norm: list[Tensor],
     below: Tensor,
     quadratic: bool,
+    trig: bool,
     eps: float,
     integrator: str,
     q_rows: list[Tensor],
@@ -162,7 +163,7 @@ def run(
     dt: float,
 ) -> None:
     """A rollout from (q_rows[0], p_rows[0]) into the other rows."""
-    g = FusedGradient(k_w, k_b, v_w, v_b, norm, below, q_rows[0].shape[0], quadratic, eps)
+    g = FusedGradient(k_w, k_b, v_w, v_b, norm, below, q_rows[0].shape[0], quadratic, trig, eps)
     g.set_state(q_rows[0], p_rows[0])
     if integrator == "leapfrog":
         leapfrog(g, q_rows, p_rows, tau_a, tau_b, dt)
@@ -180,12 +181,13 @@ def grad(
     norm: list[Tensor],
     below: Tensor,
     quadratic: bool,
+    trig: bool,
     eps: float,
     q: Tensor,
     p: Tensor,
 ) -> tuple[Tensor, Tensor]:
     """(∂H/∂q, ∂H/∂p) at q, p [n, d] as new tensors."""
-    g = FusedGradient(k_w, k_b, v_w, v_b, norm, below, q.shape[0], quadratic, eps)
+    g = FusedGradient(k_w, k_b, v_w, v_b, norm, below, q.shape[0], quadratic, trig, eps)
     g.set_state(q, p)
     gq, gp = g.grad_qp()
     return gq.clone(), gp.clone()

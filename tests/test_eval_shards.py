@@ -152,6 +152,7 @@ def test_a_run_written_before_the_seed_column_still_reads_and_resumes(tmp_path, 
     path = one / "metrics.csv"
     rows = csv_rows(path)
     drop_column(path, "seed", keep=slice(len(rows) // 2))  # an interrupted format-1 run
+    (one / "results.json").unlink()  # which has none (and so no checksums)
     rebuilt = evaluate.rebuild(one, figures=False)
     assert "incomplete" in rebuilt and all(g["seed"] == 0 for g in rebuilt["incomplete"]["missing"])
     resumed = evaluate.run(_config(seeds=None), one, resume=True)
@@ -236,6 +237,11 @@ def test_merge_refuses_an_unfinished_shard(tmp_path, two_shards):
     shutil.copytree(b, cut)
     lines = (cut / "metrics.csv").read_text().splitlines(keepends=True)
     (cut / "metrics.csv").write_text("".join(lines[: 1 + N]))  # one group of many
+    # Its results.json records the groups' checksums: the groups gone are named as changed.
+    _refused(tmp_path / "out", [a, cut], r"group \(.+\) was changed after the run wrote it")
+    # An interrupted shard (no results.json), then the results.json `hamcheck report` writes
+    (cut / "results.json").unlink()
+    evaluate.write_json(cut / "results.json", evaluate.rebuild(cut, figures=False))
     _refused(tmp_path / "out", [a, cut], r"unfinished shard \(2/2, \d+ of its groups missing\)")
     (cut / "results.json").unlink()
     _refused(tmp_path / "out", [a, cut], "--resume --out")

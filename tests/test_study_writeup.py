@@ -35,19 +35,43 @@ FIGURE = re.compile(r"^!\[(?P<arm>\S+) (?P<run>\S+) (?P<fig>\S+)\]\(figures/(?P<
 
 @pytest.fixture(scope="module")
 def study_runs(tmp_path_factory):
-    """The committed study runs, extracted, each eval's results.json rebuilt from its
-    metrics.csv as `hamcheck report DIR --no-figures` does (docs/reproduce.md)."""
-    from hamcheck import evaluate
-
+    """The committed study runs, extracted: each eval's metrics.csv and the results.json that
+    `hamcheck report DIR --no-figures` wrote from it (docs/reproduce.md), which the page is
+    built from. That results.json is what today's code writes is checked on one run below."""
     root = tmp_path_factory.mktemp("study")
     for arm, archive in STUDY_RUNS.items():
         with tarfile.open(archive) as tar:
             folder = [m for m in tar.getmembers() if m.name.startswith(f"reproduce-cpu-{arm}/")]
             assert folder, f"{archive.name} holds no {arm} study"
             tar.extractall(root / "runs", members=folder, filter="data")
-    for run in sorted((root / "runs").glob("reproduce-cpu-*/*/eval/*/")):
-        evaluate.write_json(run / "results.json", evaluate.rebuild(run, figures=False))
     return root
+
+
+def _eval_runs(root: Path) -> list[Path]:
+    return sorted((root / "runs").glob("reproduce-cpu-*/*/eval/*/"))
+
+
+def test_every_committed_eval_run_holds_its_results(study_runs):
+    runs = _eval_runs(study_runs)
+    assert len(runs) == 2 * len(S.EVAL_RUNS)
+    assert all((run / "results.json").is_file() for run in runs)
+
+
+@pytest.mark.slow
+def test_a_committed_results_json_is_what_report_writes_from_its_metrics(study_runs, tmp_path):
+    """The smallest committed run, rebuilt from its metrics.csv by today's code: the same
+    results.json byte for byte (summaries, bootstrap CIs, checksums), so the pages, built from
+    the committed results.json, are what today's code makes of the committed rows."""
+    import shutil
+
+    from hamcheck import evaluate
+
+    run = min(_eval_runs(study_runs), key=lambda r: (r / "metrics.csv").stat().st_size)
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    (copy / "results.json").unlink()
+    evaluate.write_json(copy / "results.json", evaluate.rebuild(copy, figures=False))
+    assert (copy / "results.json").read_bytes() == (run / "results.json").read_bytes()
 
 
 @pytest.mark.slow

@@ -18,7 +18,8 @@ def merge(out, shards, overwrite, figures, as_json):
 
     OUT then holds what the run in one process writes: metrics.csv in its row order,
     results.json with the summary of all rows, samples.npz and the figures. Shards of different
-    configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard are
+    configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard,
+    and a shard whose rows do not fit its config.json or its results.json checksums are
     refused before anything is written."""
     from hamcheck.cli.output_lock import hold_output
     from hamcheck.evaluate import merge as eval_merge
@@ -26,6 +27,8 @@ def merge(out, shards, overwrite, figures, as_json):
 
     hold_output(out, option="OUT", folder=True)  # one writer: held until the command ends
     results = eval_merge.merge(out, list(shards), overwrite=overwrite, figures=figures)
+    for note in results.get("read_notes", []):  # a shard's torn last row, left out
+        click.echo(f"hamcheck: note: {note}", err=True)
     for column, what in results.get("unknown_metrics", {}).items():
         click.echo(f"hamcheck: note: metrics.csv column {column!r}: {what}", err=True)
     if as_json:

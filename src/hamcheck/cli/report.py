@@ -19,7 +19,9 @@ def report(run_dir, figures, as_json):
     """Rebuild the table, results.json summary and figures of a (finished or interrupted) run.
 
     An unfinished run's missing groups are named in a warning; its seen/unseen rows pool only
-    the lengths every method finished.
+    the lengths every method finished. A torn last row of metrics.csv (a writer stopped
+    mid-row) is left out with a note; rows that do not fit config.json, or groups whose
+    checksum in results.json no longer matches, are refused.
 
     Given a checkpoint (a .pt file) instead, draw its training curve to <stem>.loss.png."""
     from hamcheck.cli.output_lock import hold_output
@@ -40,6 +42,8 @@ def report(run_dir, figures, as_json):
         hold_output(run_dir, option=None, folder=True)  # not while an eval writes it
     results = evaluate.rebuild(run_dir, figures=figures)
     evaluate.write_json(Path(run_dir) / "results.json", results)
+    for note in results.get("read_notes", []):  # a torn last row, left out
+        click.echo(f"hamcheck: note: {note}", err=True)
     if "incomplete" in results:
         click.echo(f"hamcheck: warning: {eval_runs.describe(results['incomplete'])}", err=True)
     for column, what in results.get("unknown_metrics", {}).items():

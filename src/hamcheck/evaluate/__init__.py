@@ -46,6 +46,8 @@ The package, one module per job (each imports only the ones before it, and layer
 - ``upgrade``: reading run folders of an earlier format (and the record's format);
 - ``provenance``: what a run records about itself;
 - ``results``: the run folder's files (metrics.csv, JSON, samples);
+- ``run_folder``: the one reader of a run folder (torn rows, rows against the record,
+  checksums);
 - ``measure``: one call's metrics;
 - ``summary``: summary rows and paired ratios;
 - ``plan``: :class:`Plan`, a validated, loaded run;
@@ -80,7 +82,6 @@ from hamcheck.evaluate.results import (
     TABLE_METRICS,
     TIME_COLUMNS,
     MetricsWriter,
-    load_run,
     prepare_out,
     read_json,
     read_metrics,
@@ -88,6 +89,7 @@ from hamcheck.evaluate.results import (
     save_samples,
     write_json,
 )
+from hamcheck.evaluate.run_folder import load_run
 from hamcheck.evaluate.seeds import (
     POLICY_ORDER,
     SEED_STRIDE,

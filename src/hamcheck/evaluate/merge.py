@@ -31,17 +31,24 @@ FREE_CONFIG_KEYS = ("shard", *RESUME_FREE_KEYS)
 
 def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """(config.json, rows) of a finished shard (or a finished whole run, taken as shard 1/1)."""
-    from hamcheck import evaluate
+    return read_shard_folder(folder)[1:]
+
+
+def read_shard_folder(
+    folder: str | os.PathLike,
+) -> tuple[list[str], dict[str, Any], list[dict[str, Any]]]:
+    """(the reader's notes, config.json, rows) of a finished shard: read as report and
+    --resume read a run folder (:mod:`hamcheck.evaluate.run_folder`)."""
     from hamcheck.evaluate import runs as eval_runs
+    from hamcheck.evaluate.run_folder import read_run_folder
 
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: no such folder")
-    config_path = folder / "config.json"
-    if not config_path.is_file():
+    if not (folder / "config.json").is_file():
         raise InputError(f"{folder} has no config.json: not a hamcheck eval run or shard")
-    resolved = evaluate.read_run_record(config_path)
-    rows = evaluate.read_metrics(folder / "metrics.csv")
+    read = read_run_folder(folder)
+    resolved, rows = read.record, read.rows
     incomplete = eval_runs.completeness(rows, resolved)
     if incomplete is not None or not (folder / "results.json").is_file():
         k, n = shard_label(resolved)
@@ -51,7 +58,7 @@ def read_shard(folder: str | os.PathLike) -> tuple[dict[str, Any], list[dict[str
             f"{folder} is an unfinished shard ({k}/{n}, {what}): finish it with the same "
             f"hamcheck eval command and --resume --out {folder}"
         )
-    return resolved, rows
+    return read.notes, resolved, rows
 
 
 def shard_label(resolved: dict[str, Any]) -> tuple[int, int]:
@@ -96,6 +103,7 @@ def merge(
 ) -> dict[str, Any]:
     """Merge the shard ``folders`` of one split run into ``out``; returns its results."""
     from hamcheck import evaluate
+    from hamcheck.evaluate.run_folder import read_run_folder
     from hamcheck.evaluate.units import from_resolved, group_order
 
     if not folders:
@@ -110,7 +118,9 @@ def merge(
         seen[real] = path
     if Path(out).resolve() in seen:
         raise InputError(f"OUT {out} is one of the shards; merge into another folder")
-    shards = [(path, *read_shard(path)) for path in paths]
+    read = [(path, read_shard_folder(path)) for path in paths]
+    shards = [(path, resolved, rows) for path, (_, resolved, rows) in read]
+    read_notes = [note for _, (notes, _, _) in read for note in notes]
     first = shards[0]
     by_index: dict[int, Path] = {}
     count = shard_label(first[1])[1]
@@ -164,7 +174,10 @@ def merge(
         "wall_seconds": round(sum(_wall(path) for path in paths), 3),
         "n_rows": len(rows),
         "summary": evaluate.summarize(rows, resolved["methods"]),
+        "checksums": read_run_folder(target).checksums(),  # of the merged file as written
     }
+    if read_notes:  # a shard's torn last row, left out: the command prints the note
+        results["read_notes"] = read_notes
     unknown = unknown_metrics(rows, resolved)
     if unknown:  # a metric plugin's column, the plugin not installed here: said so
         results["unknown_metrics"] = unknown

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck import registry
+from hamcheck.errors import InputError
 from hamcheck.evaluate import runs
 from hamcheck.evaluate.config import REFERENCE, EvalConfig, is_seen
 from hamcheck.evaluate.measure import batch_metrics
@@ -23,12 +24,11 @@ from hamcheck.evaluate.results import (
     MetricsWriter,
     group_rows,
     keep_samples,
-    load_run,
     prepare_out,
-    read_metrics,
     save_samples,
     write_json,
 )
+from hamcheck.evaluate.run_folder import read_run_folder
 from hamcheck.evaluate.seeds import request_seed
 from hamcheck.evaluate.summary import summarize, unknown_metrics
 from hamcheck.evaluate.units import Call, shard_calls
@@ -64,8 +64,15 @@ def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) 
     resuming = resume and (out / "metrics.csv").is_file()
     if resuming:
         runs.check_same_run(out, json.loads(json.dumps(jsonable(resolved))))
-        done = runs.keep_finished(out / "metrics.csv", plan.config.n, plan.columns, plan.seeds[0])
-        read_metrics(out / "metrics.csv")  # the kept rows must parse before any work
+        try:  # every row read, checked and verified before any work
+            read = read_run_folder(out)
+        except InputError as exc:
+            raise InputError(f"--resume: {exc}") from None
+        done = runs.finished_groups(read, plan.config.n, plan.columns)
+        # Its checksums are of the file before the rewrite: gone first, so no kill between
+        # the two leaves a results.json that disagrees with metrics.csv.
+        (out / "results.json").unlink(missing_ok=True)
+        runs.keep_finished(read, done, plan.columns)
         samples = runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
     for name in STALE_OUTPUTS if resuming else [*STALE_OUTPUTS, "samples.npz"]:
@@ -189,12 +196,14 @@ def run(
                 bar.close()
     finally:
         writer.close()
-    rows = read_metrics(out / "metrics.csv")
+    written = read_run_folder(out)
+    rows = written.rows
     results = {
         **resolved,
         "wall_seconds": round(time.perf_counter() - started, 3),
         "n_rows": len(rows),
         "summary": summarize(rows, resolved["methods"]),
+        "checksums": written.checksums(),
     }
     if folder.resuming:
         results["resumed_groups"] = len(folder.done)
@@ -212,10 +221,14 @@ def run(
 def rebuild(out: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
     """Summary (and figures) of a run directory from its files, without recomputing anything."""
     out = Path(out)
-    rows, meta = load_run(out)
-    remade = ("summary", "figures", "incomplete", "unknown_metrics")
+    folder = read_run_folder(out)
+    rows, meta = folder.rows, folder.meta
+    remade = ("summary", "figures", "incomplete", "unknown_metrics", "checksums", "read_notes")
     results = {k: v for k, v in meta.items() if k not in remade}
     results["n_rows"] = len(rows)
+    results["checksums"] = folder.checksums()  # of the rows read: later edits are caught
+    if folder.notes:  # a torn last row left out: the command prints the note
+        results["read_notes"] = folder.notes
     unknown = unknown_metrics(rows, meta)
     if unknown:  # a metric plugin's column, the plugin gone: summarised, and said so
         results["unknown_metrics"] = unknown

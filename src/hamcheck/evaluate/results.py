@@ -5,6 +5,7 @@ the qualitative figures draw)."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from dataclasses import dataclass
@@ -190,57 +191,87 @@ def _parse(key: str, value: str) -> Any:
         return value  # a column this version does not know: kept as written
 
 
-def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None), in format 2
-    (:mod:`hamcheck.evaluate.upgrade`)."""
+@dataclass
+class Table:
+    """A ``metrics.csv`` as read (:func:`read_table`), in format 2 (:mod:`~.upgrade`)."""
+
+    path: Path
+    fields: list[str]
+    rows: list[dict[str, Any]]  # numbers parsed, empty -> None
+    cells: list[dict[str, str]]  # the same rows' cells as written
+    lines: list[int]  # each row's line number in the file
+    texts: list[str]  # each row's line as written, without its line end
+    torn: int | None = None  # the line of a cut last row, left out
+
+
+def read_table(path: str | os.PathLike) -> Table:
+    """``metrics.csv``, checked: its columns, and every row's fields and numbers.
+
+    A last line without its line end is *torn* (a writer stopped mid-row), whatever its field
+    count: it is left out and its line number kept in ``torn``. Any other malformed line is
+    an error naming it."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
-    rows = []
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        fields = upgrade_fields(reader.fieldnames or ())
-        missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
-        # a run that left its HNN out has none of the HNN's columns; one that has any, all
-        optional = (
-            OPTIONAL_COLUMNS
-            if set(HNN_COLUMNS) & set(fields)
-            else (*OPTIONAL_COLUMNS, *HNN_COLUMNS)
-        )
-        missing |= set(catalog.missing_columns(fields, "eval", optional=optional))
-        if missing:
-            raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
-        for line, raw in enumerate(reader, start=2):
-            row: dict[str, Any] = {}
-            try:
-                for key, value in raw.items():
-                    if key is None:
-                        raise ValueError("too many fields")
-                    if value is None:
-                        raise ValueError("too few fields")
-                    row[key] = _parse(key, value)
-            except ValueError as exc:
-                raise InputError(f"{path}:{line}: malformed row ({exc})") from None
-            rows.append(row)
-    return [upgrade_row(row) for row in rows]
+    # A cut can split a character: only the torn line can hold such a byte.
+    lines = list(io.StringIO(path.read_bytes().decode("utf-8", "replace"), newline=""))
+    try:
+        records = _records(lines)
+    except csv.Error as exc:  # a NUL byte, a quote left open
+        raise InputError(f"{path}: malformed metrics.csv ({exc})") from None
+    header = records[0][1] if records else []
+    fields = upgrade_fields(header)
+    _check_fields(path, fields)
+    table = Table(path, fields, [], [], [], [])
+    for index, (number, cells, text, ended) in enumerate(records[1:], start=1):
+        if index == len(records) - 1 and not ended:
+            table.torn = number
+            break
+        if len(cells) != len(header):
+            few = "too few" if len(cells) < len(header) else "too many"
+            raise InputError(f"{path}:{number}: malformed row ({few} fields)")
+        named = upgrade_row(dict(zip(header, cells, strict=True)))
+        try:
+            row = {key: _parse(key, value) for key, value in named.items()}
+        except ValueError as exc:
+            raise InputError(f"{path}:{number}: malformed row ({exc})") from None
+        table.rows.append(row)
+        table.cells.append(named)
+        table.lines.append(number)
+        table.texts.append(text)
+    return table
 
 
-def load_run(out: str | os.PathLike) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """(rows of metrics.csv, results or config JSON) of a run directory, in the current
-    format (:mod:`hamcheck.evaluate.upgrade`)."""
-    out = Path(out)
-    if not out.is_dir():
-        raise InputError(f"{out}: no such run directory")
-    config_path, meta_path = out / "config.json", out / "results.json"
-    if config_path.is_file():  # the run's record, which --resume and merge read: checked too
-        config = read_run_record(config_path)
-    if not meta_path.is_file():
-        if not config_path.is_file():
-            raise InputError(
-                f"{out} has neither results.json nor config.json: not a hamcheck eval run"
-            )
-        return read_metrics(out / "metrics.csv"), config
-    return read_metrics(out / "metrics.csv"), read_run_record(meta_path)
+def _records(lines: list[str]) -> list[tuple[int, list[str], str, bool]]:
+    """(first line number, cells, text without its line end, whether it has one) of each
+    CSV record."""
+    reader = csv.reader(lines)
+    records, start = [], 0
+    for cells in reader:
+        text = "".join(lines[start : reader.line_num])
+        if cells:  # a blank line is no row (as csv.DictReader reads it)
+            records.append((start + 1, cells, text.rstrip("\r\n"), text.endswith("\n")))
+        start = reader.line_num
+    return records
+
+
+def _check_fields(path: Path, fields: list[str]) -> None:
+    missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
+    # a run that left its HNN out has none of the HNN's columns; one that has any, all
+    optional = (
+        OPTIONAL_COLUMNS if set(HNN_COLUMNS) & set(fields) else (*OPTIONAL_COLUMNS, *HNN_COLUMNS)
+    )
+    missing |= set(catalog.missing_columns(fields, "eval", optional=optional))
+    if missing:
+        raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
+
+
+def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None), in format 2
+    (:mod:`hamcheck.evaluate.upgrade`); a torn last row left out (:func:`read_table`). The
+    rows alone: :func:`hamcheck.evaluate.run_folder.read_run_folder` checks them against
+    the run's record too."""
+    return read_table(path).rows
 
 
 def read_run_record(path: Path) -> dict[str, Any]:

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.upgrade import upgrade_record, upgrade_row
+from hamcheck.evaluate.run_folder import RunFolder
+from hamcheck.evaluate.upgrade import upgrade_record
 from hamcheck.files import atomic_path
 
 #: resolved-config keys that must match for --resume (``test_set``: a --test-set file's path
@@ -111,54 +112,35 @@ def _show(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def keep_finished(path: Path, n: int, columns: Sequence[str], seed: int) -> set[Group]:
-    """Rewrite ``metrics.csv`` with only its finished groups (as written); return their keys.
+def finished_groups(folder: RunFolder, n: int, columns: Sequence[str]) -> set[Group]:
+    """The groups of a run folder read for --resume (:func:`~.run_folder.read_run_folder`:
+    a torn last row already left out, every row checked) that hold all their n rows.
 
-    A last line cut short (a run killed mid-write) is dropped; any other malformed line is an
-    error, since resuming would then build on rows nobody can read. A format-1 file
-    (:mod:`hamcheck.evaluate.upgrade`) is rewritten in format 2, its rows without a seed
-    given the run's one ``seed``.
-    """
-    with open(path, newline="", encoding="utf-8") as f:
-        lines = list(csv.reader(f))
-    if not lines:
-        return set()
-    header, body = lines[0], lines[1:]
-    if not {"method", "policy", "length", "sample"} <= set(header):
-        raise InputError(f"--resume: {path} is not a hamcheck metrics.csv")
-    lost = [name for name in upgrade_row(dict.fromkeys(header)) if name not in columns]
-    if lost:  # the rewrite below would drop them
+    A column the rewrite to ``columns`` would drop (a metric plugin's not installed here) is
+    refused first."""
+    lost = [name for name in folder.table.fields if name not in columns]
+    if lost:
         raise InputError(
-            f"--resume: {path} has column{'s' * (len(lost) > 1)} {', '.join(lost)} of a metric "
-            "not installed here (a metric plugin of the run: its config.json names them under "
-            "'plugins'); install it again to resume, or use --overwrite"
+            f"--resume: {folder.table.path} has column{'s' * (len(lost) > 1)} "
+            f"{', '.join(lost)} of a metric not installed here (a metric plugin of the run: its "
+            "config.json names them under 'plugins'); install it again to resume, or use "
+            "--overwrite"
         )
-    if body and len(body[-1]) != len(header):
-        body = body[:-1]
-    for number, cells in enumerate(body, start=2):
-        if len(cells) != len(header):
-            raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite")
-    rows_read = [upgrade_row(dict(zip(header, cells, strict=True))) for cells in body]
-    groups: dict[Group, list[dict[str, str]]] = {}
-    for number, row in enumerate(rows_read, start=2):
-        row["seed"] = row.get("seed") or str(seed)
-        try:
-            key = (row["method"], row["policy"], int(row["length"]), int(row["seed"]))
-        except ValueError:
-            raise InputError(f"--resume: {path}:{number}: malformed row; use --overwrite") from None
-        groups.setdefault(key, []).append(row)
-    done = {
-        key
-        for key, rows in groups.items()
-        if len(rows) == n and sorted(r["sample"] for r in rows) == sorted(map(str, range(n)))
-    }
-    with atomic_path(path) as tmp, open(tmp, "x", newline="", encoding="utf-8") as f:
+    # Each sample is in 0..n-1 and once in its group (the reader checks it): n rows are all.
+    return {key for key, rows in folder.groups().items() if len(rows) == n}
+
+
+def keep_finished(folder: RunFolder, done: set[Group], columns: Sequence[str]) -> None:
+    """Rewrite ``metrics.csv`` with only the ``done`` groups' rows, as written, in
+    ``columns``; a format-1 file (:mod:`hamcheck.evaluate.upgrade`) is rewritten in format 2,
+    its rows without a seed given the run's one."""
+    table = folder.table
+    with atomic_path(table.path) as tmp, open(tmp, "x", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=list(columns), restval="", extrasaction="ignore")
         writer.writeheader()
-        for key, rows in groups.items():
+        for key, indices in folder.groups().items():
             if key in done:
-                writer.writerows(rows)
-    return done
+                writer.writerows({**table.cells[i], "seed": str(key[3])} for i in indices)
 
 
 def load_samples(path: Path) -> dict[str, Any]:

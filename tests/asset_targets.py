@@ -14,6 +14,7 @@ Two parts:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,8 +59,11 @@ TARGETS = {
 TARGETS[("3dof", "transformer")] = TARGETS[("3dof", "dpf")]
 
 
+@functools.cache
 def sinusoidal_test_set(arm: str, seed: int, length: int = max(LENGTHS)) -> Trajectories:
-    """The sinusoidal test set of eval's ``--seeds`` value ``seed`` (test seed 1000 + seed)."""
+    """The sinusoidal test set of eval's ``--seeds`` value ``seed`` (test seed 1000 + seed),
+    simulated once per test run: every generator put through the targets meets the same
+    trajectories (they are read, never written)."""
     from hamcheck.evaluate.seeds import policy_test_seed
 
     return hamcheck.data.simulate(
@@ -68,24 +72,41 @@ def sinusoidal_test_set(arm: str, seed: int, length: int = max(LENGTHS)) -> Traj
     )  # fmt: skip
 
 
-def nmse_failures(gen, arm: str, targets: Targets) -> list[str]:
-    """What misses the NMSE_q targets: one line per (length) or (seed, length)."""
-    failures, medians = [], {n: [] for n in LENGTHS}
+@dataclass(frozen=True)
+class Measured:
+    """What the targets judge, measured once per generator: NMSE_q and holding still's per
+    (seed, length), and the torque response (median cosine, median size ratio)."""
+
+    nmse_q: dict[tuple[int, int], float]
+    hold_q: dict[tuple[int, int], float]
+    response: tuple[float, float]
+
+
+def measure(gen, arm: str) -> Measured:
+    nmse_q, hold_q = {}, {}
     for seed in TARGET_SEEDS:
         full = sinusoidal_test_set(arm, seed)
         for length in LENGTHS:
             ref = full.window(length)
             request = SampleRequest(None, ref.q[:, 0], ref.p[:, 0], ref.tau, ref.dt, seed=seed)
-            value = float(np.median(nmse(gen.sample(request), ref)["q"]))
-            medians[length].append(value)
-            ceiling = targets.ceiling[length]
+            nmse_q[seed, length] = float(np.median(nmse(gen.sample(request), ref)["q"]))
+            hold_q[seed, length] = float(np.median(nmse(Hold(arm).sample(request), ref)["q"]))
+    return Measured(nmse_q, hold_q, torque_response(gen, arm))
+
+
+def nmse_failures(measured: Measured, targets: Targets) -> list[str]:
+    """What misses the NMSE_q targets: one line per (length) or (seed, length)."""
+    failures = []
+    for seed in TARGET_SEEDS:
+        for length in LENGTHS:
+            value, ceiling = measured.nmse_q[seed, length], targets.ceiling[length]
             if ceiling is None:
-                held = Hold(arm).sample(request)
-                ceiling = float(np.median(nmse(held, ref)["q"]))
+                ceiling = measured.hold_q[seed, length]
             if not value < ceiling:
                 failures.append(f"seed {seed}, {length} rows: NMSE_q {value:.4g} >= {ceiling:.4g}")
-    for length, values in medians.items():
-        bound, median = targets.median[length], float(np.median(values))
+    for length in LENGTHS:
+        bound = targets.median[length]
+        median = float(np.median([measured.nmse_q[seed, length] for seed in TARGET_SEEDS]))
         if not median <= bound:
             failures.append(f"{length} rows: median NMSE_q {median:.4g} > {bound:.4g}")
     return failures
@@ -108,8 +129,8 @@ def torque_response(gen, arm: str, seed: int = TARGET_SEEDS[0]) -> tuple[float, 
     return float(np.median(cosine)), float(np.median(ratio))
 
 
-def response_failures(gen, arm: str) -> list[str]:
-    cosine, ratio = torque_response(gen, arm)
+def response_failures(measured: Measured) -> list[str]:
+    cosine, ratio = measured.response
     failures = []
     if not cosine > 0.7:
         failures.append(f"torque response: median cosine with MuJoCo's {cosine:.3f} <= 0.7")
@@ -118,8 +139,9 @@ def response_failures(gen, arm: str) -> list[str]:
     return failures
 
 
-def target_failures(gen, arm: str, kind: str) -> list[str]:
-    return response_failures(gen, arm) + nmse_failures(gen, arm, TARGETS[(arm, kind)])
+def target_failures(measured: Measured, arm: str, kind: str) -> list[str]:
+    """What misses the targets of the shipped ``kind`` on ``arm``: [] when all are met."""
+    return response_failures(measured) + nmse_failures(measured, TARGETS[(arm, kind)])
 
 
 class MujocoStandIn:

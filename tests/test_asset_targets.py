@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from asset_targets import TARGETS, MujocoStandIn, target_failures
+from asset_targets import TARGETS, MujocoStandIn, measure, target_failures
 from hamcheck.evaluate import shipped_checkpoint
 from hamcheck.generators.baselines import ConstantVelocity, Hold
 
@@ -17,14 +17,15 @@ def test_shipped_model_meets_its_targets(arm, kind):
     from hamcheck import registry
 
     gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
-    assert target_failures(gen, arm, kind) == []
+    assert target_failures(measure(gen, arm), arm, kind) == []
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ["2dof", "3dof"])
 def test_mujoco_itself_meets_every_target(arm):
+    measured = measure(MujocoStandIn(arm, 1.0), arm)  # judged against both kinds' targets
     for kind in ("dpf", "transformer"):
-        assert target_failures(MujocoStandIn(arm, 1.0), arm, kind) == []
+        assert target_failures(measured, arm, kind) == []
 
 
 STAND_INS = {
@@ -39,6 +40,6 @@ STAND_INS = {
 @pytest.mark.parametrize("arm", ["2dof", "3dof"])
 @pytest.mark.parametrize("stand_in", sorted(STAND_INS))
 def test_trivial_stand_ins_fail_the_targets(arm, stand_in):
-    gen = STAND_INS[stand_in](arm)
+    measured = measure(STAND_INS[stand_in](arm), arm)  # judged against both kinds' targets
     for kind in ("dpf", "transformer"):
-        assert target_failures(gen, arm, kind), f"{stand_in} passes the {arm} {kind} targets"
+        assert target_failures(measured, arm, kind), f"{stand_in} passes the {arm} {kind} targets"

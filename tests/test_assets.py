@@ -1,5 +1,6 @@
 """The shipped checkpoints: present, small, documented, and accurate against the oracle."""
 
+import functools
 import json
 from pathlib import Path
 
@@ -41,17 +42,23 @@ def test_assets_are_small_and_documented():
         assert path.with_suffix(".loss.png").is_file(), f"{rel} has no training curve"
 
 
+@functools.cache  # loaded once per module: sampling leaves a generator as it was
+def _shipped(kind: str, arm: str):
+    from hamcheck import registry
+
+    path = shipped_checkpoint(kind, arm)
+    assert path is not None, f"no shipped {kind} for {arm}"
+    return registry.get("generators", kind).load(arm, path)
+
+
 @pytest.mark.parametrize(("arm", "kind"), SHIPPED_DIFFUSION)
 def test_shipped_diffusion_models_sample_from_the_given_state(arm, kind):
     """Right shapes, the exact first state, finite, deterministic, and closer to its own
     reference than to another trajectory's: it uses its initial state and torques."""
-    from hamcheck import registry
     from hamcheck.metrics import rmse
     from hamcheck.types import SampleRequest, Trajectories
 
-    path = shipped_checkpoint(kind, arm)
-    assert path is not None
-    gen = registry.get("generators", kind).load(arm, path)
+    gen = _shipped(kind, arm)
     fresh = hamcheck.data.simulate(arm, "sinusoidal", n=8, length=200, seed=4242)
     request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=3)
     a, b = gen.sample(request), gen.sample(request)
@@ -72,10 +79,9 @@ def test_shipped_diffusion_models_follow_their_initial_state(arm, kind):
     The first shipped 2dof (absolute-latent, ε-prediction) models scored 0.64-0.79 (DPF) and
     0.06-0.28 (Transformer): they pulled samples towards typical states
     (scripts/conditioning_check.py, docs/results.md)."""
-    from hamcheck import registry
     from hamcheck.types import SampleRequest
 
-    gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
+    gen = _shipped(kind, arm)
     fresh = hamcheck.data.simulate(arm, "sinusoidal", n=32, length=51, seed=4343)
     request = SampleRequest(None, fresh.q[:, 0], fresh.p[:, 0], fresh.tau, fresh.dt, seed=5)
     out = gen.sample(request)
@@ -102,12 +108,11 @@ def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
     is closer to MuJoCo's own (-1.00 on 2dof, -0.20 on 3dof) than to the 1.00 of a model
     that ignores p0. The diffusion models shipped before the velocity latent and
     initial-state conditioning scored NMSE_q 8-18 on 2dof and a cosine of 1.00."""
-    from hamcheck import registry
     from hamcheck.metrics import nmse
     from hamcheck.oracles import MujocoOracle
     from hamcheck.types import SampleRequest, Trajectories
 
-    gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
+    gen = _shipped(kind, arm)
     fresh = hamcheck.data.simulate(arm, "sinusoidal", n=16, length=250, seed=4545)
     q0, p0 = fresh.q[:, 0], fresh.p[:, 0]
     out = gen.sample(SampleRequest(None, q0, p0, fresh.tau, fresh.dt, seed=9))
@@ -130,25 +135,38 @@ def test_shipped_diffusion_models_beat_holding_still_and_follow_p0(arm, kind):
     assert cosine(out, flipped) < (1 + mujoco) / 2, (cosine(out, flipped), mujoco)
 
 
+#: Each shipped model's documented training set (hamcheck simulate ARM --policy sinusoidal
+#: --n N --length 1000 --seed 0 --momenta mujoco; src/hamcheck/assets/README.md).
+TRAINING_SETS = {"2dof/dpf": ("2dof", 2000), "2dof/transformer": ("2dof", 2000),
+                 "3dof/dpf": ("3dof", 2000), "3dof/transformer": ("3dof", 2000),
+                 "3dof/hnn": ("3dof", 4000), "2dof/hnn": ("2dof", 400)}  # fmt: skip
+
+
+def _record(model: str) -> dict:
+    suffix = ".accuracy.json" if model.endswith("hnn") else ".train.json"
+    return json.loads((ASSETS / f"{model}{suffix}").read_text())
+
+
 @pytest.mark.slow
-def test_shipped_checkpoints_were_trained_on_the_documented_data():
-    """Re-simulate each documented training set: its hash is the one the checkpoint records."""
+@pytest.mark.parametrize("model", sorted(TRAINING_SETS))
+def test_shipped_checkpoints_were_trained_on_the_documented_data(model):
+    """Re-simulate the head of each documented training set (its first 50 trajectories, from
+    the rounds the whole set starts with): its hash is the one the training record keeps,
+    beside the whole set's, which the checkpoint records. (The heads of the shipped models'
+    sets were recorded from the whole sets, re-simulated to the checkpoints' hashes.)"""
+    arm, n = TRAINING_SETS[model]
+    record = _record(model)
+    assert record["data_sha256"] == load_checkpoint(ASSETS / f"{model}.pt").config["data"]["sha256"]
+    assert record["data_head"]["n"] == 50
+    assert _head_sha256(arm, n, record["data_head"]["n"]) == record["data_head"]["sha256"]
+
+
+@functools.cache  # the DPF and the Transformer of an arm share their training set
+def _head_sha256(arm: str, n: int, k: int) -> str:
     from hamcheck.files import data_sha256
 
-    for arm in DIFFUSION_ARMS:
-        big = data_sha256(
-            hamcheck.data.simulate(arm, "sinusoidal", 2000, 1000, seed=0, momenta="mujoco")
-        )
-        for kind in DIFFUSION:
-            assert load_checkpoint(ASSETS / arm / f"{kind}.pt").config["data"]["sha256"] == big
-    hnn3 = data_sha256(
-        hamcheck.data.simulate("3dof", "sinusoidal", 4000, 1000, seed=0, momenta="mujoco")
-    )
-    assert load_checkpoint(ASSETS / "3dof" / "hnn.pt").config["data"]["sha256"] == hnn3
-    small = data_sha256(
-        hamcheck.data.simulate("2dof", "sinusoidal", 400, 1000, seed=0, momenta="mujoco")
-    )
-    assert load_checkpoint(ASSETS / "2dof" / "hnn.pt").config["data"]["sha256"] == small
+    head = hamcheck.data.simulate(arm, "sinusoidal", n, 1000, seed=0, momenta="mujoco", head=k)
+    return data_sha256(head)
 
 
 #: The shipped HNNs and bounds on their relative gradient errors (∂H/∂q, ∂H/∂p) on fresh

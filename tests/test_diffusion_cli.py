@@ -13,6 +13,7 @@ from click.testing import CliRunner
 
 import hamcheck.data
 from hamcheck.cli.train_diffusion import register
+from hamcheck.files import data_sha256
 from hamcheck.generators.dpf import DPF
 from hamcheck.generators.transformer import TransformerDiffusion
 from hamcheck.nn.checkpoint import load_checkpoint
@@ -69,6 +70,8 @@ def test_train_command_writes_a_loadable_checkpoint(data_file, tmp_path, kind, c
     assert "--resume" in record["commands"][1] and record["train_seconds"] > 0
     assert record["data"] == {"arm": "2dof", "policy": "sinusoidal", "seed": 0,
                               "integrator": "rk4", "n": 6, "length": 40}  # fmt: skip
+    # ... and its first trajectories' hash, which a provenance check re-simulates alone
+    assert record["data_head"] == {"n": 6, "sha256": data_sha256(traj)}  # 6 < 50: all of it
     # The throughput is the resumed call's own: its 2 steps, in the checkpoint and the record.
     assert record["throughput"]["steps"] == 2
     assert load_checkpoint(out).config["training"]["throughput"]["steps"] == 2

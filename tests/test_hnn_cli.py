@@ -6,6 +6,7 @@ import json
 import pytest
 
 from conftest import run_hamcheck, run_python
+from hamcheck.files import data_head_sha256
 
 
 def test_help_does_not_import_torch():
@@ -59,6 +60,11 @@ def test_train_hnn_end_to_end_and_resume(tmp_path):
     report = json.loads((tmp_path / "hnn.accuracy.json").read_text())
     assert report["arm"]["name"] == "2dof" and report["arm"]["sha256"] == arm.sha256
     assert report["epochs"] == 2 and "vector_field_r2" in report
+    assert (
+        report["data_head"]
+        == data_head_sha256(traj)
+        == {"n": traj.n, "sha256": report["data_sha256"]}
+    )
     assert report["reference"] == "PinocchioHamiltonian"
     assert report["vs_reference"]["rel_err_dH_dq"] > 0
     throughput = report["throughput"]

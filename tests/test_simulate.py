@@ -53,6 +53,24 @@ def test_filters_reject_report_and_redraw():
         )
 
 
+def test_the_head_of_a_set_is_the_set_s_first_trajectories():
+    """simulate(..., head=k) is simulate(...)[:k] bit for bit, also when the k trajectories
+    span several rounds (the filters reject about half of the draws here), at a fraction of
+    the draws."""
+    from hamcheck.files import data_sha256
+
+    tight = Filters(max_qvel=0.8)
+    whole = hamcheck.data.simulate("2dof", "zero", n=60, length=30, seed=3, filters=tight)
+    for k in (40, 1, 7):  # 40 spans two rounds; 1 and 7 the first round alone
+        head = hamcheck.data.simulate("2dof", "zero", n=60, length=30, seed=3, filters=tight,
+                                      head=k)  # fmt: skip
+        assert head.n == k and data_sha256(head) == data_sha256(whole.select(slice(0, k)))
+        assert np.array_equal(head.qdot, whole.qdot[:k])
+    assert head.meta["drawn"] == 60 < whole.meta["drawn"]  # the first round only
+    with pytest.raises(InputError, match=r"head must be in 1..n \(60\), got 61"):
+        hamcheck.data.simulate("2dof", "zero", n=60, length=30, head=61)
+
+
 def test_3dof_keeps_away_from_gimbal_lock():
     traj = hamcheck.data.simulate("3dof", "sinusoidal", n=30, length=300, seed=1)
     assert np.abs(traj.q[..., 1]).max() < np.pi / 2

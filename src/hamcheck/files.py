@@ -127,6 +127,18 @@ def data_sha256(traj: Any) -> str:
     return h.hexdigest()
 
 
+#: Trajectories whose hash a training record keeps beside the whole set's: where a model's
+#: data came from is then checked by re-simulating only the rounds they need
+#: (``hamcheck.data.simulate(..., head=)``).
+HEAD_TRAJECTORIES = 50
+
+
+def data_head_sha256(traj: Any, k: int = HEAD_TRAJECTORIES) -> dict[str, Any]:
+    """``{"n": k, "sha256": ...}``: :func:`data_sha256` of the first ``k`` trajectories."""
+    k = min(int(k), traj.n)
+    return {"n": k, "sha256": data_sha256(traj.select(slice(0, k)))}
+
+
 # --- JSON -----------------------------------------------------------------------------------
 
 

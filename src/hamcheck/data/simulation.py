@@ -87,6 +87,7 @@ def simulate(
     init_range: float = INIT_RANGE,
     actuators: str = "zero",
     torque_scale: float = 1.0,
+    head: int | None = None,
 ) -> Trajectories:
     """Simulate ``n`` kept trajectories of ``length`` rows of ``arm`` under ``policy``.
 
@@ -110,6 +111,10 @@ def simulate(
     "mujoco", MuJoCo one state at a time, which the two agree with to 1e-12 but not bit for
     bit: the shipped checkpoints' training sets were made with "mujoco", which rebuilds them
     (and their recorded sha256) exactly.
+
+    ``head``: return only the first ``head`` of the ``n`` trajectories, bit for bit those of
+    the whole set, simulating only the rounds they need (the rounds are sized for ``n``): how
+    a training record's ``data.head`` hash is checked without re-simulating the whole set.
     """
     check_actuators(actuators)
     policy = check_policy(policy)
@@ -118,6 +123,9 @@ def simulate(
         raise InputError(f"unknown momenta {momenta!r}; choose one of {', '.join(MOMENTA)}")
     arm = load(arm)
     _check_counts(n, length, init_range, max_draws)
+    if head is not None and not 1 <= head <= n:
+        raise InputError(f"head must be in 1..n ({n}), got {head}")
+    wanted = n if head is None else head
     filters = filters or default_filters(arm.name)
     max_draws = max_draws or 10 * n + 1000
     # tracking starts inside the band its reference keeps to, so that it can brake in time
@@ -129,7 +137,7 @@ def simulate(
     kept = _Kept()
     bar = _bar(progress, n, f"simulate {arm.name}/{policy}")
     try:
-        while kept.count < n:
+        while kept.count < wanted:
             if kept.drawn >= max_draws:  # worded for simulate; eval re-words it (reworded)
                 raise TooFewKept(kept.count, n, kept.drawn, kept.rejected)
             batch = kept.next_batch(n, max_draws)
@@ -156,7 +164,7 @@ def simulate(
             fails = rejections(qpos, qvel, energy, dt, filters)
             if policy == TRACKING:  # its reference never leaves a range: one that does failed
                 fails["joint_range"] |= outside_ranges(arm.model, qpos)
-            added = kept.add(fails, n, qpos, qvel, p, tau, params)
+            added = kept.add(fails, wanted, qpos, qvel, p, tau, params)
             if bar is not None:
                 bar.update(added)
                 bar.set_postfix(drawn=kept.drawn, rejected=kept.n_rejected)

@@ -63,6 +63,7 @@ def write_record(
         "parameters": cfg["parameters"],
         "preset": cfg["preset"]["name"],
         "data_sha256": cfg["data"]["sha256"],
+        "data_head": cfg["data"].get("head"),  # hamcheck.files.data_head_sha256
         "data": {k: data_meta.get(k) for k in ("arm", "policy", "seed", "integrator")}
         | {"n": cfg["data"]["n"], "length": cfg["data"]["length"]},
         "torch_threads": training["torch_threads"],

@@ -37,7 +37,7 @@ import torch
 
 from hamcheck.devices import check_rank_device, world_size
 from hamcheck.errors import InputError
-from hamcheck.files import data_sha256
+from hamcheck.files import data_head_sha256, data_sha256
 from hamcheck.nn.checkpoint import save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
@@ -376,7 +376,13 @@ def _train(
             "preset": preset.to_dict(),
             "parameters": parameter_count(core.net),
             "normalisation": _normalisation(core),
-            "data": {"sha256": data_hash, "n": traj.n, "length": traj.length, "dt": traj.dt},
+            "data": {
+                "sha256": data_hash,
+                "head": data_head_sha256(traj),
+                "n": traj.n,
+                "length": traj.length,
+                "dt": traj.dt,
+            },
             "training": training,
             "versions": run_versions(),
         }

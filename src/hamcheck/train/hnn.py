@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.files import data_sha256
+from hamcheck.files import data_head_sha256, data_sha256
 from hamcheck.metrics.scales import derivative_std, floor_scales, scales_record
 from hamcheck.nn.checkpoint import Checkpoint, save_checkpoint
 from hamcheck.nn.hnn import (
@@ -277,6 +277,7 @@ class _Run:
         )
         self.steps_per_epoch = math.ceil(len(self.train_t) / preset.batch_size)
         self.data_hash, self.data_info = data_sha256(traj), data_info or {}
+        self.data_head = data_head_sha256(traj)
         self.epochs_done, self.step, self.seconds, self.history = 0, 0, 0.0, []
         self.total_epochs, self.commands = preset.epochs, []
         self.log, self.epoch_seconds, self.throughput = StepLog(), 0.0, None  # this call's
@@ -360,6 +361,7 @@ class _Run:
             },
             "data": {
                 "sha256": self.data_hash,
+                "head": self.data_head,
                 "n_trajectories": traj.n,
                 "length": traj.length,
                 "dt": traj.dt,

@@ -101,6 +101,7 @@ def train_and_report(
         "final_train_loss": cfg["training"]["history"][-1]["train_loss"],
         "final_val_loss": cfg["training"]["history"][-1]["val_loss"],
         "data_sha256": cfg["data"]["sha256"],
+        "data_head": cfg["data"].get("head"),  # hamcheck.files.data_head_sha256
         "held_out": {
             "n_trajectories": len(result.val_indices),
             "n_states": len(held_out),

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import given_simulation, scales_option, simulation_options
 
 # Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
@@ -151,8 +152,15 @@ class _EvalCommand(click.Command):
 @click.option(
     "--scheduler",
     default=None,
-    help="--launcher dask: a scheduler address (tcp://host:8786) or scheduler file "
-    "[default: a local cluster].",
+    help="--launcher dask: a scheduler address (tcp://host:8786, tls://host:8786) or scheduler "
+    "file [default: a local cluster, TLS with certificates of its own].",
+)
+@click.option(
+    "--security",
+    default=None,
+    metavar="FILE",
+    help="--launcher dask with a tls:// --scheduler: a TOML file naming this client's ca, cert "
+    "and key files [default: Dask's distributed.comm.tls config].",
 )
 @click.option(
     "--workers",
@@ -244,11 +252,12 @@ class _EvalCommand(click.Command):
     is_flag=True,
     help="Let a --lag not shorter than a length be cut to T - 1 on that length (else refused).",
 )
+@memory_check_option
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 @click.pass_context
 def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
-                 seeds, test_set, shard, launcher, shards, scheduler, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
-                 guidance_options, latency, scale_q, scale_p, figures, as_json, lag_cut, quiet,
+                 seeds, test_set, shard, launcher, shards, scheduler, security, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
+                 guidance_options, latency, scale_q, scale_p, figures, as_json, lag_cut, no_memory_check, quiet,
                  **simulation):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
 
@@ -267,12 +276,13 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     from hamcheck.cli.guidance_flags import check_lag
     from hamcheck.errors import InputError
     from hamcheck.evaluate import runs as eval_runs
+    from hamcheck.evaluate.testsets import check_memory
     from hamcheck.evaluate.units import parse_shard
     from hamcheck.report.table import format_table
 
     if seed is not None and seeds is not None:
         raise InputError("--seed and --seeds exclude each other: give one")
-    _check_launch(shard, launcher, shards, scheduler, workers, latency)
+    _check_launch(shard, launcher, shards, scheduler, security, workers, latency)
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
     simulated = given_simulation(simulation)  # those set to other than simulate's defaults
     chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
@@ -295,10 +305,12 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
 
     hold_output(out, folder=True)  # one writer: held until the command ends
     if launcher is not None:
-        _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
+        _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json)
         return
+    memory_checks(no_memory_check)  # the --test-set file's reader's too
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     check_lag(chosen, plan.lengths, lag_cut)  # against the run's lengths, given or not
+    check_memory(plan)  # before any test set is made
     for note in plan.notes:
         _note(note)
     _check_out_first(out, resume, overwrite)
@@ -339,12 +351,13 @@ def _note(line: str) -> None:
     click.echo(f"hamcheck: note: {line}", err=True)
 
 
-def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
+def _check_launch(shard, launcher, shards, scheduler, security, workers, latency) -> None:
     from hamcheck.errors import InputError
 
     if launcher is None:
         given = [f for f, v in (("--shards", shards), ("--scheduler", scheduler),
-                                ("--workers", workers)) if v is not None]  # fmt: skip
+                                ("--security", security), ("--workers", workers))
+                 if v is not None]  # fmt: skip
         if given:
             verb = "go" if len(given) > 1 else "goes"
             raise InputError(f"{', '.join(given)} {verb} with --launcher dask")
@@ -362,7 +375,7 @@ def _check_launch(shard, launcher, shards, scheduler, workers, latency) -> None:
         raise InputError(f"--shards must be at least 1, got {shards}")
 
 
-def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json) -> None:
+def _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json) -> None:
     from tqdm.auto import tqdm
 
     from hamcheck.evaluate import cluster
@@ -376,8 +389,8 @@ def _launch(config, out, shards, scheduler, workers, resume, overwrite, as_json)
 
     try:
         results = cluster.run_sharded(config, out, shards, scheduler=scheduler, workers=workers,
-                                      resume=resume, overwrite=overwrite, on_shard=advance,
-                                      on_note=_note)  # fmt: skip
+                                      security=security, resume=resume, overwrite=overwrite,
+                                      on_shard=advance, on_note=_note)  # fmt: skip
     except KeyboardInterrupt:
         click.echo(
             f"hamcheck: interrupted; {Path(out) / 'shards'} keeps every finished shard: rerun "

@@ -88,16 +88,17 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _warning_line(default: Any) -> Any:
-    """A printer that gives hamcheck's own warnings about an arm one ``hamcheck: warning:``
-    line each, once per command (not Python's two lines with a source line); every other
-    warning is printed as Python would."""
+    """A printer that gives hamcheck's own warnings about an arm or an input's integer arrays
+    one ``hamcheck: warning:`` line each, once per command (not Python's two lines with a
+    source line); every other warning is printed as Python would."""
     seen: set[str] = set()
 
     def show(message, category, filename, lineno, file=None, line=None):
         # imported on a warning only: start-up stays light
         from hamcheck.arms import NonConservativeArmWarning
+        from hamcheck.data.io import IntegerArrayWarning
 
-        if not issubclass(category, NonConservativeArmWarning):
+        if not issubclass(category, (NonConservativeArmWarning, IntegerArrayWarning)):
             return default(message, category, filename, lineno, file, line)
         text = f"hamcheck: warning: {message}"
         if text not in seen:
@@ -144,6 +145,16 @@ def _run(args: list[str], debug: bool) -> None:
         if debug:
             raise
         click.echo(f"hamcheck: error: {exc}", err=True)
+        sys.exit(2)
+    except MemoryError as exc:  # numpy's _ArrayMemoryError too: one line, not a traceback
+        if debug:
+            raise
+        said = " ".join(str(exc).split())
+        click.echo(
+            f"hamcheck: error: out of memory{f' ({said})' if said else ''}: ask for fewer or "
+            "shorter trajectories, or run where more memory is free",
+            err=True,
+        )
         sys.exit(2)
     except ImportError as exc:  # an optional dependency the command needs: say how to add it
         hint = missing_extra(exc)

@@ -7,6 +7,7 @@ import math
 
 import click
 
+from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import scales_option
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
@@ -121,6 +122,7 @@ def _table(result) -> list[str]:
     help="Write one CSV row per trajectory here (atomically).",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing --out.")
+@memory_check_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def score(
     traj,
@@ -136,6 +138,7 @@ def score(
     as_json,
     out,
     overwrite,
+    no_memory_check,
     quiet,
 ):
     """Score trajectories TRAJ (.h5 in hamcheck's schema, or .npz with q, p or qdot, tau, dt).
@@ -167,6 +170,9 @@ def score(
 
         hold_output(out)  # one writer: held until the command ends
         check_out_file(out, overwrite=overwrite)
+
+    memory_checks(no_memory_check)
+    _check_memory(traj)
 
     import warnings
 
@@ -207,6 +213,18 @@ def score(
             click.echo(f"note: {note}")
         if out is not None:
             click.echo(f"wrote {out}")
+
+
+def _check_memory(traj: str) -> None:
+    """Before anything is read: an HDF5 file's datasets against what it stores, and the
+    scoring's estimated memory (the trajectories and their reference) against the free
+    memory. An .npz archive is checked as it is read (hamcheck.scoring.inputs)."""
+    from hamcheck.data import memory
+    from hamcheck.data.io import declared
+
+    shape = declared(traj)  # None: not an HDF5 dataset; its reader says why
+    if shape is not None:
+        memory.check(memory.score_estimate(*shape))
 
 
 def _parser_note(settings: dict) -> str:

@@ -6,6 +6,7 @@ import time
 
 import click
 
+from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import simulation_options
 
 
@@ -59,23 +60,28 @@ from hamcheck.cli.options import simulation_options
     "(docs/benchmarks.md).",
 )
 @simulation_options  # --init-range, the filters, --max-draws, --hold, --actuators
+@memory_check_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def simulate(
     arm, policy, n, length, seed, dt, integrator, substeps, hold, threads, momenta, out,
     overwrite, compress, init_range, max_qvel, max_qacc, max_energy, max_energy_growth,
-    max_draws, torque_scale, actuators, quiet,
+    max_draws, torque_scale, actuators, no_memory_check, quiet,
 ):  # fmt: skip
     """Simulate an arm under a torque policy and write an HDF5 dataset (an existing one is
-    replaced only with --overwrite)."""
+    replaced only with --overwrite). A run whose estimated memory exceeds the free memory is
+    refused before it starts (docs/simulation.md), unless --no-memory-check."""
     from hamcheck.arms import load as load_arm
     from hamcheck.cli.output_lock import hold_output
-    from hamcheck.data import save
+    from hamcheck.data import memory, save
     from hamcheck.data import simulate as run_simulation
     from hamcheck.data.filters import filters_with
     from hamcheck.data.policies import check_policy
+    from hamcheck.data.simulation import ROUND_SIZE
     from hamcheck.outfile import check_out_file
 
+    memory_checks(no_memory_check)
     arm_obj = load_arm(arm)
+    memory.check(memory.simulate_estimate(n, length, arm_obj.dof, ROUND_SIZE))
     given = {
         "max_qvel": max_qvel, "max_qacc": max_qacc, "max_energy": max_energy,
         "max_energy_growth": max_energy_growth,

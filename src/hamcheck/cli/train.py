@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import flops_option
 from hamcheck.cli.output_lock import hold_output
 from hamcheck.errors import InputError
@@ -54,13 +55,16 @@ LOW_R2 = 0.5
 )
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 @flops_option("Count a step's FLOPs and time a float32 matmul for the throughput report.")
-def hnn(data, out, overwrite, arm, oracle, progress, flops, **settings) -> None:
+@memory_check_option
+def hnn(data, out, overwrite, arm, oracle, progress, flops, no_memory_check, **settings) -> None:
     """Train the Hamiltonian neural network (paper eq. 10); writes OUT and an accuracy report.
 
     An existing OUT is continued with --resume or replaced with --overwrite, never silently.
     The last line gives this run's epochs/s, optimiser steps/s, states/s and FLOP/s."""
     if not Path(data).exists():  # before importing torch: a typo should fail fast
         raise InputError(f"data file {data} does not exist")
+    memory_checks(no_memory_check)
+    check_data_memory("hnn", data)
     hold_output(out)  # one writer: held until the command ends
     check_out_file(out, overwrite=overwrite, resume=settings["resume"])
     from hamcheck.train.hnn_job import report_path, train_hnn_from_file
@@ -104,7 +108,8 @@ def hnn(data, out, overwrite, arm, oracle, progress, flops, **settings) -> None:
 @click.option(
     "--data", required=True, type=click.Path(dir_okay=False), help="The HNN's training HDF5."
 )
-def hnn_scales(checkpoint, data) -> None:
+@memory_check_option
+def hnn_scales(checkpoint, data, no_memory_check) -> None:
     """Recompute CHECKPOINT's robust-HamRes scales (std of q̇ and ṗ) from its training data.
 
     For HNN checkpoints whose residual_scales have the old definition (σ_p = std of τ − ṗ).
@@ -113,6 +118,7 @@ def hnn_scales(checkpoint, data) -> None:
     for what, path in (("data file", data), ("checkpoint", checkpoint)):
         if not Path(path).exists():
             raise InputError(f"{what} {path} does not exist")
+    memory_checks(no_memory_check)
     from hamcheck.data import load as load_data
     from hamcheck.train.hnn_scales import recompute_residual_scales
 
@@ -123,6 +129,17 @@ def hnn_scales(checkpoint, data) -> None:
     q = ", ".join(f"{x:.4g}" for x in record["sigma_q"])
     p = ", ".join(f"{x:.4g}" for x in record["sigma_p"])
     click.echo(f"rewrote {checkpoint}: residual_scales sigma_q [{q}], sigma_p [{p}] (version 2)")
+
+
+def check_data_memory(model: str, data: str) -> None:
+    """Before anything is read: the data file's datasets against what it stores, and the
+    training's estimated peak memory (hamcheck.data.memory) against the free memory."""
+    from hamcheck.data import memory
+    from hamcheck.data.io import declared
+
+    shape = declared(data)  # None: not a dataset load() reads; it says why
+    if shape is not None:
+        memory.check(memory.train_estimate(model, *shape))
 
 
 # ``train dpf`` and ``train transformer`` (their options in their own module).

@@ -12,6 +12,7 @@ import sys
 
 import click
 
+from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import flops_option
 from hamcheck.train.diffusion_presets import DPF_PRESETS, TRANSFORMER_PRESETS
 
@@ -48,6 +49,7 @@ def _train_command_options(presets: dict) -> list:
         click.option("--threads", type=click.IntRange(min=1), default=None, help="torch threads."),
         click.option("--progress/--no-progress", default=True, help="Progress bar on stderr."),
         flops_option("Count the steps' FLOPs and time a float32 matmul for the throughput report."),
+        memory_check_option,
     ]
 
 
@@ -64,14 +66,17 @@ def _with_train_command_options(presets: dict):
 
 def _run(
     kind: str, data, out, preset, steps, batch_size, velocity_prior_steps, device, seed, resume,
-    overwrite, arm, threads, progress, flops,
+    overwrite, arm, threads, progress, flops, no_memory_check,
 ):  # fmt: skip
+    from hamcheck.cli.train import check_data_memory
     from hamcheck.devices import check_rank_device
     from hamcheck.outfile import check_out_file
 
     # Before any work: a missing GPU is not a traceback mid-run; under torchrun, neither is a
     # rank without a GPU of its own. The training picks the same cuda:LOCAL_RANK from --device.
     check_rank_device(device)
+    memory_checks(no_memory_check)
+    check_data_memory(kind, data)
     if _rank() == 0:  # the one rank that writes (under torchrun every rank runs this)
         from hamcheck.cli.output_lock import hold_output
 

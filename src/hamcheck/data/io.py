@@ -8,19 +8,25 @@ group ``meta/`` (nested dicts as sub-groups), everything else of ``meta`` in ``m
 
 Writing is atomic (:func:`hamcheck.files.atomic_path`: temporary file, fsync, rename); every
 problem found while reading is an :class:`~hamcheck.errors.InputError` of one line that names
-the file.
+the file. Before anything is read, every dataset's declared shape is checked against what the
+file stores (a chunk never written reads as the fill value, not data) and what is to be read
+against the free memory (:mod:`hamcheck.data.memory`). Integer state arrays are read as
+float64 with one :class:`IntegerArrayWarning`.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hamcheck.data import memory
 from hamcheck.errors import InputError
 from hamcheck.files import atomic_path, hamcheck_version
 from hamcheck.types import Trajectories
@@ -37,6 +43,14 @@ META_JSON_ATTR = "meta_json"
 _COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 _MAX_CHUNK_BYTES = 1 << 20
 _ARRAY_KINDS = "biufc"  # bool, ints, floats, complex: what HDF5 stores exactly
+#: Bytes read at a time into the float64 arrays: bounds the type conversion's buffers.
+_READ_BLOCK_BYTES = 64 << 20
+#: Where HDF5 cannot count a dataset's chunks: deflate compresses at most about 1032:1.
+_MAX_RATIO = 1100
+
+
+class IntegerArrayWarning(UserWarning):
+    """A trajectory file holds integer arrays: read as float64, but most likely rounded."""
 
 
 def save(traj: Trajectories, path: str | os.PathLike, *, compress: bool = True) -> Path:
@@ -61,8 +75,11 @@ def save(traj: Trajectories, path: str | os.PathLike, *, compress: bool = True) 
     return path
 
 
-def load(path: str | os.PathLike, *, length: int | None = None) -> Trajectories:
-    """Read a file written by :func:`save`; ``length`` reads only the first steps.
+def load(
+    path: str | os.PathLike, *, length: int | None = None, n: int | None = None
+) -> Trajectories:
+    """Read a file written by :func:`save`; ``length`` reads only the first steps, ``n`` only
+    the first trajectories (all of them where the file has fewer).
 
     Raises :class:`InputError` naming the file for: a missing file, a file that is not
     (or no longer, e.g. truncated) readable HDF5, a file of another format or a newer
@@ -79,7 +96,8 @@ def load(path: str | os.PathLike, *, length: int | None = None) -> Trajectories:
         raise InputError(f"{path}: not an HDF5 file")
     try:
         with h5py.File(path, "r") as f:
-            return _read(f, path, length)
+            check_stored(f, path)
+            return _read(f, path, length, n)
     except InputError:
         raise
     except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
@@ -87,6 +105,92 @@ def load(path: str | os.PathLike, *, length: int | None = None) -> Trajectories:
         raise InputError(
             f"{path}: unreadable HDF5 data, the file may be truncated or corrupt ({reason})"
         ) from None
+
+
+def declared(path: str | os.PathLike) -> tuple[int, int, int] | None:
+    """(N, T, d) that the file's ``q`` declares, its datasets checked against what the file
+    stores (:func:`check_stored`), all before any array is read; None where the file is not
+    one :func:`load` would read that far (it says why)."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file() or not h5py.is_hdf5(path):
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            check_stored(f, path)
+            q = f.get("q")
+            if not isinstance(q, h5py.Dataset) or q.ndim != 3:
+                return None
+            n, t, d = (int(x) for x in q.shape)
+            return n, t, d
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError):
+        return None
+
+
+def check_stored(f: Any, path: Any) -> None:
+    """Refuse a dataset of ``f`` that declares more than the file stores, in one line naming
+    it: a chunked one with chunks never written (they read as the fill value: a file of a
+    few kB can declare terabytes of zeros), a contiguous one with fewer bytes than its shape."""
+    import h5py
+
+    found: list[tuple[str, Any]] = []
+    f.visititems(
+        lambda name, item: found.append((name, item)) if isinstance(item, h5py.Dataset) else None
+    )
+    for name, ds in found:
+        declared_bytes = int(ds.size) * ds.dtype.itemsize
+        if declared_bytes == 0:
+            continue
+        stored = int(ds.id.get_storage_size())
+        if ds.chunks is not None:
+            expected = math.prod(-(-n // c) for n, c in zip(ds.shape, ds.chunks, strict=True))
+            try:
+                written = int(ds.id.get_num_chunks())
+            except (AttributeError, RuntimeError, ValueError):  # an HDF5 without the count
+                written = expected if stored * _MAX_RATIO >= declared_bytes else 0
+            if written >= expected:
+                continue
+            what = f"{written} of {expected} chunks written"
+        elif stored >= declared_bytes:
+            continue
+        else:
+            what = "not written"
+        raise InputError(
+            f"{path}: dataset {name!r} declares shape {tuple(ds.shape)} "
+            f"({memory.size(declared_bytes)} of {ds.dtype}) but stores {stored:,} bytes "
+            f"({what}): the rest would read as fill values, not data; write the arrays whole"
+        )
+
+
+def _check_memory(f: Any, path: Any, first: slice, rows: slice) -> None:
+    """Refuse to read more than the free memory: the state arrays as float64, their ``first``
+    trajectories and ``rows`` of them, and the ``meta/`` arrays."""
+    import h5py
+
+    need, shapes = 0, []
+    for name in STATE_ARRAYS + OPTIONAL_ARRAYS:
+        ds = f.get(name)
+        if isinstance(ds, h5py.Dataset) and ds.ndim == 3:
+            n, t, d = ds.shape
+            n = n if first.stop is None else min(n, first.stop)
+            t = t if rows.stop is None else min(t, rows.stop)
+            need += n * t * d * 8
+            shapes.append(f"{name} [{n}, {t}, {d}]")
+    group = f.get(META_GROUP)
+    if isinstance(group, h5py.Group):
+        sizes: list[int] = []
+        group.visititems(
+            lambda _, item: (
+                sizes.append(int(item.size) * item.dtype.itemsize)
+                if isinstance(item, h5py.Dataset)
+                else None
+            )
+        )
+        need += sum(sizes)
+    memory.check_read(need, str(path), ", ".join(shapes) + " as float64" if shapes else "meta")
 
 
 # --- writing --------------------------------------------------------------------------------
@@ -198,7 +302,7 @@ def _plain(value, where):
 # --- reading --------------------------------------------------------------------------------
 
 
-def _read(f, path, length):
+def _read(f, path, length, n):
     fmt = f.attrs.get("format")
     if fmt != FORMAT:
         found = "no format attribute" if fmt is None else f"format attribute {fmt!r}"
@@ -214,13 +318,19 @@ def _read(f, path, length):
     if "dt" not in f.attrs:
         raise InputError(f"{path}: missing the dt attribute")
     rows = slice(None) if length is None else slice(0, _check_length(length, path))
-    arrays = {}
+    first = slice(None) if n is None else slice(0, _check_length(n, path, "n"))
+    _check_memory(f, path, first, rows)
+    arrays, integers = {}, {}
     for name in STATE_ARRAYS + OPTIONAL_ARRAYS:
         if name not in f:
             if name in OPTIONAL_ARRAYS:
                 continue
             raise InputError(f"{path}: missing dataset {name!r}")
-        arrays[name] = _read_state(f[name], name, path, rows)
+        arrays[name] = _read_state(f[name], name, path, first, rows)
+        if f[name].dtype.kind in "iu":
+            integers[name] = f[name].dtype
+    if integers:
+        warnings.warn(integer_message(path, integers), IntegerArrayWarning, stacklevel=3)
     meta = _decode_meta(f, path)
     try:
         return Trajectories(dt=f.attrs["dt"], meta=meta, **arrays)
@@ -228,13 +338,13 @@ def _read(f, path, length):
         raise InputError(f"{path}: {exc}") from None
 
 
-def _check_length(length, path):
+def _check_length(length, path, what="length"):
     if not isinstance(length, int | np.integer) or length < 1:
-        raise InputError(f"{path}: length must be a positive integer, got {length!r}")
+        raise InputError(f"{path}: {what} must be a positive integer, got {length!r}")
     return int(length)
 
 
-def _read_state(ds, name, path, rows):
+def _read_state(ds, name, path, first, rows):
     import h5py
 
     if not isinstance(ds, h5py.Dataset):
@@ -245,7 +355,29 @@ def _read_state(ds, name, path, rows):
         raise InputError(f"{path}: dataset {name!r} has shape {ds.shape}, expected [N, T, d]")
     if rows.stop is not None and rows.stop > ds.shape[1]:
         raise InputError(f"{path}: asked for {rows.stop} steps but {name!r} has {ds.shape[1]}")
-    return np.asarray(ds[:, rows], dtype=np.float64)
+    n, t, d = ds.shape
+    n = n if first.stop is None else min(n, first.stop)
+    t = t if rows.stop is None else rows.stop
+    out = np.empty((n, t, d), dtype=np.float64)
+    if out.size == 0:
+        return out
+    # Straight into the float64 array, some trajectories at a time: an integer dataset is
+    # converted block by block, never held twice.
+    step = max(1, _READ_BLOCK_BYTES // max(1, t * d * 8))
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        ds.read_direct(out, np.s_[lo:hi, 0:t], np.s_[lo:hi])
+    return out
+
+
+def integer_message(path: Any, dtypes: Mapping[str, Any], results: str = "the results") -> str:
+    """The one line that notes integer arrays (name -> dtype) read as float64."""
+    listed = ", ".join(f"{k} ({np.dtype(v)})" for k, v in dtypes.items())
+    verb = "is an integer array" if len(dtypes) == 1 else "are integer arrays"
+    return (
+        f"{path}: {listed} {verb}, read as float64; if the values were rounded, {results} "
+        "measure the rounding (save float arrays)"
+    )
 
 
 def _decode_meta(f, path):

@@ -159,7 +159,7 @@ def read_test_set(path: Any, n: int, length: int) -> Any:
     """The first ``n`` trajectories of the file, their first ``length`` rows."""
     from hamcheck.data import load
 
-    return load(path, length=length).select(slice(0, n))
+    return load(path, length=length, n=n)  # only what the run uses is read
 
 
 def into_record(record: dict[str, Any], file: TestSetFile) -> None:
@@ -200,6 +200,19 @@ def _training_sha256(path: Any) -> str | None:
         return None
     sha = data.get("file_sha256") if isinstance(data, dict) else None
     return sha if isinstance(sha, str) else None
+
+
+def check_memory(plan: Any) -> None:
+    """Refuse, before any test set is made, a run whose estimated peak memory exceeds the free
+    memory (:func:`hamcheck.data.memory.eval_estimate`): this shard's test sets are held for
+    the whole run, each n trajectories of the longest length."""
+    from hamcheck.data import memory
+    from hamcheck.data.simulation import ROUND_SIZE
+    from hamcheck.evaluate.units import shard_calls
+
+    sets = {(call.seed, call.policy) for call in shard_calls(plan.calls(), plan.shard)}
+    n, longest = plan.config.n, plan.lengths[-1]
+    memory.check(memory.eval_estimate(n, longest, plan.arm.dof, max(1, len(sets)), ROUND_SIZE))
 
 
 # --- a simulated test set ----------------------------------------------------------------------

@@ -2,7 +2,8 @@
 pairing of trajectories with their arm and their reference.
 
 Every problem with the input is an :class:`~hamcheck.errors.InputError` of one line naming
-the file; an integer array is read, with an :class:`IntegerArrayWarning`.
+the file; an integer array is read as float64, with an :class:`IntegerArrayWarning` (the rule
+of every reader: :mod:`hamcheck.data.io`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck.data import memory
+from hamcheck.data.io import IntegerArrayWarning, integer_message
 from hamcheck.errors import InputError
 from hamcheck.types import Trajectories, _as_float_array, _check_dt, _check_finite
 
@@ -26,25 +29,13 @@ REFERENCE_RTOL = 1e-6
 STATE_ARRAYS = ("q", "p", "qdot", "tau")
 
 
-class IntegerArrayWarning(UserWarning):
-    """A trajectory file holds integer arrays: read as float64, but most likely rounded."""
-
-
 def note_integer_arrays(path: Any, dtypes: Mapping[str, Any]) -> None:
     """One :class:`IntegerArrayWarning` naming the arrays of ``dtypes`` (name -> dtype) that
     are integers (or booleans): they are scored as float64, so rounded angles or momenta score
     their rounding."""
     ints = {k: np.dtype(v) for k, v in dtypes.items() if np.dtype(v).kind in "biu"}
-    if not ints:
-        return
-    listed = ", ".join(f"{k} ({v})" for k, v in ints.items())
-    verb = "is an integer array" if len(ints) == 1 else "are integer arrays"
-    warnings.warn(
-        f"{path}: {listed} {verb}, read as float64; if the values were rounded, the scores "
-        "measure the rounding (save float arrays)",
-        IntegerArrayWarning,
-        stacklevel=3,
-    )
+    if ints:
+        warnings.warn(integer_message(path, ints, "the scores"), IntegerArrayWarning, stacklevel=3)
 
 
 def hdf5_dtypes(path: Path) -> dict[str, Any]:
@@ -92,7 +83,9 @@ def read_with_arm(path: str | os.PathLike, arm: Any = None) -> tuple[Trajectorie
     if h5py.is_hdf5(path):
         from hamcheck.data import load
 
-        traj = load(path)
+        with warnings.catch_warnings():  # noted below, in score's words
+            warnings.simplefilter("ignore", IntegerArrayWarning)
+            traj = load(path)
         note_integer_arrays(path, hdf5_dtypes(path))
         # a given arm is checked below (its dof first, then the record's hash)
         arm = resolve(traj.meta, None, str(path)) if arm is None else load_arm(arm)
@@ -109,6 +102,14 @@ def read_with_arm(path: str | os.PathLike, arm: Any = None) -> tuple[Trajectorie
 
 def read_npz(path: Path, arm: Any) -> Trajectories:
     """The trajectories of an ``.npz`` archive of ``arm`` (:func:`read_trajectories`)."""
+    try:
+        with zipfile.ZipFile(path) as z:  # what the members unpack to, before any is read
+            members = [(i.filename, i.file_size) for i in z.infolist()]
+    except (OSError, zipfile.BadZipFile) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{path}: not a readable .npz archive ({reason})") from None
+    listed = ", ".join(f"{name} {memory.size(n)}" for name, n in members)
+    memory.check_read(sum(n for _, n in members), str(path), f"unpacked: {listed}")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

@@ -10,9 +10,9 @@ from conftest import run_python
 from hamcheck.data.policies import (
     OPEN_LOOP,
     POLICIES,
-    TRACKING,
     REFERENCE_COUNT,
     REFERENCE_SEED,
+    TRACKING,
     amplitude_reference,
     sample_policy,
     settings_for,

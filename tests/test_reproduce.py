@@ -9,6 +9,7 @@ import shlex
 import click
 import pytest
 
+from conftest import run_main
 from hamcheck.cli.main import cli as root
 from hamcheck.errors import InputError
 from hamcheck.study import reproduce as rp
@@ -88,17 +89,111 @@ def test_bad_input_is_one_line(cli, tmp_path):
     assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
 
 
-def test_a_failing_stage_stops_the_study_with_its_exit_code(cli, tmp_path):
+def _a_study_whose_hnn_data_is_broken(tmp_path):
+    """A tiny 2dof study folder whose simulate stage is marked done over a file that is not
+    HDF5: its train-hnn stage fails on its input, exit 2."""
     out = tmp_path / "study"
     (out / "2dof").mkdir(parents=True)
     (out / "2dof" / "train.h5").write_text("not an HDF5 file")
     stage = rp.stages("tiny", "2dof", out)[0]
     rp.marker(out, stage).parent.mkdir(parents=True)
     rp.marker(out, stage).write_text(json.dumps({"stage": stage.key}))
+    return out
+
+
+def test_a_failing_stage_stops_the_study_with_its_exit_code(cli, tmp_path):
+    out = _a_study_whose_hnn_data_is_broken(tmp_path)  # stages as subprocesses: the default
     proc = cli("reproduce", "--preset", "tiny", "--arm", "2dof", "--out", str(out))
     assert proc.returncode == 2
     assert "stage 2dof-train-hnn failed (exit 2); rerun the same command to resume" in proc.stderr
     assert not (out / "results.md").exists()
+
+
+@pytest.fixture
+def two_torch_threads():
+    """torch at two threads for the test, so that --threads 1 is seen to apply and undo."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_in_process_a_failing_stage_stops_the_study_the_same_way(
+    capsys, tmp_path, two_torch_threads
+):
+    import torch
+
+    out = _a_study_whose_hnn_data_is_broken(tmp_path)
+    code, _, err = run_main(capsys, "reproduce", "--preset", "tiny", "--arm", "2dof", "--out",
+                            str(out), "--threads", "1", "--in-process")  # fmt: skip
+    assert code == 2
+    assert "stage 2dof-train-hnn failed (exit 2); rerun the same command to resume" in err
+    assert not (out / "results.md").exists()
+    assert torch.get_num_threads() == 2
+
+
+def test_in_process_stages_start_from_what_the_study_process_had(
+    capsys, tmp_path, monkeypatch, two_torch_threads
+):
+    """--in-process: a stage's stdout goes to its file, --threads sets torch's threads, what
+    a stage changes for the whole process is put back before the next, and an exception a
+    command lets out is that stage failing with exit 1."""
+    import signal
+    import sys
+    import warnings
+
+    import torch
+
+    from hamcheck import registry
+    from hamcheck.cli.plugins import plugins
+
+    out = tmp_path / "study"
+    printed = out / "2dof" / "printed.json"
+    plan = [
+        rp.Stage("2dof", "first", ("plugins", "--json"), printed, stdout_to=printed),
+        rp.Stage("2dof", "second", ("plugins",), out / "2dof" / "never"),
+    ]
+    monkeypatch.setattr(rp, "stages", lambda *args, **kwargs: plan)
+    seen = []
+
+    def stage(**params):
+        seen.append({
+            "threads": torch.get_num_threads(),
+            "argv": sys.argv[1:],
+            "filters": list(warnings.filters),
+            "sigint": signal.getsignal(signal.SIGINT),
+            "registered": "leftover" in registry.generators.names(),
+        })  # fmt: skip
+        if len(seen) == 1:  # what a careless command might leave behind
+            torch.set_num_threads(3)
+            warnings.simplefilter("error")
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            registry.register("generators", "leftover", "hamcheck.generators.baselines:Hold")
+            sys.argv = ["changed"]
+            click.echo('{"printed": true}')
+            return
+        raise RuntimeError("a bug in the second stage")
+
+    monkeypatch.setattr(plugins, "callback", stage)
+    sigint, argv = signal.getsignal(signal.SIGINT), list(sys.argv)
+    code, _, err = run_main(capsys, "reproduce", "--preset", "tiny", "--arm", "2dof", "--out",
+                            str(out), "--threads", "1", "--in-process")  # fmt: skip
+    assert code == 1
+    assert "RuntimeError: a bug in the second stage" in err  # its traceback, as Python prints it
+    assert "stage 2dof-second failed (exit 1); rerun the same command to resume" in err
+    assert printed.read_text() == '{"printed": true}\n'
+    assert rp.done(out, plan[0]) and not rp.marker(out, plan[1]).exists()
+    first, second = seen
+    assert first["argv"] == ["plugins", "--json"] and second["argv"] == ["plugins"]
+    assert first["threads"] == second["threads"] == 1
+    assert second["filters"] == first["filters"]
+    assert second["sigint"] is first["sigint"] is sigint
+    assert not second["registered"]
+    assert torch.get_num_threads() == 2 and sys.argv == argv
+    assert signal.getsignal(signal.SIGINT) is sigint
+    assert "leftover" not in registry.generators.names()
 
 
 @pytest.mark.slow
@@ -116,6 +211,7 @@ def test_tiny_study_runs_end_to_end_and_resumes(cli, tmp_path):
         str(results),
         "--threads",
         "1",
+        "--in-process",  # one process for every stage: no start-up and imports per stage
     )
     proc = cli(*args)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -1,11 +1,13 @@
 """``hamcheck reproduce``: the whole study from nothing, stage by stage.
 
-Every stage is one ordinary ``hamcheck`` command (simulate, train, bench, eval), run in a
-subprocess so that what the study did is exactly what a user can type. A stage that finished
-leaves a marker (``OUT/.done/ARM-STAGE.json``: its command, exit code and wall time); rerunning
-the same ``hamcheck reproduce`` skips finished stages and resumes an interrupted training run
-from its last checkpoint and an interrupted eval from its finished groups (``--resume``). The
-last stage writes ``results.md`` (:mod:`hamcheck.study.page`).
+Every stage is one ordinary ``hamcheck`` command (simulate, train, bench, eval), so that what
+the study did is exactly what a user can type: run in a subprocess of its own, or with
+``hamcheck reproduce --in-process`` through the CLI's entry point in the study's process (the
+runner :func:`run_stage` is given). A stage that finished leaves a marker
+(``OUT/.done/ARM-STAGE.json``: its command, wall time and threads); rerunning the same
+``hamcheck reproduce`` skips finished stages and resumes an interrupted training run from its
+last checkpoint and an interrupted eval from its finished groups (``--resume``). The last
+stage writes ``results.md`` (:mod:`hamcheck.study.page`).
 
 The recipes (how much data, how long to train, what to evaluate) are the table ``RECIPES``;
 ``docs/results.md`` records the machine and the time each stage took.
@@ -19,6 +21,7 @@ import shlex
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -359,28 +362,43 @@ def done(out: Path, stage: Stage) -> bool:
     return marker(out, stage).is_file() and stage.output.exists()
 
 
-def run_stage(out: Path, stage: Stage, threads: int | None, echo=print) -> dict[str, Any]:
-    """Run one stage as a subprocess; its progress bars go to this terminal's stderr."""
+#: ``runner(args, threads, capture)`` runs ``hamcheck ARGS`` at ``threads`` torch threads (None:
+#: the default) and returns its exit code and, when ``capture``, what it printed to stdout.
+Runner = Callable[[list[str], int | None, bool], tuple[int, str | None]]
 
-    exists = stage.output.exists()  # without a marker: a run that did not finish
-    command = stage.command(resume=stage.resume, overwrite=stage.overwrite and exists)
-    echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
+
+def run_subprocess(args: list[str], threads: int | None, capture: bool) -> tuple[int, str | None]:
+    """``python -m hamcheck ARGS`` as a process of its own; its stderr is this one's."""
     env = dict(os.environ)
     if threads is not None:
         env["OMP_NUM_THREADS"] = str(threads)
         env["MKL_NUM_THREADS"] = str(threads)
+    argv = [sys.executable, "-m", "hamcheck", *args]
+    proc = subprocess.run(argv, env=env, stdout=subprocess.PIPE if capture else None, text=True)
+    return proc.returncode, proc.stdout
+
+
+def run_stage(
+    out: Path,
+    stage: Stage,
+    threads: int | None,
+    echo=print,
+    runner: Runner = run_subprocess,
+) -> dict[str, Any]:
+    """Run one stage through ``runner`` (a subprocess by default); its progress bars go to
+    this terminal's stderr."""
+
+    exists = stage.output.exists()  # without a marker: a run that did not finish
+    command = stage.command(resume=stage.resume, overwrite=stage.overwrite and exists)
+    echo(f"  $ {shlex.join(command)}" + (f" > {stage.stdout_to}" if stage.stdout_to else ""))
     stage.output.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    argv = [sys.executable, "-m", "hamcheck", *command[1:]]
-    if stage.stdout_to is not None:
-        proc = subprocess.run(argv, env=env, stdout=subprocess.PIPE, text=True)
-        if proc.returncode == 0:
-            atomic_write_text(stage.stdout_to, proc.stdout)
-    else:
-        proc = subprocess.run(argv, env=env)
+    code, printed = runner(command[1:], threads, stage.stdout_to is not None)
     seconds = time.perf_counter() - start
-    if proc.returncode != 0:
-        raise StageFailed(stage, proc.returncode)
+    if code != 0:
+        raise StageFailed(stage, code)
+    if stage.stdout_to is not None:
+        atomic_write_text(stage.stdout_to, printed or "")
     record = {
         "stage": stage.key,
         "command": shlex.join(command),

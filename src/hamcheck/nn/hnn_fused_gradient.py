@@ -8,8 +8,8 @@ Four classes, one per piece of the Hamiltonian's gradient:
   input, each step the ATen kernel autograd's backward of that step calls;
 - :class:`FusedCholesky`: the "quadratic" kinetic energy's head, L(q) from the last hidden
   layer and K = ½ |Lᵀ ẑ_p|² differentiated by hand;
-- :class:`FusedTrig`: the "trig" position features [ẑ_q, sin q, cos q] and the chain rule
-  back through sin and cos;
+- :class:`FusedPositionFeatures`: the position features (ẑ_q, or "trig"'s [ẑ_q, sin q,
+  cos q]) and the chain rule back to q, through sin and cos for "trig";
 - :class:`FusedGradient`: the normalisation and both networks, with what depends on q alone
   cached until q changes.
 """
@@ -142,11 +142,13 @@ class FusedCholesky:
         return torch.mm(self.gout, self.out_w, out=self.gh_top)
 
 
-class FusedTrig:
-    """The "trig" position features [ẑ_q, sin q, cos q], written into ``zq`` [n, 3d], and the
-    chain rule from their gradient back to q (buffers of no rows where ``trig`` is false)."""
+class FusedPositionFeatures:
+    """The position features the networks see, written into ``zq``: ẑ_q [n, d], or for
+    "trig" [ẑ_q, sin q, cos q] [n, 3d]; and the chain rule from their gradient back to q (the
+    trig buffers have no rows where ``trig`` is false)."""
 
-    def __init__(self, zq: Tensor, d: int, trig: bool) -> None:
+    def __init__(self, zq: Tensor, d: int, trig: bool, q_mean: Tensor, q_std: Tensor) -> None:
+        self.trig, self.zq, self.q_mean, self.q_std = trig, zq, q_mean, q_std
         if not trig:
             zq = zq.new_empty([0, 3 * d])
         n = zq.shape[0]
@@ -165,24 +167,35 @@ class FusedTrig:
         self.chain_sin = self.chain.narrow(1, 0, d)
         self.chain_cos = self.chain.narrow(1, d, d)
 
-    def set_q(self, q: Tensor, q_mean: Tensor, q_std: Tensor) -> None:
-        """The features of positions q [n, d] (any float dtype), and their derivatives."""
+    def set_q(self, q: Tensor) -> None:
+        """The features of positions q [n, d] (any float dtype), and for "trig" their
+        derivatives; sin and cos are of q in the model's dtype, as the model casts it first."""
+        if not self.trig:
+            self.zq.copy_(q)
+            self.zq.sub_(self.q_mean)
+            self.zq.div_(self.q_std)
+            return
         self.qm.copy_(q)
-        torch.sub(self.qm, q_mean, out=self.z)
-        self.z.div_(q_std)
+        torch.sub(self.qm, self.q_mean, out=self.z)
+        self.z.div_(self.q_std)
         torch.sin(self.qm, out=self.sin)
         torch.cos(self.qm, out=self.cos)
         self.deriv_cos.copy_(self.cos)
         torch.neg(self.sin, out=self.deriv_nsin)
 
-    def grad_q(self, q_std: Tensor, out: Tensor) -> Tensor:
-        """∂H/∂q into ``out`` from ``grad`` = [g_z, g_s, g_c]: (g_c (−sin q) + g_s cos q)
-        + g_z / std. Autograd's engine runs the backward of cos, of sin, then of the
-        normalisation (the reverse of the forward's order) and adds each result to the sum so
-        far; another order rounds differently."""
+    def grad_q(self, gk: Tensor, gv: Tensor, out: Tensor) -> Tensor:
+        """∂H/∂q into ``out`` from the kinetic and potential energies' gradients ``gk``, ``gv``
+        with respect to the features: g = gk + gv, and ∂H/∂q = g / std, or for "trig", with
+        g = [g_z, g_s, g_c], (g_c (−sin q) + g_s cos q) + g_z / std. Autograd's engine runs
+        the backward of cos, of sin, then of the normalisation (the reverse of the forward's
+        order) and adds each result to the sum so far; another order rounds differently."""
+        if not self.trig:
+            torch.add(gk, gv, out=out)
+            return out.div_(self.q_std)
+        torch.add(gk, gv, out=self.grad)
         torch.mul(self.grad_trig, self.deriv, out=self.chain)
         self.chain_cos.add_(self.chain_sin)
-        torch.div(self.grad_z, q_std, out=out)
+        torch.div(self.grad_z, self.q_std, out=out)
         return out.add_(self.chain_cos)
 
 
@@ -213,7 +226,6 @@ class FusedGradient:
         d = q_mean.shape[0]
         n_q = 3 * d if trig else d  # the width of the position features
         self.quadratic = quadratic
-        self.trig = trig
         self.q_mean = q_mean
         self.q_std = norm[1]
         self.p_mean = norm[2]
@@ -232,7 +244,7 @@ class FusedGradient:
         # The position features the networks see, ẑ_q or [ẑ_q, sin q, cos q], in a buffer of
         # their own: a network input of wider row stride can change addmm's rounding.
         self.zq = new([n, n_q])
-        self.trig_features = FusedTrig(self.zq, d, trig)
+        self.features = FusedPositionFeatures(self.zq, d, trig, q_mean, self.q_std)
         self.gq = new([n, d])
         self.gp = new([n, d])
         self.gv = self.potential.gin[0]  # d(sV)/dẑ_q, written by the potential's backward
@@ -248,14 +260,9 @@ class FusedGradient:
 
     # -- state ------------------------------------------------------------------------------
     def set_q(self, q: Tensor) -> None:
-        """Positions q [n, d] (physical, any float dtype): ẑ_q = (q - mean) / std, and for
-        "trig" sin q, cos q (of q in the model's dtype, as the model casts it first)."""
-        if self.trig:
-            self.trig_features.set_q(q, self.q_mean, self.q_std)
-        else:
-            self.zq.copy_(q)
-            self.zq.sub_(self.q_mean)
-            self.zq.div_(self.q_std)
+        """Positions q [n, d] (physical, any float dtype): their features
+        (:class:`FusedPositionFeatures`)."""
+        self.features.set_q(q)
         if not self.quadratic:
             self.x_q.copy_(self.zq)
         self.v_ok = False
@@ -305,11 +312,7 @@ class FusedGradient:
 
     def _grad_q_from(self, gk: Tensor) -> Tensor:
         """∂H/∂q into self.gq from d(sK)/d(position features) ``gk`` and the potential's."""
-        if self.trig:
-            torch.add(gk, self._grad_v(), out=self.trig_features.grad)
-            return self.trig_features.grad_q(self.q_std, self.gq)
-        torch.add(gk, self._grad_v(), out=self.gq)
-        return self.gq.div_(self.q_std)
+        return self.features.grad_q(gk, self._grad_v(), self.gq)
 
     def grad_q(self) -> Tensor:
         """∂H/∂q [n, d] at the current state."""

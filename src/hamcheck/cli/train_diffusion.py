@@ -41,6 +41,13 @@ def _train_command_options(presets: dict) -> list:
             help="Steps of fitting the velocity prior (docs/diffusion.md); 0 trains without "
             "one. Default: the preset's.",
         ),
+        click.option(
+            "--save-at",
+            default=None,
+            metavar="STEPS",
+            help="Also save the checkpoint at these steps, beside --out as <stem>.step<N>.pt: "
+            "steps (500,2000) or percentages of the run (1%,10%,30%).",
+        ),
         click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
         click.option("--seed", type=int, default=0, show_default=True),
         click.option("--resume", is_flag=True, help="Continue the run saved in --out."),
@@ -65,8 +72,8 @@ def _with_train_command_options(presets: dict):
 
 
 def _run(
-    kind: str, data, out, preset, steps, batch_size, velocity_prior_steps, device, seed, resume,
-    overwrite, arm, threads, progress, flops, no_memory_check,
+    kind: str, data, out, preset, steps, batch_size, velocity_prior_steps, save_at, device, seed,
+    resume, overwrite, arm, threads, progress, flops, no_memory_check,
 ):  # fmt: skip
     from hamcheck.cli.train import check_data_memory
     from hamcheck.devices import check_rank_device
@@ -82,6 +89,11 @@ def _run(
 
         hold_output(out)  # one writer: held until the command ends
     check_out_file(out, overwrite=overwrite, resume=resume)
+    from hamcheck.train.diffusion_presets import diffusion_preset
+    from hamcheck.train.snapshots import check_snapshots, parse_save_at
+
+    snapshots = parse_save_at(save_at, steps or diffusion_preset(kind, preset).training.steps)
+    check_snapshots(out, snapshots, overwrite=overwrite, resume=resume)
     import torch
 
     from hamcheck.train.diffusion_job import record_path, summary, train_diffusion_from_file
@@ -93,7 +105,7 @@ def _run(
         data, out, kind, preset, steps=steps, batch_size=batch_size,
         velocity_prior_steps=velocity_prior_steps, device=device, seed=seed,
         resume=resume, arm=arm, progress=progress, command=command, flops=flops,
-        matmul_reference=flops,
+        matmul_reference=flops, save_at=snapshots,
     )  # fmt: skip
     if result.config["training"]["world_size"] == 1 or _rank() == 0:
         from hamcheck.report import figures_missing
@@ -106,6 +118,11 @@ def _run(
             png = draw_diffusion_curve(loss_path(out), curve_path(out), f"{kind} training, {data}")
         extra = f", {loss_path(out).name}" + (f", {png.name}" if png else "")
         click.echo(f"wrote {out}, {record_path(out).name}{extra}: {summary(result)}")
+        if snapshots:
+            from hamcheck.train.snapshots import snapshot_path
+
+            names = ", ".join(snapshot_path(out, s).name for s in snapshots)
+            click.echo(f"snapshots along the run (steps {', '.join(map(str, snapshots))}): {names}")
         if missing is not None:  # the model is trained and saved: only its picture is left out
             click.echo(f"hamcheck: note: no training curve: it needs {missing}", err=True)
         elif png is None:

@@ -32,7 +32,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from hamcheck.devices import check_rank_device, world_size
@@ -41,6 +40,7 @@ from hamcheck.files import data_head_sha256, data_sha256
 from hamcheck.nn.checkpoint import save_checkpoint
 from hamcheck.nn.diffusion_model import DiffusionModel, parameter_count
 from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
+from hamcheck.train.diffusion_setup import fit_prior, new_model, normalisation_record
 from hamcheck.train.distributed import process_group
 from hamcheck.train.loop import (
     Units,
@@ -54,6 +54,7 @@ from hamcheck.train.loop import (
 )
 from hamcheck.train.loss_log import loss_path, read_loss_csv, write_loss_csv
 from hamcheck.train.schedule import warmup_cosine_lr
+from hamcheck.train.snapshots import snapshot_path
 from hamcheck.train.throughput import StepLog, reference, summarise
 
 
@@ -260,6 +261,7 @@ def train_diffusion(
     on_step: Any = None,
     flops: bool = True,
     matmul_reference: bool = True,
+    save_at: tuple[int, ...] = (),
 ) -> DiffusionTrainResult:
     """Train a ``preset.kind`` model on ``traj`` (Trajectories); write ``out`` if given.
 
@@ -267,7 +269,9 @@ def train_diffusion(
     each ``--resume``) and the accumulated training wall time. ``on_step(step, ema)``, if
     given, is called after every optimiser step with the EMA model (learning curves).
 
-    ``steps``, ``batch_size`` and ``velocity_prior_steps`` replace the preset's.
+    ``steps``, ``batch_size`` and ``velocity_prior_steps`` replace the preset's. ``save_at``:
+    the steps before the last whose state is also written beside ``out``
+    (:mod:`hamcheck.train.snapshots`).
 
     ``training.throughput`` in the config is this call's (:mod:`hamcheck.train.throughput`):
     ``flops`` counts the steps' FLOPs after the loop, ``matmul_reference`` times the float32
@@ -292,11 +296,15 @@ def train_diffusion(
             f"the {preset.name} transformer trains on {preset.length} rows; the data has "
             f"only {traj.length} (simulate longer trajectories or pick another preset)"
         )
+    if save_at and out is None:
+        raise InputError("--save-at writes checkpoints beside --out; give --out")
+    if any(not 1 <= s < cfg_t.steps for s in save_at):
+        raise InputError(f"save_at {tuple(save_at)}: each step must lie in 1 .. {cfg_t.steps - 1}")
     with process_group(device) as (rank, world):
         return _train(
             traj, preset, out, rank, world, torch.device(device), seed=seed, steps=steps,
             resume=resume, arm=arm, progress=progress, command=command, on_step=on_step,
-            flops=flops, matmul_reference=matmul_reference,
+            flops=flops, matmul_reference=matmul_reference, save_at=tuple(sorted(save_at)),
         )  # fmt: skip
 
 
@@ -317,17 +325,18 @@ def _train(
     on_step: Callable[[int, DiffusionModel], None] | None,
     flops: bool,
     matmul_reference: bool,
+    save_at: tuple[int, ...],
 ) -> DiffusionTrainResult:
     """The training of :func:`train_diffusion`, as rank ``rank`` of ``world`` on ``dev``: the
     steps through :func:`hamcheck.train.loop.run_units` (its checkpoints, Ctrl-C and resume
     rules)."""
     cfg_t = preset.training
     data_hash = data_sha256(traj)
-    core = _new_model(preset, traj, seed)
+    core = new_model(preset, traj, seed)
     q, p, tau = (torch.as_tensor(x, dtype=torch.float32) for x in (traj.q, traj.p, traj.tau))
     prior_fit = None  # what the velocity prior's fit measured (a resumed run loads its prior)
     if core.prior is not None and not resume:
-        prior_fit = _fit_prior(core, traj, seed, cfg_t.velocity_prior_steps, progress and rank == 0)
+        prior_fit = fit_prior(core, traj, seed, cfg_t.velocity_prior_steps, progress and rank == 0)
     elif core.prior is not None:  # resumed: the checkpoint's prior, frozen as when it was fitted
         core.prior.requires_grad_(False)
     core.fit_normalisation(q, p, tau)
@@ -370,12 +379,14 @@ def _train(
             training["throughput"] = throughput
         if prior_fit is not None:
             training["velocity_prior"] = prior_fit
+        if save_at:
+            training["snapshots"] = [snapshot_path(out, s).name for s in save_at]
         return {
             "arm": arm_record(arm, traj.dof),
             "model": core.config(),
             "preset": preset.to_dict(),
             "parameters": parameter_count(core.net),
-            "normalisation": _normalisation(core),
+            "normalisation": normalisation_record(core),
             "data": {
                 "sha256": data_hash,
                 "head": data_head_sha256(traj),
@@ -387,13 +398,21 @@ def _train(
             "versions": run_versions(),
         }
 
-    def save(step: int) -> None:
+    def save(step: int, path: str | Path | None = None) -> None:
+        """The checkpoint of the state after ``step`` at ``path`` (default ``out``)."""
         if out is None or rank != 0:
             return
+        path = out if path is None else path
         tensors = {f"model.{k}": v for k, v in core.state_dict().items()}
         tensors.update({f"ema.{k}": v for k, v in ema.state_dict().items()})
-        save_checkpoint(out, preset.kind, config(step), tensors, optimizer.state_dict())
-        write_loss_csv(loss_path(out), curve)
+        save_checkpoint(path, preset.kind, config(step), tensors, optimizer.state_dict())
+        write_loss_csv(loss_path(path), curve)
+
+    def after(done: int) -> None:
+        if done in save_at:  # a snapshot: the whole checkpoint of this step, beside ``out``
+            save(done, snapshot_path(out, done))
+        if on_step is not None:
+            on_step(done, ema)
 
     model: Any = core
     if world > 1:
@@ -424,7 +443,7 @@ def _train(
     done = run_units(
         Units("step", start, cfg_t.steps, cfg_t.steps, cfg_t.checkpoint_every), run, save,
         out=out, resumed=resume, desc=f"train {preset.kind}", progress=progress,
-        after=None if on_step is None else (lambda done: on_step(done, ema)),
+        after=after,
         rank=rank, world=world,
     )  # fmt: skip
     if flops and rank == 0:
@@ -434,56 +453,6 @@ def _train(
     throughput = {**summarise(log, ref), "world_size": world, "device": str(dev)}
     save(done)
     return DiffusionTrainResult(model=ema.eval(), config=config(done), losses=losses, steps=log)
-
-
-def _new_model(preset: DPFPreset | TransformerPreset, traj: Any, seed: int) -> DiffusionModel:
-    """The untrained model of ``preset`` for ``traj``'s arm and time step: the same initial
-    weights on every rank (a function of ``seed``), the caller's RNG left as it was."""
-    cfg_t = preset.training
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        return DiffusionModel(
-            preset.kind,
-            preset.architecture(traj.dof, traj.tau.shape[2]),
-            traj.dof,
-            traj.dt,
-            clean_observed=cfg_t.clean_observed,
-            representation=cfg_t.representation,
-            prediction=cfg_t.prediction,
-            velocity_prior=cfg_t.velocity_prior_steps > 0,
-        )
-
-
-def _normalisation(core: DiffusionModel) -> dict[str, Any]:
-    """The normalisation statistics a checkpoint records (also kept as buffers)."""
-    stats = {
-        "state_mean": core.states.mean.tolist(),
-        "state_std": core.states.std.tolist(),
-        "tau_mean": core.torques.mean.tolist(),
-        "tau_std": core.torques.std.tolist(),
-    }
-    if core.representation == "offset":
-        stats["offset_scale"] = core.offsets.std.tolist()
-    return stats
-
-
-def _fit_prior(
-    core: DiffusionModel, traj: Any, seed: int, steps: int, progress: bool
-) -> dict[str, Any]:
-    """Fit ``core``'s velocity prior on the float64 trajectories (the finite differences of
-    float32 angles would lose the velocity) and measure it on the training rows."""
-    from hamcheck.train.velocity_prior import fit_velocity_prior, relative_error
-
-    q, p = torch.as_tensor(traj.q), torch.as_tensor(traj.p)
-    clock = time.perf_counter()
-    with torch.random.fork_rng(devices=[]):
-        losses = fit_velocity_prior(core.prior, q, p, traj.dt, steps, seed=seed, progress=progress)
-    return {
-        "steps": steps,
-        "seconds": round(time.perf_counter() - clock, 3),
-        "final_loss": float(np.mean(losses[-50:])),
-        "median_relative_error": relative_error(core.prior, q[:64], p[:64], traj.dt),
-    }
 
 
 @torch.no_grad()

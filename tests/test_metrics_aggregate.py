@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,18 @@ def test_bad_input():
         agg.paired_ratio("g", "h", "a")
     with pytest.raises(InputError, match="no values for group"):
         agg.stats("nope", "a")
+
+
+def test_a_group_fed_in_batches_summarises_as_fed_value_by_value():
+    """evaluate.summarize feeds each group in one batch: every statistic, the mean to the last
+    bit included, is that of the same values fed one at a time in the same order."""
+    rng = np.random.default_rng(3)
+    values = rng.lognormal(size=1000) * 10.0 ** rng.integers(-8, 8, size=1000)
+    values[::97] = np.nan
+    one, batched = GroupedSummary(n_boot=200), GroupedSummary(n_boot=200)
+    for i, v in enumerate(values):
+        one.add("g", {"m": [v]}, keys=[i])
+    cuts = [0, 1, 7, 300, 301, 1000]
+    for a, b in itertools.pairwise(cuts):
+        batched.add("g", {"m": values[a:b]}, keys=np.arange(a, b))
+    assert one.stats("g", "m") == batched.stats("g", "m")

@@ -40,17 +40,28 @@ def summarize(
     # A trajectory is (seed, sample): the seed's rank in the run keys it, so a one-seed run
     # keeps the keys it always had and the pairs of a paired ratio are the same trajectory.
     rank = {s: i for i, s in enumerate(sorted({r.get("seed") for r in rows}, key=_seed_order))}
-    for row in rows:
-        values = {m: np.nan if row.get(m) is None else row[m] for m in columns}
-        values["seconds"] = np.nan if row.get("seconds") is None else row["seconds"]
+    # Each group's rows in file order, added in one batch per group (the groups in the order
+    # they first appear): the summaries are those of adding the rows one by one, in a
+    # fraction of the time.
+    length_rows: dict[tuple, tuple[list[int], list[int]]] = {}
+    group_rows: dict[tuple, tuple[list[int], list[int]]] = {}
+    for i, row in enumerate(rows):
         key, seed_rank = (row["method"], row["policy"]), rank[row.get("seed")]
-        by_length.add((*key, row["length"]), values, keys=[seed_rank * _KEYS + row["sample"]])
+        at = length_rows.setdefault((*key, row["length"]), ([], []))
+        at[0].append(i), at[1].append(seed_rank * _KEYS + row["sample"])
         if pooled is not None and row["length"] not in pooled.get(row["policy"], ()):
             continue
-        group = "seen" if row["seen"] else "unseen"
-        pooled_key = [(seed_rank * _KEYS + row["length"]) * _KEYS + row["sample"]]
-        by_group.add((*key, group), values, keys=pooled_key)
-        by_group.add((*key, "all"), values, keys=pooled_key)
+        pooled_key = (seed_rank * _KEYS + row["length"]) * _KEYS + row["sample"]
+        for where in ("seen" if row["seen"] else "unseen", "all"):
+            at = group_rows.setdefault((*key, where), ([], []))
+            at[0].append(i), at[1].append(pooled_key)
+    table = {
+        name: np.array([np.nan if r.get(name) is None else r[name] for r in rows], np.float64)
+        for name in (*columns, "seconds")
+    }
+    for summary, batches in ((by_length, length_rows), (by_group, group_rows)):
+        for group, (index, keys) in batches.items():
+            summary.add(group, {name: col[index] for name, col in table.items()}, keys=keys)
 
     def rows_of(summary: GroupedSummary, level: str) -> list[dict]:
         out = []

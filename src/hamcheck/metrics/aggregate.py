@@ -63,7 +63,9 @@ class _Column:
         self.n_nan += int((~finite).sum())
         values, keys = values[finite], keys[finite]
         self.n += values.size
-        self.total += float(values.sum())
+        # Summed in order, value after value: the mean is the same however the values were
+        # split into batches (numpy's pairwise sum would round by the batch's size).
+        self.total = float(np.add.accumulate(np.concatenate(([self.total], values)))[-1])
         self._values.append(values.copy())
         self._keys.append(keys.copy())
         self._stored += values.size

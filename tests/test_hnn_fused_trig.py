@@ -1,13 +1,14 @@
 """The fused HNN gradient and rollout (hamcheck.nn.hnn_fused) for "trig" position features
 [ẑ_q, sin q, cos q]: bit for bit autograd's for random models, the shipped 3dof HNN and the
-SO-101 recipe, and right against finite differences of H."""
+SO-101 recipe, and right against finite differences of H. The rollouts of random trig models
+are tested beside the plain features' in tests/test_hnn_rollout.py."""
 
 from pathlib import Path
 
 import pytest
 import torch
 
-from hamcheck.generators.hnn_rollout import HOLDS, INTEGRATORS, fused_applies, rollout
+from hamcheck.generators.hnn_rollout import INTEGRATORS, fused_applies, rollout
 from hamcheck.nn.hnn import (
     HNNArchitecture,
     HNNHamiltonian,
@@ -17,6 +18,7 @@ from hamcheck.nn.hnn import (
 )
 from hamcheck.nn.hnn_fused import fused_grad, fused_model
 from hamcheck.train.presets import get_preset
+from hnn_models import random_hnn, random_states
 
 ASSETS = Path(__file__).resolve().parents[1] / "src" / "hamcheck" / "assets"
 
@@ -26,26 +28,8 @@ def _one_thread(one_torch_thread):
     """Every test here at one torch thread (conftest.one_torch_thread)."""
 
 
-def _trig_hnn(kinetic, dof, dtype, seed=0, width=16, depth=2):
-    # Non-trivial normalisation and energy scale, so every term of the gradient is exercised.
-    torch.manual_seed(seed)
-    arch = HNNArchitecture(dof=dof, width=width, depth=depth, kinetic=kinetic, features="trig")
-    model = SeparableHNN(arch).to(dtype).eval()
-    with torch.no_grad():
-        model.q_mean.uniform_(-0.2, 0.2)
-        model.q_std.uniform_(0.5, 2.0)
-        model.p_mean.uniform_(-0.2, 0.2)
-        model.p_std.uniform_(0.5, 2.0)
-        model.energy_scale.fill_(3.7)
-    return model
-
-
-def _states(n, dof, seed=0, length=20):
-    g = torch.Generator().manual_seed(seed)
-    q0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
-    p0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
-    tau = 0.5 * torch.randn(n, length, dof, generator=g, dtype=torch.float64)
-    return q0, p0, tau
+def _trig_hnn(*args, **kwargs):
+    return random_hnn(*args, features="trig", **kwargs)
 
 
 def _assert_grad_is_autograds(model, q, p, route):
@@ -65,7 +49,7 @@ def test_fused_trig_gradient_equals_autograd(dof, kinetic, dtype, route):
     for width, depth in ((16, 2), (48, 3)):
         model = _trig_hnn(kinetic, dof, dtype, seed=dof + width, width=width, depth=depth)
         for n in (1, 7):
-            q, p, _ = _states(n, dof, seed=n)
+            q, p, _ = random_states(n, dof, seed=n)
             # angles over several turns: sin and cos of both signs, celu' on both branches
             q, p = 4 * q, 2 * p
             _assert_grad_is_autograds(model, q.to(dtype), p.to(dtype), route)
@@ -76,7 +60,7 @@ def test_fused_trig_gradient_matches_finite_differences(kinetic):
     # Independent of autograd: a wrong derivative of sin or cos (a sign, cos for sin) moves
     # ∂H/∂q far beyond the central difference's O(h²) error.
     model = _trig_hnn(kinetic, 3, torch.float64, seed=5)
-    q, p, _ = _states(4, 3, seed=3)
+    q, p, _ = random_states(4, 3, seed=3)
     q = 3 * q
     got_q, got_p = fused_grad(model, q, p, route="eager")
     h = 1e-5
@@ -90,39 +74,10 @@ def test_fused_trig_gradient_matches_finite_differences(kinetic):
             torch.testing.assert_close(got_p[:, i], fd_p, rtol=1e-6, atol=1e-8)
 
 
-@pytest.mark.parametrize("n", [1, 4])
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize("kinetic", ["mlp", "quadratic"])
-@pytest.mark.parametrize("integrator", list(INTEGRATORS))
-def test_fused_trig_rollout_is_the_autograd_rollout(integrator, kinetic, dtype, n):
-    # float32 models (as trained) under float64 states, and float64 models.
-    model = _trig_hnn(kinetic, 3, dtype, seed=n)
-    q0, p0, tau = _states(n, 3, seed=7)
-    q0 = 2 * q0
-    for hold in HOLDS:
-        ref = rollout(model, q0, p0, tau, 0.05, integrator, hold, backend="autograd")
-        for backend in ("auto", "fused", "fused-eager"):
-            q, p = rollout(model, q0, p0, tau, 0.05, integrator, hold, backend=backend)
-            assert torch.equal(q, ref[0]) and torch.equal(p, ref[1]), (backend, hold)
-    assert (ref[0][:, -1] != q0).all()  # it moved
-
-
-def test_fused_trig_rollout_states_narrower_than_the_model():
-    # float32 states under a float64 model: sin and cos see the states rounded to float32
-    # and cast back, as the model's own q.to(dtype) does.
-    model = _trig_hnn("quadratic", 2, torch.float64)
-    q0, p0, tau = (x.float() for x in _states(3, 2))
-    for integrator in INTEGRATORS:
-        ref = rollout(model, q0, p0, tau, 0.05, integrator, backend="autograd")
-        got = rollout(model, q0, p0, tau, 0.05, integrator, backend="fused")
-        assert got[0].dtype == torch.float32
-        assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
-
-
 def test_the_shipped_3dof_hnn_is_fused():
     model, _ = load_hnn(ASSETS / "3dof" / "hnn.pt", arm="3dof")
     assert model.arch.features == "trig" and model.arch.kinetic == "quadratic"
-    q0, p0, tau = _states(2, 3, length=12)
+    q0, p0, tau = random_states(2, 3, length=12)
     assert fused_model(model) is model and fused_model(HNNHamiltonian(model)) is model
     assert fused_applies(model, q0, p0, tau) and fused_applies(HNNHamiltonian(model), q0, p0, tau)
     for route in ("torchscript", "eager"):
@@ -144,7 +99,7 @@ def test_the_so101_recipe_is_fused():
     torch.manual_seed(0)
     model = SeparableHNN(arch).eval()  # float32, the preset's dtype
     assert preset.dtype == "float32" and fused_model(model) is model
-    q, p, tau = _states(3, 6)
+    q, p, tau = random_states(3, 6)
     assert fused_applies(model, q, p, tau)
     for route in ("torchscript", "eager"):
         _assert_grad_is_autograds(model, q.float(), p.float(), route)

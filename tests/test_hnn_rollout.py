@@ -21,6 +21,7 @@ from hamcheck.nn.hnn import HNNArchitecture, HNNHamiltonian, SeparableHNN, hamil
 from hamcheck.train.hnn import train_hnn
 from hamcheck.train.presets import get_preset
 from hamcheck.types import SampleRequest, check_answer
+from hnn_models import random_hnn, random_states
 from hnn_systems import Oscillator, TwoLinkArm, simulate
 
 ARM2 = SimpleNamespace(name="synthetic-2link", sha256="1" * 64, dof=2)
@@ -209,30 +210,6 @@ def test_registered_as_a_builtin_generator():
 # -- the fused path (hamcheck.nn.hnn_fused) against the autograd reference ----------------------
 
 
-def _hnn(
-    kinetic="mlp", dof=2, dtype=torch.float32, seed=0, width=16, depth=2, features="normalised"
-):
-    # Non-trivial normalisation and energy scale, so every term of the gradient is exercised.
-    torch.manual_seed(seed)
-    arch = HNNArchitecture(dof=dof, width=width, depth=depth, kinetic=kinetic, features=features)
-    model = SeparableHNN(arch).to(dtype).eval()
-    with torch.no_grad():
-        model.q_mean.uniform_(-0.2, 0.2)
-        model.q_std.uniform_(0.5, 2.0)
-        model.p_mean.uniform_(-0.2, 0.2)
-        model.p_std.uniform_(0.5, 2.0)
-        model.energy_scale.fill_(3.7)
-    return model
-
-
-def _states(n, dof, seed=0, length=20):
-    g = torch.Generator().manual_seed(seed)
-    q0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
-    p0 = torch.randn(n, dof, generator=g, dtype=torch.float64)
-    tau = 0.5 * torch.randn(n, length, dof, generator=g, dtype=torch.float64)
-    return q0, p0, tau
-
-
 @pytest.mark.parametrize("route", ["torchscript", "eager"])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize(
@@ -243,9 +220,9 @@ def test_fused_gradient_equals_autograd(kinetic, dof, dtype, route):
     # is stronger than the 1e-12 (float64) one would otherwise allow for a reordered sum.
     from hamcheck.nn.hnn_fused import fused_grad
 
-    model = _hnn(kinetic, dof, dtype, seed=dof, depth=3)
+    model = random_hnn(kinetic, dof, dtype, seed=dof, depth=3)
     for n in (1, 7):
-        q, p, _ = _states(n, dof, seed=n)
+        q, p, _ = random_states(n, dof, seed=n)
         q, p = 2 * q, 2 * p  # pre-activations of both signs, both branches of celu'
         ref_q, ref_p = hamiltonian_grad(model, q, p)
         got_q, got_p = fused_grad(model, q, p, route=route)
@@ -260,11 +237,15 @@ def test_fused_gradient_equals_autograd(kinetic, dof, dtype, route):
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 @pytest.mark.parametrize("kinetic", ["mlp", "quadratic"])
 @pytest.mark.parametrize("integrator", ["symplectic-euler", "leapfrog", "rk4"])
-def test_fused_rollout_is_the_autograd_rollout(integrator, kinetic, dtype, n):
+@pytest.mark.parametrize("features", ["normalised", "trig"])
+def test_fused_rollout_is_the_autograd_rollout(features, integrator, kinetic, dtype, n):
     # float32 models (as trained) with float64 states, and the model cast to double: the fused
     # loops repeat the step functions' arithmetic op for op, so the trajectories are identical.
-    model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2, dtype, seed=n)
-    q0, p0, tau = _states(n, model.arch.dof, seed=7)
+    dof = 3 if kinetic == "quadratic" or features == "trig" else 2
+    model = random_hnn(kinetic, dof, dtype, seed=n, features=features)
+    q0, p0, tau = random_states(n, model.arch.dof, seed=7)
+    if features == "trig":
+        q0 = 2 * q0  # angles past ±π/2: sin and cos of both signs
     for hold in HOLDS:
         ref = rollout(model, q0, p0, tau, 0.05, integrator, hold, backend="autograd")
         for backend in ("auto", "fused", "fused-eager"):
@@ -273,11 +254,13 @@ def test_fused_rollout_is_the_autograd_rollout(integrator, kinetic, dtype, n):
     assert (ref[0][:, -1] != q0).all()  # it moved
 
 
-def test_fused_rollout_states_narrower_than_the_model():
+@pytest.mark.parametrize("kinetic, features", [("mlp", "normalised"), ("quadratic", "trig")])
+def test_fused_rollout_states_narrower_than_the_model(kinetic, features):
     # float32 states under a float64 model: the step functions' .to(float32) is a rounding, and
-    # the fused loops copy into float32 buffers to repeat it.
-    model = _hnn("mlp", 2, torch.float64)
-    q0, p0, tau = (x.float() for x in _states(3, 2))
+    # the fused loops copy into float32 buffers to repeat it (for "trig", sin and cos see the
+    # states rounded to float32 and cast back, as the model's own q.to(dtype) does).
+    model = random_hnn(kinetic, 2, torch.float64, features=features)
+    q0, p0, tau = (x.float() for x in random_states(3, 2))
     for integrator in INTEGRATORS:
         ref = rollout(model, q0, p0, tau, 0.05, integrator, backend="autograd")
         got = rollout(model, q0, p0, tau, 0.05, integrator, backend="fused")
@@ -286,7 +269,7 @@ def test_fused_rollout_states_narrower_than_the_model():
 
 
 def test_generator_takes_the_fused_path_with_the_same_trajectories():
-    model = _hnn("mlp", 2, torch.float32)
+    model = random_hnn("mlp", 2, torch.float32)
     req = _request(n=3, length=15)
     for integrator in INTEGRATORS:
         out = HNNRollout.load(ARM2, hamiltonian=model, integrator=integrator).sample(req, None)
@@ -298,19 +281,19 @@ def test_generator_takes_the_fused_path_with_the_same_trajectories():
 
 
 def test_backend_choice_and_fallbacks():
-    q0, p0, tau = _states(2, 2)
-    assert fused_applies(_hnn("mlp"), q0, p0, tau)
-    assert fused_applies(_hnn("quadratic"), q0, p0, tau)
-    assert fused_applies(HNNHamiltonian(_hnn("mlp")), q0, p0, tau)
-    assert not fused_applies(_hnn("mass"), q0, p0, tau)  # no fused solve: autograd
-    assert fused_applies(_hnn("quadratic", features="trig"), q0, p0, tau)
-    assert not fused_applies(_hnn("mass", features="trig"), q0, p0, tau)
+    q0, p0, tau = random_states(2, 2)
+    assert fused_applies(random_hnn("mlp"), q0, p0, tau)
+    assert fused_applies(random_hnn("quadratic"), q0, p0, tau)
+    assert fused_applies(HNNHamiltonian(random_hnn("mlp")), q0, p0, tau)
+    assert not fused_applies(random_hnn("mass"), q0, p0, tau)  # no fused solve: autograd
+    assert fused_applies(random_hnn("quadratic", features="trig"), q0, p0, tau)
+    assert not fused_applies(random_hnn("mass", features="trig"), q0, p0, tau)
     assert not fused_applies(Oscillator(dof=2), q0, p0, tau)  # any torch H: autograd
-    assert not fused_applies(_hnn("mlp"), q0.float(), p0, tau)  # mixed dtypes: autograd
-    assert not fused_applies(_hnn("mlp"), q0.requires_grad_(True), p0, tau)
+    assert not fused_applies(random_hnn("mlp"), q0.float(), p0, tau)  # mixed dtypes: autograd
+    assert not fused_applies(random_hnn("mlp"), q0.requires_grad_(True), p0, tau)
     q0 = q0.detach()
     # "auto" falls back and still integrates; "fused" says why it cannot
-    mass = _hnn("mass")
+    mass = random_hnn("mass")
     a = rollout(mass, q0, p0, tau, 0.05)
     b = rollout(mass, q0, p0, tau, 0.05, backend="autograd")
     assert torch.equal(a[0], b[0])
@@ -323,8 +306,8 @@ def test_backend_choice_and_fallbacks():
 
 
 def test_fused_rollout_outputs_are_ordinary_tensors_and_length_one_works():
-    model = _hnn("mlp")
-    q0, p0, tau = _states(2, 2)
+    model = random_hnn("mlp")
+    q0, p0, tau = random_states(2, 2)
     q, p = rollout(model, q0, p0, tau, 0.05)
     assert not q.is_inference() and not p.is_inference()
     hamiltonian_grad(model, q[:, -1], p[:, -1])  # usable by autograd afterwards
@@ -352,8 +335,8 @@ def test_a_failing_torchscript_falls_back_to_the_same_code_in_python(monkeypatch
     monkeypatch.setattr(hnn_fused, "_SCRIPTED", {})  # forget the compiled functions
     monkeypatch.setattr(torch.jit, "script", broken)
     assert hnn_fused.available_route() == "eager"
-    model = _hnn("quadratic", 3)
-    q0, p0, tau = _states(2, 3)
+    model = random_hnn("quadratic", 3)
+    q0, p0, tau = random_states(2, 3)
     ref = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="autograd")
     got = rollout(model, q0, p0, tau, 0.05, "leapfrog", backend="fused")
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
@@ -368,10 +351,10 @@ def test_fused_rollout_allocates_nothing_per_step():
         ("mlp", "quadratic"), ("normalised", "trig"), ("fused", "fused-eager")
     )
     for kinetic, features, backend in cases:
-        model = _hnn(kinetic, 3 if kinetic == "quadratic" else 2, features=features)
+        model = random_hnn(kinetic, 3 if kinetic == "quadratic" else 2, features=features)
         counts = []
         for length in (3, 8):
-            q0, p0, tau = _states(1, model.arch.dof, length=length)
+            q0, p0, tau = random_states(1, model.arch.dof, length=length)
             rollout(model, q0, p0, tau, 0.05, backend=backend)  # compiled before profiling
             with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
                 for integrator in INTEGRATORS:

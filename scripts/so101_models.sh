@@ -7,7 +7,7 @@
 #     bash scripts/so101_models.sh [FOLDER]     (default: so101-run; each step skips what exists)
 #
 # Needs the robots extra (pip install 'hamcheck[robots]'). docs/results-so101.md gives each
-# step's time on a 2-core CPU machine (the DPF's training is the longest: over an hour).
+# step's time on a 2-core CPU machine (the DPF's training is the longest: 36 min).
 set -euo pipefail
 dir=${1:-so101-run}
 mkdir -p "$dir"

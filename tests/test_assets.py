@@ -19,7 +19,12 @@ ASSETS = Path(__file__).resolve().parents[1] / "src" / "hamcheck" / "assets"
 DIFFUSION = ("dpf", "transformer")
 #: Arms whose DPF and Transformer ship.
 DIFFUSION_ARMS = ("2dof", "3dof")
-SHIPPED_DIFFUSION = [(arm, kind) for arm in DIFFUSION_ARMS for kind in DIFFUSION]
+# The Transformer generates all its 1000 rows for any request: its cases take seconds each.
+SHIPPED_DIFFUSION = [
+    pytest.param(arm, kind, marks=[pytest.mark.slow] if kind == "transformer" else [])
+    for arm in DIFFUSION_ARMS
+    for kind in DIFFUSION
+]
 
 
 def test_assets_are_small_and_documented():

@@ -114,6 +114,7 @@ def test_an_arm_that_disagrees_with_the_checkpoint_is_one_line_naming_both(tmp_p
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_checkpoint_holds_its_compiled_arm_and_eval_runs_on_it_alone(tmp_path):
     """train hnn on a user arm, then take away the MJCF file and the dataset: eval without
     --arm rebuilds the arm from the checkpoint (the same compiled model) and runs on it; the

@@ -270,6 +270,7 @@ def test_cli_bad_shard_is_one_line_and_writes_nothing(tmp_path, shard):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_cli_shards_and_merge_equal_the_whole_run(tmp_path):
     assert run_hamcheck(*CLI, "--out", str(tmp_path / "whole")).returncode == 0
     for k in (1, 2):

@@ -34,6 +34,7 @@ def _check(out: dict) -> None:
     assert "flops" not in out["pinocchio"]
 
 
+@pytest.mark.slow
 def test_bench_metrics_cli(cli):
     pytest.importorskip("torch")
     res = cli("bench", "metrics", *TINY, "--json")

@@ -18,7 +18,6 @@ import argparse
 
 import numpy as np
 import torch
-from scipy.stats import spearmanr
 
 import hamcheck.data
 from hamcheck import registry
@@ -26,6 +25,7 @@ from hamcheck.evaluate import shipped_checkpoint
 from hamcheck.guidance.energy import one_step_predictions
 from hamcheck.guidance.sources import resolve_energy
 from hamcheck.metrics import rmse
+from hamcheck.metrics.ranking import candidate_ranking
 from hamcheck.types import SampleRequest, Trajectories
 
 
@@ -64,15 +64,14 @@ def main() -> None:
             errors.append(rmse(out, test)["q"])
         e, r = np.stack(energies), np.stack(errors)  # [seeds, requests]
         eq = np.stack(q_parts)
-        within = np.mean([spearmanr(e[:, i], r[:, i])[0] for i in range(e.shape[1])])
+        ranking = candidate_ranking(e, r)
         print(f"{kind:<12} median RMSE_q {np.median(r):.4f}  Spearman(E, RMSE_q) pooled "
-              f"{spearmanr(e.ravel(), r.ravel())[0]:.2f}, within a request {within:.2f}  "
-              f"spread of RMSE_q over seeds {np.median(r.std(0)) / np.median(r):.2f}")  # fmt: skip
-        within_q = np.mean([spearmanr(eq[:, i], r[:, i])[0] for i in range(eq.shape[1])])
+              f"{ranking.pooled:.2f}, within a request {ranking.within:.2f}  "
+              f"spread of RMSE_q over seeds {ranking.spread:.2f}")  # fmt: skip
+        within_q = candidate_ranking(eq, r).within
         print(f"{'':<12} position residual: {np.median(eq / e):.1%} of E (median); alone, "
               f"Spearman with RMSE_q within a request {within_q:.2f}")  # fmt: skip
-        em = np.stack(momentum)
-        within_m = np.mean([spearmanr(em[:, i], r[:, i])[0] for i in range(em.shape[1])])
+        within_m = candidate_ranking(np.stack(momentum), r).within
         print(f"{'':<12} momentum form: Spearman with RMSE_q within a request {within_m:.2f}; "
               f"displacement cosine with MuJoCo's (median) {np.median(cosines):.2f}")  # fmt: skip
     held = Trajectories(*(np.repeat(x[:, :1], test.length, axis=1) for x in (test.q, test.p)),

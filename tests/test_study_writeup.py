@@ -22,8 +22,8 @@ from hamcheck.study.page import write_results
 ROOT = SRC.parent
 #: Each arm's committed study runs: the archive its page was last written from.
 STUDY_RUNS = {
-    "2dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-2dof.tar.gz",
-    "3dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-3dof.tar.gz",
+    "2dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-2dof.tar.xz",
+    "3dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-3dof.tar.xz",
 }
 PAGES = {"2dof": ROOT / "docs" / "results.md", "3dof": ROOT / "docs" / "results-3dof.md"}
 #: What the page says of the machine that wrote it: the one line not read from the runs.

@@ -21,7 +21,6 @@ and the end is recorded. Prints JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -31,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hamcheck.files import atomic_write_text
+from hamcheck.files import atomic_write_json, json_text
 from hamcheck.generators.hnn_rollout import rollout
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN
 from hamcheck.nn.hnn_fused import available_route
@@ -188,10 +187,9 @@ def main() -> None:
             f"max |diff| {r['max_abs_diff']:.1e}",
             file=sys.stderr,
         )
-    text = json.dumps(result, indent=2)
     if args.out:
-        atomic_write_text(args.out, text + "\n")
-    print(text)
+        atomic_write_json(args.out, result)
+    print(json_text(result), end="")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ compared with its autograd reference (``max_abs_diff``: 0 means bit for bit). Pr
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -24,7 +23,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hamcheck.files import atomic_write_text
+from hamcheck.files import atomic_write_json, json_text
 from hamcheck.generators.hnn_rollout import fused_applies, rollout
 from hamcheck.nn.hnn import load_hnn
 from hamcheck.nn.hnn_fused import available_route
@@ -102,10 +101,9 @@ def main() -> None:
         )
         print(f"{clock} ms/step: {cells}; fused 3dof/2dof x{ratio[clock]:.2f}", file=sys.stderr)
     print(f"max |diff| vs autograd: {[info[a]['max_abs_diff'] for a in info]}", file=sys.stderr)
-    text = json.dumps(result, indent=2)
     if args.out:
-        atomic_write_text(args.out, text + "\n")
-    print(text)
+        atomic_write_json(args.out, result)
+    print(json_text(result), end="")
 
 
 if __name__ == "__main__":

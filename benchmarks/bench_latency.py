@@ -25,7 +25,6 @@ equally loaded ones. Prints JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -38,7 +37,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from hamcheck.bench.timing import FLOP_COUNTER, count_flops, matmul_reference
-from hamcheck.files import atomic_write_text
+from hamcheck.files import atomic_write_json, json_text
 from hamcheck.generators.hnn_rollout import BACKENDS, INTEGRATORS, fused_applies, rollout
 from hamcheck.nn.hnn import HNNArchitecture, SeparableHNN, load_hnn
 from hamcheck.nn.hnn_fused import available_route
@@ -221,10 +220,9 @@ def main() -> None:
         "rows": rows,
         "per_step": steps,
     }
-    text = json.dumps(result, indent=2)
     if args.out:
-        atomic_write_text(args.out, text + "\n")
-    print(text)
+        atomic_write_json(args.out, result)
+    print(json_text(result), end="")
 
 
 if __name__ == "__main__":

@@ -118,3 +118,20 @@ def data_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "train.h5"
     hamcheck.data.save(hamcheck.data.simulate("2dof", "sinusoidal", n=6, length=40, seed=0), path)
     return path
+
+
+def with_integer_array(data_file: Path, out: Path, name: str, scale: float, dtype) -> Path:
+    """A copy of the HDF5 dataset ``data_file`` at ``out`` whose array ``name`` is rounded to
+    integers of ``dtype`` after multiplying by ``scale``: a file that an integer-writing tool
+    might have made."""
+    import shutil
+
+    import h5py
+    import numpy as np
+
+    shutil.copyfile(data_file, out)
+    with h5py.File(out, "r+") as f:
+        values = np.rint(f[name][...] * scale).astype(dtype)
+        del f[name]
+        f.create_dataset(name, data=values)
+    return out

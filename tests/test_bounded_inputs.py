@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import run_main
+from conftest import run_main, with_integer_array
 from hamcheck.data import load, memory
 from hamcheck.data.io import IntegerArrayWarning
 from hamcheck.errors import InputError
@@ -204,13 +204,9 @@ def test_a_memory_error_inside_a_command_is_one_line(capsys, tmp_path, monkeypat
 
 
 def _int_q(tmp_path, data_file):
-    path = tmp_path / "q-int.h5"
-    shutil.copyfile(data_file, path)
-    with h5py.File(path, "r+") as f:
-        q = np.rint(f["q"][...] * 1000).astype(np.int64)
-        del f["q"]
-        f.create_dataset("q", data=q)
-    return path, q
+    path = with_integer_array(data_file, tmp_path / "q-int.h5", "q", 1000, np.int64)
+    with h5py.File(path, "r") as f:
+        return path, f["q"][...]
 
 
 def _warnings(err: str) -> list[str]:

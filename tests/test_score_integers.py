@@ -3,14 +3,12 @@ the scores as for the same values in float64."""
 
 from __future__ import annotations
 
-import shutil
 import warnings
 
-import h5py
 import numpy as np
 import pytest
 
-from conftest import run_main
+from conftest import run_main, with_integer_array
 from hamcheck.scoring import IntegerArrayWarning, read_trajectories
 
 
@@ -41,12 +39,7 @@ def test_integer_arrays_in_an_npz_are_one_warning_line(capsys, tmp_path):
 
 
 def test_one_integer_array_in_an_hdf5_dataset_is_named(tmp_path, data_file):
-    path = tmp_path / "tau-int.h5"
-    shutil.copyfile(data_file, path)
-    with h5py.File(path, "r+") as f:
-        tau = np.rint(f["tau"][...] * 100).astype(np.int16)
-        del f["tau"]
-        f.create_dataset("tau", data=tau)
+    path = with_integer_array(data_file, tmp_path / "tau-int.h5", "tau", 100, np.int16)
     with pytest.warns(IntegerArrayWarning, match=r"tau \(int16\) is an integer array"):
         traj = read_trajectories(path, "2dof")
     assert traj.tau.dtype == np.float64

@@ -24,7 +24,7 @@ from hamcheck.data.filters import filters_with
 from hamcheck.data.policies import sample_policy
 from hamcheck.data.reference import joint_bounds
 from hamcheck.data.rollout import rollout
-from hamcheck.data.tracking import track
+from hamcheck.data.tracking import EFFORT_SHARE, held_starts, track
 from hamcheck.errors import InputError
 
 needs_robots = pytest.mark.skipif(robots.robots_dir() is None, reason="example-robot-data")
@@ -84,7 +84,52 @@ def test_the_torques_stay_inside_the_effort_limits_and_the_joints_inside_their_r
 
 
 @needs_robots
-@pytest.mark.parametrize("name", NAMED)
+def test_a_start_the_arm_cannot_hold_is_redrawn():
+    """At rest, a start is held where gravity (MuJoCo's bias force at q̇ = 0, not the
+    controller's Pinocchio) asks at most EFFORT_SHARE of each effort limit."""
+    import mujoco
+
+    arm = _robot("baxter")  # its shoulders cannot hold every pose within their limits
+    model = arm.model
+    rng = np.random.default_rng(0)
+    low, high = joint_bounds(model)
+    q0 = rng.uniform(np.maximum(low, -1.0), np.minimum(high, 1.0), size=(32, model.nv))
+    qdot0 = np.zeros_like(q0)
+
+    def gravity_fits(q):
+        data = mujoco.MjData(model)
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        limit = EFFORT_SHARE * model.jnt_actfrcrange[model.dof_jntid]
+        return bool(((data.qfrc_bias >= limit[:, 0]) & (data.qfrc_bias <= limit[:, 1])).all())
+
+    held = np.array([gravity_fits(q) for q in q0])
+    assert 0 < held.sum() < len(held)  # the test needs both kinds
+    redraws = []
+
+    def redraw(k):
+        redraws.append(k)
+        return np.tile(q0[held][:1], (k, 1)), np.zeros((k, model.nv))
+
+    q1, qdot1, redrawn = held_starts(model, q0, qdot0, redraw, 200, 2e-4)
+    assert redraws == [int((~held).sum())] and redrawn == redraws[0]
+    np.testing.assert_array_equal(q1[held], q0[held])  # a held start stays as drawn
+    assert all(gravity_fits(q) for q in q1) and not qdot1.any()
+
+
+@needs_robots
+def test_an_arm_that_holds_every_start_draws_the_same_data(monkeypatch):
+    from hamcheck.data import simulation
+
+    arm = _robot("ur5")
+    drawn = simulate(arm, "tracking", 4, 60, seed=5)
+    assert drawn.meta["init_redrawn"] == 0
+    monkeypatch.setattr(simulation, "held_starts", lambda m, q0, qdot0, *a, **k: (q0, qdot0, 0))
+    np.testing.assert_array_equal(simulate(arm, "tracking", 4, 60, seed=5).tau, drawn.tau)
+
+
+@needs_robots
+@pytest.mark.parametrize("name", [*NAMED, "talos_left_arm", "baxter"])
 def test_most_draws_pass_the_default_filters_on_every_named_robot(name):
     traj = simulate(_robot(name), "tracking", 48, 400, seed=3)
     kept = 1 - traj.meta["n_rejected"] / traj.meta["drawn"]

@@ -108,14 +108,36 @@ def draw_reference(
     a = rng.uniform(-amplitude, amplitude, size=shape) / N_SINES
     omega = rng.uniform(0.0, max_frequency, size=shape)
     low, high = _band(model, margin)
-    room = np.where(qdot0 > 0, high - q0, q0 - low)  # towards where the joint is going
-    needed = np.abs(qdot0) / np.maximum(room, _ROOM_FLOOR)
-    glide_rate = np.clip(needed, rate, MAX_GLIDE * rate)
+    glide_rate = glide_rates(model, q0, qdot0, rate=rate, margin=margin)
     t = record_times(length, dt)[None, :, None]
     base = q0[:, None] + qdot0[:, None] * _glide(glide_rate[:, None], t)
     bumps = (a[:, None] * (1 - np.cos(omega[:, None] * t[..., None]))).sum(-1)  # [n, T, d]
     scale = _fit(base, bumps, low, high)
     return Reference(q0.copy(), qdot0.copy(), glide_rate, a, omega, scale)
+
+
+def glide_rates(
+    model: Any,
+    q0: np.ndarray,
+    qdot0: np.ndarray,
+    *,
+    rate: float = GLIDE_RATE,
+    margin: float = MARGIN,
+) -> np.ndarray:
+    """λ [n, d]: ``rate``, raised (up to ``MAX_GLIDE`` × it) where the glide from (q0, q̇0)
+    would otherwise run into a limited joint's margin."""
+    low, high = _band(model, margin)
+    room = np.where(qdot0 > 0, high - q0, q0 - low)  # towards where the joint is going
+    needed = np.abs(qdot0) / np.maximum(room, _ROOM_FLOOR)
+    return np.clip(needed, rate, MAX_GLIDE * rate)
+
+
+def glide_only(model: Any, q0: np.ndarray, qdot0: np.ndarray, margin: float = MARGIN) -> Reference:
+    """The reference from (q0, q̇0) [n, d] without its bumps: the glide alone."""
+    n, dof = q0.shape
+    zeros = np.zeros((n, dof, N_SINES))
+    rates = glide_rates(model, q0, qdot0, margin=margin)
+    return Reference(q0.copy(), qdot0.copy(), rates, zeros, zeros.copy(), np.zeros((n, dof)))
 
 
 def _band(model: Any, margin: float) -> tuple[np.ndarray, np.ndarray]:

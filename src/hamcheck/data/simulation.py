@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -13,7 +14,7 @@ from hamcheck.data.filters import REASONS, Filters, TooFewKept, default_filters,
 from hamcheck.data.policies import TRACKING, check_policy, sample_policy
 from hamcheck.data.reference import GLIDE_RATE, MARGIN, joint_bounds
 from hamcheck.data.rollout import check_actuators, rollout
-from hamcheck.data.tracking import track
+from hamcheck.data.tracking import held_starts, track
 from hamcheck.errors import InputError
 from hamcheck.mujoco_warnings import captured
 from hamcheck.types import Trajectories
@@ -145,7 +146,11 @@ def simulate(
             # and the round alone.
             rng = np.random.default_rng(seeds.spawn(1)[0])
             q0, qdot0 = _initial_states(rng, batch, init_range, centre, half, speed)
-            if policy == TRACKING:
+            if policy == TRACKING:  # from a start the arm can hold (held_starts says why)
+                redraw = partial(_initial_states, rng, init_range=init_range, centre=centre,
+                                 half=half, speed=speed)  # fmt: skip
+                q0, qdot0, redrawn = held_starts(arm.model, q0, qdot0, redraw, length, dt)
+                kept.redrawn += redrawn
                 qpos, qvel, tau, params = track(
                     arm, q0, qdot0, length, dt, rng, integrator=integrator, substeps=substeps,
                     hold=hold, actuators=actuators, nthread=nthread,
@@ -188,7 +193,11 @@ def simulate(
         "init_range": float(init_range),
         "init_q_centre": centre,
         "init_q_halfwidth": half,
-        **({} if speed is None else {"init_qdot_bound": np.minimum(speed, init_range)}),
+        **(
+            {}
+            if speed is None
+            else {"init_qdot_bound": np.minimum(speed, init_range), "init_redrawn": kept.redrawn}
+        ),
         "filters": {
             k: (list(v) if isinstance(v, tuple) else v) for k, v in filters.as_dict().items()
         },
@@ -306,6 +315,7 @@ class _Kept:
         self.params: list[dict] = []
         self.rejected = dict.fromkeys(REASONS, 0)
         self.count = self.drawn = self.n_rejected = 0
+        self.redrawn = 0  # starts redrawn before simulating (tracking: held_starts)
 
     def next_batch(self, n: int, max_draws: int) -> int:
         """Trajectories to draw next: exactly n at first, then what the observed keep rate

@@ -29,6 +29,7 @@ limits are not: they stay part of the arm's motion (f_arm), which the PD correct
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -46,6 +47,7 @@ SHRINK = (1.0, 0.5, 0.25, 0.0)  # the factors tried on a reference's bumps, larg
 EFFORT_CHECKS = 50  # times along the reference where its torque is checked
 BANDWIDTH = 30.0  # rad/s: settles in ~0.15 s, within the default 0.2 s horizon
 DAMPING_RATIO = 1.0
+HOLD_TRIES = 50  # redraws of a start the arm cannot hold, before it is simulated as it is
 
 
 def effort_bounds(model: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -92,21 +94,68 @@ def within_effort(
     for more than it has. A trajectory whose glide alone does not fit keeps no bumps."""
     if not (np.isfinite(low).any() or np.isfinite(high).any()):
         return reference
-    times = record_times(length, dt)[:: max(1, (length - 1) // EFFORT_CHECKS)]
-    n = reference.q0.shape[0]
-    fits = np.zeros((len(SHRINK), n), dtype=bool)
-    for k, factor in enumerate(SHRINK):
-        trial = replace(reference, scale=reference.scale * factor)
-        ok = np.ones(n, dtype=bool)
-        for t in times:
-            r, rdot, rddot = trial.at(float(t))
-            tau = dynamics(r, rdot, rddot) + damping * rdot
-            ok &= ((tau >= EFFORT_SHARE * low) & (tau <= EFFORT_SHARE * high)).all(axis=1)
-        fits[k] = ok
+    fits = np.stack([
+        _fits_effort(replace(reference, scale=reference.scale * factor), dynamics, damping,
+                     low, high, length, dt)
+        for factor in SHRINK
+    ])  # fmt: skip
     # the first factor that fits, else the smallest (0: the glide alone)
     chosen = np.where(fits.any(axis=0), np.argmax(fits, axis=0), len(SHRINK) - 1)
     factors = np.asarray(SHRINK)[chosen]
     return replace(reference, scale=reference.scale * factors[:, None])
+
+
+def _fits_effort(
+    reference: ref.Reference,
+    dynamics: InverseDynamics,
+    damping: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    length: int,
+    dt: float,
+) -> np.ndarray:
+    """[n] bool: following ``reference`` exactly asks at most ``EFFORT_SHARE`` of each
+    effort limit at each of ``EFFORT_CHECKS`` times along the ``length`` rows."""
+    times = record_times(length, dt)[:: max(1, (length - 1) // EFFORT_CHECKS)]
+    ok = np.ones(reference.q0.shape[0], dtype=bool)
+    for t in times:
+        r, rdot, rddot = reference.at(float(t))
+        tau = dynamics(r, rdot, rddot) + damping * rdot
+        ok &= ((tau >= EFFORT_SHARE * low) & (tau <= EFFORT_SHARE * high)).all(axis=1)
+    return ok
+
+
+def held_starts(
+    model: Any,
+    q0: np.ndarray,
+    qdot0: np.ndarray,
+    redraw: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    length: int,
+    dt: float,
+    nthread: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """(q0, q̇0, redrawn): the starts [n, d] with each one the arm cannot hold redrawn by
+    ``redraw(k)`` (k new starts), up to ``HOLD_TRIES`` times, and the count of redraws.
+
+    A start is held when the reference's glide alone from it asks at most ``EFFORT_SHARE``
+    of each effort limit. Where it does not, the arm cannot hold itself there (Baxter's
+    shoulders, whose real springs the URDF leaves out, or Talos's wrist), the controller
+    saturates and the arm falls: a trajectory the filters reject, which says nothing about
+    the controller. An arm that holds every start draws nothing more, bit for bit."""
+    low, high = effort_bounds(model)
+    if not (np.isfinite(low).any() or np.isfinite(high).any()):
+        return q0, qdot0, 0
+    dynamics = InverseDynamics(model, nthread or 1)
+    damping = np.asarray(model.dof_damping, dtype=np.float64)
+    q0, qdot0, redrawn = q0.copy(), qdot0.copy(), 0
+    for _ in range(HOLD_TRIES):
+        glide = ref.glide_only(model, q0, qdot0)
+        bad = np.flatnonzero(~_fits_effort(glide, dynamics, damping, low, high, length, dt))
+        if not bad.size:
+            break
+        q0[bad], qdot0[bad] = redraw(bad.size)
+        redrawn += int(bad.size)
+    return q0, qdot0, redrawn
 
 
 def track(

@@ -1,5 +1,6 @@
 import math
 import warnings
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -21,9 +22,11 @@ def capsule_mass_and_inertia():
     return m_cyl + 2 * m_hemi, i_axis, i_perp
 
 
-@pytest.mark.parametrize("name,dof", [("2dof", 2), ("3dof", 3), ("2dof-vertical", 2)])
-def test_shipped_arms_load(name, dof):
+@pytest.mark.parametrize("name", arms.BUILTIN)
+def test_shipped_arms_load(name):
     arm = arms.load(name)
+    # one hinge per DoF in the MJCF's bodies (the <default> joint is no joint)
+    dof = len(list(ET.parse(arm.xml_path).getroot().find("worldbody").iter("joint")))
     assert arm.dof == dof and arm.name == name and arm.xml_path.exists()
     assert arm.sha256 == arms.load(name).sha256
     m = arm.model
@@ -51,7 +54,7 @@ def test_pinocchio_parser_reads_the_shipped_files():
     import mujoco
     import pinocchio as pin
 
-    for name in ("2dof", "3dof"):
+    for name in arms.BUILTIN:
         arm = arms.load(name)
         model = pin.buildModelFromMJCF(str(arm.xml_path))
         assert model.nq == arm.dof

@@ -11,8 +11,6 @@ from hamcheck import arms
 from hamcheck.arms import mechanics
 from hamcheck.oracles import IllConditionedMassMatrix, PinocchioHamiltonian
 
-ARMS = ["2dof", "3dof", "2dof-vertical"]
-
 
 def body_frame_inertia(m, b):
     rot = np.empty(9)
@@ -27,7 +25,7 @@ def random_states(dof, n=25, seed=0):
     return rng.uniform(-1.2, 1.2, (n, dof)), rng.uniform(-2, 2, (n, dof))
 
 
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize("name", arms.BUILTIN)
 def test_mujoco_and_pinocchio_agree(name):
     arm = arms.load(name)
     H = PinocchioHamiltonian(arm)
@@ -88,7 +86,7 @@ def test_2dof_vertical_potential_matches_hand_derivation():
     assert np.allclose(PinocchioHamiltonian("2dof-vertical").potential(q), hand, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize("name", arms.BUILTIN)
 def test_grad_matches_central_differences(name):
     H = PinocchioHamiltonian(name)
     q, p = random_states(H.dof, n=10, seed=3)

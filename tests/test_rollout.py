@@ -68,7 +68,7 @@ def hamilton_residuals(traj, H):
     return rel_q, rel_p
 
 
-@pytest.mark.parametrize("name", ["2dof", "3dof", "2dof-vertical"])
+@pytest.mark.parametrize("name", arms.BUILTIN)
 def test_rk4_data_satisfy_hamiltons_equations(name):
     arm = arms.load(name)
     H = PinocchioHamiltonian(arm)

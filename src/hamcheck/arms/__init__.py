@@ -16,10 +16,18 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+from hamcheck.arms import shipped
 from hamcheck.errors import InputError
 
+#: The shipped arms: NAME.xml each, and their settings in arms.toml (:mod:`hamcheck.arms.shipped`).
 MODELS_DIR = Path(__file__).parent / "models"
-BUILTIN = ("2dof", "3dof", "2dof-vertical")
+
+
+def __getattr__(name: str) -> Any:
+    # BUILTIN is read from MODELS_DIR when asked for, so that it is never out of step with it.
+    if name == "BUILTIN":
+        return available()
+    raise AttributeError(f"module 'hamcheck.arms' has no attribute {name!r}")
 
 
 class NonConservativeArmWarning(UserWarning):
@@ -89,7 +97,7 @@ class Arm:
 def is_shipped(arm: Any) -> bool:
     """Whether ``arm`` is one of the shipped arms, unchanged (its name and its MJCF text)."""
     name = getattr(arm, "name", None)
-    if name not in BUILTIN:
+    if name not in available():
         return False
     return getattr(arm, "sha256", None) == load(name).sha256
 
@@ -102,14 +110,21 @@ def pinocchio_parser(arm: Any) -> str:
 
 
 def available() -> tuple[str, ...]:
-    """Names of the shipped arms."""
-    return BUILTIN
+    """Names of the shipped arms (also ``BUILTIN``): the tables of ``MODELS_DIR/arms.toml``,
+    in their order, each with its ``MODELS_DIR/NAME.xml``."""
+    return tuple(shipped.read(MODELS_DIR))
+
+
+def settings(name: str) -> shipped.ArmSettings | None:
+    """The settings of the shipped arm ``name`` (its table in ``arms.toml``); None for a name
+    that is not a shipped arm's."""
+    return shipped.read(MODELS_DIR).get(name)
 
 
 def load(name_or_path: str | Path) -> Arm:
-    """Load a shipped arm by name (``2dof``, ``3dof``, ``2dof-vertical``), a user MJCF or
-    URDF file, or ``example-robot-data:NAME`` (:mod:`hamcheck.arms.robots`). A URDF arm may
-    lock joints: ``PATH?lock=JOINT=VALUE,…`` (a named robot's default locks are replaced).
+    """Load a shipped arm by name (:func:`available`), a user MJCF or URDF file, or
+    ``example-robot-data:NAME`` (:mod:`hamcheck.arms.robots`). A URDF arm may lock joints:
+    ``PATH?lock=JOINT=VALUE,…`` (a named robot's default locks are replaced).
 
     Raises :class:`InputError` (one clear line) for a missing file, a file that is neither
     MJCF nor URDF, or a model whose joints are not all hinges or slides.
@@ -124,14 +139,16 @@ def load(name_or_path: str | Path) -> Arm:
         text = path.read_text(encoding="utf-8", errors="replace")
         locks = default_lock if lock is None else lock
         return from_urdf(text, name=name, path=path, lock=locks, where=key)
-    if key in BUILTIN:
-        path = MODELS_DIR / f"{key}.xml"
+    builtin = settings(key)
+    if builtin is not None:
+        path = builtin.xml_path
         name = key
     else:
         path = Path(key)
         if not path.exists():
             raise InputError(
-                f"arm {key!r} is neither a shipped arm ({', '.join(BUILTIN)}) nor an existing file"
+                f"arm {key!r} is neither a shipped arm ({', '.join(available())}) nor an "
+                "existing file"
             )
         if path.is_dir():
             raise InputError(f"arm path {key!r} is a directory, not an MJCF file")

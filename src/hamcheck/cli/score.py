@@ -55,15 +55,20 @@ def _table(result) -> list[str]:
     return lines
 
 
+def arm_help() -> str:
+    """--arm's help, naming the shipped arms as hamcheck.arms lists them."""
+    from hamcheck.arms import available
+
+    return (
+        f"Arm of the trajectories: a shipped name ({', '.join(available())}), an MJCF or URDF "
+        "path or example-robot-data:NAME, checked by hash against the arm an HDF5 dataset "
+        "records [default: that recorded arm; an .npz records none, so it needs --arm]."
+    )
+
+
 @click.command()
 @click.argument("traj", metavar="TRAJ")
-@click.option(
-    "--arm",
-    default=None,
-    help="Arm of the trajectories: a shipped name (2dof, 3dof, 2dof-vertical), an MJCF or URDF "
-    "path or example-robot-data:NAME, checked by hash against the arm an HDF5 dataset records "
-    "[default: that recorded arm; an .npz records none, so it needs --arm].",
-)
+@click.option("--arm", default=None, help=arm_help())
 @click.option(
     "--reference",
     default=None,

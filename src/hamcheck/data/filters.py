@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from hamcheck import arms
+from hamcheck.arms.shipped import SETTINGS_FILE, ArmSettingsError
 from hamcheck.errors import InputError
 
 
@@ -29,12 +31,19 @@ class Filters:
         return asdict(self)
 
 
-# The 3dof arm's mass matrix is singular at |q2| = π/2 (gimbal lock).
-ARM_FILTERS = {"3dof": {"max_abs_q": (np.inf, np.pi / 2, np.inf)}}
-
-
 def default_filters(arm_name: str) -> Filters:
-    return Filters(**ARM_FILTERS.get(arm_name, {}))
+    """The Appendix B thresholds, with a shipped arm's own ``filters`` of ``arms.toml`` in
+    place (the 3dof's |q2| < π/2: its mass matrix is singular there)."""
+    entry = arms.settings(arm_name)
+    own = {} if entry is None else entry.filters
+    names = [f.name for f in fields(Filters)]
+    unknown = [key for key in own if key not in names]
+    if unknown:
+        raise ArmSettingsError(
+            f"{arms.MODELS_DIR / SETTINGS_FILE} [{arm_name}] filters: unknown "
+            f"{', '.join(unknown)}; the filters are {', '.join(names)}"
+        )
+    return Filters(**own)
 
 
 #: The thresholds a user may set (``--max-qvel`` ...): Filters fields, by keyword.

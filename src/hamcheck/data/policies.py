@@ -12,12 +12,15 @@ Every policy returns torques as samples of a continuous-time signal at the recor
   U{8..15} for ``3dof``); ``2dof`` then clips to [-1.5, 1.5].
 - ``zero``: all zeros.
 
+A shipped arm's gp_sigma, spline_counts and clip are its ``policies`` in
+``hamcheck/arms/models/arms.toml`` (:func:`hamcheck.arms.settings`).
+
 Amplitude matching (gp and spline): each sequence's actuator column is multiplied by a positive
 factor so that its standard deviation over time (ddof=0) equals :func:`amplitude_reference`
 for that actuator. A pure rescaling keeps the signal's shape, its zero crossings and the sign of
 its mean; clipping (2dof spline) comes after matching, as in the paper.
 
-Arms other than ``2dof`` and ``3dof`` use :data:`DEFAULT_SETTINGS` (the 3dof rule: σ = 100
+Arms that are not shipped use the settings of :data:`OTHER_ARMS_AS` (the 3dof rule: σ = 100
 steps, n ~ U{8..15}, no clipping, so matching holds exactly); every setting can be overridden.
 """
 
@@ -31,9 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from hamcheck import arms
 from hamcheck.errors import InputError
 
-OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")  # the paper's four: torques drawn ahead
+# The paper's four, torques drawn ahead. The one list of them: eval's test seeds depend on
+# this order (hamcheck.evaluate.seeds.POLICY_ORDER is this tuple).
+OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")
 TRACKING = "tracking"  # closed loop, for any arm: hamcheck.data.tracking
 POLICIES = (*OPEN_LOOP, TRACKING)
 
@@ -64,11 +70,8 @@ class PolicySettings:
     clip: float | None
 
 
-ARM_SETTINGS = {
-    "2dof": PolicySettings(gp_sigma=115.0, spline_counts=(10, 14), clip=1.5),
-    "3dof": PolicySettings(gp_sigma=100.0, spline_counts=(8, 15), clip=None),
-}
-DEFAULT_SETTINGS = ARM_SETTINGS["3dof"]
+#: The shipped arm whose settings every arm that is not shipped takes.
+OTHER_ARMS_AS = "3dof"
 
 
 class _ArmDefault:
@@ -80,8 +83,10 @@ ARM_DEFAULT: Any = _ArmDefault()  # "use the arm's setting" (None is a real valu
 
 
 def settings_for(arm_name: str | None) -> PolicySettings:
-    """The paper's settings for ``2dof`` and ``3dof``; :data:`DEFAULT_SETTINGS` otherwise."""
-    return ARM_SETTINGS.get(str(arm_name), DEFAULT_SETTINGS)
+    """A shipped arm's settings (its ``policies`` in ``arms.toml``); those of
+    :data:`OTHER_ARMS_AS` for any other arm."""
+    entry = arms.settings(str(arm_name)) or arms.settings(OTHER_ARMS_AS)
+    return PolicySettings(entry.gp_sigma, entry.spline_counts, entry.clip)
 
 
 def torques(
@@ -92,8 +97,6 @@ def torques(
     ``overrides`` (gp_sigma, spline_counts, clip) replace the arm's settings; see
     :func:`sample_policy`, which also returns the drawn parameters.
     """
-    from hamcheck import arms
-
     arm = arms.load(arm)
     tau, _ = sample_policy(policy, arm.dof, n, length, dt, seed, arm_name=arm.name, **overrides)
     return tau

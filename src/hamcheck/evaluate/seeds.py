@@ -14,7 +14,11 @@ import hashlib
 
 import numpy as np
 
-POLICY_ORDER = ("sinusoidal", "gp", "spline", "zero")  # fixed: test seeds depend on it
+from hamcheck.data.policies import OPEN_LOOP
+
+# The policies' tuple itself, not a copy: its order (sinusoidal, gp, spline, zero) fixes every
+# test seed, so it must never change.
+POLICY_ORDER = OPEN_LOOP
 
 SEED_STRIDE = 1000
 

@@ -3,9 +3,11 @@ claim tables discuss, and the names of the guidance energies the study runs."""
 
 from __future__ import annotations
 
+from hamcheck.data.policies import OPEN_LOOP
 from hamcheck.metrics.catalog import column
 
-POLICIES = ("sinusoidal", "gp", "spline", "zero")
+#: The study's policies: the paper's four, in the order of eval's test seeds.
+POLICIES = OPEN_LOOP
 #: The columns the claim tables discuss, (label, column): labels from the metrics catalog.
 STUDY_COLUMNS = ("rmse_q", "rmse_p", "hamres_robust", "hamres_oracle_robust")
 METRICS = tuple((column(name, plugins=False).label, name) for name in STUDY_COLUMNS)

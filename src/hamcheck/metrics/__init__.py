@@ -1,11 +1,12 @@
 """Physical-consistency and accuracy metrics for batches of trajectories (numpy reference).
 
 Every metric is per trajectory and returns arrays of shape [N]. This package imports only
-numpy (scipy on first use of smoothing): no torch, jax, mujoco or pinocchio. The tensor
-backends live in :mod:`hamcheck.metrics.torch_backend` and :mod:`hamcheck.metrics.jax_backend`,
-which must be imported explicitly (their names leave ``torch`` and ``jax`` to the packages);
-streaming summaries are in :mod:`hamcheck.metrics.aggregate`.
-See docs/metrics.md for the definitions.
+numpy and array-api-compat (scipy on first use of smoothing): no torch, jax, mujoco or
+pinocchio. The formulas are written once (:mod:`hamcheck.metrics._formulas`) and shared with
+the tensor backends, :mod:`hamcheck.metrics.torch_backend` and
+:mod:`hamcheck.metrics.jax_backend`, which must be imported explicitly (their names leave
+``torch`` and ``jax`` to the packages); streaming summaries are in
+:mod:`hamcheck.metrics.aggregate`. See docs/metrics.md for the definitions.
 """
 
 from hamcheck.metrics.accuracy import DegenerateReferenceWarning, nmse, rmse

@@ -1,4 +1,4 @@
-"""Input normalisation shared by the numpy metrics: trajectory-likes, scales, Hamiltonian output.
+"""Input normalisation of the numpy metrics (trajectory-likes) and the checks of scale arguments.
 
 Every public metric accepts a :class:`hamcheck.Trajectories` or anything with ``q``, ``p``,
 ``tau`` and ``dt`` attributes; the latter is validated by building a ``Trajectories`` from it,
@@ -60,27 +60,6 @@ def per_dim_scale(scale: Any, floor: float, dof: int, name: str) -> np.ndarray:
     if not np.all(np.isfinite(s)) or np.any(s < 0):
         raise InputError(f"{name} must be finite and non-negative, got {s}")
     return np.maximum(np.broadcast_to(s, (dof,)), floor)
-
-
-def check_grad_output(out: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        dq, dp = out
-    except (TypeError, ValueError):
-        raise InputError("hamiltonian.grad(q, p) must return a pair (dH_dq, dH_dp)") from None
-    dq = np.asarray(dq, dtype=np.float64)
-    dp = np.asarray(dp, dtype=np.float64)
-    if dq.shape != shape or dp.shape != shape:
-        raise InputError(
-            f"hamiltonian.grad returned shapes {dq.shape} and {dp.shape}; expected {shape} each"
-        )
-    return dq, dp
-
-
-def check_energy_output(out: Any, shape: tuple[int, ...]) -> np.ndarray:
-    e = np.asarray(out, dtype=np.float64)
-    if e.shape != shape:
-        raise InputError(f"hamiltonian.energy returned shape {e.shape}; expected {shape}")
-    return e
 
 
 def normalised_hamres_form(scale_q: Any, scale_p: Any) -> bool:

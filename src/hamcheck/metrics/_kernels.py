@@ -1,11 +1,13 @@
-"""Backend-independent pieces the tensor backends share with the numpy reference."""
+"""Checks and the Gaussian kernel shared by every backend (numpy's included)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from hamcheck.errors import InputError
-from hamcheck.metrics.residuals import GAUSSIAN_TRUNCATE
+
+#: scipy's default Gaussian truncation: the kernel radius is int(4·sigma + 0.5) steps.
+GAUSSIAN_TRUNCATE = 4.0
 
 
 def gaussian_weights(sigma: float) -> np.ndarray:
@@ -27,9 +29,13 @@ def nearest_pad_index(length: int, radius: int) -> np.ndarray:
     return np.clip(np.arange(-radius, length + radius), 0, length - 1)
 
 
-def check_sigma_delta(smooth_sigma: float, delta: float) -> None:
+def check_sigma(smooth_sigma: float) -> None:
     if not (np.isfinite(smooth_sigma) and smooth_sigma >= 0):
         raise InputError(f"smooth_sigma must be a finite number >= 0, got {smooth_sigma}")
+
+
+def check_sigma_delta(smooth_sigma: float, delta: float) -> None:
+    check_sigma(smooth_sigma)
     if not (np.isfinite(delta) and delta > 0):
         raise InputError(f"delta must be a positive finite number, got {delta}")
 

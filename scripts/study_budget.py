@@ -80,7 +80,7 @@ def call_seconds(rows: list[dict]) -> dict[tuple[str, int | None, str, int], flo
         seen["length"] = max(seen["length"], row["length"])
     out: dict[tuple[str, int | None, str, int], float] = defaultdict(float)
     for (method, _), c in calls.items():
-        out[(method, c["row"].get("candidates"), c["row"]["policy"], c["length"])] += c["row"][
+        out[(method, c["row"].get("sweep"), c["row"]["policy"], c["length"])] += c["row"][
             "call_seconds"
         ]
     return out

@@ -267,6 +267,24 @@ def test_overwrite_replaces_it(checkpoints, tmp_path, capsys):
     assert methods == {"hold", "constant-velocity"}
 
 
+def test_a_runs_swept_value_is_its_points_setting():
+    """SNIS's swept value is the grid's own setting (M, ``candidates``); another strategy's
+    is ``sweep``."""
+    from hamcheck.bench.frontier_runs import run_points
+
+    methods = [
+        {"label": "dpf+snis(M=4)", "generator": "dpf", "guidance": "snis", "sweep": 4},
+        {"label": "dpf+mine(K=0.5)", "generator": "dpf", "guidance": "mine", "sweep": 0.5},
+        {"label": "hold", "generator": "hold", "guidance": "none", "sweep": None},
+    ]
+    meta = {"lengths": [20], "config": {"policies": ["gp"]}, "methods": methods}
+    rows = [{"method": m["label"], "policy": "gp", "length": 20, "call_id": i, "call_seconds": 1.0,
+             "call_n": 2, "rmse_q": 0.1, "hamres_oracle_robust": 0.2}
+            for i, m in enumerate(methods)]  # fmt: skip
+    points = run_points(rows, meta, policy="gp", length=20, name="run")
+    assert [p["settings"] for p in points] == [{"candidates": 4}, {"sweep": 0.5}, {}]
+
+
 def test_a_run_adds_its_recorded_timings(checkpoints, tmp_path, capsys):
     """An eval run's methods become points at its batch, timed by what its metrics.csv
     records; its hold has the frontier's own hold medians (the same test sets)."""

@@ -448,7 +448,7 @@ def test_a_runtime_metric_in_an_eval_run(fresh_metrics, monkeypatch, tmp_path):
     fresh_metrics.register("peak-p", peak)
     cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20,), policies=("zero",),
                               baselines=(), figures=False, progress=False)  # fmt: skip
-    results = evaluate.run(cfg, tmp_path / "run")
+    results = evaluate.run(evaluate.Plan(cfg), tmp_path / "run")
     rows = evaluate.read_metrics(tmp_path / "run" / "metrics.csv")
     assert all(r["peak_p"] > 0 for r in rows) and len(rows) == 2
     assert any(s["metric"] == "peak_p" for s in results["summary"]["by_length"])

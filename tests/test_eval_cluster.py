@@ -36,17 +36,27 @@ def _table(stdout):
 
 
 @pytest.fixture(scope="module")
-def whole(tmp_path_factory):
+def latency(tmp_path_factory):
+    """Timings for latency.png: the config carries them to the shards and the merge."""
+    path = tmp_path_factory.mktemp("latency") / "latency.json"
+    path.write_text(
+        json.dumps({"rows": [{"batch": b, "ms_per_trajectory": 1 / b} for b in (1, 2)]})
+    )
+    return ["--latency", str(path)]
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory, latency):
     out = tmp_path_factory.mktemp("whole")
-    result = run_hamcheck(*RUN, "--out", str(out), env=ONE_THREAD)
+    result = run_hamcheck(*RUN, *latency, "--out", str(out), env=ONE_THREAD)
     assert result.returncode == 0, result.stderr
     return out, result.stdout
 
 
 @pytest.fixture(scope="module")
-def launched(tmp_path_factory):
+def launched(tmp_path_factory, latency):
     out = tmp_path_factory.mktemp("cluster") / "run"
-    result = run_hamcheck(*RUN, "--launcher", "dask", "--shards", "3", "--workers", "2",
+    result = run_hamcheck(*RUN, *latency, "--launcher", "dask", "--shards", "3", "--workers", "2",
                           "--out", str(out))  # fmt: skip
     assert result.returncode == 0, result.stderr
     return out, result.stdout
@@ -58,6 +68,7 @@ def test_the_merged_cluster_run_equals_the_single_process_run(whole, launched):
     assert _summary(out) == _summary(full)
     assert sorted(p.name for p in (out / "shards").iterdir()) == ["1-of-3", "2-of-3", "3-of-3"]
     assert {p.name for p in full.glob("*.png")} == {p.name for p in out.glob("*.png")}
+    assert (out / "latency.png").is_file()
     table = [line for line in _table(out_text) if not line.startswith("wrote ")]
     assert table == [line for line in _table(full_out) if not line.startswith("wrote ")]
 

@@ -194,6 +194,57 @@ def test_help_reads_the_declarations_without_torch_or_numpy():
     assert "--lam FLOAT" in proc.stdout and "HEAVY []" in proc.stdout
 
 
+def _options_table() -> dict[str, tuple[str, str]]:
+    """docs/evaluation.md's options table: flag -> (default, meaning), backticks kept."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text()
+    section = text.split("## Options", 1)[1].split("\n\n", 2)[1]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        if len(cells) == 3 and cells[0].startswith("`--"):
+            rows[cells[0].strip("`").split()[0]] = (cells[1], cells[2])
+    return rows
+
+
+def test_the_docs_options_table_states_the_declarations():
+    """Each built-in guidance flag has its row, with the defaults the declarations give
+    (as --help writes them) and the strategies that take it; --guidance lists the built-in
+    strategies, --policies and --baselines default to the one tuple of each."""
+    import re
+
+    from hamcheck import registry
+    from hamcheck.data.policies import OPEN_LOOP
+
+    rows = _options_table()
+    for flag, declared in guidance_flags.builtin_flags().items():
+        default, meaning = rows[flag]
+        values = {name: o.eval_value for name, o in declared.declared.items()}
+        assert default.strip("`") == guidance_flags._per_strategy(values), flag
+        assert meaning.startswith(f"{', '.join(declared.declared)}: "), flag
+    default, meaning = rows["--guidance"]
+    assert default == "`none`"
+    assert re.findall(r"`([\w-]+)`", meaning) == list(registry.BUILTIN_GUIDANCE)
+    assert rows["--policies"][0] == f"`{','.join(OPEN_LOOP)}`"
+    assert rows["--baselines"][0] == f"`{','.join(evaluate.BASELINES)}`"
+
+
+def test_the_help_lists_the_strategies_policies_and_baselines_from_their_tuples(capsys):
+    from hamcheck import registry
+    from hamcheck.cli import eval as cli_eval
+    from hamcheck.data.policies import OPEN_LOOP
+
+    text = _help(capsys)
+    assert f"Guidance: {', '.join(registry.BUILTIN_GUIDANCE)}, or a plugin." in text
+    # Written out in the CLI, which imports no numpy for --help: equal to the tuple.
+    assert cli_eval.DEFAULT_POLICIES == ",".join(OPEN_LOOP) == ",".join(evaluate.POLICY_ORDER)
+    assert f"[default: {','.join(OPEN_LOOP)};" in text
+    assert f"comma list of {', '.join(evaluate.BASELINES)}, or 'none'" in text
+    assert f"[default:{','.join(evaluate.BASELINES)}]" in text.replace(" ", "")  # wrapped
+
+
 def test_strategies_sharing_a_flag_must_agree_on_its_type():
     class A:
         options = (GuidanceOption("lag", "--lag", int, default=1),)

@@ -47,7 +47,7 @@ def _interrupted(out, after, **kw):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        evaluate.run(_config(**kw), out, on_group=stop)
+        evaluate.run(evaluate.Plan(_config(**kw)), out, on_group=stop)
 
 
 def _files(folder):
@@ -57,7 +57,7 @@ def _files(folder):
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("full")
-    return out, evaluate.run(_config(), out)
+    return out, evaluate.run(evaluate.Plan(_config()), out)
 
 
 # 5: hold's 50-row window is missing (its one call is made again); 8: mid-way through "zero".
@@ -67,7 +67,7 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, uninterrupted, after):
     _interrupted(tmp_path, after)
     assert len(evaluate.read_metrics(tmp_path / "metrics.csv")) == after * N
     plan = evaluate.Plan(_config())
-    results = evaluate.run(plan.config, tmp_path, plan=plan, resume=True)
+    results = evaluate.run(plan, tmp_path, resume=True)
     assert results["resumed_groups"] == after
     # Finished groups are not generated again: noisy-oracle is called once per missing length.
     missing = {5: 4, 8: 2}[after]  # its (method, policy, length) groups left to compute
@@ -93,7 +93,7 @@ def test_resume_drops_a_partial_group_and_a_cut_line(tmp_path, uninterrupted):
     )
     assert partial != row
     (tmp_path / "metrics.csv").write_text(f"{text}{partial}\n{row[:30]}")  # a last line cut short
-    evaluate.run(_config(), tmp_path, resume=True)
+    evaluate.run(evaluate.Plan(_config()), tmp_path, resume=True)
     assert csv_rows(tmp_path / "metrics.csv") == csv_rows(full / "metrics.csv")
 
 
@@ -101,28 +101,28 @@ def test_resume_refuses_another_config_and_touches_nothing(tmp_path):
     _interrupted(tmp_path, 3)
     before = _files(tmp_path)
     with pytest.raises(InputError, match=r"different run: config\.n is 3 there, 2 here"):
-        evaluate.run(_config(n=2), tmp_path, resume=True)
+        evaluate.run(evaluate.Plan(_config(n=2)), tmp_path, resume=True)
     with pytest.raises(InputError, match=r"config\.lengths\[1\] is 50 there, 60 here"):
-        evaluate.run(_config(lengths=(20, 60)), tmp_path, resume=True)
+        evaluate.run(evaluate.Plan(_config(lengths=(20, 60))), tmp_path, resume=True)
     assert _files(tmp_path) == before
     # Figures and progress bars change no row: they may differ.
-    evaluate.run(_config(figures=True), tmp_path, resume=True)
+    evaluate.run(evaluate.Plan(_config(figures=True)), tmp_path, resume=True)
 
 
 def test_a_rerun_without_resume_or_overwrite_is_refused(tmp_path):
     _interrupted(tmp_path, 3)
     before = _files(tmp_path)
     with pytest.raises(InputError, match="holds an unfinished hamcheck eval run: pass --resume"):
-        evaluate.run(_config(), tmp_path)
+        evaluate.run(evaluate.Plan(_config()), tmp_path)
     assert _files(tmp_path) == before
-    evaluate.run(_config(), tmp_path, resume=True)
+    evaluate.run(evaluate.Plan(_config()), tmp_path, resume=True)
     before = _files(tmp_path)
     with pytest.raises(InputError, match="holds a finished hamcheck eval run"):
-        evaluate.run(_config(), tmp_path)
+        evaluate.run(evaluate.Plan(_config()), tmp_path)
     assert _files(tmp_path) == before
     with pytest.raises(InputError, match="exclude each other"):
-        evaluate.run(_config(), tmp_path, resume=True, overwrite=True)
-    results = evaluate.run(_config(n=2), tmp_path, overwrite=True)
+        evaluate.run(evaluate.Plan(_config()), tmp_path, resume=True, overwrite=True)
+    results = evaluate.run(evaluate.Plan(_config(n=2)), tmp_path, overwrite=True)
     assert results["n_rows"] == 2 * GROUPS and "resumed_groups" not in results
 
 
@@ -196,7 +196,7 @@ def test_resume_continues_a_format_1_run(tmp_path, uninterrupted):
     path = tmp_path / "metrics.csv"
     rename_column(path, "hamres_oracle_robust", "hamres_oracle")
     assert evaluate.read_metrics(path)[0]["hamres_oracle_robust"] is not None  # read upgraded
-    evaluate.run(_config(), tmp_path, resume=True)
+    evaluate.run(evaluate.Plan(_config()), tmp_path, resume=True)
     resumed, whole = csv_rows(path), csv_rows(full / "metrics.csv")
     assert list(resumed[0]) == list(whole[0])
     assert "hamres_oracle" not in resumed[0]
@@ -211,7 +211,8 @@ def test_resume_continues_a_format_1_run(tmp_path, uninterrupted):
 
 def _as_format_2(path, **config_fields):
     """Rewrite a config.json as format 2 wrote it: one config field per guidance flag (the
-    options those flags set taken out of guidance_options), no format."""
+    options those flags set taken out of guidance_options), no format, each method's swept
+    value as ``candidates``; and its metrics.csv's ``sweep`` column as ``candidates``."""
     record = json.loads(path.read_text())
     config = record["config"]
     options = config.pop("guidance_options")
@@ -222,7 +223,11 @@ def _as_format_2(path, **config_fields):
     config["guidance_options"] = options
     config.update(config_fields)
     del record["format"]
+    record["methods"] = [
+        {("candidates" if k == "sweep" else k): v for k, v in m.items()} for m in record["methods"]
+    ]
     path.write_text(json.dumps(record))
+    rename_column(path.parent / "metrics.csv", "sweep", "candidates")
 
 
 SNIS = dict(guidance="snis", guidance_options={"lam": 50.0, "lag": 5, "noise_eta": 0.5},
@@ -233,8 +238,13 @@ def test_resume_continues_a_run_whose_record_is_format_2(tmp_path):
     _interrupted(tmp_path, 4, **SNIS)
     _as_format_2(tmp_path / "config.json")
     assert json.loads((tmp_path / "config.json").read_text())["config"]["lam"] == 50.0
-    results = evaluate.run(_config(**SNIS), tmp_path, resume=True)
-    assert results["resumed_groups"] == 4 and results["format"] == 3
+    results = evaluate.run(evaluate.Plan(_config(**SNIS)), tmp_path, resume=True)
+    assert results["resumed_groups"] == 4 and results["format"] == 4
+    assert {m["label"]: m["sweep"] for m in results["methods"]} == {
+        "noisy-oracle+snis(M=1)": 1, "noisy-oracle+snis(M=3)": 3
+    }  # fmt: skip
+    rows = csv_rows(tmp_path / "metrics.csv")  # rewritten in format 4
+    assert "candidates" not in rows[0] and {r["sweep"] for r in rows} == {"1", "3"}
     assert results["n_rows"] == 2 * 2 * 2 * N  # M = 1, 3 x policies x lengths x n
 
 
@@ -243,5 +253,5 @@ def test_resume_refuses_a_format_2_run_with_another_flag(tmp_path):
     _as_format_2(tmp_path / "config.json", lag=6)
     before = _files(tmp_path)
     with pytest.raises(InputError, match=r"config\.guidance_options\.lag is 6 there, 5 here"):
-        evaluate.run(_config(**SNIS), tmp_path, resume=True)
+        evaluate.run(evaluate.Plan(_config(**SNIS)), tmp_path, resume=True)
     assert _files(tmp_path) == before

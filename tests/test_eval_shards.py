@@ -55,14 +55,14 @@ def _samples(folder):
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory):
     out = tmp_path_factory.mktemp("whole")
-    return out, evaluate.run(_config(), out)
+    return out, evaluate.run(evaluate.Plan(_config()), out)
 
 
 def _shards(root, count, **kw):
     folders = []
     for k in range(1, count + 1):
         folder = root / f"shard-{k}"
-        evaluate.run(_config(shard=(k, count), **kw), folder)
+        evaluate.run(evaluate.Plan(_config(shard=(k, count), **kw)), folder)
         folders.append(folder)
     return folders
 
@@ -129,7 +129,7 @@ def test_every_seed_is_its_own_test_set_and_ratios_pair_within_it(whole):
 
 def test_one_seed_of_a_seeds_run_equals_that_seed_run_alone(tmp_path, whole):
     out, _ = whole
-    alone = evaluate.run(_config(seeds=None, seed=7), tmp_path)
+    alone = evaluate.run(evaluate.Plan(_config(seeds=None, seed=7)), tmp_path)
     assert alone["seeds"]["test"] == {"sinusoidal": 1007, "zero": 4007}  # the one-seed layout
     ids = ("method", "policy", "length", "sample", *evaluate.METRIC_COLUMNS)
     pick = [{k: r[k] for k in ids} for r in _rows(out / "metrics.csv") if r["seed"] == "7"]
@@ -139,7 +139,7 @@ def test_one_seed_of_a_seeds_run_equals_that_seed_run_alone(tmp_path, whole):
 def test_runs_of_different_seeds_concatenated_keep_their_ratios(tmp_path):
     rows, methods = [], None
     for seed in (0, 7):
-        results = evaluate.run(_config(seeds=None, seed=seed), tmp_path / str(seed))
+        results = evaluate.run(evaluate.Plan(_config(seeds=None, seed=seed)), tmp_path / str(seed))
         rows += evaluate.read_metrics(tmp_path / str(seed) / "metrics.csv")
         methods = results["methods"]
     summary = evaluate.summarize(rows, methods)
@@ -148,14 +148,14 @@ def test_runs_of_different_seeds_concatenated_keep_their_ratios(tmp_path):
 
 def test_a_run_written_before_the_seed_column_still_reads_and_resumes(tmp_path, whole):
     one = tmp_path / "one"
-    results = evaluate.run(_config(seeds=None), one)
+    results = evaluate.run(evaluate.Plan(_config(seeds=None)), one)
     path = one / "metrics.csv"
     rows = csv_rows(path)
     drop_column(path, "seed", keep=slice(len(rows) // 2))  # an interrupted format-1 run
     (one / "results.json").unlink()  # which has none (and so no checksums)
     rebuilt = evaluate.rebuild(one, figures=False)
     assert "incomplete" in rebuilt and all(g["seed"] == 0 for g in rebuilt["incomplete"]["missing"])
-    resumed = evaluate.run(_config(seeds=None), one, resume=True)
+    resumed = evaluate.run(evaluate.Plan(_config(seeds=None)), one, resume=True)
     assert resumed["resumed_groups"] == len(rows) // 2 // N
     assert summary_without_timing(resumed) == summary_without_timing(results)
 
@@ -188,7 +188,7 @@ def test_a_shard_alone_reports_itself_finished(tmp_path):
     rebuilt = evaluate.rebuild(folder, figures=False)
     assert "incomplete" not in rebuilt
     part = tmp_path / "part"
-    evaluate.run(_config(shard=(2, 3)), part)
+    evaluate.run(evaluate.Plan(_config(shard=(2, 3))), part)
     assert "incomplete" not in evaluate.rebuild(part, figures=False)
 
 

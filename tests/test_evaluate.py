@@ -42,7 +42,7 @@ def compared(tmp_path_factory):
     """A guided ('halve') vs unguided run of NoisyOracle."""
     out = tmp_path_factory.mktemp("compared")
     cfg = _config(generator="noisy-oracle", guidance="halve", energy="pinocchio")
-    return out, evaluate.run(cfg, out)
+    return out, evaluate.run(evaluate.Plan(cfg), out)
 
 
 def test_seeds_rule():
@@ -151,10 +151,10 @@ def test_the_table_names_the_guided_settings():
 
 
 def test_the_table_says_what_the_unguided_run_is():
-    def table(unguided: str, guidance: str, candidates: int | None) -> list[str]:
+    def table(unguided: str, guidance: str, sweep: int | None) -> list[str]:
         methods = [{"label": unguided, "role": "unguided", "guidance": guidance,
-                    "candidates": candidates},
-                   {"label": "dpf+snis", "role": "guided", "guidance": "snis", "candidates": 4}]  # fmt: skip
+                    "sweep": sweep},
+                   {"label": "dpf+snis", "role": "guided", "guidance": "snis", "sweep": 4}]  # fmt: skip
         return format_table({"config": {}, "methods": methods}).splitlines()
 
     snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
@@ -170,7 +170,7 @@ def test_interrupted_run_keeps_finished_groups(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        evaluate.run(_config(), tmp_path, on_group=stop)
+        evaluate.run(evaluate.Plan(_config()), tmp_path, on_group=stop)
     rows = evaluate.read_metrics(tmp_path / "metrics.csv")
     assert len(rows) == 3 * N  # three whole groups, no partial one
     assert not (tmp_path / "results.json").exists()
@@ -186,7 +186,7 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
     gen = plan.generators["quadratic-extrapolation"]
     original = gen.sample
     gen.sample = lambda req, g: calls.append(req.length) or original(req, g)
-    evaluate.run(plan.config, tmp_path, plan=plan)
+    evaluate.run(plan, tmp_path)
     assert calls == [max(LENGTHS)]
     rows = evaluate.read_metrics(tmp_path / "metrics.csv")
     assert sorted({r["length"] for r in rows}) == list(LENGTHS)
@@ -229,7 +229,7 @@ def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
 def test_bad_input_is_one_error_before_any_file(tmp_path, kw, message):
     out = tmp_path / "out"
     with pytest.raises(InputError, match=re.escape(message)):
-        evaluate.run(_config(**kw), out)
+        evaluate.run(evaluate.Plan(_config(**kw)), out)
     assert not out.exists()
 
 
@@ -277,7 +277,9 @@ def _hnn_checkpoint(path, arm_name="2dof", data_seed=None):
 def test_with_an_hnn(tmp_path):
     """HamRes (HNN) filled, the hnn-rollout baseline added, the HNN's scales used for both."""
     hnn = _hnn_checkpoint(tmp_path / "hnn.pt")
-    results = evaluate.run(_config(hnn=str(hnn), policies=("zero",)), tmp_path / "out")
+    results = evaluate.run(
+        evaluate.Plan(_config(hnn=str(hnn), policies=("zero",))), tmp_path / "out"
+    )
     rows = evaluate.read_metrics(tmp_path / "out" / "metrics.csv")
     assert {r["method"] for r in rows} == {"quadratic-extrapolation+none", "hnn-rollout"}
     assert all(np.isfinite(r["hamres"]) and np.isfinite(r["hamres_robust"]) for r in rows)
@@ -301,7 +303,9 @@ def test_hnn_of_another_arm_and_a_training_seed_clash(tmp_path):
 def test_a_rerun_leaves_no_stale_outputs(tmp_path):
     for name in ("boxplots-old.png", "snis-sweep.png", "results.json"):
         (tmp_path / name).write_text("stale")
-    evaluate.run(_config(policies=("zero",), lengths=(20,), n=2), tmp_path, overwrite=True)
+    evaluate.run(
+        evaluate.Plan(_config(policies=("zero",), lengths=(20,), n=2)), tmp_path, overwrite=True
+    )
     assert not (tmp_path / "boxplots-old.png").exists()
     assert not (tmp_path / "snis-sweep.png").exists()
     assert json.loads((tmp_path / "results.json").read_text())["n_rows"] == 2
@@ -382,7 +386,7 @@ def test_the_energy_form_reaches_the_guidance_and_the_record(guidance):
 )
 def test_unguided_comparison_uses_the_same_noise(kw, expected):
     run = evaluate.Plan(_config(generator=GUIDED, energy="pinocchio", **kw))
-    assert [(m.role, m.guidance, m.candidates) for m in run.methods] == expected
+    assert [(m.role, m.guidance, m.sweep) for m in run.methods] == expected
 
 
 def _labels(plan):
@@ -415,7 +419,7 @@ def reference_run(tmp_path_factory):
     """A run of hold with the reference row, on sinusoidal and zero torques."""
     out = tmp_path_factory.mktemp("reference")
     cfg = _config(generator="hold", baselines=("reference",))
-    return out, evaluate.run(cfg, out)
+    return out, evaluate.run(evaluate.Plan(cfg), out)
 
 
 def _rows_of(out, method):
@@ -461,7 +465,7 @@ def test_the_reference_baseline_is_the_oracle_hamres_floor(reference_run):
 def test_the_reference_baseline_can_be_left_out(tmp_path):
     plan = evaluate.Plan(_config(generator="hold", baselines="hold,constant-velocity"))
     assert "reference" not in [m.label for m in plan.methods]
-    results = evaluate.run(plan.config, tmp_path, plan=plan)
+    results = evaluate.run(plan, tmp_path)
     rows = evaluate.read_metrics(tmp_path / "metrics.csv")
     assert "reference" not in {row["method"] for row in rows}
     assert "reference" not in format_table(results).split()
@@ -470,7 +474,7 @@ def test_the_reference_baseline_can_be_left_out(tmp_path):
 def test_a_baseline_as_the_generator_is_not_doubled(tmp_path):
     plan = evaluate.Plan(_config(generator="hold", baselines="hold,constant-velocity,hold"))
     assert _labels(plan) == [("hold+none", "guided"), ("constant-velocity", "baseline")]
-    results = evaluate.run(plan.config, tmp_path, plan=plan)
+    results = evaluate.run(plan, tmp_path)
     assert results["n_rows"] == 2 * len(POLICIES) * len(LENGTHS) * N
     assert results["config"]["baselines"] == ["hold", "constant-velocity"]
     table = format_table(results)
@@ -489,10 +493,17 @@ def test_baseline_names():
         evaluate.check_baselines("hold,none")
 
 
-def test_the_cli_default_is_the_pipelines():
+def test_the_baselines_are_one_tuple_the_cli_and_the_pipeline_share():
+    from hamcheck import registry
     from hamcheck.cli import eval as cli_eval
+    from hamcheck.generators.baselines import ConstantVelocity, Hold
 
-    assert cli_eval.DEFAULT_BASELINES == evaluate.DEFAULT_BASELINES
+    assert evaluate.BASELINES == (Hold.name, ConstantVelocity.name, evaluate.REFERENCE)
+    assert evaluate.DEFAULT_BASELINES is evaluate.BASELINES
+    assert {Hold.name, ConstantVelocity.name} <= set(registry.BUILTIN_GENERATORS)
+    [option] = [p for p in cli_eval.eval_command.params if p.name == "baselines"]
+    assert option.default == ",".join(evaluate.BASELINES)
+    assert ", ".join(evaluate.BASELINES) in option.help
 
 
 def test_authors_columns_follow_their_definitions():

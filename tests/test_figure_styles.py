@@ -40,7 +40,7 @@ def test_a_user_arm_figure_names_the_arm_and_styles_each_method(tmp_path, monkey
     cfg = evaluate.EvalConfig(generator="hold", arm=str(arm), n=2, lengths=(20,),
                               policies=("zero",), baselines=("constant-velocity", "reference"),
                               progress=False, scale_q=(1.0, 1.0), scale_p=(1.0, 1.0))  # fmt: skip
-    evaluate.run(cfg, tmp_path / "run")
+    evaluate.run(evaluate.Plan(cfg), tmp_path / "run")
     fig = seen["trajectories-zero.png"]
     title = fig.get_suptitle()
     assert "my_arm," in title and str(arm.parent) not in title
@@ -68,7 +68,7 @@ def test_the_reference_row_has_a_box_style_of_its_own(tmp_path, monkeypatch):
         seen.clear()
         cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20, 50), policies=("zero",),
                                   baselines=baselines, hnn="none", progress=False)  # fmt: skip
-        evaluate.run(cfg, tmp_path / "-".join(baselines), overwrite=True)
+        evaluate.run(evaluate.Plan(cfg), tmp_path / "-".join(baselines), overwrite=True)
         fig = seen["boxplots-zero.png"]
         return {t.get_text(): h for h, t in zip(fig.legends[0].legend_handles,
                                                 fig.legends[0].get_texts(), strict=True)}  # fmt: skip

@@ -43,7 +43,7 @@ def test_score_and_eval_keep_a_metric_warning_as_the_same_note(odd_metric, tmp_p
     with warnings.catch_warnings(record=True) as escaped:
         warnings.simplefilter("always")
         scored = score(traj, "2dof", reference=traj, batch_size=2)
-        results = evaluate.run(_eval_config(), tmp_path / "run")
+        results = evaluate.run(evaluate.Plan(_eval_config()), tmp_path / "run")
     assert not [w for w in escaped if SAID in str(w.message)]
     batches = [f"trajectories 0..1: UserWarning: {SAID}", f"trajectories 2..2: UserWarning: {SAID}"]
     assert [n for n in scored.notes if SAID in n] == batches

@@ -228,7 +228,7 @@ def test_a_wrong_strategy_flag_is_one_line(capsys, tmp_path, args, message):
 
 
 def _methods(plan):
-    return [(m.label, m.role, m.candidates, m.guidance_options) for m in plan.methods]
+    return [(m.label, m.role, m.sweep, m.guidance_options) for m in plan.methods]
 
 
 def test_a_plugin_strategy_declares_its_sweep_and_counterpart():
@@ -383,7 +383,7 @@ def _summary_medians(results, metric):
 def test_report_keeps_the_summary_of_a_metric_plugin_not_installed(capsys, tmp_path, monkeypatch):
     _metrics_registry(monkeypatch, ("peak-q", PEAK))
     out = tmp_path / "run"
-    made = evaluate.run(_config(lengths=(20, 30)), out)
+    made = evaluate.run(evaluate.Plan(_config(lengths=(20, 30))), out)
     medians = _peak_medians(out / "metrics.csv")
     assert _summary_medians(made, "peak_q") == pytest.approx(medians)
     _metrics_registry(monkeypatch)  # the plugin uninstalled
@@ -410,7 +410,7 @@ def test_merge_keeps_a_metric_plugins_column(capsys, tmp_path, monkeypatch, inst
     _metrics_registry(monkeypatch, ("peak-q", PEAK))
     shards = [tmp_path / f"shard{k}" for k in (1, 2)]
     for k, folder in enumerate(shards, start=1):
-        evaluate.run(_config(lengths=(20, 30), shard=(k, 2)), folder)
+        evaluate.run(evaluate.Plan(_config(lengths=(20, 30), shard=(k, 2))), folder)
     if not installed:
         _metrics_registry(monkeypatch)
     code, _, err = run_main(capsys, "merge", str(tmp_path / "whole"), *map(str, shards),

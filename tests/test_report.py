@@ -33,21 +33,25 @@ def test_help_imports_nothing_heavy():
 
 @pytest.fixture(scope="module")
 def sweep_run(tmp_path_factory):
-    """A tiny run with figures: guided + unguided NoisyOracle, and a fake latency file."""
+    """A tiny run with figures: guided + unguided NoisyOracle, and fake latency timings."""
     ensure_registered("generators", "noisy-oracle", NoisyOracle)
     ensure_registered("guidance", "halve", Halve)
     out = tmp_path_factory.mktemp("figs")
-    (out / "latency.json").write_text(json.dumps({
-        "benchmark": "fake", "device_name": "test",
-        "rows": [{"batch": b, "ms_per_trajectory": 10 / b} for b in (1, 4, 16)]}))  # fmt: skip
     cfg = evaluate.EvalConfig(generator="noisy-oracle", guidance="halve", energy="pinocchio",
-                              n=3, lengths=(20, 100), policies=("gp",), progress=False)  # fmt: skip
-    return out, evaluate.run(cfg, out)
+                              n=3, lengths=(20, 100), policies=("gp",), progress=False,
+                              latency=LATENCY)  # fmt: skip
+    return out, evaluate.run(evaluate.Plan(cfg), out)
+
+
+LATENCY = {"benchmark": "fake", "device_name": "test",
+           "rows": [{"batch": b, "ms_per_trajectory": 10 / b} for b in (1, 4, 16)]}  # fmt: skip
 
 
 def test_figures_written_and_rebuilt(sweep_run):
     out, results = sweep_run
     assert results["figures"] == ["boxplots-gp.png", "latency.png", "trajectories-gp.png"]
+    assert results["config"]["latency"] == LATENCY  # recorded with the run, no side file
+    assert not (out / "latency.json").exists()
     for name in results["figures"]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         (out / name).unlink()
@@ -56,15 +60,31 @@ def test_figures_written_and_rebuilt(sweep_run):
     assert all((out / name).is_file() for name in results["figures"])
 
 
+def test_a_folder_written_before_keeps_its_copied_latency_file(sweep_run, tmp_path):
+    """Before the config held the timings, eval copied them to DIR/latency.json: such a
+    folder's report still draws them."""
+    import shutil
+
+    out = tmp_path / "old"
+    shutil.copytree(sweep_run[0], out)
+    for name in ("config.json", "results.json"):
+        record = json.loads((out / name).read_text())
+        del record["config"]["latency"]
+        (out / name).write_text(json.dumps(record))
+    (out / "latency.png").unlink()
+    assert "latency.png" not in evaluate.rebuild(out)["figures"]
+    (out / "latency.json").write_text(json.dumps(LATENCY))
+    assert "latency.png" in evaluate.rebuild(out)["figures"]
+    assert (out / "latency.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_snis_sweep_figure(tmp_path):
     from hamcheck.report import figures
 
     rows = []
-    methods = [{"label": "g+none", "role": "unguided", "guidance": "none", "candidates": None}]
+    methods = [{"label": "g+none", "role": "unguided", "guidance": "none", "sweep": None}]
     for m in (1, 2, 4):
-        methods.append(
-            {"label": f"g+snis(M={m})", "role": "sweep", "guidance": "snis", "candidates": m}
-        )
+        methods.append({"label": f"g+snis(M={m})", "role": "sweep", "guidance": "snis", "sweep": m})
     for label, scale in [("g+none", 1.0)] + [(f"g+snis(M={m})", 1 / m) for m in (1, 2, 4)]:
         for i in range(4):
             rows.append({"method": label, "policy": "gp", "length": 50, "seen": 0, "sample": i,
@@ -96,7 +116,7 @@ def test_figures_leave_the_backend_and_pyplot_alone(tmp_path):
         from hamcheck import evaluate
         cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20,), policies=("zero",),
                                   baselines=("constant-velocity",), progress=False)
-        results = evaluate.run(cfg, {str(tmp_path)!r})
+        results = evaluate.run(evaluate.Plan(cfg), {str(tmp_path)!r})
         print("FIGURES", results["figures"])
         print("BACKEND", matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
     """)
@@ -116,7 +136,7 @@ def test_the_trajectory_figure_names_its_length(tmp_path, monkeypatch):
         Path(path).name, fig.get_suptitle()) and real(fig, path))  # fmt: skip
     cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20, 30), policies=("zero",),
                               baselines=(), progress=False)  # fmt: skip
-    evaluate.run(cfg, tmp_path)
+    evaluate.run(evaluate.Plan(cfg), tmp_path)
     assert "length 30 rows" in titles["trajectories-zero.png"]  # the longest length
 
 

@@ -27,11 +27,11 @@ def _rows() -> list[dict]:
         for length, seconds in ((50, 1.0), (100, 3.0)):
             call += 1
             for sample in range(2):
-                rows.append({"method": label, "candidates": m, "policy": "sinusoidal",
+                rows.append({"method": label, "sweep": m, "policy": "sinusoidal",
                              "length": length, "call_id": call, "call_seconds": seconds * m,
                              "sample": sample})  # fmt: skip
     for length in (50, 100):
-        rows.append({"method": "hnn-rollout", "candidates": None, "policy": "sinusoidal",
+        rows.append({"method": "hnn-rollout", "sweep": None, "policy": "sinusoidal",
                      "length": length, "call_id": 99, "call_seconds": 0.5})  # fmt: skip
     return rows
 

@@ -24,13 +24,13 @@ from hamcheck.study.runs import StudyRuns
 
 METHODS = [
     {"label": "dpf+snis(M=1)", "generator": "dpf", "guidance": "snis", "role": "unguided",
-     "candidates": 1, "guidance_options": {}},
+     "sweep": 1, "guidance_options": {}},
     {"label": "dpf+snis", "generator": "dpf", "guidance": "snis", "role": "guided",
-     "candidates": 4, "guidance_options": {"lam": 1.0, "lag": 1}},
+     "sweep": 4, "guidance_options": {"lam": 1.0, "lag": 1}},
     {"label": "hold", "generator": "hold", "guidance": "none", "role": "baseline",
-     "candidates": None, "guidance_options": {}},
+     "sweep": None, "guidance_options": {}},
     {"label": "reference", "generator": "reference", "guidance": "none", "role": "reference",
-     "candidates": None, "guidance_options": {}},
+     "sweep": None, "guidance_options": {}},
 ]  # fmt: skip
 LENGTHS, N = (50, 100), 6
 
@@ -53,7 +53,7 @@ def _rows(seeds: list[int]) -> list[dict]:
                 for sample, v in enumerate(values[m["label"]]):
                     rows.append({
                         "method": m["label"], "generator": m["generator"],
-                        "guidance": m["guidance"], "candidates": m["candidates"], "arm": "2dof",
+                        "guidance": m["guidance"], "sweep": m["sweep"], "arm": "2dof",
                         "policy": "sinusoidal", "length": length, "seen": int(length == 100),
                         "seed": seed, "sample": sample, "rmse_q": float(v),
                         "hamres_oracle_robust": float(v) / 2,

@@ -60,18 +60,25 @@ def test_every_committed_eval_run_holds_its_results(study_runs):
 @pytest.mark.slow
 def test_a_committed_results_json_is_what_report_writes_from_its_metrics(study_runs, tmp_path):
     """The smallest committed run, rebuilt from its metrics.csv by today's code: the same
-    results.json byte for byte (summaries, bootstrap CIs, checksums), so the pages, built from
-    the committed results.json, are what today's code makes of the committed rows."""
+    results.json byte for byte (summaries, bootstrap CIs, checksums) as the committed one read
+    in the current format (hamcheck.evaluate.upgrade: its format and its methods' ``sweep``
+    are all that may differ), so the pages, built from the committed results.json, are what
+    today's code makes of the committed rows."""
+    import json
     import shutil
 
     from hamcheck import evaluate
+    from hamcheck.evaluate.upgrade import upgrade_record
 
     run = min(_eval_runs(study_runs), key=lambda r: (r / "metrics.csv").stat().st_size)
     copy = tmp_path / run.name
     shutil.copytree(run, copy)
     (copy / "results.json").unlink()
     evaluate.write_json(copy / "results.json", evaluate.rebuild(copy, figures=False))
-    assert (copy / "results.json").read_bytes() == (run / "results.json").read_bytes()
+    committed = json.loads((run / "results.json").read_text())
+    assert committed["format"] == 3 and "candidates" in committed["methods"][0]
+    evaluate.write_json(tmp_path / "upgraded.json", upgrade_record(committed))
+    assert (copy / "results.json").read_bytes() == (tmp_path / "upgraded.json").read_bytes()
 
 
 @pytest.mark.slow
@@ -115,11 +122,28 @@ def test_the_page_lists_every_claim_from_one_list(tmp_path):
     text = target.read_text(encoding="utf-8")
     verdicts = text.split("### Verdicts, one line per claim\n\n")[1].split("\n\n")[0]
     titles = [re.match(r"- \*\*(.+?)\*\*: ", line)[1] for line in verdicts.splitlines()]
-    assert titles == [claim.title for claim in CLAIMS]
+    assert titles == [f"{i}. {claim.title}" for i, claim in enumerate(CLAIMS, start=1)]
     assert all("finished" in line for line in verdicts.splitlines())
     numbered = re.findall(r"^### (\d)\. ", text, flags=re.MULTILINE)
     assert numbered == [str(i) for i in range(1, len(CLAIMS) + 1)]
     assert "published runs" not in text  # nothing of ours to set beside theirs
+
+
+def test_a_claim_is_numbered_by_its_place_in_the_list(tmp_path, monkeypatch):
+    """The claims list in another order: the verdicts and sections follow it, numbered by it."""
+    from hamcheck.study import claims, page
+
+    moved = (*CLAIMS[1:], CLAIMS[0])
+    monkeypatch.setattr(claims, "CLAIMS", moved)
+    monkeypatch.setattr(page, "CLAIMS", moved)
+    target = tmp_path / "results.md"
+    write_results(tmp_path / "study", "cpu", ["2dof"], target)
+    text = target.read_text(encoding="utf-8")
+    verdicts = re.findall(r"^- \*\*(\d)\. (.+?)\*\*: ", text, flags=re.MULTILINE)
+    assert verdicts == [(str(i), c.title) for i, c in enumerate(moved, start=1)]
+    headings = re.findall(r"^### (\d)\. (.+)$", text, flags=re.MULTILINE)
+    assert headings == [(str(i), c.heading) for i, c in enumerate(moved, start=1)]
+    assert claims.number(CLAIMS[0]) == len(CLAIMS)
 
 
 def test_every_published_figure_names_its_source():

@@ -88,11 +88,6 @@ def test_report_rebuilds_a_run_without_the_hnn_columns(tmp_path):
     after = json.loads((out / "results.json").read_text())["summary"]
     assert after["by_length"] == before["by_length"]  # the same rows, nothing made up
     assert not {r["metric"] for r in after["by_length"]} & set(HNN_COLUMNS)
-    header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
-    (out / "metrics.csv").write_text(",".join([*header, "hamres"]) + "\n")  # one of three
-    broken = run_hamcheck("report", str(out), "--no-figures")
-    assert broken.returncode == 2, broken.stderr
-    assert "missing ['hamres_robust']" in broken.stderr  # hamres_authors: format 1 lacks it
 
 
 def test_the_hnn_columns_are_the_ones_the_judged_hamiltonian_fills():

@@ -16,6 +16,10 @@ import numpy as np
 from hamcheck.bench.frontier import median
 from hamcheck.errors import InputError
 
+#: A strategy's swept value under the name the frontier's own grid gives that setting (SNIS's
+#: M: ``candidates``); any other strategy's is ``sweep``.
+GRID_SETTINGS = {"snis": "candidates"}
+
 
 def run_points(
     rows: list[dict[str, Any]], meta: dict[str, Any], *, policy: str, length: int, name: str
@@ -53,8 +57,8 @@ def run_points(
             raise InputError(f"--from-run {name}: metrics.csv records no call times")
         per = sorted(s / n for s, n in calls.values())
         settings = {}
-        if m.get("candidates") is not None:
-            settings["candidates"] = m["candidates"]
+        if m.get("sweep") is not None:
+            settings[GRID_SETTINGS.get(m.get("guidance"), "sweep")] = m["sweep"]
         if m.get("generator") == config.get("generator") and config.get("steps") is not None:
             settings["steps"] = config["steps"]
         label = f"{m['label']} ({name})"

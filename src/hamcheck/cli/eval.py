@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
@@ -11,9 +10,12 @@ import click
 
 from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import given_simulation, scales_option, simulation_options
+from hamcheck.generators.baselines import BASELINES  # imports no numpy: --help stays light
+from hamcheck.registry import BUILTIN_GUIDANCE
 
-# Not imported from hamcheck.evaluate: --help must not import numpy. A test keeps them equal.
-DEFAULT_BASELINES = ("hold", "constant-velocity", "reference")
+#: --policies' default, written out: hamcheck.data.policies.OPEN_LOOP imports numpy, which
+#: --help must not (tests/test_eval_flags.py keeps the two equal).
+DEFAULT_POLICIES = "sinusoidal,gp,spline,zero"
 
 
 def _key_values(pairs: tuple[str, ...]) -> dict:
@@ -73,7 +75,7 @@ class _EvalCommand(click.Command):
     "--guidance",
     default="none",
     show_default=True,
-    help="Guidance: none, gradient, snis, or a plugin.",
+    help=f"Guidance: {', '.join(BUILTIN_GUIDANCE)}, or a plugin.",
 )
 @click.option(
     "--arm",
@@ -97,8 +99,8 @@ class _EvalCommand(click.Command):
 @click.option(
     "--policies",
     default=None,
-    help="Torque policies of the test sets, comma list [default: sinusoidal,gp,spline,zero; "
-    "with --test-set, the file's].",
+    help=f"Torque policies of the test sets, comma list [default: {DEFAULT_POLICIES}; with "
+    "--test-set, the file's].",
 )
 @click.option(
     "--lengths",
@@ -204,11 +206,11 @@ class _EvalCommand(click.Command):
 )
 @click.option(
     "--baselines",
-    default=",".join(DEFAULT_BASELINES),
+    default=",".join(BASELINES),
     show_default=True,
-    help="Reference rows scored alongside (comma list, or 'none'): hold keeps the initial "
-    "state, constant-velocity moves at M(q0)⁻¹p0 from the Pinocchio oracle, reference is the "
-    "MuJoCo test trajectory itself (each metric's floor).",
+    help=f"Reference rows scored alongside, comma list of {', '.join(BASELINES)}, or 'none': "
+    "the initial state held, the initial velocity M(q0)⁻¹p0 (Pinocchio's) kept, and the MuJoCo "
+    "test trajectory itself (each metric's floor).",
 )
 @click.option(
     "--option",
@@ -229,7 +231,8 @@ class _EvalCommand(click.Command):
     "--latency",
     type=click.Path(exists=True, dir_okay=False),
     default=None,
-    help="A latency JSON (bench latency) to plot as latency.png.",
+    help="A latency JSON (hamcheck bench latency --json) to plot as latency.png; the run "
+    "records it.",
 )
 @click.option(
     "--scale-q",
@@ -275,14 +278,12 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     from hamcheck import evaluate
     from hamcheck.cli.guidance_flags import check_lag
     from hamcheck.errors import InputError
-    from hamcheck.evaluate import runs as eval_runs
-    from hamcheck.evaluate.testsets import check_memory
     from hamcheck.evaluate.units import parse_shard
     from hamcheck.report.table import format_table
 
     if seed is not None and seeds is not None:
         raise InputError("--seed and --seeds exclude each other: give one")
-    _check_launch(shard, launcher, shards, scheduler, security, workers, latency)
+    _check_launch(shard, launcher, shards, scheduler, security, workers)
     lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
     simulated = given_simulation(simulation)  # those set to other than simulate's defaults
     chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
@@ -300,6 +301,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         figures=figures, progress=not quiet,
         generator_options=_key_values(options), guidance_options=chosen, sweep=sweep,
         scale_q=scale_q, scale_p=scale_p, simulation=simulated or None, test_set=test_set,
+        latency=None if latency is None else _read_latency(latency),
     )  # fmt: skip
     from hamcheck.cli.output_lock import hold_output
 
@@ -310,17 +312,12 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     memory_checks(no_memory_check)  # the --test-set file's reader's too
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
     check_lag(chosen, plan.lengths, lag_cut)  # against the run's lengths, given or not
-    check_memory(plan)  # before any test set is made
+    plan.check_memory()  # before any test set is made
     for note in plan.notes:
         _note(note)
-    _check_out_first(out, resume, overwrite)
-    plan.prepare()  # the test sets too: filters that refuse the arm leave no --out behind
-    out_dir = evaluate.prepare_out(out)
-    eval_runs.check_out(out_dir, resume, overwrite)  # before --latency lands in it
-    if latency:
-        shutil.copyfile(latency, out_dir / "latency.json")
-    try:
-        results = evaluate.run(config, out_dir, plan=plan, resume=resume, overwrite=overwrite)
+    out_dir = Path(out)
+    try:  # --out is checked there, before the test sets are made and anything is written
+        results = evaluate.run(plan, out_dir, resume=resume, overwrite=overwrite)
     except KeyboardInterrupt:
         # Said here, once: a KeyboardInterrupt reaching click would be reported again.
         click.echo(
@@ -338,20 +335,21 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     click.echo("\n" + _written(out_dir, results))
 
 
-def _check_out_first(out: str, resume: bool, overwrite: bool) -> None:
-    """What can be told of --out without creating it, before the test sets are made."""
-    from hamcheck.evaluate import runs as eval_runs
-    from hamcheck.outfile import check_writable_folder
+def _read_latency(path: str) -> object:
+    """The --latency file's JSON, which the config carries (one line where it is none)."""
+    from hamcheck.errors import InputError
 
-    check_writable_folder(out)
-    eval_runs.check_out(Path(out), resume, overwrite)
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"--latency {path}: not a readable JSON file ({exc})") from None
 
 
 def _note(line: str) -> None:
     click.echo(f"hamcheck: note: {line}", err=True)
 
 
-def _check_launch(shard, launcher, shards, scheduler, security, workers, latency) -> None:
+def _check_launch(shard, launcher, shards, scheduler, security, workers) -> None:
     from hamcheck.errors import InputError
 
     if launcher is None:
@@ -364,11 +362,6 @@ def _check_launch(shard, launcher, shards, scheduler, security, workers, latency
         return
     if shard is not None:
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
-    if latency is not None:
-        raise InputError(
-            "--latency goes with a run in one process; after --launcher, copy the file to "
-            "OUT/latency.json and run `hamcheck report OUT`"
-        )
     if shards is None:
         raise InputError("--launcher needs --shards N, the number of shards")
     if shards < 1:

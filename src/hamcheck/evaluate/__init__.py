@@ -60,7 +60,6 @@ from hamcheck.evaluate.config import (
     DEFAULT_LENGTHS,
     DEFAULT_N,
     REFERENCE,
-    REFERENCE_BASELINES,
     CheckedConfig,
     EvalConfig,
     check_baselines,
@@ -78,7 +77,6 @@ from hamcheck.evaluate.results import (
     COLUMNS,
     ID_COLUMNS,
     METRIC_COLUMNS,
-    OPTIONAL_COLUMNS,
     TABLE_METRICS,
     TIME_COLUMNS,
     MetricsWriter,
@@ -98,12 +96,13 @@ from hamcheck.evaluate.seeds import (
 )
 from hamcheck.evaluate.summary import summarize
 from hamcheck.files import file_sha256
+from hamcheck.generators.baselines import BASELINES
 from hamcheck.parsing import parse_int_list, parse_name_list
 
 __all__ = [
-    "AUTHORS_COLUMNS", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
-    "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "OPTIONAL_COLUMNS", "POLICY_ORDER", "REFERENCE",
-    "REFERENCE_BASELINES", "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
+    "AUTHORS_COLUMNS", "BASELINES", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
+    "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "POLICY_ORDER", "REFERENCE",
+    "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
     "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",
     "parse_int_list", "parse_name_list", "policy_test_seed", "prepare_out", "read_json",

@@ -12,55 +12,45 @@ checkpoint by hash when the checkpoint is loaded (:func:`hamcheck.nn.checkpoint.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.loading import CheckpointReader
 
 #: The arm of a run that names none and whose checkpoint records none (or that has none).
 DEFAULT_ARM = "2dof"
 
 
-def with_default_arm(config: Any) -> Any:
+def with_default_arm(config: Any, read: CheckpointReader | None = None) -> Any:
     """``config`` with its ``arm`` filled in (:func:`default_arm`) where it names none."""
-    return config if config.arm is not None else replace(config, arm=default_arm(config))
+    return config if config.arm is not None else replace(config, arm=default_arm(config, read))
 
 
-def default_arm(config: Any) -> str:
+def default_arm(config: Any, read: CheckpointReader | None = None) -> str:
     """The arm the run's checkpoint records (``--checkpoint``, else ``--hnn``): a shipped arm's
     name, or the path of the dataset an HNN checkpoint of a user arm was trained on; else
     :data:`DEFAULT_ARM`. A checkpoint of a user arm that names no dataset still there, unchanged,
-    is one line asking for ``--arm``."""
+    is one line asking for ``--arm``. ``read``: the command's checkpoint reader (else one of
+    its own)."""
+    read = read or CheckpointReader()
     for path in (config.checkpoint, None if config.hnn == "none" else config.hnn):
         if path is None or not Path(path).is_file():
             continue  # a missing file is refused where checkpoints are located
-        recorded = _recorded(Path(path))
+        recorded = _recorded(Path(path), read)
         if recorded is not None:
             return _arm_of(Path(path), *recorded)
     return DEFAULT_ARM
 
 
-def _recorded(path: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
+def _recorded(path: Path, read: CheckpointReader) -> tuple[dict[str, Any], dict[str, Any]] | None:
     """(arm, data) records of a hamcheck checkpoint; None for a file that is none (a plugin's
-    own format) or where torch, which reads one, is missing: the generator's loader says so.
-    Read once per file version: choosing the run's arm and loading it both ask."""
-    stat = path.stat()
-    return _read_records(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-
-
-@functools.lru_cache(maxsize=8)
-def _read_records(
-    path: str, mtime_ns: int, size: int
-) -> tuple[dict[str, Any], dict[str, Any]] | None:
-    try:
-        from hamcheck.nn.checkpoint import load_checkpoint
-
-        config = load_checkpoint(Path(path)).config
-    except (InputError, ImportError):
+    own format) or where torch, which reads one, is missing: the generator's loader says so."""
+    checkpoint = read(path)
+    if checkpoint is None:
         return None
-    arm, data = config.get("arm"), config.get("data")
+    arm, data = checkpoint.config.get("arm"), checkpoint.config.get("data")
     return (arm if isinstance(arm, dict) else {}), (data if isinstance(data, dict) else {})
 
 
@@ -97,9 +87,10 @@ def _training_data(checkpoint: Path, data: dict[str, Any]) -> Path | None:
     return None
 
 
-def load_arm(spec: Any) -> Any:
-    """The :class:`~hamcheck.arms.Arm` of ``--arm``: a shipped name, an MJCF path, or an HDF5
-    dataset, whose recorded arm it is."""
+def load_arm(spec: Any, read: CheckpointReader | None = None) -> Any:
+    """The :class:`~hamcheck.arms.Arm` of ``--arm``: a shipped name, an MJCF path, an HDF5
+    dataset or a checkpoint (read by ``read``, the command's reader), whose recorded arm it
+    is."""
     from hamcheck.arms import load
 
     path = Path(str(spec))
@@ -108,7 +99,8 @@ def load_arm(spec: Any) -> Any:
         from hamcheck.data import load as load_data
 
         return resolve(load_data(path, length=1).meta, None, str(path))
-    recorded = _recorded(path) if path.is_file() and path.suffix == ".pt" else None
+    is_checkpoint = path.is_file() and path.suffix == ".pt"
+    recorded = _recorded(path, read or CheckpointReader()) if is_checkpoint else None
     if recorded is not None:
         arm = _compiled_arm(recorded[0], str(path))
         if arm is not None:

@@ -53,7 +53,7 @@ def run_shard(config: Any, threads: int | None = None) -> dict[str, bytes]:
 
         torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory(prefix="hamcheck-shard-") as tmp:
-        evaluate.run(replace(config, figures=False, progress=False), tmp)
+        evaluate.run(evaluate.Plan(replace(config, figures=False, progress=False)), tmp)
         return {name: (Path(tmp) / name).read_bytes() for name in SHARD_FILES
                 if (Path(tmp) / name).is_file()}  # fmt: skip
 
@@ -255,7 +255,6 @@ def run_sharded(
     from hamcheck import evaluate
     from hamcheck.evaluate import merge as eval_merge
     from hamcheck.evaluate import runs as eval_runs
-    from hamcheck.evaluate.testsets import with_defaults
 
     if shards < 1:
         raise InputError(f"--shards must be at least 1, got {shards}")
@@ -263,8 +262,9 @@ def run_sharded(
         raise InputError("--shard runs one shard by hand; --launcher runs them all: pick one")
     if client is None:
         security = check_scheduler(scheduler, security)  # a --security file read once, here
-    config = with_defaults(config)  # the shards, and a resumed run's check, name one arm
     plan = evaluate.Plan(config)  # every input checked before a worker starts
+    # Its defaults filled in: the shards, and a resumed run's check, name one arm.
+    config = plan.config
     # The first test set made here too: filters that refuse the arm are one line before any
     # worker starts.
     plan.test_set(plan.seeds[0], plan.config.policies[0])

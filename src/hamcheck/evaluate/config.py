@@ -11,6 +11,8 @@ from hamcheck.errors import InputError
 from hamcheck.evaluate.seeds import POLICY_ORDER
 from hamcheck.evaluate.units import parse_shard
 from hamcheck.files import jsonable
+from hamcheck.generators.baselines import BASELINES
+from hamcheck.generators.baselines import REFERENCE as REFERENCE  # the pipeline imports it here
 from hamcheck.parsing import parse_name_list
 
 #: A mix of lengths seen in training (multiples of 100, as in the paper) and unseen ones.
@@ -18,15 +20,8 @@ DEFAULT_LENGTHS = (50, 100, 250, 500)  # sized for the 10-minute CPU default run
 
 DEFAULT_N = 16
 
-#: The row of the MuJoCo test trajectories themselves, scored like a method: its label,
-#: generator and role. No generator makes it, so each metric shows its floor there.
-REFERENCE = "reference"
-
-#: The rows ``--baselines`` may add: the untrained generators of hamcheck.generators.baselines
-#: and the reference.
-REFERENCE_BASELINES = ("hold", "constant-velocity", REFERENCE)
-
-DEFAULT_BASELINES = REFERENCE_BASELINES
+#: Every baseline (hamcheck.generators.baselines.BASELINES) unless the run asks otherwise.
+DEFAULT_BASELINES = BASELINES
 
 
 @dataclass
@@ -75,6 +70,9 @@ class EvalConfig:
     # a dataset file whose trajectories are the test set (its arm, policy, q0, p0, tau and
     # reference); None: simulated test sets
     test_set: str | None = None
+    # the latency benchmark's JSON (hamcheck bench latency --json, benchmarks/bench_latency.py)
+    # that latency.png draws: held here, so the run's record carries it; None: no such figure
+    latency: Any = None
 
     def as_dict(self) -> dict[str, Any]:
         return jsonable(asdict(self))
@@ -118,6 +116,11 @@ def check_config(config: EvalConfig) -> CheckedConfig:
         raise InputError("give both --scale-q and --scale-p, or neither")
     if c.energy not in ("hnn", "pinocchio"):
         raise InputError(f"--energy must be 'hnn' or 'pinocchio', got {c.energy!r}")
+    if c.latency is not None and not isinstance(c.latency, dict | list):
+        raise InputError(
+            f"latency must be the latency JSON itself (a dict or a list), not a "
+            f"{type(c.latency).__name__}: read the file with json.load"
+        )
     lengths = tuple(sorted(dict.fromkeys(int(x) for x in c.lengths)))
     return CheckedConfig(lengths, seeds, shard, check_baselines(c.baselines))
 
@@ -139,22 +142,23 @@ def check_seeds(config: EvalConfig) -> tuple[int, ...]:
 
 
 def check_baselines(names: str | Iterable[str] | None) -> tuple[str, ...]:
-    """``--baselines``: "hold,constant-velocity", "none" or names -> the known names, deduped."""
+    """``--baselines``: a comma list of :data:`BASELINES`, "none" or names -> the known names,
+    deduped."""
     if names is None:
         return ()
     if isinstance(names, str):
         if names.strip().lower() == "none":
             return ()
-        names = parse_name_list(names, "--baselines", "hold,constant-velocity, or 'none'")
+        names = parse_name_list(names, "--baselines", f"{','.join(BASELINES)}, or 'none'")
     out = tuple(dict.fromkeys(str(n).strip() for n in names))
     for name in out:
-        if name not in REFERENCE_BASELINES:
+        if name not in BASELINES:
             import difflib
 
-            close = difflib.get_close_matches(name, REFERENCE_BASELINES, n=1)
+            close = difflib.get_close_matches(name, BASELINES, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else "."
             raise InputError(
                 f"unknown baseline {name!r} in --baselines{hint} Known: "
-                f"{', '.join(REFERENCE_BASELINES)}, or 'none' for no baselines"
+                f"{', '.join(BASELINES)}, or 'none' for no baselines"
             )
     return out

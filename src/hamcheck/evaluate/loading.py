@@ -1,6 +1,7 @@
-"""Loading what a run needs, each builder next to what it builds: checkpoint lookup, the
-generators, the HNN that judges HamRes (and doubles as guidance energy), the guidance
-objects, and the check that no test set is a checkpoint's training data."""
+"""Loading what a run needs, each builder next to what it builds: checkpoint lookup and the
+one reading of each checkpoint file, the generators, the HNN (it judges HamRes, is the
+guidance energy and what ``hnn-rollout`` integrates), the guidance objects, and the check
+that no test set is a checkpoint's training data."""
 
 from __future__ import annotations
 
@@ -31,54 +32,77 @@ def shipped_checkpoint(kind: str, arm_name: str) -> Path | None:
     return None
 
 
+class CheckpointReader:
+    """Each checkpoint file of one command, read once
+    (:func:`hamcheck.nn.checkpoint.load_checkpoint`): the run's arm, the training-seed checks,
+    the HNN and the built-in generators all take what it read. A file that is no hamcheck
+    checkpoint (a plugin's own format), or that cannot be read for want of torch, reads as
+    None: whatever loads it then reads it itself, and says what is wrong."""
+
+    def __init__(self) -> None:
+        self._read: dict[Path, Any] = {}
+
+    def __call__(self, path: Any) -> Any:
+        key = Path(path).resolve()
+        if key not in self._read:
+            try:
+                from hamcheck.nn.checkpoint import load_checkpoint
+
+                self._read[key] = load_checkpoint(path)
+            except (InputError, ImportError):
+                self._read[key] = None
+        return self._read[key]
+
+
 @dataclass(frozen=True)
 class Checkpoints:
-    """The generator's checkpoint and the HNN's: explicit, else shipped (None: neither)."""
+    """Where the generator's checkpoint and the HNN's are: explicit, else shipped (None:
+    neither)."""
 
     generator: str | Path | None
     hnn: str | Path | None
 
 
-def locate_checkpoints(config: Any, arm_name: str) -> Checkpoints:
-    """The HNN doubles as guidance energy and HamRes judge; ``hnn-rollout`` integrates it.
-    ``--hnn none`` asks for no HNN at all, shipped or not."""
-    if config.hnn == "none":
-        hnn = None
-    else:
-        hnn = config.hnn or shipped_checkpoint("hnn", arm_name)
-    if config.checkpoint:
-        generator = config.checkpoint
-    elif config.generator == "hnn-rollout":
-        if config.hnn == "none":
+def locate_checkpoints(name: str, checkpoint: Any, hnn: Any, arm_name: str) -> Checkpoints:
+    """Generator ``name``'s ``checkpoint`` and the ``hnn`` given (``--checkpoint``,
+    ``--hnn``), else the shipped ones of arm ``arm_name``. The HNN doubles as guidance energy
+    and HamRes judge; ``hnn-rollout`` integrates it. ``--hnn none`` asks for no HNN at all,
+    shipped or not."""
+    given = hnn
+    hnn = None if given == "none" else given or shipped_checkpoint("hnn", arm_name)
+    if checkpoint:
+        generator = checkpoint
+    elif name == "hnn-rollout":
+        if given == "none":
             raise InputError("--generator hnn-rollout integrates the HNN: --hnn none leaves none")
         generator = hnn
     else:
-        generator = shipped_checkpoint(config.generator, arm_name)
+        generator = shipped_checkpoint(name, arm_name)
     for what, path in (("--checkpoint", generator), ("--hnn", hnn)):
         if path is not None and not Path(path).is_file():
             raise InputError(f"{what} {path}: no such file")
     return Checkpoints(generator, hnn)
 
 
-def training_data_seed(path: Any) -> int | None:
-    """The training data seed a checkpoint's config records (``data.seed``), if any."""
-    try:
-        from hamcheck.nn.checkpoint import load_checkpoint
-
-        cfg = load_checkpoint(path).config
-    except Exception:  # a plugin's own format: nothing to check
-        return None
-    seed = cfg.get("data", {}).get("seed")
+def training_data_seed(path: Any, read: CheckpointReader | None = None) -> int | None:
+    """The training data seed a checkpoint's config records (``data.seed``), if any (none for
+    a plugin's own format). ``read``: the command's reader, else the file is read here."""
+    checkpoint = (read or CheckpointReader())(path)
+    data = None if checkpoint is None else checkpoint.config.get("data")
+    seed = data.get("seed") if isinstance(data, dict) else None
     return int(seed) if isinstance(seed, int | float) else None
 
 
 def check_training_seeds(
-    checkpoints: Checkpoints, seeds: tuple[int, ...], policies: tuple[str, ...]
+    checkpoints: Checkpoints,
+    seeds: tuple[int, ...],
+    policies: tuple[str, ...],
+    read: CheckpointReader,
 ) -> None:
     """Refuse a run whose test set would be a checkpoint's training data."""
     tests = {policy_test_seed(s, p): p for s in seeds for p in policies}
     for path in {checkpoints.generator, checkpoints.hnn} - {None}:
-        trained = training_data_seed(path)
+        trained = training_data_seed(path, read)
         if trained is not None and trained in tests:
             raise InputError(
                 f"the {tests[trained]} test seed {trained} is the seed of {path}'s training "
@@ -89,17 +113,24 @@ def check_training_seeds(
 # --- generators -----------------------------------------------------------------------------
 
 
-def load_generator(name: str, arm: Any, checkpoint: Any, options: dict[str, Any]) -> Any:
-    """``registry generators[name].load(arm, checkpoint=..., **options)``, checked."""
+def load_generator(
+    name: str, arm: Any, checkpoint: Any, options: dict[str, Any], read: CheckpointReader
+) -> Any:
+    """``registry generators[name].load(arm, checkpoint=..., **options)``, checked. A built-in
+    generator is given the checkpoint as ``read`` read it; a plugin its path, as its format
+    is its own."""
     from hamcheck import registry
 
     cls = registry.get("generators", name)
     load = getattr(cls, "load", None)
     if not callable(load):
         raise InputError(f"generator {name!r} has no load(arm, checkpoint=None, **options)")
+    given = None if checkpoint is None else str(checkpoint)
+    if given is not None and registry.generators.origin(name) == registry.BUILTIN:
+        given = read(checkpoint) or given  # unreadable: its load says why
     with registry.plugin_errors("load()", ("generators", name)):
         try:
-            gen = load(arm, checkpoint=None if checkpoint is None else str(checkpoint), **options)
+            gen = load(arm, checkpoint=given, **options)
         except TypeError as exc:
             raise InputError(
                 f"generator {name!r} cannot be loaded with {sorted(options)}: {exc}"
@@ -124,18 +155,6 @@ def check_guidance_fit(method: Method, gen: Any) -> None:
         )
 
 
-def generator_options(config: Any, name: str) -> dict[str, Any]:
-    """The requested generator gets the user's options; a baseline gets none."""
-    if name != config.generator:
-        return {}
-    options = dict(config.generator_options)
-    if config.steps is not None:
-        options["steps"] = config.steps
-    if config.device is not None:
-        options["device"] = config.device
-    return options
-
-
 def check_length(name: str, gen: Any, longest: int) -> None:
     """Refuse lengths a fixed-length generator cannot answer, before any work."""
     from hamcheck.generators.base import generator_max_length
@@ -147,7 +166,7 @@ def check_length(name: str, gen: Any, longest: int) -> None:
         )
 
 
-# --- the HNN judge --------------------------------------------------------------------------
+# --- the HNN --------------------------------------------------------------------------------
 
 
 def torch_missing() -> bool:
@@ -161,11 +180,11 @@ def torch_missing() -> bool:
     return False
 
 
-def optional_hnn(config: Any, found: Checkpoints) -> tuple[Checkpoints, str | None]:
+def optional_hnn(given: Any, found: Checkpoints) -> tuple[Checkpoints, str | None]:
     """The checkpoints without a shipped HNN that cannot be loaded for want of torch, and the
-    note saying so (None: nothing left out). An HNN given with ``--hnn FILE`` is never left
+    note saying so (None: nothing left out). An HNN ``given`` (``--hnn FILE``) is never left
     out: loading it says what is missing. Nor is one the generator itself integrates."""
-    if found.hnn is None or config.hnn or found.generator == found.hnn or not torch_missing():
+    if found.hnn is None or given or found.generator == found.hnn or not torch_missing():
         return found, None
     note = (
         "torch is not installed, so the shipped HNN cannot judge HamRes: its columns are left "
@@ -174,16 +193,20 @@ def optional_hnn(config: Any, found: Checkpoints) -> tuple[Checkpoints, str | No
     return Checkpoints(found.generator, None), note
 
 
-def load_judge(path: Any, arm: Any) -> Any:
-    """The HNN that scores ``hamres``/``hamres_robust`` (a
-    :class:`~hamcheck.nn.hamiltonian_choice.HamiltonianChoice`: the Hamiltonian, the scales its
-    checkpoint records, their status in ``info``), through the one resolver; None without a
-    path."""
+def load_hnn(path: Any, arm: Any, read: CheckpointReader) -> Any:
+    """The run's HNN, loaded once from the checkpoint ``read`` read: it scores ``hamres`` and
+    ``hamres_robust`` and is the guidance energy. A
+    :class:`~hamcheck.nn.hamiltonian_choice.HamiltonianChoice` (its path as ``name``, the
+    numpy-protocol Hamiltonian, its torch model, the scales its checkpoint records and their
+    status in ``info``), through the one resolver; None without a path."""
     if path is None:
         return None
+    from dataclasses import replace
+
     from hamcheck.nn.hamiltonian_choice import load_hnn_hamiltonian
 
-    return load_hnn_hamiltonian(path, arm)
+    loaded = load_hnn_hamiltonian(read(path) or path, arm)  # unreadable: the resolver says why
+    return replace(loaded, name=str(path))  # as given: the record names the energy by it
 
 
 # --- guidance -------------------------------------------------------------------------------
@@ -215,22 +238,26 @@ def sweep_plan(config: Any) -> SweepPlan | None:
     return SweepPlan(sweep, value(sweep.option), same_noise)
 
 
-def energy_spec(config: Any, hnn_path: Any, guidance: str) -> Any:
-    if config.energy == "pinocchio":
+def energy_spec(energy: str, hnn: Any, guidance: str) -> Any:
+    """``--energy``'s source: ``"pinocchio"``, or the run's HNN as loaded (no strategy loads
+    it again)."""
+    if energy == "pinocchio":
         return "pinocchio"
-    if hnn_path is None:
+    if hnn is None:
         raise InputError(
             f"guidance {guidance!r} with --energy hnn needs --hnn CHECKPOINT "
             "(or use --energy pinocchio)"
         )
-    return str(hnn_path)
+    return hnn
 
 
-def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dict[str, Any]:
+def guidance_kwargs(
+    cls: Any, method: Method, energy: str, hnn: Any, given: dict[str, Any]
+) -> dict[str, Any]:
     """The keywords ``method``'s guidance class is built with: per declared option, the
-    pipeline's energy spec, else the method's sweep value, else hamcheck eval's default; then
-    the user's options (``config.guidance_options``, parsed as declared). An undeclared plugin
-    gets the energy if it takes one, and the user's options."""
+    pipeline's energy spec (``energy``: ``--energy``), else the method's sweep value, else
+    hamcheck eval's default; then the user's options ``given`` (parsed as declared). An
+    undeclared plugin gets the energy if it takes one, and the user's options."""
     from hamcheck.sampling.guidance import (
         UNSET,
         accepts_option,
@@ -240,22 +267,20 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     )
 
     sweep = declared_sweep(cls)
-    swept = sweep.option if sweep is not None and method.candidates is not None else None
+    swept = sweep.option if sweep is not None and method.sweep is not None else None
     kwargs: dict[str, Any] = {}
     declared = declared_options(cls) if declares_options(cls) else {}
     if declares_options(cls):
         for option in declared.values():
             if option.pipeline:
-                kwargs[option.name] = energy_spec(config, hnn_path, method.guidance)
+                kwargs[option.name] = energy_spec(energy, hnn, method.guidance)
             elif option.name == swept:  # a sweep point, or the counterpart's neutral value
-                kwargs[option.name] = option.parse(method.candidates, method.guidance)
+                kwargs[option.name] = option.parse(method.sweep, method.guidance)
             elif option.eval_default is not UNSET:
                 kwargs[option.name] = option.eval_default
     elif accepts_option(cls, "energy"):
-        kwargs["energy"] = energy_spec(config, hnn_path, method.guidance)
-    # The user's options are for the requested guidance; the unguided counterpart takes none.
+        kwargs["energy"] = energy_spec(energy, hnn, method.guidance)
     # The swept option's value is the method's own (the user's, where they gave one).
-    given = config.guidance_options if method.guidance == config.guidance else {}
     for key, value in given.items():
         if not accepts_option(cls, key):
             raise InputError(f"guidance {method.guidance!r} has no option {key!r}")
@@ -265,15 +290,22 @@ def guidance_kwargs(cls: Any, method: Method, config: Any, hnn_path: Any) -> dic
     return kwargs
 
 
-def build_guidance(method: Method, config: Any, hnn_path: Any) -> tuple[Any, dict[str, Any]]:
-    """(guidance object, the options it was built with, as recorded) for ``method``."""
+def build_guidance(
+    method: Method, energy: str, hnn: Any, given: dict[str, Any]
+) -> tuple[Any, dict[str, Any]]:
+    """(guidance object, the options it was built with, as recorded: the energy by its name,
+    "pinocchio" or the HNN's path) for ``method`` (``guidance_kwargs``'s arguments)."""
     from hamcheck import registry
 
     cls = registry.get("guidance", method.guidance)
-    kwargs = guidance_kwargs(cls, method, config, hnn_path)
-    record = {k: (str(v) if k == "energy" else v) for k, v in kwargs.items()}
+    kwargs = guidance_kwargs(cls, method, energy, hnn, given)
+    record = {k: (_energy_name(v, hnn) if k == "energy" else v) for k, v in kwargs.items()}
     with registry.plugin_errors("its constructor", ("guidance", method.guidance)):
         try:
             return cls(**kwargs), record
         except TypeError as exc:
             raise InputError(f"guidance {method.guidance!r}: {exc}") from None
+
+
+def _energy_name(energy: Any, hnn: Any) -> str:
+    return str(hnn.name) if hnn is not None and energy is hnn else str(energy)

@@ -25,7 +25,7 @@ class Method:
     generator: str
     guidance: str
     role: str  # "guided", "unguided", "baseline", "sweep" or "reference"
-    candidates: int | None = None  # the swept option's value, where the strategy has a sweep
+    sweep: Any = None  # the swept option's value (SNIS's M), where the strategy has a sweep
     guidance_options: dict[str, Any] = field(default_factory=dict)
 
 

@@ -1,5 +1,6 @@
-"""The pipeline behind ``hamcheck eval``: :func:`run` makes a run folder from a config,
-:func:`rebuild` remakes its summary and figures from its files."""
+"""The pipeline behind ``hamcheck eval``: :func:`run` makes a run folder from a
+:class:`~hamcheck.evaluate.plan.Plan`, :func:`rebuild` remakes its summary and figures from its
+files."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import numpy as np
 from hamcheck import registry
 from hamcheck.errors import InputError
 from hamcheck.evaluate import runs
-from hamcheck.evaluate.config import REFERENCE, EvalConfig, is_seen
+from hamcheck.evaluate.config import REFERENCE, is_seen
 from hamcheck.evaluate.measure import batch_metrics
 from hamcheck.evaluate.plan import Plan
 from hamcheck.evaluate.results import (
@@ -33,6 +34,7 @@ from hamcheck.evaluate.seeds import request_seed
 from hamcheck.evaluate.summary import summarize, unknown_metrics
 from hamcheck.evaluate.units import Call, shard_calls
 from hamcheck.files import jsonable
+from hamcheck.outfile import check_writable_folder
 
 #: Files of an earlier run that a new one removes before it starts (figures by pattern too).
 STALE_OUTPUTS = ("results.json", "latency.png")
@@ -75,7 +77,9 @@ def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) 
         runs.keep_finished(read, done, plan.columns)
         samples = runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
-    for name in STALE_OUTPUTS if resuming else [*STALE_OUTPUTS, "samples.npz"]:
+    # latency.json: the copy an earlier hamcheck left for its figure; a new run's latency is
+    # in its record, and a resumed one keeps what it had.
+    for name in STALE_OUTPUTS if resuming else [*STALE_OUTPUTS, "samples.npz", "latency.json"]:
         (out / name).unlink(missing_ok=True)  # a previous run's outputs must not linger
     for pattern in STALE_PATTERNS:
         for path in out.glob(pattern):
@@ -104,6 +108,7 @@ class _Scorer:
         self.plan, self.folder, self.writer, self.on_group = plan, folder, writer, on_group
         self.scales = scales
         self.oracle = PinocchioHamiltonian(plan.arm)
+        self.hnn = None if plan.hnn is None else plan.hnn.hamiltonian  # the HamRes judge
         self.methods = {m.label: m for m in plan.methods}
         self.groups_done = 0
         #: One line per warning a metric raised, naming its group: results.json's ``notes``.
@@ -135,7 +140,7 @@ class _Scorer:
         for length in windows:
             pred, ref = generated.window(length), ref_full.window(length)
             values, notes = batch_metrics(pred, ref, arm=plan.arm, oracle=self.oracle,
-                                          scales=self.scales, hnn=plan.hnn)  # fmt: skip
+                                          scales=self.scales, hnn=self.hnn)  # fmt: skip
             group = Group(method, c.arm, policy, length, is_seen(length, c.seen_lengths), seed)
             where = f"{method.label}, {policy}, length {length}, seed {seed}"
             self.notes += [f"{where}: {note}" for note in notes]
@@ -156,23 +161,27 @@ class _Scorer:
 
 
 def run(
-    config: EvalConfig,
+    plan: Plan,
     out: str | os.PathLike,
     *,
     on_group: Callable[[int], None] | None = None,
-    plan: Plan | None = None,
     resume: bool = False,
     overwrite: bool = False,
 ) -> dict[str, Any]:
-    """Run the pipeline into directory ``out``; returns the results dict (also results.json).
+    """Run ``plan`` (``Plan(config)``: every input checked, everything loaded) into directory
+    ``out``; returns the results dict (also results.json).
 
-    An ``out`` that holds a run already is refused unless ``resume`` (keep its finished groups,
-    compute the rest; the same config only) or ``overwrite`` (start again) says otherwise.
+    ``out`` is checked here, once, before the test sets are made and before anything is
+    written: an unwritable place, or a run there already unless ``resume`` (keep its finished
+    groups, compute the rest; the same config only) or ``overwrite`` (start again) says
+    otherwise, is one :class:`~hamcheck.errors.InputError`, and ``out`` is not created.
     ``on_group(k)`` is called after the k-th (method, policy, length) group this call writes
     to metrics.csv (tests use it to interrupt a run). A warning a metric raised is a line of
     the results' ``notes`` (present when there is one), naming its group and trajectories.
     """
-    plan = plan or Plan(config)  # validates everything before any file is written
+    if not isinstance(plan, Plan):
+        raise TypeError(f"run takes a Plan (Plan(config)), not {type(plan).__name__}")
+    check_writable_folder(out)
     runs.check_out(Path(out), resume, overwrite)  # reads only: before the test sets are made
     plan.prepare()  # the test sets and scales: a refusal there writes nothing either
     out = prepare_out(out)

@@ -1,5 +1,6 @@
 """A validated run (:class:`Plan`): the config checked, the methods expanded, and every
-generator, Hamiltonian and guidance object loaded, before anything is written."""
+generator, Hamiltonian and guidance object loaded, each checkpoint file read once, before
+anything is written. :func:`hamcheck.evaluate.pipeline.run` takes it."""
 
 from __future__ import annotations
 
@@ -10,13 +11,14 @@ from hamcheck.evaluate import testsets
 from hamcheck.evaluate.arm import load_arm
 from hamcheck.evaluate.config import REFERENCE, EvalConfig, check_config
 from hamcheck.evaluate.loading import (
+    CheckpointReader,
+    Checkpoints,
     build_guidance,
     check_guidance_fit,
     check_length,
     check_training_seeds,
-    generator_options,
     load_generator,
-    load_judge,
+    load_hnn,
     locate_checkpoints,
     optional_hnn,
     sweep_plan,
@@ -35,7 +37,8 @@ class Plan:
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
 
-        self.config = c = testsets.with_defaults(config)
+        read = CheckpointReader()  # every use of a checkpoint below takes this one reading
+        self.config = c = testsets.with_defaults(config, read)
         self._scales: RobustScales | None = None
         self._test_sets: dict[tuple[int, str], Any] = {}
         checked = check_config(c)
@@ -44,36 +47,42 @@ class Plan:
         self.simulation = testsets.check_simulation(c.simulation)
         #: The --test-set file, or None: the test sets are simulated.
         self.test_file = None if c.test_set is None else testsets.describe(c.test_set)
-        self.arm = load_arm(c.arm)
+        self.arm = load_arm(c.arm, read)
         if self.test_file is not None:
             testsets.check_arm(self.test_file, self.arm)
         registry.get("generators", c.generator)  # did-you-mean for an unknown name
         registry.get("guidance", c.guidance)
-        found, note = optional_hnn(c, locate_checkpoints(c, self.arm.name))
+        located = locate_checkpoints(c.generator, c.checkpoint, c.hnn, self.arm.name)
+        found, note = optional_hnn(c.hnn, located)
         #: One line each for the user: what the run leaves out and why.
         self.notes = [] if note is None else [note]
-        self.checkpoint, self.hnn_path = found.generator, found.hnn
         methods = expand_methods(
-            c, hnn_known=self.hnn_path is not None, baselines=self.baselines, sweep=sweep_plan(c)
+            c, hnn_known=found.hnn is not None, baselines=self.baselines, sweep=sweep_plan(c)
         )
-        self.judge = load_judge(self.hnn_path, self.arm)
+        #: The HNN (a HamiltonianChoice, None without one), loaded once: it judges HamRes, is
+        #: the guidance energy, and hnn-rollout integrates its checkpoint.
+        self.hnn = load_hnn(found.hnn, self.arm, read)
+        #: What config.json records of each checkpoint: its path and sha256.
+        self.checkpoints = _checkpoint_records(found, read)
         # The reference row is the test set itself: no generator to load for it.
         made = [m for m in methods if m.role != REFERENCE]
         self.generators: dict[str, Any] = {}
         for method in made:
-            self._generator(method.generator)
+            self._generator(method.generator, found, read)
         self.guidance_objects: dict[str, Any] = {}
         self.methods = []
         for method in methods:
-            guidance, options = build_guidance(method, c, self.hnn_path)
+            # The user's options are the requested guidance's; its unguided counterpart's none.
+            given = c.guidance_options if method.guidance == c.guidance else {}
+            guidance, options = build_guidance(method, c.energy, self.hnn, given)
             if method in made:
                 check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
         if self.test_file is None:
-            check_training_seeds(found, self.seeds, c.policies)
+            check_training_seeds(found, self.seeds, c.policies, read)
         else:
-            testsets.check_not_training_data(self.test_file, found)
+            testsets.check_not_training_data(self.test_file, found, read)
         # The run's columns: the catalog's at this run, metric plugins included (a resumed run
         # rewrites its file to them).
         self.columns = run_columns(metric_columns())
@@ -82,17 +91,18 @@ class Plan:
         if c.scale_q is not None:  # given scales: checked against the arm before any file
             self.robust_scales()
 
-    def _generator(self, name: str) -> Any:
+    def _generator(self, name: str, found: Checkpoints, read: CheckpointReader) -> None:
         if name not in self.generators:
             c = self.config
-            if name == c.generator:
-                checkpoint = self.checkpoint
-            else:  # a baseline: only hnn-rollout has a checkpoint, the HNN
-                checkpoint = self.hnn_path if name == "hnn-rollout" else None
-            gen = load_generator(name, self.arm, checkpoint, generator_options(c, name))
+            if name == c.generator:  # the user's options are the requested generator's
+                checkpoint, options = found.generator, dict(c.generator_options)
+                given = (("steps", c.steps), ("device", c.device))
+                options.update((key, value) for key, value in given if value is not None)
+            else:  # a baseline takes none; only hnn-rollout has a checkpoint, the HNN
+                checkpoint, options = (found.hnn if name == "hnn-rollout" else None), {}
+            gen = load_generator(name, self.arm, checkpoint, options, read)
             check_length(name, gen, self.lengths[-1])
             self.generators[name] = gen
-        return self.generators[name]
 
     def causal(self, name: str) -> bool:
         """The generator's own word (``causal``, default False: the generator protocol). The
@@ -109,21 +119,12 @@ class Plan:
             self.config.policies, self.lengths, self.seeds,
         )  # fmt: skip
 
-    @property
-    def hnn(self) -> Any:
-        """The HNN's numpy-protocol Hamiltonian (HamRes judge), or None."""
-        return None if self.judge is None else self.judge.hamiltonian
-
-    @property
-    def hnn_scales_status(self) -> str | None:
-        return None if self.judge is None else self.judge.info["checkpoint_scales"]
-
     def robust_scales(self) -> RobustScales:
         """The σ_q, σ_p of both robust columns (computed once per plan)."""
         if self._scales is None:
             c = self.config
             self._scales = robust_scales_for(
-                self.judge, self.arm, c.scale_q, c.scale_p, test_set=self._first_test_set
+                self.hnn, self.arm, c.scale_q, c.scale_p, test_set=self._first_test_set
             )
         return self._scales
 
@@ -157,6 +158,12 @@ class Plan:
             self._test_sets[key] = made
         return self._test_sets[key]
 
+    def check_memory(self) -> None:
+        """Refuse, before any test set is made, a run whose test sets (this shard's, held for
+        the whole run) and calls would not fit in the free memory."""
+        sets = {(call.seed, call.policy) for call in shard_calls(self.calls(), self.shard)}
+        testsets.check_memory(self.config.n, self.lengths[-1], self.arm.dof, len(sets))
+
     def prepare(self) -> None:
         """Make what can still refuse the run before a file is written: every test set of
         this shard's calls (a filter that rejects the arm is one line, with nothing written)
@@ -172,3 +179,17 @@ class Plan:
         if self.test_file is not None:
             testsets.into_record(record, self.test_file)
         return record
+
+
+def _checkpoint_records(found: Checkpoints, read: CheckpointReader) -> dict[str, Any]:
+    """{role: {"path", "sha256"}} of the run's checkpoints, hashed as they were read (a file
+    of a plugin's own format by its bytes)."""
+    from hamcheck.files import file_sha256
+
+    records = {}
+    for role, path in (("generator", found.generator), ("hnn", found.hnn)):
+        if path is not None:
+            checkpoint = read(path)
+            sha = file_sha256(path) if checkpoint is None else checkpoint.sha256
+            records[role] = {"path": str(path), "sha256": sha}
+    return records

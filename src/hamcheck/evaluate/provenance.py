@@ -16,7 +16,7 @@ from hamcheck.errors import InputError
 from hamcheck.evaluate.config import REFERENCE, is_seen
 from hamcheck.evaluate.seeds import POLICY_ORDER, policy_test_seed, request_seed
 from hamcheck.evaluate.upgrade import RECORD_FORMAT
-from hamcheck.files import file_sha256, jsonable, machine, versions
+from hamcheck.files import jsonable, machine, versions
 
 
 @dataclass(frozen=True)
@@ -28,14 +28,15 @@ class RobustScales:
 
 
 def robust_scales_for(
-    judge: Any,
+    hnn: Any,
     arm: Any,
     scale_q: Any = None,
     scale_p: Any = None,
     test_set: Callable[[], tuple[Any, str]] | None = None,
 ) -> RobustScales:
     """As ``hamcheck score`` does, for both robust columns: the given ``scale_q`` and
-    ``scale_p`` (both), else the HNN checkpoint's scales, else a shipped arm's reference
+    ``scale_p`` (both), else the scales the checkpoint of ``hnn`` (the run's HNN, a
+    HamiltonianChoice, or None) records, else a shipped arm's reference
     scales, else, for a user arm, those of the run's own test data (``test_set()`` returns
     the trajectories and what they are): no simulation of a user arm under settings of its
     own, which its filters could refuse."""
@@ -49,8 +50,8 @@ def robust_scales_for(
         scales = {"q": checked_scales(scale_q, arm.dof, "--scale-q").tolist(),
                   "p": checked_scales(scale_p, arm.dof, "--scale-p").tolist()}  # fmt: skip
         return RobustScales(scales, "given")
-    if judge is not None and judge.scale_q is not None:
-        scales = {"q": np.asarray(judge.scale_q).tolist(), "p": np.asarray(judge.scale_p).tolist()}
+    if hnn is not None and hnn.scale_q is not None:
+        scales = {"q": np.asarray(hnn.scale_q).tolist(), "p": np.asarray(hnn.scale_p).tolist()}
         return RobustScales(scales, "hnn checkpoint residual_scales")
     from hamcheck.scoring.scales import ARM_SCALES_FROM, arm_oracle_scales, residual_scales
 
@@ -114,6 +115,7 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
     from hamcheck.metrics.scales import DEFINITION as SCALES_DEFINITION
 
     c = plan.config
+    hnn_scales = None if plan.hnn is None else plan.hnn.info["checkpoint_scales"]
     plugins = {}
     made = [m for m in plan.methods if m.role != REFERENCE]  # the reference has no generator
     for kind, name in {("generators", m.generator) for m in made} | {
@@ -121,10 +123,6 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
     }:
         plugins[f"{kind}:{name}"] = plugin_origin(kind, name) or "fallback"
     plugins.update(metric_plugins())
-    checkpoints = {}
-    for role, path in (("generator", plan.checkpoint), ("hnn", plan.hnn_path)):
-        if path is not None:
-            checkpoints[role] = {"path": str(path), "sha256": file_sha256(path)}
     return {
         "format": RECORD_FORMAT,
         "config": {**c.as_dict(), "baselines": list(plan.baselines)},
@@ -148,9 +146,9 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
             "robust_scales_from": scales.source,
             "robust_scales_definition": SCALES_DEFINITION,
             "robust_floor": ROBUST["floor"],
-            "hnn_checkpoint_scales": plan.hnn_scales_status,
+            "hnn_checkpoint_scales": hnn_scales,
         },
-        "checkpoints": checkpoints,
+        "checkpoints": plan.checkpoints,
         "plugins": plugins,
         "versions": versions(),
         "machine": machine(),

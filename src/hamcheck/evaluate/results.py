@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,12 +17,12 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.evaluate.methods import Method
-from hamcheck.evaluate.upgrade import upgrade_fields, upgrade_record, upgrade_row
+from hamcheck.evaluate.upgrade import UNSEEDED, upgrade_fields, upgrade_record, upgrade_row
 from hamcheck.files import atomic_path, atomic_write_json
 from hamcheck.metrics import catalog
 
 ID_COLUMNS = (
-    "method", "generator", "guidance", "candidates", "arm", "policy", "length", "seen", "seed",
+    "method", "generator", "guidance", "sweep", "arm", "policy", "length", "seen", "seed",
     "sample",
 )  # fmt: skip
 
@@ -37,17 +38,17 @@ METRIC_COLUMNS = catalog.column_names("eval", plugins=False)
 #: installed, or ``--hnn none``) writes none of them: :func:`without_hnn`.
 HNN_COLUMNS = ("hamres", "hamres_robust", "hamres_authors")
 
-#: Columns a format-1 run folder lacks (:mod:`hamcheck.evaluate.upgrade`): read back as NaN
-#: (the seed as None: the run's one --seed).
-OPTIONAL_COLUMNS = (*AUTHORS_COLUMNS, "seed")
-
 TIME_COLUMNS = ("seconds", "call_seconds", "call_n", "call_id")
 
 COLUMNS = ID_COLUMNS + METRIC_COLUMNS + TIME_COLUMNS
 
-#: Columns read back as text; every other column but the integer ones is a number.
+#: Columns read back as text; every other column but the integer ones and the sweep is a
+#: number.
 TEXT_COLUMNS = ("method", "generator", "guidance", "arm", "policy")
-INT_COLUMNS = ("length", "seed", "sample", "call_n", "call_id", "candidates", "seen")
+INT_COLUMNS = ("length", "seed", "sample", "call_n", "call_id", "seen")
+#: The swept option's value (:class:`~hamcheck.evaluate.methods.Method`'s ``sweep``): of the
+#: type the strategy declares, read back as an integer, else a number, else the text.
+SWEEP_COLUMN = "sweep"
 
 #: Columns of the stdout table (label, metric), from the catalog.
 TABLE_METRICS = tuple((c.label, c.name) for c in catalog.table_columns(plugins=False))
@@ -130,7 +131,7 @@ def group_rows(group: Group, values, call_seconds, n, call_id) -> list[dict]:
     for i in range(n):
         row = {
             "method": m.label, "generator": m.generator, "guidance": m.guidance,
-            "candidates": m.candidates, "arm": group.arm, "policy": group.policy,
+            "sweep": m.sweep, "arm": group.arm, "policy": group.policy,
             "length": group.length, "seen": group.seen, "seed": group.seed, "sample": i,
         }  # fmt: skip
         row.update({k: float(v[i]) for k, v in values.items()})
@@ -183,6 +184,8 @@ def _parse(key: str, value: str) -> Any:
         return int(value)
     if key in TEXT_COLUMNS:
         return value
+    if key == SWEEP_COLUMN:
+        return _sweep_value(value)
     try:  # a metric (a plugin's too) or a time
         return float(value)
     except ValueError:
@@ -191,13 +194,23 @@ def _parse(key: str, value: str) -> Any:
         return value  # a column this version does not know: kept as written
 
 
+def _sweep_value(text: str) -> int | float | str:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 @dataclass
 class Table:
-    """A ``metrics.csv`` as read (:func:`read_table`), in format 2 (:mod:`~.upgrade`)."""
+    """A ``metrics.csv`` as read (:func:`read_table`), in the current format
+    (:mod:`~.upgrade`)."""
 
     path: Path
     fields: list[str]
-    rows: list[dict[str, Any]]  # numbers parsed, empty -> None
+    rows: list[dict[str, Any]]  # numbers parsed, empty -> None, absent metrics NaN
     cells: list[dict[str, str]]  # the same rows' cells as written
     lines: list[int]  # each row's line number in the file
     texts: list[str]  # each row's line as written, without its line end
@@ -209,7 +222,8 @@ def read_table(path: str | os.PathLike) -> Table:
 
     A last line without its line end is *torn* (a writer stopped mid-row), whatever its field
     count: it is left out and its line number kept in ``torn``. Any other malformed line is
-    an error naming it."""
+    an error naming it. A built-in metric column the file lacks reads as NaN in every row
+    (:func:`absent_metrics`)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished or started hamcheck eval run?)")
@@ -222,6 +236,7 @@ def read_table(path: str | os.PathLike) -> Table:
     header = records[0][1] if records else []
     fields = upgrade_fields(header)
     _check_fields(path, fields)
+    absent = dict.fromkeys(absent_metrics(fields), math.nan)
     table = Table(path, fields, [], [], [], [])
     for index, (number, cells, text, ended) in enumerate(records[1:], start=1):
         if index == len(records) - 1 and not ended:
@@ -235,7 +250,7 @@ def read_table(path: str | os.PathLike) -> Table:
             row = {key: _parse(key, value) for key, value in named.items()}
         except ValueError as exc:
             raise InputError(f"{path}:{number}: malformed row ({exc})") from None
-        table.rows.append(row)
+        table.rows.append({**row, **absent})
         table.cells.append(named)
         table.lines.append(number)
         table.texts.append(text)
@@ -256,19 +271,27 @@ def _records(lines: list[str]) -> list[tuple[int, list[str], str, bool]]:
 
 
 def _check_fields(path: Path, fields: list[str]) -> None:
-    missing = set(ID_COLUMNS) - set(fields) - set(OPTIONAL_COLUMNS)
-    # a run that left its HNN out has none of the HNN's columns; one that has any, all
-    optional = (
-        OPTIONAL_COLUMNS if set(HNN_COLUMNS) & set(fields) else (*OPTIONAL_COLUMNS, *HNN_COLUMNS)
-    )
-    missing |= set(catalog.missing_columns(fields, "eval", optional=optional))
+    """Every identity column is there: they key a run's rows. A format-1 header lacks the
+    seed (its rows are the run's one ``--seed``); time and metric columns may be missing."""
+    missing = [c for c in ID_COLUMNS if c not in fields and c != UNSEEDED]
     if missing:
         raise InputError(f"{path} is not a hamcheck metrics.csv: missing {sorted(missing)}")
 
 
+def absent_metrics(fields: list[str]) -> tuple[str, ...]:
+    """The built-in metric columns a header lacks, which its rows read as NaN: a metric the
+    catalog gained after the folder was written. A run that left its HNN out (none of the
+    HNN's columns) keeps none of them; a metric plugin's column is the plugin's to have."""
+    columns = catalog.column_names("eval", plugins=False)
+    if not set(HNN_COLUMNS) & set(fields):
+        columns = without_hnn(columns)
+    return tuple(c for c in columns if c not in fields)
+
+
 def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None), in format 2
-    (:mod:`hamcheck.evaluate.upgrade`); a torn last row left out (:func:`read_table`). The
+    """Rows of a ``metrics.csv`` with numbers parsed (empty -> None), in the current format
+    (:mod:`hamcheck.evaluate.upgrade`), a built-in metric the file lacks as NaN; a torn last
+    row left out (:func:`read_table`). The
     rows alone: :func:`hamcheck.evaluate.run_folder.read_run_folder` checks them against
     the run's record too."""
     return read_table(path).rows
@@ -298,6 +321,8 @@ def check_run_record(meta: Any, path: Path) -> dict[str, Any]:
         isinstance(m, dict) and isinstance(m.get("label"), str) for m in methods
     ):
         raise bad("'methods' is not a list of methods with a label")
+    if type(meta.get("format", 0)) is not int:  # formats 1 and 2 wrote none
+        raise bad("'format' is not an integer")
     for key in ("lengths", "seen_lengths"):
         value = meta.get(key, [])
         if not isinstance(value, list) or not all(type(x) is int for x in value):

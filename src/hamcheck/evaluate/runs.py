@@ -22,10 +22,10 @@ from hamcheck.evaluate.upgrade import upgrade_record
 from hamcheck.files import atomic_path
 
 #: resolved-config keys that must match for --resume (``test_set``: a --test-set file's path
-#: and sha256); figures and progress bars change no row.
+#: and sha256); figures, the latency figure's data and progress bars change no row.
 COMPARED = ("config", "lengths", "seen_lengths", "methods", "causal", "seeds", "checkpoints",
             "hamiltonians", "test_set")  # fmt: skip
-FREE_CONFIG_KEYS = ("figures", "progress")
+FREE_CONFIG_KEYS = ("figures", "latency", "progress")
 
 Group = tuple[str, str, int, int | None]  # (method, policy, length, seed)
 

@@ -21,6 +21,7 @@ from typing import Any
 from hamcheck.errors import InputError
 from hamcheck.evaluate.arm import with_default_arm
 from hamcheck.evaluate.config import DEFAULT_LENGTHS, DEFAULT_N
+from hamcheck.evaluate.loading import CheckpointReader
 from hamcheck.evaluate.seeds import POLICY_ORDER
 
 #: What eval itself decides of a simulation: not a simulation option of the run.
@@ -37,9 +38,10 @@ _EVAL_WORDS = {
 # --- the options left out, filled in ---------------------------------------------------------
 
 
-def with_defaults(config: Any) -> Any:
-    """``config`` with what it leaves out (None) filled in: the arm (:mod:`.arm`), and the
-    policies, count and lengths: the defaults, or with a test set the file's."""
+def with_defaults(config: Any, read: CheckpointReader | None = None) -> Any:
+    """``config`` with what it leaves out (None) filled in: the arm (:mod:`.arm`, from the
+    checkpoints ``read`` reads), and the policies, count and lengths: the defaults, or with a
+    test set the file's."""
     if config.test_set is None:
         return with_default_arm(
             replace(
@@ -47,7 +49,8 @@ def with_defaults(config: Any) -> Any:
                 policies=POLICY_ORDER if config.policies is None else config.policies,
                 n=DEFAULT_N if config.n is None else config.n,
                 lengths=DEFAULT_LENGTHS if config.lengths is None else config.lengths,
-            )
+            ),
+            read,
         )
     if config.seeds is not None:
         raise InputError("--test-set is one test set; --seeds draws one per seed: give one")
@@ -181,38 +184,31 @@ def check_arm(file: TestSetFile, arm: Any) -> None:
     check(file.meta, arm, f"--test-set {file.path}")
 
 
-def check_not_training_data(file: TestSetFile, checkpoints: Any) -> None:
+def check_not_training_data(file: TestSetFile, checkpoints: Any, read: CheckpointReader) -> None:
     """Refuse a test set that is a checkpoint's training data (its recorded file sha256)."""
     for path in (checkpoints.generator, checkpoints.hnn):
-        if path is not None and _training_sha256(path) == file.sha256:
+        if path is not None and _training_sha256(read(path)) == file.sha256:
             raise InputError(
                 f"--test-set {file.path} is the training data of {path}: evaluate on other "
                 "trajectories"
             )
 
 
-def _training_sha256(path: Any) -> str | None:
-    try:
-        from hamcheck.nn.checkpoint import load_checkpoint
-
-        data = load_checkpoint(path).config.get("data", {})
-    except Exception:  # a plugin's own format, or no torch: nothing to compare
-        return None
+def _training_sha256(checkpoint: Any) -> str | None:
+    """None for a plugin's own format, or without torch: nothing to compare."""
+    data = None if checkpoint is None else checkpoint.config.get("data")
     sha = data.get("file_sha256") if isinstance(data, dict) else None
     return sha if isinstance(sha, str) else None
 
 
-def check_memory(plan: Any) -> None:
-    """Refuse, before any test set is made, a run whose estimated peak memory exceeds the free
-    memory (:func:`hamcheck.data.memory.eval_estimate`): this shard's test sets are held for
-    the whole run, each n trajectories of the longest length."""
+def check_memory(n: int, longest: int, dof: int, sets: int) -> None:
+    """Refuse a run whose estimated peak memory exceeds the free memory
+    (:func:`hamcheck.data.memory.eval_estimate`): ``sets`` test sets held for the whole run,
+    each ``n`` trajectories of ``longest`` rows of ``dof`` joints."""
     from hamcheck.data import memory
     from hamcheck.data.simulation import ROUND_SIZE
-    from hamcheck.evaluate.units import shard_calls
 
-    sets = {(call.seed, call.policy) for call in shard_calls(plan.calls(), plan.shard)}
-    n, longest = plan.config.n, plan.lengths[-1]
-    memory.check(memory.eval_estimate(n, longest, plan.arm.dof, max(1, len(sets)), ROUND_SIZE))
+    memory.check(memory.eval_estimate(n, longest, dof, max(1, sets), ROUND_SIZE))
 
 
 # --- a simulated test set ----------------------------------------------------------------------

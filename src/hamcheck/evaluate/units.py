@@ -44,13 +44,13 @@ def expand(
     seeds: Sequence[int],
 ) -> list[Call]:
     """Every call of a run, in its order. ``methods``: dicts with ``label``, ``generator`` and
-    ``candidates`` (as config.json's ``methods``); ``causal``: per generator name."""
+    ``sweep`` (as config.json's ``methods``); ``causal``: per generator name."""
     lengths = sorted(lengths)
     calls: list[Call] = []
     for seed in seeds:
         for policy in policies:
             for method in methods:
-                weight = max(1, int(method.get("candidates") or 1))
+                weight = max(1, int(method.get("sweep") or 1))
                 if causal.get(method["generator"], False):
                     pending = [(lengths[-1], tuple(lengths))]
                 else:

@@ -8,17 +8,26 @@
 
 Both ignore the torques, take no checkpoint, option or guidance, draw no noise (the seed
 changes nothing) and are causal: row t never depends on what comes after it. Numpy only.
+
+:data:`BASELINES` is the one list of the rows ``hamcheck eval --baselines`` adds: these two
+and :data:`REFERENCE`. Importing this module imports no numpy (it is imported inside the
+functions), so ``hamcheck eval --help`` lists them from here.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from hamcheck.errors import InputError
-from hamcheck.generators.base import guidance_name
-from hamcheck.types import SampleRequest, Trajectories, check_answer
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from hamcheck.types import SampleRequest, Trajectories
+
+#: The row of the test trajectories themselves, which ``hamcheck eval`` scores like a
+#: generator's (each metric's floor there): its label, generator and role. No class makes it.
+REFERENCE = "reference"
 
 
 class _Untrained:
@@ -46,6 +55,9 @@ class _Untrained:
         return cls(arm)
 
     def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:
+        from hamcheck.generators.base import guidance_name
+        from hamcheck.types import Trajectories, check_answer
+
         if guidance_name(guidance) != "none":
             raise InputError(
                 f"{self.name} is a fixed reference; it takes no guidance "
@@ -65,6 +77,8 @@ class _Untrained:
 
 def _repeat(x: np.ndarray, length: int) -> np.ndarray:
     """[N, d] -> [N, length, d], a writable copy."""
+    import numpy as np
+
     return np.repeat(x[:, None, :], length, axis=1)
 
 
@@ -89,7 +103,14 @@ class ConstantVelocity(_Untrained):
         self.oracle = PinocchioHamiltonian(arm)
 
     def _states(self, request: SampleRequest) -> tuple[np.ndarray, np.ndarray]:
+        import numpy as np
+
         qdot0 = self.oracle.velocity(request.q0, request.p0)  # [N, d]
         t = np.arange(request.length) * request.dt  # [T]: row i at i·Δt, whatever the length
         q = request.q0[:, None, :] + t[None, :, None] * qdot0[:, None, :]
         return q, _repeat(request.p0, request.length)
+
+
+#: What ``--baselines`` may add, in report order (all of them by default): the untrained
+#: generators, then the reference.
+BASELINES = (Hold.name, ConstantVelocity.name, REFERENCE)

@@ -211,7 +211,7 @@ class HNNRollout:
     def load(
         cls,
         arm: Any,
-        checkpoint: str | Path | None = None,
+        checkpoint: str | Path | Any = None,
         integrator: str = "symplectic-euler",
         hamiltonian: Any = None,
         hold: str = "linear",
@@ -235,11 +235,11 @@ class HNNRollout:
             raise InputError(
                 "hnn-rollout needs a checkpoint of a trained HNN (from `hamcheck train hnn`)"
             )
-        from hamcheck.files import file_sha256
         from hamcheck.nn.hnn import load_hnn
 
-        model, _ = load_hnn(checkpoint, arm=arm)
-        info = {"path": str(checkpoint), "sha256": file_sha256(checkpoint)}
+        model, read = load_hnn(checkpoint, arm=arm)  # a path, or a Checkpoint read already
+        where = read.path if checkpoint is read else checkpoint
+        info = {"path": str(where), "sha256": read.sha256}
         return cls(arm, model, integrator, checkpoint=info, hold=hold)
 
     def sample(self, request: SampleRequest, guidance: Any = None) -> Trajectories:

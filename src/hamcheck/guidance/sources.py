@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.nn.hamiltonian_choice import is_hamiltonian, resolve_hamiltonian
+from hamcheck.nn.hamiltonian_choice import HamiltonianChoice, is_hamiltonian, resolve_hamiltonian
 
 
 class TorchEnergy:
@@ -91,7 +91,9 @@ class NumpyEnergy:
 
 def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
     """A source from ``spec``: an existing source, ``"pinocchio"`` (needs ``arm``), a path to
-    an HNN checkpoint, a torch module / callable H(q, p), or a numpy Hamiltonian object.
+    an HNN checkpoint, a Hamiltonian resolved already (a
+    :class:`~hamcheck.nn.hamiltonian_choice.HamiltonianChoice`: ``hamcheck eval`` hands over
+    the HNN it loaded), a torch module / callable H(q, p), or a numpy Hamiltonian object.
 
     ``"pinocchio"`` and paths go through the project's one Hamiltonian resolver,
     :func:`hamcheck.nn.hamiltonian_choice.resolve_hamiltonian`: an HNN checkpoint gives its torch
@@ -104,11 +106,9 @@ def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
             "or a Hamiltonian object"
         )
     if isinstance(spec, str | os.PathLike):
-        text = str(spec)
-        choice = resolve_hamiltonian(text, arm)
-        if choice.model is not None:
-            return TorchEnergy(choice.model, label=f"hnn:{Path(text).name}")
-        return NumpyEnergy(choice.hamiltonian, label="pinocchio" if choice.is_oracle else text)
+        return _from_choice(resolve_hamiltonian(str(spec), arm))
+    if isinstance(spec, HamiltonianChoice):
+        return _from_choice(spec)
     if isinstance(spec, torch.nn.Module) or callable(getattr(spec, "torch_energy", None)):
         return TorchEnergy(spec)
     if is_hamiltonian(spec):
@@ -116,3 +116,10 @@ def resolve_energy(spec: Any, arm: Any = None) -> TorchEnergy | NumpyEnergy:
     if callable(spec):
         return TorchEnergy(spec)
     raise InputError(f"cannot use {type(spec).__name__} as a guidance energy")
+
+
+def _from_choice(choice: HamiltonianChoice) -> TorchEnergy | NumpyEnergy:
+    """An HNN's torch model (differentiable), else the numpy Hamiltonian."""
+    if choice.model is not None:
+        return TorchEnergy(choice.model, label=f"hnn:{Path(choice.name).name}")
+    return NumpyEnergy(choice.hamiltonian, label="pinocchio" if choice.is_oracle else choice.name)

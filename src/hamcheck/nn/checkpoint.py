@@ -21,6 +21,8 @@ read-time upgrade of checkpoint configs, reads them under the current names.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -44,6 +46,7 @@ class Checkpoint:
     tensors: dict[str, torch.Tensor]
     optimizer: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    sha256: str | None = None  # of the file's bytes as read: a run records it
 
     @property
     def arm(self) -> dict[str, Any]:
@@ -77,24 +80,37 @@ def save_checkpoint(
 
 
 def load_checkpoint(
-    path: str | Path, kind: str | None = None, arm: Any | None = None
+    path: str | Path | Checkpoint, kind: str | None = None, arm: Any | None = None
 ) -> Checkpoint:
     """Read a checkpoint without executing code; check its ``kind`` and ``arm`` if given.
 
+    ``path`` may be a :class:`Checkpoint` read already: it is checked, not read again, so a
+    command that reads a file once can hand the result to every loader.
     ``arm`` is an :class:`hamcheck.arms.Arm` (compared by name and MJCF sha256) or a name.
     Every problem is an :class:`InputError` naming the file.
     """
-    path = Path(path)
+    ckpt = path if isinstance(path, Checkpoint) else _read(Path(path))
+    if kind is not None and ckpt.kind != kind:
+        raise InputError(
+            f"{ckpt.path} is a {ckpt.kind!r} checkpoint, expected a {kind!r} checkpoint"
+        )
+    if arm is not None:
+        check_arm(ckpt, arm)
+    return ckpt
+
+
+def _read(path: Path) -> Checkpoint:
     if not path.exists():
         raise InputError(f"checkpoint {path} does not exist")
     if path.is_dir():
         raise InputError(f"checkpoint {path} is a directory, not a file")
+    raw = path.read_bytes()  # hashed and parsed from one read
     try:
         with warnings.catch_warnings():
             # A raw pickle (not torch.save) of protocol > 2 makes torch warn before it refuses
             # the file: the refusal below says all there is to say.
             warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
-            payload = torch.load(path, map_location="cpu", weights_only=True)
+            payload = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle, zip and EOF errors all mean "not a readable file"
         # torch's own text suggests weights_only=False, the one thing not to do with a file
         # of unknown origin: name the error class only.
@@ -117,18 +133,14 @@ def load_checkpoint(
         raise InputError(f"{path} has a malformed checkpoint config: {exc}") from None
     if not all(isinstance(v, torch.Tensor) for v in tensors.values()):
         raise InputError(f"{path} has non-tensor entries among its tensors")
-    ckpt = Checkpoint(
+    return Checkpoint(
         kind=str(config.get("kind")),
         config=upgrade_config(config),
         tensors=tensors,
         optimizer=payload.get("optimizer") or {},
         path=path,
+        sha256=hashlib.sha256(raw).hexdigest(),
     )
-    if kind is not None and ckpt.kind != kind:
-        raise InputError(f"{path} is a {ckpt.kind!r} checkpoint, expected a {kind!r} checkpoint")
-    if arm is not None:
-        check_arm(ckpt, arm)
-    return ckpt
 
 
 def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:

@@ -71,8 +71,9 @@ def _hnn_module() -> Any:
     return importlib.import_module("hamcheck.nn.hnn")
 
 
-def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice:
-    """The numpy-protocol Hamiltonian of an HNN checkpoint, its model and residual scales."""
+def load_hnn_hamiltonian(path: Any, arm: Any) -> HamiltonianChoice:
+    """The numpy-protocol Hamiltonian of an HNN checkpoint (a path, or a
+    :class:`~hamcheck.nn.checkpoint.Checkpoint` read already), its model and residual scales."""
     try:
         hnn = _hnn_module()
     except ImportError as exc:
@@ -85,19 +86,18 @@ def load_hnn_hamiltonian(path: str | os.PathLike, arm: Any) -> HamiltonianChoice
             "Hamiltonian instead"
         ) from None
     model, checkpoint = hnn.load_hnn(path, arm=arm)
+    where = str(path) if isinstance(path, str | os.PathLike) else str(checkpoint.path)
     dof = model.arch.dof if arm is None else arm.dof
     scale_q, scale_p = checkpoint_residual_scales(checkpoint, dof)
     info = {
-        "checkpoint": str(path),
+        "checkpoint": where,
         "scales_from_checkpoint": scale_q is not None,
         "checkpoint_scales": checkpoint_scales_status(checkpoint),
     }
     if scale_q is not None:
         record = checkpoint.config["residual_scales"]
         info["checkpoint_scale_floor_fraction"] = record.get("floor_fraction")
-    return HamiltonianChoice(
-        str(path), hnn.HNNHamiltonian(model), scale_q, scale_p, info, model=model
-    )
+    return HamiltonianChoice(where, hnn.HNNHamiltonian(model), scale_q, scale_p, info, model=model)
 
 
 def _recorded(checkpoint: Any) -> Any:

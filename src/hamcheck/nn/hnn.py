@@ -344,13 +344,14 @@ def load_state_checked(model: SeparableHNN, ckpt: Checkpoint) -> None:
 
 
 def load_hnn(path: Any, arm: Any = None) -> tuple[SeparableHNN, Checkpoint]:
-    """A trained HNN (eval mode, the saved dtype) and its checkpoint; checks kind and arm."""
+    """A trained HNN (eval mode, the saved dtype) and its checkpoint; checks kind and arm.
+    ``path`` may be a :class:`Checkpoint` read already."""
     ckpt = load_checkpoint(path, kind=KIND, arm=arm)
     try:
         arch = HNNArchitecture(**ckpt.config["architecture"])
         dtype = ckpt.tensors["q_mean"].dtype
     except (KeyError, TypeError) as exc:
-        raise InputError(f"{path} has an incomplete hnn config: {exc}") from None
+        raise InputError(f"{ckpt.path} has an incomplete hnn config: {exc}") from None
     model = SeparableHNN(arch).to(dtype)
     load_state_checked(model, ckpt)
     return model.eval(), ckpt

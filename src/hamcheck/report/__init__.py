@@ -2,7 +2,8 @@
 the training curves (``training_curve``); :func:`save_figure` writes every image atomically.
 
 Both work from the run's files alone (``metrics.csv``, ``results.json`` or ``config.json``,
-``samples.npz``, an optional ``latency.json``), so ``hamcheck report DIR`` rebuilds them
+``samples.npz``; ``latency.json`` in a folder of an earlier hamcheck, whose config did not
+hold the latency JSON), so ``hamcheck report DIR`` rebuilds them
 without recomputing anything. matplotlib is imported only by ``figures``, on standalone
 ``Figure`` objects: the backend is never changed.
 """

@@ -8,8 +8,10 @@
 - ``<guidance>-sweep.png`` (``snis-sweep.png``): median (and IQR) of each metric against the
   swept option's value (SNIS's candidate number M), one line per policy, the unguided median
   dashed (Figure 3); only for a ``--candidates`` sweep.
-- ``latency.png``: latency per trajectory against batch size, from ``latency.json`` in the run
-  directory (``hamcheck bench latency --json`` or benchmarks/bench_latency.py) (Figure 4).
+- ``latency.png``: latency per trajectory against batch size, from the latency JSON the run's
+  config holds (``hamcheck eval --latency``: ``hamcheck bench latency --json`` or
+  benchmarks/bench_latency.py), or the ``latency.json`` an earlier run copied into its folder
+  (Figure 4).
 - ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
   the MuJoCo reference (Figures 8-15), from ``samples.npz``, at the longest length; the
   ``reference`` row is that black line.
@@ -118,9 +120,9 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
             name = f"{strategy}-sweep.png"
             sweep_figure(rows, results, strategy, out / name)
             written.append(name)
-        latency_file = out / "latency.json"
-        if latency_file.is_file():
-            latency(json.loads(latency_file.read_text()), out / "latency.png")
+        timings = _latency_data(out, results)
+        if timings is not None:
+            latency(timings, out / "latency.png")
             written.append("latency.png")
         samples_file = out / "samples.npz"
         if samples_file.is_file():
@@ -240,7 +242,7 @@ def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool
 def _sweep_m(label: str, results: dict[str, Any]) -> int | None:
     for m in results.get("methods", []):
         if m["label"] == label:
-            return m.get("candidates")
+            return m.get("sweep")
     return None
 
 
@@ -272,12 +274,12 @@ def sweep_figure(rows, results, strategy, path) -> None:
     sweep = [
         m
         for m in results.get("methods", [])
-        if m["role"] == "sweep" or (m["role"] == "unguided" and m.get("candidates"))
+        if m["role"] == "sweep" or (m["role"] == "unguided" and m.get("sweep"))
     ]
     unguided = [m["label"] for m in results.get("methods", []) if m["role"] == "unguided"]
     axis, title = _axis_and_title(strategy)
-    ms = sorted(m["candidates"] for m in sweep)
-    label_of = {m["candidates"]: m["label"] for m in sweep}
+    ms = sorted(m["sweep"] for m in sweep)
+    label_of = {m["sweep"]: m["label"] for m in sweep}
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     shown = [p for p in panels() if any(_finite([r.get(p[0])]).size for r in rows)]
     fig, axes = subplots(1, len(shown), figsize=(3.2 * len(shown), 3.0), squeeze=False)
@@ -322,6 +324,16 @@ def sweep_figure(rows, results, strategy, path) -> None:
     fig.suptitle(_title(results, f"{title} (median, IQR band, all lengths)"))
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _latency_data(out: Path, results: dict[str, Any]) -> Any:
+    """The run's latency JSON: its config's, else the copy a run folder written before the
+    config held it keeps as ``latency.json``; None: no latency figure."""
+    config = results.get("config")
+    timings = config.get("latency") if isinstance(config, dict) else None
+    if timings is None and (out / "latency.json").is_file():
+        timings = json.loads((out / "latency.json").read_text())
+    return timings
 
 
 def _latency_series(data: Any) -> list[tuple[str, list[float], list[float]]]:

@@ -122,7 +122,7 @@ def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:
     for m in methods:
         if m.get("role") != "unguided" or not guided:
             continue
-        if m.get("candidates") is not None:
+        if m.get("sweep") is not None:
             what = "the same sampler and noise with one candidate, so nothing to choose"
         else:
             what = "the same generator and noise without guidance"

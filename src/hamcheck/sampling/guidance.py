@@ -39,8 +39,8 @@ its own. Each :class:`GuidanceOption` has
 - ``help``: one line for ``--help`` and docs;
 - ``choices``: the allowed values, where there is a fixed set (``("state", "momentum")``);
 - ``pipeline``: True for an option the pipeline fills in itself rather than the user (the
-  energy spec: ``"pinocchio"`` from ``--energy pinocchio``, else the ``--hnn`` path); such an
-  option has no flag.
+  energy spec: ``"pinocchio"`` from ``--energy pinocchio``, else the HNN loaded from
+  ``--hnn``); such an option has no flag.
 
 Building a strategy from them (what ``hamcheck eval`` does for every method)::
 

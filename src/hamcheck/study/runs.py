@@ -75,9 +75,10 @@ class Run(Summary):
         """Test trajectories per (policy, length) and seed."""
         return int(self.data["config"]["n"])
 
-    def label(self, role: str, candidates: int | None = None) -> str | None:
+    def label(self, role: str, sweep: object = None) -> str | None:
+        """The label of the first method of ``role`` (at the swept value ``sweep``, if given)."""
         for m in self.data["methods"]:
-            if m["role"] == role and (candidates is None or m.get("candidates") == candidates):
+            if m["role"] == role and (sweep is None or m.get("sweep") == sweep):
                 return m["label"]
         return None
 

@@ -1,7 +1,7 @@
 """The claims of the paper that ``results.md`` answers, one module each: its verdict rule,
 its table and its verdict line (:class:`~hamcheck.study.claims.claim.Claim`). The page lists
-the verdicts and then the sections in :data:`CLAIMS` order, so adding or dropping a claim is
-its module and its line here."""
+the verdicts and then the sections in :data:`CLAIMS` order, numbered by it, so adding,
+dropping or moving a claim is its module and its line here."""
 
 from __future__ import annotations
 
@@ -16,3 +16,8 @@ CLAIMS: tuple[Claim, ...] = (
     latency.CLAIM,
     rollout.CLAIM,
 )
+
+
+def number(claim: Claim) -> int:
+    """The claim's number on the page: its place in :data:`CLAIMS`, from 1."""
+    return next(i for i, c in enumerate(CLAIMS, start=1) if c is claim)

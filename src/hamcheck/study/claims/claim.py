@@ -10,10 +10,13 @@ from hamcheck.study.runs import StudyRuns
 
 @dataclass(frozen=True)
 class Claim:
-    """A claim: its name on the verdicts list, its verdict line (with the numbers that decide
-    it) and its section (the tables behind the verdict, with the rule stated), each from one
-    arm's runs."""
+    """A claim: its name on the verdicts list, its section's heading, its verdict line (with
+    the numbers that decide it) and its section's text under that heading (the tables behind
+    the verdict, with the rule stated), each from one arm's runs. Its number is its place in
+    :data:`hamcheck.study.claims.CLAIMS` (:func:`~hamcheck.study.claims.number`), so the
+    page's order is written once."""
 
     title: str
+    heading: str
     verdict: Callable[[StudyRuns], str]
     section: Callable[[StudyRuns], list[str]]

@@ -1,4 +1,4 @@
-"""Claim 5 on the quality-cost frontier (``hamcheck bench frontier``, frontier.json): per
+"""The latency claim on the quality-cost frontier (``hamcheck bench frontier``, frontier.json): per
 batch and method family, its cheapest point at matched error (:mod:`hamcheck.bench.matched`),
 and where DPF + SNIS sits there against the HNN rollout."""
 

@@ -1,4 +1,4 @@
-"""Claim 1: guidance lowers RMSE against MuJoCo and HamRes. Each guided run against its
+"""The claim that guidance lowers RMSE against MuJoCo and HamRes. Each guided run against its
 same-noise unguided run, under each energy the study runs."""
 
 from __future__ import annotations
@@ -139,7 +139,7 @@ def _seen_check(runs: StudyRuns) -> list[str]:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    lines = ["### 1. Guidance lowers RMSE against MuJoCo and HamRes", "", INTRO, ""]
+    lines = [INTRO, ""]
     ratios = _ratios_table(runs)
     if not ratios:
         lines += ["No guided runs finished.", ""]
@@ -175,7 +175,8 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title="1. Guidance lowers RMSE against MuJoCo and HamRes",
+    title="Guidance lowers RMSE against MuJoCo and HamRes",
+    heading="Guidance lowers RMSE against MuJoCo and HamRes",
     verdict=verdict,
     section=section,
 )

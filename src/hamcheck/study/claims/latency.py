@@ -1,4 +1,4 @@
-"""Claim 5: DPF + SNIS is faster than the HNN rollout at small batch, from ``hamcheck bench
+"""The claim that DPF + SNIS is faster than the HNN rollout at small batch, from ``hamcheck bench
 latency`` (ms per trajectory, with the throughput against a same-run matmul) and, where the
 study ran it, where each method sits at matched error on ``hamcheck bench frontier``'s
 quality-cost frontier (:mod:`hamcheck.study.claims.frontier`)."""
@@ -49,12 +49,11 @@ def _setting(data: dict[str, Any]) -> list[str]:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    lines = ["### 5. Latency per trajectory: DPF + SNIS against HNN rollout", ""]
     data = runs.latency()
     if data is None:
-        return [*lines, "No latency benchmark finished.", "", *frontier_lines(runs.frontier())]
+        return ["No latency benchmark finished.", "", *frontier_lines(runs.frontier())]
     index = {(r["method"], r["length"], r["batch"]): r for r in data["rows"]}
-    lines += _setting(data)
+    lines = _setting(data)
     rows, faster = [], []
     for c in data["snis_vs_rollout"]:
         key = (c["length"], c["batch"])
@@ -91,7 +90,8 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title="5. DPF + SNIS faster than HNN rollout at small batch",
+    title="DPF + SNIS faster than HNN rollout at small batch",
+    heading="Latency per trajectory: DPF + SNIS against HNN rollout",
     verdict=verdict,
     section=section,
 )

@@ -1,4 +1,4 @@
-"""Claim 2: DPF at lengths it never saw in training. Each unseen length's median RMSE_q
+"""The claim of the DPF at lengths it never saw in training. Each unseen length's median RMSE_q
 against its seen neighbours'; a ratio of medians has no CI, so it is held to a stated
 threshold."""
 
@@ -55,11 +55,10 @@ def _at(run: Run, label: str, length: int) -> str:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    lines = ["### 2. DPF at lengths it never saw in training", ""]
     run = runs.load(S.DPF_SNIS)
     if run is None:
-        return [*lines, "No DPF run finished.", ""]
-    lines += [
+        return ["No DPF run finished.", ""]
+    lines = [
         "Median RMSE_q (sinusoidal, pooled over the run's test seeds) at each unseen length "
         f"against the mean of the medians at its seen neighbours (±{NEIGHBOURHOOD} steps), "
         "each with its range over the seeds one by one. Ratio near 1: no penalty for an "
@@ -102,7 +101,8 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title=f"2. No penalty at unseen lengths (ratio ≤ {LENGTH_PENALTY})",
+    title=f"No penalty at unseen lengths (ratio ≤ {LENGTH_PENALTY})",
+    heading="DPF at lengths it never saw in training",
     verdict=verdict,
     section=section,
 )

@@ -1,4 +1,4 @@
-"""Claim 3: unseen torque policies (gp, spline, zero) as good as the training one
+"""The claim of unseen torque policies (gp, spline, zero) as good as the training one
 (sinusoidal). A ratio of medians has no CI, so it is held to a stated threshold."""
 
 from __future__ import annotations
@@ -28,8 +28,6 @@ ROWS = (
 
 def section(runs: StudyRuns) -> list[str]:
     lines = [
-        "### 3. Unseen torque policies (gp, spline, zero)",
-        "",
         "Median over all lengths, pooled over the run's test seeds, with its range over the "
         "seeds one by one; training used sinusoidal torques only.",
         "",
@@ -81,7 +79,8 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title=f"3. Unseen torque policies as good as the training one (≤ {POLICY_PENALTY}x)",
+    title=f"Unseen torque policies as good as the training one (≤ {POLICY_PENALTY}x)",
+    heading="Unseen torque policies (gp, spline, zero)",
     verdict=verdict,
     section=section,
 )

@@ -1,4 +1,4 @@
-"""Claim 6: diffusion avoids the HNN rollout's accumulated error. The rollout's error against
+"""The claim that diffusion avoids the HNN rollout's accumulated error. The rollout's error against
 length, next to DPF + SNIS's."""
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ def _at(run: Run, label: str, length: int, metric: str) -> str:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    lines = ["### 6. HNN rollout: error against length, and against DPF", ""]
     run = runs.baseline()
     if ROLLOUT not in baselines(run):
-        return [*lines, "No HNN-rollout baseline finished.", ""]
+        return ["No HNN-rollout baseline finished.", ""]
     guided = run.label("guided")
     others = [b for b in baselines(run) if b != ROLLOUT]
     floor = [FLOOR] if FLOOR in others else []
@@ -28,7 +27,7 @@ def section(runs: StudyRuns) -> list[str]:
         rmse = [_at(run, x, length, "rmse_q") for x in (ROLLOUT, guided, *others)]
         oracle = [_at(run, x, length, ORACLE) for x in (ROLLOUT, guided, *floor)]
         rows.append([str(length), *rmse, *oracle])
-    lines += [
+    lines = [
         "Sinusoidal torques, median per length, pooled over the run's test seeds, with its "
         "range over the seeds one by one.",
         "",
@@ -63,8 +62,9 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title="6. Diffusion avoids the rollout's accumulated error (DPF + SNIS below it at the "
+    title="Diffusion avoids the rollout's accumulated error (DPF + SNIS below it at the "
     "longest length; partly: it grows less)",
+    heading="HNN rollout: error against length, and against DPF",
     verdict=verdict,
     section=section,
 )

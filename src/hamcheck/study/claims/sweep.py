@@ -1,4 +1,4 @@
-"""Claim 4: SNIS improves with more candidates M. Each M against M = 1, the same sampler and
+"""The claim that SNIS improves with more candidates M. Each M against M = 1, the same sampler and
 noise with nothing to choose, under each energy the study sweeps."""
 
 from __future__ import annotations
@@ -7,6 +7,7 @@ import math
 
 from hamcheck.study import stages as S
 from hamcheck.study.cells import number, table
+from hamcheck.study.claims import guidance
 from hamcheck.study.claims.claim import Claim
 from hamcheck.study.power import RESOLVABLE_WHERE, mdr, median_mdr
 from hamcheck.study.rules import holds, resolved_note, unresolved, word
@@ -19,7 +20,7 @@ SWEEPS = ((S.DPF_SNIS_SWEEP, PAPER), (S.DPF_SNIS_SWEEP_LAG, LAGGED))
 
 def _swept(run: Run) -> list[tuple[int, str]]:
     """(M, method label) of every point of the sweep, M = 1 first."""
-    points = [(m["candidates"], m["label"]) for m in run.data["methods"] if m.get("candidates")]
+    points = [(m["sweep"], m["label"]) for m in run.data["methods"] if m.get("sweep")]
     return sorted(points)
 
 
@@ -60,16 +61,18 @@ def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    lines = ["### 4. SNIS against the number of candidates M", ""]
+    # Here, not at the top: the package imports this module to build the list number() reads.
+    from hamcheck.study.claims import number
+
     finished = [(run, setting) for name, setting in SWEEPS if (run := runs.load(name))]
     if not finished:
-        return [*lines, "No sweep finished.", ""]
+        return ["No sweep finished.", ""]
     policy = finished[0][0].data["config"]["policies"][0]
-    lines += [
+    lines = [
         f"DPF, {policy} torques, all lengths of the run, pooled over its test seeds; ratios "
         "against M = 1 (the same sampler and noise with nothing to choose) with 95 % bootstrap "
         "CIs, each median and ratio with its range over the seeds one by one; MDR as in "
-        "claim 1; seconds per trajectory from the timed calls.",
+        f"claim {number(guidance.CLAIM)}; seconds per trajectory from the timed calls.",
         "",
     ]
     base = runs.baseline()
@@ -100,7 +103,8 @@ def verdict(runs: StudyRuns) -> str:
 
 
 CLAIM = Claim(
-    title="4. SNIS improves with more candidates M",
+    title="SNIS improves with more candidates M",
+    heading="SNIS against the number of candidates M",
     verdict=verdict,
     section=section,
 )

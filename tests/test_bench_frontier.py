@@ -16,9 +16,9 @@ import pytest
 
 from conftest import run_main
 from eval_helpers import NoisyOracle, ensure_registered
-from hamcheck.bench.frontier import FAMILIES, INTEGRATORS, grid
-from hamcheck.bench.matched import matched_error
 from hamcheck.errors import InputError
+from hamcheck.frontier.matched import matched_error
+from hamcheck.frontier.measure import FAMILIES, INTEGRATORS, grid
 
 LENGTH = 12
 N = 2
@@ -270,7 +270,7 @@ def test_overwrite_replaces_it(checkpoints, tmp_path, capsys):
 def test_a_runs_swept_value_is_its_points_setting():
     """SNIS's swept value is the grid's own setting (M, ``candidates``); another strategy's
     is ``sweep``."""
-    from hamcheck.bench.frontier_runs import run_points
+    from hamcheck.frontier.from_runs import run_points
 
     methods = [
         {"label": "dpf+snis(M=4)", "generator": "dpf", "guidance": "snis", "sweep": 4},

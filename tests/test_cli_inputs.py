@@ -55,6 +55,9 @@ def test_list_parsers():
     assert parse_int_list(None, "--lengths") is None  # absent: the caller's default
     assert parse_int_list("50, 100", "--lengths") == (50, 100)
     assert parse_int_list("1:5:2,9", "--lengths") == (1, 3, 5, 9)
+    assert parse_int_list("50:200:50", "--lengths") == (50, 100, 150, 200)
+    with pytest.raises(InputError, match="--lengths must be integers"):
+        parse_int_list("a,b", "--lengths")
     for text in ("", "  ", "5:1:1"):
         with pytest.raises(InputError, match="--lengths"):
             parse_int_list(text, "--lengths")

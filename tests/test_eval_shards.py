@@ -1,4 +1,4 @@
-"""A split eval run: work units, ``--seeds``, ``--shard K/N``, ``hamcheck merge`` and the Dask
+"""A split eval run: generator calls, ``--seeds``, ``--shard K/N``, ``hamcheck merge`` and the Dask
 launcher, each against the same run made whole in one process."""
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from eval_helpers import (
 )
 from hamcheck import evaluate
 from hamcheck.errors import InputError
+from hamcheck.evaluate import calls as eval_calls
 from hamcheck.evaluate import merge as eval_merge
-from hamcheck.evaluate import units as eval_units
 from hamcheck.report.table import format_table
 
 N = 3
@@ -67,12 +67,12 @@ def _shards(root, count, **kw):
     return folders
 
 
-# ---------------------------------------------------------------------------- units
+# ---------------------------------------------------------------------------- calls
 
 
 def test_calls_are_numbered_as_the_run_writes_them(whole):
     out, results = whole
-    calls = eval_units.from_resolved(results)
+    calls = eval_calls.from_resolved(results)
     written = {(r["method"], r["policy"], int(r["length"]), int(r["seed"])): int(r["call_id"])
                for r in _rows(out / "metrics.csv")}  # fmt: skip
     assert {g: c.call_id for c in calls for g in c.groups()} == written
@@ -85,11 +85,11 @@ def test_calls_are_numbered_as_the_run_writes_them(whole):
 
 @pytest.mark.parametrize("count", [1, 2, 3, 7, 40])
 def test_shards_partition_the_calls_deterministically(whole, count):
-    calls = eval_units.from_resolved(whole[1])
-    parts = [eval_units.shard_calls(calls, (k, count)) for k in range(1, count + 1)]
+    calls = eval_calls.from_resolved(whole[1])
+    parts = [eval_calls.shard_calls(calls, (k, count)) for k in range(1, count + 1)]
     ids = sorted(c.call_id for part in parts for c in part)
     assert ids == [c.call_id for c in calls]  # each call in exactly one shard
-    assert parts == [eval_units.shard_calls(calls, (k, count)) for k in range(1, count + 1)]
+    assert parts == [eval_calls.shard_calls(calls, (k, count)) for k in range(1, count + 1)]
     loads = [sum(c.cost for c in part) for part in parts]
     # Greedy balancing: no shard exceeds the lightest by more than the costliest call.
     assert max(loads) - min(loads) <= max(c.cost for c in calls)
@@ -102,7 +102,7 @@ def test_shards_partition_the_calls_deterministically(whole, count):
 )  # fmt: skip
 def test_bad_shards_are_refused(text, message):
     with pytest.raises(InputError, match=message):
-        eval_units.parse_shard(text)
+        eval_calls.parse_shard(text)
 
 
 def test_bad_seeds_are_refused():

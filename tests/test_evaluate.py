@@ -12,6 +12,7 @@ import pytest
 from eval_helpers import Halve, NoisyOracle, ensure_registered, example_generator
 from hamcheck import evaluate
 from hamcheck.errors import InputError
+from hamcheck.files import file_sha256
 from hamcheck.report.table import format_table
 
 N = 3
@@ -157,8 +158,8 @@ def test_the_table_says_what_the_unguided_run_is():
                    {"label": "dpf+snis", "role": "guided", "guidance": "snis", "sweep": 4}]  # fmt: skip
         return format_table({"config": {}, "methods": methods}).splitlines()
 
-    snis = "unguided = dpf+snis(M=1): the same sampler and noise with one candidate, so nothing"
-    assert f"{snis} to choose" in table("dpf+snis(M=1)", "snis", 1)
+    snis = "unguided = dpf+snis(M=1): the same sampler and noise, the strategy at its sweep's"
+    assert f"{snis} neutral value: its noise without guidance" in table("dpf+snis(M=1)", "snis", 1)
     assert "unguided = dpf+none: the same generator and noise without guidance" in table(
         "dpf+none", "none", None
     )
@@ -242,13 +243,6 @@ def test_unwritable_out(tmp_path):
         evaluate.prepare_out(blocker / "sub")
 
 
-def test_parse_int_list():
-    assert evaluate.parse_int_list("50,100", "--lengths") == (50, 100)
-    assert evaluate.parse_int_list("50:200:50", "--lengths") == (50, 100, 150, 200)
-    with pytest.raises(InputError, match="--lengths must be integers"):
-        evaluate.parse_int_list("a,b", "--lengths")
-
-
 def test_malformed_csv_is_input_error(tmp_path):
     (tmp_path / "metrics.csv").write_text("method,generator\nx,y\n")
     with pytest.raises(InputError, match=r"not a hamcheck metrics\.csv"):
@@ -286,7 +280,7 @@ def test_with_an_hnn(tmp_path):
     h = results["hamiltonians"]
     assert h["robust_scales"] == {"q": [1.0, 1.0], "p": [0.1, 0.1]}
     assert h["robust_scales_from"] == "hnn checkpoint residual_scales"
-    assert results["checkpoints"]["hnn"]["sha256"] == evaluate.file_sha256(hnn)
+    assert results["checkpoints"]["hnn"]["sha256"] == file_sha256(hnn)
     assert results["causal"] == {"quadratic-extrapolation": True, "hnn-rollout": True}
 
 

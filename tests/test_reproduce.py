@@ -324,3 +324,10 @@ def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):
     assert simulate_hnn.args[simulate_hnn.args.index("--n") + 1] == str(recipe.hnn_n) == "4000"
     two = rp.stages("cpu", "2dof", tmp_path, only_train=True)[2].args
     assert "--kinetic" not in two and "--features" not in two
+
+
+def test_the_policies_written_out_are_the_open_loop_tuple():
+    from hamcheck.data.policies import OPEN_LOOP
+
+    assert rp.OPEN_LOOP == OPEN_LOOP
+    assert rp.RECIPES["paper"]["2dof"].sweep_policies == OPEN_LOOP

@@ -12,12 +12,17 @@ import hamcheck.arms
 import hamcheck.data
 from hamcheck import Trajectories
 from hamcheck.errors import InputError
-from hamcheck.metrics import OldScalesWarning, ScaleFloorWarning, hamres_robust, pseudo_huber
+from hamcheck.metrics import (
+    OldScalesWarning,
+    ScaleFloorWarning,
+    hamres_robust,
+    pseudo_huber,
+    residual_scales,
+)
 from hamcheck.metrics.scales import VERSION, recorded_scales
 from hamcheck.scoring import (
     arm_oracle_scales,
     checkpoint_residual_scales,
-    residual_scales,
     score,
 )
 

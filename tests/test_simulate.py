@@ -169,3 +169,13 @@ def test_cli_simulate_bad_input_is_one_line_and_exit_2(tmp_path, cli, args, mess
     assert message in res.stderr and "Traceback" not in res.stderr
     assert res.stderr.strip().count("\n") == 0, res.stderr
     assert not out.exists()
+
+
+def test_the_policy_help_lists_the_policies_tuple():
+    """Written out in the CLI, which imports no numpy for --help: equal to the tuple."""
+    from hamcheck.cli import simulate as cli_simulate
+    from hamcheck.data.policies import POLICIES
+
+    assert cli_simulate.POLICIES == POLICIES
+    option = next(p for p in cli_simulate.simulate.params if p.name == "policy")
+    assert all(name in option.help for name in POLICIES)

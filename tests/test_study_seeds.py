@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hamcheck.bench.matched import matched_error
 from hamcheck.evaluate import summarize
 from hamcheck.evaluate.results import COLUMNS
+from hamcheck.frontier.matched import matched_error
 from hamcheck.study import stages as S
 from hamcheck.study.claims import guidance, latency
 from hamcheck.study.claims.frontier import frontier_lines, frontier_verdict

@@ -17,8 +17,7 @@ from hamcheck.nn.checkpoint import load_checkpoint, save_checkpoint
 from hamcheck.train.diffusion_presets import DPF_PRESETS
 from hamcheck.train.diffusion_training import train_diffusion
 from hamcheck.train.hnn import train_hnn
-from hamcheck.train.interrupt import TrainingInterrupted
-from hamcheck.train.loop import TRAINING_FIELDS
+from hamcheck.train.loop import TRAINING_FIELDS, TrainingInterrupted
 from hamcheck.train.presets import get_preset
 from hnn_systems import Oscillator, simulate
 

@@ -1,12 +1,14 @@
-"""Files and provenance on the ground floor: atomic writes, hashes (of files and of training
-data), versions, strict JSON.
+"""Files and provenance on the ground floor: an output checked before the work, atomic writes,
+hashes (of files and of training data), versions, strict JSON.
 
-Every file hamcheck writes for a user goes through :func:`atomic_path` (or the text / bytes /
-JSON helpers built on it), so every writer gives the same guarantee: the data is written to a
-temporary file of a unique name in the target's folder, flushed to disk (``fsync``), and
-renamed over the target in one step. An interrupted write (KeyboardInterrupt included) removes
-the temporary file and leaves an existing target untouched, and two writers never share a
-temporary name.
+An output (``--out``) is checked before any work (:func:`check_out_file`,
+:func:`check_writable_folder`): a run must not replace a file by accident, nor fail at its end
+on a folder it cannot write, with an error naming a temporary file. Every file hamcheck writes
+for a user then goes through :func:`atomic_path` (or the text / bytes / JSON helpers built on
+it), so every writer gives the same guarantee: the data is written to a temporary file of a
+unique name in the target's folder, flushed to disk (``fsync``), and renamed over the target
+in one step. An interrupted write (KeyboardInterrupt included) removes the temporary file and
+leaves an existing target untouched, and two writers never share a temporary name.
 
 This module imports nothing from hamcheck but the errors, so every layer may use it (numpy
 only inside the function that hashes arrays).
@@ -14,6 +16,7 @@ only inside the function that hashes arrays).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
@@ -29,6 +32,51 @@ from hamcheck.errors import InputError
 
 #: Distributions whose versions a run records (the ones installed).
 RECORDED_DISTRIBUTIONS = ("numpy", "scipy", "mujoco", "pin", "torch")
+
+
+# --- output checks --------------------------------------------------------------------------
+
+
+def check_out_file(
+    out: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    resume: bool | None = None,
+    option: str = "--out",
+) -> Path:
+    """Refuse an ``out`` that is a directory, that exists (unless ``overwrite``, or ``resume``
+    for commands that can continue it: pass ``resume`` as a bool there) or whose folder cannot
+    be written."""
+    path = Path(out)
+    if resume and overwrite:
+        raise InputError("--resume continues the file at --out, --overwrite replaces it: pass one")
+    if path.is_dir():
+        raise InputError(f"{option} {out} is a directory; give a file name")
+    if resume and not path.exists():
+        raise InputError(f"--resume: there is no checkpoint at {out} to continue")
+    if path.exists() and not (overwrite or resume):
+        flags = "--overwrite to replace it"
+        if resume is not None:
+            flags = f"--resume to continue it or {flags}"
+        raise InputError(f"{option} {out} already exists; pass {flags}")
+    check_writable_folder(path, option)
+    return path
+
+
+def check_writable_folder(path: str | os.PathLike, option: str = "--out") -> None:
+    """The folder ``path`` goes into (or, as writers create missing folders, the nearest one
+    that exists) must be a writable directory."""
+    path = Path(path)
+    folder = path.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        reason = os.strerror(errno.ENOTDIR)
+    elif not os.access(folder, os.W_OK | os.X_OK):
+        reason = os.strerror(errno.EACCES)
+    else:
+        return
+    raise InputError(f"{option} {path}: {folder} is not writable: {reason}")
 
 
 # --- atomic writes --------------------------------------------------------------------------

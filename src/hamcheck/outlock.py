@@ -14,7 +14,7 @@ Taking a lock also removes the temporary files (:func:`hamcheck.files.temporary_
 the output that a killed writer of this host left, whose pid is no longer running: the lock
 says no other run is writing it now.
 
-This module imports nothing from hamcheck but the errors and the output checks.
+This module imports nothing from hamcheck but the errors and :mod:`hamcheck.files`.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.outfile import check_writable_folder
+from hamcheck.files import check_writable_folder
 
 try:
     import fcntl

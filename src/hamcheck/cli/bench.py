@@ -322,14 +322,15 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     batches = parse_int_list(batches, "--batches", "1,64")
     seeds = parse_int_list(seeds, "--seeds", "0,1,2")
     from hamcheck.arms import load as load_arm
-    from hamcheck.bench import frontier, frontier_files, frontier_runs
-    from hamcheck.bench.matched import matched_error
     from hamcheck.cli.output_lock import hold_output
     from hamcheck.data.policies import check_policy
     from hamcheck.devices import check_device
     from hamcheck.evaluate import prepare_out
+    from hamcheck.frontier import files as frontier_files
+    from hamcheck.frontier import from_runs, measure
+    from hamcheck.frontier.matched import matched_error
+    from hamcheck.frontier.report import format_frontier
     from hamcheck.report.figures import arm_label
-    from hamcheck.report.frontier import format_frontier
 
     device = check_device(device)
     check_policy(policy)
@@ -337,11 +338,11 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
     loaded = load_arm(arm)
     hold_output(out, folder=True)  # one writer: held until the command ends
     frontier_files.check_out(out, arm_label(loaded.name), overwrite)  # before anything is measured
-    grid = frontier.grid(families, steps, candidates, integrators, generators)
+    grid = measure.grid(families, steps, candidates, integrators, generators)
     paths = _frontier_checkpoints(checkpoints, generators, loaded.name)
     sets = _frontier_sets(seeds, policy, length, paths)
     extra = [_run_points(path, policy, length) for path in runs]
-    measured = frontier.Frontier(  # every generator and guidance loaded: the inputs checked
+    measured = measure.Frontier(  # every generator and guidance loaded: the inputs checked
         loaded, grid, paths, policy, sets, n, length, batches=tuple(batches), repeat=repeat,
         device=device, flops=flops, matmul_n=matmul_n, progress=not (quiet or as_json),
         threads=threads,
@@ -354,7 +355,7 @@ def bench_frontier(arm, methods, generators, steps, candidates, integrators, bat
         f"{path}: its robust-HamRes scales are not this frontier's, so its HamRes(oracle) "
         "points are not comparable with the others (its RMSE_q points are)"
         for path, (_, scales) in zip(runs, extra, strict=True)
-        if not frontier_runs.same_scales(scales, results["robust_scales"])
+        if not from_runs.same_scales(scales, results["robust_scales"])
     ]
     results["matched"] = matched_error(results["points"], factor)
     written = frontier_files.write(out, results)
@@ -394,10 +395,10 @@ def _frontier_checkpoints(pairs, generators, arm_name: str) -> dict:
 
 def _frontier_sets(seeds, policy: str, length: int, paths: dict) -> list:
     """The test sets, by hamcheck eval's seed rules; none may be a checkpoint's training data."""
-    from hamcheck.bench.frontier import SetSeeds
     from hamcheck.errors import InputError
     from hamcheck.evaluate import policy_test_seed, request_seed
     from hamcheck.evaluate.loading import training_data_seed
+    from hamcheck.frontier.measure import SetSeeds
 
     twice = sorted({s for s in seeds if seeds.count(s) > 1})
     if twice or any(s < 0 for s in seeds):
@@ -418,8 +419,8 @@ def _frontier_sets(seeds, policy: str, length: int, paths: dict) -> list:
 
 def _run_points(path, policy: str, length: int) -> tuple[list, dict | None]:
     """A run's points and the robust-HamRes scales its HamRes columns were computed with."""
-    from hamcheck.bench.frontier_runs import run_points
     from hamcheck.evaluate import load_run
+    from hamcheck.frontier.from_runs import run_points
 
     rows, meta = load_run(path)
     points = run_points(rows, meta, policy=policy, length=length, name=Path(path).name)

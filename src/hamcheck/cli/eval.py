@@ -278,24 +278,25 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
     from hamcheck import evaluate
     from hamcheck.cli.guidance_flags import check_lag
     from hamcheck.errors import InputError
-    from hamcheck.evaluate.units import parse_shard
+    from hamcheck.evaluate.calls import parse_shard
+    from hamcheck.parsing import parse_int_list, parse_name_list
     from hamcheck.report.table import format_table
 
     if seed is not None and seeds is not None:
         raise InputError("--seed and --seeds exclude each other: give one")
     _check_launch(shard, launcher, shards, scheduler, security, workers)
-    lengths = evaluate.parse_int_list(lengths, "--lengths")  # None only when not given
+    lengths = parse_int_list(lengths, "--lengths")  # None only when not given
     simulated = given_simulation(simulation)  # those set to other than simulate's defaults
     chosen, sweep = _guidance_choices(ctx, guidance, guidance_options)
     check_lag(chosen, lengths, lag_cut)  # against --lengths given: before anything loads
     config = evaluate.EvalConfig(
         generator=generator, guidance=guidance, arm=arm, checkpoint=checkpoint, hnn=hnn,
-        policies=None if policies is None else evaluate.parse_name_list(
+        policies=None if policies is None else parse_name_list(
             policies, "--policies", "sinusoidal,gp"),
         lengths=lengths,  # None: the defaults, or what the --test-set has (evaluate.testsets)
-        seen_lengths=evaluate.parse_int_list(seen_lengths, "--seen-lengths"),
+        seen_lengths=parse_int_list(seen_lengths, "--seen-lengths"),
         n=n, seed=0 if seed is None else seed,
-        seeds=evaluate.parse_int_list(seeds, "--seeds", "0,1,2 or 0:9:1"),
+        seeds=parse_int_list(seeds, "--seeds", "0,1,2 or 0:9:1"),
         shard=parse_shard(shard), device=device, steps=steps, energy=energy,
         compare=compare, hnn_rollout=hnn_rollout, baselines=evaluate.check_baselines(baselines),
         figures=figures, progress=not quiet,

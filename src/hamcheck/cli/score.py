@@ -171,7 +171,7 @@ def score(
         if not target.parent.exists():
             raise InputError(f"--out {out}: directory {target.parent} does not exist")
         from hamcheck.cli.output_lock import hold_output
-        from hamcheck.outfile import check_out_file
+        from hamcheck.files import check_out_file
 
         hold_output(out)  # one writer: held until the command ends
         check_out_file(out, overwrite=overwrite)

@@ -9,6 +9,10 @@ import click
 from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import simulation_options
 
+#: --policy's choices, written out: hamcheck.data.policies.POLICIES imports numpy, which --help
+#: must not (tests/test_simulate.py keeps the two equal). The paper's four, then tracking.
+POLICIES = ("sinusoidal", "gp", "spline", "zero", "tracking")
+
 
 @click.command()
 @click.option(
@@ -21,8 +25,9 @@ from hamcheck.cli.options import simulation_options
     "--policy",
     default="sinusoidal",
     show_default=True,
-    help="Torque policy: the paper's sinusoidal, gp, spline or zero, or tracking (PD "
-    "tracking of a random reference with gravity compensation: fits any arm).",
+    help=f"Torque policy: the paper's {', '.join(POLICIES[:-2])} or {POLICIES[-2]}, or "
+    f"{POLICIES[-1]} (PD tracking of a random reference with gravity compensation: fits any "
+    "arm).",
 )
 @click.option("--n", "n", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--length", type=click.IntRange(min=2), default=1000, show_default=True)
@@ -77,7 +82,7 @@ def simulate(
     from hamcheck.data.filters import filters_with
     from hamcheck.data.policies import check_policy
     from hamcheck.data.simulation import ROUND_SIZE
-    from hamcheck.outfile import check_out_file
+    from hamcheck.files import check_out_file
 
     memory_checks(no_memory_check)
     arm_obj = load_arm(arm)

@@ -13,7 +13,7 @@ from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import flops_option
 from hamcheck.cli.output_lock import hold_output
 from hamcheck.errors import InputError
-from hamcheck.outfile import check_out_file
+from hamcheck.files import check_out_file
 from hamcheck.train.presets import HNN_PRESETS
 
 

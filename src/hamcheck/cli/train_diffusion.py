@@ -77,7 +77,7 @@ def _run(
 ):  # fmt: skip
     from hamcheck.cli.train import check_data_memory
     from hamcheck.devices import check_rank_device
-    from hamcheck.outfile import check_out_file
+    from hamcheck.files import check_out_file
 
     # Before any work: a missing GPU is not a traceback mid-run; under torchrun, neither is a
     # rank without a GPU of its own. The training picks the same cuda:LOCAL_RANK from --device.

@@ -33,13 +33,13 @@ Stages, for each torque policy (and each seed of ``--seeds``):
 
 ``--seeds`` repeats stages 1-4 for each base seed (a ``seed`` column tells them apart; the
 summaries pool them). The generator calls of stage 3 are listed by
-:mod:`hamcheck.evaluate.units`; ``--shard K/N`` makes only shard K's, and
+:mod:`hamcheck.evaluate.calls`; ``--shard K/N`` makes only shard K's, and
 :mod:`hamcheck.evaluate.merge` joins the shards into the whole run's files.
 
 The package, one module per job (each imports only the ones before it, and layers below):
 
 - ``seeds``: the test-set and request seeds;
-- ``units``: the run's generator calls, and which shard makes which;
+- ``calls``: the run's generator calls, and which shard makes which;
 - ``config``: :class:`EvalConfig` and the checks that need nothing loaded;
 - ``methods``: the pure expansion of a config into methods;
 - ``loading``: checkpoints, generators, the HNN judge, guidance objects;
@@ -95,17 +95,14 @@ from hamcheck.evaluate.seeds import (
     request_seed,
 )
 from hamcheck.evaluate.summary import summarize
-from hamcheck.files import file_sha256
 from hamcheck.generators.baselines import BASELINES
-from hamcheck.parsing import parse_int_list, parse_name_list
 
 __all__ = [
     "AUTHORS_COLUMNS", "BASELINES", "COLUMNS", "DEFAULT_BASELINES", "DEFAULT_LENGTHS",
     "DEFAULT_N", "ID_COLUMNS", "METRIC_COLUMNS", "POLICY_ORDER", "REFERENCE",
     "SEED_STRIDE", "TABLE_METRICS", "TIME_COLUMNS", "CheckedConfig",
     "EvalConfig", "Method", "MetricsWriter", "Plan", "batch_metrics", "check_baselines",
-    "check_config", "check_seeds", "expand_methods", "file_sha256", "is_seen", "load_run",
-    "parse_int_list", "parse_name_list", "policy_test_seed", "prepare_out", "read_json",
-    "read_metrics", "read_run_record", "rebuild", "request_seed", "run", "save_samples",
-    "shipped_checkpoint", "summarize", "write_json",
+    "check_config", "check_seeds", "expand_methods", "is_seen", "load_run", "policy_test_seed",
+    "prepare_out", "read_json", "read_metrics", "read_run_record", "rebuild", "request_seed",
+    "run", "save_samples", "shipped_checkpoint", "summarize", "write_json",
 ]  # fmt: skip

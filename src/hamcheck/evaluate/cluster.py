@@ -1,6 +1,6 @@
 """A split eval run on a Dask cluster: ``hamcheck eval ... --launcher dask --shards N``.
 
-Each shard (``--shard K/N``, :mod:`hamcheck.evaluate.units`) is one Dask task that runs the
+Each shard (``--shard K/N``, :mod:`hamcheck.evaluate.calls`) is one Dask task that runs the
 pipeline into a temporary folder on its worker and sends the folder's files back; the client
 writes them to ``OUT/shards/K-of-N`` and merges the shards into ``OUT``
 (:mod:`hamcheck.evaluate.merge`). The workers need hamcheck and the checkpoints, not a shared
@@ -32,8 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.files import atomic_write_bytes
-from hamcheck.outfile import check_writable_folder
+from hamcheck.files import atomic_write_bytes, check_writable_folder
 
 #: A shard's files sent back to the client (figures are drawn once, after the merge).
 SHARD_FILES = ("config.json", "metrics.csv", "results.json", "samples.npz")

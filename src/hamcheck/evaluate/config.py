@@ -8,8 +8,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.calls import parse_shard
 from hamcheck.evaluate.seeds import POLICY_ORDER
-from hamcheck.evaluate.units import parse_shard
 from hamcheck.files import jsonable
 from hamcheck.generators.baselines import BASELINES
 from hamcheck.generators.baselines import REFERENCE as REFERENCE  # the pipeline imports it here
@@ -44,7 +44,7 @@ class EvalConfig:
     n: int | None = DEFAULT_N
     seed: int = 0
     seeds: tuple[int, ...] | None = None  # several test seeds in one run; None: (seed,)
-    shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.evaluate.units)
+    shard: tuple[int, int] | None = None  # (K, N): make only shard K of N (hamcheck.evaluate.calls)
     device: str | None = None
     steps: int | None = None
     energy: str = "hnn"

@@ -62,7 +62,7 @@ def read_shard_folder(
 
 
 def shard_label(resolved: dict[str, Any]) -> tuple[int, int]:
-    from hamcheck.evaluate.units import shard_of
+    from hamcheck.evaluate.calls import shard_of
 
     return shard_of(resolved) or (1, 1)
 
@@ -103,8 +103,8 @@ def merge(
 ) -> dict[str, Any]:
     """Merge the shard ``folders`` of one split run into ``out``; returns its results."""
     from hamcheck import evaluate
+    from hamcheck.evaluate.calls import from_resolved, group_order
     from hamcheck.evaluate.run_folder import read_run_folder
-    from hamcheck.evaluate.units import from_resolved, group_order
 
     if not folders:
         raise InputError("hamcheck merge needs the folders of the shards to merge")
@@ -204,7 +204,7 @@ def _columns(rows: list[dict[str, Any]]) -> tuple[str, ...]:
 
 
 def _group(row: dict[str, Any], resolved: dict[str, Any]) -> tuple[str, str, int, int]:
-    from hamcheck.evaluate.units import run_seeds
+    from hamcheck.evaluate.calls import run_seeds
 
     seed = run_seeds(resolved)[0] if row.get("seed") is None else row["seed"]
     return row["method"], row["policy"], row["length"], seed

@@ -17,6 +17,7 @@ import numpy as np
 from hamcheck import registry
 from hamcheck.errors import InputError
 from hamcheck.evaluate import runs
+from hamcheck.evaluate.calls import Call, shard_calls
 from hamcheck.evaluate.config import REFERENCE, is_seen
 from hamcheck.evaluate.measure import batch_metrics
 from hamcheck.evaluate.plan import Plan
@@ -32,9 +33,7 @@ from hamcheck.evaluate.results import (
 from hamcheck.evaluate.run_folder import read_run_folder
 from hamcheck.evaluate.seeds import request_seed
 from hamcheck.evaluate.summary import summarize, unknown_metrics
-from hamcheck.evaluate.units import Call, shard_calls
-from hamcheck.files import jsonable
-from hamcheck.outfile import check_writable_folder
+from hamcheck.files import check_writable_folder, jsonable
 
 #: Files of an earlier run that a new one removes before it starts (figures by pattern too).
 STALE_OUTPUTS = ("results.json", "latency.png")

@@ -9,6 +9,8 @@ from typing import Any
 
 from hamcheck.evaluate import testsets
 from hamcheck.evaluate.arm import load_arm
+from hamcheck.evaluate.calls import Call, shard_calls
+from hamcheck.evaluate.calls import expand as expand_calls
 from hamcheck.evaluate.config import REFERENCE, EvalConfig, check_config
 from hamcheck.evaluate.loading import (
     CheckpointReader,
@@ -26,8 +28,6 @@ from hamcheck.evaluate.loading import (
 from hamcheck.evaluate.methods import expand_methods
 from hamcheck.evaluate.provenance import RobustScales, resolved_record, robust_scales_for
 from hamcheck.evaluate.results import metric_columns, run_columns, without_hnn
-from hamcheck.evaluate.units import Call, shard_calls
-from hamcheck.evaluate.units import expand as expand_calls
 
 
 class Plan:
@@ -112,7 +112,7 @@ class Plan:
         return name == REFERENCE or generator_causal(self.generators[name])
 
     def calls(self) -> list[Call]:
-        """Every generator call of the whole run, in its order (hamcheck.evaluate.units)."""
+        """Every generator call of the whole run, in its order (hamcheck.evaluate.calls)."""
         return expand_calls(
             [asdict(m) for m in self.methods],
             {m.generator: self.causal(m.generator) for m in self.methods},

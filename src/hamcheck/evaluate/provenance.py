@@ -53,11 +53,12 @@ def robust_scales_for(
     if hnn is not None and hnn.scale_q is not None:
         scales = {"q": np.asarray(hnn.scale_q).tolist(), "p": np.asarray(hnn.scale_p).tolist()}
         return RobustScales(scales, "hnn checkpoint residual_scales")
-    from hamcheck.scoring.scales import ARM_SCALES_FROM, arm_oracle_scales, residual_scales
+    from hamcheck.metrics.scales import residual_scales
+    from hamcheck.scoring.scales import ARM_SCALE_FLOOR, ARM_SCALES_FROM, arm_oracle_scales
 
     if test_set is not None and not is_shipped(arm):
         data, what = test_set()
-        return RobustScales(residual_scales(data), f"the run's test data ({what})")
+        return RobustScales(residual_scales(data, ARM_SCALE_FLOOR), f"the run's test data ({what})")
     return RobustScales(arm_oracle_scales(arm), ARM_SCALES_FROM)
 
 

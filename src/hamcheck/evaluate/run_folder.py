@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
+from hamcheck.evaluate.calls import expected_groups, run_seeds
 from hamcheck.evaluate.results import Table, read_run_record, read_table
-from hamcheck.evaluate.units import expected_groups, run_seeds
 
 Key = tuple[str, str, int, int]  # (method, policy, length, seed)
 

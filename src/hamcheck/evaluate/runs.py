@@ -162,7 +162,7 @@ def load_samples(path: Path) -> dict[str, Any]:
 def completeness(rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any] | None:
     """None for a finished run; else the missing groups and, per policy, the lengths that
     every method with rows finished (the only ones the seen/unseen rows may pool)."""
-    from hamcheck.evaluate.units import expected_groups, run_seeds
+    from hamcheck.evaluate.calls import expected_groups, run_seeds
 
     cfg = meta.get("config", {})
     labels = [m.get("label") for m in meta.get("methods", [])]

@@ -1,8 +1,8 @@
 """What the two diffusion generators (``dpf``, ``transformer``) share: a :class:`SampleRequest`
 turned into a DDIM run and back into :class:`Trajectories`.
 
-The pieces of a run live beside this module: the checkpoint
-(:mod:`~hamcheck.generators.diffusion_checkpoint`), the request's checks
+The model comes from its checkpoint (:func:`load_diffusion_checkpoint`: EMA or raw weights).
+The pieces of a run live beside this module: the request's checks
 (:mod:`~hamcheck.generators.diffusion_request`), the run's tensors and random draws
 (:mod:`~hamcheck.generators.diffusion_inputs`: a function of ``request.seed`` only) and the
 network's calls (:mod:`~hamcheck.generators.diffusion_denoise`: ``fast = True``, the default,
@@ -12,13 +12,13 @@ bit, as ``fast = False``).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from hamcheck.errors import InputError
-from hamcheck.generators.diffusion_checkpoint import load_diffusion_checkpoint
 from hamcheck.generators.diffusion_denoise import CHUNK_TOKENS, fast_denoiser, reference_denoiser
 from hamcheck.generators.diffusion_inputs import RunInputs, run_inputs
 from hamcheck.generators.diffusion_request import check_request, known_rows
@@ -32,6 +32,31 @@ from hamcheck.types import SampleRequest, Trajectories, check_answer
 __all__ = ["SAMPLER_OPTIONS", "DiffusionGenerator"]
 
 SAMPLER_OPTIONS = {"steps", "eta", "clip", "smooth"}
+
+
+def load_diffusion_checkpoint(
+    path: str | Path | Any, kind: str, arm: Any, weights: str = "ema"
+) -> tuple[DiffusionModel, Any]:
+    """(model in eval mode, checkpoint); ``weights`` = "ema" (default) or "raw". ``path`` may
+    be a :class:`~hamcheck.nn.checkpoint.Checkpoint` read already."""
+    from hamcheck.nn.checkpoint import load_checkpoint
+
+    ckpt = load_checkpoint(path, kind=kind, arm=arm)
+    if weights not in ("ema", "raw"):
+        raise InputError(f"weights must be 'ema' or 'raw', got {weights!r}")
+    try:
+        model = DiffusionModel.from_config(ckpt.config["model"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{ckpt.path} has an incomplete {kind} config: {exc}") from None
+    # The training checkpoint keeps both weight sets, each under its own prefix.
+    prefix = "ema." if weights == "ema" else "model."
+    state = {k[len(prefix) :]: v for k, v in ckpt.tensors.items() if k.startswith(prefix)}
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"{ckpt.path} does not match its own architecture: {first}") from None
+    return model.eval(), ckpt
 
 
 class DiffusionGenerator:

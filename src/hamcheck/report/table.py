@@ -123,7 +123,10 @@ def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:
         if m.get("role") != "unguided" or not guided:
             continue
         if m.get("sweep") is not None:
-            what = "the same sampler and noise with one candidate, so nothing to choose"
+            what = (
+                "the same sampler and noise, the strategy at its sweep's neutral value: its "
+                "noise without guidance"
+            )
         else:
             what = "the same generator and noise without guidance"
         out.append(f"unguided = {m['label']}: {what}")

@@ -49,7 +49,6 @@ from hamcheck.scoring.scales import (
     ARM_SCALES_FROM,
     SCALES_DEFINITION,
     arm_oracle_scales,
-    residual_scales,
     robust_scales,
 )
 from hamcheck.scoring.scorer import (
@@ -65,6 +64,6 @@ __all__ = [
     "HamiltonianChoice", "IntegerArrayWarning", "ScoreResult", "arm_oracle_scales", "check_arm",
     "check_reference", "checkpoint_residual_scales", "checkpoint_scales_status",
     "load_hnn_hamiltonian", "metrics_in_batches", "read_trajectories",
-    "read_with_arm", "residual_scales", "resolve_hamiltonian", "robust_scales",
+    "read_with_arm", "resolve_hamiltonian", "robust_scales",
     "rollout_settings", "score", "score_files",
 ]  # fmt: skip

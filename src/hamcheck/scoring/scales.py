@@ -13,6 +13,7 @@ import numpy as np
 
 from hamcheck.errors import InputError
 from hamcheck.metrics.scales import DEFINITION as SCALES_DEFINITION
+from hamcheck.metrics.scales import residual_scales
 from hamcheck.nn.hamiltonian_choice import HamiltonianChoice
 from hamcheck.types import Trajectories
 
@@ -23,19 +24,10 @@ SCALE_REFERENCE_LENGTH = 1000
 ARM_SCALES_FROM = "arm reference (32 sinusoidal MuJoCo trajectories, seed 20240517)"
 #: Where a user arm's scales come from without an HNN or given scales.
 DATA_SCALES_FROM = "the scored trajectories (a user arm has no reference scales)"
-#: The arm reference scales' floor, as a fraction of each block's largest std.
+#: The floor of the scales computed here (the arm reference's, a user arm's scored data's), as a
+#: fraction of each block's largest std.
 ARM_SCALE_FLOOR = 1e-3
 _ARM_STD: dict[Any, dict[str, np.ndarray]] = {}
-
-
-def residual_scales(traj: Any, floor_fraction: float = ARM_SCALE_FLOOR) -> dict[str, list[float]]:
-    """Per-dimension σ_q = std of q̇ and σ_p = std of ṗ (finite differences, numpy.gradient)
-    over all rows, each floored at ``floor_fraction`` x the largest of its block; a scale that
-    is only its floor raises a :class:`~hamcheck.metrics.ScaleFloorWarning` naming it
-    (:func:`hamcheck.metrics.scales.residual_scales`)."""
-    from hamcheck.metrics.scales import residual_scales as scales_of
-
-    return scales_of(traj, floor_fraction)
 
 
 def arm_oracle_scales(arm: Any) -> dict[str, list[float]]:
@@ -79,9 +71,10 @@ def robust_scales(
     dimension, >= 0; the metric's ``floor`` applies on top), else the HNN checkpoint's
     training statistics (``choice.scale_q``, ``choice.scale_p``), else, for a shipped arm,
     the arm's reference scales (:func:`arm_oracle_scales`), and for a user arm the scored
-    ``data``'s own (:func:`residual_scales`: no simulation that the arm's filters could
-    refuse). Returns ``{"q": [d], "p": [d], "from": str, "definition": str, "notes":
-    [str]}``; ``from`` names each block's source when they differ.
+    ``data``'s own (:func:`~hamcheck.metrics.scales.residual_scales` at ``ARM_SCALE_FLOOR``:
+    no simulation that the arm's filters could refuse). Returns ``{"q": [d], "p": [d], "from":
+    str, "definition": str, "notes": [str]}``; ``from`` names each block's source when they
+    differ.
     """
     from hamcheck.arms import is_shipped
 
@@ -98,7 +91,7 @@ def robust_scales(
             out[key], sources[key] = checked_scales(own[key], dof, f"sigma_{key}"), "checkpoint"
         elif data is not None and not is_shipped(arm):
             if arm_scales is None:
-                arm_scales = residual_scales(data)
+                arm_scales = residual_scales(data, ARM_SCALE_FLOOR)
             out[key], sources[key] = np.asarray(arm_scales[key], dtype=np.float64), DATA_SCALES_FROM
         else:
             if arm_scales is None:

@@ -34,7 +34,7 @@ def verdicts_section(runs: StudyRuns) -> list[str]:
 
 def _figure_sources(runs: StudyRuns) -> list[tuple[str, Path]]:
     """(source name, file) of every key figure: the eval runs' and the frontier's."""
-    from hamcheck.bench.frontier_files import figure_name
+    from hamcheck.frontier.files import figure_name
     from hamcheck.report.figures import arm_label
 
     sources = [

@@ -31,6 +31,10 @@ from hamcheck.files import atomic_write_text
 from hamcheck.study import stages as S
 
 ARMS = ("2dof", "3dof")
+#: The paper's four torque policies, written out: hamcheck.data.policies.OPEN_LOOP imports
+#: numpy, which ``hamcheck reproduce --help`` does not (tests/test_reproduce.py keeps the two
+#: equal).
+OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
 GUIDED = ("gradient", "snis")
 # The *-lag stages: the lagged energy (hamcheck eval's SNIS default), written out so the study
@@ -167,7 +171,7 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             power_lengths=_PAPER_LENGTHS,
             other_lengths=_PAPER_LENGTHS,
             sweep_candidates=(1, 2, 4, 8, 16),
-            sweep_policies=("sinusoidal", "gp", "spline", "zero"),
+            sweep_policies=OPEN_LOOP,
             latency_batches=(1, 4, 16, 64, 256),
         )
         for arm in ARMS

@@ -43,7 +43,7 @@ from hamcheck.train.diffusion_presets import DPFPreset, TransformerPreset
 from hamcheck.train.diffusion_setup import fit_prior, new_model, normalisation_record
 from hamcheck.train.distributed import process_group
 from hamcheck.train.loop import (
-    Units,
+    TrainingSpan,
     arm_record,
     check_total,
     resume_from,
@@ -441,7 +441,7 @@ def _train(
 
     core.train()
     done = run_units(
-        Units("step", start, cfg_t.steps, cfg_t.steps, cfg_t.checkpoint_every), run, save,
+        TrainingSpan("step", start, cfg_t.steps, cfg_t.steps, cfg_t.checkpoint_every), run, save,
         out=out, resumed=resume, desc=f"train {preset.kind}", progress=progress,
         after=after,
         rank=rank, world=world,

@@ -40,7 +40,7 @@ from hamcheck.nn.hnn import (
     load_state_checked,
 )
 from hamcheck.train.loop import (
-    Units,
+    TrainingSpan,
     arm_record,
     check_total,
     resume_from,
@@ -421,7 +421,7 @@ def train_hnn(
     start = run.epochs_done
     end = run.total_epochs if stop_after is None else min(run.total_epochs, start + stop_after)
     run_units(
-        Units("epoch", start, end, run.total_epochs, checkpoint_every),
+        TrainingSpan("epoch", start, end, run.total_epochs, checkpoint_every),
         run.epoch, lambda done: run.save(out, done), out=out, resumed=resume,
         desc=f"train hnn ({preset.name})", progress=progress, keep=run.keep,
     )  # fmt: skip

@@ -31,17 +31,39 @@ from tqdm import tqdm
 from hamcheck.errors import InputError
 from hamcheck.files import hamcheck_version
 from hamcheck.nn.checkpoint import Checkpoint, load_checkpoint
-from hamcheck.train.interrupt import TrainingInterrupted
 
 #: The ``training`` fields of every checkpoint record (:func:`training_record`).
 TRAINING_FIELDS = ("seed", "step", "seconds", "commands")
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """A KeyboardInterrupt (so every ``except KeyboardInterrupt`` still sees it) whose text is
+    the user's next step. ``at`` is the step or epoch the checkpoint at ``out`` holds, None
+    when this run saved nothing there."""
+
+    def __init__(self, out: str | Path | None, unit: str, at: int | None, total: int):
+        self.out, self.unit, self.at, self.total = out, unit, at, total
+        super().__init__(self.message())
+
+    def message(self) -> str:
+        if self.out is None:
+            return "nothing was saved (no checkpoint path)"
+        if self.at is None:
+            return (
+                f"no {self.unit} finished, nothing was saved to {self.out}; rerun the same "
+                "command to start over"
+            )
+        return (
+            f"checkpoint {self.out} saved at {self.unit} {self.at} of {self.total}; rerun the "
+            "same command with --resume to continue it"
+        )
+
+
 @dataclass(frozen=True)
-class Units:
-    """What a loop counts: ``name`` ("epoch", "step"), the units done before this call
-    (``start``), where this call stops (``end``), the run's ``total`` and the checkpoint
-    interval ``every``."""
+class TrainingSpan:
+    """The units (epochs or steps) one training call runs: their ``name`` ("epoch", "step"),
+    the units done before this call (``start``), where this call stops (``end``), the run's
+    ``total`` and the checkpoint interval ``every``."""
 
     name: str
     start: int
@@ -51,7 +73,7 @@ class Units:
 
 
 def run_units(
-    units: Units,
+    span: TrainingSpan,
     run: Callable[[int], Mapping[str, str]],
     save: Callable[[int], None],
     *,
@@ -64,11 +86,11 @@ def run_units(
     rank: int = 0,
     world: int = 1,
 ) -> int:
-    """Run units ``units.start .. units.end - 1``; returns the units done.
+    """Run units ``span.start .. span.end - 1``; returns the units done.
 
     ``run(i)`` trains unit i and returns the bar's postfix; ``after(done)`` is called once
     unit ``done - 1`` is complete. ``save(done)`` writes the checkpoint of the state after
-    ``done`` units: every ``units.every`` units but the last, and on Ctrl-C when the file does
+    ``done`` units: every ``span.every`` units but the last, and on Ctrl-C when the file does
     not hold the last finished unit yet. A loop whose unit, stopped half-way, leaves no state
     to resume (an epoch) copies that state in ``keep(done)``, called after each unit but the
     last that no checkpoint wrote, for its ``save`` after Ctrl-C. Without ``out`` nothing is
@@ -77,22 +99,22 @@ def run_units(
     saying so.
     """
     bar = tqdm(
-        total=units.total, initial=units.start, desc=desc, unit=units.name,
+        total=span.total, initial=span.start, desc=desc, unit=span.name,
         disable=not progress or rank != 0, file=sys.stderr,
     )  # fmt: skip
-    done = units.start
-    saved = units.start if resumed else None  # the unit the checkpoint at ``out`` holds
+    done = span.start
+    saved = span.start if resumed else None  # the unit the checkpoint at ``out`` holds
     try:
-        for index in range(units.start, units.end):
+        for index in range(span.start, span.end):
             postfix = run(index)
             done = index + 1
             if after is not None:
                 after(done)
             bar.update(1)
             bar.set_postfix(postfix)
-            if out is None or done == units.end:
+            if out is None or done == span.end:
                 continue  # the caller writes the last checkpoint, with what it measures after
-            if done % max(1, units.every) == 0:
+            if done % max(1, span.every) == 0:
                 save(done)
                 saved = done
             elif keep is not None:
@@ -105,7 +127,7 @@ def run_units(
         if out is not None and done > 0 and done != saved:
             save(done)  # resumable from the last finished unit
             saved = done
-        raise TrainingInterrupted(out, units.name, saved, units.total) from None
+        raise TrainingInterrupted(out, span.name, saved, span.total) from None
     finally:
         bar.close()
     return done

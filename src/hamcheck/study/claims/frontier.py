@@ -1,5 +1,5 @@
 """The latency claim on the quality-cost frontier (``hamcheck bench frontier``, frontier.json): per
-batch and method family, its cheapest point at matched error (:mod:`hamcheck.bench.matched`),
+batch and method family, its cheapest point at matched error (:mod:`hamcheck.frontier.matched`),
 and where DPF + SNIS sits there against the HNN rollout."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ def _matched(data: dict[str, Any]) -> dict[str, Any]:
     """The matched-error outcome the command recorded (else the rule applied to the points)."""
     if data.get("matched"):
         return data["matched"]
-    from hamcheck.bench.matched import matched_error
+    from hamcheck.frontier.matched import matched_error
 
     return matched_error(data["points"])
 
@@ -46,7 +46,7 @@ def _capital(text: str) -> str:
 def frontier_lines(data: dict[str, Any] | None) -> list[str]:
     """The frontier's table (per batch and family: its matched point) and the matched-error
     lines; a line saying there is none before the frontier ran."""
-    from hamcheck.report.frontier import matched_lines
+    from hamcheck.frontier.report import matched_lines
 
     heading = "#### Quality against cost at matched error"
     if data is None:

@@ -91,8 +91,8 @@ def settings_text(settings: dict[str, Any]) -> str:
 def write(out: Path, results: dict[str, Any]) -> list[str]:
     """frontier.json, frontier.csv and the figure into ``out``; the names written."""
     from hamcheck.files import atomic_path, atomic_write_json
+    from hamcheck.frontier.report import frontier_figure
     from hamcheck.report.figures import arm_label
-    from hamcheck.report.frontier import frontier_figure
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "frontier.json", results)

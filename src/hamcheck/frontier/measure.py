@@ -22,9 +22,9 @@ oracle HamRes on a test set, against the seconds per trajectory of one generator
   same run before and after the grid (:mod:`hamcheck.flops`); a method whose call runs no
   counted torch op (a numpy generator) has no FLOP figure.
 
-The points of a finished eval run: :mod:`hamcheck.bench.frontier_runs`; which method reaches a
-matched error at less cost: :mod:`hamcheck.bench.matched`; the files and the check on
-``--out``: :mod:`hamcheck.bench.frontier_files`.
+The points of a finished eval run: :mod:`hamcheck.frontier.from_runs`; which method reaches a
+matched error at less cost: :mod:`hamcheck.frontier.matched`; the files and the check on
+``--out``: :mod:`hamcheck.frontier.files`.
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.bench.frontier_files import frontier_record
-from hamcheck.bench.frontier_methods import LoadedMethods
 from hamcheck.errors import InputError
+from hamcheck.frontier.files import frontier_record
+from hamcheck.frontier.methods import LoadedMethods
 
 #: The method families of the grid, in the order they are measured and drawn.
 FAMILIES = ("dpf", "dpf+snis", "transformer", "hnn-rollout", "hold", "constant-velocity")

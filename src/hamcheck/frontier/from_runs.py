@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from hamcheck.bench.frontier import median
 from hamcheck.errors import InputError
+from hamcheck.frontier.measure import median
 
 #: A strategy's swept value under the name the frontier's own grid gives that setting (SNIS's
 #: M: ``candidates``); any other strategy's is ``sweep``.

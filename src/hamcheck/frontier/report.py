@@ -4,7 +4,7 @@ drawn from ``frontier.json`` alone.
 ``frontier-<arm>.png``: two log-log panels, median RMSE_q and median robust oracle HamRes
 against seconds per trajectory; one marker and colour per method family, filled at the first
 batch size and hollow at the second (half-filled beyond), the matched-error band dashed on
-the RMSE_q panel (:mod:`hamcheck.bench.matched`).
+the RMSE_q panel (:mod:`hamcheck.frontier.matched`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ lengths go together. Calls are numbered in the order a whole run makes them (see
 then method, then length), and that number is the ``call_id`` column of metrics.csv.
 
 Everything here is a pure function of the resolved config (``config.json``): a shard, a merge
-and a launcher agree on the units without loading a generator. Each call's noise depends on
+and a launcher agree on the calls without loading a generator. Each call's noise depends on
 (seed, policy, length) alone and each call scores its n trajectories by itself, so a shard's
 rows equal the same rows of a whole run (bit for bit on the same device and thread count).
 """

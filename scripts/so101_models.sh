@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The learned side on a real robot: the SO-101 (example-robot-data, 6 DoF, gravity) under the
 # tracking policy. Simulates the training sets (2000 trajectories for the DPF, 4000 for the
-# HNN: the first 2000 the same), trains the HNN and the DPF with the cpu preset,
+# HNN, from the same seed), trains the HNN and the DPF with the cpu preset,
 # and evaluates the DPF (unguided) with the hold, constant-velocity and reference rows and the
 # HNN rollout over three fresh test seeds (one test set of 16 tracking trajectories each).
 #

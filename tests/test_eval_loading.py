@@ -112,8 +112,8 @@ def test_run_takes_the_plan_and_the_plan_the_latency_json_itself():
 def test_the_hnn_keeps_the_path_it_was_given(monkeypatch):
     """The record names the energy by the --hnn path as given, as a run resumed from it has."""
     from hamcheck.arms import load as load_arm
-    from hamcheck.evaluate.loading import CheckpointReader, load_hnn
+    from hamcheck.evaluate.loading import CheckpointReader, run_hnn
 
     hnn = _shipped("hnn")
     monkeypatch.chdir(hnn.parent)
-    assert load_hnn("./hnn.pt", load_arm("2dof"), CheckpointReader()).name == "./hnn.pt"
+    assert run_hnn("./hnn.pt", load_arm("2dof"), CheckpointReader()).name == "./hnn.pt"

@@ -143,7 +143,7 @@ def test_a_claim_is_numbered_by_its_place_in_the_list(tmp_path, monkeypatch):
     assert verdicts == [(str(i), c.title) for i, c in enumerate(moved, start=1)]
     headings = re.findall(r"^### (\d)\. (.+)$", text, flags=re.MULTILINE)
     assert headings == [(str(i), c.heading) for i, c in enumerate(moved, start=1)]
-    assert claims.number(CLAIMS[0]) == len(CLAIMS)
+    assert claims.claim_number(CLAIMS[0]) == len(CLAIMS)
 
 
 def test_every_published_figure_names_its_source():

@@ -193,7 +193,7 @@ def optional_hnn(given: Any, found: Checkpoints) -> tuple[Checkpoints, str | Non
     return Checkpoints(found.generator, None), note
 
 
-def load_hnn(path: Any, arm: Any, read: CheckpointReader) -> Any:
+def run_hnn(path: Any, arm: Any, read: CheckpointReader) -> Any:
     """The run's HNN, loaded once from the checkpoint ``read`` read: it scores ``hamres`` and
     ``hamres_robust`` and is the guidance energy. A
     :class:`~hamcheck.nn.hamiltonian_choice.HamiltonianChoice` (its path as ``name``, the

@@ -20,9 +20,9 @@ from hamcheck.evaluate.loading import (
     check_length,
     check_training_seeds,
     load_generator,
-    load_hnn,
     locate_checkpoints,
     optional_hnn,
+    run_hnn,
     sweep_plan,
 )
 from hamcheck.evaluate.methods import expand_methods
@@ -61,7 +61,7 @@ class Plan:
         )
         #: The HNN (a HamiltonianChoice, None without one), loaded once: it judges HamRes, is
         #: the guidance energy, and hnn-rollout integrates its checkpoint.
-        self.hnn = load_hnn(found.hnn, self.arm, read)
+        self.hnn = run_hnn(found.hnn, self.arm, read)
         #: What config.json records of each checkpoint: its path and sha256.
         self.checkpoints = _checkpoint_records(found, read)
         # The reference row is the test set itself: no generator to load for it.

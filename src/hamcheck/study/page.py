@@ -12,7 +12,7 @@ from pathlib import Path
 from hamcheck.study import authors_runs, beyond_paper
 from hamcheck.study import stages as S
 from hamcheck.study.cells import table
-from hamcheck.study.claims import CLAIMS, number
+from hamcheck.study.claims import CLAIMS, claim_number
 from hamcheck.study.runs import StudyRuns
 
 #: The sections after the claims', in page order.
@@ -28,7 +28,7 @@ def verdicts_section(runs: StudyRuns) -> list[str]:
     """One line per claim, by the rules of the sections below: a ratio with a CI holds when
     its whole 95 % CI lies below 1; ratios without one are held to the stated thresholds."""
     lines = ["### Verdicts, one line per claim", ""]
-    lines += [f"- **{number(c)}. {c.title}**: {c.verdict(runs)}." for c in CLAIMS]
+    lines += [f"- **{claim_number(c)}. {c.title}**: {c.verdict(runs)}." for c in CLAIMS]
     return [*lines, ""]
 
 
@@ -93,7 +93,7 @@ def arm_part(out: Path, arm: str, target: Path) -> list[str]:
     runs = StudyRuns(out, arm)
     lines = [f"## {arm}", "", *pooling_section(runs), *verdicts_section(runs)]
     for claim in CLAIMS:
-        lines += [f"### {number(claim)}. {claim.heading}", "", *claim.section(runs)]
+        lines += [f"### {claim_number(claim)}. {claim.heading}", "", *claim.section(runs)]
     for section in SECTIONS:
         lines += section(runs)
     return lines + _figures(runs, target)

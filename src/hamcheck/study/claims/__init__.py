@@ -18,6 +18,6 @@ CLAIMS: tuple[Claim, ...] = (
 )
 
 
-def number(claim: Claim) -> int:
+def claim_number(claim: Claim) -> int:
     """The claim's number on the page: its place in :data:`CLAIMS`, from 1."""
     return next(i for i, c in enumerate(CLAIMS, start=1) if c is claim)

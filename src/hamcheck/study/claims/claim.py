@@ -13,7 +13,7 @@ class Claim:
     """A claim: its name on the verdicts list, its section's heading, its verdict line (with
     the numbers that decide it) and its section's text under that heading (the tables behind
     the verdict, with the rule stated), each from one arm's runs. Its number is its place in
-    :data:`hamcheck.study.claims.CLAIMS` (:func:`~hamcheck.study.claims.number`), so the
+    :data:`hamcheck.study.claims.CLAIMS` (:func:`~hamcheck.study.claims.claim_number`), so the
     page's order is written once."""
 
     title: str

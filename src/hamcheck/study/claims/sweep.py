@@ -61,8 +61,8 @@ def _sweep_table(run: Run, reference: Run | None = None) -> list[str]:
 
 
 def section(runs: StudyRuns) -> list[str]:
-    # Here, not at the top: the package imports this module to build the list number() reads.
-    from hamcheck.study.claims import number
+    # Here, not at the top: the package imports this module to build the list claim_number() reads.
+    from hamcheck.study.claims import claim_number
 
     finished = [(run, setting) for name, setting in SWEEPS if (run := runs.load(name))]
     if not finished:
@@ -72,7 +72,7 @@ def section(runs: StudyRuns) -> list[str]:
         f"DPF, {policy} torques, all lengths of the run, pooled over its test seeds; ratios "
         "against M = 1 (the same sampler and noise with nothing to choose) with 95 % bootstrap "
         "CIs, each median and ratio with its range over the seeds one by one; MDR as in "
-        f"claim {number(guidance.CLAIM)}; seconds per trajectory from the timed calls.",
+        f"claim {claim_number(guidance.CLAIM)}; seconds per trajectory from the timed calls.",
         "",
     ]
     base = runs.baseline()

@@ -78,51 +78,46 @@ class InverseDynamics:
         return np.ascontiguousarray(np.reshape(tau, q_pin.shape).T)  # one state comes back 1-D
 
 
+class EffortCheck:
+    """Whether following a reference exactly asks at most ``EFFORT_SHARE`` of each joint's
+    effort limit: the arm's inverse dynamics, its viscous damping and its effort bounds."""
+
+    def __init__(self, model: Any, nthread: int | None = None) -> None:
+        self.low, self.high = effort_bounds(model)
+        self.limited = bool(np.isfinite(self.low).any() or np.isfinite(self.high).any())
+        self.dynamics = InverseDynamics(model, nthread or 1)
+        self.damping = np.asarray(model.dof_damping, dtype=np.float64)
+
+    def fits(self, reference: ref.Reference, length: int, dt: float) -> np.ndarray:
+        """[n] bool, checked at ``EFFORT_CHECKS`` times along the ``length`` rows."""
+        times = record_times(length, dt)[:: max(1, (length - 1) // EFFORT_CHECKS)]
+        low, high = EFFORT_SHARE * self.low, EFFORT_SHARE * self.high
+        ok = np.ones(reference.q0.shape[0], dtype=bool)
+        for t in times:
+            r, rdot, rddot = reference.at(float(t))
+            tau = self.dynamics(r, rdot, rddot) + self.damping * rdot
+            ok &= ((tau >= low) & (tau <= high)).all(axis=1)
+        return ok
+
+
 def within_effort(
-    reference: ref.Reference,
-    dynamics: InverseDynamics,
-    damping: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-    length: int,
-    dt: float,
+    reference: ref.Reference, check: EffortCheck, length: int, dt: float
 ) -> ref.Reference:
     """The reference with each trajectory's bumps shrunk (a factor in :data:`SHRINK`, the
     largest that fits) until following it exactly asks at most ``EFFORT_SHARE`` of each
     joint's effort limit at every checked time: the feedback then has headroom, and a heavy
     arm (the Panda's shoulder holds ~60 N·m of gravity against an 87 N·m limit) is not asked
     for more than it has. A trajectory whose glide alone does not fit keeps no bumps."""
-    if not (np.isfinite(low).any() or np.isfinite(high).any()):
+    if not check.limited:
         return reference
     fits = np.stack([
-        _fits_effort(replace(reference, scale=reference.scale * factor), dynamics, damping,
-                     low, high, length, dt)
+        check.fits(replace(reference, scale=reference.scale * factor), length, dt)
         for factor in SHRINK
     ])  # fmt: skip
     # the first factor that fits, else the smallest (0: the glide alone)
     chosen = np.where(fits.any(axis=0), np.argmax(fits, axis=0), len(SHRINK) - 1)
     factors = np.asarray(SHRINK)[chosen]
     return replace(reference, scale=reference.scale * factors[:, None])
-
-
-def _fits_effort(
-    reference: ref.Reference,
-    dynamics: InverseDynamics,
-    damping: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-    length: int,
-    dt: float,
-) -> np.ndarray:
-    """[n] bool: following ``reference`` exactly asks at most ``EFFORT_SHARE`` of each
-    effort limit at each of ``EFFORT_CHECKS`` times along the ``length`` rows."""
-    times = record_times(length, dt)[:: max(1, (length - 1) // EFFORT_CHECKS)]
-    ok = np.ones(reference.q0.shape[0], dtype=bool)
-    for t in times:
-        r, rdot, rddot = reference.at(float(t))
-        tau = dynamics(r, rdot, rddot) + damping * rdot
-        ok &= ((tau >= EFFORT_SHARE * low) & (tau <= EFFORT_SHARE * high)).all(axis=1)
-    return ok
 
 
 def held_starts(
@@ -142,15 +137,12 @@ def held_starts(
     shoulders, whose real springs the URDF leaves out, or Talos's wrist), the controller
     saturates and the arm falls: a trajectory the filters reject, which says nothing about
     the controller. An arm that holds every start draws nothing more, bit for bit."""
-    low, high = effort_bounds(model)
-    if not (np.isfinite(low).any() or np.isfinite(high).any()):
+    check = EffortCheck(model, nthread)
+    if not check.limited:
         return q0, qdot0, 0
-    dynamics = InverseDynamics(model, nthread or 1)
-    damping = np.asarray(model.dof_damping, dtype=np.float64)
     q0, qdot0, redrawn = q0.copy(), qdot0.copy(), 0
     for _ in range(HOLD_TRIES):
-        glide = ref.glide_only(model, q0, qdot0)
-        bad = np.flatnonzero(~_fits_effort(glide, dynamics, damping, low, high, length, dt))
+        bad = np.flatnonzero(~check.fits(ref.glide_only(model, q0, qdot0), length, dt))
         if not bad.size:
             break
         q0[bad], qdot0[bad] = redraw(bad.size)
@@ -202,12 +194,10 @@ def track(
         margin=margin,
     )  # fmt: skip
     kp, kd = bandwidth**2, 2 * damping_ratio * bandwidth
-    low, high = effort_bounds(model)
-    dynamics = InverseDynamics(model, nthread or 1)
+    check = EffortCheck(model, nthread)
+    low, high, dynamics, damping = check.low, check.high, check.dynamics, check.damping
     times = record_times(length, dt)
-
-    damping = np.asarray(model.dof_damping, dtype=np.float64)
-    reference = within_effort(reference, dynamics, damping, low, high, length, dt)
+    reference = within_effort(reference, check, length, dt)
 
     def control(q: np.ndarray, qdot: np.ndarray, t: float) -> np.ndarray:
         r, rdot, rddot = reference.at(t)

@@ -10,12 +10,12 @@ import click
 
 from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import given_simulation, scales_option, simulation_options
+from hamcheck.data.policy_names import OPEN_LOOP
 from hamcheck.generators.baselines import BASELINES  # imports no numpy: --help stays light
 from hamcheck.registry import BUILTIN_GUIDANCE
 
-#: --policies' default, written out: hamcheck.data.policies.OPEN_LOOP imports numpy, which
-#: --help must not (tests/test_eval_flags.py keeps the two equal).
-DEFAULT_POLICIES = "sinusoidal,gp,spline,zero"
+#: --policies' default: the paper's four, from a module that imports nothing (--help light).
+DEFAULT_POLICIES = ",".join(OPEN_LOOP)
 
 
 def _key_values(pairs: tuple[str, ...]) -> dict:

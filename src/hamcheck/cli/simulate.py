@@ -8,10 +8,7 @@ import click
 
 from hamcheck.cli.memory_check import memory_check_option, memory_checks
 from hamcheck.cli.options import simulation_options
-
-#: --policy's choices, written out: hamcheck.data.policies.POLICIES imports numpy, which --help
-#: must not (tests/test_simulate.py keeps the two equal). The paper's four, then tracking.
-POLICIES = ("sinusoidal", "gp", "spline", "zero", "tracking")
+from hamcheck.data.policy_names import POLICIES  # imports nothing: --help stays light
 
 
 @click.command()

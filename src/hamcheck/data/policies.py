@@ -35,13 +35,8 @@ from typing import Any
 import numpy as np
 
 from hamcheck import arms
+from hamcheck.data.policy_names import OPEN_LOOP, POLICIES, TRACKING  # noqa: F401 (the names, beside the policies)
 from hamcheck.errors import InputError
-
-# The paper's four, torques drawn ahead. The one list of them: eval's test seeds depend on
-# this order (hamcheck.evaluate.seeds.POLICY_ORDER is this tuple).
-OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")
-TRACKING = "tracking"  # closed loop, for any arm: hamcheck.data.tracking
-POLICIES = (*OPEN_LOOP, TRACKING)
 
 N_SINES = 5
 AMPLITUDE_MAX = 0.5  # A ~ U(0, AMPLITUDE_MAX)

@@ -26,15 +26,12 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from hamcheck.data.policy_names import OPEN_LOOP
 from hamcheck.errors import InputError
 from hamcheck.files import atomic_write_text
 from hamcheck.study import stages as S
 
 ARMS = ("2dof", "3dof")
-#: The paper's four torque policies, written out: hamcheck.data.policies.OPEN_LOOP imports
-#: numpy, which ``hamcheck reproduce --help`` does not (tests/test_reproduce.py keeps the two
-#: equal).
-OPEN_LOOP = ("sinusoidal", "gp", "spline", "zero")
 #: Guidance strategies of the paper, each evaluated against its same-noise unguided run.
 GUIDED = ("gradient", "snis")
 # The *-lag stages: the lagged energy (hamcheck eval's SNIS default), written out so the study

@@ -23,6 +23,7 @@ import hamcheck.data
 from hamcheck import registry
 from hamcheck.evaluate import shipped_checkpoint
 from hamcheck.guidance.energy import one_step_predictions
+from hamcheck.guidance.ranking import rank_samples
 from hamcheck.guidance.sources import resolve_energy
 from hamcheck.metrics import rmse
 from hamcheck.metrics.ranking import candidate_ranking
@@ -42,17 +43,17 @@ def main() -> None:
     def as_t(a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(a, dtype=torch.float32)
 
+    request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=0)
     for kind in ("dpf", "transformer"):
         gen = registry.get("generators", kind).load(arm, shipped_checkpoint(kind, arm))
-        energies, q_parts, errors, momentum, cosines = [], [], [], [], []
-        for seed in range(3):
-            request = SampleRequest(None, test.q[:, 0], test.p[:, 0], test.tau, test.dt, seed=seed)
-            out = gen.sample(request)
+        # The library's measure (hamcheck.guidance.ranking): 3 samples, request seeds 0-2.
+        ranked = rank_samples(gen, request, test, {"hnn": source}, candidates=3, lag=args.lag)
+        ranked = ranked["hnn"]
+        q_parts, momentum, cosines = [], [], []
+        for out in ranked.samples:
             q, p, tau = as_t(out.q), as_t(out.p), as_t(out.tau)
-            e = source.energy(q, p, tau, out.dt, lag=args.lag)
             q_pred, _ = one_step_predictions(q, p, tau, out.dt, source.hamiltonian, args.lag)
             q_part = (q[:, q.shape[1] - q_pred.shape[1] :] - q_pred).square().sum((-1, -2))
-            energies.append(e.detach().numpy())
             e_m = source.energy(q, p, tau, out.dt, lag=args.lag, form="momentum")
             momentum.append(e_m.detach().numpy())
             moved, truth = out.q[:, -1] - out.q[:, 1], test.q[:, -1] - test.q[:, 1]
@@ -61,10 +62,8 @@ def main() -> None:
                 / (np.linalg.norm(moved, axis=-1) * np.linalg.norm(truth, axis=-1))
             )
             q_parts.append(q_part.detach().numpy())
-            errors.append(rmse(out, test)["q"])
-        e, r = np.stack(energies), np.stack(errors)  # [seeds, requests]
+        e, r, ranking = ranked.energies, ranked.errors, ranked.ranking  # [seeds, requests]
         eq = np.stack(q_parts)
-        ranking = candidate_ranking(e, r)
         print(f"{kind:<12} median RMSE_q {np.median(r):.4f}  Spearman(E, RMSE_q) pooled "
               f"{ranking.pooled:.2f}, within a request {ranking.within:.2f}  "
               f"spread of RMSE_q over seeds {ranking.spread:.2f}")  # fmt: skip

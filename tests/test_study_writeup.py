@@ -25,6 +25,15 @@ STUDY_RUNS = {
     "2dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-2dof.tar.xz",
     "3dof": ROOT / "docs" / "study-runs" / "cpu-2026-12-22-3dof.tar.xz",
 }
+#: The committed guidance maps (hamcheck bench guidance-map's records) by (arm, generator),
+#: which the study archives predate: put where the study's guidance-map stages write them.
+GUIDANCE_MAPS = {
+    (arm, g): path
+    for arm in STUDY_RUNS
+    for g in S.GUIDANCE_MAP_GENERATORS
+    if (path := ROOT / "docs" / "study-runs" / "guidance-map-2026-12-25"
+        / f"{S.guidance_map_name(g)}-{arm}.json").is_file()
+}  # fmt: skip
 PAGES = {"2dof": ROOT / "docs" / "results.md", "3dof": ROOT / "docs" / "results-3dof.md"}
 #: What the page says of the machine that wrote it: the one line not read from the runs.
 MACHINE = re.compile(
@@ -44,6 +53,11 @@ def study_runs(tmp_path_factory):
             folder = [m for m in tar.getmembers() if m.name.startswith(f"reproduce-cpu-{arm}/")]
             assert folder, f"{archive.name} holds no {arm} study"
             tar.extractall(root / "runs", members=folder, filter="data")
+        for (a, g), path in GUIDANCE_MAPS.items():
+            if a == arm:
+                where = S.guidance_map_dir(root / "runs" / f"reproduce-cpu-{arm}", arm, g)
+                where.mkdir(parents=True)
+                (where / S.GUIDANCE_MAP_FILE).write_bytes(path.read_bytes())
     return root
 
 
@@ -92,7 +106,11 @@ def test_the_committed_page_is_what_the_committed_runs_write(study_runs, arm, mo
     out = Path(f"runs/reproduce-cpu-{arm}")
     for m in figures:
         run = m["run"]
-        folder = S.frontier_dir(out, arm) if run == S.FRONTIER_DIR else S.eval_dir(out, arm, run)
+        named = {S.FRONTIER_DIR: S.frontier_dir(out, arm)} | {
+            S.guidance_map_name(g): S.guidance_map_dir(out, arm, g)
+            for g in S.GUIDANCE_MAP_GENERATORS
+        }
+        folder = named.get(run) or S.eval_dir(out, arm, run)
         (study_runs / folder / m["fig"]).write_bytes(b"")
     machine = MACHINE.search(committed).groupdict()
     monkeypatch.setattr("hamcheck.bench.timing.machine", lambda: machine)

@@ -70,6 +70,16 @@ def test_a_snapshot_resumes_to_the_same_final_model(traj, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_saving_snapshots_leaves_the_final_model_as_it_was(traj, tmp_path):
+    """The study trains its base models with --save-at: the snapshots must not change the
+    model the run ends with (no extra random draw, no reordered step)."""
+    plain, saved = tmp_path / "plain.pt", tmp_path / "saved.pt"
+    _train(traj, plain)
+    _train(traj, saved, save_at=(2, 5))
+    a, b = load_checkpoint(plain).tensors, load_checkpoint(saved).tensors
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
 def test_a_snapshot_samples_like_any_checkpoint(traj, tmp_path):
     from hamcheck.types import SampleRequest
 

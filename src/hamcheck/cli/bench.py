@@ -461,3 +461,12 @@ def bench_arms(arm_list, n, length, repeats, hnn_preset, dpf_preset, ddim_steps,
         click.echo(json.dumps(res, indent=2))
         return
     click.echo(format_table(res))
+
+
+def _add_guidance_map() -> None:
+    from hamcheck.cli.guidance_map import guidance_map
+
+    bench.add_command(guidance_map)
+
+
+_add_guidance_map()

@@ -13,10 +13,11 @@ from hamcheck.study import authors_runs, beyond_paper
 from hamcheck.study import stages as S
 from hamcheck.study.cells import table
 from hamcheck.study.claims import CLAIMS, claim_number
+from hamcheck.study.guidance_map import report as guidance_map
 from hamcheck.study.runs import StudyRuns
 
 #: The sections after the claims', in page order.
-SECTIONS = (beyond_paper.section, authors_runs.section)
+SECTIONS = (guidance_map.section, beyond_paper.section, authors_runs.section)
 FIGURES = {  # eval run -> the figures results.md shows from it
     S.DPF_SNIS: ("boxplots-sinusoidal.png", "boxplots-gp.png", "latency.png",
                  "trajectories-sinusoidal.png"),
@@ -42,8 +43,14 @@ def _figure_sources(runs: StudyRuns) -> list[tuple[str, Path]]:
         for name, figures in FIGURES.items()
         for fig in figures
     ]
+    from hamcheck.study.guidance_map.figure import file_name
+
     frontier = S.frontier_dir(runs.out, runs.arm) / figure_name(arm_label(runs.arm))
-    return [*sources, (S.FRONTIER_DIR, frontier)]
+    maps = [
+        (S.guidance_map_name(g), S.guidance_map_dir(runs.out, runs.arm, g) / file_name(runs.arm, g))
+        for g in S.GUIDANCE_MAP_GENERATORS
+    ]
+    return [*sources, (S.FRONTIER_DIR, frontier), *maps]
 
 
 def _figures(runs: StudyRuns, target: Path) -> list[str]:

@@ -53,6 +53,21 @@ class FrontierRecipe:
 
 
 @dataclass(frozen=True)
+class MapRecipe:
+    """What ``hamcheck bench guidance-map`` measures: the DPF's snapshots (``--save-at`` of
+    its one training run, then the final model), a weaker HNN beside the exact energy and
+    the study's HNN, and the test sets."""
+
+    save_at: str  # hamcheck train dpf --save-at
+    transformer_save_at: str  # hamcheck train transformer --save-at
+    weak_hnn_n: int  # sinusoidal trajectories (seed 0, hamcheck simulate's default length)
+    weak_hnn_epochs: int
+    n: int  # per seed, policy and length
+    lengths: tuple[int, ...]
+    policies: tuple[str, ...]  # the training policy and one it never saw
+
+
+@dataclass(frozen=True)
 class Recipe:
     """What one arm's study simulates, trains and evaluates at one preset."""
 
@@ -75,6 +90,7 @@ class Recipe:
     latency_batches: tuple[int, ...]
     latency_lengths: tuple[int, ...]
     frontier: FrontierRecipe
+    guidance_map: MapRecipe
     hnn_kinetic: str | None = None  # hamcheck train hnn --kinetic (None: the preset's)
     hnn_features: str | None = None  # hamcheck train hnn --features (None: the preset's)
 
@@ -115,6 +131,18 @@ _CPU = Recipe(
     frontier=FrontierRecipe(
         steps=(5, 10, 20, 50), candidates=(1, 4, 8), batches=(1, 64), n=16, length=100, repeat=3
     ),
+    # 1 to 100 % of the DPF's steps span its unguided NMSE_q from the paper's regime to the
+    # final model's; the weaker HNN is 5x the study's HNN's ∂H error on 2dof (docs/results.md,
+    # "When guidance pays"). 16 per seed: 48 per cell over the three test seeds.
+    guidance_map=MapRecipe(
+        save_at="1%,3%,10%,30%",
+        transformer_save_at="1%,10%",
+        weak_hnn_n=100,
+        weak_hnn_epochs=40,
+        n=16,
+        lengths=(100, 250),
+        policies=("sinusoidal", "gp"),
+    ),
 )
 RECIPES: dict[str, dict[str, Recipe]] = {
     # Seconds: a smoke test of every stage (tests/test_reproduce.py).
@@ -140,6 +168,15 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             latency_lengths=(20,),
             frontier=FrontierRecipe(
                 steps=(2,), candidates=(1, 2), batches=(1, 2), n=2, length=10, repeat=1
+            ),
+            guidance_map=MapRecipe(
+                save_at="50%",
+                transformer_save_at="50%",
+                weak_hnn_n=8,
+                weak_hnn_epochs=1,
+                n=2,
+                lengths=(10,),
+                policies=("sinusoidal",),
             ),
         )
         for arm in ARMS
@@ -252,10 +289,13 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     for kind, path, steps in (("dpf", dpf, r.dpf_steps),
                               ("transformer", transformer, r.transformer_steps)):  # fmt: skip
         extra = "" if steps is None else f" --steps {steps}"
+        # The guidance map's base models; the final model is unchanged.
+        extra += f" --save-at {r.guidance_map.save_at if kind == 'dpf' else r.guidance_map.transformer_save_at}"
         plan.append(
             Stage(arm, f"train-{kind}", _args(f"train {kind} --data {{i}} --out {{o}} --preset "
                   f"{preset} --seed 0{extra}", i=train, o=path), path, resumable=True)
         )  # fmt: skip
+    plan += _weak_hnn_stages(preset, r, arm, out)
     if only_train:
         return plan
     latency = S.latency_path(out, arm)
@@ -265,6 +305,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
               f"{_csv(r.latency_lengths)} --json"), latency, stdout_to=latency)
     )  # fmt: skip
     plan.append(_frontier_stage(r, arm, out, hnn=hnn, dpf=dpf, tr=transformer))
+    for generator, checkpoint in (("dpf", dpf), ("transformer", transformer)):
+        plan.append(_guidance_map_stage(preset, r, arm, out, generator, checkpoint, hnn))
     common = f"eval --arm {arm} --hnn {{hnn}} --seeds {_csv(r.eval_seeds)} --quiet"
     if r.seen_lengths is not None:
         common += f" --seen-lengths {_csv(r.seen_lengths)}"
@@ -292,6 +334,73 @@ def _frontier_stage(r: Recipe, arm: str, out: Path, **checkpoints: Path) -> Stag
     )
     args = _args(text, o=where, **checkpoints)
     return Stage(arm, "frontier", args, where / S.FRONTIER_FILE, overwrite=True)
+
+
+def _weak_hnn_path(r: Recipe, arm: str, out: Path) -> tuple[Path, Path]:
+    """(its data, the checkpoint) of the guidance map's weaker HNN."""
+    d = out / arm
+    return d / f"train-hnn{r.guidance_map.weak_hnn_n}.h5", d / "hnn-weak.pt"
+
+
+def _weak_hnn_stages(preset: str, r: Recipe, arm: str, out: Path) -> list[Stage]:
+    """The guidance map's weaker HNN: the study's HNN recipe on less data, for fewer epochs."""
+    m = r.guidance_map
+    data, weak = _weak_hnn_path(r, arm, out)
+    options = f" --epochs {m.weak_hnn_epochs}"
+    if r.hnn_kinetic is not None:
+        options += f" --kinetic {r.hnn_kinetic}"
+    if r.hnn_features is not None:
+        options += f" --features {r.hnn_features}"
+    sim = f"simulate --arm {arm} --policy sinusoidal --seed 0 --momenta mujoco --n {m.weak_hnn_n}"
+    return [
+        Stage(arm, "simulate-hnn-weak", _args(f"{sim} --out {{o}}", o=data), data, overwrite=True),
+        Stage(
+            arm,
+            "train-hnn-weak",
+            _args(
+                f"train hnn --data {{i}} --out {{o}} --preset {preset} --seed 0{options}",
+                i=data,
+                o=weak,
+            ),
+            weak,
+            resumable=True,
+        ),
+    ]
+
+
+def _guidance_map_stage(preset: str, r: Recipe, arm: str, out: Path, generator: str,
+                        checkpoint: Path, hnn: Path) -> Stage:  # fmt: skip
+    """``generator``'s guidance map over its snapshots and final model. The DPF's runs under
+    the exact energy, the study's HNN and the weaker one, with every setting; the
+    Transformer's, a baseline, under the study's HNN with SNIS and gradient guidance at
+    hamcheck eval's defaults. It continues by itself where it stopped (``bench guidance-map``
+    keeps its finished runs), so a rerun needs no flag."""
+    from hamcheck.train.diffusion_presets import diffusion_preset
+    from hamcheck.train.snapshots import parse_save_at, snapshot_path
+
+    m = r.guidance_map
+    save_at, steps = (
+        (m.save_at, r.dpf_steps)
+        if generator == "dpf"
+        else (m.transformer_save_at, r.transformer_steps)
+    )
+    total = steps or diffusion_preset(generator, preset).training.steps
+    models = [snapshot_path(checkpoint, s) for s in parse_save_at(save_at, total)] + [checkpoint]
+    energies = (
+        "--energy exact=pinocchio --energy hnn={hnn} --energy weak={weak} --paper-energies hnn"
+        if generator == "dpf"
+        else "--energy hnn={hnn} --settings snis,gradient"
+    )
+    text = (
+        f"bench guidance-map --arm {arm} --generator {generator} "
+        + " ".join(f"--model {{m{i}}}" for i in range(len(models)))
+        + f" {energies} --judge {{hnn}} --seeds {_csv(r.eval_seeds)} --n {m.n} --lengths "
+        f"{_csv(m.lengths)} --policies {_csv(m.policies)} --quiet --out {{o}}"
+    )
+    where = S.guidance_map_dir(out, arm, generator)
+    paths = {f"m{i}": p for i, p in enumerate(models)}
+    args = _args(text, hnn=hnn, weak=_weak_hnn_path(r, arm, out)[1], o=where, **paths)
+    return Stage(arm, S.guidance_map_name(generator), args, where / S.GUIDANCE_MAP_FILE)
 
 
 def _evals(r: Recipe) -> list[tuple[str, str, int, tuple[int, ...]]]:

@@ -34,6 +34,9 @@ class Summary:
             [r for r in s["ratios"] if "length_group" in r],
             ("method", "baseline", "policy", "length_group"),
         )
+        self.ratios_at = by_metric(
+            [r for r in s["ratios"] if "length" in r], ("method", "baseline", "policy", "length")
+        )
 
     def median(self, method: str, policy: str, group: str, metric: str) -> float:
         row = self.by_group.get((method, policy, group, metric))
@@ -45,6 +48,10 @@ class Summary:
 
     def ratio(self, method: str, baseline: str, policy: str, group: str, metric: str):
         return self.ratios.get((method, baseline, policy, group, metric))
+
+    def ratio_at(self, method: str, baseline: str, policy: str, length: int, metric: str):
+        """The paired ratio row at one length; None where there is none."""
+        return self.ratios_at.get((method, baseline, policy, length, metric))
 
     def ratio_value(self, method: str, baseline: str, policy: str, group: str, metric: str):
         """The ratio alone; NaN where there is none."""
@@ -114,6 +121,11 @@ class Run(Summary):
     def seed_ratios(self, method: str, baseline: str, policy: str, group: str, metric: str):
         """The paired ratio's value of each test seed."""
         return [s.ratio_value(method, baseline, policy, group, metric) for s in self.by_seed()]
+
+    def seed_ratios_at(self, method: str, baseline: str, policy: str, length: int, metric: str):
+        """The paired ratio's value at one length, per test seed."""
+        rows = [s.ratio_at(method, baseline, policy, length, metric) for s in self.by_seed()]
+        return [math.nan if r is None or r.get("ratio") is None else r["ratio"] for r in rows]
 
     def pooled_median(self, method: str, policy: str, group: str, metric: str) -> str:
         """:meth:`median` as a claim table writes it, with its spread over the test seeds."""
@@ -203,6 +215,13 @@ class StudyRuns:
     def frontier(self) -> dict[str, Any] | None:
         """``hamcheck bench frontier``'s frontier.json; None before it ran."""
         return self._record(S.frontier_dir(self.out, self.arm) / S.FRONTIER_FILE)
+
+    def guidance_maps(self) -> list[dict[str, Any]]:
+        """``hamcheck bench guidance-map``'s guidance-map.json of each generator the study
+        maps that has one, in :data:`~hamcheck.study.stages.GUIDANCE_MAP_GENERATORS` order."""
+        paths = [S.guidance_map_dir(self.out, self.arm, g) / S.GUIDANCE_MAP_FILE
+                 for g in S.GUIDANCE_MAP_GENERATORS]  # fmt: skip
+        return [r for path in paths if (r := self._record(path)) is not None]
 
     def _record(self, path: Path) -> dict[str, Any] | None:
         """A benchmark's JSON record, read on first use; None while it is not there."""

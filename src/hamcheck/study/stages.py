@@ -39,6 +39,14 @@ FRONTIER_DIR = "frontier"
 FRONTIER_FILE = "frontier.json"
 
 
+#: The folder of ``hamcheck bench guidance-map --out`` in each arm's folder (the DPF's; another
+#: generator's has its name appended), and its record.
+GUIDANCE_MAP_DIR = "guidance-map"
+#: The generators whose snapshots the study maps, in page order.
+GUIDANCE_MAP_GENERATORS = ("dpf", "transformer")
+GUIDANCE_MAP_FILE = "guidance-map.json"
+
+
 class UnknownStage(LookupError):
     """A name that is not one of the study's runs: the study and its write-up disagree."""
 
@@ -65,3 +73,13 @@ def latency_path(out: Path, arm: str) -> Path:
 def frontier_dir(out: Path, arm: str) -> Path:
     """The quality-cost frontier's folder for ``arm``."""
     return Path(out) / arm / FRONTIER_DIR
+
+
+def guidance_map_name(generator: str = "dpf") -> str:
+    """The folder name of ``generator``'s guidance map."""
+    return GUIDANCE_MAP_DIR if generator == "dpf" else f"{GUIDANCE_MAP_DIR}-{generator}"
+
+
+def guidance_map_dir(out: Path, arm: str, generator: str = "dpf") -> Path:
+    """The folder of ``generator``'s guidance map for ``arm``."""
+    return Path(out) / arm / guidance_map_name(generator)

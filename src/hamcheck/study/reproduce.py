@@ -59,7 +59,6 @@ class MapRecipe:
     the study's HNN, and the test sets."""
 
     save_at: str  # hamcheck train dpf --save-at
-    transformer_save_at: str  # hamcheck train transformer --save-at
     weak_hnn_n: int  # sinusoidal trajectories (seed 0, hamcheck simulate's default length)
     weak_hnn_epochs: int
     n: int  # per seed, policy and length
@@ -136,7 +135,6 @@ _CPU = Recipe(
     # "When guidance pays"). 16 per seed: 48 per cell over the three test seeds.
     guidance_map=MapRecipe(
         save_at="1%,3%,10%,30%",
-        transformer_save_at="1%,10%",
         weak_hnn_n=100,
         weak_hnn_epochs=40,
         n=16,
@@ -171,7 +169,6 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             ),
             guidance_map=MapRecipe(
                 save_at="50%",
-                transformer_save_at="50%",
                 weak_hnn_n=8,
                 weak_hnn_epochs=1,
                 n=2,
@@ -289,8 +286,8 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
     for kind, path, steps in (("dpf", dpf, r.dpf_steps),
                               ("transformer", transformer, r.transformer_steps)):  # fmt: skip
         extra = "" if steps is None else f" --steps {steps}"
-        # The guidance map's base models; the final model is unchanged.
-        extra += f" --save-at {r.guidance_map.save_at if kind == 'dpf' else r.guidance_map.transformer_save_at}"
+        if kind == "dpf":  # the guidance map's base models; the final model is unchanged
+            extra += f" --save-at {r.guidance_map.save_at}"
         plan.append(
             Stage(arm, f"train-{kind}", _args(f"train {kind} --data {{i}} --out {{o}} --preset "
                   f"{preset} --seed 0{extra}", i=train, o=path), path, resumable=True)
@@ -305,8 +302,7 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
               f"{_csv(r.latency_lengths)} --json"), latency, stdout_to=latency)
     )  # fmt: skip
     plan.append(_frontier_stage(r, arm, out, hnn=hnn, dpf=dpf, tr=transformer))
-    for generator, checkpoint in (("dpf", dpf), ("transformer", transformer)):
-        plan.append(_guidance_map_stage(preset, r, arm, out, generator, checkpoint, hnn))
+    plan.append(_guidance_map_stage(preset, r, arm, out, dpf, hnn))
     common = f"eval --arm {arm} --hnn {{hnn}} --seeds {_csv(r.eval_seeds)} --quiet"
     if r.seen_lengths is not None:
         common += f" --seen-lengths {_csv(r.seen_lengths)}"
@@ -368,39 +364,30 @@ def _weak_hnn_stages(preset: str, r: Recipe, arm: str, out: Path) -> list[Stage]
     ]
 
 
-def _guidance_map_stage(preset: str, r: Recipe, arm: str, out: Path, generator: str,
-                        checkpoint: Path, hnn: Path) -> Stage:  # fmt: skip
-    """``generator``'s guidance map over its snapshots and final model. The DPF's runs under
-    the exact energy, the study's HNN and the weaker one, with every setting; the
-    Transformer's, a baseline, under the study's HNN with SNIS and gradient guidance at
-    hamcheck eval's defaults. It continues by itself where it stopped (``bench guidance-map``
-    keeps its finished runs), so a rerun needs no flag."""
+def _guidance_map_stage(preset: str, r: Recipe, arm: str, out: Path, dpf: Path,
+                        hnn: Path) -> Stage:  # fmt: skip
+    """The DPF's guidance map over its snapshots and final model, under the exact energy, the
+    study's HNN and the weaker one, with every setting. It continues by itself where it
+    stopped (``bench guidance-map`` keeps its finished runs), so a rerun needs no flag. The
+    Transformer has no map stage: its sampling costs about 6x the DPF's at these lengths,
+    which would put its map far over the study's budget (docs/reproduce.md)."""
     from hamcheck.train.diffusion_presets import diffusion_preset
     from hamcheck.train.snapshots import parse_save_at, snapshot_path
 
     m = r.guidance_map
-    save_at, steps = (
-        (m.save_at, r.dpf_steps)
-        if generator == "dpf"
-        else (m.transformer_save_at, r.transformer_steps)
-    )
-    total = steps or diffusion_preset(generator, preset).training.steps
-    models = [snapshot_path(checkpoint, s) for s in parse_save_at(save_at, total)] + [checkpoint]
-    energies = (
-        "--energy exact=pinocchio --energy hnn={hnn} --energy weak={weak} --paper-energies hnn"
-        if generator == "dpf"
-        else "--energy hnn={hnn} --settings snis,gradient"
-    )
+    total = r.dpf_steps or diffusion_preset("dpf", preset).training.steps
+    models = [snapshot_path(dpf, s) for s in parse_save_at(m.save_at, total)] + [dpf]
     text = (
-        f"bench guidance-map --arm {arm} --generator {generator} "
+        f"bench guidance-map --arm {arm} "
         + " ".join(f"--model {{m{i}}}" for i in range(len(models)))
-        + f" {energies} --judge {{hnn}} --seeds {_csv(r.eval_seeds)} --n {m.n} --lengths "
+        + " --energy exact=pinocchio --energy hnn={hnn} --energy weak={weak} --judge {hnn} "
+        f"--paper-energies hnn --seeds {_csv(r.eval_seeds)} --n {m.n} --lengths "
         f"{_csv(m.lengths)} --policies {_csv(m.policies)} --quiet --out {{o}}"
     )
-    where = S.guidance_map_dir(out, arm, generator)
+    where = S.guidance_map_dir(out, arm)
     paths = {f"m{i}": p for i, p in enumerate(models)}
     args = _args(text, hnn=hnn, weak=_weak_hnn_path(r, arm, out)[1], o=where, **paths)
-    return Stage(arm, S.guidance_map_name(generator), args, where / S.GUIDANCE_MAP_FILE)
+    return Stage(arm, S.guidance_map_name(), args, where / S.GUIDANCE_MAP_FILE)
 
 
 def _evals(r: Recipe) -> list[tuple[str, str, int, tuple[int, ...]]]:

@@ -42,7 +42,8 @@ FRONTIER_FILE = "frontier.json"
 #: The folder of ``hamcheck bench guidance-map --out`` in each arm's folder (the DPF's; another
 #: generator's has its name appended), and its record.
 GUIDANCE_MAP_DIR = "guidance-map"
-#: The generators whose snapshots the study maps, in page order.
+#: The generators whose guidance map results.md shows where the study folder holds one, in page
+#: order (the study's own stage makes the DPF's).
 GUIDANCE_MAP_GENERATORS = ("dpf", "transformer")
 GUIDANCE_MAP_FILE = "guidance-map.json"
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.evaluate import read_metrics
+from hamcheck.study import recipes
 from hamcheck.study import reproduce as rp
 
 POLICIES = ("sinusoidal", "gp", "spline", "zero")
@@ -140,7 +141,7 @@ def estimates(archive: Path, preset: str) -> list[tuple[str, float]]:
     with tempfile.TemporaryDirectory() as tmp:
         with tarfile.open(archive) as tar:
             tar.extractall(tmp, filter="data")
-        for arm in rp.ARMS:
+        for arm in recipes.ARMS:
             [study] = [p.parent.parent for p in Path(tmp).glob(f"*/.done/{arm}-latency.json")]
             for stage in rp.stages(preset, arm, Path("OUT")):
                 marker = study / ".done" / f"{stage.key}.json"
@@ -169,13 +170,13 @@ def main() -> None:
     for key, seconds in rows:
         arm, stage = key.split("-", 1)
         minutes[stage][arm] = seconds / 60
-    print(f"| stage | {' | '.join(f'{arm} (min)' for arm in rp.ARMS)} |")
-    print("|---" * (len(rp.ARMS) + 1) + "|")
+    print(f"| stage | {' | '.join(f'{arm} (min)' for arm in recipes.ARMS)} |")
+    print("|---" * (len(recipes.ARMS) + 1) + "|")
     for stage, by_arm in minutes.items():
-        cells = " | ".join(f"{by_arm.get(arm, 0):.1f}" for arm in rp.ARMS)
+        cells = " | ".join(f"{by_arm.get(arm, 0):.1f}" for arm in recipes.ARMS)
         print(f"| `{stage}` | {cells} |")
     totals = " | ".join(
-        f"**{sum(m.get(arm, 0) for m in minutes.values()):.0f}**" for arm in rp.ARMS
+        f"**{sum(m.get(arm, 0) for m in minutes.values()):.0f}**" for arm in recipes.ARMS
     )
     print(f"| total | {totals} |")
     total = sum(s for _, s in rows) / 60

@@ -12,6 +12,7 @@ import pytest
 from conftest import run_main
 from hamcheck.cli.main import cli as root
 from hamcheck.errors import InputError
+from hamcheck.study import recipes
 from hamcheck.study import reproduce as rp
 
 
@@ -31,8 +32,8 @@ def _parse(command: list[str]) -> None:
         return
 
 
-@pytest.mark.parametrize("preset", sorted(rp.RECIPES))
-@pytest.mark.parametrize("arm", rp.ARMS)
+@pytest.mark.parametrize("preset", sorted(recipes.RECIPES))
+@pytest.mark.parametrize("arm", recipes.ARMS)
 def test_every_stage_is_a_valid_hamcheck_command(tmp_path, preset, arm):
     stages = rp.stages(preset, arm, tmp_path)
     names = [s.name for s in stages]
@@ -285,7 +286,7 @@ def _option(stage: rp.Stage, name: str) -> str:
     return stage.args[stage.args.index(name) + 1]
 
 
-@pytest.mark.parametrize("arm", rp.ARMS)
+@pytest.mark.parametrize("arm", recipes.ARMS)
 def test_claims_1_and_4_get_48_trajectories_per_cell_over_three_test_seeds(tmp_path, arm):
     from hamcheck.study import stages as S
 
@@ -315,7 +316,7 @@ def test_claims_1_and_4_get_48_trajectories_per_cell_over_three_test_seeds(tmp_p
 
 def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):
     by_name = {s.name: s for s in rp.stages("cpu", "3dof", tmp_path, only_train=True)}
-    train, recipe = by_name["train-hnn"].args, rp.recipe("cpu", "3dof")
+    train, recipe = by_name["train-hnn"].args, recipes.recipe("cpu", "3dof")
     assert train[train.index("--kinetic") + 1] == recipe.hnn_kinetic == "quadratic"
     assert train[train.index("--features") + 1] == recipe.hnn_features == "trig"
     # the 3dof HNN trains on a set of its own, twice the diffusion models' trajectories
@@ -329,5 +330,5 @@ def test_the_recipe_can_choose_the_hnn_kinetic_form_features_and_data(tmp_path):
 def test_the_policies_written_out_are_the_open_loop_tuple():
     from hamcheck.data.policies import OPEN_LOOP
 
-    assert rp.OPEN_LOOP == OPEN_LOOP
-    assert rp.RECIPES["paper"]["2dof"].sweep_policies == OPEN_LOOP
+    assert recipes.OPEN_LOOP is OPEN_LOOP
+    assert recipes.RECIPES["paper"]["2dof"].sweep_policies == OPEN_LOOP

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from hamcheck.study import authors_runs, page, reproduce, runs
+from hamcheck.study import authors_runs, page, recipes, reproduce, runs
 from hamcheck.study import stages as S
 from hamcheck.study.claims import guidance, policies, sweep
 
 
-@pytest.mark.parametrize("preset", sorted(reproduce.RECIPES))
-@pytest.mark.parametrize("arm", reproduce.ARMS)
+@pytest.mark.parametrize("preset", sorted(recipes.RECIPES))
+@pytest.mark.parametrize("arm", recipes.ARMS)
 def test_reproduce_runs_every_named_evaluation_in_order(tmp_path, preset, arm):
     plan = reproduce.stages(preset, arm, tmp_path)
     evals = [s for s in plan if s.name.startswith("eval-")]

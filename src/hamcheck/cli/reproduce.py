@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from hamcheck.study.reproduce import ARMS, RECIPES
+from hamcheck.study.recipes import ARMS, RECIPES
 
 
 @click.command()

@@ -162,7 +162,8 @@ def whole_processes(n: int = 400, length: int = 1000, repeat: int = 3) -> dict:
         fraction = [r["native_rollout_s"] / r[key] for r in rounds]
         out[f"{key[:-2]}_speedup_vs_python_loop"] = float(np.median(speedup))
         out[f"{key[:-2]}_fraction_of_native_rollout"] = float(np.median(fraction))
-        out[f"{key[:-2]}_fraction_per_round"] = np.round(fraction, 3).tolist()
+        # Unrounded, so the median above lies between them (a rounded list could exclude it).
+        out[f"{key[:-2]}_fraction_per_round"] = [float(f) for f in fraction]
     return out
 
 

@@ -53,7 +53,6 @@ def rank_samples(
     every energy, so the sources are compared on the same candidates."""
     import torch
 
-    from hamcheck.guidance.energy import effective_lag
     from hamcheck.guidance.sources import resolve_energy
 
     if candidates < 2:
@@ -61,7 +60,6 @@ def rank_samples(
     if not energies:
         raise InputError("rank_samples needs at least one energy")
     sources = {name: resolve_energy(spec, request.arm) for name, spec in energies.items()}
-    lag = effective_lag(lag, reference.length)
     samples = [
         generator.sample(
             SampleRequest(

@@ -89,11 +89,7 @@ def stages(preset: str, arm: str, out: Path, only_train: bool = False) -> list[S
         )  # fmt: skip
     else:
         hnn_data = train
-    hnn_options = "" if r.hnn_epochs is None else f" --epochs {r.hnn_epochs}"
-    if r.hnn_kinetic is not None:
-        hnn_options += f" --kinetic {r.hnn_kinetic}"
-    if r.hnn_features is not None:
-        hnn_options += f" --features {r.hnn_features}"
+    hnn_options = _hnn_options(r, r.hnn_epochs)
     plan.append(
         Stage(arm, "train-hnn", _args(f"train hnn --data {{i}} --out {{o}} --preset {preset} "
               f"--seed 0{hnn_options}", i=hnn_data, o=hnn), hnn, resumable=True)
@@ -147,6 +143,17 @@ def _frontier_stage(r: Recipe, arm: str, out: Path, **checkpoints: Path) -> Stag
     return Stage(arm, "frontier", args, where / S.FRONTIER_FILE, overwrite=True)
 
 
+def _hnn_options(r: Recipe, epochs: int | None) -> str:
+    """``hamcheck train hnn``'s options of the recipe's HNN, at ``epochs`` (None: the
+    preset's)."""
+    options = "" if epochs is None else f" --epochs {epochs}"
+    if r.hnn_kinetic is not None:
+        options += f" --kinetic {r.hnn_kinetic}"
+    if r.hnn_features is not None:
+        options += f" --features {r.hnn_features}"
+    return options
+
+
 def _weak_hnn_path(r: Recipe, arm: str, out: Path) -> tuple[Path, Path]:
     """(its data, the checkpoint) of the guidance map's weaker HNN."""
     d = out / arm
@@ -157,11 +164,7 @@ def _weak_hnn_stages(preset: str, r: Recipe, arm: str, out: Path) -> list[Stage]
     """The guidance map's weaker HNN: the study's HNN recipe on less data, for fewer epochs."""
     m = r.guidance_map
     data, weak = _weak_hnn_path(r, arm, out)
-    options = f" --epochs {m.weak_hnn_epochs}"
-    if r.hnn_kinetic is not None:
-        options += f" --kinetic {r.hnn_kinetic}"
-    if r.hnn_features is not None:
-        options += f" --features {r.hnn_features}"
+    options = _hnn_options(r, m.weak_hnn_epochs)
     sim = f"simulate --arm {arm} --policy sinusoidal --seed 0 --momenta mujoco --n {m.weak_hnn_n}"
     return [
         Stage(arm, "simulate-hnn-weak", _args(f"{sim} --out {{o}}", o=data), data, overwrite=True),

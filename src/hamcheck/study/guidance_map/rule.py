@@ -149,15 +149,12 @@ def summary_sentence(points: list[dict[str, Any]], reference: str) -> str:
     words = [verdict(p["rmse_q"]) for p in points]
     gains = [p for p, w in zip(points, words, strict=True) if w == GAINS_20]
     text = f"Over all energies RMSE_q fell by ≥ 20 % at {len(gains)} of {len(points)} points"
-    spreads = [p["ranking"]["spread"] for p in gains if p.get("ranking")]
-    if spreads and all(finite(x) for x in spreads):
-        least = min(spreads)
-        wide = [w for p, w in zip(points, words, strict=True)
-                if p.get("ranking") and finite(p["ranking"]["spread"])
-                and p["ranking"]["spread"] >= least]  # fmt: skip
+    offered = _candidates(points, words)
+    if finite(offered["gain_spread"]):
         text += (
-            f"; each of them had candidates whose RMSE_q spread was at least {least:.2f}, and "
-            f"{wide.count(GAINS_20)} of the {len(wide)} points with such a spread gained"
+            f"; each of them had candidates whose RMSE_q spread was at least "
+            f"{offered['gain_spread']:.2f}, and {offered['gains_wide']} of the "
+            f"{offered['points_wide']} points with such a spread gained"
         )
     effect = energy_effect(points, reference)
     if effect:

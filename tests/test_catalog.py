@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import textwrap
 import warnings
 
@@ -247,11 +248,12 @@ def test_report_table_columns_come_from_the_catalog():
     names = ["nmse_q", "rmse_q", "rmse_p", "hamres_robust", "hamres_oracle_robust"]
     lines = format_table(_results(names)).splitlines()
     header = next(line for line in lines if line.strip().startswith("method"))
-    assert header.split() == [
+    # Cells two or more spaces apart; each header carries its catalog units (none: "1").
+    assert re.split(r"\s{2,}", header.strip()) == [
         "method",
         "NMSE_q",
-        "RMSE_q",
-        "RMSE_p",
+        "RMSE_q (rad)",
+        "RMSE_p (kg·m²/s)",
         "HamRes(HNN)",
         "HamRes(oracle)",
     ]

@@ -43,13 +43,20 @@ def test_a_user_arm_figure_names_the_arm_and_styles_each_method(tmp_path, monkey
     evaluate.run(evaluate.Plan(cfg), tmp_path / "run")
     fig = seen["trajectories-zero.png"]
     title = fig.get_suptitle()
-    assert "my_arm," in title and str(arm.parent) not in title
+    # Its title ends with the arm (the n is its "of N" already), the box plots' names n too.
+    assert title.endswith("— my_arm") and str(arm.parent) not in title
     assert "my_arm," in seen["boxplots-zero.png"].get_suptitle()
     lines = [ln for ln in fig.axes[0].get_lines() if ln.get_label() != "MuJoCo reference"]
     # The reference row is the MuJoCo line itself, not drawn again over it.
     assert [ln.get_label() for ln in lines] == ["hold+none", "constant-velocity"]
     styles = {(ln.get_color(), ln.get_linestyle(), ln.get_marker()) for ln in lines}
     assert len(styles) == len(lines)
+    # Both keep p0: the one drawn first lies wider beneath the other, and the legend says so.
+    p = {ln.get_label(): ln for ln in fig.axes[1].get_lines()}
+    assert p["hold+none"].get_linewidth() > p["constant-velocity"].get_linewidth()
+    assert (
+        "hold+none = constant-velocity in p of every joint" in fig.legends[0].get_title().get_text()
+    )
 
 
 def test_the_reference_row_has_a_box_style_of_its_own(tmp_path, monkeypatch):

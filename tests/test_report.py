@@ -137,7 +137,9 @@ def test_the_trajectory_figure_names_its_length(tmp_path, monkeypatch):
     cfg = evaluate.EvalConfig(generator="hold", n=2, lengths=(20, 30), policies=("zero",),
                               baselines=(), progress=False)  # fmt: skip
     evaluate.run(evaluate.Plan(cfg), tmp_path)
-    assert "length 30 rows" in titles["trajectories-zero.png"]  # the longest length
+    # The longest length, in rows at the arms' Δt and as the span the time axis shows.
+    assert "30 rows at Δt 0.2 ms (0–5.8 ms)" in titles["trajectories-zero.png"]
+    assert "test trajectory 0 of 2," in titles["trajectories-zero.png"]
 
 
 @pytest.fixture(scope="module", autouse=True)

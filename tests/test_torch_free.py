@@ -161,9 +161,9 @@ def test_the_table_keeps_a_column_any_method_has_a_value_for():
     header = next(
         ln for ln in format_table(results).splitlines() if ln.strip().startswith("method")
     )
-    assert header.split() == ["method", "RMSE_q", "HamRes(HNN)"]
+    assert header.split() == ["method", "RMSE_q", "(rad)", "HamRes(HNN)"]  # RMSE_q's units
     rows[-1]["median"] = None  # no method has a value: the column goes
     header = next(
         ln for ln in format_table(results).splitlines() if ln.strip().startswith("method")
     )
-    assert header.split() == ["method", "RMSE_q"]
+    assert header.split() == ["method", "RMSE_q", "(rad)"]

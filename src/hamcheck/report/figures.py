@@ -12,9 +12,12 @@
   config holds (``hamcheck eval --latency``: ``hamcheck bench latency --json`` or
   benchmarks/bench_latency.py), or the ``latency.json`` an earlier run copied into its folder
   (Figure 4).
-- ``trajectories-<policy>.png``: q and p of one test trajectory per joint, each method against
+- ``trajectories-<policy>.png``: q and p of test trajectory 0 per joint, each method against
   the MuJoCo reference (Figures 8-15), from ``samples.npz``, at the longest length; the
-  ``reference`` row is that black line.
+  ``reference`` row is that black line. Its title names the trajectory (``0 of N``), rows and
+  Δt; coincident lines (``hold``'s and ``constant-velocity``'s p) are drawn wide under narrow.
+
+Every legend names the unguided run ``LABEL (unguided)``, as the table does.
 
 Each is a standalone ``matplotlib.figure.Figure`` (no pyplot, no ``matplotlib.use``), so
 drawing them never changes the backend or the open figures of a notebook.
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.report import figures_missing, save_figure
+from hamcheck.report.table import display_label, with_units
 
 #: Table columns the figures leave out: the paper's figures show RMSE and HamRes only.
 NOT_PLOTTED = ("nmse_q",)
@@ -69,8 +73,7 @@ def panels() -> list[tuple[str, str, bool]]:
         if c.name in NOT_PLOTTED:
             continue
         kind = {True: ", robust", False: ", raw"}.get(c.robust, "")
-        units = "" if c.units == "1" else f" ({c.units})"
-        out.append((c.name, f"{c.label}{kind}{units}", c.robust is not None))
+        out.append((c.name, with_units(f"{c.label}{kind}", c.units), c.robust is not None))
     return out
 
 
@@ -85,6 +88,11 @@ def subplots(*shape: int, **kw: Any):
 def _finite(values: list[Any]) -> np.ndarray:
     a = np.asarray([np.nan if v is None else v for v in values], dtype=float)
     return a[np.isfinite(a)]
+
+
+def _values(rows: list[dict[str, Any]], metric: str, method: str, policy: str) -> np.ndarray:
+    """The finite ``metric`` values of one method and policy."""
+    return _finite([r.get(metric) for r in rows if r["method"] == method and r["policy"] == policy])
 
 
 def _method_labels(results: dict[str, Any], rows: list[dict[str, Any]]) -> list[str]:
@@ -132,7 +140,7 @@ def write_all(out: str | Path, rows: list[dict[str, Any]], results: dict[str, An
                 k.split("|")[1] for k in samples if k.startswith("reference|")
             ):
                 name = f"trajectories-{policy}.png"
-                trajectories(samples, policy, methods, results, out / name)
+                trajectories(samples, policy, methods, results, out / name, rows=rows)
                 written.append(name)
     return written
 
@@ -229,7 +237,10 @@ def boxplots(rows, policy, methods, results, path) -> None:
 
 
 def _legend_label(method: str, results: dict[str, Any]) -> str:
-    return REFERENCE_LABEL if _is_reference(method, results) else method
+    """A method as legends name it: as the table does, the reference as the test set."""
+    if _is_reference(method, results):
+        return REFERENCE_LABEL
+    return display_label(method, results.get("methods", []))
 
 
 def _wide(rows: list[dict[str, Any]], metric: str, decades: float = 1.7) -> bool:
@@ -288,13 +299,7 @@ def sweep_figure(rows, results, strategy, path) -> None:
             color = COLORS[i % len(COLORS)]
             med, lo, hi, xs = [], [], [], []
             for m in ms:
-                v = _finite(
-                    [
-                        r.get(metric)
-                        for r in rows
-                        if r["method"] == label_of[m] and r["policy"] == policy
-                    ]
-                )
+                v = _values(rows, metric, label_of[m], policy)
                 if v.size:
                     xs.append(m)
                     q25, q50, q75 = np.quantile(v, [0.25, 0.5, 0.75])
@@ -303,13 +308,7 @@ def sweep_figure(rows, results, strategy, path) -> None:
                 ax.plot(xs, med, "o-", color=color, label=policy)
                 ax.fill_between(xs, lo, hi, color=color, alpha=0.15)
             if unguided:
-                v = _finite(
-                    [
-                        r.get(metric)
-                        for r in rows
-                        if r["method"] == unguided[0] and r["policy"] == policy
-                    ]
-                )
+                v = _values(rows, metric, unguided[0], policy)
                 if v.size:
                     ax.axhline(np.median(v), color=color, ls="--", lw=1)
         ax.set_xscale("log", base=2)
@@ -320,7 +319,9 @@ def sweep_figure(rows, results, strategy, path) -> None:
         ax.set_xlabel(axis)
         ax.set_title(label)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(frameon=False, title="policy (dashed: unguided)")
+    if unguided:  # the dashed lines: the unguided run's medians, named as the table names it
+        axes[0, 0].plot([], [], "--", color="0.4", lw=1, label=_legend_label(unguided[0], results))
+    axes[0, 0].legend(frameon=False, title="policy")
     fig.suptitle(_title(results, f"{title} (median, IQR band, all lengths)"))
     fig.tight_layout()
     save_figure(fig, path)
@@ -398,38 +399,102 @@ def latency(data, path) -> None:
     save_figure(fig, path)
 
 
-def trajectories(samples, policy, methods, results, path, index: int = 0) -> None:
-    """Figures 8-15: one test trajectory's q and p per joint, methods against MuJoCo."""
+#: Trajectory line widths: a method's, the reference's, and what a line under a coincident one
+#: adds per line above it, so that it shows on both sides of them.
+METHOD_LW, REFERENCE_LW, UNDER_LW = 1.3, 2.2, 1.5
+#: Two series closer than this fraction of their panel's y range everywhere draw as one line.
+COINCIDE = 0.005
+
+
+def coincident(series: list[np.ndarray], tol: float = COINCIDE) -> list[list[int]]:
+    """Groups of two or more indices (in draw order) of ``series`` that coincide: each within
+    ``tol`` of the panel's y range of the group's first, at every row (NaN never does)."""
+    values = np.concatenate([np.ravel(y) for y in series]) if series else np.zeros(0)
+    values = values[np.isfinite(values)]
+    limit = tol * float(np.ptp(values)) if values.size else 0.0
+    groups: list[list[int]] = []
+    for i, y in enumerate(series):
+        home = next((g for g in groups if np.max(np.abs(y - series[g[0]])) <= limit), [])
+        if not home:  # a group of its own
+            groups.append(home)
+        home.append(i)
+    return [g for g in groups if len(g) > 1]
+
+
+def _overlap_note(overlaps: dict[tuple[str, ...], dict[str, list[int]]], dof: int):
+    """The legend's note on coincident lines (``hold = constant-velocity in p of every
+    joint``), None without any: a line hidden under another would read as left out."""
+    parts = []
+    for names, where in overlaps.items():
+        joints = {k: "every joint" if len(js) == dof else f"joint {', '.join(map(str, js))}"
+                  for k, js in where.items()}  # fmt: skip
+        parts.append(
+            f"{' = '.join(names)} in " + "; ".join(f"{k} of {w}" for k, w in joints.items())
+        )
+    return "coincident, drawn wide under narrow: " + "; ".join(parts) if parts else None
+
+
+def _which(rows: list[dict[str, Any]] | None, policy: str, index: int, results: dict) -> str:
+    """``test trajectory 0 of 16``: samples.npz keeps the first seed's (named where the run
+    has several), and every seed's test set numbers its n trajectories from 0 (the rows')."""
+    cfg = results.get("config", {})
+    seeds = cfg.get("seeds") or [cfg.get("seed")]
+    n = len({r.get("sample") for r in rows or () if r["policy"] == policy}) or cfg.get("n")
+    seed = f" (seed {seeds[0]})" if len(seeds) > 1 else ""
+    return f"test trajectory {index} of {n or '?'}{seed}"
+
+
+def trajectories(samples, policy, methods, results, path, index: int = 0, rows=None) -> None:
+    """Figures 8-15: one test trajectory's q and p per joint, methods against MuJoCo; ``rows``
+    (metrics.csv's) count the test set for the title (without them: the config's ``n``)."""
+    from hamcheck.metrics.catalog import column
+
     ref_q = samples[f"reference|{policy}|q"][index]
     ref_p = samples[f"reference|{policy}|p"][index]
     dt = float(samples[f"reference|{policy}|dt"])
     t = np.arange(ref_q.shape[0]) * dt * 1e3
     dof = ref_q.shape[1]
     fig, axes = subplots(dof, 2, figsize=(9.0, 1.9 * dof + 0.9), squeeze=False, sharex=True)
-    shown = [
-        m
-        for m in methods
-        if f"{m}|{policy}|q" in samples
-        and not _is_sweep(m, results)
-        and not _is_reference(m, results)  # the reference row is the black line
-    ]
+    # Not the reference row: it is the black line.
+    shown = [m for m in methods if f"{m}|{policy}|q" in samples and not _is_sweep(m, results)
+             and not _is_reference(m, results)]  # fmt: skip
+    names = ["MuJoCo reference", *(_legend_label(m, results) for m in shown)]
+    # Markers sparse enough to leave the lines readable, each method's at rows of its own:
+    # two coincident lines still show both markers (the same rows would stack them).
+    every = max(1, len(t) // 8, len(shown))
+    overlaps: dict[tuple[str, ...], dict[str, list[int]]] = {}
     for j in range(dof):
-        for col, (ref, key, sym) in enumerate(((ref_q, "q", "q"), (ref_p, "p", "p"))):
+        for col, (ref, key) in enumerate(((ref_q, "q"), (ref_p, "p"))):
             ax = axes[j, col]
-            ax.plot(t, ref[:, j], color="black", lw=2.2, label="MuJoCo reference")
-            every = max(1, len(t) // 8)  # markers sparse enough to leave the line readable
-            for i, m in enumerate(shown):
-                ax.plot(t, samples[f"{m}|{policy}|{key}"][index][:, j], lw=1.3, markersize=3.5,
-                        markevery=(i % every, every), label=m, **method_style(i))  # fmt: skip
-            ax.set_ylabel(f"${sym}_{j + 1}$")
+            series = [ref[:, j], *(samples[f"{m}|{policy}|{key}"][index][:, j] for m in shown)]
+            widths = [REFERENCE_LW] + [METHOD_LW] * len(shown)
+            for group in coincident(series):
+                for rank, k in enumerate(group):  # the first drawn the widest, beneath
+                    under = UNDER_LW * (len(group) - 1 - rank)
+                    widths[k] = max(widths[k] if k == 0 else 0.0, METHOD_LW + under)
+                where = overlaps.setdefault(tuple(names[k] for k in group), {})
+                where.setdefault(key, []).append(j + 1)
+            ax.plot(t, series[0], color="black", lw=widths[0], label=names[0], zorder=2)
+            for i in range(len(shown)):
+                ax.plot(t, series[i + 1], lw=widths[i + 1], markersize=3.5, zorder=3 + i,
+                        markevery=(i * every // len(shown), every), label=names[i + 1],
+                        **method_style(i))  # fmt: skip
+            ax.set_ylabel(f"${key}_{j + 1}$")
+            ax.set_xlim(t[0], t[-1])  # no margin: the axis ends at the last row
             ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time (ms)")
-    axes[-1, 1].set_xlabel("time (ms)")
-    axes[0, 0].set_title("position q (rad)")
-    axes[0, 1].set_title("momentum p (kg m²/s)")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (ms)")
+    axes[0, 0].set_title(f"position q ({column('rmse_q').units})")
+    axes[0, 1].set_title(f"momentum p ({column('rmse_p').units})")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False)
-    what = f"{policy} torques, test trajectory {index}, length {ref_q.shape[0]} rows"
-    fig.suptitle(_title(results, what))
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    note = _overlap_note(overlaps, dof)
+    ncol = min(4, len(labels))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, title=note,
+               title_fontsize=STYLE["legend.fontsize"])  # fmt: skip
+    # Rows and Δt, so "500 rows" reads against the axis's 0-99.8 ms (row k at k·Δt).
+    span = f"{ref_q.shape[0]} rows at Δt {dt * 1e3:.3g} ms (0–{t[-1]:.4g} ms)"
+    arm = arm_label(results.get("config", {}).get("arm"))
+    fig.suptitle(f"{policy} torques, {_which(rows, policy, index, results)}, {span} — {arm}")
+    legend_rows = -(-len(labels) // ncol) + (note is not None)
+    fig.tight_layout(rect=(0, (0.25 + 0.2 * legend_rows) / fig.get_figheight(), 1, 1))
     save_figure(fig, path)

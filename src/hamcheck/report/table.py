@@ -6,6 +6,11 @@ RMSE_q, RMSE_p, HamRes (HNN), HamRes (oracle), then those of metric plugins; a c
 method has a value for, such as HamRes (HNN) in a run without an HNN, is left out), then one line
 per guided method with the paired guided/unguided ratio of medians and its bootstrap 95% CI
 (below 1: guidance lowered the metric).
+
+A header carries its column's units from the catalog (``RMSE_q (rad)``; none for a
+dimensionless one, as the figures' axis labels), and the unguided comparison's rows read
+``LABEL (unguided)`` (:func:`display_label`), here and in every figure legend; metrics.csv and
+results.json keep the plain label.
 """
 
 from __future__ import annotations
@@ -13,12 +18,36 @@ from __future__ import annotations
 import math
 from typing import Any
 
+#: What the unguided comparison's label gets in tables and legends (the HTML report's too):
+#: ``dpf+snis(M=1)`` alone reads like one more SNIS setting, not the run ratios divide by.
+UNGUIDED_TAG = " (unguided)"
+
 
 def table_metrics() -> list[tuple[str, str]]:
     """(label, column) of the table's columns: the catalog's ``table_columns()``."""
     from hamcheck.metrics.catalog import table_columns
 
     return [(c.label, c.name) for c in table_columns()]
+
+
+def with_units(label: str, units: str) -> str:
+    """``RMSE_q (rad)``; a dimensionless column (units "1") as its label alone, since "(1)"
+    reads as a footnote. The table's headers and the figures' axis labels both use it."""
+    return label if units == "1" else f"{label} ({units})"
+
+
+def headers() -> dict[str, str]:
+    """Column name -> the table's header for it: its label with its catalog units."""
+    from hamcheck.metrics.catalog import table_columns
+
+    return {c.name: with_units(c.label, c.units) for c in table_columns()}
+
+
+def display_label(label: str, methods: list[dict[str, Any]]) -> str:
+    """How tables and legends name a method: the unguided comparison tagged ``(unguided)``,
+    every other label as it is (the data files keep the plain label either way)."""
+    unguided = any(m.get("label") == label and m.get("role") == "unguided" for m in methods)
+    return label + UNGUIDED_TAG if unguided else label
 
 
 def by_metric(rows: list[dict[str, Any]], key: tuple[str, ...]) -> dict[tuple, dict[str, Any]]:
@@ -77,7 +106,9 @@ def format_table(results: dict[str, Any]) -> str:
     if pooled is not None:
         lines.append("unfinished run: seen/unseen rows pool only the lengths every method with "
                      "rows finished (hamcheck report's warning names the missing groups)")  # fmt: skip
-    header = ["method", *(label for label, _ in columns)]
+    named = headers()
+    header = ["method", *(named.get(k, label) for label, k in columns)]
+    display = {m: display_label(m, results.get("methods", [])) for m in methods}
     for policy in policies:
         for group in ("seen", "unseen"):
             shown = lengths if pooled is None else pooled.get(policy, [])
@@ -88,11 +119,12 @@ def format_table(results: dict[str, Any]) -> str:
             for m in methods:
                 if (m, policy, group, "rmse_q") not in stats:
                     continue
-                body.append([m, *(_cell(stats.get((m, policy, group, k))) for _, k in columns)])
+                cells = [_cell(stats.get((m, policy, group, k))) for _, k in columns]
+                body.append([display[m], *cells])
             for num, den in ratio_methods:
                 if (num, policy, group, "rmse_q") not in ratios:
                     continue
-                body.append([f"ratio {num} / {den}",
+                body.append([f"ratio {display.get(num, num)} / {display.get(den, den)}",
                              *(_ratio_cell(ratios.get((num, policy, group, k))) for _, k in columns)])  # fmt: skip
             widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
             lines.append("")

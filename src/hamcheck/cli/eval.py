@@ -249,6 +249,13 @@ class _EvalCommand(click.Command):
     help="Robust-HamRes scales sigma_p, as --scale-q (std of ṗ).",
 )
 @click.option("--figures/--no-figures", default=True, show_default=True)
+@click.option(
+    "--html/--no-html",
+    default=True,
+    show_default=True,
+    help="Write report.html: the table, figures, a trajectory viewer and the provenance in one "
+    "self-contained page.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print results.json instead of the table.")
 @click.option(
     "--lag-cut",
@@ -260,7 +267,7 @@ class _EvalCommand(click.Command):
 @click.pass_context
 def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengths, seen_lengths, n, seed,
                  seeds, test_set, shard, launcher, shards, scheduler, security, workers, out, resume, overwrite, device, steps, energy, compare, hnn_rollout, baselines, options,
-                 guidance_options, latency, scale_q, scale_p, figures, as_json, lag_cut, no_memory_check, quiet,
+                 guidance_options, latency, scale_q, scale_p, figures, html, as_json, lag_cut, no_memory_check, quiet,
                  **simulation):  # fmt: skip
     """Evaluate a generator: test set, MuJoCo references, generation, metrics, report.
 
@@ -308,7 +315,8 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
 
     hold_output(out, folder=True)  # one writer: held until the command ends
     if launcher is not None:
-        _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json)
+        _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json,
+                _recorder(ctx, html))  # fmt: skip
         return
     memory_checks(no_memory_check)  # the --test-set file's reader's too
     plan = evaluate.Plan(config)  # every input is checked here, before anything is written
@@ -327,6 +335,7 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
             err=True,
         )
         sys.exit(130)
+    results = _recorder(ctx, html)(out_dir, results)
     for note in results.get("notes", []):
         _note(note)
     if as_json:
@@ -334,6 +343,25 @@ def eval_command(ctx, generator, guidance, arm, checkpoint, hnn, policies, lengt
         return
     click.echo(format_table(results))
     click.echo("\n" + _written(out_dir, results))
+
+
+def _recorder(ctx: click.Context, html: bool):
+    """What the command adds to a finished run: the command line in results.json (the
+    pipeline does not know it) and, unless --no-html, report.html."""
+    from hamcheck.cli.main import command_line
+
+    def record(out_dir: Path, results: dict) -> dict:
+        from hamcheck import evaluate
+
+        results = {**results, "command": command_line(ctx)}
+        evaluate.write_json(out_dir / "results.json", results)
+        if html:
+            from hamcheck.report.html import write_report
+
+            write_report(out_dir, results)
+        return results
+
+    return record
 
 
 def _read_latency(path: str) -> object:
@@ -369,7 +397,8 @@ def _check_launch(shard, launcher, shards, scheduler, security, workers) -> None
         raise InputError(f"--shards must be at least 1, got {shards}")
 
 
-def _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json) -> None:
+def _launch(config, out, shards, scheduler, security, workers, resume, overwrite, as_json,
+            record) -> None:  # fmt: skip
     from tqdm.auto import tqdm
 
     from hamcheck.evaluate import cluster
@@ -394,6 +423,7 @@ def _launch(config, out, shards, scheduler, security, workers, resume, overwrite
         sys.exit(130)
     finally:
         bar.close()
+    results = record(Path(out), results)
     for note in results.get("notes", []):
         _note(note)
     if as_json:
@@ -408,8 +438,9 @@ def _written(out_dir: Path, results: dict) -> str:
     resumed = results.get("resumed_groups")
     kept = f"; {resumed} group{'s' * (resumed != 1)} kept from before" if resumed else ""
     samples = ", samples.npz" if (out_dir / "samples.npz").is_file() else ""
+    page = ", report.html" if (out_dir / "report.html").is_file() else ""
     return (
         f"wrote {out_dir}/: metrics.csv ({results['n_rows']} rows{kept}), results.json"
-        f"{samples}; figures: {figs} ({results['wall_seconds']:.1f} s). "
+        f"{samples}{page}; figures: {figs} ({results['wall_seconds']:.1f} s). "
         f"`hamcheck report {out_dir}` rebuilds the table and figures"
     )

@@ -39,7 +39,24 @@ COMMANDS = {
 }
 
 
+#: ``ctx.meta`` key of the command line as typed (the arguments after ``hamcheck``), which a
+#: run's provenance records.
+ARGV_KEY = "hamcheck.argv"
+
+
+def command_line(ctx: click.Context) -> str:
+    """``hamcheck ARGS…`` as the user typed it, shell-quoted (``hamcheck`` alone where the
+    command was invoked without the group, as a test may)."""
+    import shlex
+
+    return shlex.join(["hamcheck", *ctx.meta.get(ARGV_KEY, [])])
+
+
 class LazyGroup(click.Group):
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta[ARGV_KEY] = list(args)  # before click consumes them
+        return super().parse_args(ctx, args)
+
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
 

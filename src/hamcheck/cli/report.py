@@ -13,9 +13,15 @@ import click
 @click.argument("run_dir", type=click.Path())
 @click.option("--figures/--no-figures", default=True, show_default=True)
 @click.option(
+    "--html/--no-html",
+    default=None,
+    help="Write report.html (the table, figures, a trajectory viewer and the provenance in one "
+    "self-contained page) [default: rebuild it where the run has one].",
+)
+@click.option(
     "--json", "as_json", is_flag=True, help="Print the rebuilt results instead of the table."
 )
-def report(run_dir, figures, as_json):
+def report(run_dir, figures, html, as_json):
     """Rebuild the table, results.json summary and figures of a (finished or interrupted) run.
 
     An unfinished run's missing groups are named in a warning; its seen/unseen rows pool only
@@ -42,6 +48,10 @@ def report(run_dir, figures, as_json):
         hold_output(run_dir, option=None, folder=True)  # not while an eval writes it
     results = evaluate.rebuild(run_dir, figures=figures)
     evaluate.write_json(Path(run_dir) / "results.json", results)
+    if html or (html is None and (Path(run_dir) / "report.html").is_file()):
+        from hamcheck.report.html import write_report
+
+        write_report(run_dir, results)
     for note in results.get("read_notes", []):  # a torn last row, left out
         click.echo(f"hamcheck: note: {note}", err=True)
     if "incomplete" in results:
@@ -53,7 +63,10 @@ def report(run_dir, figures, as_json):
         return
     click.echo(format_table(results))
     figs = ", ".join(results.get("figures", [])) or "none"
-    click.echo(f"\n{results['n_rows']} rows from {Path(run_dir) / 'metrics.csv'}; figures: {figs}")
+    page = "; report.html" if (Path(run_dir) / "report.html").is_file() else ""
+    click.echo(
+        f"\n{results['n_rows']} rows from {Path(run_dir) / 'metrics.csv'}; figures: {figs}{page}"
+    )
 
 
 def _check_checkpoint_like(path: Path) -> None:

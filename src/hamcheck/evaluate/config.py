@@ -52,7 +52,9 @@ class EvalConfig:
     hnn_rollout: bool | None = None  # None: add the HNN-rollout baseline when an HNN is known
     baselines: tuple[str, ...] = DEFAULT_BASELINES  # reference rows; () for none
     seen_lengths: tuple[int, ...] | None = None  # None: multiples of 100 (the paper's rule)
-    qualitative: int = 3  # trajectories per (method, policy) kept for the qualitative figures
+    # test trajectories per (method, policy) kept for the figures and the report's viewer: every
+    # one of a default run's first seed
+    qualitative: int = DEFAULT_N
     figures: bool = True
     progress: bool = True
     generator_options: dict[str, Any] = field(default_factory=dict)

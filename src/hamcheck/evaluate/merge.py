@@ -153,7 +153,7 @@ def merge(
             "to replace it, or choose another folder"
         )
     target = evaluate.prepare_out(out)  # every check passed: now write
-    for stale in ("results.json", "samples.npz", "metrics.csv"):
+    for stale in ("results.json", "samples.npz", "metrics.csv", "report.html"):
         (target / stale).unlink(missing_ok=True)
     ordered = sorted(shards, key=lambda s: shard_label(s[1]))
     resolved["merged_from"] = [

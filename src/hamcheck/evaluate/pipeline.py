@@ -36,7 +36,7 @@ from hamcheck.evaluate.summary import summarize, unknown_metrics
 from hamcheck.files import check_writable_folder, jsonable
 
 #: Files of an earlier run that a new one removes before it starts (figures by pattern too).
-STALE_OUTPUTS = ("results.json", "latency.png")
+STALE_OUTPUTS = ("results.json", "latency.png", "report.html")
 STALE_PATTERNS = ("boxplots-*.png", "trajectories-*.png", "*-sweep.png")
 
 

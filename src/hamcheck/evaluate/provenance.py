@@ -130,6 +130,12 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
         "lengths": list(plan.lengths),
         "seen_lengths": [x for x in plan.lengths if is_seen(x, c.seen_lengths)],
         "methods": [jsonable(asdict(m)) for m in plan.methods],
+        # which arm, exactly: a name can be a path whose file changes
+        "arm": {
+            "name": plan.arm.name,
+            "sha256": plan.arm.sha256,
+            "joints": list(plan.arm.joint_names),
+        },
         "causal": {m.generator: plan.causal(m.generator) for m in plan.methods},
         "seeds": seeds_record(c, plan.seeds, plan.lengths),
         "reference": {

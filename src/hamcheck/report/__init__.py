@@ -1,5 +1,6 @@
-"""Reports: the stdout table of an evaluation run (``table``), its figures (``figures``) and
-the training curves (``training_curve``); :func:`save_figure` writes every image atomically.
+"""Reports: the stdout table of an evaluation run (``table``), its figures (``figures``), its
+self-contained ``report.html`` (``html``) and the training curves (``training_curve``);
+:func:`save_figure` writes every image atomically.
 
 Both work from the run's files alone (``metrics.csv``, ``results.json`` or ``config.json``,
 ``samples.npz``; ``latency.json`` in a folder of an earlier hamcheck, whose config did not

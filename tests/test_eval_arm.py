@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ from conftest import SRC, run_hamcheck
 from hamcheck.errors import InputError
 from hamcheck.evaluate import EvalConfig
 from hamcheck.evaluate.arm import DEFAULT_ARM, default_arm, load_arm
+from hamcheck.evaluate.testsets import with_defaults
 
 pytest.importorskip("torch")
 
@@ -25,12 +27,13 @@ TINY = ("--n", "2", "--lengths", "20", "--policies", "gp", "--quiet", "--no-figu
 
 def test_a_shipped_checkpoint_gives_its_arm_by_name():
     dpf3, hnn3 = ASSETS / "3dof" / "dpf.pt", ASSETS / "3dof" / "hnn.pt"
-    assert default_arm(EvalConfig(generator="dpf", checkpoint=str(dpf3))) == "3dof"
-    assert default_arm(EvalConfig(generator="hold", hnn=str(hnn3))) == "3dof"
-    assert default_arm(EvalConfig(generator="hold")) == DEFAULT_ARM == "2dof"
-    assert default_arm(EvalConfig(generator="hold", hnn="none")) == "2dof"
+    assert default_arm(str(dpf3), None) == "3dof"
+    assert default_arm(None, str(hnn3)) == "3dof"
+    assert default_arm(None, None) == DEFAULT_ARM == "2dof"
+    assert default_arm(None, "none") == "2dof"
     given = EvalConfig(generator="dpf", arm="2dof-vertical", checkpoint=str(dpf3))
-    assert default_arm(given) == "3dof"  # what the checkpoint says; the Plan keeps --arm
+    assert with_defaults(given).arm == "2dof-vertical"  # --arm kept: checked on loading
+    assert with_defaults(replace(given, arm=None)).arm == "3dof"  # else what it records
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +63,7 @@ def test_a_user_arms_checkpoint_gives_the_dataset_it_was_trained_on(user_arm, mo
     from hamcheck.arms.record import model_sha256
 
     monkeypatch.chdir(user_arm.parent)  # "data.h5" is found beside the checkpoint
-    spec = default_arm(EvalConfig(generator="hold", hnn=str(user_arm / "model.pt")))
+    spec = default_arm(None, str(user_arm / "model.pt"))
     assert Path(spec).resolve() == (user_arm / "data.h5").resolve()
     rebuilt, own = load_arm(spec), load(user_arm / "mine.xml")
     assert model_sha256(rebuilt.model) == model_sha256(own.model)
@@ -70,20 +73,17 @@ def test_a_user_arms_checkpoint_gives_the_dataset_it_was_trained_on(user_arm, mo
 def test_a_user_arms_checkpoint_without_its_dataset_asks_for_the_arm(user_arm, tmp_path):
     shutil.copy(user_arm / "model.pt", tmp_path / "model.pt")  # no data.h5 beside it
     with pytest.raises(InputError) as caught:
-        default_arm(EvalConfig(generator="hold", hnn=str(tmp_path / "model.pt")))
+        default_arm(None, str(tmp_path / "model.pt"))
     text = str(caught.value)
     assert "trained on arm 'mine', which is not shipped" in text and "pass --arm" in text
     (tmp_path / "data.h5").write_bytes((user_arm / "data.h5").read_bytes()[:-1] + b"x")
     with pytest.raises(InputError, match="pass --arm"):  # a changed file is not that dataset
-        default_arm(EvalConfig(generator="hold", hnn=str(tmp_path / "model.pt")))
+        default_arm(None, str(tmp_path / "model.pt"))
 
 
 def test_a_file_that_is_no_hamcheck_checkpoint_leaves_the_default(tmp_path):
     (tmp_path / "theirs.ckpt").write_bytes(b"a plugin's own format")
-    assert (
-        default_arm(EvalConfig(generator="mine", checkpoint=str(tmp_path / "theirs.ckpt")))
-        == "2dof"
-    )
+    assert default_arm(str(tmp_path / "theirs.ckpt"), None) == "2dof"
 
 
 def _rows(out):
@@ -136,7 +136,7 @@ def test_a_checkpoint_holds_its_compiled_arm_and_eval_runs_on_it_alone(tmp_path)
     (tmp_path / "mine.xml").unlink()
     (tmp_path / "data.h5").unlink()
     checkpoint = tmp_path / "hnn.pt"
-    spec = default_arm(EvalConfig(generator="hnn-rollout", hnn=str(checkpoint)))
+    spec = default_arm(None, str(checkpoint))
     assert spec == str(checkpoint)
     assert model_sha256(load_arm(spec).model) == own != model_sha256(load("2dof").model)
     out = tmp_path / "run"

@@ -182,7 +182,7 @@ def test_interrupted_run_keeps_finished_groups(tmp_path):
 
 def test_causal_generator_is_called_once_for_all_lengths(tmp_path):
     plan = evaluate.Plan(_config(policies=("zero",)))
-    assert plan.causal("quadratic-extrapolation")
+    assert plan.causal["quadratic-extrapolation"]
     calls = []
     gen = plan.generators["quadratic-extrapolation"]
     original = gen.sample
@@ -403,7 +403,7 @@ def test_reference_baselines_follow_the_other_rows(tmp_path):
     ]  # fmt: skip
     resolved = plan.resolved()
     assert resolved["config"]["baselines"] == ["hold", "constant-velocity", "reference"]
-    assert plan.causal("hold") and plan.causal("constant-velocity") and plan.causal("reference")
+    assert plan.causal["hold"] and plan.causal["constant-velocity"] and plan.causal["reference"]
     assert "reference" not in plan.generators  # nothing is loaded for it
     assert "generators:reference" not in resolved["plugins"]
 

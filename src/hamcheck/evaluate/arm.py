@@ -12,7 +12,6 @@ checkpoint by hash when the checkpoint is loaded (:func:`hamcheck.nn.checkpoint.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -23,19 +22,16 @@ from hamcheck.evaluate.loading import CheckpointReader
 DEFAULT_ARM = "2dof"
 
 
-def with_default_arm(config: Any, read: CheckpointReader | None = None) -> Any:
-    """``config`` with its ``arm`` filled in (:func:`default_arm`) where it names none."""
-    return config if config.arm is not None else replace(config, arm=default_arm(config, read))
-
-
-def default_arm(config: Any, read: CheckpointReader | None = None) -> str:
+def default_arm(
+    checkpoint: str | None, hnn: str | None, read: CheckpointReader | None = None
+) -> str:
     """The arm the run's checkpoint records (``--checkpoint``, else ``--hnn``): a shipped arm's
     name, or the path of the dataset an HNN checkpoint of a user arm was trained on; else
     :data:`DEFAULT_ARM`. A checkpoint of a user arm that names no dataset still there, unchanged,
     is one line asking for ``--arm``. ``read``: the command's checkpoint reader (else one of
     its own)."""
     read = read or CheckpointReader()
-    for path in (config.checkpoint, None if config.hnn == "none" else config.hnn):
+    for path in (checkpoint, None if hnn == "none" else hnn):
         if path is None or not Path(path).is_file():
             continue  # a missing file is refused where checkpoints are located
         recorded = _recorded(Path(path), read)

@@ -103,7 +103,7 @@ def check_config(config: EvalConfig) -> CheckedConfig:
     c = config
     if c.n < 1:
         raise InputError(f"--n must be a positive number of trajectories, got {c.n}")
-    seeds = check_seeds(c)
+    seeds = check_seeds(c.seed, c.seeds)
     shard = parse_shard(c.shard)
     if not c.lengths:
         raise InputError("--lengths is empty")
@@ -127,11 +127,11 @@ def check_config(config: EvalConfig) -> CheckedConfig:
     return CheckedConfig(lengths, seeds, shard, check_baselines(c.baselines))
 
 
-def check_seeds(config: EvalConfig) -> tuple[int, ...]:
+def check_seeds(seed: int, seeds: Sequence[int] | None) -> tuple[int, ...]:
     """The test seeds of a run: ``--seeds`` (distinct, non-negative), else ``(--seed,)``."""
-    if config.seeds is None:
-        return (int(config.seed),)
-    seeds = tuple(int(s) for s in config.seeds)
+    if seeds is None:
+        return (int(seed),)
+    seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise InputError("--seeds is empty")
     twice = sorted({s for s in seeds if seeds.count(s) > 1})

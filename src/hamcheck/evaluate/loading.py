@@ -216,19 +216,18 @@ def run_hnn(path: Any, arm: Any, read: CheckpointReader) -> Any:
 # nothing here names a flag or a strategy.
 
 
-def sweep_plan(config: Any) -> SweepPlan | None:
+def sweep_plan(guidance: str, given: dict[str, Any]) -> SweepPlan | None:
     """The requested strategy's sweep for this run, where its class declares one: the swept
     option's value where the run sweeps nothing, and whether the same-noise counterpart is
     the strategy itself (its noise option not set to None)."""
     from hamcheck import registry
     from hamcheck.sampling.guidance import declared_options, declared_sweep
 
-    cls = registry.get("guidance", config.guidance)
+    cls = registry.get("guidance", guidance)
     sweep = declared_sweep(cls)
     if sweep is None:
         return None
     declared = declared_options(cls)
-    given = config.guidance_options
 
     def value(name: str | None) -> Any:
         default = declared[name].eval_value if name in declared else None

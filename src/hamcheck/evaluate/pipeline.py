@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,7 +57,8 @@ class _Folder:
     samples: dict[str, np.ndarray]
 
 
-def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) -> _Folder:
+def _open_folder(out: Path, resolved: dict[str, Any], resume: bool, n: int,
+                 columns: Sequence[str]) -> _Folder:  # fmt: skip
     """Check a resumed folder is the same run and keep its finished groups; write
     config.json; remove what an earlier run left that this one will remake."""
     done: set[tuple[str, str, int, int]] = set()
@@ -69,11 +70,11 @@ def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) 
             read = read_run_folder(out)
         except InputError as exc:
             raise InputError(f"--resume: {exc}") from None
-        done = runs.finished_groups(read, plan.config.n, plan.columns)
+        done = runs.finished_groups(read, n, columns)
         # Its checksums are of the file before the rewrite: gone first, so no kill between
         # the two leaves a results.json that disagrees with metrics.csv.
         (out / "results.json").unlink(missing_ok=True)
-        runs.keep_finished(read, done, plan.columns)
+        runs.keep_finished(read, done, columns)
         samples = runs.load_samples(out / "samples.npz")
     write_json(out / "config.json", resolved)
     # latency.json: the copy an earlier hamcheck left for its figure; a new run's latency is
@@ -86,11 +87,11 @@ def _open_folder(out: Path, plan: Plan, resolved: dict[str, Any], resume: bool) 
     return _Folder(out, resuming, done, samples)
 
 
-def _pending(plan: Plan, done: set) -> dict[tuple[int, str], list[tuple[Call, list[int]]]]:
-    """This shard's calls still to make, by test set (seed, policy), with the lengths each
+def _pending(calls: list[Call], done: set) -> dict[tuple[int, str], list[tuple[Call, list[int]]]]:
+    """This shard's ``calls`` still to make, by test set (seed, policy), with the lengths each
     still has to score."""
     todo_by_set: dict[tuple[int, str], list[tuple[Call, list[int]]]] = {}
-    for call in shard_calls(plan.calls(), plan.shard):
+    for call in calls:
         todo = [x for x in call.windows if (call.method, call.policy, x, call.seed) not in done]
         if todo:
             todo_by_set.setdefault((call.seed, call.policy), []).append((call, todo))
@@ -187,12 +188,13 @@ def run(
     c = plan.config
     scales = plan.robust_scales()
     resolved = plan.resolved(scales)
-    folder = _open_folder(out, plan, resolved, resume)
+    folder = _open_folder(out, resolved, resume, c.n, plan.columns)
     writer = MetricsWriter(out / "metrics.csv", append=folder.resuming, columns=plan.columns)
     scorer = _Scorer(plan, folder, writer, scales.scales, on_group)
     started = time.perf_counter()
     try:
-        for (seed, policy), calls in _pending(plan, folder.done).items():
+        pending = _pending(shard_calls(plan.calls(), plan.shard), folder.done)
+        for (seed, policy), calls in pending.items():
             test = plan.test_set(seed, policy)
             where = policy if len(plan.seeds) == 1 else f"{policy} seed {seed}"
             bar = _bar(c.progress, len(calls), f"generate+score {where}")

@@ -36,6 +36,7 @@ class Plan:
 
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
+        from hamcheck.generators.base import generator_causal
 
         read = CheckpointReader()  # every use of a checkpoint below takes this one reading
         self.config = c = testsets.with_defaults(config, read)
@@ -57,7 +58,10 @@ class Plan:
         #: One line each for the user: what the run leaves out and why.
         self.notes = [] if note is None else [note]
         methods = expand_methods(
-            c, hnn_known=found.hnn is not None, baselines=self.baselines, sweep=sweep_plan(c)
+            c,
+            hnn_known=found.hnn is not None,
+            baselines=self.baselines,
+            sweep=sweep_plan(c.guidance, c.guidance_options),
         )
         #: The HNN (a HamiltonianChoice, None without one), loaded once: it judges HamRes, is
         #: the guidance energy, and hnn-rollout integrates its checkpoint.
@@ -79,6 +83,12 @@ class Plan:
                 check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
+        #: Per generator of the run, its own word (``causal``, default False: the generator
+        #: protocol); the reference is causal: its first L rows are the test set's.
+        self.causal = {
+            m.generator: m.generator == REFERENCE or generator_causal(self.generators[m.generator])
+            for m in self.methods
+        }
         if self.test_file is None:
             check_training_seeds(found, self.seeds, c.policies, read)
         else:
@@ -104,18 +114,11 @@ class Plan:
             check_length(name, gen, self.lengths[-1])
             self.generators[name] = gen
 
-    def causal(self, name: str) -> bool:
-        """The generator's own word (``causal``, default False: the generator protocol). The
-        reference is causal: its first L rows are the test set's, whatever follows."""
-        from hamcheck.generators.base import generator_causal
-
-        return name == REFERENCE or generator_causal(self.generators[name])
-
     def calls(self) -> list[Call]:
         """Every generator call of the whole run, in its order (hamcheck.evaluate.calls)."""
         return expand_calls(
             [asdict(m) for m in self.methods],
-            {m.generator: self.causal(m.generator) for m in self.methods},
+            self.causal,
             self.config.policies, self.lengths, self.seeds,
         )  # fmt: skip
 

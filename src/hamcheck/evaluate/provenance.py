@@ -5,7 +5,7 @@ merge`` compare these records (:mod:`hamcheck.evaluate.runs`)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -62,13 +62,15 @@ def robust_scales_for(
     return RobustScales(arm_oracle_scales(arm), ARM_SCALES_FROM)
 
 
-def seeds_record(config: Any, seeds: tuple[int, ...], lengths: tuple[int, ...]) -> dict[str, Any]:
-    """Every test seed and request seed of the run, and the rule that made them."""
+def seeds_record(
+    policies: Sequence[str], seeds: tuple[int, ...], lengths: tuple[int, ...], *, several: bool
+) -> dict[str, Any]:
+    """Every test seed and request seed of the run, and the rule that made them; ``several``:
+    the run was given ``--seeds`` (else one ``--seed``, recorded in the older layout)."""
 
     def of(seed: int) -> tuple[dict, dict]:
-        test = {p: policy_test_seed(seed, p) for p in config.policies}
-        request = {p: {str(x): request_seed(seed, p, x) for x in lengths}
-                   for p in config.policies}  # fmt: skip
+        test = {p: policy_test_seed(seed, p) for p in policies}
+        request = {p: {str(x): request_seed(seed, p, x) for x in lengths} for p in policies}
         return test, request
 
     record: dict[str, Any] = {
@@ -76,8 +78,8 @@ def seeds_record(config: Any, seeds: tuple[int, ...], lengths: tuple[int, ...]) 
         "SeedSequence([seed, test seed, length])",
         "policy_order": list(POLICY_ORDER),
     }
-    if config.seeds is None:  # one --seed: the layout runs have always had
-        record["test"], record["request"] = of(config.seed)
+    if not several:  # one --seed: the layout runs have always had
+        record["test"], record["request"] = of(seeds[0])
     else:
         per_seed = {str(s): of(s) for s in seeds}
         record["seeds"] = list(seeds)
@@ -136,8 +138,8 @@ def resolved_record(plan: Any, scales: RobustScales) -> dict[str, Any]:
             "sha256": plan.arm.sha256,
             "joints": list(plan.arm.joint_names),
         },
-        "causal": {m.generator: plan.causal(m.generator) for m in plan.methods},
-        "seeds": seeds_record(c, plan.seeds, plan.lengths),
+        "causal": dict(plan.causal),
+        "seeds": seeds_record(c.policies, plan.seeds, plan.lengths, several=c.seeds is not None),
         "reference": {
             "oracle": "mujoco",
             "how": "the simulated test set is the MuJoCo rollout from each initial state "

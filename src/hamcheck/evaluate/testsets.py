@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hamcheck.errors import InputError
-from hamcheck.evaluate.arm import with_default_arm
+from hamcheck.evaluate.arm import default_arm
 from hamcheck.evaluate.config import DEFAULT_LENGTHS, DEFAULT_N
 from hamcheck.evaluate.loading import CheckpointReader
 from hamcheck.evaluate.seeds import POLICY_ORDER
@@ -43,14 +43,13 @@ def with_defaults(config: Any, read: CheckpointReader | None = None) -> Any:
     checkpoints ``read`` reads), and the policies, count and lengths: the defaults, or with a
     test set the file's."""
     if config.test_set is None:
-        return with_default_arm(
-            replace(
-                config,
-                policies=POLICY_ORDER if config.policies is None else config.policies,
-                n=DEFAULT_N if config.n is None else config.n,
-                lengths=DEFAULT_LENGTHS if config.lengths is None else config.lengths,
-            ),
-            read,
+        arm = config.arm
+        return replace(
+            config,
+            arm=default_arm(config.checkpoint, config.hnn, read) if arm is None else arm,
+            policies=POLICY_ORDER if config.policies is None else config.policies,
+            n=DEFAULT_N if config.n is None else config.n,
+            lengths=DEFAULT_LENGTHS if config.lengths is None else config.lengths,
         )
     if config.seeds is not None:
         raise InputError("--test-set is one test set; --seeds draws one per seed: give one")

@@ -85,9 +85,9 @@ class GradientGuidance(EnergyGuidance):
             "(None: every step)",
         ),
         # hamcheck eval keeps the paper's one-step energy (lag 1) for gradient guidance: at
-        # lag 100 (SNIS's eval default) its step raised oracle HamRes 4-27x on the models that
-        # learn the motion, on two test sets (docs/diffusion.md, "The defaults on the models
-        # that learn").
+        # lag 100 (SNIS's eval default) its step moves the samples too far (oracle HamRes
+        # 1.65-5.8x on 2dof, RMSE_q 1.02-1.35x on 3dof in the study; docs/diffusion.md, "The
+        # defaults on the models that learn").
         lag_option(eval_default=1),
         FORM_OPTION,
     )

@@ -45,7 +45,8 @@ class SNISGuidance(EnergyGuidance):
         # hamcheck eval's λ and lag are not the paper's (λ = 1, lag 1): with E in physical
         # units at Δt = 0.2 ms those give uniform weights (a random pick). λ = 1e4 and lag 100
         # rows (20 ms at the simulator's Δt) were chosen on one test set and confirmed on
-        # another (docs/diffusion.md, "The energy lag"); the class keeps the paper's values.
+        # another (docs/diffusion.md, "The defaults on the models that learn"); the class
+        # keeps the paper's values.
         GuidanceOption(
             "lam",
             "--lam",

@@ -11,7 +11,8 @@ and the noisy s_{t_{i-1}} (h_1 learned) and modulates every decoder block (adaLN
 ``initial_conditioning`` (not in the paper) adds an embedding of the clean initial state
 (the row-0 token) and τ_0 to every h_{t_i}, as DiT conditions every token on its class.
 Without it, a query at row t learns s_0 only through the latents' read of the context set,
-and the shipped cpu-scale DPF trained so ignored it (docs/diffusion.md).
+and a cpu-scale DPF trained so ignored it (docs/diffusion.md, "Learning the motion at CPU
+scale").
 
 ``row_conditioning`` (not in the paper) adds an embedding of each query's own torque τ_{t_i}
 and time encoding to its h_{t_i}: the causal path gives a query the torque of the previous

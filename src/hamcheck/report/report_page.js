@@ -111,7 +111,8 @@ function makeViewer(div, d) {
       s[state.qty] !== undefined && !state.hidden.has(s.label));
     const ys = shown.flatMap(([s]) => s[state.qty][state.traj].map((row) => row[state.joint]));
     const steps = d.series[0].q[state.traj].length;
-    const tMax = (steps - 1) * d.dt;
+    const ms = 1000 * d.dt;  // the axis in ms, as the trajectory figures'
+    const tMax = (steps - 1) * ms;
     let lo = Math.min(...ys), hi = Math.max(...ys);
     if (!isFinite(lo)) { lo = 0; hi = 1; }
     if (hi - lo < 1e-12 * Math.max(1, Math.abs(hi))) { lo -= 0.5 * Math.max(1e-9, Math.abs(lo)); hi += 0.5 * Math.max(1e-9, Math.abs(hi)); }
@@ -129,10 +130,10 @@ function makeViewer(div, d) {
       el("text", { x: L - 7, y: y(v) + 4, "text-anchor": "end" }, svg).textContent = fmt(v);
     }
     el("text", { x: (L + W - R) / 2, y: H - 8, "text-anchor": "middle" }, svg).textContent =
-      `time (s), ${steps} points, trajectory ${state.traj}, ${d.joints[state.joint]}`;
+      `time (ms), ${steps} points, trajectory ${state.traj}, ${d.joints[state.joint]}`;
     for (const [s, i] of shown) {
       const st = seriesStyle(i);
-      const pts = s[state.qty][state.traj].map((row, k) => `${x(k * d.dt).toFixed(1)},${y(row[state.joint]).toFixed(1)}`);
+      const pts = s[state.qty][state.traj].map((row, k) => `${x(k * ms).toFixed(1)},${y(row[state.joint]).toFixed(1)}`);
       el("path", { d: "M" + pts.join("L"), fill: "none", stroke: st.color,
                    "stroke-width": st.width, "stroke-dasharray": st.dash,
                    "stroke-opacity": i === 0 ? 0.45 : 0.9, "data-label": s.label }, svg);

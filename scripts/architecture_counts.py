@@ -26,6 +26,7 @@ another checkout) and prints a markdown table, or JSON with ``--json``:
   config's and the plan's own methods are counted apart too.
 
     python scripts/architecture_counts.py [--json] [--no-eval]
+    python scripts/architecture_counts.py --table BEFORE.json AFTER.json   # the docs' table
 """
 
 from __future__ import annotations
@@ -238,12 +239,63 @@ def _layer(module: str) -> int:
     return place(module)[0]
 
 
+#: The rows of docs/architecture.md's before/after table: (label, the cell of one JSON record).
+KINDS = (("arm", "the shipped **arms**"), ("policy", "the **torque policies**"),
+         ("guidance strategy", "the **guidance strategies**"), ("metric", "the **metric columns**"))  # fmt: skip
+
+
+def table_rows() -> list[tuple[str, object]]:
+    lists = [(f"{'files with a hand-written list of' if i == 0 else '… of'} {label}",
+              lambda c, k=kind: f"{len(c['hand_written_lists'][k]['files'])} "
+                                f"({c['hand_written_lists'][k]['lists']} lists)")
+             for i, (kind, label) in enumerate(KINDS)]  # fmt: skip
+    to_add = [(f"files to touch to add {'an' if kind[0] in 'aeiou' else 'a'} {kind}",
+               lambda c, k=kind: str(c["hand_written_lists"][k]["files_to_add"]))
+              for kind, _ in KINDS]  # fmt: skip
+    return [
+        ("lines in `src/`", lambda c: f"{c['src']['lines']:,} in {c['src']['files']} files"),
+        ("pairs sharing 6+ lines (`duplicates --repo src`)", lambda c: str(c["duplicate_pairs"])),
+        ("public names defined in two modules", lambda c: str(len(c["names_defined_twice"]))),
+        *lists,
+        *to_add,
+        ("eval's config: stops / files / climbs (a profiled tiny eval)",
+         lambda c: f"{c['eval']['stops']} / {c['eval']['files']} / {c['eval']['climbs']}"),
+        ("… stops outside the config's and the plan's own methods",
+         lambda c: str(c["eval"]["stops_outside_own_methods"])),
+    ]  # fmt: skip
+
+
+def before_after_table(before: dict, after: dict) -> str:
+    """The markdown table of two ``--json`` records, as docs/architecture.md holds it."""
+    lines = [f"| | before (`{before['commit'][:7]}`) | after (`{after['commit'][:7]}`) |",
+             "|---|---|---|"]  # fmt: skip
+    lines += [f"| {label} | {cell(before)} | {cell(after)} |" for label, cell in table_rows()]
+    return "\n".join(lines)
+
+
+def _commit() -> str:
+    """The measured checkout's commit (``+`` where its tree differs from it)."""
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True,
+                              text=True).stdout.strip()  # fmt: skip
+
+    return git("rev-parse", "HEAD") + ("+" if git("status", "--porcelain", "--", "src") else "")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print JSON, the lists in full")
     parser.add_argument("--no-eval", action="store_true", help="skip the profiled eval")
+    parser.add_argument("--table", nargs=2, metavar=("BEFORE", "AFTER"),
+                        help="print docs/architecture.md's table of two --json records")  # fmt: skip
     args = parser.parse_args()
+    if args.table:
+        before, after = (json.loads(Path(p).read_text()) for p in args.table)
+        print(before_after_table(before, after))
+        return
     counts = {
+        "commit": _commit(),
         "src": lines_of_src(),
         "names_defined_twice": names_defined_twice(),
         "duplicate_pairs": duplicate_pairs(),

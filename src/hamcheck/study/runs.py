@@ -18,7 +18,9 @@ from hamcheck.study.cells import number, ratio_cell, two, with_seeds
 BASELINES = ("hold", "constant-velocity", "hnn-rollout")
 #: The MuJoCo test trajectory scored as if generated: each metric's floor (role "reference").
 FLOOR = "reference"
-#: The run whose test set every eval of a study shares and which alone adds the HNN rollout.
+#: The run which alone adds the HNN rollout. Its test sets are those of every eval of the same
+#: longest length; a run of shorter lengths simulates its own at its longest length, and the
+#: filters, which judge whole trajectories, may then keep other draws (seen on gp and spline).
 BASELINE_RUN = S.DPF_SNIS
 
 

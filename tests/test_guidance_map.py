@@ -347,3 +347,33 @@ def test_each_committed_map_is_what_its_committed_runs_give(tmp_path):
                     "paper_regime", "seeds", "lengths", "policies"):  # fmt: skip
             assert rebuilt[key] == committed[key], (path.name, key)
         assert [m["label"] for m in rebuilt["models"]] == [m["label"] for m in committed["models"]]
+
+
+def test_a_second_map_gets_a_page_of_its_own():
+    """results.md holds the first map's tables; each later map's rule and claim-1 line stay
+    there, its tables go to a page of its own beside it, which the section links to."""
+    from hamcheck.study.guidance_map import report
+
+    first = json.loads((COMMITTED / "guidance-map-2dof.json").read_text())
+    second = json.loads(json.dumps(first))
+    for model in second["models"]:
+        model["generator"] = "transformer"
+
+    class Runs:
+        arm = "2dof"
+
+        def guidance_maps(self):
+            return [first, second]
+
+    lines = report.section(Runs())
+    text = "\n".join(lines)
+    assert "#### The transformer" in lines
+    assert (
+        text.count("RMSE_q ratio guided / unguided")
+        == len(report.markdown(first, heading=False).split("RMSE_q ratio guided / unguided")) - 1
+    )  # the first map's tables only
+    link = f"{report.MAPS_DIR}/2dof-guidance-map-transformer.md"
+    assert f"]({link})" in text and second["rule_summary"] in text
+    pages = report.map_pages(Runs())
+    assert list(pages) == ["2dof-guidance-map-transformer.md"]
+    assert report.markdown(second, heading=False) in pages["2dof-guidance-map-transformer.md"]

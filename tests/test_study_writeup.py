@@ -35,6 +35,7 @@ GUIDANCE_MAPS = {
         / f"{S.guidance_map_name(g)}-{arm}.json").is_file()
 }  # fmt: skip
 PAGES = {"2dof": ROOT / "docs" / "results.md", "3dof": ROOT / "docs" / "results-3dof.md"}
+DOCS_MAPS = ROOT / "docs" / "maps"
 #: What the page says of the machine that wrote it: the one line not read from the runs.
 MACHINE = re.compile(
     r"Machine: (?P<processor>[^,]+), (?P<cpus>\d+) CPUs, Python (?P<python>[^;]+);"
@@ -124,6 +125,10 @@ def test_the_committed_page_is_what_the_committed_runs_write(study_runs, arm, mo
     assert sorted(p.name for p in (target.parent / "figures").iterdir()) == sorted(
         m["file"] for m in figures
     )
+    maps = sorted((target.parent / "maps").glob(f"{arm}-*.md"))  # the maps after the first
+    assert [p.name for p in maps] == sorted(p.name for p in DOCS_MAPS.glob(f"{arm}-*.md"))
+    for page in maps:
+        assert page.read_bytes() == (DOCS_MAPS / page.name).read_bytes(), page.name
 
 
 def _sections(page: str) -> dict[str, str]:

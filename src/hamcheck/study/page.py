@@ -9,6 +9,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from hamcheck.files import atomic_write_text
 from hamcheck.study import authors_runs, beyond_paper
 from hamcheck.study import stages as S
 from hamcheck.study.cells import table
@@ -103,6 +104,10 @@ def arm_part(out: Path, arm: str, target: Path) -> list[str]:
         lines += [f"### {claim_number(claim)}. {claim.heading}", "", *claim.section(runs)]
     for section in SECTIONS:
         lines += section(runs)
+    for name, text in guidance_map.map_pages(runs).items():  # beside the page, linked from it
+        folder = target.parent / guidance_map.MAPS_DIR
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(folder / name, text)
     return lines + _figures(runs, target)
 
 
@@ -152,8 +157,6 @@ def _header(out: Path, preset: str) -> list[str]:
 
 def write_results(out: Path, preset: str, arms: list[str], target: Path) -> None:
     """Write ``target`` from the study folder ``out`` (and copy its figures next to it)."""
-    from hamcheck.files import atomic_write_text
-
     lines = _header(out, preset)
     for arm in arms:
         lines += arm_part(out, arm, target)

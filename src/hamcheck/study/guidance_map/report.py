@@ -19,6 +19,9 @@ from hamcheck.study.rules import verdict_sentence
 
 #: The rule is stated for hamcheck eval's SNIS at the paper's M.
 RULE_SETTING = ("snis", 4)
+#: The folder beside results.md that holds the maps after the first, each a page of its own
+#: (the first map's tables fill results.md's section; a second's would take as much again).
+MAPS_DIR = "maps"
 
 
 def build(spec: MapSpec, out: Path, timings: dict[str, float] | None = None,
@@ -131,11 +134,39 @@ def section(runs: Any) -> list[str]:
     records = runs.guidance_maps()
     if not records:
         return [*lines, "The guidance map has not finished (stage guidance-map).", ""]
-    for i, record in enumerate(records):
-        if i:
-            lines += [f"#### The {record['models'][0]['generator']}", ""]
-        lines += [*intro(record), "", *markdown(record, heading=False).splitlines()]
+    first, *others = records
+    lines += [*intro(first), "", *markdown(first, heading=False).splitlines()]
+    for record in others:
+        generator = record["models"][0]["generator"]
+        page = f"{MAPS_DIR}/{map_page_name(runs.arm, generator)}"
+        lines += [f"#### The {generator}", "", *intro(record), "",
+                  f"**Rule** (SNIS M 4, hamcheck eval's λ and lag). {record['rule_summary']}", ""]  # fmt: skip
+        regime = record.get("paper_regime")
+        if regime:
+            lines += [f"Claim 1 on {regime['model']}, the checkpoint nearest the paper's "
+                      f"unguided NMSE_q {regime['paper_unguided_nmse_q']:g}: {regime['sentence']}",
+                      ""]  # fmt: skip
+        lines += [f"Its tables (unguided error, every ratio with its CI and verdict, the "
+                  f"candidates' ranking, the rule per energy): [{page}]({page}).", ""]  # fmt: skip
     return lines
+
+
+def map_page_name(arm: str, generator: str) -> str:
+    """The file name of a map's page of its own in :data:`MAPS_DIR`."""
+    from hamcheck.study.stages import guidance_map_name
+
+    return f"{arm}-{guidance_map_name(generator)}.md"
+
+
+def map_pages(runs: Any) -> dict[str, str]:
+    """File name -> Markdown of each map after the first (see :data:`MAPS_DIR`)."""
+    pages = {}
+    for record in runs.guidance_maps()[1:]:
+        generator = record["models"][0]["generator"]
+        title = f"# When guidance pays: the {generator} on {runs.arm}"
+        body = markdown(record, heading=False)
+        pages[map_page_name(runs.arm, generator)] = "\n".join([title, "", *intro(record), "", body])
+    return pages
 
 
 def intro(record: dict[str, Any]) -> list[str]:

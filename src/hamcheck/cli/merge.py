@@ -18,10 +18,10 @@ def merge(out, shards, overwrite, figures, html, as_json):
     """Merge the folders of `hamcheck eval --shard K/N` (every K of one run) into OUT.
 
     OUT then holds what the run in one process writes: metrics.csv in its row order,
-    results.json with the summary of all rows, samples.npz, the figures and report.html. Shards of different
-    configs or checkpoints, a folder given twice, a missing, duplicate or unfinished shard,
-    and a shard whose rows do not fit its config.json or its results.json checksums are
-    refused before anything is written."""
+    results.json with the summary of all rows, samples.npz, the figures and report.html.
+    Shards of different configs or checkpoints, a folder given twice, a missing, duplicate or
+    unfinished shard, and a shard whose rows do not fit its config.json or its results.json
+    checksums are refused before anything is written."""
     from hamcheck.cli.output_lock import hold_output
     from hamcheck.evaluate import merge as eval_merge
     from hamcheck.report.table import format_table

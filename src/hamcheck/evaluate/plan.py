@@ -36,7 +36,6 @@ class Plan:
 
     def __init__(self, config: EvalConfig):
         from hamcheck import registry
-        from hamcheck.generators.base import generator_causal
 
         read = CheckpointReader()  # every use of a checkpoint below takes this one reading
         self.config = c = testsets.with_defaults(config, read)
@@ -83,12 +82,8 @@ class Plan:
                 check_guidance_fit(method, self.generators[method.generator])
             self.guidance_objects[method.label] = guidance
             self.methods.append(replace(method, guidance_options=options))
-        #: Per generator of the run, its own word (``causal``, default False: the generator
-        #: protocol); the reference is causal: its first L rows are the test set's.
-        self.causal = {
-            m.generator: m.generator == REFERENCE or generator_causal(self.generators[m.generator])
-            for m in self.methods
-        }
+        #: Per generator of the run, whether it is causal (:func:`_causal`).
+        self.causal = _causal(self.methods, self.generators)
         if self.test_file is None:
             check_training_seeds(found, self.seeds, c.policies, read)
         else:
@@ -196,3 +191,12 @@ def _checkpoint_records(found: Checkpoints, read: CheckpointReader) -> dict[str,
             sha = file_sha256(path) if checkpoint is None else checkpoint.sha256
             records[role] = {"path": str(path), "sha256": sha}
     return records
+
+
+def _causal(methods: list[Any], generators: dict[str, Any]) -> dict[str, bool]:
+    """Each generator's own word (``causal``, default False: the generator protocol); the
+    reference is causal: its first L rows are the test set's, whatever follows."""
+    from hamcheck.generators.base import generator_causal
+
+    return {m.generator: m.generator == REFERENCE or generator_causal(generators[m.generator])
+            for m in methods}  # fmt: skip

@@ -139,7 +139,7 @@ def section(runs: Any) -> list[str]:
     for record in others:
         generator = record["models"][0]["generator"]
         page = f"{MAPS_DIR}/{map_page_name(runs.arm, generator)}"
-        lines += [f"#### The {generator}", "", *intro(record), "",
+        lines += ["", f"#### The {generator}", "", *intro(record), "",
                   f"**Rule** (SNIS M 4, hamcheck eval's λ and lag). {record['rule_summary']}", ""]  # fmt: skip
         regime = record.get("paper_regime")
         if regime:

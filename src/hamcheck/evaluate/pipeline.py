@@ -153,7 +153,7 @@ class _Scorer:
             if length == max_len and keep:
                 samples = self.folder.samples
                 keep_samples(samples, method.label, policy, pred, ref, c.qualitative)
-                save_samples(self.folder.out, samples)
+                save_samples(self.folder.out, samples, compress=False)
             self.writer.write_group(rows)
             self.groups_done += 1
             if self.on_group is not None:
@@ -206,6 +206,8 @@ def run(
                 bar.close()
     finally:
         writer.close()
+        if folder.samples:  # the run's last word on them, compressed (interrupted or not)
+            save_samples(out, folder.samples)
     written = read_run_folder(out)
     rows = written.rows
     results = {

@@ -95,9 +95,12 @@ def write_json(path: Path, data: Any) -> None:
     atomic_write_json(path, data)
 
 
-def save_samples(out: Path, samples: dict[str, np.ndarray]) -> None:
+def save_samples(out: Path, samples: dict[str, np.ndarray], *, compress: bool = True) -> None:
+    """``samples.npz``, atomically. A run saves it after every group it keeps samples of (so a
+    resumed run finds them all) uncompressed, which is ten times faster, and compressed once
+    at its end (about half the size)."""
     with atomic_path(out / "samples.npz", suffix=".npz") as tmp:
-        np.savez_compressed(tmp, **samples)
+        (np.savez_compressed if compress else np.savez)(tmp, **samples)
 
 
 def keep_samples(store: dict, label: str, policy: str, pred: Any, ref: Any, k: int) -> None:

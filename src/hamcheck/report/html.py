@@ -32,7 +32,7 @@ import numpy as np
 from hamcheck.files import atomic_path
 from hamcheck.report.table import display_label, headers
 
-#: At most this many points per drawn series: a 1000-row trajectory is drawn every 4th row,
+#: At most this many points per drawn series: a 1000-row trajectory is drawn one row in 4,
 #: which keeps a default run's page a few MB; the viewer says the stride.
 MAX_POINTS = 250
 #: Significant digits of the viewer's numbers (float32 holds about 7; a line plot needs 4).
@@ -283,7 +283,7 @@ def _viewer_section(viewer: dict[str, Any]) -> str:
         "coincide (hold and constant velocity keep the same p) both stay visible.</p>"
     ]
     for policy, d in viewer["policies"].items():
-        note = f"; every {d['stride']}th row drawn" if d["stride"] > 1 else ""
+        note = f"; one row in {d['stride']} drawn" if d["stride"] > 1 else ""
         parts.append(
             f"<div class='viewer' data-policy='{_e(policy)}'><h3>{_e(policy)}</h3>"
             f"<p class='sub'>{d['n']} trajectories of {d['rows']} rows{_e(note)}</p>"

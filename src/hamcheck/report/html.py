@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from hamcheck.files import atomic_path
-from hamcheck.report.table import display_label, headers
+from hamcheck.report.table import display_label, shown_columns
 
 #: At most this many points per drawn series: a 1000-row trajectory is drawn one row in 4,
 #: which keeps a default run's page a few MB; the viewer says the stride.
@@ -105,22 +105,6 @@ def _subtitle(results: dict[str, Any]) -> str:
 # --- the summary tables ---------------------------------------------------------------------
 
 
-def _columns(results: dict[str, Any]) -> list[tuple[str, str]]:
-    """(column, header with units) of the metrics the run has values for, in table order:
-    the stdout table's headers."""
-    valued = {
-        r["metric"]
-        for r in results.get("summary", {}).get("by_length_group", [])
-        if _finite(r.get("median"))
-    }
-    return [(name, header) for name, header in headers().items() if name in valued]
-
-
-def method_display(method: dict[str, Any], methods: list[dict[str, Any]]) -> str:
-    """A method's label as the stdout table and the figures' legends show it."""
-    return display_label(str(method["label"]), methods)
-
-
 def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and math.isfinite(x)
 
@@ -137,7 +121,7 @@ def _summary_section(results: dict[str, Any]) -> str:
     summary = results.get("summary", {})
     listed = results.get("methods", [])
     methods = {m["label"]: m for m in listed}
-    columns = _columns(results)
+    columns = shown_columns(summary.get("by_length_group", []))  # the stdout table's
     stats = {
         (r["method"], r["policy"], r["length_group"], r["metric"]): r
         for r in summary.get("by_length_group", [])
@@ -167,9 +151,9 @@ def _summary_section(results: dict[str, Any]) -> str:
             caption = f"{policy}, {group} lengths {', '.join(map(str, group_lengths))}"
             body = []
             for label in rows:
-                shown = _e(method_display(methods[label], listed))
+                shown = _e(display_label(label, listed))
                 cells = [f"<td data-v='{shown}'>{shown}</td>"]
-                for name, _ in columns:
+                for _, name in columns:
                     r = stats.get((label, policy, group, name), {})
                     cells.append(
                         f"<td data-v='{_sort_key(r.get('median'))}'>{_num(r.get('median'))} "
@@ -178,14 +162,14 @@ def _summary_section(results: dict[str, Any]) -> str:
                     )
                 body.append(f"<tr class='role-{_e(methods[label].get('role'))}'>"
                             f"{''.join(cells)}</tr>")  # fmt: skip
-            parts.append(_table(caption, ["method", *(h for _, h in columns)], body))
+            parts.append(_table(caption, ["method", *(h for h, _ in columns)], body))
             ratio_rows = []
             for num, den, pol, grp, metric in ratios:
                 if (pol, grp, metric) != (policy, group, "rmse_q"):
                     continue
                 den_shown = display_label(den, listed)
                 cells = [f"<td data-v='{_e(num)}'>{_e(num)} / {_e(den_shown)}</td>"]
-                for name, _ in columns:
+                for _, name in columns:
                     r = ratios.get((num, den, policy, group, name), {})
                     below = _finite(r.get("ci_high")) and r["ci_high"] < 1
                     cells.append(
@@ -196,7 +180,7 @@ def _summary_section(results: dict[str, Any]) -> str:
                     )
                 ratio_rows.append(f"<tr>{''.join(cells)}</tr>")
             if ratio_rows:
-                headers = ["guided / unguided", *(h for _, h in columns)]
+                headers = ["guided / unguided", *(h for h, _ in columns)]
                 parts.append(_table(f"{caption}: ratios [95 % CI]", headers, ratio_rows))
     return "\n".join(parts) or "<p>No finished groups.</p>"
 
@@ -251,7 +235,7 @@ def viewer_data(samples_file: Path, results: dict[str, Any]) -> dict[str, Any]:
             key = f"{m['label']}|{policy}"
             if m.get("role") == "reference" or f"{key}|q" not in samples:
                 continue
-            series.append({"label": method_display(m, methods), "role": m.get("role"),
+            series.append({"label": display_label(m["label"], methods), "role": m.get("role"),
                            "q": _rounded(samples[f"{key}|q"], stride),
                            "p": _rounded(samples[f"{key}|p"], stride)})  # fmt: skip
         dof = ref_q.shape[2]

@@ -81,7 +81,7 @@ def format_table(results: dict[str, Any]) -> str:
     where = ("method", "policy", "length_group")
     stats = by_metric(summary.get("by_length_group", []), where)
     ratios = by_metric([r for r in summary.get("ratios", []) if "length_group" in r], where)
-    columns = _with_values(table_metrics(), stats.values())
+    columns = shown_columns(summary.get("by_length_group", []))
     ratio_methods = list(
         dict.fromkeys((r["method"], r["baseline"]) for r in summary.get("ratios", []))
     )
@@ -106,8 +106,7 @@ def format_table(results: dict[str, Any]) -> str:
     if pooled is not None:
         lines.append("unfinished run: seen/unseen rows pool only the lengths every method with "
                      "rows finished (hamcheck report's warning names the missing groups)")  # fmt: skip
-    named = headers()
-    header = ["method", *(named.get(k, label) for label, k in columns)]
+    header = ["method", *(h for h, _ in columns)]
     display = {m: display_label(m, results.get("methods", [])) for m in methods}
     for policy in policies:
         for group in ("seen", "unseen"):
@@ -138,11 +137,12 @@ def format_table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _with_values(columns: list[tuple[str, str]], stats: Any) -> list[tuple[str, str]]:
-    """The columns some method has a median for: a run without an HNN judge has no HamRes
-    (HNN), so its table leaves that column out rather than show a column of dashes."""
+def shown_columns(stats: Any) -> list[tuple[str, str]]:
+    """(header with units, column) of the table's columns some method has a median for in
+    ``stats`` (summary rows): a run without an HNN judge has no HamRes (HNN), so its table
+    leaves that column out rather than show a column of dashes. report.html shows the same."""
     valued = {r["metric"] for r in stats if _num(r.get("median")) != "-"}
-    return [(label, name) for label, name in columns if name in valued]
+    return [(header, name) for name, header in headers().items() if name in valued]
 
 
 def _unguided_lines(methods: list[dict[str, Any]]) -> list[str]:

@@ -139,13 +139,9 @@ def section(runs: Any) -> list[str]:
     for record in others:
         generator = record["models"][0]["generator"]
         page = f"{MAPS_DIR}/{map_page_name(runs.arm, generator)}"
-        lines += ["", f"#### The {generator}", "", *intro(record), "",
-                  f"**Rule** (SNIS M 4, hamcheck eval's λ and lag). {record['rule_summary']}", ""]  # fmt: skip
-        regime = record.get("paper_regime")
-        if regime:
-            lines += [f"Claim 1 on {regime['model']}, the checkpoint nearest the paper's "
-                      f"unguided NMSE_q {regime['paper_unguided_nmse_q']:g}: {regime['sentence']}",
-                      ""]  # fmt: skip
+        lines += ["", f"#### The {generator}", "", *intro(record), "", _rule_line(record), ""]
+        if record.get("paper_regime"):
+            lines += [_regime_line(record), ""]
         lines += [f"Its tables (unguided error, every ratio with its CI and verdict, the "
                   f"candidates' ranking, the rule per energy): [{page}]({page}).", ""]  # fmt: skip
     return lines
@@ -257,14 +253,26 @@ def markdown(record: dict[str, Any], heading: bool = True) -> str:
                     for c in cases
                 ])  # fmt: skip
     lines += table(["model", "energy", *(f"{p}, {n} rows" for p, n in cases)], rows)
-    lines += ["", f"**Rule** (SNIS M 4, hamcheck eval's λ and lag). {record['rule_summary']}", ""]
+    lines += ["", _rule_line(record), ""]
     lines += [f"- {s}" for s in record["rule_sentences"]]
     regime = record.get("paper_regime")
     if regime:
-        lines += ["", f"Claim 1 on {regime['model']}, the checkpoint nearest the paper's unguided "
-                  f"NMSE_q {regime['paper_unguided_nmse_q']:g}: {regime['sentence']}", ""]  # fmt: skip
+        lines += ["", _regime_line(record), ""]
         lines += [f"- {k}: {v}" for k, v in regime["by_setting"].items()]
     return "\n".join(lines) + "\n"
+
+
+def _rule_line(record: dict[str, Any]) -> str:
+    return f"**Rule** (SNIS M 4, hamcheck eval's λ and lag). {record['rule_summary']}"
+
+
+def _regime_line(record: dict[str, Any]) -> str:
+    """Claim 1's verdict on the checkpoint nearest the paper's unguided error."""
+    regime = record["paper_regime"]
+    return (
+        f"Claim 1 on {regime['model']}, the checkpoint nearest the paper's unguided NMSE_q "
+        f"{regime['paper_unguided_nmse_q']:g}: {regime['sentence']}"
+    )
 
 
 def _cell(p: dict[str, Any] | None) -> str:
